@@ -1,0 +1,288 @@
+//! The command line: clap definitions, and their conversion into library calls.
+//!
+//! Every command that prints results takes `--json` and then prints one JSON object on stdout
+//! with the same figures; progress and logs go to stderr.
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+
+use std::path::{Path, PathBuf};
+
+use cartpole_rl::checkpoint::{self, ModelKind, QTableFile};
+use cartpole_rl::env::Params;
+use cartpole_rl::eval::{self, EvalSummary};
+use cartpole_rl::sweep::{self, SeedRange, Sweep};
+use cartpole_rl::tabular::{self, QConfig};
+use cartpole_rl::{bench, config};
+
+/// Balance a pole on a cart with tabular Q-learning and a Burn DQN, on a Gymnasium-exact CartPole-v1.
+#[derive(Debug, Parser)]
+#[command(name = "cartpole", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Train a Q-table with the report's tabular Q-learning and save it.
+    TrainQ(TrainQArgs),
+    /// Run a saved model's greedy policy and summarise the episode lengths.
+    Evaluate(EvaluateArgs),
+    /// Run a grid of configurations over many seeds in parallel and print a markdown table.
+    Sweep(SweepArgs),
+    /// Measure throughput.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Debug, Args)]
+pub struct TrainQArgs {
+    /// TOML config (missing keys take the report's best settings).
+    #[arg(long, default_value = "configs/qlearning.toml")]
+    pub config: PathBuf,
+    /// Seed for start states and exploration.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Where to write the Q-table (JSON).
+    #[arg(long, default_value = "q-table.json")]
+    pub out: PathBuf,
+    /// Print one JSON object instead of a summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct EvaluateArgs {
+    /// A Q-table file or a DQN checkpoint (folder or its metadata file).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Greedy episodes to run.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: usize,
+    /// Episode i starts as Gymnasium's reset(seed = SEED + i).
+    #[arg(long, default_value_t = 1_000_000)]
+    pub seed: u64,
+    /// Print one JSON object instead of a summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    /// Sweep file (see configs/sweep-*.toml).
+    pub file: PathBuf,
+    /// Seeds, START..END, overriding the file's.
+    #[arg(long)]
+    pub seeds: Option<SeedRange>,
+    /// Threads (default: all available cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print one JSON object instead of a markdown table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Environment steps per second: one environment on one core, and batched on all cores.
+    Env(BenchEnvArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchEnvArgs {
+    /// Steps for the single-environment measurement.
+    #[arg(long, default_value_t = 50_000_000)]
+    pub steps: u64,
+    /// Lanes in each thread's batched environment.
+    #[arg(long, default_value_t = 256)]
+    pub lanes: usize,
+    /// Threads for the batched measurement (default: all available cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Seed for start states and random actions.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::TrainQ(args) => train_q(args),
+        Command::Evaluate(args) => evaluate(args),
+        Command::Sweep(args) => run_sweep(args),
+        Command::Bench(BenchCommand::Env(args)) => bench_env(args),
+    }
+}
+
+fn print_json(value: &impl serde::Serialize) -> Result<()> {
+    println!("{}", serde_json::to_string_pretty(value).context("serialising results")?);
+    Ok(())
+}
+
+fn progress_bar(len: u64, template: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::with_draw_target(Some(len), indicatif::ProgressDrawTarget::stderr());
+    let style = indicatif::ProgressStyle::with_template(template)
+        .expect("progress templates are constant and valid")
+        .progress_chars("=> ");
+    bar.set_style(style);
+    bar
+}
+
+fn load_q_config(path: &Path) -> Result<QConfig> {
+    let config: QConfig = config::load_toml(path)?;
+    config.validate().with_context(|| format!("config '{}'", path.display()))?;
+    Ok(config)
+}
+
+fn train_q(args: TrainQArgs) -> Result<()> {
+    let config = load_q_config(&args.config)?;
+    let bar = progress_bar(config.max_episodes, "{bar:30} episode {pos}/{len} {msg}");
+    let (table, result) = tabular::train(&config, args.seed, |e| {
+        bar.set_position(e.episode + 1);
+        if e.episode % 16 == 0 {
+            bar.set_message(format!("length {} streak {} epsilon {:.3}", e.length, e.streak, e.exploration));
+        }
+    })?;
+    bar.finish_and_clear();
+    let file = QTableFile::new(args.seed, config, result, table);
+    file.save(&args.out)?;
+    let r = &file.result;
+    if args.json {
+        let mut out = serde_json::to_value(r).context("serialising results")?;
+        out["seed"] = args.seed.into();
+        out["out"] = args.out.display().to_string().into();
+        out.as_object_mut().map(|o| o.remove("episode_lengths"));
+        return print_json(&out);
+    }
+    match r.solved_after_episodes {
+        Some(e) => println!(
+            "solved after {e} episodes ({} steps) in {:.1} ms; best Q {:.4}",
+            r.steps,
+            r.wall_seconds * 1e3,
+            r.best_q
+        ),
+        None => println!(
+            "not solved in {} episodes ({} steps, {:.1} ms); best Q {:.4}",
+            r.episodes,
+            r.steps,
+            r.wall_seconds * 1e3,
+            r.best_q
+        ),
+    }
+    println!("saved Q-table to '{}'", args.out.display());
+    Ok(())
+}
+
+fn evaluate(args: EvaluateArgs) -> Result<()> {
+    anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
+    let (summary, what) = match checkpoint::detect(&args.model)? {
+        ModelKind::QTable => {
+            let mut file = QTableFile::load(&args.model)?;
+            let params = file.config.env;
+            (eval::evaluate(&mut file.table, params, args.episodes, args.seed), "Q-table")
+        }
+        ModelKind::Dqn => anyhow::bail!(
+            "'{}' is a DQN checkpoint, which this build cannot evaluate yet",
+            args.model.display()
+        ),
+    };
+    print_eval(&summary, what, &args)
+}
+
+fn print_eval(s: &EvalSummary, what: &str, args: &EvaluateArgs) -> Result<()> {
+    if args.json {
+        let mut out = serde_json::to_value(s).context("serialising results")?;
+        out["model"] = args.model.display().to_string().into();
+        out["kind"] = what.into();
+        out["seed"] = args.seed.into();
+        return print_json(&out);
+    }
+    println!("{what} '{}', {} greedy episodes from seed {}:", args.model.display(), s.episodes, args.seed);
+    println!(
+        "  mean {:.2}  std {:.2}  min {}  max {}  reaching the limit {:.1}%",
+        s.mean,
+        s.std,
+        s.min,
+        s.max,
+        100.0 * s.share_reaching_limit
+    );
+    Ok(())
+}
+
+fn run_sweep(args: SweepArgs) -> Result<()> {
+    let mut sweep = Sweep::load(&args.file)?;
+    if let Some(seeds) = args.seeds {
+        sweep.seeds = seeds;
+    }
+    let threads = args.threads.unwrap_or_else(available_threads);
+    anyhow::ensure!(threads > 0, "--threads must be at least 1");
+    let total = (sweep.variants.len() * sweep.seeds.len()) as u64;
+    let bar = progress_bar(total, "{bar:30} run {pos}/{len}");
+    let report = sweep::run(&sweep, threads, |_| bar.inc(1));
+    bar.finish_and_clear();
+    if args.json {
+        return print_json(&report);
+    }
+    print!("{}", report.markdown());
+    Ok(())
+}
+
+fn available_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+fn bench_env(args: BenchEnvArgs) -> Result<()> {
+    anyhow::ensure!(args.steps > 0, "--steps must be at least 1");
+    anyhow::ensure!(args.lanes > 0, "--lanes must be at least 1");
+    let threads = args.threads.unwrap_or_else(available_threads);
+    anyhow::ensure!(threads > 0, "--threads must be at least 1");
+    let params = Params::default();
+    eprintln!("bench env: {} single steps, {threads} threads x {} lanes", args.steps, args.lanes);
+    let single = bench::env_single(params, args.steps, args.seed);
+    let steps_per_lane = (args.steps / args.lanes as u64).max(1);
+    let batched = bench::env_batched(params, threads, args.lanes, steps_per_lane, args.seed);
+    if args.json {
+        let out = serde_json::json!({
+            "single": single,
+            "batched": batched,
+            "threads": threads,
+            "lanes_per_thread": args.lanes,
+            "reference_gymnasium_single_steps_per_sec": bench::GYMNASIUM_SINGLE_STEPS_PER_SEC,
+            "reference_gymnasium_vector_steps_per_sec": bench::GYMNASIUM_VECTOR_STEPS_PER_SEC,
+        });
+        println!("{}", serde_json::to_string_pretty(&out).context("serialising results")?);
+    } else {
+        println!("| environment | steps | seconds | steps/s | Gymnasium 1.4 reference |");
+        println!("|---|---:|---:|---:|---:|");
+        println!(
+            "| single, 1 core | {} | {:.3} | {} | {} (single env) |",
+            single.steps,
+            single.seconds,
+            si(single.steps_per_sec),
+            si(bench::GYMNASIUM_SINGLE_STEPS_PER_SEC)
+        );
+        println!(
+            "| batched, {threads} threads x {} lanes | {} | {:.3} | {} | {} (vector, 256 envs) |",
+            args.lanes,
+            batched.steps,
+            batched.seconds,
+            si(batched.steps_per_sec),
+            si(bench::GYMNASIUM_VECTOR_STEPS_PER_SEC)
+        );
+    }
+    Ok(())
+}
+
+/// A rate with an SI suffix: 35.2 M, 166 k.
+fn si(value: f64) -> String {
+    if value >= 1e6 {
+        format!("{:.1} M", value / 1e6)
+    } else if value >= 1e3 {
+        format!("{:.0} k", value / 1e3)
+    } else {
+        format!("{value:.0}")
+    }
+}

@@ -1,0 +1,159 @@
+//! Many cart-poles stepped together, stored as struct-of-arrays.
+//!
+//! Lane `i` behaves exactly like `CartPole::new(params, seeds[i])` given the same actions and
+//! reset after each finished episode: the arithmetic is the same function, so results are
+//! bit-identical. The batch exists for data collection and evaluation, where it removes per-step
+//! call overhead and lays the observations out as the rows of one `[n, 4]` matrix.
+
+use super::{
+    Action, Observation, Params, State, Status, is_terminal, sample_start, step_with_force,
+};
+use crate::rng::{self, Rng};
+
+/// A batch of independent cart-poles sharing one parameter set.
+#[derive(Debug, Clone)]
+pub struct VecCartPole {
+    params: Params,
+    x: Vec<f64>,
+    x_dot: Vec<f64>,
+    theta: Vec<f64>,
+    theta_dot: Vec<f64>,
+    steps: Vec<u32>,
+    status: Vec<Status>,
+    rngs: Vec<Rng>,
+}
+
+impl VecCartPole {
+    /// One lane per seed, each started as `CartPole::new(params, seed)` starts.
+    pub fn new(params: Params, seeds: impl IntoIterator<Item = u64>) -> VecCartPole {
+        let mut batch = VecCartPole {
+            params,
+            x: Vec::new(),
+            x_dot: Vec::new(),
+            theta: Vec::new(),
+            theta_dot: Vec::new(),
+            steps: Vec::new(),
+            status: Vec::new(),
+            rngs: Vec::new(),
+        };
+        for seed in seeds {
+            let mut rng = rng::seeded(seed);
+            let [x, x_dot, theta, theta_dot] = sample_start(&mut rng);
+            batch.x.push(x);
+            batch.x_dot.push(x_dot);
+            batch.theta.push(theta);
+            batch.theta_dot.push(theta_dot);
+            batch.steps.push(0);
+            batch.status.push(Status::Running);
+            batch.rngs.push(rng);
+        }
+        batch
+    }
+
+    /// The number of lanes.
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    /// Whether the batch has no lanes.
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+
+    /// The parameters shared by every lane.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// Steps every running lane with its action. Lanes whose episode has ended keep their final
+    /// state (and ignore their action) until [`VecCartPole::reset_done`] or a reset of the lane.
+    ///
+    /// # Panics
+    /// If `actions` does not have one action per lane (a caller's bug, not input).
+    pub fn step(&mut self, actions: &[Action]) {
+        assert_eq!(actions.len(), self.len(), "VecCartPole::step needs one action per lane");
+        let p = self.params;
+        let limit = p.max_episode_steps.unwrap_or(u32::MAX);
+        for (i, action) in actions.iter().enumerate() {
+            if self.status[i] != Status::Running {
+                continue;
+            }
+            let state = [self.x[i], self.x_dot[i], self.theta[i], self.theta_dot[i]];
+            let force = super::signed_force(&p, *action);
+            let next = step_with_force(&p, &state, force);
+            [self.x[i], self.x_dot[i], self.theta[i], self.theta_dot[i]] = next;
+            let steps = self.steps[i] + 1;
+            self.steps[i] = steps;
+            let terminated = is_terminal(&p, &next);
+            self.status[i] = if terminated {
+                Status::Terminated
+            } else if steps >= limit {
+                Status::Truncated
+            } else {
+                Status::Running
+            };
+        }
+    }
+
+    /// Starts a new episode in every lane whose episode has ended; returns how many.
+    pub fn reset_done(&mut self) -> usize {
+        let mut count = 0;
+        for i in 0..self.len() {
+            if self.status[i] != Status::Running {
+                self.reset_lane(i);
+                count += 1;
+            }
+        }
+        count
+    }
+
+    /// Starts a new episode in lane `i` from its own generator.
+    pub fn reset_lane(&mut self, i: usize) {
+        let state = sample_start(&mut self.rngs[i]);
+        self.set_state(i, state);
+    }
+
+    /// Starts lane `i` from an exact state.
+    pub fn set_state(&mut self, i: usize, state: State) {
+        let [x, x_dot, theta, theta_dot] = state;
+        self.x[i] = x;
+        self.x_dot[i] = x_dot;
+        self.theta[i] = theta;
+        self.theta_dot[i] = theta_dot;
+        self.steps[i] = 0;
+        self.status[i] = Status::Running;
+    }
+
+    /// The exact state of lane `i`.
+    pub fn state(&self, i: usize) -> State {
+        [self.x[i], self.x_dot[i], self.theta[i], self.theta_dot[i]]
+    }
+
+    /// The observation of lane `i`.
+    pub fn observation(&self, i: usize) -> Observation {
+        super::observe(&self.state(i))
+    }
+
+    /// Writes every lane's observation as the rows of a row-major `[len, 4]` matrix.
+    pub fn write_observations(&self, out: &mut [f32]) {
+        assert_eq!(out.len(), 4 * self.len(), "observation buffer must hold 4 values per lane");
+        for (i, row) in out.chunks_exact_mut(4).enumerate() {
+            row.copy_from_slice(&self.observation(i));
+        }
+    }
+
+    /// Where lane `i`'s episode stands.
+    pub fn status(&self, i: usize) -> Status {
+        self.status[i]
+    }
+
+    /// Whether every lane's episode has ended.
+    pub fn all_done(&self) -> bool {
+        self.status.iter().all(|s| *s != Status::Running)
+    }
+
+    /// Steps taken in lane `i`'s current episode.
+    pub fn steps(&self, i: usize) -> u32 {
+        self.steps[i]
+    }
+}

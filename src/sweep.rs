@@ -1,0 +1,318 @@
+//! Grids of configurations run over many seeds in parallel, summarised with medians and
+//! interquartile ranges instead of one lucky run.
+//!
+//! A sweep file names a base configuration and a list of variants, each a set of overrides merged
+//! into the base (`learning_rate.min = 0.5` changes one field), and optionally the report's
+//! single-run figure to print beside the measured row.
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{self, ConfigError};
+use crate::tabular::{self, QConfig};
+
+/// A half-open range of seeds, written `START..END` (or `N` for `0..N`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SeedRange {
+    pub start: u64,
+    pub end: u64,
+}
+
+impl SeedRange {
+    /// The seeds in order.
+    pub fn seeds(&self) -> impl Iterator<Item = u64> {
+        self.start..self.end
+    }
+
+    /// How many seeds.
+    pub fn len(&self) -> usize {
+        (self.end - self.start) as usize
+    }
+
+    /// Whether the range holds no seed.
+    pub fn is_empty(&self) -> bool {
+        self.end <= self.start
+    }
+}
+
+impl std::str::FromStr for SeedRange {
+    type Err = String;
+    fn from_str(s: &str) -> Result<SeedRange, String> {
+        let bad = || format!("'{s}' is not a seed range; write START..END (e.g. 0..30) or a count N");
+        let (start, end) = match s.split_once("..") {
+            Some((a, b)) => (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?),
+            None => (0, s.trim().parse().map_err(|_| bad())?),
+        };
+        if end <= start {
+            return Err(format!("seed range '{s}' is empty; END must be greater than START"));
+        }
+        Ok(SeedRange { start, end })
+    }
+}
+
+/// Which learner a sweep trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Learner {
+    QLearning,
+}
+
+/// A sweep file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepFile {
+    /// What the sweep compares.
+    pub title: String,
+    /// The learner trained in every run.
+    pub learner: Learner,
+    /// Seeds, unless given on the command line.
+    #[serde(default = "default_seeds")]
+    pub seeds: String,
+    /// The base configuration file, relative to the sweep file.
+    pub base: Option<PathBuf>,
+    /// The configurations compared.
+    #[serde(rename = "variant")]
+    pub variants: Vec<VariantSpec>,
+}
+
+fn default_seeds() -> String {
+    "0..30".to_string()
+}
+
+/// One row of a sweep.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VariantSpec {
+    /// The row's name.
+    pub label: String,
+    /// The report's single-run episodes to solve, where the report gives it.
+    pub report_episodes: Option<u64>,
+    /// Overrides merged into the base configuration.
+    #[serde(default)]
+    pub set: toml::Table,
+}
+
+/// A sweep ready to run: every variant's full configuration.
+#[derive(Debug, Clone)]
+pub struct Sweep {
+    pub title: String,
+    pub seeds: SeedRange,
+    pub variants: Vec<Variant>,
+}
+
+/// One configuration of a sweep.
+#[derive(Debug, Clone)]
+pub struct Variant {
+    pub label: String,
+    pub report_episodes: Option<u64>,
+    pub config: QConfig,
+}
+
+impl Sweep {
+    /// Reads a sweep file and builds and validates every variant's configuration.
+    pub fn load(path: &Path) -> Result<Sweep, ConfigError> {
+        let file: SweepFile = config::load_toml(path)?;
+        let invalid = |message: String| ConfigError::Invalid { path: path.to_path_buf(), message };
+        if file.variants.is_empty() {
+            return Err(invalid("it lists no [[variant]]; add at least one".to_string()));
+        }
+        let seeds = file.seeds.parse().map_err(|e| invalid(format!("seeds: {e}")))?;
+        let mut base = toml::Table::try_from(QConfig::default()).expect("the default config serialises");
+        if let Some(rel) = &file.base {
+            let base_path = path.parent().unwrap_or(Path::new(".")).join(rel);
+            // Parse the base on its own first so that its errors name its own file.
+            let _: QConfig = config::load_toml(&base_path)?;
+            config::merge(&mut base, &config::load_table(&base_path)?);
+        }
+        let mut variants = Vec::new();
+        for spec in file.variants {
+            let mut table = base.clone();
+            config::merge(&mut table, &spec.set);
+            let config: QConfig = config::from_table(table, path).map_err(|e| match e {
+                ConfigError::Parse { message, .. } => {
+                    invalid(format!("variant '{}': {message}", spec.label))
+                }
+                other => other,
+            })?;
+            config.validate().map_err(|e| invalid(format!("variant '{}': {e}", spec.label)))?;
+            variants.push(Variant { label: spec.label, report_episodes: spec.report_episodes, config });
+        }
+        Ok(Sweep { title: file.title, seeds, variants })
+    }
+}
+
+/// One training run of a sweep.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunOutcome {
+    pub variant: usize,
+    pub seed: u64,
+    pub solved: bool,
+    pub episodes_to_solve: Option<u64>,
+    pub best_q: f64,
+    pub wall_seconds: f64,
+}
+
+/// Median and quartiles with linear interpolation (NumPy's default percentile).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Quartiles {
+    pub q1: f64,
+    pub median: f64,
+    pub q3: f64,
+}
+
+impl Quartiles {
+    /// The quartiles of some values, or `None` when there are none.
+    pub fn of(values: &[f64]) -> Option<Quartiles> {
+        if values.is_empty() {
+            return None;
+        }
+        let mut v = values.to_vec();
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| {
+            let pos = q * (v.len() - 1) as f64;
+            let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+            v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
+        };
+        Some(Quartiles { q1: at(0.25), median: at(0.5), q3: at(0.75) })
+    }
+}
+
+/// One row of a sweep's table.
+#[derive(Debug, Clone, Serialize)]
+pub struct VariantSummary {
+    pub label: String,
+    pub runs: usize,
+    pub solved: usize,
+    pub share_solved: f64,
+    /// Over the solved runs.
+    pub episodes_to_solve: Option<Quartiles>,
+    pub best_q: Option<Quartiles>,
+    pub wall_seconds: Option<Quartiles>,
+    pub report_episodes: Option<u64>,
+}
+
+/// A finished sweep.
+#[derive(Debug, Clone, Serialize)]
+pub struct SweepReport {
+    pub title: String,
+    pub seeds: SeedRange,
+    pub threads: usize,
+    pub wall_seconds: f64,
+    pub variants: Vec<VariantSummary>,
+    pub runs: Vec<RunOutcome>,
+}
+
+/// Runs every variant at every seed on `threads` threads; `on_run` sees each finished run.
+pub fn run(sweep: &Sweep, threads: usize, on_run: impl Fn(&RunOutcome) + Sync) -> SweepReport {
+    let start = std::time::Instant::now();
+    let jobs: Vec<(usize, u64)> =
+        (0..sweep.variants.len()).flat_map(|v| sweep.seeds.seeds().map(move |s| (v, s))).collect();
+    let next = AtomicUsize::new(0);
+    let outcomes = Mutex::new(Vec::with_capacity(jobs.len()));
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| {
+                while let Some(&(variant, seed)) = jobs.get(next.fetch_add(1, Ordering::Relaxed)) {
+                    let config = &sweep.variants[variant].config;
+                    let (_, result) =
+                        tabular::train(config, seed, |_| {}).expect("sweep configs are validated on load");
+                    let outcome = RunOutcome {
+                        variant,
+                        seed,
+                        solved: result.solved,
+                        episodes_to_solve: result.solved_after_episodes,
+                        best_q: result.best_q,
+                        wall_seconds: result.wall_seconds,
+                    };
+                    on_run(&outcome);
+                    outcomes.lock().expect("no thread panics holding the lock").push(outcome);
+                }
+            });
+        }
+    });
+    let mut runs = outcomes.into_inner().expect("no thread panics holding the lock");
+    runs.sort_by_key(|r| (r.variant, r.seed));
+    let variants = sweep
+        .variants
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let mine: Vec<&RunOutcome> = runs.iter().filter(|r| r.variant == i).collect();
+            let solved: Vec<&&RunOutcome> = mine.iter().filter(|r| r.solved).collect();
+            let episodes: Vec<f64> =
+                solved.iter().filter_map(|r| r.episodes_to_solve).map(|e| e as f64).collect();
+            VariantSummary {
+                label: v.label.clone(),
+                runs: mine.len(),
+                solved: solved.len(),
+                share_solved: solved.len() as f64 / mine.len().max(1) as f64,
+                episodes_to_solve: Quartiles::of(&episodes),
+                best_q: Quartiles::of(&mine.iter().map(|r| r.best_q).collect::<Vec<_>>()),
+                wall_seconds: Quartiles::of(&mine.iter().map(|r| r.wall_seconds).collect::<Vec<_>>()),
+                report_episodes: v.report_episodes,
+            }
+        })
+        .collect();
+    SweepReport {
+        title: sweep.title.clone(),
+        seeds: sweep.seeds,
+        threads,
+        wall_seconds: start.elapsed().as_secs_f64(),
+        variants,
+        runs,
+    }
+}
+
+impl SweepReport {
+    /// The report as a markdown table.
+    pub fn markdown(&self) -> String {
+        let mut out = format!(
+            "### {}\n\n{} seeds ({}..{}), {} threads, {:.2} s in all\n\n",
+            self.title,
+            self.seeds.len(),
+            self.seeds.start,
+            self.seeds.end,
+            self.threads,
+            self.wall_seconds
+        );
+        out.push_str("| configuration | solved | median episodes to solve [IQR] | median best Q | median wall ms | report (one run) |\n");
+        out.push_str("|---|---:|---:|---:|---:|---:|\n");
+        for v in &self.variants {
+            let episodes = v.episodes_to_solve.map_or("-".to_string(), |q| {
+                format!("{:.0} [{:.0}-{:.0}]", q.median, q.q1, q.q3)
+            });
+            let best_q = v.best_q.map_or("-".to_string(), |q| format!("{:.2}", q.median));
+            let wall = v.wall_seconds.map_or("-".to_string(), |q| format!("{:.2}", q.median * 1e3));
+            let report = v.report_episodes.map_or("not given".to_string(), |e| format!("{e} episodes"));
+            out.push_str(&format!(
+                "| {} | {}/{} | {} | {} | {} | {} |\n",
+                v.label, v.solved, v.runs, episodes, best_q, wall, report
+            ));
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seed_ranges_parse_and_refuse() {
+        assert_eq!("0..30".parse::<SeedRange>().unwrap(), SeedRange { start: 0, end: 30 });
+        assert_eq!("10".parse::<SeedRange>().unwrap(), SeedRange { start: 0, end: 10 });
+        assert!("5..5".parse::<SeedRange>().is_err());
+        assert!("a..b".parse::<SeedRange>().unwrap_err().contains("START..END"));
+    }
+
+    #[test]
+    fn quartiles_interpolate_like_numpy() {
+        // np.percentile([1, 2, 3, 4], [25, 50, 75]) = [1.75, 2.5, 3.25]
+        let q = Quartiles::of(&[4.0, 1.0, 3.0, 2.0]).unwrap();
+        assert_eq!((q.q1, q.median, q.q3), (1.75, 2.5, 3.25));
+        assert!(Quartiles::of(&[]).is_none());
+    }
+}
