@@ -29,7 +29,12 @@ pub struct Throughput {
 
 impl Throughput {
     fn new(steps: u64, resets: u64, seconds: f64) -> Throughput {
-        Throughput { steps, resets, seconds, steps_per_sec: steps as f64 / seconds }
+        Throughput {
+            steps,
+            resets,
+            seconds,
+            steps_per_sec: steps as f64 / seconds,
+        }
     }
 }
 
@@ -42,7 +47,11 @@ struct RandomActions {
 
 impl RandomActions {
     fn new(seed: u64) -> RandomActions {
-        RandomActions { rng: rng::seeded(seed), bits: 0, left: 0 }
+        RandomActions {
+            rng: rng::seeded(seed),
+            bits: 0,
+            left: 0,
+        }
     }
 
     #[inline]
@@ -65,7 +74,9 @@ pub fn env_single(params: Params, steps: u64, seed: u64) -> Throughput {
     let mut resets = 0;
     let start = Instant::now();
     for _ in 0..steps {
-        let result = env.step(actions.next()).expect("the episode is reset as soon as it ends");
+        let result = env
+            .step(actions.next())
+            .expect("the episode is reset as soon as it ends");
         if result.done() {
             env.reset();
             resets += 1;
@@ -75,7 +86,13 @@ pub fn env_single(params: Params, steps: u64, seed: u64) -> Throughput {
 }
 
 /// Steps one `VecCartPole` of `lanes` lanes on each of `threads` threads, `steps_per_lane` times.
-pub fn env_batched(params: Params, threads: usize, lanes: usize, steps_per_lane: u64, seed: u64) -> Throughput {
+pub fn env_batched(
+    params: Params,
+    threads: usize,
+    lanes: usize,
+    steps_per_lane: u64,
+    seed: u64,
+) -> Throughput {
     let start = Instant::now();
     let resets: u64 = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..threads)
@@ -95,7 +112,10 @@ pub fn env_batched(params: Params, threads: usize, lanes: usize, steps_per_lane:
                 })
             })
             .collect();
-        handles.into_iter().map(|h| h.join().expect("benchmark thread panicked")).sum()
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("benchmark thread panicked"))
+            .sum()
     });
     let steps = (threads * lanes) as u64 * steps_per_lane;
     Throughput::new(steps, resets, start.elapsed().as_secs_f64())

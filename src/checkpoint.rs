@@ -23,9 +23,15 @@ pub const FORMAT_VERSION: u32 = 1;
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     #[error("cannot write '{path}': {source}")]
-    Write { path: PathBuf, source: std::io::Error },
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("cannot read '{path}': {source}")]
-    Read { path: PathBuf, source: std::io::Error },
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("'{path}' is not a cartpole-rl model: {reason}")]
     Foreign { path: PathBuf, reason: String },
     #[error("'{path}' is damaged: {reason}")]
@@ -36,15 +42,25 @@ pub enum CheckpointError {
 
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
-    let err = |source| CheckpointError::Write { path: path.to_path_buf(), source };
+    let err = |source| CheckpointError::Write {
+        path: path.to_path_buf(),
+        source,
+    };
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
     };
     let name = path.file_name().ok_or_else(|| {
-        err(std::io::Error::new(std::io::ErrorKind::InvalidInput, "the path names no file"))
+        err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "the path names no file",
+        ))
     })?;
-    let tmp = dir.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
+    let tmp = dir.join(format!(
+        ".{}.tmp-{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
     let result = (|| {
         let mut file = std::fs::File::create(&tmp)?;
         file.write_all(bytes)?;
@@ -101,8 +117,11 @@ impl QTableFile {
     pub fn load(path: &Path) -> Result<QTableFile, CheckpointError> {
         let value = read_model_json(path)?;
         check_format(path, &value, Q_TABLE_FORMAT)?;
-        let file: QTableFile = serde_json::from_value(value)
-            .map_err(|e| CheckpointError::Corrupt { path: path.to_path_buf(), reason: e.to_string() })?;
+        let file: QTableFile =
+            serde_json::from_value(value).map_err(|e| CheckpointError::Corrupt {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            })?;
         if file.table.discretizer().buckets() != file.config.buckets {
             return Err(CheckpointError::Corrupt {
                 path: path.to_path_buf(),
@@ -122,13 +141,21 @@ pub enum ModelKind {
 
 /// Reads a model's JSON, telling truncated or non-JSON files apart from I/O errors.
 pub fn read_model_json(path: &Path) -> Result<serde_json::Value, CheckpointError> {
-    let bytes =
-        std::fs::read(path).map_err(|source| CheckpointError::Read { path: path.to_path_buf(), source })?;
+    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
     serde_json::from_slice(&bytes).map_err(|e| {
         if e.is_eof() {
-            CheckpointError::Corrupt { path: path.to_path_buf(), reason: format!("the file is truncated ({e})") }
+            CheckpointError::Corrupt {
+                path: path.to_path_buf(),
+                reason: format!("the file is truncated ({e})"),
+            }
         } else {
-            CheckpointError::Foreign { path: path.to_path_buf(), reason: format!("it is not JSON ({e})") }
+            CheckpointError::Foreign {
+                path: path.to_path_buf(),
+                reason: format!("it is not JSON ({e})"),
+            }
         }
     })
 }
@@ -137,7 +164,11 @@ fn format_of(value: &serde_json::Value) -> Option<&str> {
     value.get("format").and_then(|f| f.as_str())
 }
 
-fn check_format(path: &Path, value: &serde_json::Value, expected: &str) -> Result<(), CheckpointError> {
+fn check_format(
+    path: &Path,
+    value: &serde_json::Value,
+    expected: &str,
+) -> Result<(), CheckpointError> {
     match format_of(value) {
         Some(f) if f == expected => {}
         Some(f) => {
@@ -153,9 +184,15 @@ fn check_format(path: &Path, value: &serde_json::Value, expected: &str) -> Resul
             });
         }
     }
-    let found = value.get("format_version").and_then(|v| v.as_u64()).unwrap_or(0);
+    let found = value
+        .get("format_version")
+        .and_then(|v| v.as_u64())
+        .unwrap_or(0);
     if found != u64::from(FORMAT_VERSION) {
-        return Err(CheckpointError::Version { path: path.to_path_buf(), found: found as u32 });
+        return Err(CheckpointError::Version {
+            path: path.to_path_buf(),
+            found: found as u32,
+        });
     }
     Ok(())
 }
@@ -172,7 +209,9 @@ pub fn detect(path: &Path) -> Result<ModelKind, CheckpointError> {
         Some(DQN_FORMAT) => Ok(ModelKind::Dqn),
         Some(other) => Err(CheckpointError::Foreign {
             path: path.to_path_buf(),
-            reason: format!("its format '{other}' is neither '{Q_TABLE_FORMAT}' nor '{DQN_FORMAT}'"),
+            reason: format!(
+                "its format '{other}' is neither '{Q_TABLE_FORMAT}' nor '{DQN_FORMAT}'"
+            ),
         }),
         None => Err(CheckpointError::Foreign {
             path: path.to_path_buf(),

@@ -118,12 +118,18 @@ pub fn run(cli: Cli) -> Result<()> {
 }
 
 fn print_json(value: &impl serde::Serialize) -> Result<()> {
-    println!("{}", serde_json::to_string_pretty(value).context("serialising results")?);
+    println!(
+        "{}",
+        serde_json::to_string_pretty(value).context("serialising results")?
+    );
     Ok(())
 }
 
 fn progress_bar(len: u64, template: &str) -> indicatif::ProgressBar {
-    let bar = indicatif::ProgressBar::with_draw_target(Some(len), indicatif::ProgressDrawTarget::stderr());
+    let bar = indicatif::ProgressBar::with_draw_target(
+        Some(len),
+        indicatif::ProgressDrawTarget::stderr(),
+    );
     let style = indicatif::ProgressStyle::with_template(template)
         .expect("progress templates are constant and valid")
         .progress_chars("=> ");
@@ -133,7 +139,9 @@ fn progress_bar(len: u64, template: &str) -> indicatif::ProgressBar {
 
 fn load_q_config(path: &Path) -> Result<QConfig> {
     let config: QConfig = config::load_toml(path)?;
-    config.validate().with_context(|| format!("config '{}'", path.display()))?;
+    config
+        .validate()
+        .with_context(|| format!("config '{}'", path.display()))?;
     Ok(config)
 }
 
@@ -143,7 +151,10 @@ fn train_q(args: TrainQArgs) -> Result<()> {
     let (table, result) = tabular::train(&config, args.seed, |e| {
         bar.set_position(e.episode + 1);
         if e.episode % 16 == 0 {
-            bar.set_message(format!("length {} streak {} epsilon {:.3}", e.length, e.streak, e.exploration));
+            bar.set_message(format!(
+                "length {} streak {} epsilon {:.3}",
+                e.length, e.streak, e.exploration
+            ));
         }
     })?;
     bar.finish_and_clear();
@@ -182,7 +193,10 @@ fn evaluate(args: EvaluateArgs) -> Result<()> {
         ModelKind::QTable => {
             let mut file = QTableFile::load(&args.model)?;
             let params = file.config.env;
-            (eval::evaluate(&mut file.table, params, args.episodes, args.seed), "Q-table")
+            (
+                eval::evaluate(&mut file.table, params, args.episodes, args.seed),
+                "Q-table",
+            )
         }
         ModelKind::Dqn => anyhow::bail!(
             "'{}' is a DQN checkpoint, which this build cannot evaluate yet",
@@ -200,7 +214,12 @@ fn print_eval(s: &EvalSummary, what: &str, args: &EvaluateArgs) -> Result<()> {
         out["seed"] = args.seed.into();
         return print_json(&out);
     }
-    println!("{what} '{}', {} greedy episodes from seed {}:", args.model.display(), s.episodes, args.seed);
+    println!(
+        "{what} '{}', {} greedy episodes from seed {}:",
+        args.model.display(),
+        s.episodes,
+        args.seed
+    );
     println!(
         "  mean {:.2}  std {:.2}  min {}  max {}  reaching the limit {:.1}%",
         s.mean,
@@ -240,7 +259,10 @@ fn bench_env(args: BenchEnvArgs) -> Result<()> {
     let threads = args.threads.unwrap_or_else(available_threads);
     anyhow::ensure!(threads > 0, "--threads must be at least 1");
     let params = Params::default();
-    eprintln!("bench env: {} single steps, {threads} threads x {} lanes", args.steps, args.lanes);
+    eprintln!(
+        "bench env: {} single steps, {threads} threads x {} lanes",
+        args.steps, args.lanes
+    );
     let single = bench::env_single(params, args.steps, args.seed);
     let steps_per_lane = (args.steps / args.lanes as u64).max(1);
     let batched = bench::env_batched(params, threads, args.lanes, steps_per_lane, args.seed);
@@ -253,7 +275,10 @@ fn bench_env(args: BenchEnvArgs) -> Result<()> {
             "reference_gymnasium_single_steps_per_sec": bench::GYMNASIUM_SINGLE_STEPS_PER_SEC,
             "reference_gymnasium_vector_steps_per_sec": bench::GYMNASIUM_VECTOR_STEPS_PER_SEC,
         });
-        println!("{}", serde_json::to_string_pretty(&out).context("serialising results")?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&out).context("serialising results")?
+        );
     } else {
         println!("| environment | steps | seconds | steps/s | Gymnasium 1.4 reference |");
         println!("|---|---:|---:|---:|---:|");

@@ -9,7 +9,10 @@ use serde::de::DeserializeOwned;
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     #[error("cannot read config '{path}': {source}")]
-    Read { path: PathBuf, source: std::io::Error },
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("config '{path}' is not valid: {message}")]
     Parse { path: PathBuf, message: String },
     #[error("config '{path}': {message}")]
@@ -18,8 +21,10 @@ pub enum ConfigError {
 
 /// Reads a TOML file into a value.
 pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
     from_toml_str(&text, path)
 }
 
@@ -50,10 +55,12 @@ pub fn merge(base: &mut toml::Table, overrides: &toml::Table) {
 
 /// Turns a merged table into a typed config, errors naming `path`.
 pub fn from_table<T: DeserializeOwned>(table: toml::Table, path: &Path) -> Result<T, ConfigError> {
-    table.try_into().map_err(|e: toml::de::Error| ConfigError::Parse {
-        path: path.to_path_buf(),
-        message: e.to_string().trim_end().to_string(),
-    })
+    table
+        .try_into()
+        .map_err(|e: toml::de::Error| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string().trim_end().to_string(),
+        })
 }
 
 #[cfg(test)]

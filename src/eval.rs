@@ -44,7 +44,11 @@ impl EvalSummary {
     fn from_episodes(lengths: Vec<u32>, reached_limit: usize) -> EvalSummary {
         let n = lengths.len().max(1) as f64;
         let mean = lengths.iter().map(|&l| f64::from(l)).sum::<f64>() / n;
-        let var = lengths.iter().map(|&l| (f64::from(l) - mean).powi(2)).sum::<f64>() / n;
+        let var = lengths
+            .iter()
+            .map(|&l| (f64::from(l) - mean).powi(2))
+            .sum::<f64>()
+            / n;
         EvalSummary {
             episodes: lengths.len(),
             mean,
@@ -58,7 +62,12 @@ impl EvalSummary {
 }
 
 /// Runs `episodes` greedy episodes of `policy`, episode `i` seeded with `seed + i`.
-pub fn evaluate(policy: &mut dyn Policy, params: Params, episodes: usize, seed: u64) -> EvalSummary {
+pub fn evaluate(
+    policy: &mut dyn Policy,
+    params: Params,
+    episodes: usize,
+    seed: u64,
+) -> EvalSummary {
     let mut batch = VecCartPole::new(params, (0..episodes as u64).map(|i| seed.wrapping_add(i)));
     let mut running: Vec<usize> = (0..episodes).collect();
     let mut observations = vec![0f32; 4 * episodes];
@@ -77,7 +86,9 @@ pub fn evaluate(policy: &mut dyn Policy, params: Params, episodes: usize, seed: 
         running.retain(|&lane| batch.status(lane) == Status::Running);
     }
     let lengths: Vec<u32> = (0..episodes).map(|i| batch.steps(i)).collect();
-    let reached = (0..episodes).filter(|&i| batch.status(i) == Status::Truncated).count();
+    let reached = (0..episodes)
+        .filter(|&i| batch.status(i) == Status::Truncated)
+        .count();
     EvalSummary::from_episodes(lengths, reached)
 }
 

@@ -30,7 +30,9 @@ fn hashmix(value: u32, hash_const: &mut u32) -> u32 {
 }
 
 fn mix(x: u32, y: u32) -> u32 {
-    let result = MIX_MULT_L.wrapping_mul(x).wrapping_sub(MIX_MULT_R.wrapping_mul(y));
+    let result = MIX_MULT_L
+        .wrapping_mul(x)
+        .wrapping_sub(MIX_MULT_R.wrapping_mul(y));
     result ^ (result >> XSHIFT)
 }
 
@@ -102,11 +104,26 @@ mod tests {
     #[test]
     fn seeded_matches_numpy_default_rng() {
         let cases: [(u64, [u64; 3]); 5] = [
-            (0, [0xa30febcfd9c2825f, 0x4510bdf882d9d721, 0x0a7d3da94ecde8b8]),
-            (1, [0x8306bdf37922e4ff, 0xf35196bbc152a866, 0x24e7a4f608ec18cd]),
-            (42, [0xc621fbcd16d92688, 0x705a5661a791ffc1, 0xdbcd12c26eda1624]),
-            ((1 << 32) + 5, [0xc6323ec321deb8d1, 0x78814821c73a0583, 0xb22536d8e0ec17c0]),
-            (u64::MAX, [0xae163a7a8c47568f, 0xd86659f5f3382359, 0x01e52b195bc2d24a]),
+            (
+                0,
+                [0xa30febcfd9c2825f, 0x4510bdf882d9d721, 0x0a7d3da94ecde8b8],
+            ),
+            (
+                1,
+                [0x8306bdf37922e4ff, 0xf35196bbc152a866, 0x24e7a4f608ec18cd],
+            ),
+            (
+                42,
+                [0xc621fbcd16d92688, 0x705a5661a791ffc1, 0xdbcd12c26eda1624],
+            ),
+            (
+                (1 << 32) + 5,
+                [0xc6323ec321deb8d1, 0x78814821c73a0583, 0xb22536d8e0ec17c0],
+            ),
+            (
+                u64::MAX,
+                [0xae163a7a8c47568f, 0xd86659f5f3382359, 0x01e52b195bc2d24a],
+            ),
         ];
         for (seed, expected) in cases {
             let mut rng = seeded(seed);
@@ -119,7 +136,12 @@ mod tests {
     fn seed_sequence_matches_numpy() {
         assert_eq!(
             seed_sequence_state(0),
-            [15793235383387715774, 12390638538380655177, 2361836109651742017, 3188717715514472916]
+            [
+                15793235383387715774,
+                12390638538380655177,
+                2361836109651742017,
+                3188717715514472916
+            ]
         );
     }
 
@@ -130,7 +152,12 @@ mod tests {
         let got: Vec<f64> = (0..4).map(|_| uniform(&mut rng, -0.05, 0.05)).collect();
         assert_eq!(
             got,
-            [0.012509546660466692, 0.039721380096957554, 0.02756856902451936, -0.027479281000940815]
+            [
+                0.012509546660466692,
+                0.039721380096957554,
+                0.02756856902451936,
+                -0.027479281000940815
+            ]
         );
     }
 }

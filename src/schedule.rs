@@ -27,7 +27,11 @@ pub struct ScheduleError {
 impl Schedule {
     /// The report's log10 schedule with divisor 25.
     pub fn report_log10(min: f64, cap: f64) -> Schedule {
-        Schedule::Log10 { min, cap, divisor: 25.0 }
+        Schedule::Log10 {
+            min,
+            cap,
+            divisor: 25.0,
+        }
     }
 
     /// The value at index `t`.
@@ -42,7 +46,11 @@ impl Schedule {
                 let exponent = i32::try_from(t).unwrap_or(i32::MAX);
                 min.max(start * factor.powi(exponent))
             }
-            Schedule::Linear { start, end, duration } => {
+            Schedule::Linear {
+                start,
+                end,
+                duration,
+            } => {
                 if duration == 0 || t >= duration {
                     end
                 } else {
@@ -55,7 +63,12 @@ impl Schedule {
     /// Checks that every value the schedule can produce lies in `[0, 1]`; `field` names the
     /// schedule in the error.
     pub fn validate_unit(&self, field: &str) -> Result<(), ScheduleError> {
-        let err = |problem: String| Err(ScheduleError { field: field.to_string(), problem });
+        let err = |problem: String| {
+            Err(ScheduleError {
+                field: field.to_string(),
+                problem,
+            })
+        };
         let unit = |v: f64| v.is_finite() && (0.0..=1.0).contains(&v);
         match *self {
             Schedule::Constant { value } if !unit(value) => {
@@ -108,11 +121,19 @@ mod tests {
 
     #[test]
     fn multiplicative_and_linear() {
-        let m = Schedule::Multiplicative { start: 1.0, factor: 0.995, min: 0.01 };
+        let m = Schedule::Multiplicative {
+            start: 1.0,
+            factor: 0.995,
+            min: 0.01,
+        };
         assert_eq!(m.value(0), 1.0);
         assert!((m.value(100) - 0.995f64.powi(100)).abs() < 1e-15);
         assert_eq!(m.value(100_000), 0.01);
-        let l = Schedule::Linear { start: 1.0, end: 0.05, duration: 100 };
+        let l = Schedule::Linear {
+            start: 1.0,
+            end: 0.05,
+            duration: 100,
+        };
         assert_eq!(l.value(0), 1.0);
         assert!((l.value(50) - 0.525).abs() < 1e-12);
         assert_eq!(l.value(100), 0.05);
@@ -120,9 +141,17 @@ mod tests {
 
     #[test]
     fn validation_names_the_field() {
-        let bad = Schedule::Log10 { min: 0.6, cap: 0.5, divisor: 25.0 };
+        let bad = Schedule::Log10 {
+            min: 0.6,
+            cap: 0.5,
+            divisor: 25.0,
+        };
         let e = bad.validate_unit("learning_rate").unwrap_err();
         assert!(e.to_string().starts_with("learning_rate:"), "{e}");
-        assert!(Schedule::Constant { value: 1.5 }.validate_unit("x").is_err());
+        assert!(
+            Schedule::Constant { value: 1.5 }
+                .validate_unit("x")
+                .is_err()
+        );
     }
 }

@@ -41,13 +41,19 @@ impl SeedRange {
 impl std::str::FromStr for SeedRange {
     type Err = String;
     fn from_str(s: &str) -> Result<SeedRange, String> {
-        let bad = || format!("'{s}' is not a seed range; write START..END (e.g. 0..30) or a count N");
+        let bad =
+            || format!("'{s}' is not a seed range; write START..END (e.g. 0..30) or a count N");
         let (start, end) = match s.split_once("..") {
-            Some((a, b)) => (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?),
+            Some((a, b)) => (
+                a.trim().parse().map_err(|_| bad())?,
+                b.trim().parse().map_err(|_| bad())?,
+            ),
             None => (0, s.trim().parse().map_err(|_| bad())?),
         };
         if end <= start {
-            return Err(format!("seed range '{s}' is empty; END must be greater than START"));
+            return Err(format!(
+                "seed range '{s}' is empty; END must be greater than START"
+            ));
         }
         Ok(SeedRange { start, end })
     }
@@ -115,12 +121,21 @@ impl Sweep {
     /// Reads a sweep file and builds and validates every variant's configuration.
     pub fn load(path: &Path) -> Result<Sweep, ConfigError> {
         let file: SweepFile = config::load_toml(path)?;
-        let invalid = |message: String| ConfigError::Invalid { path: path.to_path_buf(), message };
+        let invalid = |message: String| ConfigError::Invalid {
+            path: path.to_path_buf(),
+            message,
+        };
         if file.variants.is_empty() {
-            return Err(invalid("it lists no [[variant]]; add at least one".to_string()));
+            return Err(invalid(
+                "it lists no [[variant]]; add at least one".to_string(),
+            ));
         }
-        let seeds = file.seeds.parse().map_err(|e| invalid(format!("seeds: {e}")))?;
-        let mut base = toml::Table::try_from(QConfig::default()).expect("the default config serialises");
+        let seeds = file
+            .seeds
+            .parse()
+            .map_err(|e| invalid(format!("seeds: {e}")))?;
+        let mut base =
+            toml::Table::try_from(QConfig::default()).expect("the default config serialises");
         if let Some(rel) = &file.base {
             let base_path = path.parent().unwrap_or(Path::new(".")).join(rel);
             // Parse the base on its own first so that its errors name its own file.
@@ -137,10 +152,20 @@ impl Sweep {
                 }
                 other => other,
             })?;
-            config.validate().map_err(|e| invalid(format!("variant '{}': {e}", spec.label)))?;
-            variants.push(Variant { label: spec.label, report_episodes: spec.report_episodes, config });
+            config
+                .validate()
+                .map_err(|e| invalid(format!("variant '{}': {e}", spec.label)))?;
+            variants.push(Variant {
+                label: spec.label,
+                report_episodes: spec.report_episodes,
+                config,
+            });
         }
-        Ok(Sweep { title: file.title, seeds, variants })
+        Ok(Sweep {
+            title: file.title,
+            seeds,
+            variants,
+        })
     }
 }
 
@@ -176,7 +201,11 @@ impl Quartiles {
             let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
             v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
         };
-        Some(Quartiles { q1: at(0.25), median: at(0.5), q3: at(0.75) })
+        Some(Quartiles {
+            q1: at(0.25),
+            median: at(0.5),
+            q3: at(0.75),
+        })
     }
 }
 
@@ -208,8 +237,9 @@ pub struct SweepReport {
 /// Runs every variant at every seed on `threads` threads; `on_run` sees each finished run.
 pub fn run(sweep: &Sweep, threads: usize, on_run: impl Fn(&RunOutcome) + Sync) -> SweepReport {
     let start = std::time::Instant::now();
-    let jobs: Vec<(usize, u64)> =
-        (0..sweep.variants.len()).flat_map(|v| sweep.seeds.seeds().map(move |s| (v, s))).collect();
+    let jobs: Vec<(usize, u64)> = (0..sweep.variants.len())
+        .flat_map(|v| sweep.seeds.seeds().map(move |s| (v, s)))
+        .collect();
     let next = AtomicUsize::new(0);
     let outcomes = Mutex::new(Vec::with_capacity(jobs.len()));
     std::thread::scope(|scope| {
@@ -217,8 +247,8 @@ pub fn run(sweep: &Sweep, threads: usize, on_run: impl Fn(&RunOutcome) + Sync) -
             scope.spawn(|| {
                 while let Some(&(variant, seed)) = jobs.get(next.fetch_add(1, Ordering::Relaxed)) {
                     let config = &sweep.variants[variant].config;
-                    let (_, result) =
-                        tabular::train(config, seed, |_| {}).expect("sweep configs are validated on load");
+                    let (_, result) = tabular::train(config, seed, |_| {})
+                        .expect("sweep configs are validated on load");
                     let outcome = RunOutcome {
                         variant,
                         seed,
@@ -228,12 +258,17 @@ pub fn run(sweep: &Sweep, threads: usize, on_run: impl Fn(&RunOutcome) + Sync) -
                         wall_seconds: result.wall_seconds,
                     };
                     on_run(&outcome);
-                    outcomes.lock().expect("no thread panics holding the lock").push(outcome);
+                    outcomes
+                        .lock()
+                        .expect("no thread panics holding the lock")
+                        .push(outcome);
                 }
             });
         }
     });
-    let mut runs = outcomes.into_inner().expect("no thread panics holding the lock");
+    let mut runs = outcomes
+        .into_inner()
+        .expect("no thread panics holding the lock");
     runs.sort_by_key(|r| (r.variant, r.seed));
     let variants = sweep
         .variants
@@ -242,8 +277,11 @@ pub fn run(sweep: &Sweep, threads: usize, on_run: impl Fn(&RunOutcome) + Sync) -
         .map(|(i, v)| {
             let mine: Vec<&RunOutcome> = runs.iter().filter(|r| r.variant == i).collect();
             let solved: Vec<&&RunOutcome> = mine.iter().filter(|r| r.solved).collect();
-            let episodes: Vec<f64> =
-                solved.iter().filter_map(|r| r.episodes_to_solve).map(|e| e as f64).collect();
+            let episodes: Vec<f64> = solved
+                .iter()
+                .filter_map(|r| r.episodes_to_solve)
+                .map(|e| e as f64)
+                .collect();
             VariantSummary {
                 label: v.label.clone(),
                 runs: mine.len(),
@@ -251,7 +289,9 @@ pub fn run(sweep: &Sweep, threads: usize, on_run: impl Fn(&RunOutcome) + Sync) -
                 share_solved: solved.len() as f64 / mine.len().max(1) as f64,
                 episodes_to_solve: Quartiles::of(&episodes),
                 best_q: Quartiles::of(&mine.iter().map(|r| r.best_q).collect::<Vec<_>>()),
-                wall_seconds: Quartiles::of(&mine.iter().map(|r| r.wall_seconds).collect::<Vec<_>>()),
+                wall_seconds: Quartiles::of(
+                    &mine.iter().map(|r| r.wall_seconds).collect::<Vec<_>>(),
+                ),
                 report_episodes: v.report_episodes,
             }
         })
@@ -284,9 +324,15 @@ impl SweepReport {
             let episodes = v.episodes_to_solve.map_or("-".to_string(), |q| {
                 format!("{:.0} [{:.0}-{:.0}]", q.median, q.q1, q.q3)
             });
-            let best_q = v.best_q.map_or("-".to_string(), |q| format!("{:.2}", q.median));
-            let wall = v.wall_seconds.map_or("-".to_string(), |q| format!("{:.2}", q.median * 1e3));
-            let report = v.report_episodes.map_or("not given".to_string(), |e| format!("{e} episodes"));
+            let best_q = v
+                .best_q
+                .map_or("-".to_string(), |q| format!("{:.2}", q.median));
+            let wall = v
+                .wall_seconds
+                .map_or("-".to_string(), |q| format!("{:.2}", q.median * 1e3));
+            let report = v
+                .report_episodes
+                .map_or("not given".to_string(), |e| format!("{e} episodes"));
             out.push_str(&format!(
                 "| {} | {}/{} | {} | {} | {} | {} |\n",
                 v.label, v.solved, v.runs, episodes, best_q, wall, report
@@ -302,10 +348,21 @@ mod tests {
 
     #[test]
     fn seed_ranges_parse_and_refuse() {
-        assert_eq!("0..30".parse::<SeedRange>().unwrap(), SeedRange { start: 0, end: 30 });
-        assert_eq!("10".parse::<SeedRange>().unwrap(), SeedRange { start: 0, end: 10 });
+        assert_eq!(
+            "0..30".parse::<SeedRange>().unwrap(),
+            SeedRange { start: 0, end: 30 }
+        );
+        assert_eq!(
+            "10".parse::<SeedRange>().unwrap(),
+            SeedRange { start: 0, end: 10 }
+        );
         assert!("5..5".parse::<SeedRange>().is_err());
-        assert!("a..b".parse::<SeedRange>().unwrap_err().contains("START..END"));
+        assert!(
+            "a..b"
+                .parse::<SeedRange>()
+                .unwrap_err()
+                .contains("START..END")
+        );
     }
 
     #[test]

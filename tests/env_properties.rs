@@ -6,7 +6,8 @@ use cartpole_rl::env::{
 use proptest::prelude::*;
 
 fn state_in_bounds() -> impl Strategy<Value = [f64; 4]> {
-    (-2.4f64..2.4, -5.0f64..5.0, -0.2094f64..0.2094, -5.0f64..5.0).prop_map(|(a, b, c, d)| [a, b, c, d])
+    (-2.4f64..2.4, -5.0f64..5.0, -0.2094f64..0.2094, -5.0f64..5.0)
+        .prop_map(|(a, b, c, d)| [a, b, c, d])
 }
 
 fn action() -> impl Strategy<Value = Action> {
@@ -79,7 +80,13 @@ proptest! {
 fn termination_is_strictly_beyond_the_thresholds() {
     let p = Params::default();
     for sign in [1.0f64, -1.0] {
-        let outward = |v: f64| if sign > 0.0 { v.next_up() } else { v.next_down() };
+        let outward = |v: f64| {
+            if sign > 0.0 {
+                v.next_up()
+            } else {
+                v.next_down()
+            }
+        };
         let x = sign * p.x_threshold;
         assert!(!is_terminal(&p, &[x, 0.0, 0.0, 0.0]));
         assert!(is_terminal(&p, &[outward(x), 0.0, 0.0, 0.0]));
@@ -97,7 +104,11 @@ fn an_episode_ends_terminated_or_truncated_never_both() {
     while episodes < 50 {
         // A weak controller so that some episodes reach the limit and some fall.
         let th = env.state()[2] + 0.2 * env.state()[3];
-        let a = if (th > 0.0) ^ (t % 7 == 0) { Action::Right } else { Action::Left };
+        let a = if (th > 0.0) ^ t.is_multiple_of(7) {
+            Action::Right
+        } else {
+            Action::Left
+        };
         let r = env.step(a).unwrap();
         assert!(!(r.terminated && r.truncated));
         if r.truncated {

@@ -43,7 +43,11 @@ fn params_for(episode: &Episode) -> Params {
         "semi-implicit euler" => Integrator::SemiImplicitEuler,
         other => panic!("unknown integrator in fixture: {other}"),
     };
-    Params { integrator, max_episode_steps: None, ..Params::default() }
+    Params {
+        integrator,
+        max_episode_steps: None,
+        ..Params::default()
+    }
 }
 
 #[test]
@@ -53,7 +57,11 @@ fn fixture_covers_what_the_issue_asks() {
     assert!(f.episodes.len() >= 20);
     assert!(f.episodes.iter().filter(|e| e.policy == "random").count() >= 10);
     assert!(f.episodes.iter().filter(|e| e.states.len() >= 1000).count() >= 5);
-    assert!(f.episodes.iter().any(|e| e.terminated.last() == Some(&true)));
+    assert!(
+        f.episodes
+            .iter()
+            .any(|e| e.terminated.last() == Some(&true))
+    );
 }
 
 #[test]
@@ -72,7 +80,13 @@ fn every_state_and_flag_matches_gymnasium_bit_for_bit() {
                 ep.policy,
                 t + 1
             );
-            assert_eq!(is_terminal(&params, &state), ep.terminated[t], "seed {} step {}", ep.seed, t + 1);
+            assert_eq!(
+                is_terminal(&params, &state),
+                ep.terminated[t],
+                "seed {} step {}",
+                ep.seed,
+                t + 1
+            );
             compared += 1;
         }
     }
@@ -83,17 +97,28 @@ fn every_state_and_flag_matches_gymnasium_bit_for_bit() {
 fn seeded_reset_matches_gymnasium_reset_seed() {
     for ep in fixture().episodes {
         let env = CartPole::new(params_for(&ep), ep.seed);
-        assert_eq!(env.state().map(f64::to_bits), bits(&ep.initial_state), "seed {}", ep.seed);
+        assert_eq!(
+            env.state().map(f64::to_bits),
+            bits(&ep.initial_state),
+            "seed {}",
+            ep.seed
+        );
     }
 }
 
 #[test]
 fn the_environment_and_the_batch_replay_the_fixtures_identically() {
     let episodes = fixture().episodes;
-    let euler: Vec<&Episode> = episodes.iter().filter(|e| e.integrator == "euler").collect();
+    let euler: Vec<&Episode> = episodes
+        .iter()
+        .filter(|e| e.integrator == "euler")
+        .collect();
     let params = params_for(euler[0]);
     let mut batch = VecCartPole::new(params, euler.iter().map(|e| e.seed));
-    let mut singles: Vec<CartPole> = euler.iter().map(|e| CartPole::new(params, e.seed)).collect();
+    let mut singles: Vec<CartPole> = euler
+        .iter()
+        .map(|e| CartPole::new(params, e.seed))
+        .collect();
     let longest = euler.iter().map(|e| e.actions.len()).max().unwrap();
     for t in 0..longest {
         let actions: Vec<Action> = euler
@@ -107,10 +132,17 @@ fn the_environment_and_the_batch_replay_the_fixtures_identically() {
                 env.reset();
             }
             env.step(actions[i]).unwrap();
-            assert_eq!(env.state().map(f64::to_bits), batch.state(i).map(f64::to_bits));
+            assert_eq!(
+                env.state().map(f64::to_bits),
+                batch.state(i).map(f64::to_bits)
+            );
             assert_eq!(env.status(), batch.status(i));
             if let Some(expected) = euler[i].states.get(t) {
-                assert_eq!(env.state().map(f64::to_bits), bits(expected), "lane {i} step {t}");
+                assert_eq!(
+                    env.state().map(f64::to_bits),
+                    bits(expected),
+                    "lane {i} step {t}"
+                );
             }
         }
     }

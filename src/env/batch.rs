@@ -5,9 +5,7 @@
 //! bit-identical. The batch exists for data collection and evaluation, where it removes per-step
 //! call overhead and lays the observations out as the rows of one `[n, 4]` matrix.
 
-use super::{
-    Action, Observation, Params, State, Status, is_terminal, sample_start, step_with_force,
-};
+use super::{Action, Observation, Params, State, Status, advance, is_terminal, sample_start};
 use crate::rng::{self, Rng};
 
 /// A batch of independent cart-poles sharing one parameter set.
@@ -21,6 +19,9 @@ pub struct VecCartPole {
     steps: Vec<u32>,
     status: Vec<Status>,
     rngs: Vec<Rng>,
+    /// Scratch: each lane's sin(theta) and cos(theta) for the step being taken.
+    sin: Vec<f64>,
+    cos: Vec<f64>,
 }
 
 impl VecCartPole {
@@ -35,6 +36,8 @@ impl VecCartPole {
             steps: Vec::new(),
             status: Vec::new(),
             rngs: Vec::new(),
+            sin: Vec::new(),
+            cos: Vec::new(),
         };
         for seed in seeds {
             let mut rng = rng::seeded(seed);
@@ -47,6 +50,8 @@ impl VecCartPole {
             batch.status.push(Status::Running);
             batch.rngs.push(rng);
         }
+        batch.sin = vec![0.0; batch.len()];
+        batch.cos = vec![0.0; batch.len()];
         batch
     }
 
@@ -68,26 +73,81 @@ impl VecCartPole {
     /// Steps every running lane with its action. Lanes whose episode has ended keep their final
     /// state (and ignore their action) until [`VecCartPole::reset_done`] or a reset of the lane.
     ///
+    /// The sines and cosines are computed lane by lane with the platform's libm (as the single
+    /// environment does); the rest of the step then runs over all lanes in one branch-free loop
+    /// that the compiler vectorises. Vector division and multiplication round exactly as scalar
+    /// ones do, so every lane stays bit-identical to [`super::CartPole`].
+    ///
     /// # Panics
     /// If `actions` does not have one action per lane (a caller's bug, not input).
     pub fn step(&mut self, actions: &[Action]) {
-        assert_eq!(actions.len(), self.len(), "VecCartPole::step needs one action per lane");
+        let n = self.len();
+        assert_eq!(
+            actions.len(),
+            n,
+            "VecCartPole::step needs one action per lane"
+        );
+        for ((s, c), theta) in self
+            .sin
+            .iter_mut()
+            .zip(self.cos.iter_mut())
+            .zip(&self.theta)
+        {
+            (*s, *c) = theta.sin_cos();
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            unsafe { self.advance_lanes_avx2(actions) };
+            return;
+        }
+        self.advance_lanes(actions);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn advance_lanes_avx2(&mut self, actions: &[Action]) {
+        self.advance_lanes(actions);
+    }
+
+    #[inline(always)]
+    fn advance_lanes(&mut self, actions: &[Action]) {
         let p = self.params;
         let limit = p.max_episode_steps.unwrap_or(u32::MAX);
-        for (i, action) in actions.iter().enumerate() {
-            if self.status[i] != Status::Running {
-                continue;
-            }
-            let state = [self.x[i], self.x_dot[i], self.theta[i], self.theta_dot[i]];
-            let force = super::signed_force(&p, *action);
-            let next = step_with_force(&p, &state, force);
-            [self.x[i], self.x_dot[i], self.theta[i], self.theta_dot[i]] = next;
-            let steps = self.steps[i] + 1;
-            self.steps[i] = steps;
-            let terminated = is_terminal(&p, &next);
-            self.status[i] = if terminated {
+        let n = self.len();
+        let (x, x_dot, theta, theta_dot) = (
+            &mut self.x[..n],
+            &mut self.x_dot[..n],
+            &mut self.theta[..n],
+            &mut self.theta_dot[..n],
+        );
+        let (sin, cos, steps, status) = (
+            &self.sin[..n],
+            &self.cos[..n],
+            &mut self.steps[..n],
+            &mut self.status[..n],
+        );
+        for i in 0..n {
+            let running = status[i] == Status::Running;
+            let force = if actions[i] == Action::Right {
+                p.force_mag
+            } else {
+                -p.force_mag
+            };
+            let old = [x[i], x_dot[i], theta[i], theta_dot[i]];
+            let new = advance(&p, &old, force, sin[i], cos[i]);
+            let terminated = is_terminal(&p, &new);
+            let count = steps[i] + u32::from(running);
+            x[i] = if running { new[0] } else { old[0] };
+            x_dot[i] = if running { new[1] } else { old[1] };
+            theta[i] = if running { new[2] } else { old[2] };
+            theta_dot[i] = if running { new[3] } else { old[3] };
+            steps[i] = count;
+            status[i] = if !running {
+                status[i]
+            } else if terminated {
                 Status::Terminated
-            } else if steps >= limit {
+            } else if count >= limit {
                 Status::Truncated
             } else {
                 Status::Running
@@ -136,7 +196,11 @@ impl VecCartPole {
 
     /// Writes every lane's observation as the rows of a row-major `[len, 4]` matrix.
     pub fn write_observations(&self, out: &mut [f32]) {
-        assert_eq!(out.len(), 4 * self.len(), "observation buffer must hold 4 values per lane");
+        assert_eq!(
+            out.len(),
+            4 * self.len(),
+            "observation buffer must hold 4 values per lane"
+        );
         for (i, row) in out.chunks_exact_mut(4).enumerate() {
             row.copy_from_slice(&self.observation(i));
         }

@@ -50,6 +50,7 @@ use crate::rng::{self, Rng};
 
 /// A push to the left or to the right.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[repr(u8)]
 pub enum Action {
     Left = 0,
     Right = 1,
@@ -61,7 +62,11 @@ impl Action {
 
     /// The action with Gymnasium's index (0 = left, anything else = right).
     pub fn from_index(index: usize) -> Action {
-        if index == 0 { Action::Left } else { Action::Right }
+        if index == 0 {
+            Action::Left
+        } else {
+            Action::Right
+        }
     }
 
     /// Gymnasium's index of the action.
@@ -149,7 +154,9 @@ pub enum ParamsError {
     NotPositive { name: &'static str, value: f64 },
     #[error("environment parameter `{name}` is {value}; it must be a finite number")]
     NotFinite { name: &'static str, value: f64 },
-    #[error("environment parameter `max_episode_steps` is 0; it must be at least 1 (or absent for no limit)")]
+    #[error(
+        "environment parameter `max_episode_steps` is 0; it must be at least 1 (or absent for no limit)"
+    )]
     ZeroStepLimit,
 }
 
@@ -183,7 +190,10 @@ impl Params {
             }
         }
         if !self.force_mag.is_finite() {
-            return Err(ParamsError::NotFinite { name: "force_mag", value: self.force_mag });
+            return Err(ParamsError::NotFinite {
+                name: "force_mag",
+                value: self.force_mag,
+            });
         }
         if self.max_episode_steps == Some(0) {
             return Err(ParamsError::ZeroStepLimit);
@@ -211,11 +221,24 @@ pub fn signed_force(params: &Params, action: Action) -> f64 {
 /// [`step`] with an arbitrary horizontal force on the cart (used for disturbances).
 #[inline]
 pub fn step_with_force(params: &Params, state: &State, force: f64) -> State {
+    let theta = state[2];
+    advance(params, state, force, theta.sin(), theta.cos())
+}
+
+/// The step arithmetic given `sin(theta)` and `cos(theta)`; the single definition of the
+/// dynamics, shared by [`step_with_force`] and the batch (which computes the sines first, lane by
+/// lane, and then runs this over all lanes at once).
+#[inline(always)]
+pub(crate) fn advance(
+    params: &Params,
+    state: &State,
+    force: f64,
+    sintheta: f64,
+    costheta: f64,
+) -> State {
     let [x, x_dot, theta, theta_dot] = *state;
     let total_mass = params.total_mass();
     let polemass_length = params.polemass_length();
-    let costheta = theta.cos();
-    let sintheta = theta.sin();
     let temp = (force + polemass_length * (theta_dot * theta_dot) * sintheta) / total_mass;
     let thetaacc = (params.gravity * sintheta - costheta * temp)
         / (params.length * (4.0 / 3.0 - params.masspole * (costheta * costheta) / total_mass));
@@ -230,7 +253,12 @@ pub fn step_with_force(params: &Params, state: &State, force: f64) -> State {
         Integrator::SemiImplicitEuler => {
             let x_dot = x_dot + params.tau * xacc;
             let theta_dot = theta_dot + params.tau * thetaacc;
-            [x + params.tau * x_dot, x_dot, theta + params.tau * theta_dot, theta_dot]
+            [
+                x + params.tau * x_dot,
+                x_dot,
+                theta + params.tau * theta_dot,
+                theta_dot,
+            ]
         }
     }
 }
@@ -259,6 +287,7 @@ pub fn sample_start(rng: &mut Rng) -> State {
 
 /// Where an episode stands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[repr(u8)]
 pub enum Status {
     /// The episode goes on.
     Running,
@@ -323,12 +352,24 @@ impl CartPole {
     pub fn new(params: Params, seed: u64) -> CartPole {
         let mut rng = rng::seeded(seed);
         let state = sample_start(&mut rng);
-        CartPole { params, state, steps: 0, status: Status::Running, rng }
+        CartPole {
+            params,
+            state,
+            steps: 0,
+            status: Status::Running,
+            rng,
+        }
     }
 
     /// A cart-pole started from an exact given state (its later resets are seeded by `seed`).
     pub fn from_state(params: Params, state: State, seed: u64) -> CartPole {
-        CartPole { params, state, steps: 0, status: Status::Running, rng: rng::seeded(seed) }
+        CartPole {
+            params,
+            state,
+            steps: 0,
+            status: Status::Running,
+            rng: rng::seeded(seed),
+        }
     }
 
     /// Restarts the episode from an exact given state.
@@ -362,12 +403,19 @@ impl CartPole {
     /// Steps with an arbitrary force instead of an action's (a disturbance model's hook).
     pub fn step_force(&mut self, force: f64) -> Result<StepResult, EnvError> {
         if self.status != Status::Running {
-            return Err(EnvError::EpisodeOver { status: self.status, steps: self.steps });
+            return Err(EnvError::EpisodeOver {
+                status: self.status,
+                steps: self.steps,
+            });
         }
         self.state = step_with_force(&self.params, &self.state, force);
         self.steps += 1;
         let terminated = is_terminal(&self.params, &self.state);
-        let truncated = !terminated && self.params.max_episode_steps.is_some_and(|m| self.steps >= m);
+        let truncated = !terminated
+            && self
+                .params
+                .max_episode_steps
+                .is_some_and(|m| self.steps >= m);
         self.status = if terminated {
             Status::Terminated
         } else if truncated {
@@ -375,7 +423,12 @@ impl CartPole {
         } else {
             Status::Running
         };
-        Ok(StepResult { observation: observe(&self.state), reward: 1.0, terminated, truncated })
+        Ok(StepResult {
+            observation: observe(&self.state),
+            reward: 1.0,
+            terminated,
+            truncated,
+        })
     }
 }
 
@@ -415,7 +468,15 @@ mod tests {
         // gym.make("CartPole-v1").reset(seed=0)[0] as f64 state, from tests/data fixtures.
         let env = CartPole::new(Params::default(), 0);
         let bits = env.state().map(f64::to_bits);
-        assert_eq!(bits, [0x3f8c0cbca647ced0, 0xbf9792e736320f47, 0xbfa7808d4489d6d2, 0xbfa8c0f80ec8f29d]);
+        assert_eq!(
+            bits,
+            [
+                0x3f8c0cbca647ced0,
+                0xbf9792e736320f47,
+                0xbfa7808d4489d6d2,
+                0xbfa8c0f80ec8f29d
+            ]
+        );
     }
 
     #[test]
@@ -431,7 +492,10 @@ mod tests {
 
     #[test]
     fn truncates_at_the_step_limit_without_terminating() {
-        let params = Params { max_episode_steps: Some(3), ..Params::default() };
+        let params = Params {
+            max_episode_steps: Some(3),
+            ..Params::default()
+        };
         let mut env = CartPole::from_state(params, [0.0; 4], 0);
         let a = env.step(Action::Left).unwrap();
         let b = env.step(Action::Right).unwrap();
@@ -443,9 +507,20 @@ mod tests {
 
     #[test]
     fn validate_names_the_bad_parameter() {
-        let p = Params { masspole: 0.0, ..Params::default() };
+        let p = Params {
+            masspole: 0.0,
+            ..Params::default()
+        };
         assert!(p.validate().unwrap_err().to_string().contains("masspole"));
-        let p = Params { max_episode_steps: Some(0), ..Params::default() };
-        assert!(p.validate().unwrap_err().to_string().contains("max_episode_steps"));
+        let p = Params {
+            max_episode_steps: Some(0),
+            ..Params::default()
+        };
+        assert!(
+            p.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("max_episode_steps")
+        );
     }
 }

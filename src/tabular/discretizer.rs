@@ -35,7 +35,11 @@ impl TryFrom<DiscretizerSpec> for Discretizer {
 
 impl From<Discretizer> for DiscretizerSpec {
     fn from(d: Discretizer) -> Self {
-        DiscretizerSpec { buckets: d.buckets, lower_bounds: d.lower, upper_bounds: d.upper }
+        DiscretizerSpec {
+            buckets: d.buckets,
+            lower_bounds: d.lower,
+            upper_bounds: d.upper,
+        }
     }
 }
 
@@ -54,7 +58,11 @@ pub enum DiscretizerError {
 
 impl Discretizer {
     /// Checks and builds a discretizer.
-    pub fn new(buckets: [usize; 4], lower: [f64; 4], upper: [f64; 4]) -> Result<Discretizer, DiscretizerError> {
+    pub fn new(
+        buckets: [usize; 4],
+        lower: [f64; 4],
+        upper: [f64; 4],
+    ) -> Result<Discretizer, DiscretizerError> {
         let mut states = 1usize;
         for dim in 0..4 {
             if buckets[dim] == 0 {
@@ -75,7 +83,12 @@ impl Discretizer {
             strides[dim] = stride;
             stride *= buckets[dim];
         }
-        Ok(Discretizer { buckets, lower, upper, strides })
+        Ok(Discretizer {
+            buckets,
+            lower,
+            upper,
+            strides,
+        })
     }
 
     /// Buckets per dimension.
@@ -135,8 +148,12 @@ mod tests {
 
     fn report() -> Discretizer {
         let r = 50f64.to_radians();
-        Discretizer::new([1, 1, 6, 3], [-2.4, -0.5, -0.41887902047863906, -r], [2.4, 0.5, 0.41887902047863906, r])
-            .unwrap()
+        Discretizer::new(
+            [1, 1, 6, 3],
+            [-2.4, -0.5, -0.41887902047863906, -r],
+            [2.4, 0.5, 0.41887902047863906, r],
+        )
+        .unwrap()
     }
 
     #[test]
@@ -171,7 +188,8 @@ mod tests {
     #[test]
     fn bad_buckets_and_bounds_are_refused() {
         assert!(Discretizer::new([1, 0, 6, 3], [-1.0; 4], [1.0; 4]).is_err());
-        let e = Discretizer::new([1, 1, 6, 3], [-1.0, -1.0, 1.0, -1.0], [1.0, 1.0, -1.0, 1.0]).unwrap_err();
+        let e = Discretizer::new([1, 1, 6, 3], [-1.0, -1.0, 1.0, -1.0], [1.0, 1.0, -1.0, 1.0])
+            .unwrap_err();
         assert!(e.to_string().contains("dimension 2"), "{e}");
     }
 }

@@ -110,16 +110,35 @@ impl QConfig {
 
 /// Q-values for every bucketed state and action, row-major `[state][action]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "QTableSpec")]
 pub struct QTable {
     discretizer: Discretizer,
     values: Vec<[f64; 2]>,
+}
+
+/// The serialised form of a [`QTable`], checked by [`QTable::from_values`] when read.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct QTableSpec {
+    discretizer: Discretizer,
+    values: Vec<[f64; 2]>,
+}
+
+impl TryFrom<QTableSpec> for QTable {
+    type Error = String;
+    fn try_from(spec: QTableSpec) -> Result<QTable, String> {
+        QTable::from_values(spec.discretizer, spec.values)
+    }
 }
 
 impl QTable {
     /// A table of zeros over the discretizer's states.
     pub fn zeros(discretizer: Discretizer) -> QTable {
         let values = vec![[0.0; 2]; discretizer.states()];
-        QTable { discretizer, values }
+        QTable {
+            discretizer,
+            values,
+        }
     }
 
     /// A table from saved values, checked against the discretizer's size.
@@ -132,10 +151,16 @@ impl QTable {
                 discretizer.states()
             ));
         }
-        if let Some(i) = values.iter().position(|row| !row.iter().all(|v| v.is_finite())) {
+        if let Some(i) = values
+            .iter()
+            .position(|row| !row.iter().all(|v| v.is_finite()))
+        {
             return Err(format!("row {i} holds a value that is not a finite number"));
         }
-        Ok(QTable { discretizer, values })
+        Ok(QTable {
+            discretizer,
+            values,
+        })
     }
 
     /// The discretizer that indexes the table.
@@ -152,7 +177,11 @@ impl QTable {
     #[inline]
     pub fn greedy(&self, state: usize) -> Action {
         let [left, right] = self.values[state];
-        if right > left { Action::Right } else { Action::Left }
+        if right > left {
+            Action::Right
+        } else {
+            Action::Left
+        }
     }
 
     /// The greedy action for an observation.
@@ -163,7 +192,11 @@ impl QTable {
 
     /// The largest value in the table (the report's "best Q").
     pub fn best_q(&self) -> f64 {
-        self.values.iter().flatten().copied().fold(f64::NEG_INFINITY, f64::max)
+        self.values
+            .iter()
+            .flatten()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max)
     }
 }
 
@@ -221,7 +254,11 @@ pub fn train(
     for episode in 0..config.max_episodes {
         let learning_rate = config.learning_rate.value(episode);
         let exploration = config.exploration.value(episode);
-        let mut observation = if episode == 0 { env.observation() } else { env.reset() };
+        let mut observation = if episode == 0 {
+            env.observation()
+        } else {
+            env.reset()
+        };
         let mut state = table.discretizer.index(&observation);
         let mut length = 0u32;
         loop {
@@ -230,7 +267,9 @@ pub fn train(
             } else {
                 table.greedy(state)
             };
-            let result = env.step(action).expect("the episode is running until it is done");
+            let result = env
+                .step(action)
+                .expect("the episode is running until it is done");
             observation = result.observation;
             let next = table.discretizer.index(&observation);
             let bootstrap = if config.terminal_masking && result.terminated {
@@ -249,8 +288,18 @@ pub fn train(
         }
         steps += u64::from(length);
         lengths.push(length);
-        streak = if length >= config.solved_length { streak + 1 } else { 0 };
-        on_episode(&EpisodeStats { episode, length, learning_rate, exploration, streak });
+        streak = if length >= config.solved_length {
+            streak + 1
+        } else {
+            0
+        };
+        on_episode(&EpisodeStats {
+            episode,
+            length,
+            learning_rate,
+            exploration,
+            streak,
+        });
         if streak >= config.solved_streak && solved_after.is_none() {
             solved_after = Some(episode + 1);
             if config.stop_when_solved {
@@ -287,7 +336,11 @@ mod tests {
     fn the_report_config_learns_to_balance() {
         let (table, result) = train(&QConfig::default(), 0, |_| {}).unwrap();
         assert!(result.solved, "{:?}", result.solved_after_episodes);
-        assert!(result.best_q > 50.0 && result.best_q < 101.0, "best Q {}", result.best_q);
+        assert!(
+            result.best_q > 50.0 && result.best_q < 101.0,
+            "best Q {}",
+            result.best_q
+        );
         let mut env = CartPole::new(Params::default(), 1234);
         let mut length = 0;
         while !env.step(table.act(&env.observation())).unwrap().done() {
@@ -298,7 +351,10 @@ mod tests {
 
     #[test]
     fn terminal_masking_changes_the_updates() {
-        let masked = QConfig { terminal_masking: true, ..QConfig::default() };
+        let masked = QConfig {
+            terminal_masking: true,
+            ..QConfig::default()
+        };
         let (a, _) = train(&QConfig::default(), 1, |_| {}).unwrap();
         let (b, _) = train(&masked, 1, |_| {}).unwrap();
         assert_ne!(a.values(), b.values());
@@ -306,11 +362,25 @@ mod tests {
 
     #[test]
     fn validation_names_the_field() {
-        let c = QConfig { gamma: 1.5, ..QConfig::default() };
+        let c = QConfig {
+            gamma: 1.5,
+            ..QConfig::default()
+        };
         assert!(c.validate().unwrap_err().to_string().contains("gamma"));
-        let c = QConfig { buckets: [1, 0, 6, 3], ..QConfig::default() };
+        let c = QConfig {
+            buckets: [1, 0, 6, 3],
+            ..QConfig::default()
+        };
         assert!(c.validate().unwrap_err().to_string().contains("buckets"));
-        let c = QConfig { learning_rate: Schedule::report_log10(0.1, 1.5), ..QConfig::default() };
-        assert!(c.validate().unwrap_err().to_string().contains("learning_rate"));
+        let c = QConfig {
+            learning_rate: Schedule::report_log10(0.1, 1.5),
+            ..QConfig::default()
+        };
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("learning_rate")
+        );
     }
 }
