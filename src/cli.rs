@@ -9,6 +9,9 @@ use clap::{Args, Parser, Subcommand};
 use std::path::{Path, PathBuf};
 
 use cartpole_rl::checkpoint::{self, ModelKind, QTableFile};
+use cartpole_rl::dqn::config::{Backend, DqnConfig};
+use cartpole_rl::dqn::train::{self as dqn_train, Progress, TrainOptions, TrainReport};
+use cartpole_rl::dqn::{GreedyPolicy, checkpoint as dqn_checkpoint};
 use cartpole_rl::env::Params;
 use cartpole_rl::eval::{self, EvalSummary};
 use cartpole_rl::sweep::{self, SeedRange, Sweep};
@@ -27,6 +30,8 @@ pub struct Cli {
 pub enum Command {
     /// Train a Q-table with the report's tabular Q-learning and save it.
     TrainQ(TrainQArgs),
+    /// Train a DQN on Burn, checkpointing best and last weights; --seeds trains many in parallel.
+    TrainDqn(TrainDqnArgs),
     /// Run a saved model's greedy policy and summarise the episode lengths.
     Evaluate(EvaluateArgs),
     /// Run a grid of configurations over many seeds in parallel and print a markdown table.
@@ -47,6 +52,37 @@ pub struct TrainQArgs {
     /// Where to write the Q-table (JSON).
     #[arg(long, default_value = "q-table.json")]
     pub out: PathBuf,
+    /// Print one JSON object instead of a summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct TrainDqnArgs {
+    /// TOML config (missing keys take the project's defaults) [default: configs/dqn.toml].
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Seed for weights, start states, exploration and replay sampling.
+    #[arg(long, default_value_t = 0, conflicts_with = "seeds")]
+    pub seed: u64,
+    /// Train every seed of START..END in parallel and summarise them.
+    #[arg(long, conflicts_with = "resume")]
+    pub seeds: Option<SeedRange>,
+    /// Output folder: best/, last/ and metrics.jsonl (with --seeds, one seed-N/ each).
+    #[arg(long, default_value = "runs/dqn")]
+    pub out: PathBuf,
+    /// Continue the run saved in this folder (its config and seed are used).
+    #[arg(long, conflicts_with = "config")]
+    pub resume: Option<PathBuf>,
+    /// Tensor backend, overriding the config's: flex or ndarray.
+    #[arg(long)]
+    pub backend: Option<Backend>,
+    /// Threads for --seeds (default: all available cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Environment-step budget, overriding the config's total_timesteps.
+    #[arg(long)]
+    pub total_timesteps: Option<u64>,
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
@@ -111,6 +147,7 @@ pub struct BenchEnvArgs {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::TrainQ(args) => train_q(args),
+        Command::TrainDqn(args) => train_dqn(args),
         Command::Evaluate(args) => evaluate(args),
         Command::Sweep(args) => run_sweep(args),
         Command::Bench(BenchCommand::Env(args)) => bench_env(args),
@@ -187,6 +224,138 @@ fn train_q(args: TrainQArgs) -> Result<()> {
     Ok(())
 }
 
+fn load_dqn_config(args: &TrainDqnArgs) -> Result<DqnConfig> {
+    let path = args
+        .config
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("configs/dqn.toml"));
+    let mut config: DqnConfig = config::load_toml(&path)?;
+    if let Some(b) = args.backend {
+        config.backend = b;
+    }
+    if let Some(t) = args.total_timesteps {
+        config.total_timesteps = t;
+    }
+    config
+        .validate()
+        .map_err(|e| anyhow::anyhow!("config '{}': {e}", path.display()))?;
+    Ok(config)
+}
+
+fn dqn_bar(total: u64) -> indicatif::ProgressBar {
+    progress_bar(total, "{bar:30} step {pos}/{len} {msg}")
+}
+
+fn show_progress(bar: &indicatif::ProgressBar, p: &Progress) {
+    bar.set_position(p.env_steps);
+    bar.set_message(format!(
+        "ep {} return {:.0} (mean {:.1}) eps {:.3} loss {:.4} {:.0} steps/s{}",
+        p.episodes,
+        p.episode_return,
+        p.recent_mean_return,
+        p.epsilon,
+        p.loss,
+        p.steps_per_sec,
+        p.last_eval_mean
+            .map_or(String::new(), |m| format!(" eval {m:.1}"))
+    ));
+}
+
+fn train_dqn(args: TrainDqnArgs) -> Result<()> {
+    if let Some(seeds) = args.seeds {
+        return train_dqn_seeds(&args, seeds);
+    }
+    let stop: &'static std::sync::atomic::AtomicBool =
+        Box::leak(Box::new(std::sync::atomic::AtomicBool::new(false)));
+    ctrlc::set_handler(move || stop.store(true, std::sync::atomic::Ordering::Relaxed))
+        .context("installing the Ctrl-C handler")?;
+    let options = TrainOptions {
+        out: Some(args.resume.clone().unwrap_or_else(|| args.out.clone())),
+        stop: Some(stop),
+    };
+    let (config, report) = match &args.resume {
+        Some(dir) => {
+            anyhow::ensure!(
+                args.backend.is_none() && args.total_timesteps.is_none(),
+                "--resume continues the saved config; drop --backend and --total-timesteps"
+            );
+            let bar = dqn_bar(0);
+            let result = dqn_train::resume(dir, &options, &mut |p| {
+                bar.set_length(p.total_timesteps);
+                show_progress(&bar, p)
+            });
+            bar.finish_and_clear();
+            result?
+        }
+        None => {
+            let config = load_dqn_config(&args)?;
+            eprintln!(
+                "train-dqn: seed {} backend {} {}",
+                args.seed,
+                config.backend.name(),
+                serde_json::to_string(&config)?
+            );
+            let bar = dqn_bar(config.total_timesteps);
+            let result = dqn_train::train(&config, args.seed, &options, &mut |p| {
+                show_progress(&bar, p)
+            });
+            bar.finish_and_clear();
+            (config, result?)
+        }
+    };
+    if args.json {
+        return print_json(&report);
+    }
+    print_train_report(&config, &report);
+    Ok(())
+}
+
+fn print_train_report(config: &DqnConfig, r: &TrainReport) {
+    let c = r.counters;
+    match &r.solved_at {
+        Some(e) => println!(
+            "solved: evaluation mean {:.1} >= {} after {} environment steps, {} gradient steps, {:.2} s",
+            e.mean, config.eval_threshold, e.env_steps, e.gradient_steps, e.wall_seconds
+        ),
+        None if r.interrupted => println!("interrupted after {} environment steps", c.env_steps),
+        None => println!("not solved within {} environment steps", c.env_steps),
+    }
+    if let Some(b) = &r.best {
+        println!(
+            "best evaluation: mean {:.1} std {:.1} min {} max {} at step {}",
+            b.mean, b.std, b.min, b.max, b.env_steps
+        );
+    }
+    println!(
+        "{} episodes, {} gradient steps, {:.2} s, {:.0} environment steps/s",
+        c.episodes, c.gradient_steps, r.wall_seconds, r.steps_per_sec
+    );
+    if let Some(out) = &r.out {
+        println!(
+            "checkpoints in '{}' (best/, last/); resume with --resume {}",
+            out.display(),
+            out.display()
+        );
+    }
+}
+
+fn train_dqn_seeds(args: &TrainDqnArgs, seeds: SeedRange) -> Result<()> {
+    let config = load_dqn_config(args)?;
+    let threads = args.threads.unwrap_or_else(available_threads);
+    anyhow::ensure!(threads > 0, "--threads must be at least 1");
+    let bar = progress_bar(seeds.len() as u64, "{bar:30} seed {pos}/{len} {msg}");
+    let summary = cartpole_rl::dqn::train::train_seeds(&config, seeds, threads, &args.out, &|r| {
+        bar.inc(1);
+        bar.set_message(format!("seed {} solved {}", r.seed, r.solved));
+    })?;
+    bar.finish_and_clear();
+    if args.json {
+        return print_json(&summary);
+    }
+    print!("{}", summary.markdown());
+    Ok(())
+}
+
 fn evaluate(args: EvaluateArgs) -> Result<()> {
     anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
     let (summary, what) = match checkpoint::detect(&args.model)? {
@@ -198,10 +367,19 @@ fn evaluate(args: EvaluateArgs) -> Result<()> {
                 "Q-table",
             )
         }
-        ModelKind::Dqn => anyhow::bail!(
-            "'{}' is a DQN checkpoint, which this build cannot evaluate yet",
-            args.model.display()
-        ),
+        ModelKind::Dqn => {
+            let device = Backend::Flex.device();
+            let loaded = dqn_checkpoint::load(&args.model, &device)?;
+            let params = loaded.metadata.config.env;
+            let mut policy = GreedyPolicy {
+                network: loaded.network,
+                device,
+            };
+            (
+                eval::evaluate(&mut policy, params, args.episodes, args.seed),
+                "DQN",
+            )
+        }
     };
     print_eval(&summary, what, &args)
 }

@@ -8,6 +8,7 @@
 pub mod bench;
 pub mod checkpoint;
 pub mod config;
+pub mod dqn;
 pub mod env;
 pub mod eval;
 pub mod rng;

@@ -337,7 +337,7 @@ pub trait Environment {
 }
 
 /// One cart-pole with its own seeded generator for start states.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CartPole {
     params: Params,
     state: State,

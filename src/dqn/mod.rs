@@ -1,0 +1,51 @@
+//! Deep Q-Network on Burn: the Q-network ([`model`]), the replay ring buffer ([`replay`]),
+//! hyper-parameters ([`config`]), checkpoints ([`checkpoint`]) and the training loop ([`train`]).
+
+pub mod checkpoint;
+pub mod config;
+pub mod model;
+pub mod replay;
+pub mod train;
+
+use burn::tensor::{Device, Tensor, TensorData};
+
+use crate::env::Action;
+use crate::eval::Policy;
+use model::QNetwork;
+
+/// Greedy actions of a network for a batch of observations (row-major `[n, 4]`); ties go to
+/// `Left`, as `np.argmax` does.
+pub fn greedy_actions(
+    network: &QNetwork,
+    observations: &[f32],
+    device: &Device,
+    actions: &mut [Action],
+) {
+    let n = actions.len();
+    let input = Tensor::<2>::from_data(
+        TensorData::new(observations[..4 * n].to_vec(), [n, 4]),
+        device,
+    );
+    let q = network.forward(input).into_data();
+    let q = q.as_slice::<f32>().expect("the Q-network outputs f32");
+    for (row, action) in q.chunks_exact(2).zip(actions.iter_mut()) {
+        *action = if row[1] > row[0] {
+            Action::Right
+        } else {
+            Action::Left
+        };
+    }
+}
+
+/// A network without autodiff, acting greedily: what `evaluate` runs.
+#[derive(Debug)]
+pub struct GreedyPolicy {
+    pub network: QNetwork,
+    pub device: Device,
+}
+
+impl Policy for GreedyPolicy {
+    fn act_batch(&mut self, observations: &[f32], actions: &mut [Action]) {
+        greedy_actions(&self.network, observations, &self.device, actions);
+    }
+}
