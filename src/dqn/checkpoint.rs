@@ -131,7 +131,11 @@ pub fn fnv1a64(bytes: &[u8]) -> u64 {
 
 /// The safetensors bytes of a network.
 pub fn weights_bytes(network: &QNetwork) -> Vec<u8> {
-    let mut store = SafetensorsStore::from_bytes(None);
+    // One metadata entry only: the store's default entries live in a hash map, whose order would
+    // make the bytes (and the recorded hash) differ between identical networks.
+    let mut store = SafetensorsStore::from_bytes(None)
+        .clear_metadata()
+        .metadata("producer", "cartpole-rl");
     network
         .save_into(&mut store)
         .expect("an in-memory safetensors store accepts every module");
@@ -317,7 +321,12 @@ pub fn load(path: &Path, device: &Device) -> Result<LoadedDqn, CheckpointError> 
     let mut store = SafetensorsStore::from_bytes(Some(bytes));
     let applied = network
         .load_from(&mut store)
-        .map_err(|e| corrupt(format!("it is not a readable safetensors file ({e})")))?;
+        .map_err(|e| {
+            corrupt(format!(
+                "its tensors do not fit a network with hidden layers {:?}, or it is not a safetensors file ({e})",
+                metadata.network.hidden
+            ))
+        })?;
     if !applied.errors.is_empty() || !applied.missing.is_empty() || !applied.unused.is_empty() {
         return Err(corrupt(format!(
             "its tensors do not fit a network with hidden layers {:?} (missing {:?}, unexpected {:?}, errors {:?})",
