@@ -123,6 +123,21 @@ pub struct SweepArgs {
 pub enum BenchCommand {
     /// Environment steps per second: one environment on one core, and batched on all cores.
     Env(BenchEnvArgs),
+    /// Time of one gradient step and one greedy action, for 4-24-24-2 and 4-256-256-2, per backend.
+    Train(BenchTrainArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchTrainArgs {
+    /// Timed repetitions of each operation.
+    #[arg(long, default_value_t = 2000)]
+    pub iters: u32,
+    /// Minibatch size for the gradient step.
+    #[arg(long, default_value_t = 64)]
+    pub batch_size: usize,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -151,6 +166,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Evaluate(args) => evaluate(args),
         Command::Sweep(args) => run_sweep(args),
         Command::Bench(BenchCommand::Env(args)) => bench_env(args),
+        Command::Bench(BenchCommand::Train(args)) => bench_train(args),
     }
 }
 
@@ -474,6 +490,48 @@ fn bench_env(args: BenchEnvArgs) -> Result<()> {
             batched.seconds,
             si(batched.steps_per_sec),
             si(bench::GYMNASIUM_VECTOR_STEPS_PER_SEC)
+        );
+    }
+    Ok(())
+}
+
+fn bench_train(args: BenchTrainArgs) -> Result<()> {
+    anyhow::ensure!(args.iters > 0, "--iters must be at least 1");
+    let mut rows = Vec::new();
+    for hidden in [vec![24, 24], vec![256, 256]] {
+        for backend in Backend::ALL {
+            let mut config = DqnConfig {
+                backend,
+                batch_size: args.batch_size,
+                ..DqnConfig::default()
+            };
+            config.network.hidden = hidden.clone();
+            eprintln!("bench train: {:?} on {}", hidden, backend.name());
+            let t = dqn_train::time_steps(&config, args.iters)?;
+            rows.push(serde_json::json!({
+                "network": format!("4-{}-2", hidden.iter().map(|h| h.to_string()).collect::<Vec<_>>().join("-")),
+                "backend": backend.name(),
+                "batch_size": args.batch_size,
+                "gradient_step_us": t.gradient_step_us,
+                "greedy_action_us": t.greedy_action_us,
+            }));
+        }
+    }
+    if args.json {
+        return print_json(&serde_json::json!({ "iters": args.iters, "rows": rows }));
+    }
+    println!(
+        "| network | backend | gradient step (batch {}) | greedy action (1 state) |",
+        args.batch_size
+    );
+    println!("|---|---|---:|---:|");
+    for r in &rows {
+        println!(
+            "| {} | {} | {:.1} us | {:.2} us |",
+            r["network"].as_str().unwrap_or_default(),
+            r["backend"].as_str().unwrap_or_default(),
+            r["gradient_step_us"].as_f64().unwrap_or(f64::NAN),
+            r["greedy_action_us"].as_f64().unwrap_or(f64::NAN)
         );
     }
     Ok(())

@@ -5,14 +5,15 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use assert_cmd::Command;
-use cartpole_rl::dqn::config::{Backend, DqnConfig, TargetUpdate};
+use cartpole_rl::dqn::config::{Backend, DqnConfig};
 use cartpole_rl::dqn::train::{self, TrainOptions};
 use cartpole_rl::schedule::Schedule;
 use predicates::prelude::*;
 
 const TINY: &str = "total_timesteps = 1200\nlearning_starts = 200\ntrain_frequency = 100\n\
 gradient_steps = 8\nbuffer_size = 2000\neval_interval = 600\neval_episodes = 5\n\
-checkpoint_interval = 600\nexploration = { kind = \"linear\", start = 1.0, end = 0.05, duration = 600 }\n";
+checkpoint_interval = 600\nexploration = { kind = \"linear\", start = 1.0, end = 0.05, duration = 600 }\n\
+[network]\nhidden = [24, 24]\n";
 
 fn tiny() -> DqnConfig {
     DqnConfig {
@@ -28,6 +29,10 @@ fn tiny() -> DqnConfig {
             start: 1.0,
             end: 0.05,
             duration: 600,
+        },
+        network: cartpole_rl::dqn::model::QNetworkConfig {
+            hidden: vec![24, 24],
+            ..Default::default()
         },
         ..DqnConfig::default()
     }
@@ -152,7 +157,8 @@ fn the_same_seed_gives_the_same_weights_and_another_seed_does_not() {
 fn a_resumed_run_ends_exactly_where_an_uninterrupted_one_does() {
     let dir = tempfile::tempdir().unwrap();
     let config = DqnConfig {
-        target_update: TargetUpdate::Soft { tau: 0.1 },
+        tau: 0.1,
+        target_update_interval: 3,
         double_dqn: true,
         ..tiny()
     };
@@ -294,8 +300,8 @@ fn malformed_and_impossible_dqn_configs_are_refused() {
         ),
         (
             "target.toml",
-            "target_update = { kind = \"hard\", interval = 0 }\n",
-            "target_update.interval",
+            "target_update_interval = 0\n",
+            "target_update_interval",
         ),
     ] {
         let path = write(dir.path(), name, text);
@@ -495,4 +501,18 @@ fn ctrl_c_saves_and_a_killed_run_leaves_a_loadable_checkpoint() {
             .assert()
             .success();
     }
+}
+
+#[test]
+fn the_shipped_configs_load_and_the_default_file_is_the_built_in_default() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let default: DqnConfig =
+        cartpole_rl::config::load_toml(&root.join("configs/dqn.toml")).unwrap();
+    assert_eq!(default, DqnConfig::default());
+    let report: DqnConfig =
+        cartpole_rl::config::load_toml(&root.join("configs/dqn-report.toml")).unwrap();
+    report.validate().unwrap();
+    assert_eq!(report.network.hidden, [24, 24]);
+    assert_eq!(report.learning_rate, 0.01);
+    assert_eq!(report.max_grad_norm, None);
 }

@@ -61,16 +61,6 @@ pub enum Loss {
     Huber,
 }
 
-/// How the target network follows the online one.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
-pub enum TargetUpdate {
-    /// Copy the online weights every `interval` gradient steps (1 = no separate target).
-    Hard { interval: u64 },
-    /// After every gradient step, target = tau * online + (1 - tau) * target.
-    Soft { tau: f64 },
-}
-
 /// What the exploration schedule's index counts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
@@ -110,13 +100,16 @@ pub struct DqnConfig {
     pub train_frequency: u64,
     /// ... taking this many gradient steps each time.
     pub gradient_steps: u64,
-    /// How the target network is updated.
-    pub target_update: TargetUpdate,
+    /// Every this many environment steps, the target network moves towards the online one ...
+    pub target_update_interval: u64,
+    /// ... by this fraction: target = tau * online + (1 - tau) * target (1 = hard copy).
+    pub tau: f64,
     /// Bootstrap with the online network's argmax evaluated by the target network.
     pub double_dqn: bool,
     /// TD loss.
     pub loss: Loss,
-    /// Clip the global gradient norm to this, if set.
+    /// Clip the global gradient norm to this; a config file without the key does not clip.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_grad_norm: Option<f64>,
     /// Epsilon for epsilon-greedy exploration.
     pub exploration: Schedule,
@@ -139,7 +132,10 @@ impl Default for DqnConfig {
     fn default() -> Self {
         DqnConfig {
             env: Params::default(),
-            network: QNetworkConfig::default(),
+            network: QNetworkConfig {
+                hidden: vec![64, 64],
+                ..QNetworkConfig::default()
+            },
             backend: Backend::Flex,
             total_timesteps: 50_000,
             learning_rate: 2.3e-3,
@@ -147,20 +143,21 @@ impl Default for DqnConfig {
             buffer_size: 100_000,
             gamma: 0.99,
             batch_size: 64,
-            learning_starts: 1_000,
-            train_frequency: 256,
-            gradient_steps: 128,
-            target_update: TargetUpdate::Hard { interval: 10 },
-            double_dqn: false,
-            loss: Loss::Mse,
+            learning_starts: 500,
+            train_frequency: 16,
+            gradient_steps: 8,
+            target_update_interval: 160,
+            tau: 1.0,
+            double_dqn: true,
+            loss: Loss::Huber,
             max_grad_norm: Some(10.0),
             exploration: Schedule::Linear {
                 start: 1.0,
                 end: 0.04,
-                duration: 8_000,
+                duration: 3_000,
             },
             exploration_unit: ScheduleUnit::Step,
-            eval_interval: 2_500,
+            eval_interval: 500,
             eval_episodes: 100,
             eval_threshold: 475.0,
             eval_seed: 1_000_000_000,
@@ -208,14 +205,11 @@ impl DqnConfig {
         if !(self.gamma.is_finite() && (0.0..=1.0).contains(&self.gamma)) {
             return Err(format!("gamma is {}; it must be in [0, 1]", self.gamma));
         }
-        match self.target_update {
-            TargetUpdate::Hard { interval: 0 } => {
-                return Err("target_update.interval is 0; it must be at least 1".into());
-            }
-            TargetUpdate::Soft { tau } if !(tau > 0.0 && tau <= 1.0) => {
-                return Err(format!("target_update.tau is {tau}; it must be in (0, 1]"));
-            }
-            _ => {}
+        if self.target_update_interval == 0 {
+            return Err("target_update_interval is 0; it must be at least 1".into());
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return Err(format!("tau is {}; it must be in (0, 1]", self.tau));
         }
         if let Some(n) = self.max_grad_norm
             && !(n.is_finite() && n > 0.0)

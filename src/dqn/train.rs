@@ -3,7 +3,9 @@
 //!
 //! Per step: pick an epsilon-greedy action, step the environment, store the transition. Every
 //! `train_frequency` steps after `learning_starts`: `gradient_steps` minibatch updates of the
-//! TD loss, with targets from the target network computed without autodiff; episodes cut by the
+//! TD loss, with targets from the target network computed without autodiff; every
+//! `target_update_interval` steps the target moves towards the online network by `tau` (as in
+//! CleanRL and Stable-Baselines3, both counted in environment steps); episodes cut by the
 //! time limit bootstrap from their next state, only termination stops bootstrapping. Every
 //! `eval_interval` steps: a greedy evaluation on seeds kept apart from training, the best
 //! checkpoint kept, and a stop once the mean reaches `eval_threshold`.
@@ -22,7 +24,7 @@ use rand::RngExt as _;
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::{self, Counters, DqnMetadata, EvalRecord};
-use super::config::{DqnConfig, Loss, ScheduleUnit, TargetUpdate};
+use super::config::{DqnConfig, Loss, ScheduleUnit};
 use super::model::QNetwork;
 use super::replay::{Batch, ReplayBuffer, Transition};
 use super::{GreedyPolicy, greedy_actions};
@@ -322,6 +324,14 @@ fn run_loop(
             }
             policy = run.online.valid();
         }
+        if step.is_multiple_of(config.target_update_interval) {
+            run.target = if config.tau >= 1.0 {
+                run.online.valid()
+            } else {
+                let target = std::mem::replace(&mut run.target, policy.clone());
+                target.soft_update(&run.online, config.tau)
+            };
+        }
 
         // 4. Episode bookkeeping.
         if result.done() {
@@ -465,17 +475,6 @@ fn learn(
     let online = std::mem::replace(&mut run.online, run.target.clone());
     run.online = run.optimizer.step(config.learning_rate, online, grads);
     c.gradient_steps += 1;
-    match config.target_update {
-        TargetUpdate::Hard { interval } => {
-            if c.gradient_steps.is_multiple_of(interval) {
-                run.target = run.online.valid();
-            }
-        }
-        TargetUpdate::Soft { tau } => {
-            let target = std::mem::replace(&mut run.target, run.online.valid());
-            run.target = target.soft_update(&run.online, tau);
-        }
-    }
     Ok(value)
 }
 
@@ -800,4 +799,69 @@ impl SeedsSummary {
         }
         out
     }
+}
+
+/// Timings of the training loop's two hot operations, measured through the loop's own code.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct StepTimings {
+    /// Microseconds per gradient step (sample, targets, loss, backward, Adam, target update).
+    pub gradient_step_us: f64,
+    /// Microseconds per greedy action for one observation.
+    pub greedy_action_us: f64,
+}
+
+/// Times `iters` gradient steps and `iters` greedy actions for `config` (its network, batch
+/// size, backend and update rules) on a replay buffer filled with random transitions.
+pub fn time_steps(config: &DqnConfig, iters: u32) -> Result<StepTimings, TrainError> {
+    config.validate().map_err(TrainError::Config)?;
+    let plain = config.backend.device();
+    let device = plain.clone().autodiff();
+    let mut rng = rng::seeded(0);
+    let online = config.network.init(&mut rng, &device);
+    let mut run = Run {
+        target: online.valid(),
+        online,
+        optimizer: optimizer(config),
+        replay: ReplayBuffer::new(config.buffer_size.min(10_000)),
+        env: CartPole::new(config.env, 0),
+        rng: rng::seeded(1),
+        progress: Saved::start(0, config),
+    };
+    for _ in 0..run.replay.capacity() {
+        let a = Action::from_index(rng::below(&mut rng, 2));
+        let before = run.env.observation();
+        let r = run.env.step(a).expect("reset after every finished episode");
+        run.replay.push(&Transition {
+            observation: before,
+            action: a,
+            reward: 1.0,
+            next_observation: r.observation,
+            terminated: r.terminated,
+            truncated: r.truncated,
+        });
+        if r.done() {
+            run.env.reset();
+        }
+    }
+    let mut batch = Batch::default();
+    for _ in 0..10 {
+        learn(config, &mut run, &mut batch, &plain, &device)?;
+    }
+    let start = Instant::now();
+    for _ in 0..iters {
+        learn(config, &mut run, &mut batch, &plain, &device)?;
+    }
+    let gradient_step_us = start.elapsed().as_secs_f64() * 1e6 / f64::from(iters);
+    let policy = run.online.valid();
+    let observation = run.env.observation();
+    let mut action = [Action::Left];
+    let start = Instant::now();
+    for _ in 0..iters {
+        greedy_actions(&policy, &observation, &plain, &mut action);
+    }
+    let greedy_action_us = start.elapsed().as_secs_f64() * 1e6 / f64::from(iters);
+    Ok(StepTimings {
+        gradient_step_us,
+        greedy_action_us,
+    })
 }
