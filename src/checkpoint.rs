@@ -164,7 +164,8 @@ fn format_of(value: &serde_json::Value) -> Option<&str> {
     value.get("format").and_then(|f| f.as_str())
 }
 
-fn check_format(
+/// Checks a model file's `format` and `format_version` fields.
+pub fn check_format(
     path: &Path,
     value: &serde_json::Value,
     expected: &str,

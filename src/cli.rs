@@ -281,10 +281,10 @@ fn train_dqn(args: TrainDqnArgs) -> Result<()> {
     if let Some(seeds) = args.seeds {
         return train_dqn_seeds(&args, seeds);
     }
-    let stop: &'static std::sync::atomic::AtomicBool =
-        Box::leak(Box::new(std::sync::atomic::AtomicBool::new(false)));
-    ctrlc::set_handler(move || stop.store(true, std::sync::atomic::Ordering::Relaxed))
+    static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+    ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::Relaxed))
         .context("installing the Ctrl-C handler")?;
+    let stop = &STOP;
     let options = TrainOptions {
         out: Some(args.resume.clone().unwrap_or_else(|| args.out.clone())),
         stop: Some(stop),

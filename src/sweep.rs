@@ -180,6 +180,37 @@ pub struct RunOutcome {
     pub wall_seconds: f64,
 }
 
+/// `f` applied to every job on `threads` threads, each taking the next job as it finishes one;
+/// the results come back in the jobs' order.
+pub fn parallel_map<T: Sync, R: Send>(
+    jobs: &[T],
+    threads: usize,
+    f: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
+    let next = AtomicUsize::new(0);
+    let results = Mutex::new(Vec::with_capacity(jobs.len()));
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(job) = jobs.get(i) else { break };
+                    let r = f(job);
+                    results
+                        .lock()
+                        .expect("no thread panics holding the lock")
+                        .push((i, r));
+                }
+            });
+        }
+    });
+    let mut results = results
+        .into_inner()
+        .expect("no thread panics holding the lock");
+    results.sort_by_key(|(i, _)| *i);
+    results.into_iter().map(|(_, r)| r).collect()
+}
+
 /// Median and quartiles with linear interpolation (NumPy's default percentile).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Quartiles {
@@ -240,36 +271,21 @@ pub fn run(sweep: &Sweep, threads: usize, on_run: impl Fn(&RunOutcome) + Sync) -
     let jobs: Vec<(usize, u64)> = (0..sweep.variants.len())
         .flat_map(|v| sweep.seeds.seeds().map(move |s| (v, s)))
         .collect();
-    let next = AtomicUsize::new(0);
-    let outcomes = Mutex::new(Vec::with_capacity(jobs.len()));
-    std::thread::scope(|scope| {
-        for _ in 0..threads.max(1) {
-            scope.spawn(|| {
-                while let Some(&(variant, seed)) = jobs.get(next.fetch_add(1, Ordering::Relaxed)) {
-                    let config = &sweep.variants[variant].config;
-                    let (_, result) = tabular::train(config, seed, |_| {})
-                        .expect("sweep configs are validated on load");
-                    let outcome = RunOutcome {
-                        variant,
-                        seed,
-                        solved: result.solved,
-                        episodes_to_solve: result.solved_after_episodes,
-                        best_q: result.best_q,
-                        wall_seconds: result.wall_seconds,
-                    };
-                    on_run(&outcome);
-                    outcomes
-                        .lock()
-                        .expect("no thread panics holding the lock")
-                        .push(outcome);
-                }
-            });
-        }
+    let runs = parallel_map(&jobs, threads, |&(variant, seed)| {
+        let config = &sweep.variants[variant].config;
+        let (_, result) =
+            tabular::train(config, seed, |_| {}).expect("sweep configs are validated on load");
+        let outcome = RunOutcome {
+            variant,
+            seed,
+            solved: result.solved,
+            episodes_to_solve: result.solved_after_episodes,
+            best_q: result.best_q,
+            wall_seconds: result.wall_seconds,
+        };
+        on_run(&outcome);
+        outcome
     });
-    let mut runs = outcomes
-        .into_inner()
-        .expect("no thread panics holding the lock");
-    runs.sort_by_key(|r| (r.variant, r.seed));
     let variants = sweep
         .variants
         .iter()

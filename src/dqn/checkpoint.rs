@@ -21,9 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::DqnConfig;
 use super::model::{QNetwork, QNetworkConfig};
-use crate::checkpoint::{
-    CheckpointError, DQN_FORMAT, FORMAT_VERSION, read_model_json, write_atomic,
-};
+use crate::checkpoint::{CheckpointError, DQN_FORMAT, check_format, read_model_json, write_atomic};
 use crate::eval::EvalSummary;
 use crate::rng;
 
@@ -231,31 +229,7 @@ pub fn metadata_path(path: &Path) -> PathBuf {
 /// Reads and checks `checkpoint.json`.
 pub fn read_metadata(path: &Path) -> Result<DqnMetadata, CheckpointError> {
     let value = read_model_json(path)?;
-    match value.get("format").and_then(|f| f.as_str()) {
-        Some(DQN_FORMAT) => {}
-        Some(other) => {
-            return Err(CheckpointError::Foreign {
-                path: path.to_path_buf(),
-                reason: format!("its format is '{other}', expected '{DQN_FORMAT}'"),
-            });
-        }
-        None => {
-            return Err(CheckpointError::Foreign {
-                path: path.to_path_buf(),
-                reason: "it has no \"format\" field".into(),
-            });
-        }
-    }
-    let version = value
-        .get("format_version")
-        .and_then(|v| v.as_u64())
-        .unwrap_or(0);
-    if version != u64::from(FORMAT_VERSION) {
-        return Err(CheckpointError::Version {
-            path: path.to_path_buf(),
-            found: version as u32,
-        });
-    }
+    check_format(path, &value, DQN_FORMAT)?;
     let meta: DqnMetadata =
         serde_json::from_value(value).map_err(|e| CheckpointError::Corrupt {
             path: path.to_path_buf(),

@@ -29,7 +29,7 @@ use super::model::QNetwork;
 use super::replay::{Batch, ReplayBuffer, Transition};
 use super::{GreedyPolicy, greedy_actions};
 use crate::checkpoint::{CheckpointError, write_atomic};
-use crate::env::{Action, CartPole, Environment, Observation};
+use crate::env::{Action, CartPole, Environment};
 use crate::eval;
 use crate::rng::{self, Rng};
 
@@ -123,6 +123,12 @@ struct Saved {
     solved_at: Option<EvalRecord>,
     /// Wall seconds spent before this process (for resumed runs).
     wall_seconds_before: f64,
+}
+
+/// `state-*/progress.json`: the counters with the environment and the generator.
+#[derive(Serialize, Deserialize)]
+struct ProgressFile {
+    progress: Saved,
     env: CartPole,
     rng: Rng,
 }
@@ -148,7 +154,7 @@ pub fn train(
         replay: ReplayBuffer::new(config.buffer_size),
         env: CartPole::new(config.env, seed),
         rng,
-        progress: Saved::start(seed, config),
+        progress: Saved::start(seed),
     };
     if let Some(out) = &options.out {
         prepare_out(out)?;
@@ -202,7 +208,7 @@ pub fn resume(
         .map_err(|e| resume_err(format!("optimizer.bpk: {e}")))?;
     let replay = ReplayBuffer::read_from(&mut read("replay.bin")?.as_slice())
         .map_err(|e| resume_err(format!("replay.bin: {e}")))?;
-    let progress: Saved = serde_json::from_slice(&read("progress.json")?)
+    let ProgressFile { progress, env, rng } = serde_json::from_slice(&read("progress.json")?)
         .map_err(|e| resume_err(format!("progress.json: {e}")))?;
     if progress.counters != meta.counters {
         return Err(resume_err(
@@ -214,8 +220,8 @@ pub fn resume(
         target,
         optimizer,
         replay,
-        env: progress.env.clone(),
-        rng: progress.rng.clone(),
+        env,
+        rng,
         progress,
     };
     if let Some(out) = &options.out {
@@ -237,7 +243,7 @@ fn optimizer(config: &DqnConfig) -> ModuleOptimizer {
 }
 
 impl Saved {
-    fn start(seed: u64, config: &DqnConfig) -> Saved {
+    fn start(seed: u64) -> Saved {
         Saved {
             seed,
             counters: Counters {
@@ -251,8 +257,6 @@ impl Saved {
             best: None,
             solved_at: None,
             wall_seconds_before: 0.0,
-            env: CartPole::new(config.env, seed),
-            rng: rng::seeded(seed),
         }
     }
 }
@@ -376,8 +380,6 @@ fn run_loop(
             && config.checkpoint_interval > 0
             && step.is_multiple_of(config.checkpoint_interval)
         {
-            run.progress.env = run.env.clone();
-            run.progress.rng = run.rng.clone();
             save_last(out, config, &run, wall(&run.progress))?;
         }
     }
@@ -390,8 +392,6 @@ fn run_loop(
         let seconds = wall(&run.progress);
         evaluate_and_keep(config, &mut run, plain, options, seconds)?;
     }
-    run.progress.env = run.env.clone();
-    run.progress.rng = run.rng.clone();
     let seconds = wall(&run.progress);
     if let Some(out) = &options.out {
         save_last(out, config, &run, seconds)?;
@@ -580,9 +580,14 @@ fn save_last(
         .write_to(&mut replay)
         .expect("writing to memory cannot fail");
     write_atomic(&state.join("replay.bin"), &replay)?;
-    let mut saved = run.progress.clone();
-    saved.wall_seconds_before = wall_seconds;
-    let progress = serde_json::to_vec(&saved).expect("progress always serialises");
+    let mut progress = run.progress.clone();
+    progress.wall_seconds_before = wall_seconds;
+    let file = ProgressFile {
+        progress,
+        env: run.env.clone(),
+        rng: run.rng.clone(),
+    };
+    let progress = serde_json::to_vec(&file).expect("progress always serialises");
     write_atomic(&state.join("progress.json"), &progress)?;
     save_checkpoint(
         &dir,
@@ -646,9 +651,6 @@ fn trim_metrics(out: &Path, episodes: u64) -> Result<(), TrainError> {
     Ok(())
 }
 
-/// The observation type re-exported for callers that build transitions.
-pub type Obs = Observation;
-
 /// One seed of a multi-seed run.
 #[derive(Debug, Clone, Serialize)]
 pub struct SeedRow {
@@ -689,48 +691,34 @@ pub fn train_seeds(
     config.validate().map_err(TrainError::Config)?;
     let start = Instant::now();
     let list: Vec<u64> = seeds.seeds().collect();
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let rows = std::sync::Mutex::new(Vec::new());
-    std::thread::scope(|scope| {
-        for _ in 0..threads.max(1) {
-            scope.spawn(|| {
-                while let Some(&seed) = list.get(next.fetch_add(1, Ordering::Relaxed)) {
-                    let options = TrainOptions {
-                        out: Some(out.join(format!("seed-{seed}"))),
-                        stop: None,
-                    };
-                    let row = match train(config, seed, &options, &mut |_| {}) {
-                        Ok(r) => SeedRow {
-                            seed,
-                            solved: r.solved,
-                            env_steps: r.solved_at.as_ref().map(|e| e.env_steps),
-                            gradient_steps: r.solved_at.as_ref().map(|e| e.gradient_steps),
-                            wall_seconds: r.solved_at.as_ref().map(|e| e.wall_seconds),
-                            best_mean: r.best.as_ref().map(|e| e.mean),
-                            error: None,
-                        },
-                        Err(e) => SeedRow {
-                            seed,
-                            solved: false,
-                            env_steps: None,
-                            gradient_steps: None,
-                            wall_seconds: None,
-                            best_mean: None,
-                            error: Some(e.to_string()),
-                        },
-                    };
-                    on_done(&row);
-                    rows.lock()
-                        .expect("no thread panics holding the lock")
-                        .push(row);
-                }
-            });
-        }
+    let rows = crate::sweep::parallel_map(&list, threads, |&seed| {
+        let options = TrainOptions {
+            out: Some(out.join(format!("seed-{seed}"))),
+            stop: None,
+        };
+        let row = match train(config, seed, &options, &mut |_| {}) {
+            Ok(r) => SeedRow {
+                seed,
+                solved: r.solved,
+                env_steps: r.solved_at.as_ref().map(|e| e.env_steps),
+                gradient_steps: r.solved_at.as_ref().map(|e| e.gradient_steps),
+                wall_seconds: r.solved_at.as_ref().map(|e| e.wall_seconds),
+                best_mean: r.best.as_ref().map(|e| e.mean),
+                error: None,
+            },
+            Err(e) => SeedRow {
+                seed,
+                solved: false,
+                env_steps: None,
+                gradient_steps: None,
+                wall_seconds: None,
+                best_mean: None,
+                error: Some(e.to_string()),
+            },
+        };
+        on_done(&row);
+        row
     });
-    let mut rows = rows
-        .into_inner()
-        .expect("no thread panics holding the lock");
-    rows.sort_by_key(|r| r.seed);
     let solved: Vec<&SeedRow> = rows.iter().filter(|r| r.solved).collect();
     let q = |f: &dyn Fn(&SeedRow) -> Option<f64>| {
         crate::sweep::Quartiles::of(&solved.iter().filter_map(|r| f(r)).collect::<Vec<_>>())
@@ -825,7 +813,7 @@ pub fn time_steps(config: &DqnConfig, iters: u32) -> Result<StepTimings, TrainEr
         replay: ReplayBuffer::new(config.buffer_size.min(10_000)),
         env: CartPole::new(config.env, 0),
         rng: rng::seeded(1),
-        progress: Saved::start(0, config),
+        progress: Saved::start(0),
     };
     for _ in 0..run.replay.capacity() {
         let a = Action::from_index(rng::below(&mut rng, 2));
