@@ -220,3 +220,48 @@ pub fn detect(path: &Path) -> Result<ModelKind, CheckpointError> {
         }),
     }
 }
+/// A saved model of either kind, ready to act.
+pub struct LoadedModel {
+    pub kind: ModelKind,
+    /// The environment the model was trained on.
+    pub params: crate::env::Params,
+    /// Its greedy policy.
+    pub policy: Box<dyn crate::eval::Policy>,
+}
+
+impl ModelKind {
+    /// How the kind is named in output.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::QTable => "Q-table",
+            ModelKind::Dqn => "DQN",
+        }
+    }
+}
+
+/// Loads a Q-table file or a DQN checkpoint (folder or metadata file), whichever `path` holds.
+/// DQN weights run on the default (flex) backend.
+pub fn load_model(path: &Path) -> Result<LoadedModel, CheckpointError> {
+    Ok(match detect(path)? {
+        ModelKind::QTable => {
+            let file = QTableFile::load(path)?;
+            LoadedModel {
+                kind: ModelKind::QTable,
+                params: file.config.env,
+                policy: Box::new(file.table),
+            }
+        }
+        ModelKind::Dqn => {
+            let device = crate::dqn::config::Backend::Flex.device();
+            let loaded = crate::dqn::checkpoint::load(path, &device)?;
+            LoadedModel {
+                kind: ModelKind::Dqn,
+                params: loaded.metadata.config.env,
+                policy: Box::new(crate::dqn::GreedyPolicy {
+                    network: loaded.network,
+                    device,
+                }),
+            }
+        }
+    })
+}

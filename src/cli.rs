@@ -8,15 +8,16 @@ use clap::{Args, Parser, Subcommand};
 
 use std::path::{Path, PathBuf};
 
-use cartpole_rl::checkpoint::{self, ModelKind, QTableFile};
+use cartpole_rl::checkpoint::{self, QTableFile};
+use cartpole_rl::disturb::{Disturbance, PhysicsChange};
 use cartpole_rl::dqn::config::{Backend, DqnConfig};
 use cartpole_rl::dqn::train::{self as dqn_train, Progress, TrainOptions, TrainReport};
-use cartpole_rl::dqn::{GreedyPolicy, checkpoint as dqn_checkpoint};
 use cartpole_rl::env::Params;
 use cartpole_rl::eval::{self, EvalSummary};
+use cartpole_rl::robustness::{self as robust, Factor};
 use cartpole_rl::sweep::{self, SeedRange, Sweep};
 use cartpole_rl::tabular::{self, QConfig};
-use cartpole_rl::{bench, config};
+use cartpole_rl::{bench, compare as comparison, config, plot, render};
 
 /// Balance a pole on a cart with tabular Q-learning and a Burn DQN, on a Gymnasium-exact CartPole-v1.
 #[derive(Debug, Parser)]
@@ -36,6 +37,12 @@ pub enum Command {
     Evaluate(EvaluateArgs),
     /// Run a grid of configurations over many seeds in parallel and print a markdown table.
     Sweep(SweepArgs),
+    /// Train both learners over the same seeds and print the report's comparison, measured.
+    Compare(CompareArgs),
+    /// Success rate of saved models as one disturbance grows.
+    Robustness(RobustnessArgs),
+    /// Draw a saved model's greedy policy as a heatmap over theta and theta_dot (SVG).
+    PlotPolicy(PlotPolicyArgs),
     /// Measure throughput.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -99,9 +106,185 @@ pub struct EvaluateArgs {
     /// Episode i starts as Gymnasium's reset(seed = SEED + i).
     #[arg(long, default_value_t = 1_000_000)]
     pub seed: u64,
+    #[command(flatten)]
+    pub disturbance: DisturbanceArgs,
+    /// Animate the episode seeded SEED in the terminal before the evaluation.
+    #[arg(long, conflicts_with = "json")]
+    pub render: bool,
+    /// Frames per second of --render (50 is real time; 0 draws as fast as possible).
+    #[arg(long, default_value_t = 50.0)]
+    pub fps: f64,
+    /// Write the episode seeded SEED as an animated GIF to this file.
+    #[arg(long, value_name = "FILE.gif")]
+    pub animate: Option<PathBuf>,
+    /// Every how many steps --animate draws a frame.
+    #[arg(long, default_value_t = 2)]
+    pub frame_every: usize,
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
+}
+
+/// Disturbances of an evaluation: random pushes, observation noise, changed physics.
+#[derive(Debug, Clone, Args)]
+pub struct DisturbanceArgs {
+    /// Chance per step of a random push on the cart, 0 to 1 (with --push-force).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub push_probability: f64,
+    /// Force of each push in newtons, in a random direction (with --push-probability).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub push_force: f64,
+    /// Standard deviation of Gaussian noise on each observed value: X,X_DOT,THETA,THETA_DOT.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_name = "SX,SXD,ST,STD",
+        conflicts_with = "obs_noise_scale",
+        allow_negative_numbers = true
+    )]
+    pub obs_noise: Option<Vec<f64>>,
+    /// Observation noise as a multiple of 2.4 m, 0.5 m/s, 24 degrees, 50 degrees/s.
+    #[arg(long, value_name = "SCALE", allow_negative_numbers = true)]
+    pub obs_noise_scale: Option<f64>,
+    /// Half the pole's length in metres (Gymnasium's `length`, default 0.5).
+    #[arg(long, allow_negative_numbers = true)]
+    pub length: Option<f64>,
+    /// Pole mass in kg (default 0.1).
+    #[arg(long, allow_negative_numbers = true)]
+    pub masspole: Option<f64>,
+    /// Cart mass in kg (default 1.0).
+    #[arg(long, allow_negative_numbers = true)]
+    pub masscart: Option<f64>,
+    /// Force of one action in newtons (default 10).
+    #[arg(long, allow_negative_numbers = true)]
+    pub force_mag: Option<f64>,
+}
+
+impl DisturbanceArgs {
+    /// The pushes and noise, checked.
+    fn disturbance(&self) -> Result<Disturbance> {
+        let obs_noise_std = match (&self.obs_noise, self.obs_noise_scale) {
+            (Some(v), _) => <[f64; 4]>::try_from(v.as_slice()).map_err(|_| {
+                anyhow::anyhow!(
+                    "--obs-noise takes 4 comma-separated standard deviations (x, x_dot, theta, theta_dot), got {}",
+                    v.len()
+                )
+            })?,
+            (None, Some(scale)) => {
+                anyhow::ensure!(
+                    scale.is_finite() && scale >= 0.0,
+                    "--obs-noise-scale {scale} is not a finite number of at least 0"
+                );
+                Disturbance::scaled_noise(scale)
+            }
+            (None, None) => [0.0; 4],
+        };
+        let d = Disturbance {
+            push_probability: self.push_probability,
+            push_force: self.push_force,
+            obs_noise_std,
+        };
+        d.validate()?;
+        Ok(d)
+    }
+
+    /// Pushes need both a probability and a force; say so rather than silently not pushing.
+    fn check_pushes(&self) -> Result<()> {
+        let (p, f) = (self.push_probability, self.push_force);
+        anyhow::ensure!(
+            (p == 0.0) == (f == 0.0),
+            "pushes need both --push-probability and --push-force (got probability {p}, force {f} N)"
+        );
+        Ok(())
+    }
+
+    /// The physics changes.
+    fn physics(&self) -> PhysicsChange {
+        PhysicsChange {
+            length: self.length,
+            masspole: self.masspole,
+            masscart: self.masscart,
+            force_mag: self.force_mag,
+        }
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// Seeds to train both learners at, START..END.
+    #[arg(long, default_value = "0..10")]
+    pub seeds: SeedRange,
+    /// Tabular config (default: the report's best settings).
+    #[arg(long, default_value = "configs/qlearning.toml")]
+    pub q_config: PathBuf,
+    /// DQN config.
+    #[arg(long, default_value = "configs/dqn.toml")]
+    pub dqn_config: PathBuf,
+    /// Where the trained models go (q-learning/seed-N.json, dqn/seed-N/).
+    #[arg(long, default_value = "runs/compare")]
+    pub out: PathBuf,
+    /// Greedy evaluation episodes per trained model.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: usize,
+    /// Evaluation episode i starts as reset(seed = EVAL_SEED + i).
+    #[arg(long, default_value_t = 1_000_000)]
+    pub eval_seed: u64,
+    #[command(flatten)]
+    pub disturbance: DisturbanceArgs,
+    /// Also write learning curves (return per episode, mean and band across seeds) as SVG.
+    #[arg(long, value_name = "FILE.svg")]
+    pub plot: Option<PathBuf>,
+    /// Threads (default: all available cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print one JSON object instead of a markdown table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct RobustnessArgs {
+    /// A Q-table file or DQN checkpoint; repeat for several models.
+    #[arg(long, required = true)]
+    pub model: Vec<PathBuf>,
+    /// A name for each model, in order (default: the file or folder name).
+    #[arg(long)]
+    pub label: Vec<String>,
+    /// What to vary: push-force, push-probability, obs-noise-scale, length, masspole, masscart,
+    /// force-mag.
+    #[arg(long)]
+    pub vary: Factor,
+    /// The levels, comma-separated (newtons, probabilities, noise scales, metres, kg).
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub levels: Vec<f64>,
+    /// Greedy episodes per model and level.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: usize,
+    /// Episode i starts as reset(seed = SEED + i), at every level.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub seed: u64,
+    /// Disturbances held fixed while --vary changes (e.g. --push-probability with push-force).
+    #[command(flatten)]
+    pub disturbance: DisturbanceArgs,
+    /// Also write the curves as SVG.
+    #[arg(long, value_name = "FILE.svg")]
+    pub plot: Option<PathBuf>,
+    /// Print one JSON object instead of a markdown table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct PlotPolicyArgs {
+    /// A Q-table file or DQN checkpoint.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// The SVG file to write.
+    #[arg(long, value_name = "FILE.svg")]
+    pub out: PathBuf,
+    /// Grid cells along each axis.
+    #[arg(long, default_value_t = 80)]
+    pub cells: usize,
 }
 
 #[derive(Debug, Args)]
@@ -165,6 +348,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::TrainDqn(args) => train_dqn(args),
         Command::Evaluate(args) => evaluate(args),
         Command::Sweep(args) => run_sweep(args),
+        Command::Compare(args) => compare(args),
+        Command::Robustness(args) => robustness(args),
+        Command::PlotPolicy(args) => plot_policy(args),
         Command::Bench(BenchCommand::Env(args)) => bench_env(args),
         Command::Bench(BenchCommand::Train(args)) => bench_train(args),
     }
@@ -374,45 +560,94 @@ fn train_dqn_seeds(args: &TrainDqnArgs, seeds: SeedRange) -> Result<()> {
 
 fn evaluate(args: EvaluateArgs) -> Result<()> {
     anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
-    let (summary, what) = match checkpoint::detect(&args.model)? {
-        ModelKind::QTable => {
-            let mut file = QTableFile::load(&args.model)?;
-            let params = file.config.env;
-            (
-                eval::evaluate(&mut file.table, params, args.episodes, args.seed),
-                "Q-table",
-            )
+    anyhow::ensure!(
+        args.fps.is_finite() && args.fps >= 0.0,
+        "--fps must be a number of at least 0"
+    );
+    anyhow::ensure!(args.frame_every > 0, "--frame-every must be at least 1");
+    args.disturbance.check_pushes()?;
+    let disturbance = args.disturbance.disturbance()?;
+    let mut model = checkpoint::load_model(&args.model)?;
+    let params = args.disturbance.physics().apply(model.params)?;
+    if args.render || args.animate.is_some() {
+        let t = eval::rollout(model.policy.as_mut(), params, &disturbance, args.seed);
+        if let Some(path) = &args.animate {
+            plot::episode_gif(path, &params, &t, args.frame_every)?;
+            eprintln!(
+                "wrote '{}': episode seeded {}, {} steps",
+                path.display(),
+                args.seed,
+                t.actions.len()
+            );
         }
-        ModelKind::Dqn => {
-            let device = Backend::Flex.device();
-            let loaded = dqn_checkpoint::load(&args.model, &device)?;
-            let params = loaded.metadata.config.env;
-            let mut policy = GreedyPolicy {
-                network: loaded.network,
-                device,
-            };
-            (
-                eval::evaluate(&mut policy, params, args.episodes, args.seed),
-                "DQN",
-            )
+        if args.render {
+            animate_in_terminal(&params, &t, args.fps)?;
         }
-    };
-    print_eval(&summary, what, &args)
+    }
+    let summary = eval::evaluate(
+        model.policy.as_mut(),
+        params,
+        &disturbance,
+        args.episodes,
+        args.seed,
+    );
+    print_eval(&summary, model.kind.name(), &disturbance, &args)
 }
 
-fn print_eval(s: &EvalSummary, what: &str, args: &EvaluateArgs) -> Result<()> {
+/// Draws every step of an episode, redrawing in place on a terminal.
+fn animate_in_terminal(params: &Params, t: &eval::Trajectory, fps: f64) -> Result<()> {
+    use std::io::{IsTerminal as _, Write as _};
+    let mut stdout = std::io::stdout().lock();
+    let terminal = stdout.is_terminal();
+    let pause = (fps > 0.0).then(|| std::time::Duration::from_secs_f64(1.0 / fps));
+    for (k, state) in t.states.iter().enumerate() {
+        let push = k.checked_sub(1).map_or(0.0, |i| t.pushes[i]);
+        let frame = render::frame(params, state, k as u32, push);
+        if terminal {
+            // Home the cursor and clear below it, then draw.
+            write!(stdout, "\x1b[H\x1b[J{frame}")?;
+        } else {
+            writeln!(stdout, "{frame}")?;
+        }
+        stdout.flush()?;
+        if let Some(p) = pause {
+            std::thread::sleep(p);
+        }
+    }
+    writeln!(
+        stdout,
+        "episode {}: {} steps",
+        match t.status {
+            cartpole_rl::env::Status::Truncated => "reached the step limit",
+            _ => "terminated",
+        },
+        t.actions.len()
+    )?;
+    Ok(())
+}
+
+fn print_eval(s: &EvalSummary, what: &str, d: &Disturbance, args: &EvaluateArgs) -> Result<()> {
     if args.json {
         let mut out = serde_json::to_value(s).context("serialising results")?;
         out["model"] = args.model.display().to_string().into();
         out["kind"] = what.into();
         out["seed"] = args.seed.into();
+        out["disturbance"] = serde_json::to_value(d)?;
+        out["physics"] = serde_json::to_value(args.disturbance.physics())?;
         return print_json(&out);
     }
+    let physics = args.disturbance.physics().describe();
+    let changed = if physics.is_empty() {
+        String::new()
+    } else {
+        format!("; physics changed: {physics}")
+    };
     println!(
-        "{what} '{}', {} greedy episodes from seed {}:",
+        "{what} '{}', {} greedy episodes from seed {} ({}{changed}):",
         args.model.display(),
         s.episodes,
-        args.seed
+        args.seed,
+        comparison::describe(d)
     );
     println!(
         "  mean {:.2}  std {:.2}  min {}  max {}  reaching the limit {:.1}%",
@@ -422,6 +657,142 @@ fn print_eval(s: &EvalSummary, what: &str, args: &EvaluateArgs) -> Result<()> {
         s.max,
         100.0 * s.share_reaching_limit
     );
+    Ok(())
+}
+
+fn compare(args: CompareArgs) -> Result<()> {
+    anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
+    args.disturbance.check_pushes()?;
+    let disturbance = args.disturbance.disturbance()?;
+    let threads = args.threads.unwrap_or_else(available_threads);
+    anyhow::ensure!(threads > 0, "--threads must be at least 1");
+    let q = load_q_config(&args.q_config)?;
+    let dqn: DqnConfig = config::load_toml(&args.dqn_config)?;
+    dqn.validate()
+        .map_err(|e| anyhow::anyhow!("config '{}': {e}", args.dqn_config.display()))?;
+    let physics = args.disturbance.physics();
+    if let Some(path) = &args.plot {
+        // Fail before training, not after.
+        plot::check_folder(path)?;
+    }
+    let spec = comparison::CompareSpec {
+        q_eval_params: physics.apply(q.env)?,
+        dqn_eval_params: physics.apply(dqn.env)?,
+        q,
+        dqn,
+        seeds: args.seeds,
+        threads,
+        episodes: args.episodes,
+        eval_seed: args.eval_seed,
+        disturbance,
+        out: args.out.clone(),
+    };
+    let bar = progress_bar(
+        2 * args.seeds.len() as u64,
+        "{bar:30} run {pos}/{len} {msg}",
+    );
+    let report = comparison::run(&spec, &|learner, seed| {
+        bar.inc(1);
+        bar.set_message(format!("{learner} seed {seed}"));
+    })?;
+    bar.finish_and_clear();
+    if let Some(path) = &args.plot {
+        let panels: Vec<plot::LearningPanel> = report
+            .learners
+            .iter()
+            .map(|l| plot::LearningPanel {
+                title: l.learner.clone(),
+                runs: l.seeds.iter().map(|r| r.episode_returns.clone()).collect(),
+            })
+            .collect();
+        plot::learning_curves(path, &panels)?;
+        eprintln!("wrote learning curves to '{}'", path.display());
+    }
+    if args.json {
+        return print_json(&report);
+    }
+    print!("{}", report.markdown());
+    println!("\nmodels saved under '{}'", args.out.display());
+    Ok(())
+}
+
+fn robustness(args: RobustnessArgs) -> Result<()> {
+    anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
+    anyhow::ensure!(
+        args.label.is_empty() || args.label.len() == args.model.len(),
+        "give one --label per --model ({} labels for {} models), or none",
+        args.label.len(),
+        args.model.len()
+    );
+    if let Some(path) = &args.plot {
+        plot::check_folder(path)?;
+    }
+    let disturbance = args.disturbance.disturbance()?;
+    let mut models = Vec::new();
+    for (i, path) in args.model.iter().enumerate() {
+        let label = args
+            .label
+            .get(i)
+            .cloned()
+            .unwrap_or_else(|| model_label(path));
+        models.push((label, checkpoint::load_model(path)?));
+    }
+    let report = robust::run(
+        &mut models,
+        args.vary,
+        &args.levels,
+        disturbance,
+        args.disturbance.physics(),
+        args.episodes,
+        args.seed,
+    )?;
+    if let Some(path) = &args.plot {
+        plot::robustness_curves(path, &report)?;
+        eprintln!("wrote robustness curves to '{}'", path.display());
+    }
+    if args.json {
+        return print_json(&report);
+    }
+    print!("{}", report.markdown());
+    Ok(())
+}
+
+/// A short name for a model path: its file stem, or for a checkpoint folder named best/last,
+/// the run folder's name with it.
+fn model_label(path: &Path) -> String {
+    let name = |p: &Path| {
+        p.file_stem().map_or_else(
+            || p.display().to_string(),
+            |s| s.to_string_lossy().into_owned(),
+        )
+    };
+    match path.file_name().and_then(|n| n.to_str()) {
+        Some("best" | "last" | "checkpoint.json") => path
+            .parent()
+            .map_or_else(|| name(path), |p| format!("{}/{}", name(p), name(path))),
+        _ => name(path),
+    }
+}
+
+fn plot_policy(args: PlotPolicyArgs) -> Result<()> {
+    anyhow::ensure!(
+        (2..=400).contains(&args.cells),
+        "--cells must be between 2 and 400"
+    );
+    let mut model = checkpoint::load_model(&args.model)?;
+    let title = format!(
+        "{} greedy policy: {}",
+        model.kind.name(),
+        model_label(&args.model)
+    );
+    plot::policy_heatmap(
+        &args.out,
+        model.policy.as_mut(),
+        &model.params,
+        &title,
+        args.cells,
+    )?;
+    println!("wrote '{}'", args.out.display());
     Ok(())
 }
 

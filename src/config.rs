@@ -42,10 +42,14 @@ pub fn load_table(path: &Path) -> Result<toml::Table, ConfigError> {
 }
 
 /// Merges `overrides` into `base`, table by table, so `learning_rate.min = 0.5` changes one field.
+/// A table that names its `kind` (a schedule) replaces the one it overrides whole, since the
+/// other kind's fields would not belong to it.
 pub fn merge(base: &mut toml::Table, overrides: &toml::Table) {
     for (key, value) in overrides {
         match (base.get_mut(key), value) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) if !o.contains_key("kind") => {
+                merge(b, o)
+            }
             _ => {
                 base.insert(key.clone(), value.clone());
             }
@@ -75,5 +79,16 @@ mod tests {
         assert_eq!(base["s"]["min"].as_float(), Some(0.3));
         assert_eq!(base["s"]["cap"].as_float(), Some(0.5));
         assert_eq!(base["a"].as_integer(), Some(1));
+    }
+
+    #[test]
+    fn a_table_with_a_kind_replaces_the_old_one_whole() {
+        let mut base: toml::Table =
+            toml::from_str("[e]\nkind = \"linear\"\nstart = 1.0\nduration = 5\n").unwrap();
+        let over: toml::Table =
+            toml::from_str("e = { kind = \"multiplicative\", factor = 0.9 }\n").unwrap();
+        merge(&mut base, &over);
+        assert_eq!(base["e"].as_table().unwrap().len(), 2);
+        assert_eq!(base["e"]["factor"].as_float(), Some(0.9));
     }
 }

@@ -7,11 +7,16 @@
 
 pub mod bench;
 pub mod checkpoint;
+pub mod compare;
 pub mod config;
+pub mod disturb;
 pub mod dqn;
 pub mod env;
 pub mod eval;
+pub mod plot;
+pub mod render;
 pub mod rng;
+pub mod robustness;
 pub mod schedule;
 pub mod sweep;
 pub mod tabular;

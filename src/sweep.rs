@@ -12,6 +12,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{self, ConfigError};
+use crate::dqn::config::DqnConfig;
+use crate::dqn::train::{self as dqn_train, TrainOptions};
 use crate::tabular::{self, QConfig};
 
 /// A half-open range of seeds, written `START..END` (or `N` for `0..N`).
@@ -64,6 +66,7 @@ impl std::str::FromStr for SeedRange {
 #[serde(rename_all = "kebab-case")]
 pub enum Learner {
     QLearning,
+    Dqn,
 }
 
 /// A sweep file.
@@ -105,6 +108,7 @@ pub struct VariantSpec {
 #[derive(Debug, Clone)]
 pub struct Sweep {
     pub title: String,
+    pub learner: Learner,
     pub seeds: SeedRange,
     pub variants: Vec<Variant>,
 }
@@ -114,7 +118,38 @@ pub struct Sweep {
 pub struct Variant {
     pub label: String,
     pub report_episodes: Option<u64>,
-    pub config: QConfig,
+    pub config: VariantConfig,
+}
+
+/// A variant's full configuration, for the sweep's learner.
+#[derive(Debug, Clone)]
+pub enum VariantConfig {
+    QLearning(QConfig),
+    Dqn(DqnConfig),
+}
+
+fn build(learner: Learner, table: toml::Table, path: &Path) -> Result<VariantConfig, String> {
+    let parsed = match learner {
+        Learner::QLearning => config::from_table::<QConfig>(table, path).map(|c| {
+            let checked = c.validate().map_err(|e| e.to_string());
+            checked.map(|()| VariantConfig::QLearning(c))
+        }),
+        Learner::Dqn => config::from_table::<DqnConfig>(table, path)
+            .map(|c| c.validate().map(|()| VariantConfig::Dqn(c))),
+    };
+    match parsed {
+        Ok(checked) => checked,
+        Err(ConfigError::Parse { message, .. }) => Err(message),
+        Err(other) => Err(other.to_string()),
+    }
+}
+
+/// Parses a base file on its own, so that its errors name its own file.
+fn check_base(learner: Learner, path: &Path) -> Result<(), ConfigError> {
+    match learner {
+        Learner::QLearning => config::load_toml::<QConfig>(path).map(drop),
+        Learner::Dqn => config::load_toml::<DqnConfig>(path).map(drop),
+    }
 }
 
 impl Sweep {
@@ -134,26 +169,19 @@ impl Sweep {
             .seeds
             .parse()
             .map_err(|e| invalid(format!("seeds: {e}")))?;
-        let mut base =
-            toml::Table::try_from(QConfig::default()).expect("the default config serialises");
+        // Keys missing from the base and the overrides take their defaults when the merged
+        // table is parsed, exactly as when the base file is loaded on its own.
+        let mut base = toml::Table::new();
         if let Some(rel) = &file.base {
             let base_path = path.parent().unwrap_or(Path::new(".")).join(rel);
-            // Parse the base on its own first so that its errors name its own file.
-            let _: QConfig = config::load_toml(&base_path)?;
+            check_base(file.learner, &base_path)?;
             config::merge(&mut base, &config::load_table(&base_path)?);
         }
         let mut variants = Vec::new();
         for spec in file.variants {
             let mut table = base.clone();
             config::merge(&mut table, &spec.set);
-            let config: QConfig = config::from_table(table, path).map_err(|e| match e {
-                ConfigError::Parse { message, .. } => {
-                    invalid(format!("variant '{}': {message}", spec.label))
-                }
-                other => other,
-            })?;
-            config
-                .validate()
+            let config = build(file.learner, table, path)
                 .map_err(|e| invalid(format!("variant '{}': {e}", spec.label)))?;
             variants.push(Variant {
                 label: spec.label,
@@ -163,6 +191,7 @@ impl Sweep {
         }
         Ok(Sweep {
             title: file.title,
+            learner: file.learner,
             seeds,
             variants,
         })
@@ -176,8 +205,65 @@ pub struct RunOutcome {
     pub seed: u64,
     pub solved: bool,
     pub episodes_to_solve: Option<u64>,
-    pub best_q: f64,
+    pub env_steps_to_solve: Option<u64>,
+    /// The best Q-value (tabular) or the best evaluation mean (DQN).
+    pub best_score: f64,
+    /// Wall seconds to the solving point when solved, of the whole run otherwise.
     pub wall_seconds: f64,
+    /// Why the run failed, if it did.
+    pub error: Option<String>,
+}
+
+/// Trains one run of a sweep.
+fn train_one(variant: usize, config: &VariantConfig, seed: u64) -> RunOutcome {
+    match config {
+        VariantConfig::QLearning(config) => {
+            let (_, r) =
+                tabular::train(config, seed, |_| {}).expect("sweep configs are validated on load");
+            RunOutcome {
+                variant,
+                seed,
+                solved: r.solved,
+                episodes_to_solve: r.solved_after_episodes,
+                env_steps_to_solve: r.solved_after_episodes.map(|e| {
+                    r.episode_lengths[..e as usize]
+                        .iter()
+                        .map(|&l| u64::from(l))
+                        .sum()
+                }),
+                best_score: r.best_q,
+                wall_seconds: r.wall_seconds,
+                error: None,
+            }
+        }
+        VariantConfig::Dqn(config) => {
+            match dqn_train::train(config, seed, &TrainOptions::default(), &mut |_| {}) {
+                Ok(r) => RunOutcome {
+                    variant,
+                    seed,
+                    solved: r.solved,
+                    episodes_to_solve: r.solved_at.as_ref().map(|e| e.episodes),
+                    env_steps_to_solve: r.solved_at.as_ref().map(|e| e.env_steps),
+                    best_score: r.best.as_ref().map_or(f64::NAN, |e| e.mean),
+                    wall_seconds: r
+                        .solved_at
+                        .as_ref()
+                        .map_or(r.wall_seconds, |e| e.wall_seconds),
+                    error: None,
+                },
+                Err(e) => RunOutcome {
+                    variant,
+                    seed,
+                    solved: false,
+                    episodes_to_solve: None,
+                    env_steps_to_solve: None,
+                    best_score: f64::NAN,
+                    wall_seconds: f64::NAN,
+                    error: Some(e.to_string()),
+                },
+            }
+        }
+    }
 }
 
 /// `f` applied to every job on `threads` threads, each taking the next job as it finishes one;
@@ -249,7 +335,10 @@ pub struct VariantSummary {
     pub share_solved: f64,
     /// Over the solved runs.
     pub episodes_to_solve: Option<Quartiles>,
-    pub best_q: Option<Quartiles>,
+    pub env_steps_to_solve: Option<Quartiles>,
+    /// Over all runs: best Q-value (tabular) or best evaluation mean (DQN).
+    pub best_score: Option<Quartiles>,
+    /// Wall seconds to solve, over the solved runs.
     pub wall_seconds: Option<Quartiles>,
     pub report_episodes: Option<u64>,
 }
@@ -258,6 +347,7 @@ pub struct VariantSummary {
 #[derive(Debug, Clone, Serialize)]
 pub struct SweepReport {
     pub title: String,
+    pub learner: Learner,
     pub seeds: SeedRange,
     pub threads: usize,
     pub wall_seconds: f64,
@@ -272,17 +362,7 @@ pub fn run(sweep: &Sweep, threads: usize, on_run: impl Fn(&RunOutcome) + Sync) -
         .flat_map(|v| sweep.seeds.seeds().map(move |s| (v, s)))
         .collect();
     let runs = parallel_map(&jobs, threads, |&(variant, seed)| {
-        let config = &sweep.variants[variant].config;
-        let (_, result) =
-            tabular::train(config, seed, |_| {}).expect("sweep configs are validated on load");
-        let outcome = RunOutcome {
-            variant,
-            seed,
-            solved: result.solved,
-            episodes_to_solve: result.solved_after_episodes,
-            best_q: result.best_q,
-            wall_seconds: result.wall_seconds,
-        };
+        let outcome = train_one(variant, &sweep.variants[variant].config, seed);
         on_run(&outcome);
         outcome
     });
@@ -293,27 +373,30 @@ pub fn run(sweep: &Sweep, threads: usize, on_run: impl Fn(&RunOutcome) + Sync) -
         .map(|(i, v)| {
             let mine: Vec<&RunOutcome> = runs.iter().filter(|r| r.variant == i).collect();
             let solved: Vec<&&RunOutcome> = mine.iter().filter(|r| r.solved).collect();
-            let episodes: Vec<f64> = solved
+            let of_solved = |f: &dyn Fn(&RunOutcome) -> Option<f64>| {
+                Quartiles::of(&solved.iter().filter_map(|r| f(r)).collect::<Vec<_>>())
+            };
+            let scores: Vec<f64> = mine
                 .iter()
-                .filter_map(|r| r.episodes_to_solve)
-                .map(|e| e as f64)
+                .map(|r| r.best_score)
+                .filter(|s| !s.is_nan())
                 .collect();
             VariantSummary {
                 label: v.label.clone(),
                 runs: mine.len(),
                 solved: solved.len(),
                 share_solved: solved.len() as f64 / mine.len().max(1) as f64,
-                episodes_to_solve: Quartiles::of(&episodes),
-                best_q: Quartiles::of(&mine.iter().map(|r| r.best_q).collect::<Vec<_>>()),
-                wall_seconds: Quartiles::of(
-                    &mine.iter().map(|r| r.wall_seconds).collect::<Vec<_>>(),
-                ),
+                episodes_to_solve: of_solved(&|r| r.episodes_to_solve.map(|e| e as f64)),
+                env_steps_to_solve: of_solved(&|r| r.env_steps_to_solve.map(|e| e as f64)),
+                best_score: Quartiles::of(&scores),
+                wall_seconds: of_solved(&|r| Some(r.wall_seconds)),
                 report_episodes: v.report_episodes,
             }
         })
         .collect();
     SweepReport {
         title: sweep.title.clone(),
+        learner: sweep.learner,
         seeds: sweep.seeds,
         threads,
         wall_seconds: start.elapsed().as_secs_f64(),
@@ -334,24 +417,39 @@ impl SweepReport {
             self.threads,
             self.wall_seconds
         );
-        out.push_str("| configuration | solved | median episodes to solve [IQR] | median best Q | median wall ms | report (one run) |\n");
-        out.push_str("|---|---:|---:|---:|---:|---:|\n");
+        let (score, wall_unit, wall_scale) = match self.learner {
+            Learner::QLearning => ("median best Q", "ms", 1e3),
+            Learner::Dqn => ("median best eval mean", "s", 1.0),
+        };
+        out.push_str(&format!("| configuration | solved | median episodes to solve [IQR] | median env steps to solve | {score} | median wall {wall_unit} to solve | report (one run) |\n"));
+        out.push_str("|---|---:|---:|---:|---:|---:|---:|\n");
         for v in &self.variants {
             let episodes = v.episodes_to_solve.map_or("-".to_string(), |q| {
                 format!("{:.0} [{:.0}-{:.0}]", q.median, q.q1, q.q3)
             });
-            let best_q = v
-                .best_q
+            let steps = v
+                .env_steps_to_solve
+                .map_or("-".to_string(), |q| format!("{:.0}", q.median));
+            let best = v
+                .best_score
                 .map_or("-".to_string(), |q| format!("{:.2}", q.median));
             let wall = v
                 .wall_seconds
-                .map_or("-".to_string(), |q| format!("{:.2}", q.median * 1e3));
+                .map_or("-".to_string(), |q| format!("{:.2}", q.median * wall_scale));
             let report = v
                 .report_episodes
                 .map_or("not given".to_string(), |e| format!("{e} episodes"));
             out.push_str(&format!(
-                "| {} | {}/{} | {} | {} | {} | {} |\n",
-                v.label, v.solved, v.runs, episodes, best_q, wall, report
+                "| {} | {}/{} | {} | {} | {} | {} | {} |\n",
+                v.label, v.solved, v.runs, episodes, steps, best, wall, report
+            ));
+        }
+        for r in self.runs.iter().filter(|r| r.error.is_some()) {
+            out.push_str(&format!(
+                "\n{} seed {}: {}",
+                self.variants[r.variant].label,
+                r.seed,
+                r.error.as_deref().unwrap_or_default()
             ));
         }
         out

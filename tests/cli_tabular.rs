@@ -28,6 +28,8 @@ fn every_subcommand_has_help() {
         &["train-q"][..],
         &["evaluate"],
         &["sweep"],
+        &["compare"],
+        &["robustness"],
         &["bench", "env"],
     ] {
         cartpole()

@@ -69,6 +69,9 @@ pub struct Counters {
 #[serde(deny_unknown_fields)]
 pub struct EvalRecord {
     pub env_steps: u64,
+    /// Training episodes finished (absent in checkpoints written before it was recorded).
+    #[serde(default)]
+    pub episodes: u64,
     pub gradient_steps: u64,
     pub wall_seconds: f64,
     pub mean: f64,
@@ -83,6 +86,7 @@ impl EvalRecord {
     pub fn new(counters: Counters, wall_seconds: f64, s: &EvalSummary) -> EvalRecord {
         EvalRecord {
             env_steps: counters.env_steps,
+            episodes: counters.episodes,
             gradient_steps: counters.gradient_steps,
             wall_seconds,
             mean: s.mean,

@@ -492,6 +492,7 @@ fn evaluate_and_keep(
     let summary = eval::evaluate(
         &mut policy,
         config.env,
+        &crate::disturb::Disturbance::NONE,
         config.eval_episodes,
         config.eval_seed,
     );
@@ -660,9 +661,14 @@ pub struct SeedRow {
     pub env_steps: Option<u64>,
     pub gradient_steps: Option<u64>,
     pub wall_seconds: Option<f64>,
+    /// Training episodes finished by the solving evaluation.
+    pub episodes: Option<u64>,
     pub best_mean: Option<f64>,
     /// Why the run failed, if it did.
     pub error: Option<String>,
+    /// The return of every training episode (for learning curves; not printed).
+    #[serde(skip)]
+    pub episode_returns: Vec<f64>,
 }
 
 /// Many seeds of one configuration.
@@ -696,15 +702,21 @@ pub fn train_seeds(
             out: Some(out.join(format!("seed-{seed}"))),
             stop: None,
         };
-        let row = match train(config, seed, &options, &mut |_| {}) {
+        let mut returns = Vec::new();
+        let result = train(config, seed, &options, &mut |p| {
+            returns.push(p.episode_return)
+        });
+        let row = match result {
             Ok(r) => SeedRow {
                 seed,
                 solved: r.solved,
                 env_steps: r.solved_at.as_ref().map(|e| e.env_steps),
                 gradient_steps: r.solved_at.as_ref().map(|e| e.gradient_steps),
                 wall_seconds: r.solved_at.as_ref().map(|e| e.wall_seconds),
+                episodes: r.solved_at.as_ref().map(|e| e.episodes),
                 best_mean: r.best.as_ref().map(|e| e.mean),
                 error: None,
+                episode_returns: returns,
             },
             Err(e) => SeedRow {
                 seed,
@@ -712,8 +724,10 @@ pub fn train_seeds(
                 env_steps: None,
                 gradient_steps: None,
                 wall_seconds: None,
+                episodes: None,
                 best_mean: None,
                 error: Some(e.to_string()),
+                episode_returns: returns,
             },
         };
         on_done(&row);

@@ -81,12 +81,37 @@ impl VecCartPole {
     /// # Panics
     /// If `actions` does not have one action per lane (a caller's bug, not input).
     pub fn step(&mut self, actions: &[Action]) {
-        let n = self.len();
         assert_eq!(
             actions.len(),
-            n,
+            self.len(),
             "VecCartPole::step needs one action per lane"
         );
+        let magnitude = self.params.force_mag;
+        self.step_with(|i| {
+            if actions[i] == Action::Right {
+                magnitude
+            } else {
+                -magnitude
+            }
+        });
+    }
+
+    /// [`VecCartPole::step`] with an arbitrary horizontal force on each lane's cart (N), as
+    /// [`super::CartPole::step_force`] takes it: for disturbances.
+    ///
+    /// # Panics
+    /// If `forces` does not have one force per lane.
+    pub fn step_forces(&mut self, forces: &[f64]) {
+        assert_eq!(
+            forces.len(),
+            self.len(),
+            "VecCartPole::step_forces needs one force per lane"
+        );
+        self.step_with(|i| forces[i]);
+    }
+
+    #[inline(always)]
+    fn step_with(&mut self, force: impl Fn(usize) -> f64) {
         for ((s, c), theta) in self
             .sin
             .iter_mut()
@@ -98,20 +123,20 @@ impl VecCartPole {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2, checked just above.
-            unsafe { self.advance_lanes_avx2(actions) };
+            unsafe { self.advance_lanes_avx2(force) };
             return;
         }
-        self.advance_lanes(actions);
+        self.advance_lanes(force);
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn advance_lanes_avx2(&mut self, actions: &[Action]) {
-        self.advance_lanes(actions);
+    unsafe fn advance_lanes_avx2(&mut self, force: impl Fn(usize) -> f64) {
+        self.advance_lanes(force);
     }
 
     #[inline(always)]
-    fn advance_lanes(&mut self, actions: &[Action]) {
+    fn advance_lanes(&mut self, force: impl Fn(usize) -> f64) {
         let p = self.params;
         let limit = p.max_episode_steps.unwrap_or(u32::MAX);
         let n = self.len();
@@ -129,13 +154,8 @@ impl VecCartPole {
         );
         for i in 0..n {
             let running = status[i] == Status::Running;
-            let force = if actions[i] == Action::Right {
-                p.force_mag
-            } else {
-                -p.force_mag
-            };
             let old = [x[i], x_dot[i], theta[i], theta_dot[i]];
-            let new = advance(&p, &old, force, sin[i], cos[i]);
+            let new = advance(&p, &old, force(i), sin[i], cos[i]);
             let terminated = is_terminal(&p, &new);
             let count = steps[i] + u32::from(running);
             x[i] = if running { new[0] } else { old[0] };

@@ -1,0 +1,369 @@
+//! The report's comparison, measured: tabular Q-learning and the DQN trained over the same seeds,
+//! then every trained model evaluated greedily (optionally under a disturbance).
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::checkpoint::{QTableFile, load_model};
+use crate::disturb::Disturbance;
+use crate::dqn::config::DqnConfig;
+use crate::dqn::train::{TrainError, train_seeds};
+use crate::env::Params;
+use crate::eval::{self, EvalSummary};
+use crate::sweep::{Quartiles, SeedRange, parallel_map};
+use crate::tabular::{self, QConfig};
+
+/// What to compare and how to evaluate.
+#[derive(Debug, Clone)]
+pub struct CompareSpec {
+    pub q: QConfig,
+    pub dqn: DqnConfig,
+    pub seeds: SeedRange,
+    pub threads: usize,
+    /// Greedy episodes per trained model.
+    pub episodes: usize,
+    /// Evaluation episode `i` starts as `reset(seed = eval_seed + i)`.
+    pub eval_seed: u64,
+    pub disturbance: Disturbance,
+    /// The evaluation's physics for each learner (its training physics, possibly changed).
+    pub q_eval_params: Params,
+    pub dqn_eval_params: Params,
+    /// Where the trained models go: `q-learning/seed-N.json` and `dqn/seed-N/`.
+    pub out: PathBuf,
+}
+
+/// One trained model, evaluated.
+#[derive(Debug, Clone, Serialize)]
+pub struct SeedResult {
+    pub seed: u64,
+    pub solved: bool,
+    /// Training episodes and environment steps until the solving criterion was met.
+    pub episodes_to_solve: Option<u64>,
+    pub env_steps_to_solve: Option<u64>,
+    /// Wall seconds of training (to the solving point when solved, the whole run otherwise).
+    pub train_seconds: f64,
+    /// The trained model's greedy evaluation (`None` if it could not be trained or loaded).
+    pub eval: Option<EvalSummary>,
+    pub model: PathBuf,
+    pub error: Option<String>,
+    /// Return per training episode.
+    #[serde(skip)]
+    pub episode_returns: Vec<f64>,
+}
+
+/// One learner's row of the comparison table.
+#[derive(Debug, Clone, Serialize)]
+pub struct LearnerSummary {
+    pub learner: String,
+    pub runs: usize,
+    pub solved: usize,
+    /// Over the solved runs.
+    pub episodes_to_solve: Option<Quartiles>,
+    pub env_steps_to_solve: Option<Quartiles>,
+    /// Over all runs.
+    pub train_seconds: Option<Quartiles>,
+    /// Mean episode length over every evaluation episode of every model.
+    pub eval_mean: f64,
+    /// Standard deviation of episode length over every evaluation episode of every model.
+    pub eval_std: f64,
+    /// Share of all evaluation episodes reaching the step limit.
+    pub share_reaching_limit: f64,
+    /// Standard deviation across seeds of each model's mean episode length: the variance
+    /// between runs the report complained of.
+    pub across_seed_std: f64,
+    /// Quartiles across seeds of each model's mean episode length.
+    pub model_means: Option<Quartiles>,
+    pub seeds: Vec<SeedResult>,
+}
+
+/// A finished comparison.
+#[derive(Debug, Clone, Serialize)]
+pub struct CompareReport {
+    pub seeds: SeedRange,
+    pub threads: usize,
+    pub episodes: usize,
+    pub eval_seed: u64,
+    pub disturbance: Disturbance,
+    pub learners: Vec<LearnerSummary>,
+    pub wall_seconds: f64,
+}
+
+/// Trains both learners at every seed, saves the models under `spec.out`, and evaluates them.
+pub fn run(
+    spec: &CompareSpec,
+    on_done: &(dyn Fn(&str, u64) + Sync),
+) -> Result<CompareReport, TrainError> {
+    let start = std::time::Instant::now();
+    let seeds: Vec<u64> = spec.seeds.seeds().collect();
+    let q_dir = spec.out.join("q-learning");
+    std::fs::create_dir_all(&q_dir).map_err(|source| {
+        crate::checkpoint::CheckpointError::Write {
+            path: q_dir.clone(),
+            source,
+        }
+    })?;
+    let tabular_runs = parallel_map(&seeds, spec.threads, |&seed| {
+        let path = q_dir.join(format!("seed-{seed}.json"));
+        let outcome = tabular::train(&spec.q, seed, |_| {});
+        on_done("q-learning", seed);
+        match outcome {
+            Ok((mut table, result)) => {
+                let eval = eval::evaluate(
+                    &mut table,
+                    spec.q_eval_params,
+                    &spec.disturbance,
+                    spec.episodes,
+                    spec.eval_seed,
+                );
+                let returns = result
+                    .episode_lengths
+                    .iter()
+                    .map(|&l| f64::from(l))
+                    .collect();
+                let mut r = SeedResult {
+                    seed,
+                    solved: result.solved,
+                    episodes_to_solve: result.solved_after_episodes,
+                    env_steps_to_solve: result.solved_after_episodes.map(|e| {
+                        result.episode_lengths[..e as usize]
+                            .iter()
+                            .map(|&l| u64::from(l))
+                            .sum()
+                    }),
+                    train_seconds: result.wall_seconds,
+                    eval: Some(eval),
+                    model: path.clone(),
+                    error: None,
+                    episode_returns: returns,
+                };
+                if let Err(e) = QTableFile::new(seed, spec.q.clone(), result, table).save(&path) {
+                    r.error = Some(e.to_string());
+                }
+                r
+            }
+            Err(e) => failed(seed, path, e.to_string()),
+        }
+    });
+    let dqn_dir = spec.out.join("dqn");
+    let summary = train_seeds(&spec.dqn, spec.seeds, spec.threads, &dqn_dir, &|r| {
+        on_done("dqn", r.seed)
+    })?;
+    let dqn_runs = summary
+        .rows
+        .into_iter()
+        .map(|row| {
+            let best = dqn_dir.join(format!("seed-{}", row.seed)).join("best");
+            if let Some(e) = row.error {
+                return failed(row.seed, best, e);
+            }
+            let eval = load_model(&best).map(|mut m| {
+                eval::evaluate(
+                    m.policy.as_mut(),
+                    spec.dqn_eval_params,
+                    &spec.disturbance,
+                    spec.episodes,
+                    spec.eval_seed,
+                )
+            });
+            let (eval, error) = match eval {
+                Ok(e) => (Some(e), None),
+                Err(e) => (None, Some(e.to_string())),
+            };
+            SeedResult {
+                seed: row.seed,
+                solved: row.solved,
+                episodes_to_solve: row.episodes,
+                env_steps_to_solve: row.env_steps,
+                train_seconds: row.wall_seconds.unwrap_or(f64::NAN),
+                eval,
+                model: best,
+                error,
+                episode_returns: row.episode_returns,
+            }
+        })
+        .collect();
+    Ok(CompareReport {
+        seeds: spec.seeds,
+        threads: spec.threads,
+        episodes: spec.episodes,
+        eval_seed: spec.eval_seed,
+        disturbance: spec.disturbance,
+        learners: vec![
+            summarise("tabular Q-learning", tabular_runs),
+            summarise("DQN", dqn_runs),
+        ],
+        wall_seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+fn failed(seed: u64, model: PathBuf, error: String) -> SeedResult {
+    SeedResult {
+        seed,
+        solved: false,
+        episodes_to_solve: None,
+        env_steps_to_solve: None,
+        train_seconds: f64::NAN,
+        eval: None,
+        model,
+        error: Some(error),
+        episode_returns: Vec::new(),
+    }
+}
+
+fn summarise(learner: &str, seeds: Vec<SeedResult>) -> LearnerSummary {
+    let solved: Vec<&SeedResult> = seeds.iter().filter(|r| r.solved).collect();
+    let of = |v: Vec<f64>| Quartiles::of(&v);
+    let lengths: Vec<f64> = seeds
+        .iter()
+        .filter_map(|r| r.eval.as_ref())
+        .flat_map(|e| e.lengths.iter().map(|&l| f64::from(l)))
+        .collect();
+    let reached: f64 = seeds
+        .iter()
+        .filter_map(|r| r.eval.as_ref())
+        .map(|e| e.share_reaching_limit * e.episodes as f64)
+        .sum();
+    let means: Vec<f64> = seeds
+        .iter()
+        .filter_map(|r| r.eval.as_ref().map(|e| e.mean))
+        .collect();
+    let (eval_mean, eval_std) = mean_std(&lengths);
+    LearnerSummary {
+        learner: learner.to_string(),
+        runs: seeds.len(),
+        solved: solved.len(),
+        episodes_to_solve: of(solved
+            .iter()
+            .filter_map(|r| r.episodes_to_solve.map(|e| e as f64))
+            .collect()),
+        env_steps_to_solve: of(solved
+            .iter()
+            .filter_map(|r| r.env_steps_to_solve.map(|e| e as f64))
+            .collect()),
+        train_seconds: of(seeds
+            .iter()
+            .map(|r| r.train_seconds)
+            .filter(|s| s.is_finite())
+            .collect()),
+        eval_mean,
+        eval_std,
+        share_reaching_limit: reached / lengths.len().max(1) as f64,
+        across_seed_std: mean_std(&means).1,
+        model_means: of(means),
+        seeds,
+    }
+}
+
+/// Mean and population standard deviation (NaN for no values).
+fn mean_std(values: &[f64]) -> (f64, f64) {
+    if values.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+impl CompareReport {
+    /// The report's comparison table with measured values.
+    pub fn markdown(&self) -> String {
+        let iqr = |q: Option<Quartiles>, digits: usize| {
+            q.map_or("-".to_string(), |q| {
+                format!(
+                    "{:.*} [{:.*}-{:.*}]",
+                    digits, q.median, digits, q.q1, digits, q.q3
+                )
+            })
+        };
+        let mut out = format!(
+            "{} seeds ({}..{}), each trained model evaluated over {} greedy episodes from seed {}{}; {} threads, {:.1} s in all\n\n",
+            self.seeds.len(),
+            self.seeds.start,
+            self.seeds.end,
+            self.episodes,
+            self.eval_seed,
+            if self.disturbance == Disturbance::NONE {
+                String::new()
+            } else {
+                format!(" under {}", describe(&self.disturbance))
+            },
+            self.threads,
+            self.wall_seconds
+        );
+        out.push_str("| | tabular Q-learning | DQN |\n|---|---:|---:|\n");
+        let row = |name: &str, f: &dyn Fn(&LearnerSummary) -> String| {
+            let cells: Vec<String> = self.learners.iter().map(f).collect();
+            format!("| {name} | {} |\n", cells.join(" | "))
+        };
+        out.push_str(&row("runs solved", &|l| format!("{}/{}", l.solved, l.runs)));
+        out.push_str(&row("episodes to solve, median [IQR]", &|l| {
+            iqr(l.episodes_to_solve, 0)
+        }));
+        out.push_str(&row("environment steps to solve, median [IQR]", &|l| {
+            iqr(l.env_steps_to_solve, 0)
+        }));
+        out.push_str(&row("training wall s, median [IQR]", &|l| {
+            iqr(l.train_seconds, 2)
+        }));
+        out.push_str(&row("evaluation: mean episode length ± std", &|l| {
+            format!("{:.1} ± {:.1}", l.eval_mean, l.eval_std)
+        }));
+        out.push_str(&row("evaluation: episodes reaching 500", &|l| {
+            format!("{:.1}%", 100.0 * l.share_reaching_limit)
+        }));
+        out.push_str(&row("model mean length across seeds, median [IQR]", &|l| {
+            iqr(l.model_means, 1)
+        }));
+        out.push_str(&row("std of model mean length across seeds", &|l| {
+            format!("{:.1}", l.across_seed_std)
+        }));
+        for l in &self.learners {
+            for r in l.seeds.iter().filter(|r| r.error.is_some()) {
+                out.push_str(&format!(
+                    "\n{} seed {}: {}",
+                    l.learner,
+                    r.seed,
+                    r.error.as_deref().unwrap_or_default()
+                ));
+            }
+        }
+        out
+    }
+
+    /// Where the models of `learner` (0 tabular, 1 DQN) were saved.
+    pub fn model_paths(&self, learner: usize) -> Vec<&Path> {
+        self.learners[learner]
+            .seeds
+            .iter()
+            .map(|r| r.model.as_path())
+            .collect()
+    }
+}
+
+/// A disturbance in words.
+pub fn describe(d: &Disturbance) -> String {
+    let mut parts = Vec::new();
+    if d.pushes() {
+        parts.push(format!(
+            "pushes of {} N with probability {} per step",
+            d.push_force, d.push_probability
+        ));
+    }
+    if d.noisy() {
+        parts.push(format!(
+            "observation noise std [{}]",
+            d.obs_noise_std
+                .iter()
+                .map(|s| format!("{s:.4}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    if parts.is_empty() {
+        "no disturbance".to_string()
+    } else {
+        parts.join(" and ")
+    }
+}
