@@ -8,6 +8,29 @@
 use super::{Action, Observation, Params, State, Status, advance, is_terminal, sample_start};
 use crate::rng::{self, Rng};
 
+/// What a lane's cart is pushed with: an action (`±force_mag`) or a force in newtons.
+trait LaneForces: Copy {
+    fn newtons(self, force_mag: f64) -> f64;
+}
+
+impl LaneForces for Action {
+    #[inline(always)]
+    fn newtons(self, force_mag: f64) -> f64 {
+        if self == Action::Right {
+            force_mag
+        } else {
+            -force_mag
+        }
+    }
+}
+
+impl LaneForces for f64 {
+    #[inline(always)]
+    fn newtons(self, _: f64) -> f64 {
+        self
+    }
+}
+
 /// A batch of independent cart-poles sharing one parameter set.
 #[derive(Debug, Clone)]
 pub struct VecCartPole {
@@ -86,14 +109,7 @@ impl VecCartPole {
             self.len(),
             "VecCartPole::step needs one action per lane"
         );
-        let magnitude = self.params.force_mag;
-        self.step_with(|i| {
-            if actions[i] == Action::Right {
-                magnitude
-            } else {
-                -magnitude
-            }
-        });
+        self.step_with(actions);
     }
 
     /// [`VecCartPole::step`] with an arbitrary horizontal force on each lane's cart (N), as
@@ -107,11 +123,11 @@ impl VecCartPole {
             self.len(),
             "VecCartPole::step_forces needs one force per lane"
         );
-        self.step_with(|i| forces[i]);
+        self.step_with(forces);
     }
 
     #[inline(always)]
-    fn step_with(&mut self, force: impl Fn(usize) -> f64) {
+    fn step_with<F: LaneForces>(&mut self, forces: &[F]) {
         for ((s, c), theta) in self
             .sin
             .iter_mut()
@@ -123,20 +139,20 @@ impl VecCartPole {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2, checked just above.
-            unsafe { self.advance_lanes_avx2(force) };
+            unsafe { self.advance_lanes_avx2(forces) };
             return;
         }
-        self.advance_lanes(force);
+        self.advance_lanes(forces);
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn advance_lanes_avx2(&mut self, force: impl Fn(usize) -> f64) {
-        self.advance_lanes(force);
+    unsafe fn advance_lanes_avx2<F: LaneForces>(&mut self, forces: &[F]) {
+        self.advance_lanes(forces);
     }
 
     #[inline(always)]
-    fn advance_lanes(&mut self, force: impl Fn(usize) -> f64) {
+    fn advance_lanes<F: LaneForces>(&mut self, forces: &[F]) {
         let p = self.params;
         let limit = p.max_episode_steps.unwrap_or(u32::MAX);
         let n = self.len();
@@ -152,10 +168,13 @@ impl VecCartPole {
             &mut self.steps[..n],
             &mut self.status[..n],
         );
+        // Sliced to n in this function so the loop's indexing needs no bounds checks and
+        // vectorises.
+        let forces = &forces[..n];
         for i in 0..n {
             let running = status[i] == Status::Running;
             let old = [x[i], x_dot[i], theta[i], theta_dot[i]];
-            let new = advance(&p, &old, force(i), sin[i], cos[i]);
+            let new = advance(&p, &old, forces[i].newtons(p.force_mag), sin[i], cos[i]);
             let terminated = is_terminal(&p, &new);
             let count = steps[i] + u32::from(running);
             x[i] = if running { new[0] } else { old[0] };
