@@ -670,14 +670,12 @@ fn compare(args: CompareArgs) -> Result<()> {
     let dqn: DqnConfig = config::load_toml(&args.dqn_config)?;
     dqn.validate()
         .map_err(|e| anyhow::anyhow!("config '{}': {e}", args.dqn_config.display()))?;
-    let physics = args.disturbance.physics();
     if let Some(path) = &args.plot {
         // Fail before training, not after.
         plot::check_folder(path)?;
     }
     let spec = comparison::CompareSpec {
-        q_eval_params: physics.apply(q.env)?,
-        dqn_eval_params: physics.apply(dqn.env)?,
+        physics: args.disturbance.physics(),
         q,
         dqn,
         seeds: args.seeds,

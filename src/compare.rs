@@ -6,13 +6,24 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::checkpoint::{QTableFile, load_model};
-use crate::disturb::Disturbance;
+use crate::disturb::{Disturbance, PhysicsChange};
 use crate::dqn::config::DqnConfig;
 use crate::dqn::train::{TrainError, train_seeds};
 use crate::env::Params;
 use crate::eval::{self, EvalSummary};
 use crate::sweep::{Quartiles, SeedRange, parallel_map};
 use crate::tabular::{self, QConfig};
+
+/// A comparison that could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum CompareError {
+    #[error("evaluation setting: {0}")]
+    Setting(#[from] crate::disturb::DisturbanceError),
+    #[error(transparent)]
+    Train(#[from] TrainError),
+    #[error(transparent)]
+    Write(#[from] crate::checkpoint::CheckpointError),
+}
 
 /// What to compare and how to evaluate.
 #[derive(Debug, Clone)]
@@ -26,9 +37,8 @@ pub struct CompareSpec {
     /// Evaluation episode `i` starts as `reset(seed = eval_seed + i)`.
     pub eval_seed: u64,
     pub disturbance: Disturbance,
-    /// The evaluation's physics for each learner (its training physics, possibly changed).
-    pub q_eval_params: Params,
-    pub dqn_eval_params: Params,
+    /// Changes to each learner's training physics for the evaluation.
+    pub physics: PhysicsChange,
     /// Where the trained models go: `q-learning/seed-N.json` and `dqn/seed-N/`.
     pub out: PathBuf,
 }
@@ -85,16 +95,21 @@ pub struct CompareReport {
     pub episodes: usize,
     pub eval_seed: u64,
     pub disturbance: Disturbance,
+    pub physics: PhysicsChange,
     pub learners: Vec<LearnerSummary>,
     pub wall_seconds: f64,
 }
 
 /// Trains both learners at every seed, saves the models under `spec.out`, and evaluates them.
+/// The physics changes are checked before anything is trained.
 pub fn run(
     spec: &CompareSpec,
     on_done: &(dyn Fn(&str, u64) + Sync),
-) -> Result<CompareReport, TrainError> {
+) -> Result<CompareReport, CompareError> {
     let start = std::time::Instant::now();
+    let q_params: Params = spec.physics.apply(spec.q.env)?;
+    let dqn_params: Params = spec.physics.apply(spec.dqn.env)?;
+    spec.disturbance.validate()?;
     let seeds: Vec<u64> = spec.seeds.seeds().collect();
     let q_dir = spec.out.join("q-learning");
     std::fs::create_dir_all(&q_dir).map_err(|source| {
@@ -111,7 +126,7 @@ pub fn run(
             Ok((mut table, result)) => {
                 let eval = eval::evaluate(
                     &mut table,
-                    spec.q_eval_params,
+                    q_params,
                     &spec.disturbance,
                     spec.episodes,
                     spec.eval_seed,
@@ -160,7 +175,7 @@ pub fn run(
             let eval = load_model(&best).map(|mut m| {
                 eval::evaluate(
                     m.policy.as_mut(),
-                    spec.dqn_eval_params,
+                    dqn_params,
                     &spec.disturbance,
                     spec.episodes,
                     spec.eval_seed,
@@ -189,6 +204,7 @@ pub fn run(
         episodes: spec.episodes,
         eval_seed: spec.eval_seed,
         disturbance: spec.disturbance,
+        physics: spec.physics,
         learners: vec![
             summarise("tabular Q-learning", tabular_runs),
             summarise("DQN", dqn_runs),
@@ -284,10 +300,19 @@ impl CompareReport {
             self.seeds.end,
             self.episodes,
             self.eval_seed,
-            if self.disturbance == Disturbance::NONE {
-                String::new()
-            } else {
-                format!(" under {}", describe(&self.disturbance))
+            {
+                let mut conditions = Vec::new();
+                if self.disturbance != Disturbance::NONE {
+                    conditions.push(describe(&self.disturbance));
+                }
+                if self.physics != PhysicsChange::default() {
+                    conditions.push(format!("physics changed: {}", self.physics.describe()));
+                }
+                if conditions.is_empty() {
+                    String::new()
+                } else {
+                    format!(" under {}", conditions.join("; "))
+                }
             },
             self.threads,
             self.wall_seconds
@@ -305,7 +330,7 @@ impl CompareReport {
             iqr(l.env_steps_to_solve, 0)
         }));
         out.push_str(&row("training wall s, median [IQR]", &|l| {
-            iqr(l.train_seconds, 2)
+            iqr(l.train_seconds, 3)
         }));
         out.push_str(&row("evaluation: mean episode length ± std", &|l| {
             format!("{:.1} ± {:.1}", l.eval_mean, l.eval_std)

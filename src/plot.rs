@@ -250,17 +250,10 @@ pub fn robustness_curves(path: &Path, report: &robustness::Report) -> Result<(),
 /// The range of theta_dot the policy heatmap covers (rad/s, either side of 0).
 pub const HEATMAP_THETA_DOT: f64 = 2.0;
 
-/// A policy's greedy action over theta (to the termination angle either side) and theta_dot
-/// (within [`HEATMAP_THETA_DOT`]), with the cart at rest in the middle (x = x_dot = 0), on a
-/// `cells` x `cells` grid.
-pub fn policy_heatmap(
-    path: &Path,
-    policy: &mut dyn Policy,
-    params: &Params,
-    title: &str,
-    cells: usize,
-) -> Result<(), PlotError> {
-    let cells = cells.max(2);
+/// A policy's greedy actions on a `cells` x `cells` grid over theta (to the termination angle
+/// either side, along each row) and theta_dot (within [`HEATMAP_THETA_DOT`], row by row from
+/// the bottom), with the cart at rest in the middle (x = x_dot = 0); cell centres are sampled.
+pub fn policy_grid(policy: &mut dyn Policy, params: &Params, cells: usize) -> Vec<Action> {
     let theta_max = params.theta_threshold_radians;
     let centre = |i: usize, half: f64| -half + (i as f64 + 0.5) * 2.0 * half / cells as f64;
     let mut observations = Vec::with_capacity(4 * cells * cells);
@@ -273,7 +266,32 @@ pub fn policy_heatmap(
     }
     let mut actions = vec![Action::Left; cells * cells];
     policy.act_batch(&observations, &mut actions);
-    let degrees = theta_max.to_degrees();
+    actions
+}
+
+/// A row's runs of equal actions as `(first cell, cells, action)`.
+fn runs(row: &[Action]) -> Vec<(usize, usize, Action)> {
+    let mut out: Vec<(usize, usize, Action)> = Vec::new();
+    for (i, &a) in row.iter().enumerate() {
+        match out.last_mut() {
+            Some((_, len, last)) if *last == a => *len += 1,
+            _ => out.push((i, 1, a)),
+        }
+    }
+    out
+}
+
+/// The policy of [`policy_grid`] drawn as a heatmap, one rectangle per run of equal cells.
+pub fn policy_heatmap(
+    path: &Path,
+    policy: &mut dyn Policy,
+    params: &Params,
+    title: &str,
+    cells: usize,
+) -> Result<(), PlotError> {
+    let cells = cells.max(2);
+    let actions = policy_grid(policy, params, cells);
+    let degrees = params.theta_threshold_radians.to_degrees();
     write_svg(path, (620, 520), |root| {
         root.fill(&WHITE)?;
         let mut chart = ChartBuilder::on(&root)
@@ -296,12 +314,16 @@ pub fn policy_heatmap(
             Action::Left => PALETTE[0],
             Action::Right => PALETTE[1],
         };
-        chart.draw_series(actions.iter().enumerate().map(|(k, &a)| {
-            let (i, j) = ((k % cells) as f64, (k / cells) as f64);
-            let x0 = -degrees + i * dx;
-            let y0 = -HEATMAP_THETA_DOT + j * dy;
-            Rectangle::new([(x0, y0), (x0 + dx, y0 + dy)], colour(a).filled())
-        }))?;
+        for (j, row) in actions.chunks_exact(cells).enumerate() {
+            let y0 = -HEATMAP_THETA_DOT + j as f64 * dy;
+            chart.draw_series(runs(row).into_iter().map(|(i, len, a)| {
+                let x0 = -degrees + i as f64 * dx;
+                Rectangle::new(
+                    [(x0, y0), (x0 + len as f64 * dx, y0 + dy)],
+                    colour(a).filled(),
+                )
+            }))?;
+        }
         for a in [Action::Left, Action::Right] {
             let c = colour(a);
             chart
@@ -479,5 +501,48 @@ mod tests {
     fn smoothing_is_a_trailing_mean() {
         let b = band(&[vec![0.0, 10.0, 20.0]]);
         assert_eq!(b.iter().map(|x| x.0).collect::<Vec<_>>(), [0.0, 5.0, 10.0]);
+    }
+
+    struct Lean;
+    impl Policy for Lean {
+        fn act_batch(&mut self, obs: &[f32], actions: &mut [Action]) {
+            for (row, a) in obs.chunks_exact(4).zip(actions.iter_mut()) {
+                *a = if row[2] + 0.1 * row[3] > 0.0 {
+                    Action::Right
+                } else {
+                    Action::Left
+                };
+            }
+        }
+    }
+
+    #[test]
+    fn the_policy_grid_samples_theta_along_rows_and_theta_dot_up_columns() {
+        let p = Params::default();
+        let grid = policy_grid(&mut Lean, &p, 10);
+        assert_eq!(grid.len(), 100);
+        let half = p.theta_threshold_radians;
+        for j in 0..10 {
+            for i in 0..10 {
+                let theta = -half + (i as f64 + 0.5) * 2.0 * half / 10.0;
+                let theta_dot = -HEATMAP_THETA_DOT + (j as f64 + 0.5) * 0.4;
+                let want = if theta as f32 + 0.1 * theta_dot as f32 > 0.0 {
+                    Action::Right
+                } else {
+                    Action::Left
+                };
+                assert_eq!(grid[j * 10 + i], want, "cell ({i}, {j})");
+            }
+        }
+        // The bottom row (theta_dot = -1.8) pushes left until theta outweighs it.
+        assert_eq!(grid[0], Action::Left);
+        assert_eq!(grid[99], Action::Right);
+    }
+
+    #[test]
+    fn runs_cover_a_row_exactly() {
+        use Action::{Left as L, Right as R};
+        assert_eq!(runs(&[L, L, R, R, R, L]), [(0, 2, L), (2, 3, R), (5, 1, L)]);
+        assert_eq!(runs(&[R]), [(0, 1, R)]);
     }
 }

@@ -282,8 +282,8 @@ fn the_policy_heatmap_is_an_svg_for_both_kinds_of_model() {
         let svg = std::fs::read_to_string(&path).unwrap();
         assert!(svg.starts_with("<svg"));
         assert!(svg.contains("push left") && svg.contains("push right"));
-        // 20 x 20 cells and two legend swatches.
-        assert!(svg.matches("<rect").count() >= 400, "{}", svg.len());
+        // At least one run of cells per row of the 20 x 20 grid.
+        assert!(svg.matches("<rect").count() >= 20, "{svg}");
     }
     refused(
         &[
@@ -371,7 +371,15 @@ fn compare_trains_both_learners_saves_them_and_plots_learning_curves() {
 
     // The markdown table names both learners and every row.
     cartpole()
-        .args(["compare", "--seeds", "0..1", "--episodes", "5"])
+        .args([
+            "compare",
+            "--seeds",
+            "0..1",
+            "--episodes",
+            "5",
+            "--length",
+            "0.8",
+        ])
         .args(["--q-config", q.to_str().unwrap()])
         .args(["--dqn-config", dqn.to_str().unwrap()])
         .args(["--out", out.to_str().unwrap()])
