@@ -306,7 +306,7 @@ pub struct SweepArgs {
 pub enum BenchCommand {
     /// Environment steps per second: one environment on one core, and batched on all cores.
     Env(BenchEnvArgs),
-    /// Time of one gradient step and one greedy action, for 4-24-24-2 and 4-256-256-2, per backend.
+    /// Time of one gradient step and one greedy action, for 4-24-24-2, 4-64-64-2 (the default) and 4-256-256-2, per backend.
     Train(BenchTrainArgs),
 }
 
@@ -867,7 +867,7 @@ fn bench_env(args: BenchEnvArgs) -> Result<()> {
 fn bench_train(args: BenchTrainArgs) -> Result<()> {
     anyhow::ensure!(args.iters > 0, "--iters must be at least 1");
     let mut rows = Vec::new();
-    for hidden in [vec![24, 24], vec![256, 256]] {
+    for hidden in [vec![24, 24], vec![64, 64], vec![256, 256]] {
         for backend in Backend::ALL {
             let mut config = DqnConfig {
                 backend,

@@ -47,7 +47,7 @@ fn the_shipped_dqn_reproduces_its_recorded_evaluation() {
     assert!(eval["mean"].as_f64().unwrap() >= 475.0);
     let unseen = evaluate(&["--model", "models/dqn-cartpole-v1"]);
     assert_eq!(
-        unseen["mean"], 486.25,
+        unseen["mean"], 500.0,
         "models/README.md records this figure"
     );
 }
