@@ -255,7 +255,12 @@ pub struct RobustnessArgs {
     #[arg(long)]
     pub vary: Factor,
     /// The levels, comma-separated (newtons, probabilities, noise scales, metres, kg).
-    #[arg(long, value_delimiter = ',', required = true)]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        required = true,
+        allow_negative_numbers = true
+    )]
     pub levels: Vec<f64>,
     /// Greedy episodes per model and level.
     #[arg(long, default_value_t = 100)]

@@ -23,9 +23,11 @@ pub enum PlotError {
         "cannot write the plot '{path}': the folder '{folder}' does not exist; create it first"
     )]
     MissingFolder { path: PathBuf, folder: PathBuf },
+    #[error("cannot write the plot '{path}': '{folder}' is a file, not a folder")]
+    NotAFolder { path: PathBuf, folder: PathBuf },
     #[error("cannot draw the plot '{path}': {message}")]
     Draw { path: PathBuf, message: String },
-    #[error("cannot write the plot: {0}")]
+    #[error(transparent)]
     Write(#[from] CheckpointError),
     #[error("nothing to plot in '{path}': {reason}")]
     Empty { path: PathBuf, reason: String },
@@ -37,6 +39,12 @@ pub fn check_folder(path: &Path) -> Result<(), PlotError> {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
+    if folder.exists() && !folder.is_dir() {
+        return Err(PlotError::NotAFolder {
+            path: path.to_path_buf(),
+            folder,
+        });
+    }
     if !folder.is_dir() {
         return Err(PlotError::MissingFolder {
             path: path.to_path_buf(),
