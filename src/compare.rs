@@ -1,7 +1,7 @@
 //! The report's comparison, measured: tabular Q-learning and the DQN trained over the same seeds,
 //! then every trained model evaluated greedily (optionally under a disturbance).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::Serialize;
 
@@ -355,15 +355,6 @@ impl CompareReport {
             }
         }
         out
-    }
-
-    /// Where the models of `learner` (0 tabular, 1 DQN) were saved.
-    pub fn model_paths(&self, learner: usize) -> Vec<&Path> {
-        self.learners[learner]
-            .seeds
-            .iter()
-            .map(|r| r.model.as_path())
-            .collect()
     }
 }
 
