@@ -97,9 +97,11 @@ impl VecCartPole {
     /// state (and ignore their action) until [`VecCartPole::reset_done`] or a reset of the lane.
     ///
     /// The sines and cosines are computed lane by lane with the platform's libm (as the single
-    /// environment does); the rest of the step then runs over all lanes in one branch-free loop
-    /// that the compiler vectorises. Vector division and multiplication round exactly as scalar
-    /// ones do, so every lane stays bit-identical to [`super::CartPole`].
+    /// environment does); the rest of the step then runs over all lanes in one loop, compiled a
+    /// second time for AVX2. The compiler does not vectorise it (the AVX2 build is scalar
+    /// `vmulsd`/`vdivsd`, checked with objdump); the gain over single environments is the
+    /// independent lanes overlapping in the pipeline. The arithmetic is [`super::advance`], so
+    /// every lane stays bit-identical to [`super::CartPole`].
     ///
     /// # Panics
     /// If `actions` does not have one action per lane (a caller's bug, not input).
@@ -168,8 +170,7 @@ impl VecCartPole {
             &mut self.steps[..n],
             &mut self.status[..n],
         );
-        // Sliced to n in this function so the loop's indexing needs no bounds checks and
-        // vectorises.
+        // Sliced to n in this function so the loop's indexing needs no bounds checks.
         let forces = &forces[..n];
         for i in 0..n {
             let running = status[i] == Status::Running;
