@@ -170,13 +170,7 @@ impl DisturbanceArgs {
                     v.len()
                 )
             })?,
-            (None, Some(scale)) => {
-                anyhow::ensure!(
-                    scale.is_finite() && scale >= 0.0,
-                    "--obs-noise-scale {scale} is not a finite number of at least 0"
-                );
-                Disturbance::scaled_noise(scale)
-            }
+            (None, Some(scale)) => Disturbance::scaled_noise(scale)?,
             (None, None) => [0.0; 4],
         };
         let d = Disturbance {
@@ -652,7 +646,7 @@ fn print_eval(s: &EvalSummary, what: &str, d: &Disturbance, args: &EvaluateArgs)
         args.model.display(),
         s.episodes,
         args.seed,
-        comparison::describe(d)
+        d.describe()
     );
     println!(
         "  mean {:.2}  std {:.2}  min {}  max {}  reaching the limit {:.1}%",

@@ -140,12 +140,7 @@ pub fn run(
                     seed,
                     solved: result.solved,
                     episodes_to_solve: result.solved_after_episodes,
-                    env_steps_to_solve: result.solved_after_episodes.map(|e| {
-                        result.episode_lengths[..e as usize]
-                            .iter()
-                            .map(|&l| u64::from(l))
-                            .sum()
-                    }),
+                    env_steps_to_solve: result.steps_to_solve(),
                     train_seconds: result.wall_seconds,
                     eval: Some(eval),
                     model: path.clone(),
@@ -230,21 +225,11 @@ fn failed(seed: u64, model: PathBuf, error: String) -> SeedResult {
 fn summarise(learner: &str, seeds: Vec<SeedResult>) -> LearnerSummary {
     let solved: Vec<&SeedResult> = seeds.iter().filter(|r| r.solved).collect();
     let of = |v: Vec<f64>| Quartiles::of(&v);
-    let lengths: Vec<f64> = seeds
-        .iter()
-        .filter_map(|r| r.eval.as_ref())
-        .flat_map(|e| e.lengths.iter().map(|&l| f64::from(l)))
-        .collect();
-    let reached: f64 = seeds
-        .iter()
-        .filter_map(|r| r.eval.as_ref())
-        .map(|e| e.share_reaching_limit * e.episodes as f64)
-        .sum();
+    let pooled = EvalSummary::pooled(seeds.iter().filter_map(|r| r.eval.as_ref()));
     let means: Vec<f64> = seeds
         .iter()
         .filter_map(|r| r.eval.as_ref().map(|e| e.mean))
         .collect();
-    let (eval_mean, eval_std) = mean_std(&lengths);
     LearnerSummary {
         learner: learner.to_string(),
         runs: seeds.len(),
@@ -262,9 +247,22 @@ fn summarise(learner: &str, seeds: Vec<SeedResult>) -> LearnerSummary {
             .map(|r| r.train_seconds)
             .filter(|s| s.is_finite())
             .collect()),
-        eval_mean,
-        eval_std,
-        share_reaching_limit: reached / lengths.len().max(1) as f64,
+        // No model evaluated: say so with NaN rather than a mean of 0.
+        eval_mean: if pooled.episodes == 0 {
+            f64::NAN
+        } else {
+            pooled.mean
+        },
+        eval_std: if pooled.episodes == 0 {
+            f64::NAN
+        } else {
+            pooled.std
+        },
+        share_reaching_limit: if pooled.episodes == 0 {
+            f64::NAN
+        } else {
+            pooled.share_reaching_limit
+        },
         across_seed_std: mean_std(&means).1,
         model_means: of(means),
         seeds,
@@ -285,14 +283,7 @@ fn mean_std(values: &[f64]) -> (f64, f64) {
 impl CompareReport {
     /// The report's comparison table with measured values.
     pub fn markdown(&self) -> String {
-        let iqr = |q: Option<Quartiles>, digits: usize| {
-            q.map_or("-".to_string(), |q| {
-                format!(
-                    "{:.*} [{:.*}-{:.*}]",
-                    digits, q.median, digits, q.q1, digits, q.q3
-                )
-            })
-        };
+        let iqr = Quartiles::iqr;
         let mut out = format!(
             "{} seeds ({}..{}), each trained model evaluated over {} greedy episodes from seed {}{}; {} threads, {:.1} s in all\n\n",
             self.seeds.len(),
@@ -303,7 +294,7 @@ impl CompareReport {
             {
                 let mut conditions = Vec::new();
                 if self.disturbance != Disturbance::NONE {
-                    conditions.push(describe(&self.disturbance));
+                    conditions.push(self.disturbance.describe());
                 }
                 if self.physics != PhysicsChange::default() {
                     conditions.push(format!("physics changed: {}", self.physics.describe()));
@@ -355,31 +346,5 @@ impl CompareReport {
             }
         }
         out
-    }
-}
-
-/// A disturbance in words.
-pub fn describe(d: &Disturbance) -> String {
-    let mut parts = Vec::new();
-    if d.pushes() {
-        parts.push(format!(
-            "pushes of {} N with probability {} per step",
-            d.push_force, d.push_probability
-        ));
-    }
-    if d.noisy() {
-        parts.push(format!(
-            "observation noise std [{}]",
-            d.obs_noise_std
-                .iter()
-                .map(|s| format!("{s:.4}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ));
-    }
-    if parts.is_empty() {
-        "no disturbance".to_string()
-    } else {
-        parts.join(" and ")
     }
 }

@@ -51,6 +51,8 @@ pub enum DisturbanceError {
         "observation noise {value} for {dimension} is not a finite standard deviation of at least 0"
     )]
     Noise { dimension: &'static str, value: f64 },
+    #[error("observation noise scale {0} is not a finite number of at least 0")]
+    NoiseScale(f64),
     #[error(transparent)]
     Physics(#[from] ParamsError),
 }
@@ -65,9 +67,37 @@ impl Disturbance {
         obs_noise_std: [0.0; 4],
     };
 
-    /// Observation noise of `scale` times [`OBS_NOISE_REFERENCE`] in every dimension.
-    pub fn scaled_noise(scale: f64) -> [f64; 4] {
-        OBS_NOISE_REFERENCE.map(|r| scale * r)
+    /// Observation noise of `scale` times [`OBS_NOISE_REFERENCE`] in every dimension; the scale
+    /// must be a finite number of at least 0.
+    pub fn scaled_noise(scale: f64) -> Result<[f64; 4], DisturbanceError> {
+        if !(scale.is_finite() && scale >= 0.0) {
+            return Err(DisturbanceError::NoiseScale(scale));
+        }
+        Ok(OBS_NOISE_REFERENCE.map(|r| scale * r))
+    }
+
+    /// The disturbance in words.
+    pub fn describe(&self) -> String {
+        let mut parts = Vec::new();
+        if self.pushes() {
+            parts.push(format!(
+                "pushes of {} N with probability {} per step",
+                self.push_force, self.push_probability
+            ));
+        }
+        if self.noisy() {
+            let stds: Vec<String> = self
+                .obs_noise_std
+                .iter()
+                .map(|s| format!("{s:.4}"))
+                .collect();
+            parts.push(format!("observation noise std [{}]", stds.join(", ")));
+        }
+        if parts.is_empty() {
+            "no disturbance".to_string()
+        } else {
+            parts.join(" and ")
+        }
     }
 
     /// Checks every level.

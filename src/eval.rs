@@ -42,6 +42,16 @@ pub struct EvalSummary {
 }
 
 impl EvalSummary {
+    /// Several evaluations as one: every episode of every summary.
+    pub fn pooled<'a>(summaries: impl IntoIterator<Item = &'a EvalSummary>) -> EvalSummary {
+        let (mut lengths, mut reached) = (Vec::new(), 0);
+        for s in summaries {
+            lengths.extend_from_slice(&s.lengths);
+            reached += (s.share_reaching_limit * s.episodes as f64).round() as usize;
+        }
+        EvalSummary::from_episodes(lengths, reached)
+    }
+
     fn from_episodes(lengths: Vec<u32>, reached_limit: usize) -> EvalSummary {
         let n = lengths.len().max(1) as f64;
         let mean = lengths.iter().map(|&l| f64::from(l)).sum::<f64>() / n;
@@ -214,6 +224,20 @@ mod tests {
     }
 
     #[test]
+    fn pooled_summaries_count_every_episode_once() {
+        let a = EvalSummary::from_episodes(vec![500, 100], 1);
+        let b = EvalSummary::from_episodes(vec![500, 500, 300], 2);
+        let p = EvalSummary::pooled([&a, &b]);
+        assert_eq!(p.lengths, [500, 100, 500, 500, 300]);
+        assert_eq!(p.mean, 380.0);
+        assert_eq!(p.share_reaching_limit, 0.6);
+        assert_eq!(
+            p,
+            EvalSummary::from_episodes(vec![500, 100, 500, 500, 300], 3)
+        );
+    }
+
+    #[test]
     fn disturbances_that_cannot_act_change_nothing() {
         let plain = evaluate(&mut Balance, Params::default(), &Disturbance::NONE, 20, 5);
         let never = evaluate(&mut Balance, Params::default(), &pushed(0.0, 100.0), 20, 5);
@@ -238,7 +262,7 @@ mod tests {
             assert_eq!(alone.lengths[0], a.lengths[i], "episode {i}");
         }
         let noisy = Disturbance {
-            obs_noise_std: Disturbance::scaled_noise(0.5),
+            obs_noise_std: Disturbance::scaled_noise(0.5).unwrap(),
             ..Disturbance::NONE
         };
         let n = evaluate(&mut Balance, Params::default(), &noisy, 12, 40);

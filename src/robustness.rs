@@ -83,13 +83,7 @@ impl Factor {
                 }
             }
             Factor::ObsNoiseScale => {
-                if !(level.is_finite() && level >= 0.0) {
-                    return Err(DisturbanceError::Noise {
-                        dimension: "every dimension (scale)",
-                        value: level,
-                    });
-                }
-                s.disturbance.obs_noise_std = Disturbance::scaled_noise(level);
+                s.disturbance.obs_noise_std = Disturbance::scaled_noise(level)?
             }
             Factor::Length => physics.length = Some(level),
             Factor::Masspole => physics.masspole = Some(level),

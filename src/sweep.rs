@@ -225,12 +225,7 @@ fn train_one(variant: usize, config: &VariantConfig, seed: u64) -> RunOutcome {
                 seed,
                 solved: r.solved,
                 episodes_to_solve: r.solved_after_episodes,
-                env_steps_to_solve: r.solved_after_episodes.map(|e| {
-                    r.episode_lengths[..e as usize]
-                        .iter()
-                        .map(|&l| u64::from(l))
-                        .sum()
-                }),
+                env_steps_to_solve: r.steps_to_solve(),
                 best_score: r.best_q,
                 wall_seconds: r.wall_seconds,
                 error: None,
@@ -306,6 +301,16 @@ pub struct Quartiles {
 }
 
 impl Quartiles {
+    /// `median [q1-q3]` with `digits` decimals; `-` for none.
+    pub fn iqr(q: Option<Quartiles>, digits: usize) -> String {
+        q.map_or("-".to_string(), |q| {
+            format!(
+                "{:.*} [{:.*}-{:.*}]",
+                digits, q.median, digits, q.q1, digits, q.q3
+            )
+        })
+    }
+
     /// The quartiles of some values, or `None` when there are none.
     pub fn of(values: &[f64]) -> Option<Quartiles> {
         if values.is_empty() {
@@ -424,9 +429,7 @@ impl SweepReport {
         out.push_str(&format!("| configuration | solved | median episodes to solve [IQR] | median env steps to solve | {score} | median wall {wall_unit} to solve | report (one run) |\n"));
         out.push_str("|---|---:|---:|---:|---:|---:|---:|\n");
         for v in &self.variants {
-            let episodes = v.episodes_to_solve.map_or("-".to_string(), |q| {
-                format!("{:.0} [{:.0}-{:.0}]", q.median, q.q1, q.q3)
-            });
+            let episodes = Quartiles::iqr(v.episodes_to_solve, 0);
             let steps = v
                 .env_steps_to_solve
                 .map_or("-".to_string(), |q| format!("{:.0}", q.median));

@@ -774,14 +774,7 @@ impl SeedsSummary {
                 opt(r.best_mean.map(|v| format!("{v:.1}"))),
             ));
         }
-        let iqr = |q: Option<crate::sweep::Quartiles>, digits: usize| {
-            q.map_or("-".into(), |q| {
-                format!(
-                    "{:.*} [{:.*}-{:.*}]",
-                    digits, q.median, digits, q.q1, digits, q.q3
-                )
-            })
-        };
+        let iqr = crate::sweep::Quartiles::iqr;
         out.push_str(&format!(
             "\nsolved {}/{} seeds; median [IQR] over solved seeds: env steps {}, gradient steps {}, wall s {}; {} threads, {:.1} s in all\n",
             self.solved,

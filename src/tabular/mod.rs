@@ -235,6 +235,18 @@ pub struct QRunResult {
 }
 
 /// Trains a Q-table with the report's algorithm; `on_episode` sees every finished episode.
+impl QRunResult {
+    /// Environment steps taken until the solving criterion was met, if it was.
+    pub fn steps_to_solve(&self) -> Option<u64> {
+        self.solved_after_episodes.map(|e| {
+            self.episode_lengths[..e as usize]
+                .iter()
+                .map(|&l| u64::from(l))
+                .sum()
+        })
+    }
+}
+
 pub fn train(
     config: &QConfig,
     seed: u64,
