@@ -6,13 +6,25 @@ use std::time::Instant;
 use rand::Rng as _;
 use serde::Serialize;
 
-use crate::env::{Action, CartPole, Environment, Params, VecCartPole};
 use crate::rng;
+use crate::tasks::{Batch, Dynamics, Episode, Task, with_task};
 
-/// Gymnasium 1.4's single `CartPole-v1` on this kind of machine (steps per second).
-pub const GYMNASIUM_SINGLE_STEPS_PER_SEC: f64 = 166e3;
+/// The reference implementation's single-environment step rate on this kind of machine, with
+/// random actions (steps per second), measured by `scripts/reference_step_rates.py`.
+pub fn reference_single_steps_per_sec(task: &Task) -> f64 {
+    match task.name() {
+        "cartpole" => 166e3,
+        "acrobot" => ACROBOT_REFERENCE,
+        "mountain-car" => MOUNTAIN_CAR_REFERENCE,
+        _ => SWINGUP_REFERENCE,
+    }
+}
+
 /// Gymnasium's vectorized CartPole with 256 environments on this kind of machine.
 pub const GYMNASIUM_VECTOR_STEPS_PER_SEC: f64 = 5.9e6;
+const ACROBOT_REFERENCE: f64 = 0.0;
+const MOUNTAIN_CAR_REFERENCE: f64 = 0.0;
+const SWINGUP_REFERENCE: f64 = 0.0;
 
 /// How many steps were taken in how long.
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -38,7 +50,8 @@ impl Throughput {
     }
 }
 
-/// Random actions drawn 64 at a time from one generator output.
+/// Random actions: for two actions one bit of a generator output each (64 per output), for
+/// more an unbiased draw per action.
 struct RandomActions {
     rng: rng::Rng,
     bits: u64,
@@ -54,69 +67,88 @@ impl RandomActions {
         }
     }
 
-    #[inline]
-    fn next(&mut self) -> Action {
+    /// One of `count` actions (a constant of the task, so the branch folds away).
+    #[inline(always)]
+    fn next(&mut self, count: usize) -> usize {
+        if count != 2 {
+            return rng::below(&mut self.rng, count);
+        }
         if self.left == 0 {
             self.bits = self.rng.next_u64();
             self.left = 64;
         }
-        let action = Action::from_index((self.bits & 1) as usize);
+        let action = (self.bits & 1) as usize;
         self.bits >>= 1;
         self.left -= 1;
         action
     }
 }
 
-/// Steps one `CartPole` `steps` times with random actions, resetting each finished episode.
-pub fn env_single(params: Params, steps: u64, seed: u64) -> Throughput {
-    let mut env = CartPole::new(params, seed);
-    let mut actions = RandomActions::new(seed ^ 0x5eed);
-    let mut resets = 0;
-    let start = Instant::now();
-    for _ in 0..steps {
-        let result = env
-            .step(actions.next())
-            .expect("the episode is reset as soon as it ends");
-        if result.done() {
-            env.reset();
-            resets += 1;
+/// Steps one environment of `task` `steps` times with random actions, resetting each finished
+/// episode.
+pub fn env_single(task: &Task, steps: u64, seed: u64) -> Throughput {
+    fn run<D: Dynamics>(params: D, steps: u64, seed: u64) -> Throughput {
+        let mut env = Episode::new(params, seed);
+        let mut actions = RandomActions::new(seed ^ 0x5eed);
+        let mut resets = 0;
+        let start = Instant::now();
+        for _ in 0..steps {
+            let result = env
+                .step(actions.next(D::ACTION_NAMES.len()), 0.0)
+                .expect("the episode is reset as soon as it ends");
+            if result.done() {
+                env.reset();
+                resets += 1;
+            }
         }
+        Throughput::new(steps, resets, start.elapsed().as_secs_f64())
     }
-    Throughput::new(steps, resets, start.elapsed().as_secs_f64())
+    with_task!(task, p: D => run::<D>(*p, steps, seed))
 }
 
-/// Steps one `VecCartPole` of `lanes` lanes on each of `threads` threads, `steps_per_lane` times.
+/// Steps one batch of `lanes` lanes of `task` on each of `threads` threads, `steps_per_lane`
+/// times.
 pub fn env_batched(
-    params: Params,
+    task: &Task,
     threads: usize,
     lanes: usize,
     steps_per_lane: u64,
     seed: u64,
 ) -> Throughput {
-    let start = Instant::now();
-    let resets: u64 = std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..threads)
-            .map(|t| {
-                scope.spawn(move || {
-                    let first = seed + (t * lanes) as u64;
-                    let mut batch = VecCartPole::new(params, first..first + lanes as u64);
-                    let mut random = RandomActions::new(first ^ 0x5eed);
-                    let mut actions = vec![Action::Left; lanes];
-                    let mut resets = 0u64;
-                    for _ in 0..steps_per_lane {
-                        actions.iter_mut().for_each(|a| *a = random.next());
-                        batch.step(&actions);
-                        resets += batch.reset_done() as u64;
-                    }
-                    resets
+    fn run<D: Dynamics>(
+        params: D,
+        threads: usize,
+        lanes: usize,
+        steps_per_lane: u64,
+        seed: u64,
+    ) -> Throughput {
+        let start = Instant::now();
+        let resets: u64 = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..threads)
+                .map(|t| {
+                    scope.spawn(move || {
+                        let first = seed + (t * lanes) as u64;
+                        let mut batch = Batch::new(params, first..first + lanes as u64);
+                        let mut random = RandomActions::new(first ^ 0x5eed);
+                        let mut actions = vec![0usize; lanes];
+                        let mut resets = 0u64;
+                        for _ in 0..steps_per_lane {
+                            let count = D::ACTION_NAMES.len();
+                            actions.iter_mut().for_each(|a| *a = random.next(count));
+                            batch.step(&actions, None);
+                            resets += batch.reset_done() as u64;
+                        }
+                        resets
+                    })
                 })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("benchmark thread panicked"))
-            .sum()
-    });
-    let steps = (threads * lanes) as u64 * steps_per_lane;
-    Throughput::new(steps, resets, start.elapsed().as_secs_f64())
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("benchmark thread panicked"))
+                .sum()
+        });
+        let steps = (threads * lanes) as u64 * steps_per_lane;
+        Throughput::new(steps, resets, start.elapsed().as_secs_f64())
+    }
+    with_task!(task, p: D => run::<D>(*p, threads, lanes, steps_per_lane, seed))
 }

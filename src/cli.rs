@@ -8,18 +8,22 @@ use clap::{Args, Parser, Subcommand};
 
 use std::path::{Path, PathBuf};
 
-use cartpole_rl::checkpoint::{self, QTableFile};
-use cartpole_rl::disturb::{Disturbance, PhysicsChange};
-use cartpole_rl::dqn::config::{Backend, DqnConfig};
-use cartpole_rl::dqn::train::{self as dqn_train, Progress, TrainOptions, TrainReport};
-use cartpole_rl::env::Params;
+use cartpole_rl::eval::disturb::{Disturbance, PhysicsChange};
 use cartpole_rl::eval::{self, EvalSummary};
-use cartpole_rl::robustness::{self as robust, Factor};
-use cartpole_rl::sweep::{self, SeedRange, Sweep};
-use cartpole_rl::tabular::{self, QConfig};
-use cartpole_rl::{bench, compare as comparison, config, plot, render};
+use cartpole_rl::experiments::compare as comparison;
+use cartpole_rl::experiments::robustness::{self as robust, Factor};
+use cartpole_rl::experiments::sweep::{self, Sweep};
+use cartpole_rl::learners::dqn::config::{Backend, DqnConfig};
+use cartpole_rl::learners::dqn::train::{self as dqn_train, Progress, TrainOptions, TrainReport};
+use cartpole_rl::learners::tabular::{self, QConfig, QTableFile};
+use cartpole_rl::learners::{self, LoadedModel};
+use cartpole_rl::report::{plot, render};
+use cartpole_rl::stats::SeedRange;
+use cartpole_rl::tasks::{Status, Task};
+use cartpole_rl::{bench, config};
 
-/// Balance a pole on a cart with tabular Q-learning and a Burn DQN, on a Gymnasium-exact CartPole-v1.
+/// Learn the classic-control tasks (CartPole-v1, Acrobot-v1, MountainCar-v0, the cart-pole
+/// swing-up), each exact to its reference, with tabular Q-learning and a Burn DQN.
 #[derive(Debug, Parser)]
 #[command(name = "cartpole", version, about, long_about = None)]
 pub struct Cli {
@@ -33,7 +37,7 @@ pub enum Command {
     TrainQ(TrainQArgs),
     /// Train a DQN on Burn, checkpointing best and last weights; --seeds trains many in parallel.
     TrainDqn(TrainDqnArgs),
-    /// Run a saved model's greedy policy and summarise the episode lengths.
+    /// Run a saved model's greedy policy on its task and summarise the returns.
     Evaluate(EvaluateArgs),
     /// Run a grid of configurations over many seeds in parallel and print a markdown table.
     Sweep(SweepArgs),
@@ -41,18 +45,24 @@ pub enum Command {
     Compare(CompareArgs),
     /// Success rate of saved models as one disturbance grows.
     Robustness(RobustnessArgs),
-    /// Draw a saved model's greedy policy as a heatmap over theta and theta_dot (SVG).
+    /// Draw a saved model's greedy policy as a map over two observed values (SVG).
     PlotPolicy(PlotPolicyArgs),
     /// Measure throughput.
     #[command(subcommand)]
     Bench(BenchCommand),
 }
 
+/// The `--env` help, shared by every command that trains.
+const ENV_HELP: &str = "The task: cartpole, acrobot, mountain-car or cartpole-swingup [default: the config's, and without --config cartpole]";
+
 #[derive(Debug, Args)]
 pub struct TrainQArgs {
-    /// TOML config (missing keys take the report's best settings).
-    #[arg(long, default_value = "configs/qlearning.toml")]
-    pub config: PathBuf,
+    /// TOML config (missing keys take the report's best settings) [default:
+    /// configs/qlearning.toml, or configs/qlearning-ENV.toml with --env].
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    #[arg(long, help = ENV_HELP)]
+    pub env: Option<Task>,
     /// Seed for start states and exploration.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -66,9 +76,12 @@ pub struct TrainQArgs {
 
 #[derive(Debug, Args)]
 pub struct TrainDqnArgs {
-    /// TOML config (missing keys take the project's defaults) [default: configs/dqn.toml].
+    /// TOML config (missing keys take the project's defaults) [default: configs/dqn.toml, or
+    /// configs/dqn-ENV.toml with --env].
     #[arg(long)]
     pub config: Option<PathBuf>,
+    #[arg(long, help = ENV_HELP, conflicts_with = "resume")]
+    pub env: Option<Task>,
     /// Seed for weights, start states, exploration and replay sampling.
     #[arg(long, default_value_t = 0, conflicts_with = "seeds")]
     pub seed: u64,
@@ -97,7 +110,8 @@ pub struct TrainDqnArgs {
 
 #[derive(Debug, Args)]
 pub struct EvaluateArgs {
-    /// A Q-table file or a DQN checkpoint (folder or its metadata file).
+    /// A Q-table file or a DQN checkpoint (folder or its metadata file); the task is the one it
+    /// was trained on.
     #[arg(long)]
     pub model: PathBuf,
     /// Greedy episodes to run.
@@ -111,9 +125,9 @@ pub struct EvaluateArgs {
     /// Animate the episode seeded SEED in the terminal before the evaluation.
     #[arg(long, conflicts_with = "json")]
     pub render: bool,
-    /// Frames per second of --render (50 is real time; 0 draws as fast as possible).
-    #[arg(long, default_value_t = 50.0)]
-    pub fps: f64,
+    /// Frames per second of --render (default: real time; 0 draws as fast as possible).
+    #[arg(long)]
+    pub fps: Option<f64>,
     /// Write the episode seeded SEED as an animated GIF to this file.
     #[arg(long, value_name = "FILE.gif")]
     pub animate: Option<PathBuf>,
@@ -128,57 +142,74 @@ pub struct EvaluateArgs {
 /// Disturbances of an evaluation: random pushes, observation noise, changed physics.
 #[derive(Debug, Clone, Args)]
 pub struct DisturbanceArgs {
-    /// Chance per step of a random push on the cart, 0 to 1 (with --push-force).
+    /// Chance per step of a random push on the cart, 0 to 1 (with --push-force; CartPole and
+    /// the swing-up).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub push_probability: f64,
     /// Force of each push in newtons, in a random direction (with --push-probability).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub push_force: f64,
-    /// Standard deviation of Gaussian noise on each observed value: X,X_DOT,THETA,THETA_DOT.
+    /// Standard deviation of Gaussian noise on each observed value, comma-separated in the
+    /// task's observation order (CartPole: x, x_dot, theta, theta_dot).
     #[arg(
         long,
         value_delimiter = ',',
-        value_name = "SX,SXD,ST,STD",
+        value_name = "STD,...",
         conflicts_with = "obs_noise_scale",
         allow_negative_numbers = true
     )]
     pub obs_noise: Option<Vec<f64>>,
-    /// Observation noise as a multiple of 2.4 m, 0.5 m/s, 24 degrees, 50 degrees/s.
+    /// Observation noise as a multiple of the task's reference scale (CartPole: 2.4 m, 0.5 m/s,
+    /// 24 degrees, 50 degrees/s).
     #[arg(long, value_name = "SCALE", allow_negative_numbers = true)]
     pub obs_noise_scale: Option<f64>,
-    /// Half the pole's length in metres (Gymnasium's `length`, default 0.5).
+    /// Acrobot's torque noise: a torque uniform in (-MAX, MAX) added to every action, drawn from
+    /// the environment's generator as Gymnasium draws it (`torque_noise_max`).
+    #[arg(long, value_name = "MAX", allow_negative_numbers = true)]
+    pub torque_noise: Option<f64>,
+    /// CartPole: half the pole's length in metres (Gymnasium's `length`, default 0.5).
     #[arg(long, allow_negative_numbers = true)]
     pub length: Option<f64>,
-    /// Pole mass in kg (default 0.1).
+    /// CartPole: pole mass in kg (default 0.1).
     #[arg(long, allow_negative_numbers = true)]
     pub masspole: Option<f64>,
-    /// Cart mass in kg (default 1.0).
+    /// CartPole: cart mass in kg (default 1.0).
     #[arg(long, allow_negative_numbers = true)]
     pub masscart: Option<f64>,
-    /// Force of one action in newtons (default 10).
+    /// CartPole and the swing-up: force of one action in newtons (default 10).
     #[arg(long, allow_negative_numbers = true)]
     pub force_mag: Option<f64>,
+    /// Any parameter of the task by its reference name, NAME=VALUE (repeatable), e.g.
+    /// link_mass_2=1.5 or gravity=0.003.
+    #[arg(long = "param", value_name = "NAME=VALUE", value_parser = parse_param)]
+    pub params: Vec<(String, f64)>,
+}
+
+fn parse_param(s: &str) -> Result<(String, f64), String> {
+    let (name, value) = s
+        .split_once('=')
+        .ok_or_else(|| format!("'{s}' is not NAME=VALUE (for example gravity=0.003)"))?;
+    let value: f64 = value
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{value}' in '{s}' is not a number"))?;
+    Ok((name.trim().to_string(), value))
 }
 
 impl DisturbanceArgs {
-    /// The pushes and noise, checked.
-    fn disturbance(&self) -> Result<Disturbance> {
+    /// The pushes and noise for `task`, checked against it.
+    fn disturbance(&self, task: &Task) -> Result<Disturbance> {
         let obs_noise_std = match (&self.obs_noise, self.obs_noise_scale) {
-            (Some(v), _) => <[f64; 4]>::try_from(v.as_slice()).map_err(|_| {
-                anyhow::anyhow!(
-                    "--obs-noise takes 4 comma-separated standard deviations (x, x_dot, theta, theta_dot), got {}",
-                    v.len()
-                )
-            })?,
-            (None, Some(scale)) => Disturbance::scaled_noise(scale)?,
-            (None, None) => [0.0; 4],
+            (Some(v), _) => v.clone(),
+            (None, Some(scale)) => Disturbance::scaled_noise(task, scale)?,
+            (None, None) => Vec::new(),
         };
         let d = Disturbance {
             push_probability: self.push_probability,
             push_force: self.push_force,
             obs_noise_std,
         };
-        d.validate()?;
+        d.validate(task)?;
         Ok(d)
     }
 
@@ -192,14 +223,21 @@ impl DisturbanceArgs {
         Ok(())
     }
 
-    /// The physics changes.
+    /// The physics changes, in the order of the flags' help.
     fn physics(&self) -> PhysicsChange {
-        PhysicsChange {
-            length: self.length,
-            masspole: self.masspole,
-            masscart: self.masscart,
-            force_mag: self.force_mag,
-        }
+        let named = [
+            ("torque_noise_max", self.torque_noise),
+            ("length", self.length),
+            ("masspole", self.masspole),
+            ("masscart", self.masscart),
+            ("force_mag", self.force_mag),
+        ];
+        let mut changes: Vec<(String, f64)> = named
+            .into_iter()
+            .filter_map(|(n, v)| v.map(|v| (n.to_string(), v)))
+            .collect();
+        changes.extend(self.params.iter().cloned());
+        PhysicsChange(changes)
     }
 }
 
@@ -208,12 +246,14 @@ pub struct CompareArgs {
     /// Seeds to train both learners at, START..END.
     #[arg(long, default_value = "0..10")]
     pub seeds: SeedRange,
-    /// Tabular config (default: the report's best settings).
-    #[arg(long, default_value = "configs/qlearning.toml")]
-    pub q_config: PathBuf,
-    /// DQN config.
-    #[arg(long, default_value = "configs/dqn.toml")]
-    pub dqn_config: PathBuf,
+    #[arg(long, help = ENV_HELP)]
+    pub env: Option<Task>,
+    /// Tabular config [default: configs/qlearning.toml, or configs/qlearning-ENV.toml].
+    #[arg(long)]
+    pub q_config: Option<PathBuf>,
+    /// DQN config [default: configs/dqn.toml, or configs/dqn-ENV.toml].
+    #[arg(long)]
+    pub dqn_config: Option<PathBuf>,
     /// Where the trained models go (q-learning/seed-N.json, dqn/seed-N/).
     #[arg(long, default_value = "runs/compare")]
     pub out: PathBuf,
@@ -244,8 +284,8 @@ pub struct RobustnessArgs {
     /// A name for each model, in order (default: the file or folder name).
     #[arg(long)]
     pub label: Vec<String>,
-    /// What to vary: push-force, push-probability, obs-noise-scale, length, masspole, masscart,
-    /// force-mag.
+    /// What to vary: push-force, push-probability, obs-noise-scale, torque-noise, or any
+    /// parameter of the models' task (length, masspole, masscart, force-mag, link_mass_2, ...).
     #[arg(long)]
     pub vary: Factor,
     /// The levels, comma-separated (newtons, probabilities, noise scales, metres, kg).
@@ -284,6 +324,12 @@ pub struct PlotPolicyArgs {
     /// Grid cells along each axis.
     #[arg(long, default_value_t = 80)]
     pub cells: usize,
+    /// The observed value on the x axis, by name (default: the task's; CartPole: theta).
+    #[arg(long)]
+    pub x: Option<String>,
+    /// The observed value on the y axis, by name (default: the task's; CartPole: theta_dot).
+    #[arg(long)]
+    pub y: Option<String>,
 }
 
 #[derive(Debug, Args)]
@@ -303,7 +349,8 @@ pub struct SweepArgs {
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
-    /// Environment steps per second: one environment on one core, and batched on all cores.
+    /// Environment steps per second of every task (or --env's): one environment on one core,
+    /// and batched on all cores.
     Env(BenchEnvArgs),
     /// Time of one gradient step and one greedy action, for 4-24-24-2, 4-64-64-2 (the default) and 4-256-256-2, per backend.
     Train(BenchTrainArgs),
@@ -324,6 +371,9 @@ pub struct BenchTrainArgs {
 
 #[derive(Debug, Args)]
 pub struct BenchEnvArgs {
+    /// Only this task [default: every task].
+    #[arg(long)]
+    pub env: Option<Task>,
     /// Steps for the single-environment measurement.
     #[arg(long, default_value_t = 50_000_000)]
     pub steps: u64,
@@ -375,8 +425,54 @@ fn progress_bar(len: u64, template: &str) -> indicatif::ProgressBar {
     bar
 }
 
-fn load_q_config(path: &Path) -> Result<QConfig> {
+/// Which learner a config file is for: its default file name stem.
+#[derive(Debug, Clone, Copy)]
+enum ConfigKind {
+    QLearning,
+    Dqn,
+}
+
+impl ConfigKind {
+    fn stem(self) -> &'static str {
+        match self {
+            ConfigKind::QLearning => "qlearning",
+            ConfigKind::Dqn => "dqn",
+        }
+    }
+
+    /// The shipped config of this learner for `task` (CartPole's has no suffix).
+    fn default_path(self, task: Option<&Task>) -> PathBuf {
+        match task.map(Task::name) {
+            None | Some("cartpole") => PathBuf::from(format!("configs/{}.toml", self.stem())),
+            Some(name) => PathBuf::from(format!("configs/{}-{name}.toml", self.stem())),
+        }
+    }
+}
+
+/// The config file to read: the one given, or the learner's shipped config for `--env`.
+fn config_path(given: Option<&Path>, kind: ConfigKind, env: Option<&Task>) -> PathBuf {
+    given.map_or_else(|| kind.default_path(env), Path::to_path_buf)
+}
+
+/// Refuses a config whose task is not the one `--env` names.
+fn check_env(config_task: &Task, env: Option<&Task>, path: &Path, kind: ConfigKind) -> Result<()> {
+    if let Some(env) = env {
+        anyhow::ensure!(
+            env.name() == config_task.name(),
+            "config '{}' trains on {} but --env says {}; drop --env, or use a config of {} (such as {})",
+            path.display(),
+            config_task.name(),
+            env.name(),
+            env.name(),
+            kind.default_path(Some(env)).display()
+        );
+    }
+    Ok(())
+}
+
+fn load_q_config(path: &Path, env: Option<&Task>) -> Result<QConfig> {
     let config: QConfig = config::load_toml(path)?;
+    check_env(&config.env, env, path, ConfigKind::QLearning)?;
     config
         .validate()
         .with_context(|| format!("config '{}'", path.display()))?;
@@ -384,14 +480,19 @@ fn load_q_config(path: &Path) -> Result<QConfig> {
 }
 
 fn train_q(args: TrainQArgs) -> Result<()> {
-    let config = load_q_config(&args.config)?;
+    let path = config_path(
+        args.config.as_deref(),
+        ConfigKind::QLearning,
+        args.env.as_ref(),
+    );
+    let config = load_q_config(&path, args.env.as_ref())?;
     let bar = progress_bar(config.max_episodes, "{bar:30} episode {pos}/{len} {msg}");
     let (table, result) = tabular::train(&config, args.seed, |e| {
         bar.set_position(e.episode + 1);
         if e.episode % 16 == 0 {
             bar.set_message(format!(
-                "length {} streak {} epsilon {:.3}",
-                e.length, e.streak, e.exploration
+                "return {:.0} streak {} epsilon {:.3}",
+                e.episode_return, e.streak, e.exploration
             ));
         }
     })?;
@@ -402,19 +503,24 @@ fn train_q(args: TrainQArgs) -> Result<()> {
     if args.json {
         let mut out = serde_json::to_value(r).context("serialising results")?;
         out["seed"] = args.seed.into();
+        out["env"] = file.config.env.name().into();
         out["out"] = args.out.display().to_string().into();
-        out.as_object_mut().map(|o| o.remove("episode_lengths"));
+        if let Some(o) = out.as_object_mut() {
+            o.remove("episode_lengths");
+            o.remove("episode_returns");
+        }
         return print_json(&out);
     }
+    let env = file.config.env.name();
     match r.solved_after_episodes {
         Some(e) => println!(
-            "solved after {e} episodes ({} steps) in {:.1} ms; best Q {:.4}",
+            "{env}: solved after {e} episodes ({} steps) in {:.1} ms; best Q {:.4}",
             r.steps,
             r.wall_seconds * 1e3,
             r.best_q
         ),
         None => println!(
-            "not solved in {} episodes ({} steps, {:.1} ms); best Q {:.4}",
+            "{env}: not solved in {} episodes ({} steps, {:.1} ms); best Q {:.4}",
             r.episodes,
             r.steps,
             r.wall_seconds * 1e3,
@@ -425,12 +531,15 @@ fn train_q(args: TrainQArgs) -> Result<()> {
     Ok(())
 }
 
+fn load_dqn_file(path: &Path, env: Option<&Task>) -> Result<DqnConfig> {
+    let config: DqnConfig = config::load_toml(path)?;
+    check_env(&config.env, env, path, ConfigKind::Dqn)?;
+    Ok(config)
+}
+
 fn load_dqn_config(args: &TrainDqnArgs) -> Result<DqnConfig> {
-    let path = args
-        .config
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("configs/dqn.toml"));
-    let mut config: DqnConfig = config::load_toml(&path)?;
+    let path = config_path(args.config.as_deref(), ConfigKind::Dqn, args.env.as_ref());
+    let mut config = load_dqn_file(&path, args.env.as_ref())?;
     if let Some(b) = args.backend {
         config.backend = b;
     }
@@ -491,7 +600,8 @@ fn train_dqn(args: TrainDqnArgs) -> Result<()> {
         None => {
             let config = load_dqn_config(&args)?;
             eprintln!(
-                "train-dqn: seed {} backend {} {}",
+                "train-dqn: {} seed {} backend {} {}",
+                config.env.name(),
                 args.seed,
                 config.backend.name(),
                 serde_json::to_string(&config)?
@@ -513,13 +623,20 @@ fn train_dqn(args: TrainDqnArgs) -> Result<()> {
 
 fn print_train_report(config: &DqnConfig, r: &TrainReport) {
     let c = r.counters;
-    match &r.solved_at {
-        Some(e) => println!(
-            "solved: evaluation mean {:.1} >= {} after {} environment steps, {} gradient steps, {:.2} s",
-            e.mean, config.eval_threshold, e.env_steps, e.gradient_steps, e.wall_seconds
+    let env = config.env.name();
+    match (&r.solved_at, config.solved_threshold()) {
+        (Some(e), Some(threshold)) => println!(
+            "{env}: solved: evaluation mean {:.1} >= {threshold} after {} environment steps, {} gradient steps, {:.2} s",
+            e.mean, e.env_steps, e.gradient_steps, e.wall_seconds
         ),
-        None if r.interrupted => println!("interrupted after {} environment steps", c.env_steps),
-        None => println!("not solved within {} environment steps", c.env_steps),
+        _ if r.interrupted => {
+            println!("{env}: interrupted after {} environment steps", c.env_steps)
+        }
+        (_, None) => println!(
+            "{env}: trained for {} environment steps (the task has no reward threshold, so the whole budget is used)",
+            c.env_steps
+        ),
+        _ => println!("{env}: not solved within {} environment steps", c.env_steps),
     }
     if let Some(b) = &r.best {
         println!(
@@ -545,7 +662,7 @@ fn train_dqn_seeds(args: &TrainDqnArgs, seeds: SeedRange) -> Result<()> {
     let threads = args.threads.unwrap_or_else(available_threads);
     anyhow::ensure!(threads > 0, "--threads must be at least 1");
     let bar = progress_bar(seeds.len() as u64, "{bar:30} seed {pos}/{len} {msg}");
-    let summary = cartpole_rl::dqn::train::train_seeds(&config, seeds, threads, &args.out, &|r| {
+    let summary = dqn_train::train_seeds(&config, seeds, threads, &args.out, &|r| {
         bar.inc(1);
         bar.set_message(format!("seed {} solved {}", r.seed, r.solved));
     })?;
@@ -557,51 +674,66 @@ fn train_dqn_seeds(args: &TrainDqnArgs, seeds: SeedRange) -> Result<()> {
     Ok(())
 }
 
+/// A model and the task it is evaluated on: its own, with the physics changes made.
+fn model_and_task(path: &Path, d: &DisturbanceArgs) -> Result<(LoadedModel, Task)> {
+    let model = learners::load_model(path)?;
+    let task = d.physics().apply(&model.task)?;
+    model.check_task(&task, path)?;
+    Ok((model, task))
+}
+
 fn evaluate(args: EvaluateArgs) -> Result<()> {
     anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
-    anyhow::ensure!(
-        args.fps.is_finite() && args.fps >= 0.0,
-        "--fps must be a number of at least 0"
-    );
+    if let Some(fps) = args.fps {
+        anyhow::ensure!(
+            fps.is_finite() && fps >= 0.0,
+            "--fps must be a number of at least 0"
+        );
+    }
     anyhow::ensure!(args.frame_every > 0, "--frame-every must be at least 1");
     args.disturbance.check_pushes()?;
-    let disturbance = args.disturbance.disturbance()?;
-    let mut model = checkpoint::load_model(&args.model)?;
-    let params = args.disturbance.physics().apply(model.params)?;
+    let (mut model, task) = model_and_task(&args.model, &args.disturbance)?;
+    let disturbance = args.disturbance.disturbance(&task)?;
+    if let Some(path) = &args.animate {
+        plot::check_folder(path)?;
+    }
     if args.render || args.animate.is_some() {
-        let t = eval::rollout(model.policy.as_mut(), params, &disturbance, args.seed);
+        let t = eval::rollout(model.policy.as_mut(), &task, &disturbance, args.seed);
         if let Some(path) = &args.animate {
-            plot::episode_gif(path, &params, &t, args.frame_every)?;
+            plot::episode_gif(path, &t, args.frame_every)?;
             eprintln!(
-                "wrote '{}': episode seeded {}, {} steps",
+                "wrote '{}': {} episode seeded {}, {} steps",
                 path.display(),
+                task.name(),
                 args.seed,
                 t.actions.len()
             );
         }
         if args.render {
-            animate_in_terminal(&params, &t, args.fps)?;
+            let fps = args.fps.unwrap_or(1.0 / task.seconds_per_step());
+            animate_in_terminal(&t, fps)?;
         }
     }
     let summary = eval::evaluate(
         model.policy.as_mut(),
-        params,
+        &task,
         &disturbance,
         args.episodes,
         args.seed,
     );
-    print_eval(&summary, model.kind.name(), &disturbance, &args)
+    print_eval(&summary, &model, &task, &disturbance, &args)
 }
 
 /// Draws every step of an episode, redrawing in place on a terminal.
-fn animate_in_terminal(params: &Params, t: &eval::Trajectory, fps: f64) -> Result<()> {
+fn animate_in_terminal(t: &eval::Trajectory, fps: f64) -> Result<()> {
     use std::io::{IsTerminal as _, Write as _};
     let mut stdout = std::io::stdout().lock();
     let terminal = stdout.is_terminal();
     let pause = (fps > 0.0).then(|| std::time::Duration::from_secs_f64(1.0 / fps));
+    let limit = t.task.max_episode_steps();
     for (k, state) in t.states.iter().enumerate() {
         let push = k.checked_sub(1).map_or(0.0, |i| t.pushes[i]);
-        let frame = render::frame(params, state, k as u32, push);
+        let frame = render::frame(&t.task.sketch(state), k as u32, limit, push);
         if terminal {
             // Home the cursor and clear below it, then draw.
             write!(stdout, "\x1b[H\x1b[J{frame}")?;
@@ -615,21 +747,30 @@ fn animate_in_terminal(params: &Params, t: &eval::Trajectory, fps: f64) -> Resul
     }
     writeln!(
         stdout,
-        "episode {}: {} steps",
+        "episode {}: {} steps, return {:.2}",
         match t.status {
-            cartpole_rl::env::Status::Truncated => "reached the step limit",
+            Status::Truncated => "reached the step limit",
             _ => "terminated",
         },
-        t.actions.len()
+        t.actions.len(),
+        t.rewards.iter().sum::<f64>()
     )?;
     Ok(())
 }
 
-fn print_eval(s: &EvalSummary, what: &str, d: &Disturbance, args: &EvaluateArgs) -> Result<()> {
+fn print_eval(
+    s: &EvalSummary,
+    model: &LoadedModel,
+    task: &Task,
+    d: &Disturbance,
+    args: &EvaluateArgs,
+) -> Result<()> {
+    let what = model.kind.name();
     if args.json {
         let mut out = serde_json::to_value(s).context("serialising results")?;
         out["model"] = args.model.display().to_string().into();
         out["kind"] = what.into();
+        out["env"] = task.name().into();
         out["seed"] = args.seed.into();
         out["disturbance"] = serde_json::to_value(d)?;
         out["physics"] = serde_json::to_value(args.disturbance.physics())?;
@@ -642,19 +783,22 @@ fn print_eval(s: &EvalSummary, what: &str, d: &Disturbance, args: &EvaluateArgs)
         format!("; physics changed: {physics}")
     };
     println!(
-        "{what} '{}', {} greedy episodes from seed {} ({}{changed}):",
+        "{what} '{}' on {}, {} greedy episodes from seed {} ({}{changed}):",
         args.model.display(),
+        task.name(),
         s.episodes,
         args.seed,
         d.describe()
     );
     println!(
-        "  mean {:.2}  std {:.2}  min {}  max {}  reaching the limit {:.1}%",
+        "  mean return {:.2}  std {:.2}  min {}  max {}  mean length {:.1}  reaching the limit {:.1}%  succeeding {:.1}%",
         s.mean,
         s.std,
         s.min,
         s.max,
-        100.0 * s.share_reaching_limit
+        s.mean_length,
+        100.0 * s.share_reaching_limit,
+        100.0 * s.share_succeeded
     );
     Ok(())
 }
@@ -662,13 +806,17 @@ fn print_eval(s: &EvalSummary, what: &str, d: &Disturbance, args: &EvaluateArgs)
 fn compare(args: CompareArgs) -> Result<()> {
     anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
     args.disturbance.check_pushes()?;
-    let disturbance = args.disturbance.disturbance()?;
     let threads = args.threads.unwrap_or_else(available_threads);
     anyhow::ensure!(threads > 0, "--threads must be at least 1");
-    let q = load_q_config(&args.q_config)?;
-    let dqn: DqnConfig = config::load_toml(&args.dqn_config)?;
+    let env = args.env.as_ref();
+    let q_path = config_path(args.q_config.as_deref(), ConfigKind::QLearning, env);
+    let q = load_q_config(&q_path, env)?;
+    let dqn_path = config_path(args.dqn_config.as_deref(), ConfigKind::Dqn, env);
+    let dqn = load_dqn_file(&dqn_path, env)?;
     dqn.validate()
-        .map_err(|e| anyhow::anyhow!("config '{}': {e}", args.dqn_config.display()))?;
+        .map_err(|e| anyhow::anyhow!("config '{}': {e}", dqn_path.display()))?;
+    let evaluated = args.disturbance.physics().apply(&q.env)?;
+    let disturbance = args.disturbance.disturbance(&evaluated)?;
     if let Some(path) = &args.plot {
         // Fail before training, not after.
         plot::check_folder(path)?;
@@ -724,7 +872,7 @@ fn robustness(args: RobustnessArgs) -> Result<()> {
     if let Some(path) = &args.plot {
         plot::check_folder(path)?;
     }
-    let disturbance = args.disturbance.disturbance()?;
+    args.disturbance.check_pushes()?;
     let mut models = Vec::new();
     for (i, path) in args.model.iter().enumerate() {
         let label = args
@@ -732,8 +880,17 @@ fn robustness(args: RobustnessArgs) -> Result<()> {
             .get(i)
             .cloned()
             .unwrap_or_else(|| model_label(path));
-        models.push((label, checkpoint::load_model(path)?));
+        models.push((label, learners::load_model(path)?));
     }
+    let first = models[0].1.task;
+    if let Some((label, m)) = models.iter().find(|(_, m)| m.task.name() != first.name()) {
+        anyhow::bail!(
+            "model '{label}' was trained on {} but the first on {}; compare models of one task",
+            m.task.name(),
+            first.name()
+        );
+    }
+    let disturbance = args.disturbance.disturbance(&first)?;
     let report = robust::run(
         &mut models,
         args.vary,
@@ -776,16 +933,39 @@ fn plot_policy(args: PlotPolicyArgs) -> Result<()> {
         (2..=400).contains(&args.cells),
         "--cells must be between 2 and 400"
     );
-    let mut model = checkpoint::load_model(&args.model)?;
+    let mut model = learners::load_model(&args.model)?;
+    let task = model.task;
+    let names = task.obs_names();
+    let index = |flag: &str, name: &Option<String>, default: usize| -> Result<usize> {
+        match name {
+            None => Ok(default),
+            Some(n) => names.iter().position(|x| x == n).ok_or_else(|| {
+                anyhow::anyhow!(
+                    "--{flag} {n}: {} observes {}; name one of them",
+                    task.name(),
+                    names.join(", ")
+                )
+            }),
+        }
+    };
+    let (dx, dy) = task.plot_axes();
+    let (x, y) = (index("x", &args.x, dx)?, index("y", &args.y, dy)?);
+    anyhow::ensure!(
+        x != y,
+        "--x and --y name the same value; draw two different ones"
+    );
+    let map = plot::PolicyMap::of(&task, x, y);
     let title = format!(
-        "{} greedy policy: {}",
+        "{} greedy policy on {}: {}",
         model.kind.name(),
+        task.name(),
         model_label(&args.model)
     );
     plot::policy_heatmap(
         &args.out,
         model.policy.as_mut(),
-        &model.params,
+        &task,
+        &map,
         &title,
         args.cells,
     )?;
@@ -820,46 +1000,59 @@ fn bench_env(args: BenchEnvArgs) -> Result<()> {
     anyhow::ensure!(args.lanes > 0, "--lanes must be at least 1");
     let threads = args.threads.unwrap_or_else(available_threads);
     anyhow::ensure!(threads > 0, "--threads must be at least 1");
-    let params = Params::default();
-    eprintln!(
-        "bench env: {} single steps, {threads} threads x {} lanes",
-        args.steps, args.lanes
-    );
-    let single = bench::env_single(params, args.steps, args.seed);
-    let steps_per_lane = (args.steps / args.lanes as u64).max(1);
-    let batched = bench::env_batched(params, threads, args.lanes, steps_per_lane, args.seed);
+    let tasks: Vec<Task> = match args.env {
+        Some(t) => vec![t],
+        None => Task::all_defaults().to_vec(),
+    };
+    let mut rows = Vec::new();
+    for task in &tasks {
+        eprintln!(
+            "bench env {}: {} single steps, {threads} threads x {} lanes",
+            task.name(),
+            args.steps,
+            args.lanes
+        );
+        let single = bench::env_single(task, args.steps, args.seed);
+        let steps_per_lane = (args.steps / args.lanes as u64).max(1);
+        let batched = bench::env_batched(task, threads, args.lanes, steps_per_lane, args.seed);
+        rows.push((task, single, batched));
+    }
     if args.json {
-        let out = serde_json::json!({
-            "single": single,
-            "batched": batched,
-            "threads": threads,
-            "lanes_per_thread": args.lanes,
-            "reference_gymnasium_single_steps_per_sec": bench::GYMNASIUM_SINGLE_STEPS_PER_SEC,
-            "reference_gymnasium_vector_steps_per_sec": bench::GYMNASIUM_VECTOR_STEPS_PER_SEC,
-        });
+        let out: Vec<serde_json::Value> = rows
+            .iter()
+            .map(|(task, single, batched)| {
+                serde_json::json!({
+                    "env": task.name(),
+                    "single": single,
+                    "batched": batched,
+                    "threads": threads,
+                    "lanes_per_thread": args.lanes,
+                    "reference": task.reference(),
+                    "reference_single_steps_per_sec": bench::reference_single_steps_per_sec(task),
+                })
+            })
+            .collect();
+        return print_json(&serde_json::json!({ "rows": out }));
+    }
+    println!(
+        "| task | single, 1 core | batched, {threads} threads x {} lanes | reference, single env |",
+        args.lanes
+    );
+    println!("|---|---:|---:|---:|");
+    for (task, single, batched) in &rows {
         println!(
-            "{}",
-            serde_json::to_string_pretty(&out).context("serialising results")?
-        );
-    } else {
-        println!("| environment | steps | seconds | steps/s | Gymnasium 1.4 reference |");
-        println!("|---|---:|---:|---:|---:|");
-        println!(
-            "| single, 1 core | {} | {:.3} | {} | {} (single env) |",
-            single.steps,
-            single.seconds,
+            "| {} | {} | {} | {} ({}) |",
+            task.name(),
             si(single.steps_per_sec),
-            si(bench::GYMNASIUM_SINGLE_STEPS_PER_SEC)
-        );
-        println!(
-            "| batched, {threads} threads x {} lanes | {} | {:.3} | {} | {} (vector, 256 envs) |",
-            args.lanes,
-            batched.steps,
-            batched.seconds,
             si(batched.steps_per_sec),
-            si(bench::GYMNASIUM_VECTOR_STEPS_PER_SEC)
+            si(bench::reference_single_steps_per_sec(task)),
+            task.reference()
         );
     }
+    println!(
+        "\nsteps per second; Gymnasium's vectorised CartPole (256 envs) does {} on this machine kind",
+        si(bench::GYMNASIUM_VECTOR_STEPS_PER_SEC)
+    );
     Ok(())
 }
 

@@ -93,7 +93,7 @@ fn disturbances_change_the_evaluation_repeatably_and_physics_comes_from_flags() 
 #[test]
 fn nonsense_disturbances_are_refused_with_the_reason() {
     let base = ["evaluate", "--model", DQN];
-    let cases: [(&[&str], &str); 7] = [
+    let cases: [(&[&str], &str); 10] = [
         (
             &["--push-probability", "1.5", "--push-force", "5"],
             "outside [0, 1]",
@@ -104,7 +104,16 @@ fn nonsense_disturbances_are_refused_with_the_reason() {
         ),
         (&["--push-force", "5"], "need both --push-probability"),
         (&["--obs-noise", "0,-0.1,0,0"], "x_dot"),
-        (&["--obs-noise", "0.1,0.1"], "4 comma-separated"),
+        (
+            &["--obs-noise", "0.1,0.1"],
+            "observation noise has 2 values but cartpole observes 4",
+        ),
+        (
+            &["--torque-noise", "0.1"],
+            "no parameter `torque_noise_max`",
+        ),
+        (&["--param", "wind=3"], "no parameter `wind`"),
+        (&["--param", "gravity"], "is not NAME=VALUE"),
         (&["--masspole", "0"], "`masspole` is 0"),
         (&["--length=-0.5"], "`length` is -0.5"),
     ];
@@ -146,7 +155,15 @@ fn render_draws_every_step_and_animate_writes_a_gif_atomically() {
     assert!(text.contains("step 0/500"));
     assert!(text.contains(&format!("step {lengths}/500")));
     assert!(!text.contains(&format!("step {}/500", lengths + 1)));
-    assert_eq!(text.matches("[___]").count() as u64, lengths + 1);
+    let frames = text.lines().filter(|l| l.starts_with("step ")).count() as u64;
+    assert_eq!(frames, lengths + 1);
+    assert_eq!(
+        text.lines()
+            .filter(|l| l.contains('[') && l.contains(']'))
+            .count() as u64,
+        lengths + 1,
+        "one cart per frame"
+    );
     assert!(text.contains(&format!("{lengths} steps")));
 
     let gif = dir.path().join("episode.gif");
@@ -218,11 +235,11 @@ fn robustness_prints_curves_whose_zero_level_is_the_plain_evaluation() {
             "--model",
             DQN,
             "--vary",
-            "gravity",
+            "wind",
             "--levels",
             "1",
         ],
-        "choose one of",
+        "cartpole has no parameter `wind`; its parameters are: force_mag, gravity",
     );
     refused(
         &[
@@ -387,7 +404,7 @@ fn compare_trains_both_learners_saves_them_and_plots_learning_curves() {
         .success()
         .stdout(predicate::str::contains("| | tabular Q-learning | DQN |"))
         .stdout(predicate::str::contains(
-            "std of model mean length across seeds",
+            "std of model mean return across seeds",
         ));
 }
 

@@ -50,7 +50,15 @@ fn bench_env_prints_json_with_both_measurements() {
         .output()
         .unwrap();
     assert!(out.status.success());
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let all: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = all["rows"].as_array().unwrap();
+    let names: Vec<&str> = rows.iter().map(|r| r["env"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        ["cartpole", "acrobot", "mountain-car", "cartpole-swingup"],
+        "every task by default"
+    );
+    let v = &rows[0];
     assert_eq!(v["single"]["steps"], 20000);
     assert!(v["single"]["steps_per_sec"].as_f64().unwrap() > 0.0);
     assert!(v["batched"]["steps"].as_u64().unwrap() >= 20000);
@@ -103,7 +111,7 @@ fn train_q_then_evaluate_round_trips_through_the_file() {
         eval["mean"].as_f64().unwrap() >= 100.0,
         "a solved table balances: {eval}"
     );
-    assert!(eval["min"].as_u64().unwrap() <= eval["max"].as_u64().unwrap());
+    assert!(eval["min"].as_f64().unwrap() <= eval["max"].as_f64().unwrap());
 
     cartpole()
         .args(["evaluate", "--episodes", "5", "--model"])
@@ -278,6 +286,7 @@ fn the_shipped_sweep_configs_load() {
         "sweep-q-terminal-masking",
     ] {
         let path = format!("{}/configs/{name}.toml", env!("CARGO_MANIFEST_DIR"));
-        cartpole_rl::sweep::Sweep::load(Path::new(&path)).unwrap_or_else(|e| panic!("{name}: {e}"));
+        cartpole_rl::experiments::sweep::Sweep::load(Path::new(&path))
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
     }
 }

@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use assert_cmd::Command;
-use cartpole_rl::dqn::config::{Backend, DqnConfig};
-use cartpole_rl::dqn::train::{self, TrainOptions};
-use cartpole_rl::schedule::Schedule;
+use cartpole_rl::learners::dqn::config::{Backend, DqnConfig};
+use cartpole_rl::learners::dqn::train::{self, TrainOptions};
+use cartpole_rl::learners::schedule::Schedule;
 use predicates::prelude::*;
 
 const TINY: &str = "total_timesteps = 1200\nlearning_starts = 200\ntrain_frequency = 100\n\
@@ -30,7 +30,7 @@ fn tiny() -> DqnConfig {
             end: 0.05,
             duration: 600,
         },
-        network: cartpole_rl::dqn::model::QNetworkConfig {
+        network: cartpole_rl::learners::dqn::model::QNetworkConfig {
             hidden: vec![24, 24],
             ..Default::default()
         },

@@ -1,8 +1,7 @@
 //! Invariants of the cart-pole that hold for every state, checked with proptest.
 
-use cartpole_rl::env::{
-    Action, CartPole, Environment, Params, Status, VecCartPole, is_terminal, step,
-};
+use cartpole_rl::tasks::cartpole::{Action, Params, is_terminal, step};
+use cartpole_rl::tasks::{Batch, Dynamics, Episode, Status, Task, acrobot, swingup};
 use proptest::prelude::*;
 
 fn state_in_bounds() -> impl Strategy<Value = [f64; 4]> {
@@ -36,13 +35,13 @@ proptest! {
     #[test]
     fn the_same_seed_gives_the_same_episodes(seed in any::<u64>(), actions in prop::collection::vec(action(), 1..600)) {
         let run = || {
-            let mut env = CartPole::new(Params::default(), seed);
+            let mut env = Episode::new(Params::default(), seed);
             let mut states = Vec::new();
             for a in &actions {
                 if env.status() != Status::Running {
                     env.reset();
                 }
-                env.step(*a).unwrap();
+                env.step(a.index(), 0.0).unwrap();
                 states.push(env.state().map(f64::to_bits));
             }
             states
@@ -56,18 +55,18 @@ proptest! {
         actions in prop::collection::vec(any::<u64>(), 1..300),
     ) {
         let p = Params::default();
-        let mut batch = VecCartPole::new(p, seeds.iter().copied());
-        let mut singles: Vec<CartPole> = seeds.iter().map(|s| CartPole::new(p, *s)).collect();
+        let mut batch = Batch::new(p, seeds.iter().copied());
+        let mut singles: Vec<Episode<Params>> = seeds.iter().map(|s| Episode::new(p, *s)).collect();
         for bits in actions {
-            let step_actions: Vec<Action> =
-                (0..seeds.len()).map(|i| Action::from_index(((bits >> i) & 1) as usize)).collect();
+            let step_actions: Vec<usize> =
+                (0..seeds.len()).map(|i| ((bits >> i) & 1) as usize).collect();
             batch.reset_done();
-            batch.step(&step_actions);
+            batch.step(&step_actions, None);
             for (i, env) in singles.iter_mut().enumerate() {
                 if env.status() != Status::Running {
                     env.reset();
                 }
-                env.step(step_actions[i]).unwrap();
+                env.step(step_actions[i], 0.0).unwrap();
                 prop_assert_eq!(env.state().map(f64::to_bits), batch.state(i).map(f64::to_bits));
                 prop_assert_eq!(env.status(), batch.status(i));
                 prop_assert_eq!(env.steps(), batch.steps(i));
@@ -98,7 +97,7 @@ fn termination_is_strictly_beyond_the_thresholds() {
 
 #[test]
 fn an_episode_ends_terminated_or_truncated_never_both() {
-    let mut env = CartPole::new(Params::default(), 3);
+    let mut env = Episode::new(Params::default(), 3);
     let mut episodes = 0;
     let mut t = 0u64;
     while episodes < 50 {
@@ -109,7 +108,7 @@ fn an_episode_ends_terminated_or_truncated_never_both() {
         } else {
             Action::Left
         };
-        let r = env.step(a).unwrap();
+        let r = env.step(a.index(), 0.0).unwrap();
         assert!(!(r.terminated && r.truncated));
         if r.truncated {
             assert_eq!(env.steps(), 500);
@@ -119,5 +118,65 @@ fn an_episode_ends_terminated_or_truncated_never_both() {
             env.reset();
         }
         t += 1;
+    }
+}
+
+proptest! {
+    #[test]
+    fn every_task_stays_finite_and_ends_exactly_one_way(
+        task in 0usize..4,
+        seed in any::<u64>(),
+        actions in prop::collection::vec(0usize..3, 1..400),
+    ) {
+        let task = Task::all_defaults()[task];
+        let mut env = cartpole_rl::tasks::Env::new(&task, seed);
+        for a in actions {
+            let a = a % task.actions();
+            if env.status() != Status::Running {
+                env.reset();
+            }
+            let r = env.step(a).unwrap();
+            prop_assert!(!(r.terminated && r.truncated));
+            prop_assert!(r.reward.is_finite());
+            prop_assert!(env.state().iter().all(|v| v.is_finite()), "{:?}", env.state());
+            prop_assert!(env.observation().iter().all(|v| v.is_finite()));
+            if r.truncated {
+                prop_assert_eq!(Some(env.steps()), task.max_episode_steps());
+            }
+        }
+    }
+
+    #[test]
+    fn acrobot_angles_stay_wrapped_and_velocities_bounded(
+        seed in any::<u64>(),
+        actions in prop::collection::vec(0usize..3, 1..300),
+    ) {
+        let p = acrobot::Params::default();
+        let mut env = Episode::new(p, seed);
+        for a in actions {
+            if env.status() != Status::Running {
+                env.reset();
+            }
+            env.step(a, 0.0).unwrap();
+            let s = env.state();
+            prop_assert!(s[0].abs() <= std::f64::consts::PI && s[1].abs() <= std::f64::consts::PI);
+            prop_assert!(s[2].abs() <= p.max_vel_1 && s[3].abs() <= p.max_vel_2);
+        }
+    }
+
+    #[test]
+    fn the_swing_up_mirrors_like_the_cart_pole(
+        x in -2.0f64..2.0, xd in -3.0f64..3.0, th in -3.0f64..3.0, thd in -8.0f64..8.0,
+        a in 0usize..3,
+    ) {
+        // Negating the state and the force negates the next state (theta wrapping aside).
+        let p = swingup::Params::default();
+        let mut rng = cartpole_rl::rng::seeded(0);
+        let next = p.step(&[x, xd, th, thd], a, 0.0, &mut rng);
+        let mirrored = p.step(&[-x, -xd, -th, -thd], 2 - a, 0.0, &mut rng);
+        prop_assume!(next[2].abs() < 3.1);
+        for k in 0..4 {
+            prop_assert!((mirrored[k] + next[k]).abs() < 1e-9, "{:?} {:?}", next, mirrored);
+        }
     }
 }

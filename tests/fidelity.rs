@@ -2,9 +2,8 @@
 //! tests/data/make_gym_fixtures.py) and requires every f64 state, terminated flag and start state
 //! to match bit for bit.
 
-use cartpole_rl::env::{
-    Action, CartPole, Environment, Integrator, Params, VecCartPole, is_terminal, step,
-};
+use cartpole_rl::tasks::cartpole::{Action, Integrator, Params, is_terminal, step};
+use cartpole_rl::tasks::{Batch, Episode as Env, Status};
 use serde::Deserialize;
 
 #[derive(Deserialize)]
@@ -96,7 +95,7 @@ fn every_state_and_flag_matches_gymnasium_bit_for_bit() {
 #[test]
 fn seeded_reset_matches_gymnasium_reset_seed() {
     for ep in fixture().episodes {
-        let env = CartPole::new(params_for(&ep), ep.seed);
+        let env = Env::new(params_for(&ep), ep.seed);
         assert_eq!(
             env.state().map(f64::to_bits),
             bits(&ep.initial_state),
@@ -114,24 +113,21 @@ fn the_environment_and_the_batch_replay_the_fixtures_identically() {
         .filter(|e| e.integrator == "euler")
         .collect();
     let params = params_for(euler[0]);
-    let mut batch = VecCartPole::new(params, euler.iter().map(|e| e.seed));
-    let mut singles: Vec<CartPole> = euler
-        .iter()
-        .map(|e| CartPole::new(params, e.seed))
-        .collect();
+    let mut batch = Batch::new(params, euler.iter().map(|e| e.seed));
+    let mut singles: Vec<Env<Params>> = euler.iter().map(|e| Env::new(params, e.seed)).collect();
     let longest = euler.iter().map(|e| e.actions.len()).max().unwrap();
     for t in 0..longest {
-        let actions: Vec<Action> = euler
+        let actions: Vec<usize> = euler
             .iter()
-            .map(|e| Action::from_index(*e.actions.get(t).unwrap_or(&0) as usize))
+            .map(|e| *e.actions.get(t).unwrap_or(&0) as usize)
             .collect();
         batch.reset_done();
-        batch.step(&actions);
+        batch.step(&actions, None);
         for (i, env) in singles.iter_mut().enumerate() {
-            if env.status() != cartpole_rl::env::Status::Running {
+            if env.status() != Status::Running {
                 env.reset();
             }
-            env.step(actions[i]).unwrap();
+            env.step(actions[i], 0.0).unwrap();
             assert_eq!(
                 env.state().map(f64::to_bits),
                 batch.state(i).map(f64::to_bits)

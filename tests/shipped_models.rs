@@ -43,7 +43,8 @@ fn the_shipped_dqn_reproduces_its_recorded_evaluation() {
         &episodes,
     ]);
     assert_eq!(eval["mean"], meta["evaluation"]["mean"]);
-    assert_eq!(eval["min"], meta["evaluation"]["min"]);
+    // Older files record the shortest episode as an integer; it is the lowest return.
+    assert_eq!(eval["min"].as_f64(), meta["evaluation"]["min"].as_f64());
     assert!(eval["mean"].as_f64().unwrap() >= 475.0);
     let unseen = evaluate(&["--model", "models/dqn-cartpole-v1"]);
     assert_eq!(

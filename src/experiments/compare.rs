@@ -1,0 +1,359 @@
+//! The report's comparison, measured: tabular Q-learning and the DQN trained over the same seeds,
+//! then every trained model evaluated greedily (optionally under a disturbance).
+
+use std::path::PathBuf;
+
+use serde::Serialize;
+
+use crate::eval::disturb::{Disturbance, DisturbanceError, PhysicsChange};
+use crate::eval::{self, EvalSummary};
+use crate::learners::dqn::config::DqnConfig;
+use crate::learners::dqn::train::{TrainError, train_seeds};
+use crate::learners::load_model;
+use crate::learners::tabular::{self, QConfig, QTableFile};
+use crate::stats::{Quartiles, SeedRange, mean_std, parallel_map};
+use crate::store::CheckpointError;
+
+/// A comparison that could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum CompareError {
+    #[error("evaluation setting: {0}")]
+    Setting(#[from] DisturbanceError),
+    #[error(transparent)]
+    Train(#[from] TrainError),
+    #[error(transparent)]
+    Write(#[from] CheckpointError),
+    #[error(
+        "the tabular config trains on {q} but the DQN config on {dqn}; compare the learners on one task"
+    )]
+    Tasks { q: &'static str, dqn: &'static str },
+}
+
+/// What to compare and how to evaluate.
+#[derive(Debug, Clone)]
+pub struct CompareSpec {
+    pub q: QConfig,
+    pub dqn: DqnConfig,
+    pub seeds: SeedRange,
+    pub threads: usize,
+    /// Greedy episodes per trained model.
+    pub episodes: usize,
+    /// Evaluation episode `i` starts as `reset(seed = eval_seed + i)`.
+    pub eval_seed: u64,
+    pub disturbance: Disturbance,
+    /// Changes to each learner's training physics for the evaluation.
+    pub physics: PhysicsChange,
+    /// Where the trained models go: `q-learning/seed-N.json` and `dqn/seed-N/`.
+    pub out: PathBuf,
+}
+
+/// One trained model, evaluated.
+#[derive(Debug, Clone, Serialize)]
+pub struct SeedResult {
+    pub seed: u64,
+    pub solved: bool,
+    /// Training episodes and environment steps until the solving criterion was met.
+    pub episodes_to_solve: Option<u64>,
+    pub env_steps_to_solve: Option<u64>,
+    /// Wall seconds of training (to the solving point when solved, the whole run otherwise).
+    pub train_seconds: f64,
+    /// The trained model's greedy evaluation (`None` if it could not be trained or loaded).
+    pub eval: Option<EvalSummary>,
+    pub model: PathBuf,
+    pub error: Option<String>,
+    /// Return per training episode.
+    #[serde(skip)]
+    pub episode_returns: Vec<f64>,
+}
+
+/// One learner's row of the comparison table.
+#[derive(Debug, Clone, Serialize)]
+pub struct LearnerSummary {
+    pub learner: String,
+    pub runs: usize,
+    pub solved: usize,
+    /// Over the solved runs.
+    pub episodes_to_solve: Option<Quartiles>,
+    pub env_steps_to_solve: Option<Quartiles>,
+    /// Over all runs.
+    pub train_seconds: Option<Quartiles>,
+    /// Mean return over every evaluation episode of every model (for CartPole, the mean
+    /// episode length).
+    pub eval_mean: f64,
+    /// Standard deviation of the return over every evaluation episode of every model.
+    pub eval_std: f64,
+    /// Share of all evaluation episodes reaching the step limit.
+    pub share_reaching_limit: f64,
+    /// Share of all evaluation episodes that succeeded by the task's measure.
+    pub share_succeeded: f64,
+    /// Standard deviation across seeds of each model's mean return: the variance between runs
+    /// the report complained of.
+    pub across_seed_std: f64,
+    /// Quartiles across seeds of each model's mean return.
+    pub model_means: Option<Quartiles>,
+    pub seeds: Vec<SeedResult>,
+}
+
+/// A finished comparison.
+#[derive(Debug, Clone, Serialize)]
+pub struct CompareReport {
+    /// The task's `--env` name.
+    pub env: String,
+    pub seeds: SeedRange,
+    pub threads: usize,
+    pub episodes: usize,
+    pub eval_seed: u64,
+    pub disturbance: Disturbance,
+    pub physics: PhysicsChange,
+    pub learners: Vec<LearnerSummary>,
+    pub wall_seconds: f64,
+}
+
+/// Trains both learners at every seed, saves the models under `spec.out`, and evaluates them.
+/// The physics changes are checked before anything is trained.
+pub fn run(
+    spec: &CompareSpec,
+    on_done: &(dyn Fn(&str, u64) + Sync),
+) -> Result<CompareReport, CompareError> {
+    let start = std::time::Instant::now();
+    if spec.q.env.name() != spec.dqn.env.name() {
+        return Err(CompareError::Tasks {
+            q: spec.q.env.name(),
+            dqn: spec.dqn.env.name(),
+        });
+    }
+    let q_task = spec.physics.apply(&spec.q.env)?;
+    let dqn_task = spec.physics.apply(&spec.dqn.env)?;
+    spec.disturbance.validate(&q_task)?;
+    let seeds: Vec<u64> = spec.seeds.seeds().collect();
+    let q_dir = spec.out.join("q-learning");
+    std::fs::create_dir_all(&q_dir).map_err(|source| CheckpointError::Write {
+        path: q_dir.clone(),
+        source,
+    })?;
+    let tabular_runs = parallel_map(&seeds, spec.threads, |&seed| {
+        let path = q_dir.join(format!("seed-{seed}.json"));
+        let outcome = tabular::train(&spec.q, seed, |_| {});
+        on_done("q-learning", seed);
+        match outcome {
+            Ok((mut table, result)) => {
+                let eval = eval::evaluate(
+                    &mut table,
+                    &q_task,
+                    &spec.disturbance,
+                    spec.episodes,
+                    spec.eval_seed,
+                );
+                let returns = result.episode_returns.clone();
+                let mut r = SeedResult {
+                    seed,
+                    solved: result.solved,
+                    episodes_to_solve: result.solved_after_episodes,
+                    env_steps_to_solve: result.steps_to_solve(),
+                    train_seconds: result.wall_seconds,
+                    eval: Some(eval),
+                    model: path.clone(),
+                    error: None,
+                    episode_returns: returns,
+                };
+                if let Err(e) = QTableFile::new(seed, spec.q.clone(), result, table).save(&path) {
+                    r.error = Some(e.to_string());
+                }
+                r
+            }
+            Err(e) => failed(seed, path, e.to_string()),
+        }
+    });
+    let dqn_dir = spec.out.join("dqn");
+    let summary = train_seeds(&spec.dqn, spec.seeds, spec.threads, &dqn_dir, &|r| {
+        on_done("dqn", r.seed)
+    })?;
+    let dqn_runs = summary
+        .rows
+        .into_iter()
+        .map(|row| {
+            let best = dqn_dir.join(format!("seed-{}", row.seed)).join("best");
+            if let Some(e) = row.error {
+                return failed(row.seed, best, e);
+            }
+            let eval = load_model(&best).map(|mut m| {
+                eval::evaluate(
+                    m.policy.as_mut(),
+                    &dqn_task,
+                    &spec.disturbance,
+                    spec.episodes,
+                    spec.eval_seed,
+                )
+            });
+            let (eval, error) = match eval {
+                Ok(e) => (Some(e), None),
+                Err(e) => (None, Some(e.to_string())),
+            };
+            SeedResult {
+                seed: row.seed,
+                solved: row.solved,
+                episodes_to_solve: row.episodes,
+                env_steps_to_solve: row.env_steps,
+                train_seconds: row.wall_seconds.unwrap_or(f64::NAN),
+                eval,
+                model: best,
+                error,
+                episode_returns: row.episode_returns,
+            }
+        })
+        .collect();
+    Ok(CompareReport {
+        env: q_task.name().to_string(),
+        seeds: spec.seeds,
+        threads: spec.threads,
+        episodes: spec.episodes,
+        eval_seed: spec.eval_seed,
+        disturbance: spec.disturbance.clone(),
+        physics: spec.physics.clone(),
+        learners: vec![
+            summarise("tabular Q-learning", tabular_runs),
+            summarise("DQN", dqn_runs),
+        ],
+        wall_seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+fn failed(seed: u64, model: PathBuf, error: String) -> SeedResult {
+    SeedResult {
+        seed,
+        solved: false,
+        episodes_to_solve: None,
+        env_steps_to_solve: None,
+        train_seconds: f64::NAN,
+        eval: None,
+        model,
+        error: Some(error),
+        episode_returns: Vec::new(),
+    }
+}
+
+fn summarise(learner: &str, seeds: Vec<SeedResult>) -> LearnerSummary {
+    let solved: Vec<&SeedResult> = seeds.iter().filter(|r| r.solved).collect();
+    let of = |v: Vec<f64>| Quartiles::of(&v);
+    let pooled = EvalSummary::pooled(seeds.iter().filter_map(|r| r.eval.as_ref()));
+    let means: Vec<f64> = seeds
+        .iter()
+        .filter_map(|r| r.eval.as_ref().map(|e| e.mean))
+        .collect();
+    LearnerSummary {
+        learner: learner.to_string(),
+        runs: seeds.len(),
+        solved: solved.len(),
+        episodes_to_solve: of(solved
+            .iter()
+            .filter_map(|r| r.episodes_to_solve.map(|e| e as f64))
+            .collect()),
+        env_steps_to_solve: of(solved
+            .iter()
+            .filter_map(|r| r.env_steps_to_solve.map(|e| e as f64))
+            .collect()),
+        train_seconds: of(seeds
+            .iter()
+            .map(|r| r.train_seconds)
+            .filter(|s| s.is_finite())
+            .collect()),
+        // No model evaluated: say so with NaN rather than a mean of 0.
+        eval_mean: if pooled.episodes == 0 {
+            f64::NAN
+        } else {
+            pooled.mean
+        },
+        eval_std: if pooled.episodes == 0 {
+            f64::NAN
+        } else {
+            pooled.std
+        },
+        share_reaching_limit: if pooled.episodes == 0 {
+            f64::NAN
+        } else {
+            pooled.share_reaching_limit
+        },
+        share_succeeded: if pooled.episodes == 0 {
+            f64::NAN
+        } else {
+            pooled.share_succeeded
+        },
+        across_seed_std: mean_std(&means).1,
+        model_means: of(means),
+        seeds,
+    }
+}
+
+/// Mean and population standard deviation (NaN for no values).
+impl CompareReport {
+    /// The report's comparison table with measured values.
+    pub fn markdown(&self) -> String {
+        let iqr = Quartiles::iqr;
+        let mut out = format!(
+            "{}: {} seeds ({}..{}), each trained model evaluated over {} greedy episodes from seed {}{}; {} threads, {:.1} s in all\n\n",
+            self.env,
+            self.seeds.len(),
+            self.seeds.start,
+            self.seeds.end,
+            self.episodes,
+            self.eval_seed,
+            {
+                let mut conditions = Vec::new();
+                if self.disturbance != Disturbance::NONE {
+                    conditions.push(self.disturbance.describe());
+                }
+                if self.physics != PhysicsChange::default() {
+                    conditions.push(format!("physics changed: {}", self.physics.describe()));
+                }
+                if conditions.is_empty() {
+                    String::new()
+                } else {
+                    format!(" under {}", conditions.join("; "))
+                }
+            },
+            self.threads,
+            self.wall_seconds
+        );
+        out.push_str("| | tabular Q-learning | DQN |\n|---|---:|---:|\n");
+        let row = |name: &str, f: &dyn Fn(&LearnerSummary) -> String| {
+            let cells: Vec<String> = self.learners.iter().map(f).collect();
+            format!("| {name} | {} |\n", cells.join(" | "))
+        };
+        out.push_str(&row("runs solved", &|l| format!("{}/{}", l.solved, l.runs)));
+        out.push_str(&row("episodes to solve, median [IQR]", &|l| {
+            iqr(l.episodes_to_solve, 0)
+        }));
+        out.push_str(&row("environment steps to solve, median [IQR]", &|l| {
+            iqr(l.env_steps_to_solve, 0)
+        }));
+        out.push_str(&row("training wall s, median [IQR]", &|l| {
+            iqr(l.train_seconds, 3)
+        }));
+        out.push_str(&row("evaluation: mean return ± std", &|l| {
+            format!("{:.1} ± {:.1}", l.eval_mean, l.eval_std)
+        }));
+        out.push_str(&row("evaluation: episodes reaching the step limit", &|l| {
+            format!("{:.1}%", 100.0 * l.share_reaching_limit)
+        }));
+        out.push_str(&row("evaluation: episodes succeeding", &|l| {
+            format!("{:.1}%", 100.0 * l.share_succeeded)
+        }));
+        out.push_str(&row("model mean return across seeds, median [IQR]", &|l| {
+            iqr(l.model_means, 1)
+        }));
+        out.push_str(&row("std of model mean return across seeds", &|l| {
+            format!("{:.1}", l.across_seed_std)
+        }));
+        for l in &self.learners {
+            for r in l.seeds.iter().filter(|r| r.error.is_some()) {
+                out.push_str(&format!(
+                    "\n{} seed {}: {}",
+                    l.learner,
+                    r.seed,
+                    r.error.as_deref().unwrap_or_default()
+                ));
+            }
+        }
+        out
+    }
+}

@@ -1,0 +1,396 @@
+//! Grids of configurations run over many seeds in parallel, summarised with medians and
+//! interquartile ranges instead of one lucky run.
+//!
+//! A sweep file names a base configuration and a list of variants, each a set of overrides merged
+//! into the base (`learning_rate.min = 0.5` changes one field), and optionally the report's
+//! single-run figure to print beside the measured row.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{self, ConfigError};
+use crate::learners::dqn::config::DqnConfig;
+use crate::learners::dqn::train::{self as dqn_train, TrainOptions};
+use crate::learners::tabular::{self, QConfig};
+use crate::stats::{Quartiles, SeedRange, parallel_map};
+use crate::tasks::Task;
+
+/// Which learner a sweep trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Learner {
+    QLearning,
+    Dqn,
+}
+
+/// A sweep file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepFile {
+    /// What the sweep compares.
+    pub title: String,
+    /// The learner trained in every run.
+    pub learner: Learner,
+    /// The task every run trains on (`cartpole`, `acrobot`, `mountain-car`,
+    /// `cartpole-swingup`); absent: the base config's task.
+    pub env: Option<String>,
+    /// Seeds, unless given on the command line.
+    #[serde(default = "default_seeds")]
+    pub seeds: String,
+    /// The base configuration file, relative to the sweep file.
+    pub base: Option<PathBuf>,
+    /// The configurations compared.
+    #[serde(rename = "variant")]
+    pub variants: Vec<VariantSpec>,
+}
+
+fn default_seeds() -> String {
+    "0..30".to_string()
+}
+
+/// One row of a sweep.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VariantSpec {
+    /// The row's name.
+    pub label: String,
+    /// The report's single-run episodes to solve, where the report gives it.
+    pub report_episodes: Option<u64>,
+    /// Overrides merged into the base configuration.
+    #[serde(default)]
+    pub set: toml::Table,
+}
+
+/// A sweep ready to run: every variant's full configuration.
+#[derive(Debug, Clone)]
+pub struct Sweep {
+    pub title: String,
+    pub learner: Learner,
+    /// The task of every variant.
+    pub task: Task,
+    pub seeds: SeedRange,
+    pub variants: Vec<Variant>,
+}
+
+/// One configuration of a sweep.
+#[derive(Debug, Clone)]
+pub struct Variant {
+    pub label: String,
+    pub report_episodes: Option<u64>,
+    pub config: VariantConfig,
+}
+
+/// A variant's full configuration, for the sweep's learner.
+#[derive(Debug, Clone)]
+pub enum VariantConfig {
+    QLearning(QConfig),
+    Dqn(DqnConfig),
+}
+
+impl VariantConfig {
+    /// The task the variant trains on.
+    pub fn task(&self) -> Task {
+        match self {
+            VariantConfig::QLearning(c) => c.env,
+            VariantConfig::Dqn(c) => c.env,
+        }
+    }
+}
+
+fn build(learner: Learner, table: toml::Table, path: &Path) -> Result<VariantConfig, String> {
+    let parsed = match learner {
+        Learner::QLearning => config::from_table::<QConfig>(table, path).map(|c| {
+            let checked = c.validate().map_err(|e| e.to_string());
+            checked.map(|()| VariantConfig::QLearning(c))
+        }),
+        Learner::Dqn => config::from_table::<DqnConfig>(table, path)
+            .map(|c| c.validate().map(|()| VariantConfig::Dqn(c))),
+    };
+    match parsed {
+        Ok(checked) => checked,
+        Err(ConfigError::Parse { message, .. }) => Err(message),
+        Err(other) => Err(other.to_string()),
+    }
+}
+
+/// Parses a base file on its own, so that its errors name its own file.
+fn check_base(learner: Learner, path: &Path) -> Result<(), ConfigError> {
+    match learner {
+        Learner::QLearning => config::load_toml::<QConfig>(path).map(drop),
+        Learner::Dqn => config::load_toml::<DqnConfig>(path).map(drop),
+    }
+}
+
+impl Sweep {
+    /// Reads a sweep file and builds and validates every variant's configuration.
+    pub fn load(path: &Path) -> Result<Sweep, ConfigError> {
+        let file: SweepFile = config::load_toml(path)?;
+        let invalid = |message: String| ConfigError::Invalid {
+            path: path.to_path_buf(),
+            message,
+        };
+        if file.variants.is_empty() {
+            return Err(invalid(
+                "it lists no [[variant]]; add at least one".to_string(),
+            ));
+        }
+        let seeds = file
+            .seeds
+            .parse()
+            .map_err(|e| invalid(format!("seeds: {e}")))?;
+        // Keys missing from the base and the overrides take their defaults when the merged
+        // table is parsed, exactly as when the base file is loaded on its own.
+        let mut base = toml::Table::new();
+        if let Some(rel) = &file.base {
+            let base_path = path.parent().unwrap_or(Path::new(".")).join(rel);
+            check_base(file.learner, &base_path)?;
+            config::merge(&mut base, &config::load_table(&base_path)?);
+        }
+        if let Some(name) = &file.env {
+            Task::named(name).map_err(|e| invalid(format!("env: {e}")))?;
+            let env = base
+                .entry("env")
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            let Some(env) = env.as_table_mut() else {
+                return Err(invalid("the base's `env` is not a table".into()));
+            };
+            match env.get("task").and_then(|t| t.as_str()) {
+                Some(base_task) if base_task != name => {
+                    return Err(invalid(format!(
+                        "env is \"{name}\" but the base config trains on \"{base_task}\"; use a base config of that task"
+                    )));
+                }
+                _ => {
+                    env.insert("task".into(), toml::Value::String(name.clone()));
+                }
+            }
+        }
+        let mut variants = Vec::new();
+        for spec in file.variants {
+            let mut table = base.clone();
+            config::merge(&mut table, &spec.set);
+            let config = build(file.learner, table, path)
+                .map_err(|e| invalid(format!("variant '{}': {e}", spec.label)))?;
+            variants.push(Variant {
+                label: spec.label,
+                report_episodes: spec.report_episodes,
+                config,
+            });
+        }
+        let task = variants[0].config.task();
+        if let Some(v) = variants
+            .iter()
+            .find(|v| v.config.task().name() != task.name())
+        {
+            return Err(invalid(format!(
+                "variant '{}' trains on {} but the first trains on {}; a sweep compares configurations of one task",
+                v.label,
+                v.config.task().name(),
+                task.name()
+            )));
+        }
+        Ok(Sweep {
+            title: file.title,
+            learner: file.learner,
+            task,
+            seeds,
+            variants,
+        })
+    }
+}
+
+/// One training run of a sweep.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunOutcome {
+    pub variant: usize,
+    pub seed: u64,
+    pub solved: bool,
+    pub episodes_to_solve: Option<u64>,
+    pub env_steps_to_solve: Option<u64>,
+    /// The best Q-value (tabular) or the best evaluation mean (DQN).
+    pub best_score: f64,
+    /// Wall seconds to the solving point when solved, of the whole run otherwise.
+    pub wall_seconds: f64,
+    /// Why the run failed, if it did.
+    pub error: Option<String>,
+}
+
+/// Trains one run of a sweep.
+fn train_one(variant: usize, config: &VariantConfig, seed: u64) -> RunOutcome {
+    match config {
+        VariantConfig::QLearning(config) => {
+            let (_, r) =
+                tabular::train(config, seed, |_| {}).expect("sweep configs are validated on load");
+            RunOutcome {
+                variant,
+                seed,
+                solved: r.solved,
+                episodes_to_solve: r.solved_after_episodes,
+                env_steps_to_solve: r.steps_to_solve(),
+                best_score: r.best_q,
+                wall_seconds: r.wall_seconds,
+                error: None,
+            }
+        }
+        VariantConfig::Dqn(config) => {
+            match dqn_train::train(config, seed, &TrainOptions::default(), &mut |_| {}) {
+                Ok(r) => RunOutcome {
+                    variant,
+                    seed,
+                    solved: r.solved,
+                    episodes_to_solve: r.solved_at.as_ref().map(|e| e.episodes),
+                    env_steps_to_solve: r.solved_at.as_ref().map(|e| e.env_steps),
+                    best_score: r.best.as_ref().map_or(f64::NAN, |e| e.mean),
+                    wall_seconds: r
+                        .solved_at
+                        .as_ref()
+                        .map_or(r.wall_seconds, |e| e.wall_seconds),
+                    error: None,
+                },
+                Err(e) => RunOutcome {
+                    variant,
+                    seed,
+                    solved: false,
+                    episodes_to_solve: None,
+                    env_steps_to_solve: None,
+                    best_score: f64::NAN,
+                    wall_seconds: f64::NAN,
+                    error: Some(e.to_string()),
+                },
+            }
+        }
+    }
+}
+
+/// One row of a sweep's table.
+#[derive(Debug, Clone, Serialize)]
+pub struct VariantSummary {
+    pub label: String,
+    pub runs: usize,
+    pub solved: usize,
+    pub share_solved: f64,
+    /// Over the solved runs.
+    pub episodes_to_solve: Option<Quartiles>,
+    pub env_steps_to_solve: Option<Quartiles>,
+    /// Over all runs: best Q-value (tabular) or best evaluation mean (DQN).
+    pub best_score: Option<Quartiles>,
+    /// Wall seconds to solve, over the solved runs.
+    pub wall_seconds: Option<Quartiles>,
+    pub report_episodes: Option<u64>,
+}
+
+/// A finished sweep.
+#[derive(Debug, Clone, Serialize)]
+pub struct SweepReport {
+    pub title: String,
+    pub learner: Learner,
+    /// The task's `--env` name.
+    pub env: String,
+    pub seeds: SeedRange,
+    pub threads: usize,
+    pub wall_seconds: f64,
+    pub variants: Vec<VariantSummary>,
+    pub runs: Vec<RunOutcome>,
+}
+
+/// Runs every variant at every seed on `threads` threads; `on_run` sees each finished run.
+pub fn run(sweep: &Sweep, threads: usize, on_run: impl Fn(&RunOutcome) + Sync) -> SweepReport {
+    let start = std::time::Instant::now();
+    let jobs: Vec<(usize, u64)> = (0..sweep.variants.len())
+        .flat_map(|v| sweep.seeds.seeds().map(move |s| (v, s)))
+        .collect();
+    let runs = parallel_map(&jobs, threads, |&(variant, seed)| {
+        let outcome = train_one(variant, &sweep.variants[variant].config, seed);
+        on_run(&outcome);
+        outcome
+    });
+    let variants = sweep
+        .variants
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let mine: Vec<&RunOutcome> = runs.iter().filter(|r| r.variant == i).collect();
+            let solved: Vec<&&RunOutcome> = mine.iter().filter(|r| r.solved).collect();
+            let of_solved = |f: &dyn Fn(&RunOutcome) -> Option<f64>| {
+                Quartiles::of(&solved.iter().filter_map(|r| f(r)).collect::<Vec<_>>())
+            };
+            let scores: Vec<f64> = mine
+                .iter()
+                .map(|r| r.best_score)
+                .filter(|s| !s.is_nan())
+                .collect();
+            VariantSummary {
+                label: v.label.clone(),
+                runs: mine.len(),
+                solved: solved.len(),
+                share_solved: solved.len() as f64 / mine.len().max(1) as f64,
+                episodes_to_solve: of_solved(&|r| r.episodes_to_solve.map(|e| e as f64)),
+                env_steps_to_solve: of_solved(&|r| r.env_steps_to_solve.map(|e| e as f64)),
+                best_score: Quartiles::of(&scores),
+                wall_seconds: of_solved(&|r| Some(r.wall_seconds)),
+                report_episodes: v.report_episodes,
+            }
+        })
+        .collect();
+    SweepReport {
+        title: sweep.title.clone(),
+        learner: sweep.learner,
+        env: sweep.task.name().to_string(),
+        seeds: sweep.seeds,
+        threads,
+        wall_seconds: start.elapsed().as_secs_f64(),
+        variants,
+        runs,
+    }
+}
+
+impl SweepReport {
+    /// The report as a markdown table.
+    pub fn markdown(&self) -> String {
+        let mut out = format!(
+            "### {}\n\n{}, {} seeds ({}..{}), {} threads, {:.2} s in all\n\n",
+            self.title,
+            self.env,
+            self.seeds.len(),
+            self.seeds.start,
+            self.seeds.end,
+            self.threads,
+            self.wall_seconds
+        );
+        let (score, wall_unit, wall_scale) = match self.learner {
+            Learner::QLearning => ("median best Q", "ms", 1e3),
+            Learner::Dqn => ("median best eval mean", "s", 1.0),
+        };
+        out.push_str(&format!("| configuration | solved | median episodes to solve [IQR] | median env steps to solve | {score} | median wall {wall_unit} to solve | report (one run) |\n"));
+        out.push_str("|---|---:|---:|---:|---:|---:|---:|\n");
+        for v in &self.variants {
+            let episodes = Quartiles::iqr(v.episodes_to_solve, 0);
+            let steps = v
+                .env_steps_to_solve
+                .map_or("-".to_string(), |q| format!("{:.0}", q.median));
+            let best = v
+                .best_score
+                .map_or("-".to_string(), |q| format!("{:.2}", q.median));
+            let wall = v
+                .wall_seconds
+                .map_or("-".to_string(), |q| format!("{:.2}", q.median * wall_scale));
+            let report = v
+                .report_episodes
+                .map_or("not given".to_string(), |e| format!("{e} episodes"));
+            out.push_str(&format!(
+                "| {} | {}/{} | {} | {} | {} | {} | {} |\n",
+                v.label, v.solved, v.runs, episodes, steps, best, wall, report
+            ));
+        }
+        for r in self.runs.iter().filter(|r| r.error.is_some()) {
+            out.push_str(&format!(
+                "\n{} seed {}: {}",
+                self.variants[r.variant].label,
+                r.seed,
+                r.error.as_deref().unwrap_or_default()
+            ));
+        }
+        out
+    }
+}

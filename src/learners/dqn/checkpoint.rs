@@ -1,0 +1,339 @@
+//! DQN checkpoints: the weights as safetensors plus a JSON file with everything needed to use
+//! and trust them.
+//!
+//! A checkpoint folder holds `checkpoint.json` and the weights file it names
+//! (`weights-<step>.safetensors`); a resumable one also names a `state-<step>/` folder with the
+//! online and target networks and the optimizer as burnpack files, the replay buffer and the
+//! counters and generators. Every file is written atomically, and `checkpoint.json` is written
+//! last and names only files already complete, so a run killed at any moment leaves the previous
+//! checkpoint loadable. The JSON records the weights file's size and FNV-1a hash, so weights
+//! and metadata that do not belong together are refused.
+//!
+//! Tensor names in the safetensors file: `layers.{i}.weight` with shape `[inputs, outputs]` and
+//! `layers.{i}.bias` with shape `[outputs]`, float32, for `i` from 0 (input layer) to the output
+//! layer; Q-values are `relu(... relu(x W0 + b0) ...) Wn + bn`.
+
+use std::path::{Path, PathBuf};
+
+use burn::store::{ModuleSnapshot, SafetensorsStore};
+use burn::tensor::Device;
+use serde::{Deserialize, Serialize};
+
+use super::config::DqnConfig;
+use super::model::{QNetwork, QNetworkConfig};
+use crate::eval::EvalSummary;
+use crate::rng;
+use crate::store::{CheckpointError, DQN_FORMAT, check_format, read_model_json, write_atomic};
+use crate::tasks::Task;
+
+/// The Burn version this build is pinned to (Cargo.toml: `burn = "=0.22.1"`).
+pub const BURN_VERSION: &str = "0.22.1";
+
+/// The metadata file's name inside a checkpoint folder.
+pub const METADATA_FILE: &str = "checkpoint.json";
+
+/// The weights file a checkpoint uses, and how to know it is the right one.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WeightsFile {
+    /// File name inside the checkpoint folder.
+    pub file: String,
+    /// Size in bytes.
+    pub bytes: u64,
+    /// FNV-1a 64-bit hash of the file, in hex.
+    pub fnv1a64: String,
+}
+
+/// One tensor of the weights file.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TensorInfo {
+    pub name: String,
+    pub shape: Vec<usize>,
+    pub dtype: String,
+}
+
+/// Counters at the moment a checkpoint was written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Counters {
+    /// Environment steps taken.
+    pub env_steps: u64,
+    /// Gradient steps taken.
+    pub gradient_steps: u64,
+    /// Episodes finished.
+    pub episodes: u64,
+}
+
+/// An evaluation made during training.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalRecord {
+    pub env_steps: u64,
+    /// Training episodes finished (absent in checkpoints written before it was recorded).
+    #[serde(default)]
+    pub episodes: u64,
+    pub gradient_steps: u64,
+    pub wall_seconds: f64,
+    /// Mean return.
+    pub mean: f64,
+    pub std: f64,
+    /// Lowest and highest return (episode lengths in files written before there were other
+    /// tasks, which for CartPole are the same numbers).
+    pub min: f64,
+    pub max: f64,
+    pub share_reaching_limit: f64,
+    /// Share of episodes that succeeded by the task's measure (absent in older files).
+    #[serde(default)]
+    pub share_succeeded: Option<f64>,
+}
+
+impl EvalRecord {
+    /// An evaluation summary with when it was made.
+    pub fn new(counters: Counters, wall_seconds: f64, s: &EvalSummary) -> EvalRecord {
+        EvalRecord {
+            env_steps: counters.env_steps,
+            episodes: counters.episodes,
+            gradient_steps: counters.gradient_steps,
+            wall_seconds,
+            mean: s.mean,
+            std: s.std,
+            min: s.min,
+            max: s.max,
+            share_reaching_limit: s.share_reaching_limit,
+            share_succeeded: Some(s.share_succeeded),
+        }
+    }
+}
+
+/// `checkpoint.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DqnMetadata {
+    /// Always [`DQN_FORMAT`].
+    pub format: String,
+    /// Always [`FORMAT_VERSION`] when written by this build.
+    pub format_version: u32,
+    /// `best` (highest evaluation so far) or `last`.
+    pub role: String,
+    pub crate_version: String,
+    pub burn_version: String,
+    /// The network's shape (also inside `config`; repeated here for readers of the weights).
+    pub network: QNetworkConfig,
+    /// The full training configuration.
+    pub config: DqnConfig,
+    pub seed: u64,
+    pub counters: Counters,
+    /// The evaluation of these weights, where one was made.
+    pub evaluation: Option<EvalRecord>,
+    pub weights: WeightsFile,
+    pub tensors: Vec<TensorInfo>,
+    /// The folder with what resuming needs, for `last` checkpoints.
+    pub train_state: Option<String>,
+}
+
+/// FNV-1a, 64-bit.
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// The safetensors bytes of a network.
+pub fn weights_bytes(network: &QNetwork) -> Vec<u8> {
+    // One metadata entry only: the store's default entries live in a hash map, whose order would
+    // make the bytes (and the recorded hash) differ between identical networks.
+    let mut store = SafetensorsStore::from_bytes(None)
+        .clear_metadata()
+        .metadata("producer", "cartpole-rl");
+    network
+        .save_into(&mut store)
+        .expect("an in-memory safetensors store accepts every module");
+    store
+        .get_bytes()
+        .expect("an in-memory store holds the bytes it was given")
+}
+
+/// The tensors a network of this shape stores for `task`.
+pub fn tensor_infos(network: &QNetworkConfig, task: &Task) -> Vec<TensorInfo> {
+    network
+        .layer_sizes(task.obs_dim(), task.actions())
+        .into_iter()
+        .enumerate()
+        .flat_map(|(i, (fan_in, fan_out))| {
+            [
+                TensorInfo {
+                    name: format!("layers.{i}.weight"),
+                    shape: vec![fan_in, fan_out],
+                    dtype: "F32".into(),
+                },
+                TensorInfo {
+                    name: format!("layers.{i}.bias"),
+                    shape: vec![fan_out],
+                    dtype: "F32".into(),
+                },
+            ]
+        })
+        .collect()
+}
+
+/// Writes `weights-<step>.safetensors` into `dir` and returns its description.
+pub fn write_weights(
+    dir: &Path,
+    network: &QNetwork,
+    step: u64,
+) -> Result<WeightsFile, CheckpointError> {
+    let bytes = weights_bytes(network);
+    let file = format!("weights-{step:09}.safetensors");
+    write_atomic(&dir.join(&file), &bytes)?;
+    Ok(WeightsFile {
+        file,
+        bytes: bytes.len() as u64,
+        fnv1a64: format!("{:016x}", fnv1a64(&bytes)),
+    })
+}
+
+/// Writes `checkpoint.json` (the commit point) and removes files of older checkpoints in `dir`.
+pub fn commit(dir: &Path, metadata: &DqnMetadata) -> Result<(), CheckpointError> {
+    let text = serde_json::to_string_pretty(metadata).expect("metadata always serialises");
+    write_atomic(&dir.join(METADATA_FILE), text.as_bytes())?;
+    let keep = [
+        Some(metadata.weights.file.as_str()),
+        metadata.train_state.as_deref(),
+        Some(METADATA_FILE),
+    ];
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for entry in entries.flatten() {
+            let name = entry.file_name().to_string_lossy().to_string();
+            let stale = (name.starts_with("weights-") || name.starts_with("state-"))
+                && !keep.contains(&Some(&name));
+            if stale {
+                let path = entry.path();
+                let _ = if path.is_dir() {
+                    std::fs::remove_dir_all(path)
+                } else {
+                    std::fs::remove_file(path)
+                };
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Where a model path's `checkpoint.json` is: the file itself, `DIR/checkpoint.json`, or for a
+/// training output folder `DIR/best/checkpoint.json` (falling back to `DIR/last`).
+pub fn metadata_path(path: &Path) -> PathBuf {
+    if !path.is_dir() {
+        return path.to_path_buf();
+    }
+    for candidate in [
+        path.join(METADATA_FILE),
+        path.join("best").join(METADATA_FILE),
+        path.join("last").join(METADATA_FILE),
+    ] {
+        if candidate.is_file() {
+            return candidate;
+        }
+    }
+    path.join(METADATA_FILE)
+}
+
+/// Reads and checks `checkpoint.json`.
+pub fn read_metadata(path: &Path) -> Result<DqnMetadata, CheckpointError> {
+    let value = read_model_json(path)?;
+    check_format(path, &value, DQN_FORMAT)?;
+    let meta: DqnMetadata =
+        serde_json::from_value(value).map_err(|e| CheckpointError::Corrupt {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        })?;
+    if meta.network != meta.config.network {
+        return Err(CheckpointError::Corrupt {
+            path: path.to_path_buf(),
+            reason: "its \"network\" differs from \"config.network\"".into(),
+        });
+    }
+    if meta.tensors != tensor_infos(&meta.network, &meta.config.env) {
+        return Err(CheckpointError::Corrupt {
+            path: path.to_path_buf(),
+            reason: format!(
+                "its tensor list does not match a network with hidden layers {:?} for task {}",
+                meta.network.hidden,
+                meta.config.env.name()
+            ),
+        });
+    }
+    Ok(meta)
+}
+
+/// A loaded checkpoint: its metadata and its network on `device`.
+#[derive(Debug)]
+pub struct LoadedDqn {
+    pub metadata: DqnMetadata,
+    pub metadata_path: PathBuf,
+    pub network: QNetwork,
+}
+
+/// Loads a checkpoint's network, checking the weights against the metadata.
+pub fn load(path: &Path, device: &Device) -> Result<LoadedDqn, CheckpointError> {
+    let metadata_path = metadata_path(path);
+    let metadata = read_metadata(&metadata_path)?;
+    let dir = metadata_path.parent().unwrap_or(Path::new("."));
+    let weights_path = dir.join(&metadata.weights.file);
+    let bytes = std::fs::read(&weights_path).map_err(|source| CheckpointError::Read {
+        path: weights_path.clone(),
+        source,
+    })?;
+    let corrupt = |reason: String| CheckpointError::Corrupt {
+        path: weights_path.clone(),
+        reason,
+    };
+    if bytes.len() as u64 != metadata.weights.bytes {
+        return Err(corrupt(format!(
+            "it has {} bytes but {} says {}: it is truncated or belongs to another checkpoint",
+            bytes.len(),
+            metadata_path.display(),
+            metadata.weights.bytes
+        )));
+    }
+    let hash = format!("{:016x}", fnv1a64(&bytes));
+    if hash != metadata.weights.fnv1a64 {
+        return Err(corrupt(format!(
+            "its hash {hash} differs from the {} that {} records: the weights are damaged or do not belong to this metadata",
+            metadata.weights.fnv1a64,
+            metadata_path.display()
+        )));
+    }
+    let task = metadata.config.env;
+    let mut network =
+        metadata
+            .network
+            .init(task.obs_dim(), task.actions(), &mut rng::seeded(0), device);
+    let mut store = SafetensorsStore::from_bytes(Some(bytes));
+    let applied = network
+        .load_from(&mut store)
+        .map_err(|e| {
+            corrupt(format!(
+                "its tensors do not fit a network with hidden layers {:?}, or it is not a safetensors file ({e})",
+                metadata.network.hidden
+            ))
+        })?;
+    if !applied.errors.is_empty() || !applied.missing.is_empty() || !applied.unused.is_empty() {
+        return Err(corrupt(format!(
+            "its tensors do not fit a network with hidden layers {:?} (missing {:?}, unexpected {:?}, errors {:?})",
+            metadata.network.hidden,
+            applied.missing.iter().map(|m| &m.0).collect::<Vec<_>>(),
+            applied.unused,
+            applied
+                .errors
+                .iter()
+                .map(|e| e.to_string())
+                .collect::<Vec<_>>()
+        )));
+    }
+    Ok(LoadedDqn {
+        metadata,
+        metadata_path,
+        network,
+    })
+}

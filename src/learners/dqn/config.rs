@@ -1,0 +1,241 @@
+//! The DQN's hyper-parameters, each declared once with its default and a one-line meaning.
+//! Names follow CleanRL and Stable-Baselines3 so a reader can cross-check them.
+
+use serde::{Deserialize, Serialize};
+
+use super::model::QNetworkConfig;
+use crate::learners::schedule::Schedule;
+use crate::tasks::Task;
+
+/// The tensor backend: a runtime choice.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Backend {
+    /// burn-flex, the maintained pure-Rust CPU backend.
+    #[default]
+    Flex,
+    /// burn-ndarray (deprecated upstream, kept selectable for comparison).
+    Ndarray,
+}
+
+impl Backend {
+    /// The backend's plain (inference) device.
+    pub fn device(self) -> burn::tensor::Device {
+        match self {
+            Backend::Flex => burn::tensor::Device::flex(),
+            #[allow(deprecated)] // burn-ndarray is deprecated upstream; the issue asks for it
+            Backend::Ndarray => burn::tensor::Device::ndarray(),
+        }
+    }
+
+    /// Every backend, for help texts and errors.
+    pub const ALL: [Backend; 2] = [Backend::Flex, Backend::Ndarray];
+
+    /// The name used in configs and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Flex => "flex",
+            Backend::Ndarray => "ndarray",
+        }
+    }
+}
+
+impl std::str::FromStr for Backend {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Backend, String> {
+        Backend::ALL
+            .into_iter()
+            .find(|b| b.name() == s)
+            .ok_or_else(|| format!("unknown backend '{s}'; choose one of: flex, ndarray"))
+    }
+}
+
+/// The regression loss on the TD error.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Loss {
+    /// Mean squared error (the report's).
+    #[default]
+    Mse,
+    /// Huber (smooth L1) with delta 1.
+    Huber,
+}
+
+/// What the exploration schedule's index counts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ScheduleUnit {
+    /// Environment steps.
+    #[default]
+    Step,
+    /// Finished episodes.
+    Episode,
+}
+
+/// Everything that defines a DQN run except the seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DqnConfig {
+    /// The task trained on (a table with `task = "NAME"` and its parameters; CartPole when
+    /// `task` is absent).
+    #[serde(with = "crate::tasks::serde_default_cartpole")]
+    pub env: Task,
+    /// The Q-network's shape.
+    pub network: QNetworkConfig,
+    /// Tensor backend.
+    pub backend: Backend,
+    /// Environment steps at most.
+    pub total_timesteps: u64,
+    /// Adam's learning rate.
+    pub learning_rate: f64,
+    /// Adam's epsilon (Keras 1e-7, PyTorch 1e-8).
+    pub adam_epsilon: f64,
+    /// Replay capacity in transitions.
+    pub buffer_size: usize,
+    /// Discount factor.
+    pub gamma: f64,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Environment steps before learning starts (and before the buffer is sampled).
+    pub learning_starts: u64,
+    /// Learn every this many environment steps ...
+    pub train_frequency: u64,
+    /// ... taking this many gradient steps each time.
+    pub gradient_steps: u64,
+    /// Every this many environment steps, the target network moves towards the online one ...
+    pub target_update_interval: u64,
+    /// ... by this fraction: target = tau * online + (1 - tau) * target (1 = hard copy).
+    pub tau: f64,
+    /// Bootstrap with the online network's argmax evaluated by the target network.
+    pub double_dqn: bool,
+    /// TD loss.
+    pub loss: Loss,
+    /// Clip the global gradient norm to this; a config file without the key does not clip.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_grad_norm: Option<f64>,
+    /// Epsilon for epsilon-greedy exploration.
+    pub exploration: Schedule,
+    /// What the exploration schedule counts.
+    pub exploration_unit: ScheduleUnit,
+    /// Evaluate the greedy policy every this many environment steps (0: only at the end).
+    pub eval_interval: u64,
+    /// Greedy episodes per evaluation.
+    pub eval_episodes: usize,
+    /// Stop once an evaluation's mean return reaches this; absent: the task's reward threshold
+    /// (CartPole-v1 475, Acrobot-v1 -100, MountainCar-v0 -110; the swing-up has none, so its
+    /// runs use their whole budget).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eval_threshold: Option<f64>,
+    /// Evaluation episode i starts as Gymnasium's reset(seed = eval_seed + i), apart from training.
+    pub eval_seed: u64,
+    /// Save the last checkpoint every this many environment steps (0: only at the end).
+    pub checkpoint_interval: u64,
+}
+
+impl Default for DqnConfig {
+    /// The project's tuned default (see configs/dqn.toml for how it was chosen).
+    fn default() -> Self {
+        DqnConfig {
+            env: Task::default(),
+            network: QNetworkConfig {
+                hidden: vec![64, 64],
+                ..QNetworkConfig::default()
+            },
+            backend: Backend::Flex,
+            total_timesteps: 50_000,
+            learning_rate: 3.5e-3,
+            adam_epsilon: 1e-8,
+            buffer_size: 100_000,
+            gamma: 0.99,
+            batch_size: 64,
+            learning_starts: 500,
+            train_frequency: 16,
+            gradient_steps: 5,
+            target_update_interval: 80,
+            tau: 1.0,
+            double_dqn: true,
+            loss: Loss::Huber,
+            max_grad_norm: None,
+            exploration: Schedule::Linear {
+                start: 1.0,
+                end: 0.04,
+                duration: 3_000,
+            },
+            exploration_unit: ScheduleUnit::Step,
+            eval_interval: 500,
+            eval_episodes: 100,
+            eval_threshold: None,
+            eval_seed: 1_000_000_000,
+            checkpoint_interval: 10_000,
+        }
+    }
+}
+
+impl DqnConfig {
+    /// Checks every field, naming the first bad one and what is allowed.
+    pub fn validate(&self) -> Result<(), String> {
+        self.env.validate().map_err(|e| format!("env: {e}"))?;
+        self.network.validate()?;
+        let positive_int = [
+            ("total_timesteps", self.total_timesteps),
+            ("buffer_size", self.buffer_size as u64),
+            ("batch_size", self.batch_size as u64),
+            ("train_frequency", self.train_frequency),
+            ("gradient_steps", self.gradient_steps),
+            ("eval_episodes", self.eval_episodes as u64),
+        ];
+        for (name, v) in positive_int {
+            if v == 0 {
+                return Err(format!("{name} is 0; it must be at least 1"));
+            }
+        }
+        if self.buffer_size > 50_000_000 {
+            return Err(format!(
+                "buffer_size is {}; at most 50,000,000 is allowed",
+                self.buffer_size
+            ));
+        }
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return Err(format!(
+                "learning_rate is {}; it must be a number greater than 0",
+                self.learning_rate
+            ));
+        }
+        if !(self.adam_epsilon.is_finite() && self.adam_epsilon > 0.0) {
+            return Err(format!(
+                "adam_epsilon is {}; it must be a number greater than 0",
+                self.adam_epsilon
+            ));
+        }
+        if !(self.gamma.is_finite() && (0.0..=1.0).contains(&self.gamma)) {
+            return Err(format!("gamma is {}; it must be in [0, 1]", self.gamma));
+        }
+        if self.target_update_interval == 0 {
+            return Err("target_update_interval is 0; it must be at least 1".into());
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return Err(format!("tau is {}; it must be in (0, 1]", self.tau));
+        }
+        if let Some(n) = self.max_grad_norm
+            && !(n.is_finite() && n > 0.0)
+        {
+            return Err(format!(
+                "max_grad_norm is {n}; it must be a number greater than 0 (or absent)"
+            ));
+        }
+        self.exploration
+            .validate_unit("exploration")
+            .map_err(|e| e.to_string())?;
+        if let Some(t) = self.eval_threshold
+            && !t.is_finite()
+        {
+            return Err("eval_threshold must be a finite number".into());
+        }
+        Ok(())
+    }
+
+    /// The mean evaluation return that counts as solved, if there is one.
+    pub fn solved_threshold(&self) -> Option<f64> {
+        self.eval_threshold.or(self.env.reward_threshold())
+    }
+}

@@ -1,0 +1,53 @@
+//! Deep Q-Network on Burn: the Q-network ([`model`]), the replay ring buffer ([`replay`]),
+//! hyper-parameters ([`config`]), checkpoints ([`checkpoint`]) and the training loop ([`train`]).
+
+pub mod checkpoint;
+pub mod config;
+pub mod model;
+pub mod replay;
+pub mod train;
+
+use burn::tensor::{Device, Tensor, TensorData};
+
+use crate::eval::Policy;
+use model::QNetwork;
+
+/// Greedy actions of a network for a batch of observations (row-major `[n, inputs]`); ties go
+/// to the lowest index, as `np.argmax` does.
+pub fn greedy_actions(
+    network: &QNetwork,
+    observations: &[f32],
+    device: &Device,
+    actions: &mut [usize],
+) {
+    let n = actions.len();
+    let width = network.inputs();
+    let input = Tensor::<2>::from_data(
+        TensorData::new(observations[..width * n].to_vec(), [n, width]),
+        device,
+    );
+    let q = network.forward(input).into_data();
+    let q = q.as_slice::<f32>().expect("the Q-network outputs f32");
+    for (row, action) in q.chunks_exact(network.outputs()).zip(actions.iter_mut()) {
+        let mut best = 0;
+        for (a, &v) in row.iter().enumerate().skip(1) {
+            if v > row[best] {
+                best = a;
+            }
+        }
+        *action = best;
+    }
+}
+
+/// A network without autodiff, acting greedily: what `evaluate` runs.
+#[derive(Debug)]
+pub struct GreedyPolicy {
+    pub network: QNetwork,
+    pub device: Device,
+}
+
+impl Policy for GreedyPolicy {
+    fn act_batch(&mut self, observations: &[f32], actions: &mut [usize]) {
+        greedy_actions(&self.network, observations, &self.device, actions);
+    }
+}

@@ -1,0 +1,183 @@
+//! The Q-network: a multilayer perceptron from the task's observations to one Q-value per
+//! action.
+
+use burn::module::{Module, Param};
+use burn::nn::Linear;
+use burn::tensor::{Device, Tensor, TensorData};
+use serde::{Deserialize, Serialize};
+
+use crate::rng::{self, Rng};
+
+/// The hidden layers' nonlinearity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Activation {
+    /// max(0, x): the report's choice.
+    #[default]
+    Relu,
+    /// tanh(x): the report tried it too.
+    Tanh,
+}
+
+/// How the weights are drawn at the start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Init {
+    /// PyTorch's `nn.Linear` default: weights and biases U(-1/sqrt(fan_in), 1/sqrt(fan_in)).
+    #[default]
+    TorchDefault,
+    /// Keras' `Dense` default, as in the report: Glorot-uniform weights, zero biases.
+    GlorotUniform,
+}
+
+/// The network's shape.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct QNetworkConfig {
+    /// Widths of the hidden layers (the report's 24, 24).
+    pub hidden: Vec<usize>,
+    /// Nonlinearity after every hidden layer; the output is linear.
+    pub activation: Activation,
+    /// Weight initialisation.
+    pub init: Init,
+}
+
+impl Default for QNetworkConfig {
+    fn default() -> Self {
+        QNetworkConfig {
+            hidden: vec![24, 24],
+            activation: Activation::Relu,
+            init: Init::TorchDefault,
+        }
+    }
+}
+
+impl QNetworkConfig {
+    /// Every layer's `(inputs, outputs)`, input layer first, for `inputs` observed values and
+    /// `outputs` actions.
+    pub fn layer_sizes(&self, inputs: usize, outputs: usize) -> Vec<(usize, usize)> {
+        let mut widths = vec![inputs];
+        widths.extend(&self.hidden);
+        widths.push(outputs);
+        widths.windows(2).map(|w| (w[0], w[1])).collect()
+    }
+
+    /// Checks the shape.
+    pub fn validate(&self) -> Result<(), String> {
+        if let Some(i) = self.hidden.iter().position(|&w| w == 0 || w > 65_536) {
+            return Err(format!(
+                "network.hidden[{i}] is {}; widths must be 1 to 65536",
+                self.hidden[i]
+            ));
+        }
+        if self.hidden.len() > 16 {
+            return Err(format!(
+                "network.hidden has {} layers; at most 16 are allowed",
+                self.hidden.len()
+            ));
+        }
+        Ok(())
+    }
+
+    /// A network from `inputs` observed values to `outputs` Q-values with weights drawn from
+    /// `rng`, on `device`. Drawing the weights from the crate's own generator makes
+    /// initialisation identical on every backend and every run with a seed.
+    pub fn init(&self, inputs: usize, outputs: usize, rng: &mut Rng, device: &Device) -> QNetwork {
+        let layers = self
+            .layer_sizes(inputs, outputs)
+            .into_iter()
+            .map(|(fan_in, fan_out)| {
+                let (w_bound, b_bound) = match self.init {
+                    Init::TorchDefault => {
+                        let k = 1.0 / (fan_in as f64).sqrt();
+                        (k, k)
+                    }
+                    Init::GlorotUniform => ((6.0 / (fan_in + fan_out) as f64).sqrt(), 0.0),
+                };
+                let mut draw = |n: usize, bound: f64| -> Vec<f32> {
+                    (0..n)
+                        .map(|_| rng::uniform(rng, -bound, bound) as f32)
+                        .collect()
+                };
+                let weight = draw(fan_in * fan_out, w_bound);
+                let bias = draw(fan_out, b_bound);
+                Linear {
+                    weight: Param::from_data(TensorData::new(weight, [fan_in, fan_out]), device),
+                    bias: Some(Param::from_data(TensorData::new(bias, [fan_out]), device)),
+                }
+            })
+            .collect();
+        QNetwork {
+            layers,
+            activation: self.activation,
+        }
+    }
+}
+
+/// The Q-network. Layer `i` stores `weight` as `[inputs, outputs]` and computes `x W + b`.
+#[derive(Module, Debug)]
+pub struct QNetwork {
+    /// Hidden layers, then the linear output layer.
+    pub layers: Vec<Linear>,
+    /// Nonlinearity after every hidden layer.
+    #[module(skip)]
+    pub activation: Activation,
+}
+
+impl QNetwork {
+    /// Observed values the network reads.
+    pub fn inputs(&self) -> usize {
+        self.layers[0].weight.dims()[0]
+    }
+
+    /// Q-values it outputs: one per action.
+    pub fn outputs(&self) -> usize {
+        self.layers[self.layers.len() - 1].weight.dims()[1]
+    }
+
+    /// Q-values for a batch of observations.
+    ///
+    /// # Shapes
+    /// - input: `[batch, inputs]`
+    /// - output: `[batch, actions]`
+    pub fn forward(&self, input: Tensor<2>) -> Tensor<2> {
+        let last = self.layers.len() - 1;
+        let mut x = input;
+        for (i, layer) in self.layers.iter().enumerate() {
+            x = layer.forward(x);
+            if i < last {
+                x = match self.activation {
+                    Activation::Relu => burn::tensor::activation::relu(x),
+                    Activation::Tanh => burn::tensor::activation::tanh(x),
+                };
+            }
+        }
+        x
+    }
+
+    /// `tau * online + (1 - tau) * self`, layer by layer (a soft target update).
+    pub fn soft_update(self, online: &QNetwork, tau: f64) -> QNetwork {
+        fn blend<const D: usize>(target: Tensor<D>, online: Tensor<D>, tau: f64) -> Tensor<D> {
+            online
+                .without_autodiff()
+                .mul_scalar(tau)
+                .add(target.mul_scalar(1.0 - tau))
+        }
+        let layers = self
+            .layers
+            .into_iter()
+            .zip(&online.layers)
+            .map(|(t, o)| Linear {
+                weight: Param::from_tensor(blend(t.weight.val(), o.weight.val(), tau)),
+                bias: t
+                    .bias
+                    .zip(o.bias.as_ref())
+                    .map(|(tb, ob)| Param::from_tensor(blend(tb.val(), ob.val(), tau))),
+            })
+            .collect();
+        QNetwork {
+            layers,
+            activation: self.activation,
+        }
+    }
+}

@@ -1,0 +1,312 @@
+//! The experience replay: a ring buffer of fixed capacity, allocated once, sampled uniformly.
+//!
+//! Each field is its own array (observation, action, reward, next observation, terminated,
+//! truncated), observations flat with the task's width, so a sampled batch is gathered into one
+//! flat buffer per field, ready to become one tensor per field. 100,000 CartPole transitions
+//! take 3.9 MB.
+
+use std::io::{Read, Write};
+
+use crate::rng::{self, Rng};
+
+/// One transition.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transition<'a> {
+    pub observation: &'a [f32],
+    pub action: usize,
+    pub reward: f32,
+    pub next_observation: &'a [f32],
+    pub terminated: bool,
+    pub truncated: bool,
+}
+
+/// A sampled minibatch, flat and row-major, reused between samples.
+#[derive(Debug, Clone, Default)]
+pub struct Batch {
+    /// `[batch, width]`
+    pub observations: Vec<f32>,
+    /// `[batch]`, action indices
+    pub actions: Vec<i64>,
+    /// `[batch]`
+    pub rewards: Vec<f32>,
+    /// `[batch, width]`
+    pub next_observations: Vec<f32>,
+    /// `[batch]`: 0 where the episode terminated, 1 otherwise (truncation still bootstraps).
+    pub continues: Vec<f32>,
+}
+
+/// The ring buffer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayBuffer {
+    width: usize,
+    observations: Vec<f32>,
+    next_observations: Vec<f32>,
+    actions: Vec<u8>,
+    rewards: Vec<f32>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    /// Where the next transition goes.
+    position: usize,
+    /// How many slots hold a transition.
+    len: usize,
+}
+
+/// Version 1 (CartPole only) held 4 observations per row; version 2 records the width.
+const MAGIC_V1: &[u8; 8] = b"CPRLRPL1";
+const MAGIC: &[u8; 8] = b"CPRLRPL2";
+
+impl ReplayBuffer {
+    /// An empty buffer holding at most `capacity` transitions of `width` observed values.
+    ///
+    /// # Panics
+    /// If `capacity` or `width` is 0 (configs are validated before this is called).
+    pub fn new(capacity: usize, width: usize) -> ReplayBuffer {
+        assert!(capacity > 0, "replay capacity must be positive");
+        assert!(width > 0, "observations have at least one value");
+        ReplayBuffer {
+            width,
+            observations: vec![0.0; capacity * width],
+            next_observations: vec![0.0; capacity * width],
+            actions: vec![0; capacity],
+            rewards: vec![0.0; capacity],
+            terminated: vec![false; capacity],
+            truncated: vec![false; capacity],
+            position: 0,
+            len: 0,
+        }
+    }
+
+    /// The capacity.
+    pub fn capacity(&self) -> usize {
+        self.actions.len()
+    }
+
+    /// Observed values per observation.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Transitions held.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether no transition is held.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Bytes of transition storage.
+    pub fn bytes(&self) -> usize {
+        self.capacity() * (2 * 4 * self.width + 1 + 4 + 1 + 1)
+    }
+
+    fn row(&self, i: usize) -> std::ops::Range<usize> {
+        i * self.width..(i + 1) * self.width
+    }
+
+    /// Adds a transition, replacing the oldest once full.
+    ///
+    /// # Panics
+    /// If an observation does not have the buffer's width or the action does not fit a byte.
+    pub fn push(&mut self, t: &Transition) {
+        let i = self.position;
+        let row = self.row(i);
+        self.observations[row.clone()].copy_from_slice(t.observation);
+        self.next_observations[row].copy_from_slice(t.next_observation);
+        self.actions[i] = u8::try_from(t.action).expect("at most 256 actions");
+        self.rewards[i] = t.reward;
+        self.terminated[i] = t.terminated;
+        self.truncated[i] = t.truncated;
+        self.position = (i + 1) % self.capacity();
+        self.len = (self.len + 1).min(self.capacity());
+    }
+
+    /// The transition in slot `i`.
+    pub fn get(&self, i: usize) -> Transition<'_> {
+        Transition {
+            observation: &self.observations[self.row(i)],
+            action: usize::from(self.actions[i]),
+            reward: self.rewards[i],
+            next_observation: &self.next_observations[self.row(i)],
+            terminated: self.terminated[i],
+            truncated: self.truncated[i],
+        }
+    }
+
+    /// Fills `batch` with `size` transitions drawn uniformly (with replacement).
+    ///
+    /// # Panics
+    /// If the buffer is empty.
+    pub fn sample(&self, rng: &mut Rng, size: usize, batch: &mut Batch) {
+        assert!(self.len > 0, "cannot sample an empty replay buffer");
+        batch.observations.clear();
+        batch.next_observations.clear();
+        batch.actions.clear();
+        batch.rewards.clear();
+        batch.continues.clear();
+        for _ in 0..size {
+            let i = rng::below(rng, self.len);
+            batch
+                .observations
+                .extend_from_slice(&self.observations[self.row(i)]);
+            batch
+                .next_observations
+                .extend_from_slice(&self.next_observations[self.row(i)]);
+            batch.actions.push(i64::from(self.actions[i]));
+            batch.rewards.push(self.rewards[i]);
+            batch
+                .continues
+                .push(if self.terminated[i] { 0.0 } else { 1.0 });
+        }
+    }
+
+    /// Writes the buffer in a small binary format (for resuming a run).
+    pub fn write_to(&self, out: &mut impl Write) -> std::io::Result<()> {
+        out.write_all(MAGIC)?;
+        for v in [self.width, self.capacity(), self.len, self.position] {
+            out.write_all(&(v as u64).to_le_bytes())?;
+        }
+        for i in 0..self.len {
+            for v in self.observations[self.row(i)]
+                .iter()
+                .chain(&self.next_observations[self.row(i)])
+            {
+                out.write_all(&v.to_le_bytes())?;
+            }
+            out.write_all(&self.rewards[i].to_le_bytes())?;
+            out.write_all(&[
+                self.actions[i],
+                u8::from(self.terminated[i]),
+                u8::from(self.truncated[i]),
+            ])?;
+        }
+        Ok(())
+    }
+
+    /// Reads a buffer written by [`ReplayBuffer::write_to`] (or by a CartPole-only build).
+    pub fn read_from(input: &mut impl Read) -> Result<ReplayBuffer, String> {
+        let io = |e: std::io::Error| format!("the replay file is truncated or unreadable ({e})");
+        let mut magic = [0u8; 8];
+        input.read_exact(&mut magic).map_err(io)?;
+        let mut word = [0u8; 8];
+        let mut next_word = |input: &mut dyn Read| -> Result<usize, String> {
+            input.read_exact(&mut word).map_err(io)?;
+            Ok(u64::from_le_bytes(word) as usize)
+        };
+        let width = match &magic {
+            m if m == MAGIC => next_word(input)?,
+            m if m == MAGIC_V1 => 4,
+            _ => {
+                return Err(
+                    "the replay file does not start with the cartpole-rl replay header".into(),
+                );
+            }
+        };
+        let capacity = next_word(input)?;
+        let len = next_word(input)?;
+        let position = next_word(input)?;
+        if width == 0
+            || width > crate::tasks::MAX_OBS
+            || capacity == 0
+            || capacity > 100_000_000
+            || len > capacity
+            || position >= capacity
+        {
+            return Err(format!(
+                "the replay header is inconsistent (width {width}, capacity {capacity}, len {len}, position {position})"
+            ));
+        }
+        let mut buffer = ReplayBuffer::new(capacity, width);
+        let mut record = vec![0u8; 8 * width + 4 + 3];
+        for i in 0..len {
+            input.read_exact(&mut record).map_err(io)?;
+            let f = |k: usize| {
+                f32::from_le_bytes(record[4 * k..4 * k + 4].try_into().expect("4 bytes"))
+            };
+            let row = buffer.row(i);
+            for (j, slot) in row.clone().enumerate() {
+                buffer.observations[slot] = f(j);
+                buffer.next_observations[slot] = f(width + j);
+            }
+            buffer.rewards[i] = f(2 * width);
+            buffer.actions[i] = record[8 * width + 4];
+            buffer.terminated[i] = record[8 * width + 5] != 0;
+            buffer.truncated[i] = record[8 * width + 6] != 0;
+        }
+        buffer.len = len;
+        buffer.position = position;
+        Ok(buffer)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn push(r: &mut ReplayBuffer, k: f32, terminated: bool) {
+        let (o, n) = ([k; 4], [k + 0.5; 4]);
+        r.push(&Transition {
+            observation: &o,
+            action: 1,
+            reward: 1.0,
+            next_observation: &n,
+            terminated,
+            truncated: !terminated && k > 2.0,
+        });
+    }
+
+    #[test]
+    fn the_ring_overwrites_the_oldest() {
+        let mut r = ReplayBuffer::new(3, 4);
+        for k in 0..5 {
+            push(&mut r, k as f32, false);
+        }
+        assert_eq!(r.len(), 3);
+        let held: Vec<f32> = (0..3).map(|i| r.get(i).observation[0]).collect();
+        assert_eq!(held, [3.0, 4.0, 2.0]);
+    }
+
+    #[test]
+    fn a_batch_has_one_flat_row_per_sample_and_masks_only_termination() {
+        let mut r = ReplayBuffer::new(10, 4);
+        push(&mut r, 1.0, true);
+        push(&mut r, 3.0, false); // truncated: still bootstraps
+        let mut b = Batch::default();
+        r.sample(&mut rng::seeded(0), 64, &mut b);
+        assert_eq!(b.observations.len(), 256);
+        assert_eq!(b.actions.len(), 64);
+        for k in 0..64 {
+            let expected = if b.observations[4 * k] == 1.0 {
+                0.0
+            } else {
+                1.0
+            };
+            assert_eq!(b.continues[k], expected);
+            assert_eq!(b.next_observations[4 * k], b.observations[4 * k] + 0.5);
+        }
+        assert!(b.continues.contains(&0.0) && b.continues.contains(&1.0));
+    }
+
+    #[test]
+    fn the_default_capacity_fits_in_five_megabytes() {
+        assert!(ReplayBuffer::new(100_000, 4).bytes() <= 5_000_000);
+    }
+
+    #[test]
+    fn the_binary_form_round_trips_and_refuses_truncation() {
+        let mut r = ReplayBuffer::new(5, 4);
+        for k in 0..7 {
+            push(&mut r, k as f32, k % 2 == 0);
+        }
+        let mut bytes = Vec::new();
+        r.write_to(&mut bytes).unwrap();
+        assert_eq!(ReplayBuffer::read_from(&mut bytes.as_slice()).unwrap(), r);
+        let cut = &bytes[..bytes.len() - 3];
+        assert!(
+            ReplayBuffer::read_from(&mut &cut[..])
+                .unwrap_err()
+                .contains("truncated")
+        );
+    }
+}

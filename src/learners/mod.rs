@@ -1,0 +1,109 @@
+//! The two learners, tabular Q-learning ([`tabular`]) and the DQN ([`dqn`]), their schedules,
+//! and loading a saved model of either kind as a policy.
+
+pub mod dqn;
+pub mod schedule;
+pub mod tabular;
+
+use std::path::Path;
+
+use crate::eval::Policy;
+use crate::store::{CheckpointError, DQN_FORMAT, Q_TABLE_FORMAT, format_of, read_model_json};
+use crate::tasks::Task;
+use tabular::QTableFile;
+
+/// What kind of model a path holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModelKind {
+    QTable,
+    Dqn,
+}
+
+/// Tells what a model path holds: a Q-table file, or a DQN checkpoint (its folder or its
+/// metadata file).
+pub fn detect(path: &Path) -> Result<ModelKind, CheckpointError> {
+    if path.is_dir() {
+        return Ok(ModelKind::Dqn);
+    }
+    let value = read_model_json(path)?;
+    match format_of(&value) {
+        Some(Q_TABLE_FORMAT) => Ok(ModelKind::QTable),
+        Some(DQN_FORMAT) => Ok(ModelKind::Dqn),
+        Some(other) => Err(CheckpointError::Foreign {
+            path: path.to_path_buf(),
+            reason: format!(
+                "its format '{other}' is neither '{Q_TABLE_FORMAT}' nor '{DQN_FORMAT}'"
+            ),
+        }),
+        None => Err(CheckpointError::Foreign {
+            path: path.to_path_buf(),
+            reason: "it has no \"format\" field".to_string(),
+        }),
+    }
+}
+/// A saved model of either kind, ready to act.
+pub struct LoadedModel {
+    pub kind: ModelKind,
+    /// The task the model was trained on.
+    pub task: Task,
+    /// Its greedy policy.
+    pub policy: Box<dyn Policy>,
+}
+
+impl ModelKind {
+    /// How the kind is named in output.
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::QTable => "Q-table",
+            ModelKind::Dqn => "DQN",
+        }
+    }
+}
+
+/// Loads a Q-table file or a DQN checkpoint (folder or metadata file), whichever `path` holds.
+/// DQN weights run on the default (flex) backend. Files written before there were other tasks
+/// record no task and load as CartPole.
+pub fn load_model(path: &Path) -> Result<LoadedModel, CheckpointError> {
+    Ok(match detect(path)? {
+        ModelKind::QTable => {
+            let file = QTableFile::load(path)?;
+            LoadedModel {
+                kind: ModelKind::QTable,
+                task: file.config.env,
+                policy: Box::new(file.table),
+            }
+        }
+        ModelKind::Dqn => {
+            let device = dqn::config::Backend::Flex.device();
+            let loaded = dqn::checkpoint::load(path, &device)?;
+            LoadedModel {
+                kind: ModelKind::Dqn,
+                task: loaded.metadata.config.env,
+                policy: Box::new(dqn::GreedyPolicy {
+                    network: loaded.network,
+                    device,
+                }),
+            }
+        }
+    })
+}
+
+impl LoadedModel {
+    /// Checks that the model can act in `task`: the same task (its parameters may differ, as
+    /// disturbances change them).
+    pub fn check_task(&self, task: &Task, path: &Path) -> Result<(), CheckpointError> {
+        if task.name() != self.task.name() {
+            return Err(CheckpointError::Foreign {
+                path: path.to_path_buf(),
+                reason: format!(
+                    "it was trained on {} ({} observations, {} actions) and cannot act in {}; evaluate it on its own task",
+                    self.task.name(),
+                    self.task.obs_dim(),
+                    self.task.actions(),
+                    task.name()
+                ),
+            });
+        }
+        Ok(())
+    }
+}

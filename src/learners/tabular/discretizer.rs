@@ -1,0 +1,237 @@
+//! Cutting a continuous observation into buckets, as the report's code does.
+
+use serde::{Deserialize, Serialize};
+
+/// The most bucketed states a table may have.
+pub const MAX_STATES: usize = 10_000_000;
+
+/// Per-dimension bucket counts and bounds. A value at or beyond a bound goes to the end bucket;
+/// inside, `index = round(scaling * value - offset)` with `scaling = (n - 1) / (hi - lo)` and
+/// `offset = (n - 1) * lo / (hi - lo)`, rounding half to even as Python's `round` does. The
+/// `f32` observation is widened to `f64` first, as NumPy 1.x did in the report's code. A
+/// dimension with one bucket is ignored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "DiscretizerSpec", into = "DiscretizerSpec")]
+pub struct Discretizer {
+    buckets: Vec<usize>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    strides: Vec<usize>,
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DiscretizerSpec {
+    buckets: Vec<usize>,
+    lower_bounds: Vec<f64>,
+    upper_bounds: Vec<f64>,
+}
+
+impl TryFrom<DiscretizerSpec> for Discretizer {
+    type Error = DiscretizerError;
+    fn try_from(s: DiscretizerSpec) -> Result<Self, Self::Error> {
+        Discretizer::new(&s.buckets, &s.lower_bounds, &s.upper_bounds)
+    }
+}
+
+impl From<Discretizer> for DiscretizerSpec {
+    fn from(d: Discretizer) -> Self {
+        DiscretizerSpec {
+            buckets: d.buckets,
+            lower_bounds: d.lower,
+            upper_bounds: d.upper,
+        }
+    }
+}
+
+/// Buckets or bounds that cannot make a table.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DiscretizerError {
+    #[error("buckets[{dim}] is 0; every dimension needs at least 1 bucket")]
+    ZeroBuckets { dim: usize },
+    #[error("buckets {buckets:?} make more than 10,000,000 states; use fewer buckets")]
+    TooMany { buckets: Vec<usize> },
+    #[error(
+        "bounds for dimension {dim} are [{lo}, {hi}]; lower_bounds[{dim}] must be finite and below upper_bounds[{dim}]"
+    )]
+    Bounds { dim: usize, lo: f64, hi: f64 },
+    #[error(
+        "buckets has {buckets} values, lower_bounds {lower} and upper_bounds {upper}; give one of each per observed value"
+    )]
+    Lengths {
+        buckets: usize,
+        lower: usize,
+        upper: usize,
+    },
+    #[error(
+        "buckets has {given} values but the task observes {width} ({names}); give one per observed value"
+    )]
+    Width {
+        given: usize,
+        width: usize,
+        names: String,
+    },
+}
+
+impl Discretizer {
+    /// Checks and builds a discretizer.
+    pub fn new(
+        buckets: &[usize],
+        lower: &[f64],
+        upper: &[f64],
+    ) -> Result<Discretizer, DiscretizerError> {
+        if lower.len() != buckets.len() || upper.len() != buckets.len() {
+            return Err(DiscretizerError::Lengths {
+                buckets: buckets.len(),
+                lower: lower.len(),
+                upper: upper.len(),
+            });
+        }
+        let mut states = 1usize;
+        for dim in 0..buckets.len() {
+            if buckets[dim] == 0 {
+                return Err(DiscretizerError::ZeroBuckets { dim });
+            }
+            let (lo, hi) = (lower[dim], upper[dim]);
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err(DiscretizerError::Bounds { dim, lo, hi });
+            }
+            states = states
+                .checked_mul(buckets[dim])
+                .filter(|s| *s <= MAX_STATES)
+                .ok_or_else(|| DiscretizerError::TooMany {
+                    buckets: buckets.to_vec(),
+                })?;
+        }
+        let mut strides = vec![0; buckets.len()];
+        let mut stride = 1;
+        for dim in (0..buckets.len()).rev() {
+            strides[dim] = stride;
+            stride *= buckets[dim];
+        }
+        Ok(Discretizer {
+            buckets: buckets.to_vec(),
+            lower: lower.to_vec(),
+            upper: upper.to_vec(),
+            strides,
+        })
+    }
+
+    /// Buckets per dimension.
+    pub fn buckets(&self) -> &[usize] {
+        &self.buckets
+    }
+
+    /// Lower bounds.
+    pub fn lower_bounds(&self) -> &[f64] {
+        &self.lower
+    }
+
+    /// Upper bounds.
+    pub fn upper_bounds(&self) -> &[f64] {
+        &self.upper
+    }
+
+    /// Observed values it cuts.
+    pub fn dims(&self) -> usize {
+        self.buckets.len()
+    }
+
+    /// Number of bucketed states.
+    pub fn states(&self) -> usize {
+        self.buckets.iter().product()
+    }
+
+    /// The bucket of one dimension's value.
+    #[inline]
+    pub fn bucket(&self, dim: usize, value: f64) -> usize {
+        let n = self.buckets[dim];
+        let (lo, hi) = (self.lower[dim], self.upper[dim]);
+        if n == 1 || value <= lo {
+            0
+        } else if value >= hi {
+            n - 1
+        } else {
+            let width = hi - lo;
+            let offset = (n - 1) as f64 * lo / width;
+            let scaling = (n - 1) as f64 / width;
+            (scaling * value - offset).round_ties_even() as usize
+        }
+    }
+
+    /// The buckets of each dimension of an observation.
+    pub fn buckets_of(&self, observation: &[f32]) -> Vec<usize> {
+        (0..self.dims())
+            .map(|dim| self.bucket(dim, f64::from(observation[dim])))
+            .collect()
+    }
+
+    /// The row of an observation in a row-major table.
+    #[inline]
+    pub fn index(&self, observation: &[f32]) -> usize {
+        (0..self.dims())
+            .map(|dim| self.bucket(dim, f64::from(observation[dim])) * self.strides[dim])
+            .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report() -> Discretizer {
+        let r = 50f64.to_radians();
+        Discretizer::new(
+            &[1, 1, 6, 3],
+            &[-2.4, -0.5, -0.41887902047863906, -r],
+            &[2.4, 0.5, 0.41887902047863906, r],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn values_at_or_beyond_bounds_go_to_the_end_buckets() {
+        let d = report();
+        assert_eq!(d.bucket(2, -0.41887902047863906), 0);
+        assert_eq!(d.bucket(2, -1.0), 0);
+        assert_eq!(d.bucket(2, 0.41887902047863906), 5);
+        assert_eq!(d.bucket(3, 10.0), 2);
+        assert_eq!(d.bucket(0, 100.0), 0, "one bucket ignores the dimension");
+    }
+
+    #[test]
+    fn inside_it_rounds_half_to_even_like_python() {
+        // theta_dot with 3 buckets over +-r: scaling*v - offset = (v + r) / r, so v = -r/2 is 0.5.
+        let r = 50f64.to_radians();
+        let d = report();
+        assert_eq!(d.bucket(3, 0.0), 1);
+        assert_eq!(d.bucket(3, -r / 2.0), 0, "round(0.5) is 0 in Python");
+        assert_eq!(d.bucket(3, r / 2.0), 2, "round(1.5) is 2 in Python");
+        // theta with 6 buckets: 0 is exactly 2.5 -> 2.
+        assert_eq!(d.bucket(2, 0.0), 2);
+    }
+
+    #[test]
+    fn index_is_row_major_over_all_dimensions() {
+        let d = report();
+        assert_eq!(d.states(), 18);
+        assert_eq!(d.index(&[0.0, 0.0, 0.3, 0.9]), 4 * 3 + 2);
+        let two = Discretizer::new(&[4, 5], &[-1.0, -1.0], &[1.0, 1.0]).unwrap();
+        assert_eq!(two.states(), 20);
+        assert_eq!(two.index(&[1.0, -1.0]), 3 * 5);
+    }
+
+    #[test]
+    fn bad_buckets_and_bounds_are_refused() {
+        assert!(Discretizer::new(&[1, 0, 6, 3], &[-1.0; 4], &[1.0; 4]).is_err());
+        let e = Discretizer::new(
+            &[1, 1, 6, 3],
+            &[-1.0, -1.0, 1.0, -1.0],
+            &[1.0, 1.0, -1.0, 1.0],
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("dimension 2"), "{e}");
+        let e = Discretizer::new(&[1, 1], &[-1.0; 3], &[1.0; 2]).unwrap_err();
+        assert!(e.to_string().contains("one of each"), "{e}");
+    }
+}

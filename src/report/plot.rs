@@ -1,0 +1,589 @@
+//! Plots drawn with plotters: learning curves, robustness curves, a policy map (SVG), and an
+//! animated GIF of one episode of any task (drawn from its [`Sketch`]).
+//!
+//! SVGs are drawn into memory and written with [`write_atomic`], so a failed plot never leaves a
+//! half-written file. Text in an SVG is left to the viewer's fonts; the GIF has no text at all
+//! (its step count is a bar), so nothing here needs a font file. A PNG of a labelled plot would
+//! need one, which is why plots are SVG only.
+
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::*;
+
+use crate::eval::{Policy, Trajectory};
+use crate::experiments::robustness;
+use crate::stats::Quartiles;
+use crate::store::{CheckpointError, write_atomic};
+use crate::tasks::{LineKind, Sketch, Task};
+
+/// A plot that could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    #[error(
+        "cannot write the plot '{path}': the folder '{folder}' does not exist; create it first"
+    )]
+    MissingFolder { path: PathBuf, folder: PathBuf },
+    #[error("cannot write the plot '{path}': '{folder}' is a file, not a folder")]
+    NotAFolder { path: PathBuf, folder: PathBuf },
+    #[error("cannot draw the plot '{path}': {message}")]
+    Draw { path: PathBuf, message: String },
+    #[error(transparent)]
+    Write(#[from] CheckpointError),
+    #[error("nothing to plot in '{path}': {reason}")]
+    Empty { path: PathBuf, reason: String },
+}
+
+/// Checks that the folder a plot goes into exists.
+pub fn check_folder(path: &Path) -> Result<(), PlotError> {
+    let folder = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if folder.exists() && !folder.is_dir() {
+        return Err(PlotError::NotAFolder {
+            path: path.to_path_buf(),
+            folder,
+        });
+    }
+    if !folder.is_dir() {
+        return Err(PlotError::MissingFolder {
+            path: path.to_path_buf(),
+            folder,
+        });
+    }
+    Ok(())
+}
+
+/// Draws into an SVG string with `draw` and writes it atomically to `path`.
+fn write_svg(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(
+        DrawingArea<SVGBackend, plotters::coord::Shift>,
+    ) -> Result<(), Box<dyn std::error::Error + '_>>,
+) -> Result<(), PlotError> {
+    check_folder(path)?;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        let result = draw(root).map_err(|e| e.to_string());
+        result.map_err(|message| PlotError::Draw {
+            path: path.to_path_buf(),
+            message,
+        })?;
+    }
+    write_atomic(path, svg.as_bytes())?;
+    Ok(())
+}
+
+/// The colours of series, in order.
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
+/// One panel of learning curves: every seed's return per episode.
+#[derive(Debug, Clone)]
+pub struct LearningPanel {
+    pub title: String,
+    /// One vector per seed: the return of each training episode.
+    pub runs: Vec<Vec<f64>>,
+}
+
+/// Episodes over which each run's returns are averaged before the statistics across seeds.
+pub const SMOOTHING: usize = 10;
+
+/// Mean and interquartile band across runs at each episode, over the runs still training there,
+/// for as long as at least half of the runs are. Each run is first smoothed by a trailing mean
+/// over [`SMOOTHING`] episodes.
+pub fn band(runs: &[Vec<f64>]) -> Vec<(f64, f64, f64)> {
+    let smoothed: Vec<Vec<f64>> = runs
+        .iter()
+        .map(|r| {
+            (0..r.len())
+                .map(|i| {
+                    let w = &r[i.saturating_sub(SMOOTHING - 1)..=i];
+                    w.iter().sum::<f64>() / w.len() as f64
+                })
+                .collect()
+        })
+        .collect();
+    let longest = smoothed.iter().map(Vec::len).max().unwrap_or(0);
+    let mut out = Vec::new();
+    for k in 0..longest {
+        let values: Vec<f64> = smoothed.iter().filter_map(|r| r.get(k).copied()).collect();
+        if 2 * values.len() < runs.len() {
+            break;
+        }
+        let q = Quartiles::of(&values).expect("at least one run has episode k");
+        let mean = values.iter().sum::<f64>() / values.len() as f64;
+        out.push((mean, q.q1, q.q3));
+    }
+    out
+}
+
+/// Learning curves, one panel per learner side by side: mean return per episode and the
+/// interquartile band across seeds.
+pub fn learning_curves(path: &Path, panels: &[LearningPanel]) -> Result<(), PlotError> {
+    let bands: Vec<Vec<(f64, f64, f64)>> = panels.iter().map(|p| band(&p.runs)).collect();
+    if bands.iter().all(Vec::is_empty) {
+        return Err(PlotError::Empty {
+            path: path.to_path_buf(),
+            reason: "no run has a finished episode".into(),
+        });
+    }
+    let width = 520 * panels.len().max(1) as u32;
+    write_svg(path, (width, 400), |root| {
+        root.fill(&WHITE)?;
+        let areas = root.split_evenly((1, panels.len().max(1)));
+        for (i, ((panel, band), area)) in panels.iter().zip(&bands).zip(&areas).enumerate() {
+            let color = PALETTE[i % PALETTE.len()];
+            let x_max = band.len().max(2) as f64;
+            let y_hi = band.iter().map(|b| b.2).fold(f64::NEG_INFINITY, f64::max);
+            let y_lo = band.iter().map(|b| b.1).fold(f64::INFINITY, f64::min);
+            // Returns of CartPole start at 0; Acrobot's and MountainCar's are negative.
+            let (y_lo, y_hi) = (y_lo.min(0.0), y_hi.max(if y_lo < 0.0 { 0.0 } else { 10.0 }));
+            let pad = 0.05 * (y_hi - y_lo).max(1.0);
+            let (y_min, y_max) = (y_lo - if y_lo < 0.0 { pad } else { 0.0 }, y_hi + pad);
+            let mut chart = ChartBuilder::on(area)
+                .caption(
+                    format!("{} ({} seeds)", panel.title, panel.runs.len()),
+                    ("sans-serif", 18),
+                )
+                .margin(12)
+                .x_label_area_size(38)
+                .y_label_area_size(48)
+                .build_cartesian_2d(0f64..x_max, y_min..y_max)?;
+            chart
+                .configure_mesh()
+                .x_desc("training episode")
+                .y_desc(format!("return (mean of {SMOOTHING} episodes)"))
+                .x_label_formatter(&|v| format!("{v:.0}"))
+                .y_label_formatter(&|v| format!("{v:.0}"))
+                .draw()?;
+            let upper = band.iter().enumerate().map(|(k, b)| (k as f64, b.2));
+            let lower = band.iter().enumerate().rev().map(|(k, b)| (k as f64, b.1));
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    upper.chain(lower).collect::<Vec<_>>(),
+                    color.mix(0.25).filled(),
+                )))?
+                .label("interquartile range across seeds")
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 18, y + 5)], color.mix(0.25).filled())
+                });
+            chart
+                .draw_series(LineSeries::new(
+                    band.iter().enumerate().map(|(k, b)| (k as f64, b.0)),
+                    color.stroke_width(2),
+                ))?
+                .label("mean across seeds")
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color));
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::LowerRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()?;
+        }
+        root.present()?;
+        Ok(())
+    })
+}
+
+/// Success rate against disturbance level, one line per model.
+pub fn robustness_curves(path: &Path, report: &robustness::Report) -> Result<(), PlotError> {
+    let levels: Vec<f64> = report
+        .curves
+        .first()
+        .map(|c| c.points.iter().map(|p| p.level).collect())
+        .unwrap_or_default();
+    if levels.is_empty() {
+        return Err(PlotError::Empty {
+            path: path.to_path_buf(),
+            reason: "no levels were evaluated".into(),
+        });
+    }
+    let lo = levels.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = levels.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let pad = if hi > lo { 0.03 * (hi - lo) } else { 1.0 };
+    write_svg(path, (640, 420), |root| {
+        root.fill(&WHITE)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                format!(
+                    "Robustness: {} ({} episodes per level)",
+                    report.factor.name(),
+                    report.episodes
+                ),
+                ("sans-serif", 18),
+            )
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(52)
+            .build_cartesian_2d((lo - pad)..(hi + pad), 0f64..105f64)?;
+        chart
+            .configure_mesh()
+            .x_desc(report.factor.label())
+            .y_desc("episodes succeeding (%)")
+            .y_label_formatter(&|v| format!("{v:.0}"))
+            .draw()?;
+        for (i, curve) in report.curves.iter().enumerate() {
+            let color = PALETTE[i % PALETTE.len()];
+            let points: Vec<(f64, f64)> = curve
+                .points
+                .iter()
+                .map(|p| (p.level, 100.0 * p.success))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(points.clone(), color.stroke_width(2)))?
+                .label(curve.label.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color));
+            chart.draw_series(
+                points
+                    .into_iter()
+                    .map(|p| Circle::new(p, 3, color.filled())),
+            )?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()?;
+        root.present()?;
+        Ok(())
+    })
+}
+
+/// What a policy map draws: two observed values on the axes, the rest held fixed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicyMap {
+    /// Observation index on the x axis and its range.
+    pub x: (usize, f64, f64),
+    /// Observation index on the y axis and its range.
+    pub y: (usize, f64, f64),
+    /// The observation the other values are held at.
+    pub reference: Vec<f64>,
+}
+
+impl PolicyMap {
+    /// The task's default map: its [`Task::plot_axes`] over their plausible ranges, the rest
+    /// at its reference observation.
+    pub fn default_for(task: &Task) -> PolicyMap {
+        let (x, y) = task.plot_axes();
+        PolicyMap::of(task, x, y)
+    }
+
+    /// Observed values `x` and `y` over their plausible ranges, the rest at the reference.
+    pub fn of(task: &Task, x: usize, y: usize) -> PolicyMap {
+        let r = task.obs_ranges();
+        PolicyMap {
+            x: (x, r[x].0, r[x].1),
+            y: (y, r[y].0, r[y].1),
+            reference: task.reference_obs().to_vec(),
+        }
+    }
+}
+
+/// A policy's greedy actions on a `cells` x `cells` grid over the map's two values (x along each
+/// row, y row by row from the bottom), cell centres sampled.
+pub fn policy_grid(policy: &mut dyn Policy, map: &PolicyMap, cells: usize) -> Vec<usize> {
+    let centre = |i: usize, lo: f64, hi: f64| lo + (i as f64 + 0.5) * (hi - lo) / cells as f64;
+    let width = map.reference.len();
+    let mut observations = Vec::with_capacity(width * cells * cells);
+    for j in 0..cells {
+        for i in 0..cells {
+            let mut obs: Vec<f32> = map.reference.iter().map(|&v| v as f32).collect();
+            obs[map.x.0] = centre(i, map.x.1, map.x.2) as f32;
+            obs[map.y.0] = centre(j, map.y.1, map.y.2) as f32;
+            observations.extend_from_slice(&obs);
+        }
+    }
+    let mut actions = vec![0; cells * cells];
+    policy.act_batch(&observations, &mut actions);
+    actions
+}
+
+/// A row's runs of equal actions as `(first cell, cells, action)`.
+fn runs(row: &[usize]) -> Vec<(usize, usize, usize)> {
+    let mut out: Vec<(usize, usize, usize)> = Vec::new();
+    for (i, &a) in row.iter().enumerate() {
+        match out.last_mut() {
+            Some((_, len, last)) if *last == a => *len += 1,
+            _ => out.push((i, 1, a)),
+        }
+    }
+    out
+}
+
+/// The policy of [`policy_grid`] on `task` drawn as a map, one rectangle per run of equal cells.
+pub fn policy_heatmap(
+    path: &Path,
+    policy: &mut dyn Policy,
+    task: &Task,
+    map: &PolicyMap,
+    title: &str,
+    cells: usize,
+) -> Result<(), PlotError> {
+    let cells = cells.max(2);
+    let actions = policy_grid(policy, map, cells);
+    let names = task.obs_names();
+    let (xi, x0, x1) = map.x;
+    let (yi, y0, y1) = map.y;
+    let held: Vec<String> = map
+        .reference
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i != xi && *i != yi)
+        .map(|(i, v)| format!("{} = {v}", names[i]))
+        .collect();
+    write_svg(path, (640, 540), |root| {
+        root.fill(&WHITE)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(52)
+            .y_label_area_size(60)
+            .build_cartesian_2d(x0..x1, y0..y1)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc(format!("{}   (held: {})", names[xi], held.join(", ")))
+            .y_desc(names[yi])
+            .draw()?;
+        let (dx, dy) = ((x1 - x0) / cells as f64, (y1 - y0) / cells as f64);
+        let colour = |a: usize| PALETTE[a % PALETTE.len()];
+        for (j, row) in actions.chunks_exact(cells).enumerate() {
+            let ya = y0 + j as f64 * dy;
+            chart.draw_series(runs(row).into_iter().map(|(i, len, a)| {
+                let xa = x0 + i as f64 * dx;
+                Rectangle::new(
+                    [(xa, ya), (xa + len as f64 * dx, ya + dy)],
+                    colour(a).filled(),
+                )
+            }))?;
+        }
+        for (a, name) in task.action_names().iter().enumerate() {
+            let c = colour(a);
+            chart
+                .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())?
+                .label(*name)
+                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], c.filled()));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK)
+            .draw()?;
+        root.present()?;
+        Ok(())
+    })
+}
+
+/// Width of the animation in pixels; the height follows the task's view.
+pub const ANIMATION_WIDTH: u32 = 480;
+
+/// The animation's size for a view: the width fixed, the height to scale (160 to 480).
+pub fn animation_size(view: [f64; 4]) -> (u32, u32) {
+    let [x0, x1, y0, y1] = view;
+    let h = (f64::from(ANIMATION_WIDTH) * (y1 - y0) / (x1 - x0)).round() as u32;
+    (ANIMATION_WIDTH, h.clamp(160, 480) + 24)
+}
+
+/// Writes an episode as an animated GIF: the task's sketch at each frame, a red arrow for each
+/// push, and a bar along the bottom filling with the step count. Every `every`-th state is a
+/// frame, shown for `every` steps' worth of simulated time, so the animation plays in real
+/// time.
+pub fn episode_gif(path: &Path, trajectory: &Trajectory, every: usize) -> Result<(), PlotError> {
+    check_folder(path)?;
+    let task = trajectory.task;
+    let every = every.max(1);
+    let delay_ms = (every as f64 * task.seconds_per_step() * 1000.0).round() as u32;
+    let size = animation_size(task.sketch(&trajectory.states[0]).view);
+    let tmp = path.with_extension(format!("gif.tmp-{}", std::process::id()));
+    let draw_err = |e: &dyn std::fmt::Display| PlotError::Draw {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
+    let result = (|| -> Result<(), PlotError> {
+        let root = BitMapBackend::gif(&tmp, size, delay_ms.max(10))
+            .map_err(|e| draw_err(&e))?
+            .into_drawing_area();
+        let last = trajectory.states.len() - 1;
+        let mut frames: Vec<usize> = (0..=last).step_by(every).collect();
+        if frames.last() != Some(&last) {
+            frames.push(last);
+        }
+        let limit = task
+            .max_episode_steps()
+            .map_or(trajectory.actions.len().max(1), |l| l as usize);
+        let mut previous = 0;
+        for k in frames {
+            // The latest push among the steps since the previous frame, if any.
+            let push = trajectory.pushes[previous.min(k)..k]
+                .iter()
+                .rev()
+                .copied()
+                .find(|p| *p != 0.0);
+            previous = k;
+            let sketch = task.sketch(&trajectory.states[k]);
+            let progress = (k as f64 / limit as f64).min(1.0);
+            draw_frame(&root, size, &sketch, push, progress).map_err(|e| draw_err(&e))?;
+            root.present().map_err(|e| draw_err(&e))?;
+        }
+        Ok(())
+    })();
+    match result {
+        Ok(()) => std::fs::rename(&tmp, path).map_err(|source| {
+            let _ = std::fs::remove_file(&tmp);
+            PlotError::Write(CheckpointError::Write {
+                path: path.to_path_buf(),
+                source,
+            })
+        }),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
+}
+
+/// One frame of [`episode_gif`]: the sketch, a push arrow, and the step bar at `progress`.
+fn draw_frame<DB: DrawingBackend>(
+    root: &DrawingArea<DB, plotters::coord::Shift>,
+    (w, h): (u32, u32),
+    sketch: &Sketch,
+    push: Option<f64>,
+    progress: f64,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let (w, h) = (w as i32, h as i32);
+    let picture_h = h - 24;
+    let [x0, x1, y0, y1] = sketch.view;
+    let scale = (f64::from(w) / (x1 - x0)).min(f64::from(picture_h) / (y1 - y0));
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let px = |(x, y): (f64, f64)| {
+        (
+            w / 2 + ((x - cx) * scale).round() as i32,
+            picture_h / 2 - ((y - cy) * scale).round() as i32,
+        )
+    };
+    root.fill(&WHITE)?;
+    for kind in [LineKind::Ground, LineKind::Marker, LineKind::Body] {
+        let style = match kind {
+            LineKind::Ground => BLACK.stroke_width(2),
+            LineKind::Marker => RED.stroke_width(3),
+            LineKind::Body => PALETTE[1].stroke_width(8),
+        };
+        for line in sketch.lines.iter().filter(|l| l.kind == kind) {
+            root.draw(&PathElement::new(
+                line.points.iter().map(|&p| px(p)).collect::<Vec<_>>(),
+                style,
+            ))?;
+        }
+    }
+    for &[bx0, bx1, by0, by1] in &sketch.boxes {
+        root.draw(&Rectangle::new(
+            [px((bx0, by1)), px((bx1, by0))],
+            PALETTE[0].filled(),
+        ))?;
+    }
+    for &p in &sketch.dots {
+        root.draw(&Circle::new(px(p), 5, BLACK.filled()))?;
+    }
+    if let (Some(push), Some(&[bx0, bx1, by0, by1])) = (push, sketch.boxes.first()) {
+        let dir = push.signum() as i32;
+        let (left, right) = (px((bx0, by0)).0, px((bx1, by0)).0);
+        let y = (px((bx0, by0)).1 + px((bx0, by1)).1) / 2;
+        let to = if dir > 0 { left - 4 } else { right + 4 };
+        let from = to - dir * 36;
+        root.draw(&PathElement::new(
+            vec![(from, y), (to, y)],
+            RED.stroke_width(4),
+        ))?;
+        root.draw(&Polygon::new(
+            vec![(to, y), (to - dir * 10, y - 7), (to - dir * 10, y + 7)],
+            RED.filled(),
+        ))?;
+    }
+    // The step count as a bar: full at the step limit.
+    let bar = h - 16;
+    root.draw(&Rectangle::new(
+        [(10, bar), (w - 10, bar + 8)],
+        RGBColor(220, 220, 220).filled(),
+    ))?;
+    root.draw(&Rectangle::new(
+        [
+            (10, bar),
+            (10 + (f64::from(w - 20) * progress).round() as i32, bar + 8),
+        ],
+        PALETTE[2].filled(),
+    ))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_band_follows_the_runs_still_training() {
+        let runs = vec![vec![10.0; 30], vec![20.0; 30], vec![30.0; 12]];
+        let b = band(&runs);
+        assert_eq!(b.len(), 30, "two of three runs go on to 30 episodes");
+        assert_eq!(b[0], (20.0, 15.0, 25.0));
+        assert_eq!(b[20], (15.0, 12.5, 17.5));
+        let short = vec![vec![1.0; 5], vec![1.0; 1], vec![1.0; 1]];
+        assert_eq!(band(&short).len(), 1);
+    }
+
+    #[test]
+    fn smoothing_is_a_trailing_mean() {
+        let b = band(&[vec![0.0, 10.0, 20.0]]);
+        assert_eq!(b.iter().map(|x| x.0).collect::<Vec<_>>(), [0.0, 5.0, 10.0]);
+    }
+
+    struct Lean;
+    impl Policy for Lean {
+        fn act_batch(&mut self, obs: &[f32], actions: &mut [usize]) {
+            for (row, a) in obs.chunks_exact(4).zip(actions.iter_mut()) {
+                *a = usize::from(row[2] + 0.1 * row[3] > 0.0);
+            }
+        }
+    }
+
+    #[test]
+    fn the_policy_grid_samples_x_along_rows_and_y_up_columns() {
+        let task = Task::default();
+        let map = PolicyMap::default_for(&task);
+        assert_eq!(
+            (map.x.0, map.y.0),
+            (2, 3),
+            "CartPole draws theta against theta_dot"
+        );
+        let grid = policy_grid(&mut Lean, &map, 10);
+        assert_eq!(grid.len(), 100);
+        let (half, dots) = (map.x.2, map.y.2);
+        for j in 0..10 {
+            for i in 0..10 {
+                let theta = -half + (i as f64 + 0.5) * 2.0 * half / 10.0;
+                let theta_dot = -dots + (j as f64 + 0.5) * 2.0 * dots / 10.0;
+                let want = usize::from(theta as f32 + 0.1 * theta_dot as f32 > 0.0);
+                assert_eq!(grid[j * 10 + i], want, "cell ({i}, {j})");
+            }
+        }
+        assert_eq!(grid[0], 0);
+        assert_eq!(grid[99], 1);
+    }
+
+    #[test]
+    fn runs_cover_a_row_exactly() {
+        assert_eq!(runs(&[0, 0, 1, 1, 1, 2]), [(0, 2, 0), (2, 3, 1), (5, 1, 2)]);
+        assert_eq!(runs(&[1]), [(0, 1, 1)]);
+    }
+}

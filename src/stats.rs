@@ -1,0 +1,165 @@
+//! Small statistics and scheduling pieces shared by the learners and the experiments: seed
+//! ranges, quartiles as NumPy computes them, and a parallel job runner.
+
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use serde::{Deserialize, Serialize};
+
+/// A half-open range of seeds, written `START..END` (or `N` for `0..N`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SeedRange {
+    pub start: u64,
+    pub end: u64,
+}
+
+impl SeedRange {
+    /// The seeds in order.
+    pub fn seeds(&self) -> impl Iterator<Item = u64> {
+        self.start..self.end
+    }
+
+    /// How many seeds.
+    pub fn len(&self) -> usize {
+        (self.end - self.start) as usize
+    }
+
+    /// Whether the range holds no seed.
+    pub fn is_empty(&self) -> bool {
+        self.end <= self.start
+    }
+}
+
+impl std::str::FromStr for SeedRange {
+    type Err = String;
+    fn from_str(s: &str) -> Result<SeedRange, String> {
+        let bad =
+            || format!("'{s}' is not a seed range; write START..END (e.g. 0..30) or a count N");
+        let (start, end) = match s.split_once("..") {
+            Some((a, b)) => (
+                a.trim().parse().map_err(|_| bad())?,
+                b.trim().parse().map_err(|_| bad())?,
+            ),
+            None => (0, s.trim().parse().map_err(|_| bad())?),
+        };
+        if end <= start {
+            return Err(format!(
+                "seed range '{s}' is empty; END must be greater than START"
+            ));
+        }
+        Ok(SeedRange { start, end })
+    }
+}
+
+/// `f` applied to every job on `threads` threads, each taking the next job as it finishes one;
+/// the results come back in the jobs' order.
+pub fn parallel_map<T: Sync, R: Send>(
+    jobs: &[T],
+    threads: usize,
+    f: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
+    let next = AtomicUsize::new(0);
+    let results = Mutex::new(Vec::with_capacity(jobs.len()));
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(job) = jobs.get(i) else { break };
+                    let r = f(job);
+                    results
+                        .lock()
+                        .expect("no thread panics holding the lock")
+                        .push((i, r));
+                }
+            });
+        }
+    });
+    let mut results = results
+        .into_inner()
+        .expect("no thread panics holding the lock");
+    results.sort_by_key(|(i, _)| *i);
+    results.into_iter().map(|(_, r)| r).collect()
+}
+
+/// Median and quartiles with linear interpolation (NumPy's default percentile).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Quartiles {
+    pub q1: f64,
+    pub median: f64,
+    pub q3: f64,
+}
+
+impl Quartiles {
+    /// `median [q1-q3]` with `digits` decimals; `-` for none.
+    pub fn iqr(q: Option<Quartiles>, digits: usize) -> String {
+        q.map_or("-".to_string(), |q| {
+            format!(
+                "{:.*} [{:.*}-{:.*}]",
+                digits, q.median, digits, q.q1, digits, q.q3
+            )
+        })
+    }
+
+    /// The quartiles of some values, or `None` when there are none.
+    pub fn of(values: &[f64]) -> Option<Quartiles> {
+        if values.is_empty() {
+            return None;
+        }
+        let mut v = values.to_vec();
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| {
+            let pos = q * (v.len() - 1) as f64;
+            let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+            v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
+        };
+        Some(Quartiles {
+            q1: at(0.25),
+            median: at(0.5),
+            q3: at(0.75),
+        })
+    }
+}
+
+/// Mean and population standard deviation (NaN for no values).
+pub fn mean_std(values: &[f64]) -> (f64, f64) {
+    if values.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seed_ranges_parse_and_refuse() {
+        assert_eq!(
+            "0..30".parse::<SeedRange>().unwrap(),
+            SeedRange { start: 0, end: 30 }
+        );
+        assert_eq!(
+            "10".parse::<SeedRange>().unwrap(),
+            SeedRange { start: 0, end: 10 }
+        );
+        assert!("5..5".parse::<SeedRange>().is_err());
+        assert!(
+            "a..b"
+                .parse::<SeedRange>()
+                .unwrap_err()
+                .contains("START..END")
+        );
+    }
+
+    #[test]
+    fn quartiles_interpolate_like_numpy() {
+        // np.percentile([1, 2, 3, 4], [25, 50, 75]) = [1.75, 2.5, 3.25]
+        let q = Quartiles::of(&[4.0, 1.0, 3.0, 2.0]).unwrap();
+        assert_eq!((q.q1, q.median, q.q3), (1.75, 2.5, 3.25));
+        assert!(Quartiles::of(&[]).is_none());
+    }
+}

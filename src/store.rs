@@ -1,0 +1,130 @@
+//! Writing files so that nothing is ever half-written, and reading model files that say what
+//! they are.
+//!
+//! Every file is written to a temporary file in the same folder and renamed into place, so a
+//! reader sees the old file or the new one, never half of one. A model file says what it is in
+//! its `format` field, so `evaluate --model PATH` can tell a Q-table from a DQN checkpoint and
+//! refuse anything else by name.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The `format` of a Q-table file.
+pub const Q_TABLE_FORMAT: &str = "cartpole-rl/q-table";
+/// The `format` of a DQN checkpoint's metadata file.
+pub const DQN_FORMAT: &str = "cartpole-rl/dqn-checkpoint";
+/// The version of both file layouts this build writes and reads.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// A model file that could not be written or used.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("cannot write '{path}': {source}")]
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("cannot read '{path}': {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("'{path}' is not a cartpole-rl model: {reason}")]
+    Foreign { path: PathBuf, reason: String },
+    #[error("'{path}' is damaged: {reason}")]
+    Corrupt { path: PathBuf, reason: String },
+    #[error("'{path}' has format version {found}; this build reads version {FORMAT_VERSION}")]
+    Version { path: PathBuf, found: u32 },
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
+    let err = |source| CheckpointError::Write {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let name = path.file_name().ok_or_else(|| {
+        err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "the path names no file",
+        ))
+    })?;
+    let tmp = dir.join(format!(
+        ".{}.tmp-{}",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    let result = (|| {
+        let mut file = std::fs::File::create(&tmp)?;
+        file.write_all(bytes)?;
+        file.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(err)
+}
+
+/// Reads a model's JSON, telling truncated or non-JSON files apart from I/O errors.
+pub fn read_model_json(path: &Path) -> Result<serde_json::Value, CheckpointError> {
+    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    serde_json::from_slice(&bytes).map_err(|e| {
+        if e.is_eof() {
+            CheckpointError::Corrupt {
+                path: path.to_path_buf(),
+                reason: format!("the file is truncated ({e})"),
+            }
+        } else {
+            CheckpointError::Foreign {
+                path: path.to_path_buf(),
+                reason: format!("it is not JSON ({e})"),
+            }
+        }
+    })
+}
+
+pub fn format_of(value: &serde_json::Value) -> Option<&str> {
+    value.get("format").and_then(|f| f.as_str())
+}
+
+/// Checks a model file's `format` and `format_version` fields.
+pub fn check_format(
+    path: &Path,
+    value: &serde_json::Value,
+    expected: &str,
+) -> Result<(), CheckpointError> {
+    match format_of(value) {
+        Some(f) if f == expected => {}
+        Some(f) => {
+            return Err(CheckpointError::Foreign {
+                path: path.to_path_buf(),
+                reason: format!("its format is '{f}', expected '{expected}'"),
+            });
+        }
+        None => {
+            return Err(CheckpointError::Foreign {
+                path: path.to_path_buf(),
+                reason: "it has no \"format\" field".to_string(),
+            });
+        }
+    }
+    let found = value
+        .get("format_version")
+        .and_then(|v| v.as_u64())
+        .unwrap_or(0);
+    if found != u64::from(FORMAT_VERSION) {
+        return Err(CheckpointError::Version {
+            path: path.to_path_buf(),
+            found: found as u32,
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,176 @@
+//! Many environments of one task stepped together.
+//!
+//! Lane `i` behaves exactly like `Episode::new(params, seeds[i])` given the same actions and a
+//! reset after each finished episode: the step is the same function, so results are
+//! bit-identical. The batch exists for evaluation and throughput, where it removes per-step call
+//! overhead and lays the observations out as the rows of one `[n, obs]` matrix.
+
+use super::{Dynamics, Obs, Status};
+use crate::rng::{self, Rng};
+
+/// A batch of independent environments sharing one parameter set.
+#[derive(Debug, Clone)]
+pub struct Batch<D: Dynamics> {
+    params: D,
+    states: Vec<D::State>,
+    steps: Vec<u32>,
+    status: Vec<Status>,
+    returns: Vec<f64>,
+    rngs: Vec<Rng>,
+}
+
+impl<D: Dynamics> Batch<D> {
+    /// One lane per seed, each started as `Episode::new(params, seed)` starts.
+    pub fn new(params: D, seeds: impl IntoIterator<Item = u64>) -> Batch<D> {
+        let mut rngs: Vec<Rng> = seeds.into_iter().map(rng::seeded).collect();
+        let states = rngs.iter_mut().map(|r| params.start(r)).collect();
+        let n = rngs.len();
+        Batch {
+            params,
+            states,
+            steps: vec![0; n],
+            status: vec![Status::Running; n],
+            returns: vec![0.0; n],
+            rngs,
+        }
+    }
+
+    /// The number of lanes.
+    pub fn len(&self) -> usize {
+        self.states.len()
+    }
+
+    /// Whether the batch has no lanes.
+    pub fn is_empty(&self) -> bool {
+        self.states.is_empty()
+    }
+
+    /// The parameters shared by every lane.
+    pub fn params(&self) -> &D {
+        &self.params
+    }
+
+    /// Steps every running lane with its action and push (none: 0). Lanes whose episode has
+    /// ended keep their final state (and ignore their action) until they are reset.
+    ///
+    /// # Panics
+    /// If `actions` (or `pushes`) does not have one entry per lane, or an action does not exist
+    /// (a caller's bug, not input).
+    pub fn step(&mut self, actions: &[usize], pushes: Option<&[f64]>) {
+        let n = self.len();
+        assert_eq!(actions.len(), n, "Batch::step needs one action per lane");
+        if let Some(p) = pushes {
+            assert_eq!(p.len(), n, "Batch::step needs one push per lane");
+        }
+        let actions_count = D::ACTION_NAMES.len();
+        let limit = self.params.max_episode_steps().unwrap_or(u32::MAX);
+        let p = self.params;
+        for i in 0..n {
+            if self.status[i] != Status::Running {
+                continue;
+            }
+            let action = actions[i];
+            assert!(action < actions_count, "action {action} is out of range");
+            let push = pushes.map_or(0.0, |p| p[i]);
+            let new = p.step(&self.states[i], action, push, &mut self.rngs[i]);
+            let terminated = p.is_terminal(&new);
+            self.states[i] = new;
+            self.steps[i] += 1;
+            self.returns[i] += p.reward(&new, terminated);
+            self.status[i] = if terminated {
+                Status::Terminated
+            } else if self.steps[i] >= limit {
+                Status::Truncated
+            } else {
+                Status::Running
+            };
+        }
+    }
+
+    /// Starts a new episode in every lane whose episode has ended; returns how many.
+    pub fn reset_done(&mut self) -> usize {
+        let mut count = 0;
+        for i in 0..self.len() {
+            if self.status[i] != Status::Running {
+                self.reset_lane(i);
+                count += 1;
+            }
+        }
+        count
+    }
+
+    /// Starts a new episode in lane `i` from its own generator.
+    pub fn reset_lane(&mut self, i: usize) {
+        let state = self.params.start(&mut self.rngs[i]);
+        self.set_state(i, state);
+    }
+
+    /// Starts lane `i` from an exact state.
+    pub fn set_state(&mut self, i: usize, state: D::State) {
+        self.states[i] = state;
+        self.steps[i] = 0;
+        self.returns[i] = 0.0;
+        self.status[i] = Status::Running;
+    }
+
+    /// The exact state of lane `i`.
+    pub fn state(&self, i: usize) -> D::State {
+        self.states[i]
+    }
+
+    /// Lane `i`'s observed values in `f64` (before the `f32` cast).
+    pub fn observe_f64(&self, i: usize, out: &mut [f64]) {
+        self.params.observe_f64(&self.states[i], out);
+    }
+
+    /// The observation of lane `i` (the reference's reset observation before its first step).
+    pub fn observe(&self, i: usize, out: &mut [f32]) {
+        if self.steps[i] == 0 {
+            self.params.observe_start(&self.states[i], out);
+        } else {
+            self.params.observe(&self.states[i], out);
+        }
+    }
+
+    /// The observation of lane `i` as a value.
+    pub fn observation(&self, i: usize) -> Obs {
+        let mut obs = Obs::zeros(D::OBS);
+        self.observe(i, &mut obs);
+        obs
+    }
+
+    /// Writes every lane's observation as the rows of a row-major `[len, obs]` matrix.
+    ///
+    /// # Panics
+    /// If `out` does not hold `obs` values per lane.
+    pub fn write_observations(&self, out: &mut [f32]) {
+        assert_eq!(
+            out.len(),
+            D::OBS * self.len(),
+            "observation buffer must hold one row per lane"
+        );
+        for (i, row) in out.chunks_exact_mut(D::OBS).enumerate() {
+            self.observe(i, row);
+        }
+    }
+
+    /// Where lane `i`'s episode stands.
+    pub fn status(&self, i: usize) -> Status {
+        self.status[i]
+    }
+
+    /// Whether every lane's episode has ended.
+    pub fn all_done(&self) -> bool {
+        self.status.iter().all(|s| *s != Status::Running)
+    }
+
+    /// Steps taken in lane `i`'s current episode.
+    pub fn steps(&self, i: usize) -> u32 {
+        self.steps[i]
+    }
+
+    /// The return of lane `i`'s current episode so far.
+    pub fn episode_return(&self, i: usize) -> f64 {
+        self.returns[i]
+    }
+}

@@ -1,0 +1,748 @@
+//! The classic-control tasks, each computed exactly as its reference implementation computes it.
+//!
+//! | `--env` name | reference | observation | actions | reward | end |
+//! |---|---|---|---|---|---|
+//! | `cartpole` | Gymnasium 1.4.0 `CartPole-v1` | 4 | push left / right | +1 per step | pole past 12 deg or cart off the track; 500 steps |
+//! | `acrobot` | Gymnasium 1.4.0 `Acrobot-v1` | 6 | torque -1 / 0 / +1 | -1 per step, 0 on reaching the goal | tip above the bar; 500 steps |
+//! | `mountain-car` | Gymnasium 1.4.0 `MountainCar-v0` | 2 | push left / none / right | -1 per step | car at the flag; 200 steps |
+//! | `cartpole-swingup` | `gymnasium-cartpole-swingup` 0.1.8 `CartPoleSwingUp-v0` | 4 | force -1 / 0 / +1 x force_mag | cos(theta) cos(x) | cart off the track; 1000 steps |
+//!
+//! Every task has the same parts, the [`Dynamics`] trait: parameters with the reference's
+//! defaults and names, a seeded start state, a pure step function, termination, reward and
+//! observation. [`Episode`] runs one environment and [`Batch`] many lanes of it; the runtime
+//! choice of task is a [`Task`] (its parameters), and [`Env`] and [`VecEnv`] are the single and
+//! batched environments of whichever task it names. Everything above this module (learners,
+//! evaluation, disturbances, experiments, plots) sees a task only through that shape:
+//! observation width, action count, step, reset. The one place that lists the tasks is the
+//! [`with_task!`] macro and the enums it matches.
+
+pub mod acrobot;
+mod batch;
+pub mod cartpole;
+mod episode;
+pub mod mountain_car;
+pub mod pymath;
+pub mod swingup;
+
+pub use batch::Batch;
+pub use episode::Episode;
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+use crate::rng::Rng;
+
+/// The widest observation of any task (Acrobot's six values); fixed-size buffers use it.
+pub const MAX_OBS: usize = 8;
+
+/// What decides whether an episode succeeded, for success rates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Success {
+    /// Lasting to the step limit (balancing tasks).
+    ReachingTheLimit,
+    /// Terminating before it (goal-reaching tasks).
+    ReachingTheGoal,
+    /// A return at least the task's reward threshold.
+    ReturnAtThreshold,
+}
+
+/// One task's parameters and physics: everything needed to run it, as pure functions.
+pub trait Dynamics:
+    Copy + std::fmt::Debug + PartialEq + Default + Send + Sync + Serialize + DeserializeOwned + 'static
+{
+    /// The exact physical state.
+    type State: Copy
+        + std::fmt::Debug
+        + PartialEq
+        + Send
+        + Sync
+        + Serialize
+        + DeserializeOwned
+        + AsRef<[f64]>
+        + for<'a> TryFrom<&'a [f64]>;
+    /// The `--env` name.
+    const NAME: &'static str;
+    /// The reference's id.
+    const REFERENCE: &'static str;
+    /// Observation width.
+    const OBS: usize;
+    /// The observed values, in order.
+    const OBS_NAMES: &'static [&'static str];
+    /// What each action does, in index order.
+    const ACTION_NAMES: &'static [&'static str];
+    /// The reference's reward threshold for "solved", where it defines one.
+    const REWARD_THRESHOLD: Option<f64>;
+    /// The scale of each observed value for `--obs-noise-scale` (noise of scale `s` has standard
+    /// deviation `s * OBS_NOISE_REFERENCE[i]`).
+    const OBS_NOISE_REFERENCE: &'static [f64];
+    /// What a push disturbance acts on, if the task has pushes ("N on the cart").
+    const PUSH: Option<&'static str>;
+    /// When an episode counts as a success.
+    const SUCCESS: Success;
+    /// A plausible range of each observed value (for policy maps).
+    const OBS_RANGES: &'static [(f64, f64)];
+    /// The observation a policy map holds the undrawn values at.
+    const REFERENCE_OBS: &'static [f64];
+    /// The two observed values a policy map draws by default (x axis, y axis).
+    const PLOT_AXES: (usize, usize);
+
+    /// Checks that every parameter is meaningful.
+    fn validate(&self) -> Result<(), ParamsError>;
+    /// The step limit (truncation); `None` never truncates.
+    fn max_episode_steps(&self) -> Option<u32>;
+    /// Seconds of simulated time per step (for animations).
+    fn seconds_per_step(&self) -> f64;
+    /// A start state, drawn from `rng` exactly as the reference's `reset` draws it.
+    fn start(&self, rng: &mut Rng) -> Self::State;
+    /// The state after taking `action` from `state`, with `push` added to the actuation (0 for
+    /// none). `rng` is the environment's own generator (Acrobot's torque noise draws from it, as
+    /// Gymnasium's does).
+    fn step(&self, state: &Self::State, action: usize, push: f64, rng: &mut Rng) -> Self::State;
+    /// Whether a state ends the episode.
+    fn is_terminal(&self, state: &Self::State) -> bool;
+    /// The reward of the step that arrived in `state`.
+    fn reward(&self, state: &Self::State, terminated: bool) -> f64;
+    /// The observed values of a state in `f64`, before their `f32` cast (noise is added here).
+    fn observe_f64(&self, state: &Self::State, out: &mut [f64]);
+    /// The observation of a state, as the reference returns it.
+    fn observe(&self, state: &Self::State, out: &mut [f32]) {
+        let mut v = [0.0; MAX_OBS];
+        self.observe_f64(state, &mut v[..Self::OBS]);
+        for (o, v) in out.iter_mut().zip(&v[..Self::OBS]) {
+            *o = *v as f32;
+        }
+    }
+    /// The observation right after a reset, where the reference computes it differently.
+    fn observe_start(&self, state: &Self::State, out: &mut [f32]) {
+        self.observe(state, out)
+    }
+    /// What the task looks like in `state`, for renderers.
+    fn sketch(&self, state: &Self::State) -> Sketch;
+}
+
+/// A parameter set that cannot describe its task.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamsError {
+    #[error("parameter `{name}` is {value}; it must be a finite number greater than 0")]
+    NotPositive { name: &'static str, value: f64 },
+    #[error("parameter `{name}` is {value}; it must be a finite number")]
+    NotFinite { name: &'static str, value: f64 },
+    #[error("parameter `{name}` is {value}; it must be a finite number of at least 0")]
+    Negative { name: &'static str, value: f64 },
+    #[error("parameter `{name}` is {value}; {reason}")]
+    Range {
+        name: &'static str,
+        value: f64,
+        reason: &'static str,
+    },
+    #[error("parameter `max_episode_steps` is 0; it must be at least 1 (or absent for no limit)")]
+    ZeroStepLimit,
+}
+
+/// Checks named values against a rule, for [`Dynamics::validate`].
+pub(crate) fn check_positive(values: &[(&'static str, f64)]) -> Result<(), ParamsError> {
+    for &(name, value) in values {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(ParamsError::NotPositive { name, value });
+        }
+    }
+    Ok(())
+}
+
+/// Where an episode stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[repr(u8)]
+pub enum Status {
+    /// The episode goes on.
+    Running,
+    /// The last step ended the episode (out of bounds, or at the goal).
+    Terminated,
+    /// The last step reached the step limit without terminating.
+    Truncated,
+}
+
+/// What one step returned (the observation is read from the environment).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepResult {
+    pub reward: f64,
+    pub terminated: bool,
+    pub truncated: bool,
+}
+
+impl StepResult {
+    /// The episode is over, either way.
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// Misuse of an environment that the caller can recover from.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EnvError {
+    #[error(
+        "step called on an episode that is already {status:?} after {steps} steps; call reset first"
+    )]
+    EpisodeOver { status: Status, steps: u32 },
+    #[error("action {action} does not exist in {task}; its actions are 0 to {}", .actions - 1)]
+    Action {
+        action: usize,
+        task: &'static str,
+        actions: usize,
+    },
+}
+
+/// Shapes in world coordinates (x right, y up) that draw a task's state.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Sketch {
+    /// The world window to show: `[x_min, x_max, y_min, y_max]`.
+    pub view: [f64; 4],
+    /// Polylines: ground, track, hill, links, poles.
+    pub lines: Vec<Line>,
+    /// Filled boxes: carts.
+    pub boxes: Vec<[f64; 4]>,
+    /// Dots: joints, the car, goal markers.
+    pub dots: Vec<(f64, f64)>,
+    /// One line of text about the state.
+    pub caption: String,
+}
+
+/// A polyline and what it is.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Line {
+    pub points: Vec<(f64, f64)>,
+    pub kind: LineKind,
+}
+
+/// How a line is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LineKind {
+    /// The ground, track or hill.
+    Ground,
+    /// A bound or goal marker.
+    Marker,
+    /// A pole or link.
+    Body,
+}
+
+/// A task and its parameters: the runtime choice behind `--env` and a config's `[env]` table.
+///
+/// In a file it is a table with a `task` key naming it and the task's parameters beside it
+/// (`task = "acrobot"`, `dt = 0.2`, ...); a table without `task` is CartPole, so files written
+/// before there were other tasks read as they always did.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "task", rename_all = "kebab-case")]
+pub enum Task {
+    #[serde(rename = "cartpole")]
+    CartPole(cartpole::Params),
+    Acrobot(acrobot::Params),
+    MountainCar(mountain_car::Params),
+    #[serde(rename = "cartpole-swingup")]
+    CartPoleSwingUp(swingup::Params),
+}
+
+/// Runs `$body` with `$p` bound to the task's concrete parameters; `$D` names their type.
+#[macro_export]
+macro_rules! with_task {
+    ($task:expr, $p:ident : $D:ident => $body:expr) => {
+        match $task {
+            $crate::tasks::Task::CartPole($p) => {
+                #[allow(dead_code)]
+                type $D = $crate::tasks::cartpole::Params;
+                $body
+            }
+            $crate::tasks::Task::Acrobot($p) => {
+                #[allow(dead_code)]
+                type $D = $crate::tasks::acrobot::Params;
+                $body
+            }
+            $crate::tasks::Task::MountainCar($p) => {
+                #[allow(dead_code)]
+                type $D = $crate::tasks::mountain_car::Params;
+                $body
+            }
+            $crate::tasks::Task::CartPoleSwingUp($p) => {
+                #[allow(dead_code)]
+                type $D = $crate::tasks::swingup::Params;
+                $body
+            }
+        }
+    };
+}
+pub use with_task;
+
+/// A task name that is not one of ours.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("unknown task '{0}'; the tasks are: {names}", names = Task::NAMES.join(", "))]
+pub struct UnknownTask(pub String);
+
+/// A change of a task's parameters that cannot be made.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TaskError {
+    #[error("task {task} has no parameter `{name}`; its parameters are: {known}")]
+    NoSuchParameter {
+        task: &'static str,
+        name: String,
+        known: String,
+    },
+    #[error("task {task}: parameter `{name}` cannot be {value}: {reason}")]
+    BadValue {
+        task: &'static str,
+        name: String,
+        value: f64,
+        reason: String,
+    },
+    #[error("task {task}: {source}")]
+    Params {
+        task: &'static str,
+        source: ParamsError,
+    },
+}
+
+impl Default for Task {
+    fn default() -> Self {
+        Task::CartPole(cartpole::Params::default())
+    }
+}
+
+impl Task {
+    /// Every task's `--env` name, in the order of [`Task::ALL_DEFAULTS`].
+    pub const NAMES: [&'static str; 4] = [
+        cartpole::Params::NAME,
+        acrobot::Params::NAME,
+        mountain_car::Params::NAME,
+        swingup::Params::NAME,
+    ];
+
+    /// Every task with its reference parameters.
+    pub fn all_defaults() -> [Task; 4] {
+        [
+            Task::CartPole(Default::default()),
+            Task::Acrobot(Default::default()),
+            Task::MountainCar(Default::default()),
+            Task::CartPoleSwingUp(Default::default()),
+        ]
+    }
+
+    /// The task named `name` with its reference parameters.
+    pub fn named(name: &str) -> Result<Task, UnknownTask> {
+        Task::all_defaults()
+            .into_iter()
+            .find(|t| t.name() == name)
+            .ok_or_else(|| UnknownTask(name.to_string()))
+    }
+
+    /// The `--env` name.
+    pub fn name(&self) -> &'static str {
+        with_task!(self, _p: D => D::NAME)
+    }
+
+    /// The reference implementation's id.
+    pub fn reference(&self) -> &'static str {
+        with_task!(self, _p: D => D::REFERENCE)
+    }
+
+    /// Observation width.
+    pub fn obs_dim(&self) -> usize {
+        with_task!(self, _p: D => D::OBS)
+    }
+
+    /// Number of actions.
+    pub fn actions(&self) -> usize {
+        with_task!(self, _p: D => D::ACTION_NAMES.len())
+    }
+
+    /// The observed values' names.
+    pub fn obs_names(&self) -> &'static [&'static str] {
+        with_task!(self, _p: D => D::OBS_NAMES)
+    }
+
+    /// What each action does.
+    pub fn action_names(&self) -> &'static [&'static str] {
+        with_task!(self, _p: D => D::ACTION_NAMES)
+    }
+
+    /// The reference's reward threshold, where it defines one.
+    pub fn reward_threshold(&self) -> Option<f64> {
+        with_task!(self, _p: D => D::REWARD_THRESHOLD)
+    }
+
+    /// Per-dimension scale for `--obs-noise-scale`.
+    pub fn obs_noise_reference(&self) -> &'static [f64] {
+        with_task!(self, _p: D => D::OBS_NOISE_REFERENCE)
+    }
+
+    /// What pushes act on, if the task has them.
+    pub fn push(&self) -> Option<&'static str> {
+        with_task!(self, _p: D => D::PUSH)
+    }
+
+    /// When an episode counts as a success.
+    pub fn success(&self) -> Success {
+        with_task!(self, _p: D => D::SUCCESS)
+    }
+
+    /// A plausible range of each observed value.
+    pub fn obs_ranges(&self) -> &'static [(f64, f64)] {
+        with_task!(self, _p: D => D::OBS_RANGES)
+    }
+
+    /// The observation a policy map holds the undrawn values at.
+    pub fn reference_obs(&self) -> &'static [f64] {
+        with_task!(self, _p: D => D::REFERENCE_OBS)
+    }
+
+    /// The two observed values a policy map draws by default.
+    pub fn plot_axes(&self) -> (usize, usize) {
+        with_task!(self, _p: D => D::PLOT_AXES)
+    }
+
+    /// The step limit.
+    pub fn max_episode_steps(&self) -> Option<u32> {
+        with_task!(self, p: D => p.max_episode_steps())
+    }
+
+    /// Simulated seconds per step.
+    pub fn seconds_per_step(&self) -> f64 {
+        with_task!(self, p: D => p.seconds_per_step())
+    }
+
+    /// Checks the parameters, naming the task.
+    pub fn validate(&self) -> Result<(), TaskError> {
+        let task = self.name();
+        with_task!(self, p: D => p.validate()).map_err(|source| TaskError::Params { task, source })
+    }
+
+    /// The parameters by name, as numbers (enumerated choices and absent limits left out).
+    pub fn parameters(&self) -> Vec<(String, f64)> {
+        let value = serde_json::to_value(self).expect("task parameters always serialise");
+        value
+            .as_object()
+            .map(|o| {
+                o.iter()
+                    .filter_map(|(k, v)| v.as_f64().map(|f| (k.clone(), f)))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
+    /// The task with parameter `name` set to `value`, checked.
+    pub fn with_parameter(&self, name: &str, value: f64) -> Result<Task, TaskError> {
+        let task = self.name();
+        let mut map = match serde_json::to_value(self) {
+            Ok(serde_json::Value::Object(m)) => m,
+            _ => unreachable!("a task serialises as a table"),
+        };
+        let known =
+            || map_keys(&serde_json::to_value(self).expect("task parameters always serialise"));
+        if name == "task" || !map.contains_key(name) {
+            return Err(TaskError::NoSuchParameter {
+                task,
+                name: name.to_string(),
+                known: known(),
+            });
+        }
+        let bad = |reason: String| TaskError::BadValue {
+            task,
+            name: name.to_string(),
+            value,
+            reason,
+        };
+        let number = if name == "max_episode_steps" || name == "time_limit" {
+            if !(value.is_finite() && value >= 1.0 && value.fract() == 0.0 && value <= 1e9) {
+                return Err(bad("a step limit is a whole number of at least 1".into()));
+            }
+            serde_json::Value::from(value as u64)
+        } else {
+            serde_json::Number::from_f64(value)
+                .map(serde_json::Value::Number)
+                .ok_or_else(|| bad("it must be a finite number".into()))?
+        };
+        map.insert(name.to_string(), number);
+        let changed: Task = serde_json::from_value(serde_json::Value::Object(map))
+            .map_err(|e| bad(e.to_string()))?;
+        changed.validate()?;
+        Ok(changed)
+    }
+}
+
+fn map_keys(v: &serde_json::Value) -> String {
+    v.as_object()
+        .map(|o| {
+            o.keys()
+                .filter(|k| *k != "task")
+                .cloned()
+                .collect::<Vec<_>>()
+                .join(", ")
+        })
+        .unwrap_or_default()
+}
+
+impl std::str::FromStr for Task {
+    type Err = UnknownTask;
+    fn from_str(s: &str) -> Result<Task, UnknownTask> {
+        Task::named(s)
+    }
+}
+
+/// The serialised form of a [`Task`] when the `task` key may be missing (files written before
+/// there were other tasks): such a table is CartPole's.
+pub mod serde_default_cartpole {
+    use super::Task;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(task: &Task, s: S) -> Result<S::Ok, S::Error> {
+        task.serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Task, D::Error> {
+        let mut value = serde_json::Value::deserialize(d)?;
+        let serde_json::Value::Object(map) = &mut value else {
+            return Err(serde::de::Error::custom(
+                "the environment must be a table with a `task` key and the task's parameters",
+            ));
+        };
+        let name = match map.get("task") {
+            None => {
+                map.insert("task".into(), "cartpole".into());
+                "cartpole".to_string()
+            }
+            Some(serde_json::Value::String(s)) => s.clone(),
+            Some(other) => {
+                return Err(serde::de::Error::custom(format!(
+                    "`task` must be a task name such as \"acrobot\", not {other}"
+                )));
+            }
+        };
+        if Task::named(&name).is_err() {
+            return Err(serde::de::Error::custom(super::UnknownTask(name)));
+        }
+        serde_json::from_value(value)
+            .map_err(|e| serde::de::Error::custom(format!("[env] of task {name}: {e}")))
+    }
+}
+
+/// One environment of any task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Env {
+    #[serde(rename = "cartpole")]
+    CartPole(Episode<cartpole::Params>),
+    Acrobot(Episode<acrobot::Params>),
+    MountainCar(Episode<mountain_car::Params>),
+    #[serde(rename = "cartpole-swingup")]
+    CartPoleSwingUp(Episode<swingup::Params>),
+}
+
+macro_rules! with_env {
+    ($env:expr, $e:ident => $body:expr) => {
+        match $env {
+            Env::CartPole($e) => $body,
+            Env::Acrobot($e) => $body,
+            Env::MountainCar($e) => $body,
+            Env::CartPoleSwingUp($e) => $body,
+        }
+    };
+}
+
+impl Env {
+    /// The environment whose resets follow the reference's `reset(seed=seed)` and then
+    /// `reset()`; the first episode has started.
+    pub fn new(task: &Task, seed: u64) -> Env {
+        match *task {
+            Task::CartPole(p) => Env::CartPole(Episode::new(p, seed)),
+            Task::Acrobot(p) => Env::Acrobot(Episode::new(p, seed)),
+            Task::MountainCar(p) => Env::MountainCar(Episode::new(p, seed)),
+            Task::CartPoleSwingUp(p) => Env::CartPoleSwingUp(Episode::new(p, seed)),
+        }
+    }
+
+    /// The task and its parameters.
+    pub fn task(&self) -> Task {
+        match self {
+            Env::CartPole(e) => Task::CartPole(*e.params()),
+            Env::Acrobot(e) => Task::Acrobot(*e.params()),
+            Env::MountainCar(e) => Task::MountainCar(*e.params()),
+            Env::CartPoleSwingUp(e) => Task::CartPoleSwingUp(*e.params()),
+        }
+    }
+
+    /// Starts a new episode from the environment's generator.
+    pub fn reset(&mut self) {
+        with_env!(self, e => e.reset())
+    }
+
+    /// Takes action `action` (0-based index) in the running episode.
+    pub fn step(&mut self, action: usize) -> Result<StepResult, EnvError> {
+        with_env!(self, e => e.step(action, 0.0))
+    }
+
+    /// [`Env::step`] with `push` added to the actuation.
+    pub fn step_pushed(&mut self, action: usize, push: f64) -> Result<StepResult, EnvError> {
+        with_env!(self, e => e.step(action, push))
+    }
+
+    /// The current observation.
+    pub fn observation(&self) -> Obs {
+        with_env!(self, e => e.observation())
+    }
+
+    /// The exact state's values.
+    pub fn state(&self) -> Vec<f64> {
+        with_env!(self, e => e.state().as_ref().to_vec())
+    }
+
+    /// Where the episode stands.
+    pub fn status(&self) -> Status {
+        with_env!(self, e => e.status())
+    }
+
+    /// Steps in the current episode.
+    pub fn steps(&self) -> u32 {
+        with_env!(self, e => e.steps())
+    }
+}
+
+/// Many environments of one task, stepped together.
+#[derive(Debug, Clone)]
+pub enum VecEnv {
+    CartPole(Batch<cartpole::Params>),
+    Acrobot(Batch<acrobot::Params>),
+    MountainCar(Batch<mountain_car::Params>),
+    CartPoleSwingUp(Batch<swingup::Params>),
+}
+
+macro_rules! with_batch {
+    ($b:expr, $e:ident => $body:expr) => {
+        match $b {
+            VecEnv::CartPole($e) => $body,
+            VecEnv::Acrobot($e) => $body,
+            VecEnv::MountainCar($e) => $body,
+            VecEnv::CartPoleSwingUp($e) => $body,
+        }
+    };
+}
+
+impl VecEnv {
+    /// One lane per seed, lane `i` started as `Env::new(task, seeds[i])` starts.
+    pub fn new(task: &Task, seeds: impl IntoIterator<Item = u64>) -> VecEnv {
+        match *task {
+            Task::CartPole(p) => VecEnv::CartPole(Batch::new(p, seeds)),
+            Task::Acrobot(p) => VecEnv::Acrobot(Batch::new(p, seeds)),
+            Task::MountainCar(p) => VecEnv::MountainCar(Batch::new(p, seeds)),
+            Task::CartPoleSwingUp(p) => VecEnv::CartPoleSwingUp(Batch::new(p, seeds)),
+        }
+    }
+
+    /// Number of lanes.
+    pub fn len(&self) -> usize {
+        with_batch!(self, b => b.len())
+    }
+
+    /// Whether there are no lanes.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Steps every running lane with its action; finished lanes keep their final state.
+    pub fn step(&mut self, actions: &[usize]) {
+        with_batch!(self, b => b.step(actions, None))
+    }
+
+    /// [`VecEnv::step`] with a push added to each lane's actuation.
+    pub fn step_pushed(&mut self, actions: &[usize], pushes: &[f64]) {
+        with_batch!(self, b => b.step(actions, Some(pushes)))
+    }
+
+    /// Starts a new episode in every finished lane; returns how many.
+    pub fn reset_done(&mut self) -> usize {
+        with_batch!(self, b => b.reset_done())
+    }
+
+    /// Lane `i`'s observed values in `f64`, before the `f32` cast.
+    pub fn observe_f64(&self, i: usize, out: &mut [f64]) {
+        with_batch!(self, b => b.observe_f64(i, out))
+    }
+
+    /// Lane `i`'s observation.
+    pub fn observe(&self, i: usize, out: &mut [f32]) {
+        with_batch!(self, b => b.observe(i, out))
+    }
+
+    /// Every lane's observation as the rows of a row-major `[len, obs]` matrix.
+    pub fn write_observations(&self, out: &mut [f32]) {
+        with_batch!(self, b => b.write_observations(out))
+    }
+
+    /// Lane `i`'s exact state values.
+    pub fn state(&self, i: usize) -> Vec<f64> {
+        with_batch!(self, b => b.state(i).as_ref().to_vec())
+    }
+
+    /// Lane `i`'s status.
+    pub fn status(&self, i: usize) -> Status {
+        with_batch!(self, b => b.status(i))
+    }
+
+    /// Steps in lane `i`'s current episode.
+    pub fn steps(&self, i: usize) -> u32 {
+        with_batch!(self, b => b.steps(i))
+    }
+
+    /// Return of lane `i`'s current episode so far.
+    pub fn episode_return(&self, i: usize) -> f64 {
+        with_batch!(self, b => b.episode_return(i))
+    }
+
+    /// What lane `i` looks like.
+    pub fn sketch(&self, i: usize) -> Sketch {
+        with_batch!(self, b => b.params().sketch(&b.state(i)))
+    }
+}
+
+impl Task {
+    /// What a state (as values, from [`Env::state`] or [`VecEnv::state`]) looks like.
+    ///
+    /// # Panics
+    /// If `state` does not have the task's state width.
+    pub fn sketch(&self, state: &[f64]) -> Sketch {
+        fn typed<D: Dynamics>(p: &D, state: &[f64]) -> Sketch {
+            let Ok(s) = D::State::try_from(state) else {
+                panic!("a {} state has its own width, not {}", D::NAME, state.len())
+            };
+            p.sketch(&s)
+        }
+        with_task!(self, p: D => typed::<D>(p, state))
+    }
+}
+
+/// An observation: up to [`MAX_OBS`] values, as many as the task observes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Obs {
+    values: [f32; MAX_OBS],
+    len: usize,
+}
+
+impl Obs {
+    /// `len` zeros.
+    pub fn zeros(len: usize) -> Obs {
+        assert!(len <= MAX_OBS, "observations have at most {MAX_OBS} values");
+        Obs {
+            values: [0.0; MAX_OBS],
+            len,
+        }
+    }
+}
+
+impl std::ops::Deref for Obs {
+    type Target = [f32];
+    fn deref(&self) -> &[f32] {
+        &self.values[..self.len]
+    }
+}
+
+impl std::ops::DerefMut for Obs {
+    fn deref_mut(&mut self) -> &mut [f32] {
+        &mut self.values[..self.len]
+    }
+}
