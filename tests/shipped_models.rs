@@ -19,13 +19,15 @@ fn evaluate(args: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
-#[test]
-fn the_shipped_dqn_reproduces_its_recorded_evaluation() {
+/// Evaluates a shipped DQN on the seeds of its recorded evaluation and checks it gives the same
+/// figures; returns the evaluation on `evaluate`'s default (unseen) seeds.
+fn reproduces_its_recorded_evaluation(dir: &str, env: &str) -> serde_json::Value {
     let meta: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/models/dqn-cartpole-v1/checkpoint.json"
-        ))
+        &std::fs::read_to_string(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join(dir)
+                .join("checkpoint.json"),
+        )
         .unwrap(),
     )
     .unwrap();
@@ -34,23 +36,28 @@ fn the_shipped_dqn_reproduces_its_recorded_evaluation() {
         .as_u64()
         .unwrap()
         .to_string();
-    let eval = evaluate(&[
-        "--model",
-        "models/dqn-cartpole-v1",
-        "--seed",
-        &seed,
-        "--episodes",
-        &episodes,
-    ]);
+    let eval = evaluate(&["--model", dir, "--seed", &seed, "--episodes", &episodes]);
+    assert_eq!(eval["env"], env);
     assert_eq!(eval["mean"], meta["evaluation"]["mean"]);
     // Older files record the shortest episode as an integer; it is the lowest return.
     assert_eq!(eval["min"].as_f64(), meta["evaluation"]["min"].as_f64());
-    assert!(eval["mean"].as_f64().unwrap() >= 475.0);
-    let unseen = evaluate(&["--model", "models/dqn-cartpole-v1"]);
+    evaluate(&["--model", dir])
+}
+
+#[test]
+fn the_shipped_dqn_reproduces_its_recorded_evaluation() {
+    let unseen = reproduces_its_recorded_evaluation("models/dqn-cartpole-v1", "cartpole");
     assert_eq!(
         unseen["mean"], 500.0,
         "models/README.md records this figure"
     );
+}
+
+#[test]
+fn the_shipped_acrobot_dqn_reaches_the_goal_as_recorded() {
+    let unseen = reproduces_its_recorded_evaluation("models/dqn-acrobot-v1", "acrobot");
+    assert_eq!(unseen["mean"], -92.03, "models/README.md records this figure");
+    assert_eq!(unseen["share_succeeded"], 1.0);
 }
 
 #[test]

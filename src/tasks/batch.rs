@@ -17,21 +17,26 @@ pub struct Batch<D: Dynamics> {
     status: Vec<Status>,
     returns: Vec<f64>,
     rngs: Vec<Rng>,
+    /// Scratch: which lanes step, and their next states.
+    running: Vec<bool>,
+    next: Vec<D::State>,
 }
 
 impl<D: Dynamics> Batch<D> {
     /// One lane per seed, each started as `Episode::new(params, seed)` starts.
     pub fn new(params: D, seeds: impl IntoIterator<Item = u64>) -> Batch<D> {
         let mut rngs: Vec<Rng> = seeds.into_iter().map(rng::seeded).collect();
-        let states = rngs.iter_mut().map(|r| params.start(r)).collect();
+        let states: Vec<D::State> = rngs.iter_mut().map(|r| params.start(r)).collect();
         let n = rngs.len();
         Batch {
             params,
+            next: states.clone(),
             states,
             steps: vec![0; n],
             status: vec![Status::Running; n],
             returns: vec![0.0; n],
             rngs,
+            running: vec![true; n],
         }
     }
 
@@ -63,16 +68,28 @@ impl<D: Dynamics> Batch<D> {
             assert_eq!(p.len(), n, "Batch::step needs one push per lane");
         }
         let actions_count = D::ACTION_NAMES.len();
+        assert!(
+            actions.iter().all(|&a| a < actions_count),
+            "an action is out of range"
+        );
         let limit = self.params.max_episode_steps().unwrap_or(u32::MAX);
         let p = self.params;
+        for (r, s) in self.running.iter_mut().zip(&self.status) {
+            *r = *s == Status::Running;
+        }
+        p.step_lanes(
+            &self.states,
+            actions,
+            pushes,
+            &self.running,
+            &mut self.rngs,
+            &mut self.next,
+        );
         for i in 0..n {
-            if self.status[i] != Status::Running {
+            if !self.running[i] {
                 continue;
             }
-            let action = actions[i];
-            assert!(action < actions_count, "action {action} is out of range");
-            let push = pushes.map_or(0.0, |p| p[i]);
-            let new = p.step(&self.states[i], action, push, &mut self.rngs[i]);
+            let new = self.next[i];
             let terminated = p.is_terminal(&new);
             self.states[i] = new;
             self.steps[i] += 1;

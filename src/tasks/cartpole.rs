@@ -203,6 +203,15 @@ pub fn signed_force(params: &Params, action: Action) -> f64 {
     }
 }
 
+/// [`signed_force`] of an action index (1 right, 0 left) without a branch: with random or
+/// learned actions a branch on the action is mispredicted half the time, which in a tight loop
+/// costs more than the step's arithmetic. `(2a - 1) * force_mag` is exactly `+-force_mag`.
+/// Without a push the caller adds 0.0, which leaves the force exactly `+-force_mag`.
+#[inline(always)]
+fn action_force(params: &Params, action: usize) -> f64 {
+    (2.0 * (action & 1) as f64 - 1.0) * params.force_mag
+}
+
 /// [`step`] with an arbitrary horizontal force on the cart (used for disturbances).
 #[inline]
 pub fn step_with_force(params: &Params, state: &State, force: f64) -> State {
@@ -317,9 +326,38 @@ impl Dynamics for Params {
 
     #[inline]
     fn step(&self, state: &State, action: usize, push: f64, _: &mut Rng) -> State {
-        // Without a push this adds 0.0, which leaves the force exactly +-force_mag.
-        let force = signed_force(self, Action::from_index(action)) + push;
-        step_with_force(self, state, force)
+        step_with_force(self, state, action_force(self, action) + push)
+    }
+
+    /// Two passes over lanes in chunks: first every lane's sine and cosine (the platform's
+    /// libm, as [`step_with_force`] calls it), then the arithmetic of [`advance`] for every lane,
+    /// which has no calls in it, so independent lanes overlap in the pipeline. Lanes that have
+    /// ended are computed too and ignored (CartPole draws nothing from the generator).
+    fn step_lanes(
+        &self,
+        states: &[State],
+        actions: &[usize],
+        pushes: Option<&[f64]>,
+        _running: &[bool],
+        _rngs: &mut [Rng],
+        next: &mut [State],
+    ) {
+        const CHUNK: usize = 64;
+        let mut trig = [(0.0f64, 0.0f64); CHUNK];
+        for start in (0..states.len()).step_by(CHUNK) {
+            let end = (start + CHUNK).min(states.len());
+            let lanes = &states[start..end];
+            for (t, s) in trig.iter_mut().zip(lanes) {
+                *t = s[2].sin_cos();
+            }
+            for (k, s) in lanes.iter().enumerate() {
+                let i = start + k;
+                let push = pushes.map_or(0.0, |p| p[i]);
+                let force = action_force(self, actions[i]) + push;
+                let (sin, cos) = trig[k];
+                next[i] = advance(self, s, force, sin, cos);
+            }
+        }
     }
 
     #[inline]

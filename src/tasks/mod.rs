@@ -99,6 +99,26 @@ pub trait Dynamics:
     /// none). `rng` is the environment's own generator (Acrobot's torque noise draws from it, as
     /// Gymnasium's does).
     fn step(&self, state: &Self::State, action: usize, push: f64, rng: &mut Rng) -> Self::State;
+    /// [`Dynamics::step`] for many lanes at once: `next[i]` becomes lane `i`'s next state for
+    /// every lane whose `running[i]` is set (the others' `next` is left as it is). A task may
+    /// override it to step lanes faster than one at a time, with the same arithmetic.
+    #[inline]
+    fn step_lanes(
+        &self,
+        states: &[Self::State],
+        actions: &[usize],
+        pushes: Option<&[f64]>,
+        running: &[bool],
+        rngs: &mut [Rng],
+        next: &mut [Self::State],
+    ) {
+        for i in 0..states.len() {
+            if running[i] {
+                let push = pushes.map_or(0.0, |p| p[i]);
+                next[i] = self.step(&states[i], actions[i], push, &mut rngs[i]);
+            }
+        }
+    }
     /// Whether a state ends the episode.
     fn is_terminal(&self, state: &Self::State) -> bool;
     /// The reward of the step that arrived in `state`.

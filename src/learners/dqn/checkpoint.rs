@@ -304,11 +304,7 @@ pub fn load(path: &Path, device: &Device) -> Result<LoadedDqn, CheckpointError> 
             metadata_path.display()
         )));
     }
-    let task = metadata.config.env;
-    let mut network =
-        metadata
-            .network
-            .init(task.obs_dim(), task.actions(), &mut rng::seeded(0), device);
+    let mut network = metadata.config.init_network(&mut rng::seeded(0), device);
     let mut store = SafetensorsStore::from_bytes(Some(bytes));
     let applied = network
         .load_from(&mut store)

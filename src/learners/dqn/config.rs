@@ -130,6 +130,10 @@ pub struct DqnConfig {
     pub eval_seed: u64,
     /// Save the last checkpoint every this many environment steps (0: only at the end).
     pub checkpoint_interval: u64,
+    /// Map each observed value from the task's plausible range onto [-1, 1] before the network
+    /// (MountainCar's velocity spans 0.14 where its position spans 1.8).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub normalize_observations: bool,
 }
 
 impl Default for DqnConfig {
@@ -167,6 +171,7 @@ impl Default for DqnConfig {
             eval_threshold: None,
             eval_seed: 1_000_000_000,
             checkpoint_interval: 10_000,
+            normalize_observations: false,
         }
     }
 }
@@ -232,6 +237,21 @@ impl DqnConfig {
             return Err("eval_threshold must be a finite number".into());
         }
         Ok(())
+    }
+
+    /// A network of the config's shape for its task, weights drawn from `rng`, on `device`.
+    pub fn init_network(
+        &self,
+        rng: &mut crate::rng::Rng,
+        device: &burn::tensor::Device,
+    ) -> super::model::QNetwork {
+        let mut net = self
+            .network
+            .init(self.env.obs_dim(), self.env.actions(), rng, device);
+        if self.normalize_observations {
+            net.input = Some(super::model::InputScale::onto_unit(self.env.obs_ranges()));
+        }
+        net
     }
 
     /// The mean evaluation return that counts as solved, if there is one.

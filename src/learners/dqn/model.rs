@@ -110,6 +110,30 @@ impl QNetworkConfig {
         QNetwork {
             layers,
             activation: self.activation,
+            input: None,
+        }
+    }
+}
+
+/// A fixed affine map of the observation before the first layer: `(x - offset) * scale`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputScale {
+    pub offset: Vec<f32>,
+    pub scale: Vec<f32>,
+}
+
+impl InputScale {
+    /// The map that sends each range `(lo, hi)` onto [-1, 1].
+    pub fn onto_unit(ranges: &[(f64, f64)]) -> InputScale {
+        InputScale {
+            offset: ranges
+                .iter()
+                .map(|(lo, hi)| ((lo + hi) / 2.0) as f32)
+                .collect(),
+            scale: ranges
+                .iter()
+                .map(|(lo, hi)| (2.0 / (hi - lo)) as f32)
+                .collect(),
         }
     }
 }
@@ -122,6 +146,10 @@ pub struct QNetwork {
     /// Nonlinearity after every hidden layer.
     #[module(skip)]
     pub activation: Activation,
+    /// The observation's scaling, if the config asks for one (not a weight: it follows from the
+    /// task and the config, so checkpoints do not store it).
+    #[module(skip)]
+    pub input: Option<InputScale>,
 }
 
 impl QNetwork {
@@ -142,7 +170,17 @@ impl QNetwork {
     /// - output: `[batch, actions]`
     pub fn forward(&self, input: Tensor<2>) -> Tensor<2> {
         let last = self.layers.len() - 1;
-        let mut x = input;
+        let mut x = match &self.input {
+            None => input,
+            Some(s) => {
+                let n = s.offset.len();
+                let device = input.device();
+                let row = |v: &[f32]| {
+                    Tensor::<2>::from_data(TensorData::new(v.to_vec(), [1, n]), &device)
+                };
+                input.sub(row(&s.offset)).mul(row(&s.scale))
+            }
+        };
         for (i, layer) in self.layers.iter().enumerate() {
             x = layer.forward(x);
             if i < last {
@@ -178,6 +216,45 @@ impl QNetwork {
         QNetwork {
             layers,
             activation: self.activation,
+            input: self.input,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn input_scaling_maps_each_range_onto_minus_one_to_one_and_survives_valid() {
+        let s = InputScale::onto_unit(&[(-1.2, 0.6), (-0.07, 0.07)]);
+        let map = |v: [f32; 2]| {
+            [
+                (v[0] - s.offset[0]) * s.scale[0],
+                (v[1] - s.offset[1]) * s.scale[1],
+            ]
+        };
+        assert!((map([-1.2, -0.07])[0] + 1.0).abs() < 1e-6);
+        assert!((map([0.6, 0.07])[1] - 1.0).abs() < 1e-6);
+        let device = Device::flex();
+        let config = QNetworkConfig::default();
+        let plain = config.init(2, 3, &mut rng::seeded(4), &device);
+        let mut scaled = config.init(2, 3, &mut rng::seeded(4), &device.clone().autodiff());
+        scaled.input = Some(s.clone());
+        let x = [-0.5f32, 0.01];
+        let q = |net: &QNetwork, v: [f32; 2]| {
+            let t = Tensor::<2>::from_data(TensorData::new(v.to_vec(), [1, 2]), &device);
+            net.forward(t).into_data().try_to_vec::<f32>().unwrap()
+        };
+        let valid = scaled.valid();
+        assert_eq!(
+            valid.input.as_ref(),
+            Some(&s),
+            "the inference copy keeps the scaling"
+        );
+        let (a, b) = (q(&valid, x), q(&plain, map(x)));
+        for (a, b) in a.iter().zip(&b) {
+            assert!((a - b).abs() < 1e-6, "{a} vs {b}");
         }
     }
 }

@@ -176,8 +176,8 @@ pub fn train(
     let plain = config.backend.device();
     let device = plain.clone().autodiff();
     let mut rng = rng::seeded(seed);
-    let (inputs, outputs) = (config.env.obs_dim(), config.env.actions());
-    let online = config.network.init(inputs, outputs, &mut rng, &device);
+    let inputs = config.env.obs_dim();
+    let online = config.init_network(&mut rng, &device);
     let run = Run {
         target: online.valid(),
         online,
@@ -225,12 +225,7 @@ pub fn resume(
         ModuleRecord::from_bytes(Bytes::from_bytes_vec(read(name)?))
             .map_err(|e| resume_err(format!("{name}: {e}")))
     };
-    let skeleton = config.network.init(
-        config.env.obs_dim(),
-        config.env.actions(),
-        &mut rng::seeded(0),
-        &device,
-    );
+    let skeleton = config.init_network(&mut rng::seeded(0), &device);
     let online = skeleton
         .clone()
         .try_load_record(record("online.bpk")?)
@@ -867,7 +862,7 @@ pub fn time_steps(config: &DqnConfig, iters: u32) -> Result<StepTimings, TrainEr
     let device = plain.clone().autodiff();
     let mut rng = rng::seeded(0);
     let (inputs, outputs) = (config.env.obs_dim(), config.env.actions());
-    let online = config.network.init(inputs, outputs, &mut rng, &device);
+    let online = config.init_network(&mut rng, &device);
     let mut run = Run {
         target: online.valid(),
         online,
