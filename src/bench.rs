@@ -10,21 +10,19 @@ use crate::rng;
 use crate::tasks::{Batch, Dynamics, Episode, Task, with_task};
 
 /// The reference implementation's single-environment step rate on this kind of machine, with
-/// random actions (steps per second), measured by `scripts/reference_step_rates.py`.
+/// random actions (steps per second): `python3 scripts/reference_step_rates.py` printed these on
+/// 2026-12-14 (CartPole-v1 155,309; an earlier session measured 166,000).
 pub fn reference_single_steps_per_sec(task: &Task) -> f64 {
     match task.name() {
-        "cartpole" => 166e3,
-        "acrobot" => ACROBOT_REFERENCE,
-        "mountain-car" => MOUNTAIN_CAR_REFERENCE,
-        _ => SWINGUP_REFERENCE,
+        "cartpole" => 155_309.0,
+        "acrobot" => 30_262.0,
+        "mountain-car" => 101_238.0,
+        _ => 94_777.0,
     }
 }
 
 /// Gymnasium's vectorized CartPole with 256 environments on this kind of machine.
 pub const GYMNASIUM_VECTOR_STEPS_PER_SEC: f64 = 5.9e6;
-const ACROBOT_REFERENCE: f64 = 0.0;
-const MOUNTAIN_CAR_REFERENCE: f64 = 0.0;
-const SWINGUP_REFERENCE: f64 = 0.0;
 
 /// How many steps were taken in how long.
 #[derive(Debug, Clone, Copy, Serialize)]

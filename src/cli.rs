@@ -790,12 +790,20 @@ fn print_eval(
         args.seed,
         d.describe()
     );
+    // Whole returns (CartPole's, MountainCar's) print as integers, others with two decimals.
+    let num = |v: f64| {
+        if v.fract() == 0.0 {
+            format!("{v:.0}")
+        } else {
+            format!("{v:.2}")
+        }
+    };
     println!(
         "  mean return {:.2}  std {:.2}  min {}  max {}  mean length {:.1}  reaching the limit {:.1}%  succeeding {:.1}%",
         s.mean,
         s.std,
-        s.min,
-        s.max,
+        num(s.min),
+        num(s.max),
         s.mean_length,
         100.0 * s.share_reaching_limit,
         100.0 * s.share_succeeded

@@ -56,8 +56,34 @@ fn the_shipped_dqn_reproduces_its_recorded_evaluation() {
 #[test]
 fn the_shipped_acrobot_dqn_reaches_the_goal_as_recorded() {
     let unseen = reproduces_its_recorded_evaluation("models/dqn-acrobot-v1", "acrobot");
-    assert_eq!(unseen["mean"], -92.03, "models/README.md records this figure");
+    assert_eq!(
+        unseen["mean"], -92.03,
+        "models/README.md records this figure"
+    );
     assert_eq!(unseen["share_succeeded"], 1.0);
+}
+
+#[test]
+fn the_shipped_mountain_car_dqn_reaches_the_flag_as_recorded() {
+    let unseen = reproduces_its_recorded_evaluation("models/dqn-mountain-car-v0", "mountain-car");
+    assert_eq!(
+        unseen["mean"], -103.83,
+        "models/README.md records this figure"
+    );
+    assert_eq!(unseen["share_succeeded"], 1.0);
+}
+
+#[test]
+fn the_shipped_swing_up_dqn_holds_the_pole_as_recorded() {
+    let unseen =
+        reproduces_its_recorded_evaluation("models/dqn-cartpole-swingup-v0", "cartpole-swingup");
+    let mean = unseen["mean"].as_f64().unwrap();
+    assert_eq!(
+        format!("{mean:.2}"),
+        "971.66",
+        "models/README.md records this figure"
+    );
+    assert_eq!(unseen["share_reaching_limit"], 1.0);
 }
 
 #[test]

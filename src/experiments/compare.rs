@@ -194,7 +194,7 @@ pub fn run(
                 solved: row.solved,
                 episodes_to_solve: row.episodes,
                 env_steps_to_solve: row.env_steps,
-                train_seconds: row.wall_seconds.unwrap_or(f64::NAN),
+                train_seconds: row.run_wall_seconds,
                 eval,
                 model: best,
                 error,

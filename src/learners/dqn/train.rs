@@ -712,6 +712,8 @@ pub struct SeedRow {
     pub wall_seconds: Option<f64>,
     /// Training episodes finished by the solving evaluation.
     pub episodes: Option<u64>,
+    /// Wall seconds of the whole run (to the solving evaluation when solved).
+    pub run_wall_seconds: f64,
     pub best_mean: Option<f64>,
     /// Why the run failed, if it did.
     pub error: Option<String>,
@@ -763,6 +765,10 @@ pub fn train_seeds(
                 gradient_steps: r.solved_at.as_ref().map(|e| e.gradient_steps),
                 wall_seconds: r.solved_at.as_ref().map(|e| e.wall_seconds),
                 episodes: r.solved_at.as_ref().map(|e| e.episodes),
+                run_wall_seconds: r
+                    .solved_at
+                    .as_ref()
+                    .map_or(r.wall_seconds, |e| e.wall_seconds),
                 best_mean: r.best.as_ref().map(|e| e.mean),
                 error: None,
                 episode_returns: returns,
@@ -774,6 +780,7 @@ pub fn train_seeds(
                 gradient_steps: None,
                 wall_seconds: None,
                 episodes: None,
+                run_wall_seconds: f64::NAN,
                 best_mean: None,
                 error: Some(e.to_string()),
                 episode_returns: returns,
