@@ -114,6 +114,9 @@ pub struct EvaluateArgs {
     /// was trained on.
     #[arg(long)]
     pub model: PathBuf,
+    /// The task to evaluate on; it must be the model's own (default: the model's).
+    #[arg(long)]
+    pub env: Option<Task>,
     /// Greedy episodes to run.
     #[arg(long, default_value_t = 100)]
     pub episodes: usize,
@@ -674,11 +677,18 @@ fn train_dqn_seeds(args: &TrainDqnArgs, seeds: SeedRange) -> Result<()> {
     Ok(())
 }
 
-/// A model and the task it is evaluated on: its own, with the physics changes made.
-fn model_and_task(path: &Path, d: &DisturbanceArgs) -> Result<(LoadedModel, Task)> {
+/// A model and the task it is evaluated on: its own (which `env`, if given, must name), with the
+/// physics changes made.
+fn model_and_task(
+    path: &Path,
+    env: Option<&Task>,
+    d: &DisturbanceArgs,
+) -> Result<(LoadedModel, Task)> {
     let model = learners::load_model(path)?;
+    if let Some(env) = env {
+        model.check_task(env, path)?;
+    }
     let task = d.physics().apply(&model.task)?;
-    model.check_task(&task, path)?;
     Ok((model, task))
 }
 
@@ -692,7 +702,7 @@ fn evaluate(args: EvaluateArgs) -> Result<()> {
     }
     anyhow::ensure!(args.frame_every > 0, "--frame-every must be at least 1");
     args.disturbance.check_pushes()?;
-    let (mut model, task) = model_and_task(&args.model, &args.disturbance)?;
+    let (mut model, task) = model_and_task(&args.model, args.env.as_ref(), &args.disturbance)?;
     let disturbance = args.disturbance.disturbance(&task)?;
     if let Some(path) = &args.animate {
         plot::check_folder(path)?;

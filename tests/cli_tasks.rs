@@ -194,6 +194,54 @@ fn a_config_of_another_task_or_an_unknown_task_is_refused() {
 }
 
 #[test]
+fn a_model_evaluated_on_another_task_is_refused() {
+    refused(
+        &[
+            "evaluate",
+            "--model",
+            "models/dqn-acrobot-v1",
+            "--env",
+            "cartpole",
+        ],
+        "it was trained on acrobot (6 observations, 3 actions) and cannot act in cartpole",
+    );
+    refused(
+        &[
+            "evaluate",
+            "--model",
+            "models/q-table.json",
+            "--env",
+            "mountain-car",
+        ],
+        "it was trained on cartpole",
+    );
+    let ok = json_of(&[
+        "evaluate",
+        "--model",
+        "models/dqn-acrobot-v1",
+        "--env",
+        "acrobot",
+        "--episodes",
+        "2",
+    ]);
+    assert_eq!(ok["env"], "acrobot");
+    refused(
+        &[
+            "robustness",
+            "--model",
+            "models/dqn-acrobot-v1",
+            "--model",
+            "models/dqn-cartpole-v1",
+            "--vary",
+            "obs-noise-scale",
+            "--levels",
+            "0",
+        ],
+        "was trained on cartpole but the first on acrobot",
+    );
+}
+
+#[test]
 fn disturbances_a_task_lacks_are_refused_and_its_own_apply() {
     let dir = tempfile::tempdir().unwrap();
     let config = small_q_config(dir.path(), "acrobot");
