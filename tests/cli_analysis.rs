@@ -4,36 +4,13 @@
 
 use std::path::Path;
 
-use assert_cmd::Command;
 use predicates::prelude::*;
+
+mod common;
+use common::{cartpole, json_of, refused};
 
 const Q: &str = "models/q-table.json";
 const DQN: &str = "models/dqn-cartpole-v1";
-
-fn cartpole() -> Command {
-    let mut cmd = Command::cargo_bin("cartpole").unwrap();
-    cmd.current_dir(env!("CARGO_MANIFEST_DIR"));
-    cmd
-}
-
-fn json_of(args: &[&str]) -> serde_json::Value {
-    let out = cartpole().args(args).arg("--json").output().unwrap();
-    assert!(
-        out.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
-}
-
-fn refused(args: &[&str], message: &str) {
-    cartpole()
-        .args(args)
-        .assert()
-        .failure()
-        .stderr(predicate::str::contains(message))
-        .stderr(predicate::str::contains("panicked").not());
-}
 
 fn files_in(dir: &Path) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(dir)

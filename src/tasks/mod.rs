@@ -554,13 +554,15 @@ pub enum Env {
     CartPoleSwingUp(Episode<swingup::Params>),
 }
 
-macro_rules! with_env {
-    ($env:expr, $e:ident => $body:expr) => {
-        match $env {
-            Env::CartPole($e) => $body,
-            Env::Acrobot($e) => $body,
-            Env::MountainCar($e) => $body,
-            Env::CartPoleSwingUp($e) => $body,
+/// Runs `$body` with `$e` bound to the inner value of whichever task variant of enum `$enum`
+/// ([`Env`] or [`VecEnv`]) `$v` is.
+macro_rules! each_variant {
+    ($enum:ident, $v:expr, $e:ident => $body:expr) => {
+        match $v {
+            $enum::CartPole($e) => $body,
+            $enum::Acrobot($e) => $body,
+            $enum::MountainCar($e) => $body,
+            $enum::CartPoleSwingUp($e) => $body,
         }
     };
 }
@@ -589,37 +591,37 @@ impl Env {
 
     /// Starts a new episode from the environment's generator.
     pub fn reset(&mut self) {
-        with_env!(self, e => e.reset())
+        each_variant!(Env, self, e => e.reset())
     }
 
     /// Takes action `action` (0-based index) in the running episode.
     pub fn step(&mut self, action: usize) -> Result<StepResult, EnvError> {
-        with_env!(self, e => e.step(action, 0.0))
+        each_variant!(Env, self, e => e.step(action, 0.0))
     }
 
     /// [`Env::step`] with `push` added to the actuation.
     pub fn step_pushed(&mut self, action: usize, push: f64) -> Result<StepResult, EnvError> {
-        with_env!(self, e => e.step(action, push))
+        each_variant!(Env, self, e => e.step(action, push))
     }
 
     /// The current observation.
     pub fn observation(&self) -> Obs {
-        with_env!(self, e => e.observation())
+        each_variant!(Env, self, e => e.observation())
     }
 
     /// The exact state's values.
     pub fn state(&self) -> Vec<f64> {
-        with_env!(self, e => e.state().as_ref().to_vec())
+        each_variant!(Env, self, e => e.state().as_ref().to_vec())
     }
 
     /// Where the episode stands.
     pub fn status(&self) -> Status {
-        with_env!(self, e => e.status())
+        each_variant!(Env, self, e => e.status())
     }
 
     /// Steps in the current episode.
     pub fn steps(&self) -> u32 {
-        with_env!(self, e => e.steps())
+        each_variant!(Env, self, e => e.steps())
     }
 }
 
@@ -630,17 +632,6 @@ pub enum VecEnv {
     Acrobot(Batch<acrobot::Params>),
     MountainCar(Batch<mountain_car::Params>),
     CartPoleSwingUp(Batch<swingup::Params>),
-}
-
-macro_rules! with_batch {
-    ($b:expr, $e:ident => $body:expr) => {
-        match $b {
-            VecEnv::CartPole($e) => $body,
-            VecEnv::Acrobot($e) => $body,
-            VecEnv::MountainCar($e) => $body,
-            VecEnv::CartPoleSwingUp($e) => $body,
-        }
-    };
 }
 
 impl VecEnv {
@@ -656,7 +647,7 @@ impl VecEnv {
 
     /// Number of lanes.
     pub fn len(&self) -> usize {
-        with_batch!(self, b => b.len())
+        each_variant!(VecEnv, self, b => b.len())
     }
 
     /// Whether there are no lanes.
@@ -666,57 +657,57 @@ impl VecEnv {
 
     /// Steps every running lane with its action; finished lanes keep their final state.
     pub fn step(&mut self, actions: &[usize]) {
-        with_batch!(self, b => b.step(actions, None))
+        each_variant!(VecEnv, self, b => b.step(actions, None))
     }
 
     /// [`VecEnv::step`] with a push added to each lane's actuation.
     pub fn step_pushed(&mut self, actions: &[usize], pushes: &[f64]) {
-        with_batch!(self, b => b.step(actions, Some(pushes)))
+        each_variant!(VecEnv, self, b => b.step(actions, Some(pushes)))
     }
 
     /// Starts a new episode in every finished lane; returns how many.
     pub fn reset_done(&mut self) -> usize {
-        with_batch!(self, b => b.reset_done())
+        each_variant!(VecEnv, self, b => b.reset_done())
     }
 
     /// Lane `i`'s observed values in `f64`, before the `f32` cast.
     pub fn observe_f64(&self, i: usize, out: &mut [f64]) {
-        with_batch!(self, b => b.observe_f64(i, out))
+        each_variant!(VecEnv, self, b => b.observe_f64(i, out))
     }
 
     /// Lane `i`'s observation.
     pub fn observe(&self, i: usize, out: &mut [f32]) {
-        with_batch!(self, b => b.observe(i, out))
+        each_variant!(VecEnv, self, b => b.observe(i, out))
     }
 
     /// Every lane's observation as the rows of a row-major `[len, obs]` matrix.
     pub fn write_observations(&self, out: &mut [f32]) {
-        with_batch!(self, b => b.write_observations(out))
+        each_variant!(VecEnv, self, b => b.write_observations(out))
     }
 
     /// Lane `i`'s exact state values.
     pub fn state(&self, i: usize) -> Vec<f64> {
-        with_batch!(self, b => b.state(i).as_ref().to_vec())
+        each_variant!(VecEnv, self, b => b.state(i).as_ref().to_vec())
     }
 
     /// Lane `i`'s status.
     pub fn status(&self, i: usize) -> Status {
-        with_batch!(self, b => b.status(i))
+        each_variant!(VecEnv, self, b => b.status(i))
     }
 
     /// Steps in lane `i`'s current episode.
     pub fn steps(&self, i: usize) -> u32 {
-        with_batch!(self, b => b.steps(i))
+        each_variant!(VecEnv, self, b => b.steps(i))
     }
 
     /// Return of lane `i`'s current episode so far.
     pub fn episode_return(&self, i: usize) -> f64 {
-        with_batch!(self, b => b.episode_return(i))
+        each_variant!(VecEnv, self, b => b.episode_return(i))
     }
 
     /// What lane `i` looks like.
     pub fn sketch(&self, i: usize) -> Sketch {
-        with_batch!(self, b => b.params().sketch(&b.state(i)))
+        each_variant!(VecEnv, self, b => b.params().sketch(&b.state(i)))
     }
 }
 
