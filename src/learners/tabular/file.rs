@@ -59,6 +59,12 @@ impl QTableFile {
                 path: path.to_path_buf(),
                 reason: e.to_string(),
             })?;
+        if let Err(e) = file.config.validate() {
+            return Err(CheckpointError::Corrupt {
+                path: path.to_path_buf(),
+                reason: format!("its config is not valid: {e}"),
+            });
+        }
         if file.table.discretizer().buckets() != file.config.buckets {
             return Err(CheckpointError::Corrupt {
                 path: path.to_path_buf(),
