@@ -3,7 +3,7 @@
 //!
 //! Gymnasium draws CartPole's start states from `np.random.Generator(PCG64(SeedSequence(seed)))`.
 //! Reproducing NumPy's `SeedSequence` (a small hash over the seed's 32-bit words) and its
-//! `next_double` (the top 53 bits of one 64-bit output) makes `CartPole::new(params, seed)`
+//! `next_double` (the top 53 bits of one 64-bit output) makes `Episode::new(params, seed)`
 //! start every episode where `gym.make("CartPole-v1").reset(seed=seed)` and the resets after it
 //! start, bit for bit. Learners use the same generator for exploration and replay sampling, so one
 //! seed drives a whole run.
