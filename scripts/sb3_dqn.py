@@ -11,6 +11,7 @@ same three actions (-1, 0, +1 times force_mag, through a discrete-to-continuous 
 same budget as ours, judged by its best evaluation (the package defines no threshold).
 
     pip install stable-baselines3==2.9.2 gymnasium==1.4.0 gymnasium-cartpole-swingup==0.1.8
+    # (measured with torch 2.15.0, which that pulls from PyPI, on the CPU)
     python3 scripts/sb3_dqn.py --env acrobot --seeds 0..3
 """
 
