@@ -30,25 +30,28 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 EVAL_SEED = 1_000_000_000
 
+# The RL Zoo's tuned Acrobot-v1 DQN, also used for the swing-up.
+ACROBOT_HP = dict(
+    learning_rate=6.3e-4,
+    batch_size=128,
+    buffer_size=50_000,
+    learning_starts=0,
+    gamma=0.99,
+    target_update_interval=250,
+    train_freq=4,
+    gradient_steps=-1,
+    exploration_fraction=0.12,
+    exploration_final_eps=0.1,
+    policy_kwargs=dict(net_arch=[256, 256]),
+)
+
 ZOO = {
     "acrobot": dict(
         gym_id="Acrobot-v1",
         threshold=-100.0,
         total=100_000,
         eval_interval=2_000,
-        hp=dict(
-            learning_rate=6.3e-4,
-            batch_size=128,
-            buffer_size=50_000,
-            learning_starts=0,
-            gamma=0.99,
-            target_update_interval=250,
-            train_freq=4,
-            gradient_steps=-1,
-            exploration_fraction=0.12,
-            exploration_final_eps=0.1,
-            policy_kwargs=dict(net_arch=[256, 256]),
-        ),
+        hp=ACROBOT_HP,
     ),
     "mountain-car": dict(
         gym_id="MountainCar-v0",
@@ -74,19 +77,7 @@ ZOO = {
         threshold=None,
         total=100_000,
         eval_interval=5_000,
-        hp=dict(
-            learning_rate=6.3e-4,
-            batch_size=128,
-            buffer_size=50_000,
-            learning_starts=0,
-            gamma=0.99,
-            target_update_interval=250,
-            train_freq=4,
-            gradient_steps=-1,
-            exploration_fraction=0.12,
-            exploration_final_eps=0.1,
-            policy_kwargs=dict(net_arch=[256, 256]),
-        ),
+        hp=ACROBOT_HP,
     ),
 }
 

@@ -16,7 +16,7 @@ use cartpole_rl::experiments::sweep::{self, Sweep};
 use cartpole_rl::learners::dqn::config::{Backend, DqnConfig};
 use cartpole_rl::learners::dqn::train::{self as dqn_train, Progress, TrainOptions, TrainReport};
 use cartpole_rl::learners::tabular::{self, QConfig, QTableFile};
-use cartpole_rl::learners::{self, LoadedModel};
+use cartpole_rl::learners::{self, Learner, LoadedModel};
 use cartpole_rl::report::{plot, render};
 use cartpole_rl::stats::SeedRange;
 use cartpole_rl::tasks::{Status, Task};
@@ -428,37 +428,13 @@ fn progress_bar(len: u64, template: &str) -> indicatif::ProgressBar {
     bar
 }
 
-/// Which learner a config file is for: its default file name stem.
-#[derive(Debug, Clone, Copy)]
-enum ConfigKind {
-    QLearning,
-    Dqn,
-}
-
-impl ConfigKind {
-    fn stem(self) -> &'static str {
-        match self {
-            ConfigKind::QLearning => "qlearning",
-            ConfigKind::Dqn => "dqn",
-        }
-    }
-
-    /// The shipped config of this learner for `task` (CartPole's has no suffix).
-    fn default_path(self, task: Option<&Task>) -> PathBuf {
-        match task.map(Task::name) {
-            None | Some("cartpole") => PathBuf::from(format!("configs/{}.toml", self.stem())),
-            Some(name) => PathBuf::from(format!("configs/{}-{name}.toml", self.stem())),
-        }
-    }
-}
-
 /// The config file to read: the one given, or the learner's shipped config for `--env`.
-fn config_path(given: Option<&Path>, kind: ConfigKind, env: Option<&Task>) -> PathBuf {
-    given.map_or_else(|| kind.default_path(env), Path::to_path_buf)
+fn config_path(given: Option<&Path>, kind: Learner, env: Option<&Task>) -> PathBuf {
+    given.map_or_else(|| kind.default_config(env), Path::to_path_buf)
 }
 
 /// Refuses a config whose task is not the one `--env` names.
-fn check_env(config_task: &Task, env: Option<&Task>, path: &Path, kind: ConfigKind) -> Result<()> {
+fn check_env(config_task: &Task, env: Option<&Task>, path: &Path, kind: Learner) -> Result<()> {
     if let Some(env) = env {
         anyhow::ensure!(
             env.name() == config_task.name(),
@@ -467,7 +443,7 @@ fn check_env(config_task: &Task, env: Option<&Task>, path: &Path, kind: ConfigKi
             config_task.name(),
             env.name(),
             env.name(),
-            kind.default_path(Some(env)).display()
+            kind.default_config(Some(env)).display()
         );
     }
     Ok(())
@@ -475,7 +451,7 @@ fn check_env(config_task: &Task, env: Option<&Task>, path: &Path, kind: ConfigKi
 
 fn load_q_config(path: &Path, env: Option<&Task>) -> Result<QConfig> {
     let config: QConfig = config::load_toml(path)?;
-    check_env(&config.env, env, path, ConfigKind::QLearning)?;
+    check_env(&config.env, env, path, Learner::QLearning)?;
     config
         .validate()
         .with_context(|| format!("config '{}'", path.display()))?;
@@ -485,7 +461,7 @@ fn load_q_config(path: &Path, env: Option<&Task>) -> Result<QConfig> {
 fn train_q(args: TrainQArgs) -> Result<()> {
     let path = config_path(
         args.config.as_deref(),
-        ConfigKind::QLearning,
+        Learner::QLearning,
         args.env.as_ref(),
     );
     let config = load_q_config(&path, args.env.as_ref())?;
@@ -536,12 +512,12 @@ fn train_q(args: TrainQArgs) -> Result<()> {
 
 fn load_dqn_file(path: &Path, env: Option<&Task>) -> Result<DqnConfig> {
     let config: DqnConfig = config::load_toml(path)?;
-    check_env(&config.env, env, path, ConfigKind::Dqn)?;
+    check_env(&config.env, env, path, Learner::Dqn)?;
     Ok(config)
 }
 
 fn load_dqn_config(args: &TrainDqnArgs) -> Result<DqnConfig> {
-    let path = config_path(args.config.as_deref(), ConfigKind::Dqn, args.env.as_ref());
+    let path = config_path(args.config.as_deref(), Learner::Dqn, args.env.as_ref());
     let mut config = load_dqn_file(&path, args.env.as_ref())?;
     if let Some(b) = args.backend {
         config.backend = b;
@@ -827,9 +803,9 @@ fn compare(args: CompareArgs) -> Result<()> {
     let threads = args.threads.unwrap_or_else(available_threads);
     anyhow::ensure!(threads > 0, "--threads must be at least 1");
     let env = args.env.as_ref();
-    let q_path = config_path(args.q_config.as_deref(), ConfigKind::QLearning, env);
+    let q_path = config_path(args.q_config.as_deref(), Learner::QLearning, env);
     let q = load_q_config(&q_path, env)?;
-    let dqn_path = config_path(args.dqn_config.as_deref(), ConfigKind::Dqn, env);
+    let dqn_path = config_path(args.dqn_config.as_deref(), Learner::Dqn, env);
     let dqn = load_dqn_file(&dqn_path, env)?;
     dqn.validate()
         .map_err(|e| anyhow::anyhow!("config '{}': {e}", dqn_path.display()))?;

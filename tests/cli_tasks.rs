@@ -268,6 +268,19 @@ fn disturbances_a_task_lacks_are_refused_and_its_own_apply() {
         "0.5",
     ]);
     assert_eq!(noisy["returns"], again["returns"], "and repeats");
+    // On a policy that reaches the goal, the noise changes how fast it gets there.
+    let dqn = "models/dqn-acrobot-v1";
+    let plain = json_of(&["evaluate", "--model", dqn, "--episodes", "5"]);
+    let shaken = json_of(&[
+        "evaluate",
+        "--model",
+        dqn,
+        "--episodes",
+        "5",
+        "--torque-noise",
+        "0.5",
+    ]);
+    assert_ne!(plain["lengths"], shaken["lengths"], "torque noise acts");
 }
 
 #[test]

@@ -108,7 +108,6 @@ pub fn evaluate(
 ) -> EvalSummary {
     let batch = run_episodes(policy, task, disturbance, episodes, seed, None);
     let success = task.success();
-    let threshold = task.reward_threshold().unwrap_or(f64::INFINITY);
     let mut out = Episodes::default();
     for i in 0..episodes {
         let status = batch.status(i);
@@ -119,7 +118,6 @@ pub fn evaluate(
         out.succeeded.push(match success {
             Success::ReachingTheLimit => status == Status::Truncated,
             Success::ReachingTheGoal => status == Status::Terminated,
-            Success::ReturnAtThreshold => ret >= threshold,
         });
     }
     out.summary()
@@ -184,7 +182,6 @@ fn run_episodes(
     let mut actions = vec![0usize; episodes];
     let mut pushes = vec![0f64; episodes];
     let mut values = [0f64; MAX_OBS];
-    let pushed = disturbance.pushes();
     while !running.is_empty() {
         let n = running.len();
         for (row, &lane) in observations.chunks_exact_mut(width).zip(&running) {
@@ -201,7 +198,7 @@ fn run_episodes(
             actions[lane] = action;
             pushes[lane] = disturbances[lane].push();
         }
-        let recording = running.first() == Some(&0);
+        let recording = record.is_some() && running.first() == Some(&0);
         if let Some(t) = record.as_deref_mut()
             && recording
         {
@@ -209,16 +206,12 @@ fn run_episodes(
             t.actions.push(actions[0]);
             t.pushes.push(pushes[0]);
         }
-        let before = record.as_ref().map(|_| batch.episode_return(0));
-        if pushed {
-            batch.step_pushed(&actions, &pushes);
-        } else {
-            batch.step(&actions);
-        }
-        if let (Some(t), Some(before)) = (record.as_deref_mut(), before)
+        // Without a disturbance every push is 0, which leaves each step exactly the plain one.
+        batch.step_pushed(&actions, &pushes);
+        if let Some(t) = record.as_deref_mut()
             && recording
         {
-            t.rewards.push(batch.episode_return(0) - before);
+            t.rewards.push(batch.last_reward(0));
         }
         running.retain(|&lane| batch.status(lane) == Status::Running);
     }

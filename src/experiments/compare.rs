@@ -257,27 +257,11 @@ fn summarise(learner: &str, seeds: Vec<SeedResult>) -> LearnerSummary {
             .map(|r| r.train_seconds)
             .filter(|s| s.is_finite())
             .collect()),
-        // No model evaluated: say so with NaN rather than a mean of 0.
-        eval_mean: if pooled.episodes == 0 {
-            f64::NAN
-        } else {
-            pooled.mean
-        },
-        eval_std: if pooled.episodes == 0 {
-            f64::NAN
-        } else {
-            pooled.std
-        },
-        share_reaching_limit: if pooled.episodes == 0 {
-            f64::NAN
-        } else {
-            pooled.share_reaching_limit
-        },
-        share_succeeded: if pooled.episodes == 0 {
-            f64::NAN
-        } else {
-            pooled.share_succeeded
-        },
+        // With no model evaluated the pooled figures are NaN, not 0.
+        eval_mean: pooled.mean,
+        eval_std: pooled.std,
+        share_reaching_limit: pooled.share_reaching_limit,
+        share_succeeded: pooled.share_succeeded,
         across_seed_std: mean_std(&means).1,
         model_means: of(means),
         seeds,

@@ -10,19 +10,12 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{self, ConfigError};
+use crate::learners::Learner;
 use crate::learners::dqn::config::DqnConfig;
 use crate::learners::dqn::train::{self as dqn_train, TrainOptions};
 use crate::learners::tabular::{self, QConfig};
 use crate::stats::{Quartiles, SeedRange, parallel_map};
 use crate::tasks::Task;
-
-/// Which learner a sweep trains.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Learner {
-    QLearning,
-    Dqn,
-}
 
 /// A sweep file.
 #[derive(Debug, Clone, Deserialize)]

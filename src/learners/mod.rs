@@ -5,12 +5,37 @@ pub mod dqn;
 pub mod schedule;
 pub mod tabular;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
 
 use crate::eval::Policy;
 use crate::store::{CheckpointError, DQN_FORMAT, Q_TABLE_FORMAT, format_of, read_model_json};
 use crate::tasks::Task;
 use tabular::QTableFile;
+
+/// One of the two learners (a sweep file's `learner`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Learner {
+    QLearning,
+    Dqn,
+}
+
+impl Learner {
+    /// The shipped config of this learner for `task`: `configs/qlearning.toml` and
+    /// `configs/dqn.toml` for CartPole, `configs/{qlearning,dqn}-NAME.toml` for the others.
+    pub fn default_config(self, task: Option<&Task>) -> PathBuf {
+        let stem = match self {
+            Learner::QLearning => "qlearning",
+            Learner::Dqn => "dqn",
+        };
+        match task.map(Task::name) {
+            None | Some("cartpole") => PathBuf::from(format!("configs/{stem}.toml")),
+            Some(name) => PathBuf::from(format!("configs/{stem}-{name}.toml")),
+        }
+    }
+}
 
 /// What kind of model a path holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -49,8 +49,11 @@ use std::f64::consts::PI;
 
 use serde::{Deserialize, Serialize};
 
-use super::pymath::{numpy_cos_f32, numpy_sin_f32, square};
-use super::{Dynamics, Line, LineKind, ParamsError, Sketch, Success, check_positive};
+use super::pymath::{clip, numpy_cos_f32, numpy_sin_f32, square};
+use super::{
+    Dynamics, Line, LineKind, ParamsError, Sketch, Success, check_non_negative, check_positive,
+    check_time_step,
+};
 use crate::rng::{self, Rng};
 
 /// `[theta1, theta2, theta1_dot, theta2_dot]`.
@@ -177,13 +180,6 @@ fn wrap(mut x: f64, m: f64, big_m: f64) -> f64 {
     x
 }
 
-/// Gymnasium's `bound`: Python's `min(max(x, m), M)`.
-#[inline]
-fn bound(x: f64, m: f64, big_m: f64) -> f64 {
-    let lower = if m > x { m } else { x };
-    if big_m < lower { big_m } else { lower }
-}
-
 /// `a + c * b`, elementwise, as NumPy computes `y0 + dt2 * k1`.
 #[inline]
 fn axpy(a: &[f64; 5], c: f64, b: &[f64; 5]) -> [f64; 5] {
@@ -236,19 +232,8 @@ impl Dynamics for Params {
             ("max_vel_2", self.max_vel_2),
             ("gravity", self.gravity),
         ])?;
-        if self.dt > 1.0 {
-            return Err(ParamsError::Range {
-                name: "dt",
-                value: self.dt,
-                reason: "one Runge-Kutta step of more than 1 s is not a simulation; use at most 1",
-            });
-        }
-        if !(self.torque_noise_max.is_finite() && self.torque_noise_max >= 0.0) {
-            return Err(ParamsError::Negative {
-                name: "torque_noise_max",
-                value: self.torque_noise_max,
-            });
-        }
+        check_time_step(self.dt)?;
+        check_non_negative(&[("torque_noise_max", self.torque_noise_max)])?;
         if self.max_episode_steps == Some(0) {
             return Err(ParamsError::ZeroStepLimit);
         }
@@ -286,8 +271,9 @@ impl Dynamics for Params {
         [
             wrap(y[0], -PI, PI),
             wrap(y[1], -PI, PI),
-            bound(y[2], -self.max_vel_1, self.max_vel_1),
-            bound(y[3], -self.max_vel_2, self.max_vel_2),
+            // Gymnasium's `bound`: Python's `min(max(x, m), M)`.
+            clip(y[2], -self.max_vel_1, self.max_vel_1),
+            clip(y[3], -self.max_vel_2, self.max_vel_2),
         ]
     }
 
@@ -358,14 +344,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn wrap_and_bound_follow_gymnasium() {
+    fn wrap_follows_gymnasium() {
         assert_eq!(wrap(3.5, -PI, PI), 3.5 - 2.0 * PI);
         assert_eq!(wrap(-7.0, -PI, PI), -7.0 + 2.0 * PI);
         assert_eq!(wrap(-13.0, -PI, PI), -13.0 + 2.0 * PI + 2.0 * PI);
         assert_eq!(wrap(PI, -PI, PI), PI);
-        assert_eq!(bound(20.0, -4.0 * PI, 4.0 * PI), 4.0 * PI);
-        assert_eq!(bound(-20.0, -4.0 * PI, 4.0 * PI), -4.0 * PI);
-        assert_eq!(bound(1.5, -4.0, 4.0), 1.5);
     }
 
     #[test]

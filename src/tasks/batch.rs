@@ -5,7 +5,7 @@
 //! bit-identical. The batch exists for evaluation and throughput, where it removes per-step call
 //! overhead and lays the observations out as the rows of one `[n, obs]` matrix.
 
-use super::{Dynamics, Obs, Status};
+use super::{Dynamics, Status};
 use crate::rng::{self, Rng};
 
 /// A batch of independent environments sharing one parameter set.
@@ -16,6 +16,8 @@ pub struct Batch<D: Dynamics> {
     steps: Vec<u32>,
     status: Vec<Status>,
     returns: Vec<f64>,
+    /// Each lane's reward for its last step (0 before the first).
+    rewards: Vec<f64>,
     rngs: Vec<Rng>,
     /// Scratch: which lanes step, and their next states.
     running: Vec<bool>,
@@ -35,6 +37,7 @@ impl<D: Dynamics> Batch<D> {
             steps: vec![0; n],
             status: vec![Status::Running; n],
             returns: vec![0.0; n],
+            rewards: vec![0.0; n],
             rngs,
             running: vec![true; n],
         }
@@ -93,7 +96,8 @@ impl<D: Dynamics> Batch<D> {
             let terminated = p.is_terminal(&new);
             self.states[i] = new;
             self.steps[i] += 1;
-            self.returns[i] += p.reward(&new, terminated);
+            self.rewards[i] = p.reward(&new, terminated);
+            self.returns[i] += self.rewards[i];
             self.status[i] = if terminated {
                 Status::Terminated
             } else if self.steps[i] >= limit {
@@ -127,6 +131,7 @@ impl<D: Dynamics> Batch<D> {
         self.states[i] = state;
         self.steps[i] = 0;
         self.returns[i] = 0.0;
+        self.rewards[i] = 0.0;
         self.status[i] = Status::Running;
     }
 
@@ -149,41 +154,19 @@ impl<D: Dynamics> Batch<D> {
         }
     }
 
-    /// The observation of lane `i` as a value.
-    pub fn observation(&self, i: usize) -> Obs {
-        let mut obs = Obs::zeros(D::OBS);
-        self.observe(i, &mut obs);
-        obs
-    }
-
-    /// Writes every lane's observation as the rows of a row-major `[len, obs]` matrix.
-    ///
-    /// # Panics
-    /// If `out` does not hold `obs` values per lane.
-    pub fn write_observations(&self, out: &mut [f32]) {
-        assert_eq!(
-            out.len(),
-            D::OBS * self.len(),
-            "observation buffer must hold one row per lane"
-        );
-        for (i, row) in out.chunks_exact_mut(D::OBS).enumerate() {
-            self.observe(i, row);
-        }
-    }
-
     /// Where lane `i`'s episode stands.
     pub fn status(&self, i: usize) -> Status {
         self.status[i]
     }
 
-    /// Whether every lane's episode has ended.
-    pub fn all_done(&self) -> bool {
-        self.status.iter().all(|s| *s != Status::Running)
-    }
-
     /// Steps taken in lane `i`'s current episode.
     pub fn steps(&self, i: usize) -> u32 {
         self.steps[i]
+    }
+
+    /// The reward of lane `i`'s last step.
+    pub fn last_reward(&self, i: usize) -> f64 {
+        self.rewards[i]
     }
 
     /// The return of lane `i`'s current episode so far.

@@ -42,7 +42,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{Dynamics, Line, LineKind, ParamsError, Sketch, Success};
+use super::{Dynamics, ParamsError, Sketch, Success, cart_and_pole, check_positive};
 use crate::rng::{self, Rng};
 
 /// A push to the left or to the right.
@@ -93,9 +93,6 @@ pub enum Integrator {
 
 /// The exact physical state: `[x, x_dot, theta, theta_dot]`.
 pub type State = [f64; 4];
-
-/// What a learner sees: the state cast to `f32`.
-pub type Observation = [f32; 4];
 
 /// The physical and episode parameters. The default is Gymnasium's `CartPole-v1`.
 ///
@@ -159,7 +156,7 @@ impl Params {
 
     /// Checks that every parameter is physically meaningful.
     pub fn validate(&self) -> Result<(), ParamsError> {
-        let positive = [
+        check_positive(&[
             ("gravity", self.gravity),
             ("masscart", self.masscart),
             ("masspole", self.masspole),
@@ -167,12 +164,7 @@ impl Params {
             ("tau", self.tau),
             ("theta_threshold_radians", self.theta_threshold_radians),
             ("x_threshold", self.x_threshold),
-        ];
-        for (name, value) in positive {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(ParamsError::NotPositive { name, value });
-            }
-        }
+        ])?;
         // The force is a magnitude; a negative one would swap the actions.
         if !(self.force_mag.is_finite() && self.force_mag > 0.0) {
             return Err(ParamsError::NotPositive {
@@ -265,12 +257,6 @@ pub fn is_terminal(params: &Params, state: &State) -> bool {
         || x > params.x_threshold
         || theta < -params.theta_threshold_radians
         || theta > params.theta_threshold_radians
-}
-
-/// The `f32` observation of a state.
-#[inline]
-pub fn observe(state: &State) -> Observation {
-    state.map(|v| v as f32)
 }
 
 /// A start state drawn as Gymnasium draws it: four uniforms in (-0.05, 0.05).
@@ -377,34 +363,18 @@ impl Dynamics for Params {
 
     fn sketch(&self, state: &State) -> Sketch {
         let [x, _, theta, _] = *state;
-        let half = self.x_threshold * 1.15;
         let pole = 2.0 * self.length;
-        let (cart_w, cart_h) = (0.5, 0.3);
-        let top = cart_h;
-        Sketch {
-            view: [-half, half, -0.2, top + pole.max(1.0) + 0.1],
-            lines: vec![
-                Line {
-                    points: vec![(-half, 0.0), (half, 0.0)],
-                    kind: LineKind::Ground,
-                },
-                Line {
-                    points: vec![(-self.x_threshold, 0.0), (-self.x_threshold, 0.2)],
-                    kind: LineKind::Marker,
-                },
-                Line {
-                    points: vec![(self.x_threshold, 0.0), (self.x_threshold, 0.2)],
-                    kind: LineKind::Marker,
-                },
-                Line {
-                    points: vec![(x, top), (x + pole * theta.sin(), top + pole * theta.cos())],
-                    kind: LineKind::Body,
-                },
-            ],
-            boxes: vec![[x - cart_w / 2.0, x + cart_w / 2.0, 0.0, cart_h]],
-            dots: vec![(x, top)],
-            caption: format!("x {x:+.3} m   theta {:+.2} deg", theta.to_degrees()),
-        }
+        let caption = format!("x {x:+.3} m   theta {:+.2} deg", theta.to_degrees());
+        cart_and_pole(
+            x,
+            theta,
+            pole,
+            self.x_threshold,
+            0.0,
+            (0.25, 0.0, 0.3),
+            (-0.2, 0.4 + pole.max(1.0)),
+            caption,
+        )
     }
 }
 

@@ -43,8 +43,6 @@ pub enum Success {
     ReachingTheLimit,
     /// Terminating before it (goal-reaching tasks).
     ReachingTheGoal,
-    /// A return at least the task's reward threshold.
-    ReturnAtThreshold,
 }
 
 /// One task's parameters and physics: everything needed to run it, as pure functions.
@@ -170,6 +168,29 @@ pub(crate) fn check_positive(values: &[(&'static str, f64)]) -> Result<(), Param
     Ok(())
 }
 
+/// Checks that named values are finite and at least 0, for [`Dynamics::validate`].
+pub(crate) fn check_non_negative(values: &[(&'static str, f64)]) -> Result<(), ParamsError> {
+    for &(name, value) in values {
+        if !(value.is_finite() && value >= 0.0) {
+            return Err(ParamsError::Negative { name, value });
+        }
+    }
+    Ok(())
+}
+
+/// Checks a time step that [`check_positive`] has passed: more than a second is not a
+/// simulation of these tasks.
+pub(crate) fn check_time_step(dt: f64) -> Result<(), ParamsError> {
+    if dt > 1.0 {
+        return Err(ParamsError::Range {
+            name: "dt",
+            value: dt,
+            reason: "a step of more than 1 s is not a simulation; use at most 1",
+        });
+    }
+    Ok(())
+}
+
 /// Where an episode stands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[repr(u8)]
@@ -225,6 +246,46 @@ pub struct Sketch {
     pub dots: Vec<(f64, f64)>,
     /// One line of text about the state.
     pub caption: String,
+}
+
+/// A cart on a track between its bounds, with a pole of length `pole` from the pivot on the
+/// cart's top, leaning `theta` from upright: CartPole's and the swing-up's picture. `ground` is the
+/// track's height, `cart` the cart's `(half width, bottom, top)`, `y` the view's height range.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn cart_and_pole(
+    x: f64,
+    theta: f64,
+    pole: f64,
+    x_threshold: f64,
+    ground: f64,
+    cart: (f64, f64, f64),
+    y: (f64, f64),
+    caption: String,
+) -> Sketch {
+    let half = x_threshold * 1.15;
+    let (cart_half, bottom, top) = cart;
+    let line = |points: Vec<(f64, f64)>, kind| Line { points, kind };
+    Sketch {
+        view: [-half, half, y.0, y.1],
+        lines: vec![
+            line(vec![(-half, ground), (half, ground)], LineKind::Ground),
+            line(
+                vec![(-x_threshold, ground), (-x_threshold, ground + 0.2)],
+                LineKind::Marker,
+            ),
+            line(
+                vec![(x_threshold, ground), (x_threshold, ground + 0.2)],
+                LineKind::Marker,
+            ),
+            line(
+                vec![(x, top), (x + pole * theta.sin(), top + pole * theta.cos())],
+                LineKind::Body,
+            ),
+        ],
+        boxes: vec![[x - cart_half, x + cart_half, bottom, top]],
+        dots: vec![(x, top)],
+        caption,
+    }
 }
 
 /// A polyline and what it is.
@@ -293,7 +354,7 @@ pub use with_task;
 
 /// A task name that is not one of ours.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("unknown task '{0}'; the tasks are: {names}", names = Task::NAMES.join(", "))]
+#[error("unknown task '{0}'; the tasks are: {names}", names = Task::all_defaults().map(|t| t.name()).join(", "))]
 pub struct UnknownTask(pub String);
 
 /// A change of a task's parameters that cannot be made.
@@ -326,14 +387,6 @@ impl Default for Task {
 }
 
 impl Task {
-    /// Every task's `--env` name, in the order of [`Task::ALL_DEFAULTS`].
-    pub const NAMES: [&'static str; 4] = [
-        cartpole::Params::NAME,
-        acrobot::Params::NAME,
-        mountain_car::Params::NAME,
-        swingup::Params::NAME,
-    ];
-
     /// Every task with its reference parameters.
     pub fn all_defaults() -> [Task; 4] {
         [
@@ -433,19 +486,6 @@ impl Task {
         with_task!(self, p: D => p.validate()).map_err(|source| TaskError::Params { task, source })
     }
 
-    /// The parameters by name, as numbers (enumerated choices and absent limits left out).
-    pub fn parameters(&self) -> Vec<(String, f64)> {
-        let value = serde_json::to_value(self).expect("task parameters always serialise");
-        value
-            .as_object()
-            .map(|o| {
-                o.iter()
-                    .filter_map(|(k, v)| v.as_f64().map(|f| (k.clone(), f)))
-                    .collect()
-            })
-            .unwrap_or_default()
-    }
-
     /// The task with parameter `name` set to `value`, checked.
     pub fn with_parameter(&self, name: &str, value: f64) -> Result<Task, TaskError> {
         let task = self.name();
@@ -468,7 +508,8 @@ impl Task {
             value,
             reason,
         };
-        let number = if name == "max_episode_steps" || name == "time_limit" {
+        // Step limits are the integer parameters (an absent limit is null); they take whole numbers.
+        let number = if map[name].is_u64() || map[name].is_null() {
             if !(value.is_finite() && value >= 1.0 && value.fract() == 0.0 && value <= 1e9) {
                 return Err(bad("a step limit is a whole number of at least 1".into()));
             }
@@ -680,11 +721,6 @@ impl VecEnv {
         each_variant!(VecEnv, self, b => b.observe(i, out))
     }
 
-    /// Every lane's observation as the rows of a row-major `[len, obs]` matrix.
-    pub fn write_observations(&self, out: &mut [f32]) {
-        each_variant!(VecEnv, self, b => b.write_observations(out))
-    }
-
     /// Lane `i`'s exact state values.
     pub fn state(&self, i: usize) -> Vec<f64> {
         each_variant!(VecEnv, self, b => b.state(i).as_ref().to_vec())
@@ -700,14 +736,14 @@ impl VecEnv {
         each_variant!(VecEnv, self, b => b.steps(i))
     }
 
+    /// The reward of lane `i`'s last step.
+    pub fn last_reward(&self, i: usize) -> f64 {
+        each_variant!(VecEnv, self, b => b.last_reward(i))
+    }
+
     /// Return of lane `i`'s current episode so far.
     pub fn episode_return(&self, i: usize) -> f64 {
         each_variant!(VecEnv, self, b => b.episode_return(i))
-    }
-
-    /// What lane `i` looks like.
-    pub fn sketch(&self, i: usize) -> Sketch {
-        each_variant!(VecEnv, self, b => b.params().sketch(&b.state(i)))
     }
 }
 

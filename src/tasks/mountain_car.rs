@@ -34,6 +34,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::pymath::clip;
 use super::{Dynamics, Line, LineKind, ParamsError, Sketch, Success, check_positive};
 use crate::rng::{self, Rng};
 
@@ -75,12 +76,6 @@ impl Default for Params {
             max_episode_steps: Some(200),
         }
     }
-}
-
-/// NumPy's `np.clip(v, lo, hi)` of a scalar: `min(max(v, lo), hi)`.
-#[inline]
-fn clip(v: f64, lo: f64, hi: f64) -> f64 {
-    v.max(lo).min(hi)
 }
 
 impl Dynamics for Params {

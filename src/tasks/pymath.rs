@@ -22,6 +22,14 @@ pub fn square(x: f64) -> f64 {
     unsafe { pow(x, std::hint::black_box(2.0)) }
 }
 
+/// Python's `min(max(x, lo), hi)` (Gymnasium's `bound`), which is also NumPy's `np.clip` of a
+/// scalar: a NaN stays NaN, where Rust's `f64::max` and `min` would drop it.
+#[inline]
+pub fn clip(x: f64, lo: f64, hi: f64) -> f64 {
+    let lower = if lo > x { lo } else { x };
+    if hi < lower { hi } else { lower }
+}
+
 /// Python's (and NumPy's) float `a % b`: the remainder with the sign of `b`.
 #[inline]
 pub fn remainder(a: f64, b: f64) -> f64 {
@@ -107,6 +115,14 @@ mod tests {
         for x in [0.0, 1.0, -3.0, 0.5] {
             assert_eq!(square(x), x * x);
         }
+    }
+
+    #[test]
+    fn clip_bounds_both_ways_and_keeps_nan() {
+        assert_eq!(clip(20.0, -4.0, 4.0), 4.0);
+        assert_eq!(clip(-20.0, -4.0, 4.0), -4.0);
+        assert_eq!(clip(1.5, -4.0, 4.0), 1.5);
+        assert!(clip(f64::NAN, -4.0, 4.0).is_nan(), "np.clip(nan) is nan");
     }
 
     #[test]

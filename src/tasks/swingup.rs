@@ -49,7 +49,10 @@ use std::f64::consts::PI;
 use serde::{Deserialize, Serialize};
 
 use super::pymath::{remainder, square};
-use super::{Dynamics, Line, LineKind, ParamsError, Sketch, Success, check_positive};
+use super::{
+    Dynamics, ParamsError, Sketch, Success, cart_and_pole, check_non_negative, check_positive,
+    check_time_step,
+};
 use crate::rng::{self, Rng};
 
 /// `[x, x_dot, theta, theta_dot]`.
@@ -140,19 +143,8 @@ impl Dynamics for Params {
             ("dt", self.dt),
             ("x_threshold", self.x_threshold),
         ])?;
-        if self.dt > 1.0 {
-            return Err(ParamsError::Range {
-                name: "dt",
-                value: self.dt,
-                reason: "an Euler step of more than 1 s is not a simulation; use at most 1",
-            });
-        }
-        if !(self.friction.is_finite() && self.friction >= 0.0) {
-            return Err(ParamsError::Negative {
-                name: "friction",
-                value: self.friction,
-            });
-        }
+        check_time_step(self.dt)?;
+        check_non_negative(&[("friction", self.friction)])?;
         if self.time_limit == 0 {
             return Err(ParamsError::Range {
                 name: "time_limit",
@@ -168,12 +160,8 @@ impl Dynamics for Params {
                 return Err(ParamsError::NotFinite { name, value });
             }
         }
-        if let Some(&value) = self.initial_state_noise.iter().find(|v| **v < 0.0) {
-            return Err(ParamsError::Negative {
-                name: "initial_state_noise",
-                value,
-            });
-        }
+        let noise = self.initial_state_noise.map(|v| ("initial_state_noise", v));
+        check_non_negative(&noise)?;
         Ok(())
     }
 
@@ -238,43 +226,23 @@ impl Dynamics for Params {
 
     fn sketch(&self, s: &State) -> Sketch {
         let [x, _, theta, _] = *s;
-        let half = self.x_threshold * 1.15;
         let l = self.pole_length;
-        let axle = 0.0;
-        Sketch {
-            view: [-half, half, -l - 0.3, l + 0.3],
-            lines: vec![
-                Line {
-                    points: vec![(-half, axle - 0.12), (half, axle - 0.12)],
-                    kind: LineKind::Ground,
-                },
-                Line {
-                    points: vec![
-                        (-self.x_threshold, axle - 0.12),
-                        (-self.x_threshold, axle + 0.2),
-                    ],
-                    kind: LineKind::Marker,
-                },
-                Line {
-                    points: vec![
-                        (self.x_threshold, axle - 0.12),
-                        (self.x_threshold, axle + 0.2),
-                    ],
-                    kind: LineKind::Marker,
-                },
-                Line {
-                    points: vec![(x, axle), (x + l * theta.sin(), axle + l * theta.cos())],
-                    kind: LineKind::Body,
-                },
-            ],
-            boxes: vec![[x - 0.25, x + 0.25, axle - 0.1, axle + 0.1]],
-            dots: vec![(x, axle)],
-            caption: format!(
-                "x {x:+.3} m   theta {:+.0} deg   reward {:+.2}",
-                theta.to_degrees(),
-                theta.cos() * x.cos()
-            ),
-        }
+        let caption = format!(
+            "x {x:+.3} m   theta {:+.0} deg   reward {:+.2}",
+            theta.to_degrees(),
+            theta.cos() * x.cos()
+        );
+        // The pole turns about the cart's axle: a full circle around it.
+        cart_and_pole(
+            x,
+            theta,
+            l,
+            self.x_threshold,
+            -0.12,
+            (0.25, -0.1, 0.0),
+            (-l - 0.3, l + 0.3),
+            caption,
+        )
     }
 }
 

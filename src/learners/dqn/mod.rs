@@ -7,7 +7,7 @@ pub mod model;
 pub mod replay;
 pub mod train;
 
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::Device;
 
 use crate::eval::Policy;
 use model::QNetwork;
@@ -21,11 +21,7 @@ pub fn greedy_actions(
     actions: &mut [usize],
 ) {
     let n = actions.len();
-    let width = network.inputs();
-    let input = Tensor::<2>::from_data(
-        TensorData::new(observations[..width * n].to_vec(), [n, width]),
-        device,
-    );
+    let input = network.input(observations[..network.inputs() * n].to_vec(), n, device);
     let q = network.forward(input).into_data();
     let q = q.as_slice::<f32>().expect("the Q-network outputs f32");
     for (row, action) in q.chunks_exact(network.outputs()).zip(actions.iter_mut()) {

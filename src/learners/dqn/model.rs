@@ -146,8 +146,8 @@ pub struct QNetwork {
     /// Nonlinearity after every hidden layer.
     #[module(skip)]
     pub activation: Activation,
-    /// The observation's scaling, if the config asks for one (not a weight: it follows from the
-    /// task and the config, so checkpoints do not store it).
+    /// The observation's scaling, if the config asks for one, applied by [`QNetwork::input`] (not
+    /// a weight: it follows from the task and the config, so checkpoints do not store it).
     #[module(skip)]
     pub input: Option<InputScale>,
 }
@@ -163,24 +163,29 @@ impl QNetwork {
         self.layers[self.layers.len() - 1].weight.dims()[1]
     }
 
-    /// Q-values for a batch of observations.
+    /// The network's input for a row-major `[rows, inputs]` batch of observations: each value
+    /// scaled as the config asks (in place, before the tensor is made, so that the scaling costs
+    /// no tensor operations in the training loop), as a tensor on `device`.
+    pub fn input(&self, mut observations: Vec<f32>, rows: usize, device: &Device) -> Tensor<2> {
+        let width = self.inputs();
+        if let Some(s) = &self.input {
+            for row in observations.chunks_exact_mut(width) {
+                for ((v, o), k) in row.iter_mut().zip(&s.offset).zip(&s.scale) {
+                    *v = (*v - o) * k;
+                }
+            }
+        }
+        Tensor::<2>::from_data(TensorData::new(observations, [rows, width]), device)
+    }
+
+    /// Q-values for a batch of inputs (observations through [`QNetwork::input`]).
     ///
     /// # Shapes
     /// - input: `[batch, inputs]`
     /// - output: `[batch, actions]`
     pub fn forward(&self, input: Tensor<2>) -> Tensor<2> {
         let last = self.layers.len() - 1;
-        let mut x = match &self.input {
-            None => input,
-            Some(s) => {
-                let n = s.offset.len();
-                let device = input.device();
-                let row = |v: &[f32]| {
-                    Tensor::<2>::from_data(TensorData::new(v.to_vec(), [1, n]), &device)
-                };
-                input.sub(row(&s.offset)).mul(row(&s.scale))
-            }
-        };
+        let mut x = input;
         for (i, layer) in self.layers.iter().enumerate() {
             x = layer.forward(x);
             if i < last {
@@ -243,7 +248,7 @@ mod tests {
         scaled.input = Some(s.clone());
         let x = [-0.5f32, 0.01];
         let q = |net: &QNetwork, v: [f32; 2]| {
-            let t = Tensor::<2>::from_data(TensorData::new(v.to_vec(), [1, 2]), &device);
+            let t = net.input(v.to_vec(), 1, &device);
             net.forward(t).into_data().try_to_vec::<f32>().unwrap()
         };
         let valid = scaled.valid();

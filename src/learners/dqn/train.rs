@@ -472,20 +472,17 @@ fn learn(
     device: &Device,
 ) -> Result<f32, TrainError> {
     let n = config.batch_size;
-    let width = run.replay.width();
     run.replay.sample(&mut run.rng, n, batch);
-    let observations = Tensor::<2>::from_data(
-        TensorData::new(std::mem::take(&mut batch.observations), [n, width]),
-        device,
-    );
+    let observations = run
+        .online
+        .input(std::mem::take(&mut batch.observations), n, device);
     let actions = Tensor::<2, Int>::from_data(
         TensorData::new(std::mem::take(&mut batch.actions), [n, 1]),
         device,
     );
-    let next = Tensor::<2>::from_data(
-        TensorData::new(std::mem::take(&mut batch.next_observations), [n, width]),
-        plain,
-    );
+    let next = run
+        .target
+        .input(std::mem::take(&mut batch.next_observations), n, plain);
     let rewards = Tensor::<2>::from_data(
         TensorData::new(std::mem::take(&mut batch.rewards), [n, 1]),
         plain,

@@ -159,13 +159,6 @@ impl Discretizer {
         }
     }
 
-    /// The buckets of each dimension of an observation.
-    pub fn buckets_of(&self, observation: &[f32]) -> Vec<usize> {
-        (0..self.dims())
-            .map(|dim| self.bucket(dim, f64::from(observation[dim])))
-            .collect()
-    }
-
     /// The row of an observation in a row-major table.
     #[inline]
     pub fn index(&self, observation: &[f32]) -> usize {
