@@ -272,13 +272,6 @@ pub struct PolicyMap {
 }
 
 impl PolicyMap {
-    /// The task's default map: its [`Task::plot_axes`] over their plausible ranges, the rest
-    /// at its reference observation.
-    pub fn default_for(task: &Task) -> PolicyMap {
-        let (x, y) = task.plot_axes();
-        PolicyMap::of(task, x, y)
-    }
-
     /// Observed values `x` and `y` over their plausible ranges, the rest at the reference.
     pub fn of(task: &Task, x: usize, y: usize) -> PolicyMap {
         let r = task.obs_ranges();
@@ -560,7 +553,8 @@ mod tests {
     #[test]
     fn the_policy_grid_samples_x_along_rows_and_y_up_columns() {
         let task = Task::default();
-        let map = PolicyMap::default_for(&task);
+        let (x, y) = task.plot_axes();
+        let map = PolicyMap::of(&task, x, y);
         assert_eq!(
             (map.x.0, map.y.0),
             (2, 3),

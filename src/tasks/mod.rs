@@ -640,11 +640,6 @@ impl Env {
         each_variant!(Env, self, e => e.step(action, 0.0))
     }
 
-    /// [`Env::step`] with `push` added to the actuation.
-    pub fn step_pushed(&mut self, action: usize, push: f64) -> Result<StepResult, EnvError> {
-        each_variant!(Env, self, e => e.step(action, push))
-    }
-
     /// The current observation.
     pub fn observation(&self) -> Obs {
         each_variant!(Env, self, e => e.observation())
