@@ -205,10 +205,17 @@ fn action_force(params: &Params, action: usize) -> f64 {
 }
 
 /// [`step`] with an arbitrary horizontal force on the cart (used for disturbances).
+///
+/// Each new state value passes through `black_box`, an identity, so that it leaves as a scalar.
+/// Without it, once a loop of single steps is inlined LLVM packs the new angle and the new
+/// angular velocity into one vector register (or stores them as one 16-byte value), and the next
+/// step's `sin(theta)` then waits for this step's divisions, which Euler's `theta + tau *
+/// theta_dot` does not need: `cartpole bench env` ran one environment at 25-27 M steps/s that way
+/// against 43-49 M before the task family, and at the old rate with the barrier.
 #[inline]
 pub fn step_with_force(params: &Params, state: &State, force: f64) -> State {
     let theta = state[2];
-    advance(params, state, force, theta.sin(), theta.cos())
+    advance(params, state, force, theta.sin(), theta.cos()).map(std::hint::black_box)
 }
 
 /// The step arithmetic given `sin(theta)` and `cos(theta)`; the single definition of the

@@ -16,7 +16,34 @@ pub struct Discretizer {
     buckets: Vec<usize>,
     lower: Vec<f64>,
     upper: Vec<f64>,
-    strides: Vec<usize>,
+    /// Per dimension, what [`Discretizer::index`] needs, worked out once.
+    cuts: Vec<Cut>,
+}
+
+/// One dimension's cut: its bounds and buckets, `scaling` and `offset` as the report's code
+/// computes them (the same operations in the same order, so the same bits as computing them at
+/// every step), and the dimension's stride in a row-major table.
+#[derive(Debug, Clone, PartialEq)]
+struct Cut {
+    buckets: usize,
+    lo: f64,
+    hi: f64,
+    scaling: f64,
+    offset: f64,
+    stride: usize,
+}
+
+impl Cut {
+    #[inline]
+    fn bucket(&self, value: f64) -> usize {
+        if self.buckets == 1 || value <= self.lo {
+            0
+        } else if value >= self.hi {
+            self.buckets - 1
+        } else {
+            (self.scaling * value - self.offset).round_ties_even() as usize
+        }
+    }
 }
 
 #[derive(Serialize, Deserialize)]
@@ -103,17 +130,26 @@ impl Discretizer {
                     buckets: buckets.to_vec(),
                 })?;
         }
-        let mut strides = vec![0; buckets.len()];
-        let mut stride = 1;
-        for dim in (0..buckets.len()).rev() {
-            strides[dim] = stride;
-            stride *= buckets[dim];
+        let mut cuts = Vec::with_capacity(buckets.len());
+        let mut stride = states;
+        for (dim, &n) in buckets.iter().enumerate() {
+            let (lo, hi) = (lower[dim], upper[dim]);
+            let width = hi - lo;
+            stride /= n;
+            cuts.push(Cut {
+                buckets: n,
+                lo,
+                hi,
+                scaling: (n - 1) as f64 / width,
+                offset: (n - 1) as f64 * lo / width,
+                stride,
+            });
         }
         Ok(Discretizer {
             buckets: buckets.to_vec(),
             lower: lower.to_vec(),
             upper: upper.to_vec(),
-            strides,
+            cuts,
         })
     }
 
@@ -145,25 +181,16 @@ impl Discretizer {
     /// The bucket of one dimension's value.
     #[inline]
     pub fn bucket(&self, dim: usize, value: f64) -> usize {
-        let n = self.buckets[dim];
-        let (lo, hi) = (self.lower[dim], self.upper[dim]);
-        if n == 1 || value <= lo {
-            0
-        } else if value >= hi {
-            n - 1
-        } else {
-            let width = hi - lo;
-            let offset = (n - 1) as f64 * lo / width;
-            let scaling = (n - 1) as f64 / width;
-            (scaling * value - offset).round_ties_even() as usize
-        }
+        self.cuts[dim].bucket(value)
     }
 
     /// The row of an observation in a row-major table.
     #[inline]
     pub fn index(&self, observation: &[f32]) -> usize {
-        (0..self.dims())
-            .map(|dim| self.bucket(dim, f64::from(observation[dim])) * self.strides[dim])
+        self.cuts
+            .iter()
+            .zip(observation)
+            .map(|(cut, &value)| cut.bucket(f64::from(value)) * cut.stride)
             .sum()
     }
 }

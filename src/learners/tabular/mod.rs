@@ -26,7 +26,8 @@ use serde::{Deserialize, Serialize};
 use crate::eval::Policy;
 use crate::learners::schedule::Schedule;
 use crate::rng;
-use crate::tasks::{Env, Task};
+use crate::tasks::{Dynamics, Episode, Task};
+use crate::with_task;
 
 /// Everything that defines a tabular run except the seed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -344,10 +345,22 @@ pub fn train(
     mut on_episode: impl FnMut(&EpisodeStats),
 ) -> Result<(QTable, QRunResult), QConfigError> {
     config.validate()?;
+    let table = QTable::zeros(config.discretizer()?, config.env.actions());
+    Ok(
+        with_task!(&config.env, p: D => train_on(Episode::new(*p, seed), table, config, seed, &mut on_episode)),
+    )
+}
+
+/// [`train`] on one task's environment, compiled for that task so that each step is inlined.
+fn train_on<D: Dynamics>(
+    mut env: Episode<D>,
+    mut table: QTable,
+    config: &QConfig,
+    seed: u64,
+    on_episode: &mut impl FnMut(&EpisodeStats),
+) -> (QTable, QRunResult) {
     let start = Instant::now();
-    let actions = config.env.actions();
-    let mut table = QTable::zeros(config.discretizer()?, actions);
-    let mut env = Env::new(&config.env, seed);
+    let actions = table.actions;
     // Exploration has its own stream, derived from the seed, so that it is independent of resets.
     let mut rng = rng::seeded(seed.wrapping_add(0x9e37_79b9_7f4a_7c15));
     let mut streak = 0u32;
@@ -371,7 +384,7 @@ pub fn train(
                 table.greedy(state)
             };
             let result = env
-                .step(action)
+                .step(action, 0.0)
                 .expect("the episode is running until it is done");
             let next = table.discretizer.index(&env.observation());
             let bootstrap = if config.terminal_masking && result.terminated {
@@ -421,12 +434,13 @@ pub fn train(
         episode_lengths: lengths,
         episode_returns: returns,
     };
-    Ok((table, result))
+    (table, result)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::tasks::Env;
 
     #[test]
     fn the_same_seed_trains_the_same_table() {
