@@ -12,6 +12,7 @@ use cartpole_rl::eval::disturb::{Disturbance, PhysicsChange};
 use cartpole_rl::eval::{self, EvalSummary};
 use cartpole_rl::experiments::compare as comparison;
 use cartpole_rl::experiments::robustness::{self as robust, Factor};
+use cartpole_rl::experiments::shard::{self, Shard};
 use cartpole_rl::experiments::sweep::{self, Sweep};
 use cartpole_rl::learners::dqn::config::{Backend, DqnConfig};
 use cartpole_rl::learners::dqn::train::{self as dqn_train, Progress, TrainOptions, TrainReport};
@@ -41,6 +42,9 @@ pub enum Command {
     Evaluate(EvaluateArgs),
     /// Run a grid of configurations over many seeds in parallel and print a markdown table.
     Sweep(SweepArgs),
+    /// Print the table of a sweep recorded in a results folder (by shards, say), as `sweep`
+    /// prints it.
+    SweepReport(SweepReportArgs),
     /// Train both learners over the same seeds and print the report's comparison, measured.
     Compare(CompareArgs),
     /// Success rate of saved models as one disturbance grows.
@@ -348,6 +352,24 @@ pub struct SweepArgs {
     /// Print one JSON object instead of a markdown table.
     #[arg(long)]
     pub json: bool,
+    /// Train only the K-th of N shares of the runs (1 <= K <= N; needs --results), e.g. one
+    /// task of a Slurm job array: scripts/slurm/sweep-array.sh.
+    #[arg(long, value_name = "K/N", requires = "results")]
+    pub shard: Option<Shard>,
+    /// Record each finished run in this folder and skip runs recorded there already, so an
+    /// interrupted run or shard is simply started again; `cartpole sweep-report DIR` prints
+    /// the table once every run is recorded.
+    #[arg(long, value_name = "DIR")]
+    pub results: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct SweepReportArgs {
+    /// The results folder of `cartpole sweep FILE --results DIR` (all shards finished).
+    pub dir: PathBuf,
+    /// Print one JSON object instead of a markdown table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Subcommand)]
@@ -400,6 +422,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::TrainDqn(args) => train_dqn(args),
         Command::Evaluate(args) => evaluate(args),
         Command::Sweep(args) => run_sweep(args),
+        Command::SweepReport(args) => print_sweep_report(&shard::report(&args.dir)?, args.json),
         Command::Compare(args) => compare(args),
         Command::Robustness(args) => robustness(args),
         Command::PlotPolicy(args) => plot_policy(args),
@@ -975,11 +998,43 @@ fn run_sweep(args: SweepArgs) -> Result<()> {
     let threads = args.threads.unwrap_or_else(available_threads);
     anyhow::ensure!(threads > 0, "--threads must be at least 1");
     let total = (sweep.variants.len() * sweep.seeds.len()) as u64;
-    let bar = progress_bar(total, "{bar:30} run {pos}/{len}");
-    let report = sweep::run(&sweep, threads, |_| bar.inc(1));
+    let Some(dir) = args.results else {
+        let bar = progress_bar(total, "{bar:30} run {pos}/{len}");
+        let report = sweep::run(&sweep, threads, |_| bar.inc(1));
+        bar.finish_and_clear();
+        return print_sweep_report(&report, args.json);
+    };
+    let shard = args.shard.unwrap_or(Shard::WHOLE);
+    let mine = (0..total as usize).filter(|&i| shard.owns(i)).count() as u64;
+    let bar = progress_bar(mine, "{bar:30} run {pos}/{len} of this shard");
+    let done = shard::run_shard(&sweep, &args.file, shard, &dir, threads, |_| bar.inc(1));
     bar.finish_and_clear();
-    if args.json {
-        return print_json(&report);
+    let done = done?;
+    eprintln!(
+        "shard {shard}: trained {} runs, skipped {} recorded before, {:.2} s; '{}' records {} of the sweep's {} runs",
+        done.log.trained,
+        done.log.skipped,
+        done.log.finished - done.log.started,
+        dir.display(),
+        done.recorded,
+        done.total
+    );
+    if done.recorded < done.total {
+        println!(
+            "{} of {} runs recorded in '{}'; when every shard has finished: cartpole sweep-report {}",
+            done.recorded,
+            done.total,
+            dir.display(),
+            dir.display()
+        );
+        return Ok(());
+    }
+    print_sweep_report(&shard::report(&dir)?, args.json)
+}
+
+fn print_sweep_report(report: &sweep::SweepReport, json: bool) -> Result<()> {
+    if json {
+        return print_json(report);
     }
     print!("{}", report.markdown());
     Ok(())

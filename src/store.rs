@@ -53,8 +53,15 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
             "the path names no file",
         ))
     })?;
+    // Unique per process, thread and call, so that writers sharing a folder (the threads of a
+    // sweep, or shards on other hosts writing one results folder) never share a temporary file.
+    static CALLS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
     let tmp = dir.join(format!(
-        ".{}.tmp-{}",
+        ".{}.tmp-{}-{call}-{nanos}",
         name.to_string_lossy(),
         std::process::id()
     ));

@@ -3,4 +3,5 @@
 
 pub mod compare;
 pub mod robustness;
+pub mod shard;
 pub mod sweep;

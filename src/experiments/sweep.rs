@@ -89,6 +89,15 @@ impl VariantConfig {
             VariantConfig::Dqn(c) => c.env,
         }
     }
+
+    /// The full configuration as JSON (every key, defaults included).
+    pub fn to_json(&self) -> serde_json::Value {
+        let value = match self {
+            VariantConfig::QLearning(c) => serde_json::to_value(c),
+            VariantConfig::Dqn(c) => serde_json::to_value(c),
+        };
+        value.expect("a config is plain data")
+    }
 }
 
 fn build(learner: Learner, table: toml::Table, path: &Path) -> Result<VariantConfig, String> {
@@ -193,24 +202,46 @@ impl Sweep {
     }
 }
 
-/// One training run of a sweep.
-#[derive(Debug, Clone, Serialize)]
+/// One training run of a sweep (also the body of a sharded sweep's record).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RunOutcome {
     pub variant: usize,
     pub seed: u64,
     pub solved: bool,
     pub episodes_to_solve: Option<u64>,
     pub env_steps_to_solve: Option<u64>,
-    /// The best Q-value (tabular) or the best evaluation mean (DQN).
+    /// The best Q-value (tabular) or the best evaluation mean (DQN); NaN (JSON null) for none.
+    #[serde(with = "nan_as_null")]
     pub best_score: f64,
-    /// Wall seconds to the solving point when solved, of the whole run otherwise.
+    /// Wall seconds to the solving point when solved, of the whole run otherwise; NaN (JSON
+    /// null) when the run failed.
+    #[serde(with = "nan_as_null")]
     pub wall_seconds: f64,
     /// Why the run failed, if it did.
     pub error: Option<String>,
 }
 
+/// An `f64` that may be NaN, as JSON's `null` (serde_json writes NaN as null but cannot read it
+/// back as a number).
+mod nan_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_nan() {
+            s.serialize_none()
+        } else {
+            s.serialize_f64(*v)
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}
+
 /// Trains one run of a sweep.
-fn train_one(variant: usize, config: &VariantConfig, seed: u64) -> RunOutcome {
+pub(crate) fn train_one(variant: usize, config: &VariantConfig, seed: u64) -> RunOutcome {
     match config {
         VariantConfig::QLearning(config) => {
             let (_, r) =
@@ -273,6 +304,27 @@ pub struct VariantSummary {
     pub report_episodes: Option<u64>,
 }
 
+/// How one shard of a sharded sweep ran (its last start), as it wrote it into the results
+/// folder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShardLog {
+    /// `K/N`.
+    pub shard: String,
+    pub host: String,
+    pub threads: usize,
+    /// Seconds since the Unix epoch when the shard's process started working.
+    pub started: f64,
+    /// ... and when it had written its last record.
+    pub finished: f64,
+    /// Runs it trained and recorded.
+    pub trained: usize,
+    /// Runs of its share that were recorded already, which it skipped.
+    pub skipped: usize,
+    /// The sum of its runs' training seconds.
+    pub training_seconds: f64,
+}
+
 /// A finished sweep.
 #[derive(Debug, Clone, Serialize)]
 pub struct SweepReport {
@@ -281,24 +333,91 @@ pub struct SweepReport {
     /// The task's `--env` name.
     pub env: String,
     pub seeds: SeedRange,
+    /// Threads of the run (of a sharded sweep: the most any shard had).
     pub threads: usize,
+    /// Wall seconds of the run (of a sharded sweep: from the first shard's start to the last
+    /// record).
     pub wall_seconds: f64,
+    /// A sharded sweep's shards, as each last ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shards: Option<Vec<ShardLog>>,
     pub variants: Vec<VariantSummary>,
     pub runs: Vec<RunOutcome>,
+}
+
+/// What a sweep's table names: everything of a [`Sweep`] but the configurations.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepHead {
+    pub title: String,
+    pub learner: Learner,
+    /// The task's `--env` name.
+    pub env: String,
+    pub seeds: SeedRange,
+    pub variants: Vec<RowHead>,
+}
+
+/// A row's name and the report's figure for it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RowHead {
+    pub label: String,
+    pub report_episodes: Option<u64>,
+}
+
+impl Sweep {
+    /// Every run of the sweep in the table's order: each variant at each seed.
+    pub fn jobs(&self) -> Vec<(usize, u64)> {
+        (0..self.variants.len())
+            .flat_map(|v| self.seeds.seeds().map(move |s| (v, s)))
+            .collect()
+    }
+
+    /// The sweep's head.
+    pub fn head(&self) -> SweepHead {
+        SweepHead {
+            title: self.title.clone(),
+            learner: self.learner,
+            env: self.task.name().to_string(),
+            seeds: self.seeds,
+            variants: self
+                .variants
+                .iter()
+                .map(|v| RowHead {
+                    label: v.label.clone(),
+                    report_episodes: v.report_episodes,
+                })
+                .collect(),
+        }
+    }
 }
 
 /// Runs every variant at every seed on `threads` threads; `on_run` sees each finished run.
 pub fn run(sweep: &Sweep, threads: usize, on_run: impl Fn(&RunOutcome) + Sync) -> SweepReport {
     let start = std::time::Instant::now();
-    let jobs: Vec<(usize, u64)> = (0..sweep.variants.len())
-        .flat_map(|v| sweep.seeds.seeds().map(move |s| (v, s)))
-        .collect();
-    let runs = parallel_map(&jobs, threads, |&(variant, seed)| {
+    let runs = parallel_map(&sweep.jobs(), threads, |&(variant, seed)| {
         let outcome = train_one(variant, &sweep.variants[variant].config, seed);
         on_run(&outcome);
         outcome
     });
-    let variants = sweep
+    summarize(
+        &sweep.head(),
+        runs,
+        threads,
+        start.elapsed().as_secs_f64(),
+        None,
+    )
+}
+
+/// The report of a sweep's runs (in the table's order).
+pub fn summarize(
+    head: &SweepHead,
+    runs: Vec<RunOutcome>,
+    threads: usize,
+    wall_seconds: f64,
+    shards: Option<Vec<ShardLog>>,
+) -> SweepReport {
+    let variants = head
         .variants
         .iter()
         .enumerate()
@@ -327,12 +446,13 @@ pub fn run(sweep: &Sweep, threads: usize, on_run: impl Fn(&RunOutcome) + Sync) -
         })
         .collect();
     SweepReport {
-        title: sweep.title.clone(),
-        learner: sweep.learner,
-        env: sweep.task.name().to_string(),
-        seeds: sweep.seeds,
+        title: head.title.clone(),
+        learner: head.learner,
+        env: head.env.clone(),
+        seeds: head.seeds,
         threads,
-        wall_seconds: start.elapsed().as_secs_f64(),
+        wall_seconds,
+        shards,
         variants,
         runs,
     }
@@ -341,15 +461,25 @@ pub fn run(sweep: &Sweep, threads: usize, on_run: impl Fn(&RunOutcome) + Sync) -
 impl SweepReport {
     /// The report as a markdown table.
     pub fn markdown(&self) -> String {
+        let threads = match self.threads {
+            1 => "1 thread".to_string(),
+            n => format!("{n} threads"),
+        };
+        let how = match &self.shards {
+            None => format!("{threads}, {:.2} s in all", self.wall_seconds),
+            Some(shards) => format!(
+                "{} shards of up to {threads}, {:.2} s from the first shard's start to the last record",
+                shards.len(),
+                self.wall_seconds
+            ),
+        };
         let mut out = format!(
-            "### {}\n\n{}, {} seeds ({}..{}), {} threads, {:.2} s in all\n\n",
+            "### {}\n\n{}, {} seeds ({}..{}), {how}\n\n",
             self.title,
             self.env,
             self.seeds.len(),
             self.seeds.start,
             self.seeds.end,
-            self.threads,
-            self.wall_seconds
         );
         let (score, wall_unit, wall_scale) = match self.learner {
             Learner::QLearning => ("median best Q", "ms", 1e3),
