@@ -1020,6 +1020,13 @@ fn run_sweep(args: SweepArgs) -> Result<()> {
         done.total
     );
     if done.recorded < done.total {
+        if args.json {
+            return print_json(&serde_json::json!({
+                "shard": done.log,
+                "recorded": done.recorded,
+                "total": done.total,
+            }));
+        }
         println!(
             "{} of {} runs recorded in '{}'; when every shard has finished: cartpole sweep-report {}",
             done.recorded,

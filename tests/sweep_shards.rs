@@ -88,6 +88,20 @@ fn an_interrupted_shard_is_started_again_and_trains_only_what_is_missing() {
         &["sweep-report", results.to_str().unwrap()],
         "records 10 of the sweep's 20 runs",
     );
+    // With --json an unfinished sweep's shard says what it did as JSON.
+    let status = json_of(&[
+        "sweep",
+        SWEEP,
+        "--seeds",
+        "0..4",
+        "--shard",
+        "1/2",
+        "--results",
+        results.to_str().unwrap(),
+    ]);
+    assert_eq!(status["recorded"], 10);
+    assert_eq!(status["total"], 20);
+    assert_eq!(status["shard"]["skipped"], 10);
     // As if the shard had been killed before these two runs were written.
     std::fs::remove_file(results.join("runs/0-0.json")).unwrap();
     std::fs::remove_file(results.join("runs/4-2.json")).unwrap();
