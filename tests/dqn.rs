@@ -155,11 +155,21 @@ fn the_same_seed_gives_the_same_weights_and_another_seed_does_not() {
 
 #[test]
 fn a_resumed_run_ends_exactly_where_an_uninterrupted_one_does() {
+    // One-step and 3-step targets; the n-step sums are taken from the replay when sampled, so
+    // a resumed run needs nothing more than the buffer. The two train different weights.
+    let one = resumed_equals_straight(1);
+    let three = resumed_equals_straight(3);
+    assert_ne!(one, three, "n_step = 3 must change the targets");
+}
+
+/// Trains straight and with a stop and resume; checks they agree; returns the last weights.
+fn resumed_equals_straight(n_step: usize) -> Vec<u8> {
     let dir = tempfile::tempdir().unwrap();
     let config = DqnConfig {
         tau: 0.1,
         target_update_interval: 3,
         double_dqn: true,
+        n_step,
         ..tiny()
     };
     let straight = dir.path().join("straight");
@@ -213,6 +223,7 @@ fn a_resumed_run_ends_exactly_where_an_uninterrupted_one_does() {
             .collect()
     };
     assert_eq!(lines(&parted), lines(&straight));
+    weights_of(&straight.join("last"))
 }
 
 #[test]
@@ -302,6 +313,12 @@ fn malformed_and_impossible_dqn_configs_are_refused() {
             "target.toml",
             "target_update_interval = 0\n",
             "target_update_interval",
+        ),
+        ("nstep.toml", "n_step = 0\n", "n_step"),
+        (
+            "nstep-buffer.toml",
+            "n_step = 20\nbuffer_size = 10\n",
+            "at most buffer_size",
         ),
     ] {
         let path = write(dir.path(), name, text);

@@ -94,6 +94,12 @@ pub struct DqnConfig {
     pub buffer_size: usize,
     /// Discount factor.
     pub gamma: f64,
+    /// Bootstrap after this many steps: the target of a sampled transition is its next `n`
+    /// rewards discounted, `r_0 + gamma r_1 + ... + gamma^(m-1) r_(m-1)`, plus `gamma^m` times
+    /// the target network's value `m` steps on, where `m` is `n` or fewer when the episode ends
+    /// (or the replay holds no later step) first; 1 is plain DQN's one-step target.
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub n_step: usize,
     /// Minibatch size.
     pub batch_size: usize,
     /// Environment steps before learning starts (and before the buffer is sampled).
@@ -151,6 +157,7 @@ impl Default for DqnConfig {
             adam_epsilon: 1e-8,
             buffer_size: 100_000,
             gamma: 0.99,
+            n_step: 1,
             batch_size: 64,
             learning_starts: 500,
             train_frequency: 16,
@@ -176,6 +183,14 @@ impl Default for DqnConfig {
     }
 }
 
+fn one() -> usize {
+    1
+}
+
+fn is_one(n: &usize) -> bool {
+    *n == 1
+}
+
 impl DqnConfig {
     /// Checks every field, naming the first bad one and what is allowed.
     pub fn validate(&self) -> Result<(), String> {
@@ -193,6 +208,12 @@ impl DqnConfig {
             if v == 0 {
                 return Err(format!("{name} is 0; it must be at least 1"));
             }
+        }
+        if self.n_step == 0 || self.n_step > 1000 || self.n_step > self.buffer_size {
+            return Err(format!(
+                "n_step is {}; it must be at least 1 (one-step targets), at most 1000 and at most buffer_size ({})",
+                self.n_step, self.buffer_size
+            ));
         }
         if self.buffer_size > 50_000_000 {
             return Err(format!(

@@ -33,6 +33,9 @@ pub struct Batch {
     pub next_observations: Vec<f32>,
     /// `[batch]`: 0 where the episode terminated, 1 otherwise (truncation still bootstraps).
     pub continues: Vec<f32>,
+    /// `[batch]`, n-step sampling only: `gamma^(m - 1)` for a target bootstrapped `m` steps
+    /// on, which multiplies the one-step discount `gamma` (empty for one-step sampling).
+    pub extra_discounts: Vec<f32>,
 }
 
 /// The ring buffer.
@@ -161,6 +164,71 @@ impl ReplayBuffer {
         }
     }
 
+    /// [`ReplayBuffer::sample`] with `n`-step returns: the same slots are drawn (so `n = 1`
+    /// gives the same batch); for each, the rewards of up to `n` consecutive transitions are
+    /// summed with discount `gamma` (in f64, then rounded to f32) until one ends its episode or
+    /// the newest transition is reached, and the next observation and termination flag are
+    /// those of the last transition summed, `m` of them, with `gamma^(m - 1)` in
+    /// `extra_discounts`.
+    ///
+    /// # Panics
+    /// If the buffer is empty or `n` is 0.
+    pub fn sample_n_step(
+        &self,
+        rng: &mut Rng,
+        size: usize,
+        n: usize,
+        gamma: f64,
+        batch: &mut Batch,
+    ) {
+        assert!(n > 0, "n-step returns need n >= 1");
+        assert!(self.len > 0, "cannot sample an empty replay buffer");
+        batch.observations.clear();
+        batch.next_observations.clear();
+        batch.actions.clear();
+        batch.rewards.clear();
+        batch.continues.clear();
+        batch.extra_discounts.clear();
+        for _ in 0..size {
+            let first = rng::below(rng, self.len);
+            let (last, sum, discount) = self.n_step_from(first, n, gamma);
+            batch
+                .observations
+                .extend_from_slice(&self.observations[self.row(first)]);
+            batch
+                .next_observations
+                .extend_from_slice(&self.next_observations[self.row(last)]);
+            batch.actions.push(i64::from(self.actions[first]));
+            batch.rewards.push(sum as f32);
+            batch
+                .continues
+                .push(if self.terminated[last] { 0.0 } else { 1.0 });
+            batch.extra_discounts.push(discount as f32);
+        }
+    }
+
+    /// From slot `first`: the slot of the last of up to `n` transitions summed, the discounted
+    /// sum of their rewards, and `gamma^(m - 1)` for the `m` summed.
+    fn n_step_from(&self, first: usize, n: usize, gamma: f64) -> (usize, f64, f64) {
+        let capacity = self.capacity();
+        let newest = (self.position + capacity - 1) % capacity;
+        let mut last = first;
+        let mut sum = 0.0f64;
+        let mut discount = 1.0f64;
+        for k in 0..n {
+            if k > 0 {
+                discount *= gamma;
+            }
+            sum += discount * f64::from(self.rewards[last]);
+            let ends = self.terminated[last] || self.truncated[last];
+            if k + 1 == n || ends || last == newest {
+                break;
+            }
+            last = (last + 1) % capacity;
+        }
+        (last, sum, discount)
+    }
+
     /// Writes the buffer in a small binary format (for resuming a run).
     pub fn write_to(&self, out: &mut impl Write) -> std::io::Result<()> {
         out.write_all(MAGIC)?;
@@ -286,6 +354,82 @@ mod tests {
             assert_eq!(b.next_observations[4 * k], b.observations[4 * k] + 0.5);
         }
         assert!(b.continues.contains(&0.0) && b.continues.contains(&1.0));
+    }
+
+    /// A transition at time `t` with reward `t`, observation `t` and next observation `t + 0.5`.
+    fn push_at(r: &mut ReplayBuffer, t: u32, terminated: bool, truncated: bool) {
+        let (o, n) = ([t as f32; 2], [t as f32 + 0.5; 2]);
+        r.push(&Transition {
+            observation: &o,
+            action: 0,
+            reward: t as f32,
+            next_observation: &n,
+            terminated,
+            truncated,
+        });
+    }
+
+    #[test]
+    fn n_step_sums_stop_at_the_episode_end_and_at_the_newest_transition() {
+        let g = 0.5;
+        let mut r = ReplayBuffer::new(10, 2);
+        push_at(&mut r, 1, false, false);
+        push_at(&mut r, 2, false, false);
+        push_at(&mut r, 3, true, false); // terminated
+        push_at(&mut r, 4, false, true); // truncated: ends the sum but still bootstraps
+        push_at(&mut r, 5, false, false);
+        push_at(&mut r, 6, false, false); // the newest
+        assert_eq!(
+            r.n_step_from(0, 3, g),
+            (2, 1.0 + 0.5 * 2.0 + 0.25 * 3.0, 0.25)
+        );
+        assert_eq!(r.n_step_from(1, 3, g), (2, 2.0 + 0.5 * 3.0, 0.5));
+        assert_eq!(r.n_step_from(2, 3, g), (2, 3.0, 1.0));
+        assert_eq!(r.n_step_from(3, 3, g), (3, 4.0, 1.0));
+        assert_eq!(r.n_step_from(4, 3, g), (5, 5.0 + 0.5 * 6.0, 0.5));
+        assert_eq!(r.n_step_from(5, 3, g), (5, 6.0, 1.0));
+        assert_eq!(r.n_step_from(0, 1, g), (0, 1.0, 1.0));
+    }
+
+    #[test]
+    fn n_step_sums_follow_time_across_the_rings_end() {
+        let mut r = ReplayBuffer::new(4, 2);
+        for t in 0..6 {
+            push_at(&mut r, t, false, false);
+        }
+        // Slots 2, 3, 0, 1 hold times 2, 3, 4, 5; slot 1 is the newest.
+        assert_eq!(r.n_step_from(3, 3, 1.0), (1, 3.0 + 4.0 + 5.0, 1.0));
+        assert_eq!(r.n_step_from(1, 3, 1.0), (1, 5.0, 1.0));
+        assert_eq!(r.n_step_from(2, 2, 1.0), (3, 2.0 + 3.0, 1.0));
+    }
+
+    #[test]
+    fn a_one_step_n_step_batch_is_the_plain_batch() {
+        let mut r = ReplayBuffer::new(8, 2);
+        for t in 0..11 {
+            push_at(&mut r, t, t % 4 == 3, t % 5 == 4);
+        }
+        let (mut plain, mut one) = (Batch::default(), Batch::default());
+        r.sample(&mut rng::seeded(7), 32, &mut plain);
+        r.sample_n_step(&mut rng::seeded(7), 32, 1, 0.9, &mut one);
+        assert_eq!(plain.observations, one.observations);
+        assert_eq!(plain.next_observations, one.next_observations);
+        assert_eq!(plain.actions, one.actions);
+        assert_eq!(plain.rewards, one.rewards);
+        assert_eq!(plain.continues, one.continues);
+        assert!(one.extra_discounts.iter().all(|&d| d == 1.0));
+        // With n = 3 a sample's next observation is up to two steps later, and it is masked
+        // exactly when the last transition summed terminated.
+        let mut three = Batch::default();
+        r.sample_n_step(&mut rng::seeded(7), 32, 3, 0.9, &mut three);
+        assert_eq!(three.observations, plain.observations);
+        for k in 0..32 {
+            let t = three.observations[2 * k];
+            let last = three.next_observations[2 * k] - 0.5;
+            assert!((t..=t + 2.0).contains(&last), "{t} -> {last}");
+            let terminated = (last as u32) % 4 == 3;
+            assert_eq!(three.continues[k], if terminated { 0.0 } else { 1.0 });
+        }
     }
 
     #[test]

@@ -472,7 +472,13 @@ fn learn(
     device: &Device,
 ) -> Result<f32, TrainError> {
     let n = config.batch_size;
-    run.replay.sample(&mut run.rng, n, batch);
+    if config.n_step == 1 {
+        run.replay.sample(&mut run.rng, n, batch);
+    } else {
+        let gamma = config.gamma;
+        run.replay
+            .sample_n_step(&mut run.rng, n, config.n_step, gamma, batch);
+    }
     let observations = run
         .online
         .input(std::mem::take(&mut batch.observations), n, device);
@@ -492,7 +498,9 @@ fn learn(
         plain,
     );
 
-    // Targets, without autodiff: r + gamma * (1 - terminated) * Q_target(s', a*).
+    // Targets, without autodiff: r + gamma * (1 - terminated) * Q_target(s', a*); with n-step
+    // returns r is the discounted sum of up to n rewards and the bootstrap is discounted by
+    // gamma^(m - 1) more (a factor left out for n = 1, so one-step targets keep their bits).
     let next_q = run.target.forward(next.clone());
     let next_value = if config.double_dqn {
         let best = run.online.valid().forward(next).argmax(1);
@@ -500,7 +508,15 @@ fn learn(
     } else {
         next_q.max_dim(1)
     };
-    let targets = rewards.add(next_value.mul(continues).mul_scalar(config.gamma));
+    let mut bootstrap = next_value.mul(continues).mul_scalar(config.gamma);
+    if !batch.extra_discounts.is_empty() {
+        let extra = Tensor::<2>::from_data(
+            TensorData::new(std::mem::take(&mut batch.extra_discounts), [n, 1]),
+            plain,
+        );
+        bootstrap = bootstrap.mul(extra);
+    }
+    let targets = rewards.add(bootstrap);
 
     let q_taken = run.online.forward(observations).gather(1, actions);
     let loss = match config.loss {
