@@ -37,6 +37,14 @@ pub enum CheckpointError {
     Version { path: PathBuf, found: u32 },
 }
 
+/// FNV-1a, 64-bit: the checksum of checkpoint weights and the fingerprint of a sharded sweep,
+/// stable across builds and platforms (unlike std's hasher).
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
     let err = |source| CheckpointError::Write {

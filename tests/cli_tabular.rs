@@ -279,14 +279,16 @@ fn sweep_names_the_variant_with_a_bad_override() {
 
 #[test]
 fn the_shipped_sweep_configs_load() {
-    for name in [
-        "sweep-q-learning-rate",
-        "sweep-q-exploration",
-        "sweep-q-buckets",
-        "sweep-q-terminal-masking",
-    ] {
-        let path = format!("{}/configs/{name}.toml", env!("CARGO_MANIFEST_DIR"));
-        cartpole_rl::experiments::sweep::Sweep::load(Path::new(&path))
-            .unwrap_or_else(|e| panic!("{name}: {e}"));
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+    let mut loaded = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if name.starts_with("sweep-") && name.ends_with(".toml") {
+            cartpole_rl::experiments::sweep::Sweep::load(&path)
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            loaded += 1;
+        }
     }
+    assert!(loaded >= 11, "only {loaded} sweep files found");
 }

@@ -533,3 +533,21 @@ fn the_shipped_configs_load_and_the_default_file_is_the_built_in_default() {
     assert_eq!(report.learning_rate, 0.01);
     assert_eq!(report.max_grad_norm, None);
 }
+
+#[test]
+fn mountain_cars_configs_are_the_tuning_rounds_choices() {
+    use cartpole_rl::experiments::sweep::{Sweep, VariantConfig};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let round6 = Sweep::load(&root.join("configs/sweep-dqn-mountain-car-round6.toml")).unwrap();
+    let variant = |i: usize| match &round6.variants[i].config {
+        VariantConfig::Dqn(c) => c.clone(),
+        VariantConfig::QLearning(_) => panic!("a DQN sweep"),
+    };
+    let load = |name: &str| -> DqnConfig {
+        cartpole_rl::config::load_toml(&root.join("configs").join(name)).unwrap()
+    };
+    // Round 6 chose its first variant, the RL Zoo's settings, over the 64-64 config.
+    assert_eq!(load("dqn-mountain-car.toml"), variant(0));
+    assert_eq!(load("dqn-mountain-car-64-64.toml"), variant(2));
+    assert_eq!(variant(0).network.hidden, [256, 256]);
+}

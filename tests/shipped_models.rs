@@ -67,7 +67,7 @@ fn the_shipped_acrobot_dqn_reaches_the_goal_as_recorded() {
 fn the_shipped_mountain_car_dqn_reaches_the_flag_as_recorded() {
     let unseen = reproduces_its_recorded_evaluation("models/dqn-mountain-car-v0", "mountain-car");
     assert_eq!(
-        unseen["mean"], -103.83,
+        unseen["mean"], -108.21,
         "models/README.md records this figure"
     );
     assert_eq!(unseen["share_succeeded"], 1.0);

@@ -21,7 +21,7 @@ use crate::experiments::sweep::{
     self, RunOutcome, ShardLog, Sweep, SweepHead, SweepReport, train_one,
 };
 use crate::stats::parallel_map;
-use crate::store::{CheckpointError, write_atomic};
+use crate::store::{CheckpointError, fnv1a64, write_atomic};
 
 /// The `format` of a results folder's `sweep.json`.
 pub const SWEEP_FORMAT: &str = "cartpole-rl/sweep";
@@ -146,14 +146,9 @@ struct ShardFile {
     log: ShardLog,
 }
 
-/// FNV-1a, 64 bits, as 16 hex digits: stable across builds and platforms, unlike std's hasher.
+/// FNV-1a as 16 hex digits.
 fn fingerprint(bytes: &[u8]) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    format!("{h:016x}")
+    format!("{:016x}", fnv1a64(bytes))
 }
 
 fn json_fingerprint(value: &impl Serialize) -> String {

@@ -23,7 +23,9 @@ use super::config::DqnConfig;
 use super::model::{QNetwork, QNetworkConfig};
 use crate::eval::EvalSummary;
 use crate::rng;
-use crate::store::{CheckpointError, DQN_FORMAT, check_format, read_model_json, write_atomic};
+use crate::store::{
+    CheckpointError, DQN_FORMAT, check_format, fnv1a64, read_model_json, write_atomic,
+};
 use crate::tasks::Task;
 
 /// The Burn version this build is pinned to (Cargo.toml: `burn = "=0.22.1"`).
@@ -130,13 +132,6 @@ pub struct DqnMetadata {
     pub tensors: Vec<TensorInfo>,
     /// The folder with what resuming needs, for `last` checkpoints.
     pub train_state: Option<String>,
-}
-
-/// FNV-1a, 64-bit.
-pub fn fnv1a64(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-    })
 }
 
 /// The safetensors bytes of a network.
