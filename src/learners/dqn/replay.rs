@@ -137,50 +137,17 @@ impl ReplayBuffer {
         }
     }
 
-    /// Fills `batch` with `size` transitions drawn uniformly (with replacement).
-    ///
-    /// # Panics
-    /// If the buffer is empty.
-    pub fn sample(&self, rng: &mut Rng, size: usize, batch: &mut Batch) {
-        assert!(self.len > 0, "cannot sample an empty replay buffer");
-        batch.observations.clear();
-        batch.next_observations.clear();
-        batch.actions.clear();
-        batch.rewards.clear();
-        batch.continues.clear();
-        for _ in 0..size {
-            let i = rng::below(rng, self.len);
-            batch
-                .observations
-                .extend_from_slice(&self.observations[self.row(i)]);
-            batch
-                .next_observations
-                .extend_from_slice(&self.next_observations[self.row(i)]);
-            batch.actions.push(i64::from(self.actions[i]));
-            batch.rewards.push(self.rewards[i]);
-            batch
-                .continues
-                .push(if self.terminated[i] { 0.0 } else { 1.0 });
-        }
-    }
-
-    /// [`ReplayBuffer::sample`] with `n`-step returns: the same slots are drawn (so `n = 1`
-    /// gives the same batch); for each, the rewards of up to `n` consecutive transitions are
-    /// summed with discount `gamma` (in f64, then rounded to f32) until one ends its episode or
-    /// the newest transition is reached, and the next observation and termination flag are
-    /// those of the last transition summed, `m` of them, with `gamma^(m - 1)` in
-    /// `extra_discounts`.
+    /// Fills `batch` with `size` transitions drawn uniformly (with replacement), with `n`-step
+    /// returns: for each slot drawn, the rewards of up to `n` consecutive transitions are summed
+    /// with discount `gamma` (in f64, then rounded to f32) until one ends its episode or the
+    /// newest transition is reached, and the next observation and termination flag are those
+    /// of the last transition summed, `m` of them, with `gamma^(m - 1)` in `extra_discounts`.
+    /// With `n = 1` each sample is its slot's own transition and `extra_discounts` stays empty;
+    /// the slots drawn do not depend on `n`.
     ///
     /// # Panics
     /// If the buffer is empty or `n` is 0.
-    pub fn sample_n_step(
-        &self,
-        rng: &mut Rng,
-        size: usize,
-        n: usize,
-        gamma: f64,
-        batch: &mut Batch,
-    ) {
+    pub fn sample(&self, rng: &mut Rng, size: usize, n: usize, gamma: f64, batch: &mut Batch) {
         assert!(n > 0, "n-step returns need n >= 1");
         assert!(self.len > 0, "cannot sample an empty replay buffer");
         batch.observations.clear();
@@ -199,11 +166,14 @@ impl ReplayBuffer {
                 .next_observations
                 .extend_from_slice(&self.next_observations[self.row(last)]);
             batch.actions.push(i64::from(self.actions[first]));
+            // One reward widened to f64 and back is the same f32.
             batch.rewards.push(sum as f32);
             batch
                 .continues
                 .push(if self.terminated[last] { 0.0 } else { 1.0 });
-            batch.extra_discounts.push(discount as f32);
+            if n > 1 {
+                batch.extra_discounts.push(discount as f32);
+            }
         }
     }
 
@@ -341,7 +311,7 @@ mod tests {
         push(&mut r, 1.0, true);
         push(&mut r, 3.0, false); // truncated: still bootstraps
         let mut b = Batch::default();
-        r.sample(&mut rng::seeded(0), 64, &mut b);
+        r.sample(&mut rng::seeded(0), 64, 1, 0.99, &mut b);
         assert_eq!(b.observations.len(), 256);
         assert_eq!(b.actions.len(), 64);
         for k in 0..64 {
@@ -404,25 +374,28 @@ mod tests {
     }
 
     #[test]
-    fn a_one_step_n_step_batch_is_the_plain_batch() {
+    fn one_step_samples_are_their_slots_and_n_step_samples_draw_the_same_slots() {
         let mut r = ReplayBuffer::new(8, 2);
         for t in 0..11 {
             push_at(&mut r, t, t % 4 == 3, t % 5 == 4);
         }
-        let (mut plain, mut one) = (Batch::default(), Batch::default());
-        r.sample(&mut rng::seeded(7), 32, &mut plain);
-        r.sample_n_step(&mut rng::seeded(7), 32, 1, 0.9, &mut one);
-        assert_eq!(plain.observations, one.observations);
-        assert_eq!(plain.next_observations, one.next_observations);
-        assert_eq!(plain.actions, one.actions);
-        assert_eq!(plain.rewards, one.rewards);
-        assert_eq!(plain.continues, one.continues);
-        assert!(one.extra_discounts.iter().all(|&d| d == 1.0));
-        // With n = 3 a sample's next observation is up to two steps later, and it is masked
-        // exactly when the last transition summed terminated.
+        let mut one = Batch::default();
+        r.sample(&mut rng::seeded(7), 32, 1, 0.9, &mut one);
+        assert!(one.extra_discounts.is_empty());
+        for k in 0..32 {
+            let t = one.observations[2 * k];
+            assert_eq!(one.rewards[k], t);
+            assert_eq!(one.next_observations[2 * k], t + 0.5);
+            let terminated = (t as u32) % 4 == 3;
+            assert_eq!(one.continues[k], if terminated { 0.0 } else { 1.0 });
+        }
+        // With n = 3 the same slots are drawn; a sample's next observation is up to two steps
+        // later, and it is masked exactly when the last transition summed terminated.
         let mut three = Batch::default();
-        r.sample_n_step(&mut rng::seeded(7), 32, 3, 0.9, &mut three);
-        assert_eq!(three.observations, plain.observations);
+        r.sample(&mut rng::seeded(7), 32, 3, 0.9, &mut three);
+        assert_eq!(three.observations, one.observations);
+        assert_eq!(three.actions, one.actions);
+        assert_eq!(three.extra_discounts.len(), 32);
         for k in 0..32 {
             let t = three.observations[2 * k];
             let last = three.next_observations[2 * k] - 0.5;

@@ -472,13 +472,8 @@ fn learn(
     device: &Device,
 ) -> Result<f32, TrainError> {
     let n = config.batch_size;
-    if config.n_step == 1 {
-        run.replay.sample(&mut run.rng, n, batch);
-    } else {
-        let gamma = config.gamma;
-        run.replay
-            .sample_n_step(&mut run.rng, n, config.n_step, gamma, batch);
-    }
+    run.replay
+        .sample(&mut run.rng, n, config.n_step, config.gamma, batch);
     let observations = run
         .online
         .input(std::mem::take(&mut batch.observations), n, device);
