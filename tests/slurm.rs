@@ -17,16 +17,19 @@ const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 /// A fixed folder, so that a cluster left running by a killed test is stopped by the next.
 const CLUSTER_DIR: &str = "/tmp/cartpole-rl-slurm-test";
 
+/// `scripts/slurm/local-cluster.sh ACTION` on the test's folder.
+fn cluster_script(action: &str) -> Command {
+    let mut cmd = Command::new(Path::new(ROOT).join("scripts/slurm/local-cluster.sh"));
+    cmd.args([action, CLUSTER_DIR]);
+    cmd
+}
+
 /// The local cluster, stopped when dropped (also when the test fails).
 struct Cluster;
 
 impl Cluster {
     fn start() -> Cluster {
-        let script = Path::new(ROOT).join("scripts/slurm/local-cluster.sh");
-        let out = Command::new(&script)
-            .args(["start", CLUSTER_DIR])
-            .output()
-            .unwrap();
+        let out = cluster_script("start").output().unwrap();
         assert!(
             out.status.success(),
             "the local cluster did not start: {}{}",
@@ -43,9 +46,7 @@ impl Cluster {
 
 impl Drop for Cluster {
     fn drop(&mut self) {
-        let _ = Command::new(Path::new(ROOT).join("scripts/slurm/local-cluster.sh"))
-            .args(["stop", CLUSTER_DIR])
-            .status();
+        let _ = cluster_script("stop").status();
     }
 }
 

@@ -185,8 +185,9 @@ impl Manifest {
         }
     }
 
-    fn config_print(&self, variant: usize) -> String {
-        json_fingerprint(&self.configs[variant])
+    /// The fingerprint of each variant's configuration, which every record of it carries.
+    fn config_prints(&self) -> Vec<String> {
+        self.configs.iter().map(json_fingerprint).collect()
     }
 }
 
@@ -248,6 +249,7 @@ fn check_record(
     path: &Path,
     record: &Record,
     manifest: &Manifest,
+    config_prints: &[String],
     variant: usize,
     seed: u64,
 ) -> Result<(), ShardError> {
@@ -268,7 +270,7 @@ fn check_record(
         )));
     }
     let head = &manifest.head.variants[variant];
-    if record.label != head.label || record.config != manifest.config_print(variant) {
+    if record.label != head.label || record.config != config_prints[variant] {
         return Err(foreign(format!(
             "was trained with another configuration than this sweep's variant {variant} ('{}'); remove it",
             head.label
@@ -333,6 +335,7 @@ pub fn run_shard(
 ) -> Result<ShardRun, ShardError> {
     let started = now();
     let manifest = open_results(sweep, file, dir)?;
+    let config_prints = manifest.config_prints();
     let host = host_name();
     let jobs = sweep.jobs();
     let mut todo = Vec::new();
@@ -344,7 +347,7 @@ pub fn run_shard(
         let path = dir.join("runs").join(record_name(variant, seed));
         if path.exists() {
             let record: Record = read_json(&path, RUN_FORMAT)?;
-            check_record(&path, &record, &manifest, variant, seed)?;
+            check_record(&path, &record, &manifest, &config_prints, variant, seed)?;
             skipped += 1;
         } else {
             todo.push((variant, seed));
@@ -358,7 +361,7 @@ pub fn run_shard(
             version: VERSION,
             sweep: manifest.fingerprint.clone(),
             label: sweep.variants[variant].label.clone(),
-            config: manifest.config_print(variant),
+            config: config_prints[variant].clone(),
             shard: shard.to_string(),
             host: host.clone(),
             started: run_started,
@@ -442,6 +445,7 @@ pub fn report(dir: &Path) -> Result<SweepReport, ShardError> {
             reason: "its fingerprint does not match its contents".to_string(),
         });
     }
+    let config_prints = manifest.config_prints();
     let mut expected: BTreeMap<String, (usize, u64)> = BTreeMap::new();
     for v in 0..head.variants.len() {
         for s in head.seeds.seeds() {
@@ -472,7 +476,7 @@ pub fn report(dir: &Path) -> Result<SweepReport, ShardError> {
             });
         };
         let record: Record = read_json(&path, RUN_FORMAT)?;
-        check_record(&path, &record, &manifest, variant, seed)?;
+        check_record(&path, &record, &manifest, &config_prints, variant, seed)?;
         found.insert((variant, seed), record);
     }
     if found.len() < expected.len() {

@@ -13,10 +13,8 @@ pub const MAX_STATES: usize = 10_000_000;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "DiscretizerSpec", into = "DiscretizerSpec")]
 pub struct Discretizer {
-    buckets: Vec<usize>,
-    lower: Vec<f64>,
-    upper: Vec<f64>,
-    /// Per dimension, what [`Discretizer::index`] needs, worked out once.
+    /// Per dimension: its buckets and bounds, and what [`Discretizer::index`] needs, worked out
+    /// once.
     cuts: Vec<Cut>,
 }
 
@@ -64,9 +62,9 @@ impl TryFrom<DiscretizerSpec> for Discretizer {
 impl From<Discretizer> for DiscretizerSpec {
     fn from(d: Discretizer) -> Self {
         DiscretizerSpec {
-            buckets: d.buckets,
-            lower_bounds: d.lower,
-            upper_bounds: d.upper,
+            buckets: d.buckets(),
+            lower_bounds: d.cuts.iter().map(|c| c.lo).collect(),
+            upper_bounds: d.cuts.iter().map(|c| c.hi).collect(),
         }
     }
 }
@@ -145,37 +143,22 @@ impl Discretizer {
                 stride,
             });
         }
-        Ok(Discretizer {
-            buckets: buckets.to_vec(),
-            lower: lower.to_vec(),
-            upper: upper.to_vec(),
-            cuts,
-        })
+        Ok(Discretizer { cuts })
     }
 
     /// Buckets per dimension.
-    pub fn buckets(&self) -> &[usize] {
-        &self.buckets
-    }
-
-    /// Lower bounds.
-    pub fn lower_bounds(&self) -> &[f64] {
-        &self.lower
-    }
-
-    /// Upper bounds.
-    pub fn upper_bounds(&self) -> &[f64] {
-        &self.upper
+    pub fn buckets(&self) -> Vec<usize> {
+        self.cuts.iter().map(|c| c.buckets).collect()
     }
 
     /// Observed values it cuts.
     pub fn dims(&self) -> usize {
-        self.buckets.len()
+        self.cuts.len()
     }
 
     /// Number of bucketed states.
     pub fn states(&self) -> usize {
-        self.buckets.iter().product()
+        self.cuts.iter().map(|c| c.buckets).product()
     }
 
     /// The bucket of one dimension's value.
