@@ -92,3 +92,29 @@ fn the_shipped_q_table_evaluates_as_recorded() {
     assert_eq!(eval["mean"], 251.79, "models/README.md records this figure");
     assert_eq!(eval["share_reaching_limit"], 0.0);
 }
+
+#[test]
+fn a_dqn_evaluates_the_same_whatever_the_chunk_size() {
+    use cartpole_rl::eval::{self, EvalOptions, disturb::Disturbance};
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/dqn-acrobot-v1");
+    let mut model = cartpole_rl::learners::load_model(&path).unwrap();
+    let task = model.task;
+    let mut run = |chunk: usize| {
+        let options = EvalOptions {
+            chunk,
+            ..EvalOptions::default()
+        };
+        eval::evaluate_with(
+            model.policy.as_mut(),
+            &task,
+            &Disturbance::NONE,
+            40,
+            7,
+            options,
+        )
+    };
+    let whole = run(4096);
+    for chunk in [1, 6, 39] {
+        assert_eq!(run(chunk), whole, "chunk {chunk}");
+    }
+}

@@ -38,60 +38,160 @@ pub struct EvalSummary {
     /// Share of episodes that succeeded by the task's measure (CartPole and the swing-up: lasting
     /// to the limit; Acrobot and MountainCar: reaching the goal).
     pub share_succeeded: f64,
-    /// Every episode's return, in seed order.
+    /// Every episode's return, in seed order, for evaluations of at most [`KEEP_EPISODES`].
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub returns: Vec<f64>,
-    /// Every episode's length, in seed order.
+    /// Every episode's length, in seed order, for evaluations of at most [`KEEP_EPISODES`].
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub lengths: Vec<u32>,
-    /// Whether each episode succeeded, in seed order.
+    /// The running figures, for pooling summaries exactly.
     #[serde(skip)]
-    pub succeeded: Vec<bool>,
-    /// Whether each episode was truncated, in seed order.
-    #[serde(skip)]
-    pub truncated: Vec<bool>,
+    tally: Tally,
 }
 
+/// Evaluations of up to this many episodes list every episode's return and length; longer
+/// ones keep only the running figures, so any number of episodes runs in bounded memory.
+pub const KEEP_EPISODES: usize = 100_000;
+
+/// Episodes stepped together: enough lanes to keep a batched policy busy, few enough that an
+/// evaluation of any length needs a few megabytes. Results do not depend on it.
+pub const CHUNK_EPISODES: usize = 4096;
+
 impl EvalSummary {
-    /// Several evaluations as one: every episode of every summary.
+    /// Several evaluations as one: every episode of every summary, in order.
     pub fn pooled<'a>(summaries: impl IntoIterator<Item = &'a EvalSummary>) -> EvalSummary {
-        let mut all = Episodes::default();
+        let mut all = Tally::keeping(false);
+        let mut lists = Some((Vec::new(), Vec::new()));
         for s in summaries {
-            all.returns.extend_from_slice(&s.returns);
-            all.lengths.extend_from_slice(&s.lengths);
-            all.succeeded.extend_from_slice(&s.succeeded);
-            all.truncated.extend_from_slice(&s.truncated);
+            all.merge(&s.tally);
+            match &mut lists {
+                Some((r, l)) if s.returns.len() == s.episodes => {
+                    r.extend_from_slice(&s.returns);
+                    l.extend_from_slice(&s.lengths);
+                }
+                _ => lists = None,
+            }
         }
+        all.kept = lists.filter(|(r, _)| r.len() <= KEEP_EPISODES);
         all.summary()
     }
 }
 
-/// Per-episode outcomes, before they are summarised.
-#[derive(Debug, Clone, Default)]
-struct Episodes {
-    returns: Vec<f64>,
-    lengths: Vec<u32>,
-    succeeded: Vec<bool>,
-    truncated: Vec<bool>,
+/// The running figures of an evaluation, episode by episode in seed order, so that the result
+/// is the same however the episodes were batched. The mean is the sum over the count (exactly
+/// as a two-pass mean adds); the spread is Welford's.
+#[derive(Debug, Clone, PartialEq, Default)]
+struct Tally {
+    n: u64,
+    sum: f64,
+    /// Welford's running mean and sum of squared deviations.
+    running_mean: f64,
+    m2: f64,
+    min: f64,
+    max: f64,
+    length_sum: u64,
+    truncated: u64,
+    succeeded: u64,
+    /// Per-episode lists while there are at most KEEP_EPISODES (None once dropped).
+    kept: Option<(Vec<f64>, Vec<u32>)>,
 }
 
-impl Episodes {
-    fn summary(self) -> EvalSummary {
-        let (mean, std) = crate::stats::mean_std(&self.returns);
-        let n = self.returns.len();
-        let share = |flags: &[bool]| flags.iter().filter(|&&f| f).count() as f64 / n as f64;
-        let lengths: Vec<f64> = self.lengths.iter().map(|&l| f64::from(l)).collect();
+impl Tally {
+    fn keeping(keep: bool) -> Tally {
+        Tally {
+            n: 0,
+            // What an empty f64 sum is, so one episode's -0.0 stays -0.0 as a plain sum keeps it.
+            sum: std::iter::empty::<f64>().sum(),
+            running_mean: 0.0,
+            m2: 0.0,
+            min: f64::NAN,
+            max: f64::NAN,
+            length_sum: 0,
+            truncated: 0,
+            succeeded: 0,
+            kept: keep.then(|| (Vec::new(), Vec::new())),
+        }
+    }
+
+    fn add(&mut self, ret: f64, length: u32, truncated: bool, succeeded: bool) {
+        self.n += 1;
+        self.sum += ret;
+        let delta = ret - self.running_mean;
+        self.running_mean += delta / self.n as f64;
+        self.m2 += delta * (ret - self.running_mean);
+        self.min = self.min.min(ret);
+        self.max = self.max.max(ret);
+        self.length_sum += u64::from(length);
+        self.truncated += u64::from(truncated);
+        self.succeeded += u64::from(succeeded);
+        if let Some((returns, lengths)) = &mut self.kept {
+            returns.push(ret);
+            lengths.push(length);
+        }
+    }
+
+    /// Adds another tally's running figures after this one's (Chan's update for the spread);
+    /// per-episode lists are the caller's.
+    fn merge(&mut self, other: &Tally) {
+        if other.n == 0 {
+            return;
+        }
+        let (na, nb) = (self.n as f64, other.n as f64);
+        let n = na + nb;
+        let delta = other.running_mean - self.running_mean;
+        self.m2 += other.m2 + delta * delta * na * nb / n;
+        self.running_mean += delta * nb / n;
+        self.n += other.n;
+        self.sum += other.sum;
+        self.min = self.min.min(other.min);
+        self.max = self.max.max(other.max);
+        self.length_sum += other.length_sum;
+        self.truncated += other.truncated;
+        self.succeeded += other.succeeded;
+    }
+
+    fn summary(mut self) -> EvalSummary {
+        let n = self.n as f64;
+        let (mean, std) = if self.n == 0 {
+            (f64::NAN, f64::NAN)
+        } else {
+            (self.sum / n, (self.m2 / n).max(0.0).sqrt())
+        };
+        // The lists move into the summary; its tally keeps the running figures only.
+        let (returns, lengths) = self.kept.take().unwrap_or_default();
         EvalSummary {
-            episodes: n,
+            episodes: self.n as usize,
             mean,
             std,
-            min: self.returns.iter().copied().fold(f64::NAN, f64::min),
-            max: self.returns.iter().copied().fold(f64::NAN, f64::max),
-            mean_length: crate::stats::mean_std(&lengths).0,
-            share_reaching_limit: share(&self.truncated),
-            share_succeeded: share(&self.succeeded),
-            returns: self.returns,
-            lengths: self.lengths,
-            succeeded: self.succeeded,
-            truncated: self.truncated,
+            min: self.min,
+            max: self.max,
+            mean_length: self.length_sum as f64 / n,
+            share_reaching_limit: self.truncated as f64 / n,
+            share_succeeded: self.succeeded as f64 / n,
+            returns,
+            lengths,
+            tally: self,
+        }
+    }
+}
+
+/// How a long evaluation runs: in chunks of episodes, with progress, and a way to stop.
+pub struct EvalOptions<'a> {
+    /// Episodes stepped together ([`CHUNK_EPISODES`] by default); results do not depend on it.
+    pub chunk: usize,
+    /// When set, the evaluation ends after the chunk under way; the summary covers the episodes
+    /// of the finished chunks (the first ones, in seed order).
+    pub stop: Option<&'a std::sync::atomic::AtomicBool>,
+    /// Hears the number of episodes finished after every chunk.
+    pub on_progress: Option<&'a mut dyn FnMut(usize)>,
+}
+
+impl Default for EvalOptions<'_> {
+    fn default() -> Self {
+        EvalOptions {
+            chunk: CHUNK_EPISODES,
+            stop: None,
+            on_progress: None,
         }
     }
 }
@@ -106,21 +206,59 @@ pub fn evaluate(
     episodes: usize,
     seed: u64,
 ) -> EvalSummary {
-    let batch = run_episodes(policy, task, disturbance, episodes, seed, None);
+    evaluate_with(
+        policy,
+        task,
+        disturbance,
+        episodes,
+        seed,
+        EvalOptions::default(),
+    )
+}
+
+/// [`evaluate`] in chunks of `options.chunk` episodes, in memory that does not grow with
+/// `episodes` beyond the per-episode lists of [`KEEP_EPISODES`].
+pub fn evaluate_with(
+    policy: &mut dyn Policy,
+    task: &Task,
+    disturbance: &Disturbance,
+    episodes: usize,
+    seed: u64,
+    mut options: EvalOptions,
+) -> EvalSummary {
+    let chunk = options.chunk.max(1);
     let success = task.success();
-    let mut out = Episodes::default();
-    for i in 0..episodes {
-        let status = batch.status(i);
-        let ret = batch.episode_return(i);
-        out.returns.push(ret);
-        out.lengths.push(batch.steps(i));
-        out.truncated.push(status == Status::Truncated);
-        out.succeeded.push(match success {
-            Success::ReachingTheLimit => status == Status::Truncated,
-            Success::ReachingTheGoal => status == Status::Terminated,
-        });
+    let mut tally = Tally::keeping(episodes <= KEEP_EPISODES);
+    let mut first = 0;
+    while first < episodes {
+        if options
+            .stop
+            .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
+        {
+            break;
+        }
+        let n = chunk.min(episodes - first);
+        let start = seed.wrapping_add(first as u64);
+        let batch = run_episodes(policy, task, disturbance, n, start, None);
+        for i in 0..n {
+            let status = batch.status(i);
+            let succeeded = match success {
+                Success::ReachingTheLimit => status == Status::Truncated,
+                Success::ReachingTheGoal => status == Status::Terminated,
+            };
+            tally.add(
+                batch.episode_return(i),
+                batch.steps(i),
+                status == Status::Truncated,
+                succeeded,
+            );
+        }
+        first += n;
+        if let Some(f) = options.on_progress.as_mut() {
+            f(first);
+        }
     }
-    out.summary()
+    tally.summary()
 }
 
 /// One greedy episode, step by step: what an animation draws.
@@ -322,6 +460,82 @@ mod tests {
         };
         let n = evaluate(&mut Balance, &cartpole(), &noisy, 12, 40);
         assert!(n.mean < 500.0, "{n:?}");
+    }
+
+    fn chunked(
+        policy: &mut dyn Policy,
+        d: &Disturbance,
+        episodes: usize,
+        chunk: usize,
+    ) -> EvalSummary {
+        let options = EvalOptions {
+            chunk,
+            ..EvalOptions::default()
+        };
+        evaluate_with(policy, &cartpole(), d, episodes, 3, options)
+    }
+
+    #[test]
+    fn results_do_not_depend_on_the_chunk_size() {
+        let d = Disturbance {
+            obs_noise_std: Disturbance::scaled_noise(&cartpole(), 0.3).unwrap(),
+            ..pushed(0.1, 20.0)
+        };
+        let whole = chunked(&mut Balance, &d, 300, 300);
+        assert!(
+            whole.std > 0.0,
+            "the disturbances spread the returns: {whole:?}"
+        );
+        for chunk in [1, 7, 64, 299, 4096] {
+            assert_eq!(
+                chunked(&mut Balance, &d, 300, chunk),
+                whole,
+                "chunk {chunk}"
+            );
+        }
+        // Beyond KEEP_EPISODES only the running figures are kept, and they are the same.
+        let n = KEEP_EPISODES + 3;
+        let long = chunked(&mut AlwaysRight, &Disturbance::NONE, n, 1000);
+        let other = chunked(&mut AlwaysRight, &Disturbance::NONE, n, 4096);
+        assert!(long.returns.is_empty() && long.lengths.is_empty());
+        assert_eq!(long, other);
+        assert_eq!(long.episodes, n);
+        // The running figures equal the two-pass ones over the episodes' own lengths.
+        let listed = chunked(&mut AlwaysRight, &Disturbance::NONE, KEEP_EPISODES, 4096);
+        let (mean, std) = crate::stats::mean_std(&listed.returns);
+        assert_eq!(listed.mean, mean);
+        assert!(
+            (listed.std - std).abs() <= 1e-12 * std,
+            "{} vs {std}",
+            listed.std
+        );
+    }
+
+    #[test]
+    fn a_stopped_evaluation_summarises_the_chunks_it_finished() {
+        let stop = std::sync::atomic::AtomicBool::new(false);
+        let mut seen = Vec::new();
+        let mut on_progress = |n: usize| {
+            seen.push(n);
+            if n >= 20 {
+                stop.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        };
+        let options = EvalOptions {
+            chunk: 10,
+            stop: Some(&stop),
+            on_progress: Some(&mut on_progress),
+        };
+        let s = evaluate_with(
+            &mut AlwaysRight,
+            &cartpole(),
+            &Disturbance::NONE,
+            100,
+            3,
+            options,
+        );
+        assert_eq!(seen, [10, 20]);
+        assert_eq!(s, chunked(&mut AlwaysRight, &Disturbance::NONE, 20, 4096));
     }
 
     #[test]
