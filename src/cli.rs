@@ -20,6 +20,7 @@ use cartpole_rl::learners::tabular::{self, QConfig, QTableFile};
 use cartpole_rl::learners::{self, Learner, LoadedModel};
 use cartpole_rl::report::{plot, render};
 use cartpole_rl::stats::SeedRange;
+use cartpole_rl::store::output;
 use cartpole_rl::tasks::{Status, Task};
 use cartpole_rl::{bench, config};
 
@@ -54,6 +55,21 @@ pub enum Command {
     /// Measure throughput.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// The configs built into the binary (the files under configs/): list them, or print one
+    /// to start a new config from.
+    #[command(subcommand)]
+    Config(ConfigCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum ConfigCommand {
+    /// Every built-in config with its first comment line.
+    List,
+    /// Print a built-in config exactly as shipped (redirect it into a file to edit it).
+    Show {
+        /// Its name, as `config list` prints it (dqn, qlearning-acrobot, sweep-dqn-tuning, ...).
+        name: String,
+    },
 }
 
 /// The `--env` help, shared by every command that trains.
@@ -76,6 +92,9 @@ pub struct TrainQArgs {
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
+    /// Replace an earlier result at the output path (by default an existing result is refused).
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 #[derive(Debug, Args)]
@@ -104,12 +123,16 @@ pub struct TrainDqnArgs {
     /// Threads for --seeds (default: all available cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Environment-step budget, overriding the config's total_timesteps.
+    /// Environment-step budget, overriding the config's total_timesteps; with --resume, the
+    /// saved run's new budget.
     #[arg(long)]
     pub total_timesteps: Option<u64>,
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
+    /// Replace an earlier result at the output path (by default an existing result is refused).
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 #[derive(Debug, Args)]
@@ -144,6 +167,9 @@ pub struct EvaluateArgs {
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
+    /// Replace an earlier result at the output path (by default an existing result is refused).
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 /// Disturbances of an evaluation: random pushes, observation noise, changed physics.
@@ -281,6 +307,9 @@ pub struct CompareArgs {
     /// Print one JSON object instead of a markdown table.
     #[arg(long)]
     pub json: bool,
+    /// Replace an earlier result at the output path (by default an existing result is refused).
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 #[derive(Debug, Args)]
@@ -318,6 +347,9 @@ pub struct RobustnessArgs {
     /// Print one JSON object instead of a markdown table.
     #[arg(long)]
     pub json: bool,
+    /// Replace an earlier result at the output path (by default an existing result is refused).
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 #[derive(Debug, Args)]
@@ -337,6 +369,9 @@ pub struct PlotPolicyArgs {
     /// The observed value on the y axis, by name (default: the task's; CartPole: theta_dot).
     #[arg(long)]
     pub y: Option<String>,
+    /// Replace an earlier result at the output path (by default an existing result is refused).
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 #[derive(Debug, Args)]
@@ -428,6 +463,27 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::PlotPolicy(args) => plot_policy(args),
         Command::Bench(BenchCommand::Env(args)) => bench_env(args),
         Command::Bench(BenchCommand::Train(args)) => bench_train(args),
+        Command::Config(ConfigCommand::List) => {
+            for (name, text) in config::BUILTIN {
+                let about = text
+                    .lines()
+                    .find_map(|l| l.strip_prefix('#'))
+                    .map_or("", str::trim);
+                println!("{name:<36} {about}");
+            }
+            Ok(())
+        }
+        Command::Config(ConfigCommand::Show { name }) => {
+            let (_, text) = config::builtin(Path::new(&name)).ok_or_else(|| {
+                let names: Vec<&str> = config::BUILTIN.iter().map(|(n, _)| *n).collect();
+                anyhow::anyhow!(
+                    "no built-in config is named '{name}'; the built-in configs are {}",
+                    names.join(", ")
+                )
+            })?;
+            print!("{text}");
+            Ok(())
+        }
     }
 }
 
@@ -488,6 +544,7 @@ fn train_q(args: TrainQArgs) -> Result<()> {
         args.env.as_ref(),
     );
     let config = load_q_config(&path, args.env.as_ref())?;
+    output::check_file(&args.out, args.overwrite)?;
     let bar = progress_bar(config.max_episodes, "{bar:30} episode {pos}/{len} {msg}");
     let (table, result) = tabular::train(&config, args.seed, |e| {
         bar.set_position(e.episode + 1);
@@ -500,6 +557,8 @@ fn train_q(args: TrainQArgs) -> Result<()> {
     })?;
     bar.finish_and_clear();
     let file = QTableFile::new(args.seed, config, result, table);
+    // Checked again after training: another command may have written the file meanwhile.
+    output::check_file(&args.out, args.overwrite)?;
     file.save(&args.out)?;
     let r = &file.result;
     if args.json {
@@ -581,18 +640,28 @@ fn train_dqn(args: TrainDqnArgs) -> Result<()> {
     ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::Relaxed))
         .context("installing the Ctrl-C handler")?;
     let stop = &STOP;
+    // A fresh run's config is checked before its folder is made.
+    let config = match &args.resume {
+        Some(_) => None,
+        None => Some(load_dqn_config(&args)?),
+    };
+    let out = args.resume.clone().unwrap_or_else(|| args.out.clone());
+    let _lock = lock_run_folder(&out)?;
+    if args.resume.is_none() {
+        output::check_folder(&out, args.overwrite)?;
+    }
     let options = TrainOptions {
-        out: Some(args.resume.clone().unwrap_or_else(|| args.out.clone())),
+        out: Some(out),
         stop: Some(stop),
     };
     let (config, report) = match &args.resume {
         Some(dir) => {
             anyhow::ensure!(
-                args.backend.is_none() && args.total_timesteps.is_none(),
-                "--resume continues the saved config; drop --backend and --total-timesteps"
+                args.backend.is_none() && !args.overwrite,
+                "--resume continues the saved run; drop --backend and --overwrite"
             );
             let bar = dqn_bar(0);
-            let result = dqn_train::resume(dir, &options, &mut |p| {
+            let result = dqn_train::resume(dir, args.total_timesteps, &options, &mut |p| {
                 bar.set_length(p.total_timesteps);
                 show_progress(&bar, p)
             });
@@ -600,7 +669,7 @@ fn train_dqn(args: TrainDqnArgs) -> Result<()> {
             result?
         }
         None => {
-            let config = load_dqn_config(&args)?;
+            let config = config.expect("loaded above for a fresh run");
             eprintln!(
                 "train-dqn: {} seed {} backend {} {}",
                 config.env.name(),
@@ -659,10 +728,17 @@ fn print_train_report(config: &DqnConfig, r: &TrainReport) {
     }
 }
 
+/// Takes a training folder's lock, saying so when it takes over a killed run's.
+fn lock_run_folder(dir: &Path) -> Result<output::RunLock> {
+    Ok(output::lock(dir, &mut |m| eprintln!("{m}"))?)
+}
+
 fn train_dqn_seeds(args: &TrainDqnArgs, seeds: SeedRange) -> Result<()> {
     let config = load_dqn_config(args)?;
     let threads = args.threads.unwrap_or_else(available_threads);
     anyhow::ensure!(threads > 0, "--threads must be at least 1");
+    let _lock = lock_run_folder(&args.out)?;
+    output::check_folder(&args.out, args.overwrite)?;
     let bar = progress_bar(seeds.len() as u64, "{bar:30} seed {pos}/{len} {msg}");
     let summary = dqn_train::train_seeds(&config, seeds, threads, &args.out, &|r| {
         bar.inc(1);
@@ -705,6 +781,7 @@ fn evaluate(args: EvaluateArgs) -> Result<()> {
     let disturbance = args.disturbance.disturbance(&task)?;
     if let Some(path) = &args.animate {
         plot::check_folder(path)?;
+        output::check_file(path, args.overwrite)?;
     }
     if args.render || args.animate.is_some() {
         let t = eval::rollout(model.policy.as_mut(), &task, &disturbance, args.seed);
@@ -723,13 +800,37 @@ fn evaluate(args: EvaluateArgs) -> Result<()> {
             animate_in_terminal(&t, fps)?;
         }
     }
-    let summary = eval::evaluate(
+    // Any number of episodes, in chunks: Ctrl-C ends after the chunk under way and the
+    // summary covers the episodes finished.
+    static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+    ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::Relaxed))
+        .context("installing the Ctrl-C handler")?;
+    let bar = progress_bar(
+        args.episodes as u64,
+        "{bar:30} episode {pos}/{len} {per_sec} eta {eta}",
+    );
+    let summary = eval::evaluate_with(
         model.policy.as_mut(),
         &task,
         &disturbance,
         args.episodes,
         args.seed,
+        eval::EvalOptions {
+            stop: Some(&STOP),
+            on_progress: Some(&mut |n| bar.set_position(n as u64)),
+            ..eval::EvalOptions::default()
+        },
     );
+    bar.finish_and_clear();
+    if summary.episodes < args.episodes {
+        eprintln!(
+            "interrupted: the summary covers the first {} of the {} episodes (seeds {}..{})",
+            summary.episodes,
+            args.episodes,
+            args.seed,
+            args.seed.wrapping_add(summary.episodes as u64)
+        );
+    }
     print_eval(&summary, &model, &task, &disturbance, &args)
 }
 
@@ -781,6 +882,8 @@ fn print_eval(
         out["kind"] = what.into();
         out["env"] = task.name().into();
         out["seed"] = args.seed.into();
+        out["requested_episodes"] = args.episodes.into();
+        out["interrupted"] = (s.episodes < args.episodes).into();
         out["disturbance"] = serde_json::to_value(d)?;
         out["physics"] = serde_json::to_value(args.disturbance.physics())?;
         return print_json(&out);
@@ -837,7 +940,10 @@ fn compare(args: CompareArgs) -> Result<()> {
     if let Some(path) = &args.plot {
         // Fail before training, not after.
         plot::check_folder(path)?;
+        output::check_file(path, args.overwrite)?;
     }
+    let _lock = lock_run_folder(&args.out)?;
+    output::check_folder(&args.out, args.overwrite)?;
     let spec = comparison::CompareSpec {
         physics: args.disturbance.physics(),
         q,
@@ -888,6 +994,7 @@ fn robustness(args: RobustnessArgs) -> Result<()> {
     );
     if let Some(path) = &args.plot {
         plot::check_folder(path)?;
+        output::check_file(path, args.overwrite)?;
     }
     args.disturbance.check_pushes()?;
     let mut models = Vec::new();
@@ -950,6 +1057,7 @@ fn plot_policy(args: PlotPolicyArgs) -> Result<()> {
         (2..=400).contains(&args.cells),
         "--cells must be between 2 and 400"
     );
+    output::check_file(&args.out, args.overwrite)?;
     let mut model = learners::load_model(&args.model)?;
     let task = model.task;
     let names = task.obs_names();

@@ -1,9 +1,131 @@
 //! TOML configuration files: read with defaults for missing keys, unknown keys refused, and
 //! every error naming the file and the key.
+//!
+//! Every file under `configs/` is also compiled into the binary ([`BUILTIN`]), so every command
+//! works from any folder: a config path that names no file on disk but names a built-in config
+//! (`dqn`, `dqn.toml` or `configs/dqn.toml`) reads the built-in copy. A file on disk always wins,
+//! so a checkout's edited `configs/dqn.toml` is the one read there.
 
 use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
+
+/// The configs shipped under `configs/`, by name (the file stem), compiled into the binary; a
+/// test keeps them identical to the files.
+pub const BUILTIN: &[(&str, &str)] = &[
+    ("dqn", include_str!("../configs/dqn.toml")),
+    ("dqn-acrobot", include_str!("../configs/dqn-acrobot.toml")),
+    (
+        "dqn-cartpole-swingup",
+        include_str!("../configs/dqn-cartpole-swingup.toml"),
+    ),
+    (
+        "dqn-mountain-car",
+        include_str!("../configs/dqn-mountain-car.toml"),
+    ),
+    (
+        "dqn-mountain-car-64-64",
+        include_str!("../configs/dqn-mountain-car-64-64.toml"),
+    ),
+    ("dqn-report", include_str!("../configs/dqn-report.toml")),
+    ("qlearning", include_str!("../configs/qlearning.toml")),
+    (
+        "qlearning-acrobot",
+        include_str!("../configs/qlearning-acrobot.toml"),
+    ),
+    (
+        "qlearning-cartpole-swingup",
+        include_str!("../configs/qlearning-cartpole-swingup.toml"),
+    ),
+    (
+        "qlearning-mountain-car",
+        include_str!("../configs/qlearning-mountain-car.toml"),
+    ),
+    (
+        "sweep-dqn-activation",
+        include_str!("../configs/sweep-dqn-activation.toml"),
+    ),
+    (
+        "sweep-dqn-epsilon",
+        include_str!("../configs/sweep-dqn-epsilon.toml"),
+    ),
+    (
+        "sweep-dqn-hidden",
+        include_str!("../configs/sweep-dqn-hidden.toml"),
+    ),
+    (
+        "sweep-dqn-memory",
+        include_str!("../configs/sweep-dqn-memory.toml"),
+    ),
+    (
+        "sweep-dqn-mountain-car",
+        include_str!("../configs/sweep-dqn-mountain-car.toml"),
+    ),
+    (
+        "sweep-dqn-mountain-car-round6",
+        include_str!("../configs/sweep-dqn-mountain-car-round6.toml"),
+    ),
+    (
+        "sweep-dqn-tuning",
+        include_str!("../configs/sweep-dqn-tuning.toml"),
+    ),
+    (
+        "sweep-q-buckets",
+        include_str!("../configs/sweep-q-buckets.toml"),
+    ),
+    (
+        "sweep-q-exploration",
+        include_str!("../configs/sweep-q-exploration.toml"),
+    ),
+    (
+        "sweep-q-learning-rate",
+        include_str!("../configs/sweep-q-learning-rate.toml"),
+    ),
+    (
+        "sweep-q-terminal-masking",
+        include_str!("../configs/sweep-q-terminal-masking.toml"),
+    ),
+];
+
+/// The built-in config `path` names, if it names one: `NAME`, `NAME.toml`, or either under a
+/// folder called `configs`.
+pub fn builtin(path: &Path) -> Option<(&'static str, &'static str)> {
+    let parent = path.parent().map(Path::as_os_str).unwrap_or_default();
+    if !(parent.is_empty() || parent == "configs" || parent == "./configs") {
+        return None;
+    }
+    let file = path.file_name()?.to_str()?;
+    let name = file.strip_suffix(".toml").unwrap_or(file);
+    BUILTIN.iter().copied().find(|(n, _)| *n == name)
+}
+
+/// The names of the built-in configs, comma-separated, for error messages.
+fn builtin_names() -> String {
+    BUILTIN
+        .iter()
+        .map(|(n, _)| *n)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The text of the config at `path`: the file, or if there is none, the built-in config it
+/// names.
+pub fn read_text(path: &Path) -> Result<std::borrow::Cow<'static, str>, ConfigError> {
+    match std::fs::read_to_string(path) {
+        Ok(text) => Ok(text.into()),
+        Err(source) if source.kind() == std::io::ErrorKind::NotFound => match builtin(path) {
+            Some((_, text)) => Ok(text.into()),
+            None => Err(ConfigError::Missing {
+                path: path.to_path_buf(),
+                builtin: builtin_names(),
+            }),
+        },
+        Err(source) => Err(ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        }),
+    }
+}
 
 /// A configuration file that could not be used.
 #[derive(Debug, thiserror::Error)]
@@ -13,6 +135,10 @@ pub enum ConfigError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error(
+        "cannot read config '{path}': there is no such file, and it names none of the built-in configs ({builtin}); `cartpole config list` shows them"
+    )]
+    Missing { path: PathBuf, builtin: String },
     #[error("config '{path}' is not valid: {message}")]
     Parse { path: PathBuf, message: String },
     #[error("config '{path}': {message}")]
@@ -21,11 +147,7 @@ pub enum ConfigError {
 
 /// Reads a TOML file into a value.
 pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    from_toml_str(&text, path)
+    from_toml_str(&read_text(path)?, path)
 }
 
 /// Parses TOML text (from `path`, named in errors) into a value.
@@ -70,6 +192,49 @@ pub fn from_table<T: DeserializeOwned>(table: toml::Table, path: &Path) -> Resul
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_config_file_is_built_in_unchanged_and_nothing_else_is() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+        let mut on_disk: Vec<(String, String)> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+            .map(|p| {
+                let name = p.file_stem().unwrap().to_string_lossy().into_owned();
+                (name, std::fs::read_to_string(&p).unwrap())
+            })
+            .collect();
+        on_disk.sort();
+        let built_in: Vec<(String, String)> = BUILTIN
+            .iter()
+            .map(|(n, t)| (n.to_string(), t.to_string()))
+            .collect();
+        assert_eq!(
+            built_in, on_disk,
+            "update config::BUILTIN to match configs/"
+        );
+    }
+
+    #[test]
+    fn a_missing_path_reads_the_built_in_config_it_names() {
+        let dqn = BUILTIN.iter().find(|(n, _)| *n == "dqn").unwrap().1;
+        let dir = tempfile::tempdir().unwrap();
+        for name in ["dqn", "dqn.toml", "configs/dqn.toml", "./configs/dqn.toml"] {
+            assert_eq!(read_text(Path::new(name)).unwrap(), dqn, "{name}");
+        }
+        // A path elsewhere that names no file is an error, even under a folder named configs.
+        let absent = dir.path().join("configs").join("dqn.toml");
+        assert!(matches!(
+            read_text(&absent),
+            Err(ConfigError::Missing { .. })
+        ));
+        let err = read_text(Path::new("elsewhere/dqn.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("config list"), "{err}");
+        assert!(err.contains("dqn-acrobot"), "{err}");
+    }
 
     #[test]
     fn merge_replaces_leaves_and_keeps_siblings() {

@@ -373,6 +373,7 @@ fn compare_trains_both_learners_saves_them_and_plots_learning_curves() {
             "5",
             "--length",
             "0.8",
+            "--overwrite",
         ])
         .args(["--q-config", q.to_str().unwrap()])
         .args(["--dqn-config", dqn.to_str().unwrap()])

@@ -292,3 +292,21 @@ fn the_shipped_sweep_configs_load() {
     }
     assert!(loaded >= 11, "only {loaded} sweep files found");
 }
+
+#[test]
+fn a_tabular_run_too_long_to_record_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = write(dir.path(), "huge.toml", "max_episodes = 100000000000\n");
+    cartpole()
+        .args(["train-q", "--config"])
+        .arg(&path)
+        .arg("--out")
+        .arg(dir.path().join("never.json"))
+        .assert()
+        .failure()
+        .stderr(
+            predicate::str::contains("at most 10000000 is allowed")
+                .and(predicate::str::contains("huge.toml")),
+        );
+    assert!(!dir.path().join("never.json").exists());
+}

@@ -82,11 +82,11 @@ fn train_dqn_trains_another_task_and_its_checkpoint_records_the_task() {
         "--env",
         "acrobot",
         "--total-timesteps",
-        "600",
+        "1100",
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert_eq!(report["counters"]["env_steps"], 600);
+    assert_eq!(report["counters"]["env_steps"], 1100);
     let meta: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("last/checkpoint.json")).unwrap())
             .unwrap();
@@ -105,7 +105,7 @@ fn train_dqn_trains_another_task_and_its_checkpoint_records_the_task() {
     // The run resumes on its task and goes on where it stopped.
     let resumed = json_of(&["train-dqn", "--resume", out.to_str().unwrap()]);
     assert_eq!(
-        resumed["counters"]["env_steps"], 600,
+        resumed["counters"]["env_steps"], 1100,
         "the budget was spent"
     );
 }

@@ -202,7 +202,7 @@ fn resumed_equals_straight(n_step: usize) -> Vec<u8> {
         out: Some(parted.clone()),
         stop: None,
     };
-    let (_, second) = train::resume(&parted, &options, &mut |_| {}).unwrap();
+    let (_, second) = train::resume(&parted, None, &options, &mut |_| {}).unwrap();
     assert_eq!(second.counters, full.counters);
     assert_eq!(
         weights_of(&parted.join("last")),
@@ -229,30 +229,17 @@ fn resumed_equals_straight(n_step: usize) -> Vec<u8> {
 #[test]
 fn both_backends_train_and_initialise_identically() {
     let dir = tempfile::tempdir().unwrap();
-    let mut reports = Vec::new();
-    for backend in Backend::ALL {
-        let config = DqnConfig {
-            backend,
-            total_timesteps: 300,
-            learning_starts: 1000,
-            ..tiny()
-        };
-        let out = dir.path().join(backend.name());
-        let r = train::train(
-            &config,
-            2,
-            &TrainOptions {
-                out: Some(out.clone()),
-                stop: None,
-            },
-            &mut |_| {},
-        )
-        .unwrap();
-        reports.push((weights_of(&out.join("last")), r.counters));
-    }
+    let weights: Vec<Vec<u8>> = Backend::ALL
+        .iter()
+        .map(|&backend| {
+            let config = DqnConfig { backend, ..tiny() };
+            let net = config.init_network(&mut cartpole_rl::rng::seeded(2), &backend.device());
+            cartpole_rl::learners::dqn::checkpoint::weights_bytes(&net)
+        })
+        .collect();
     assert_eq!(
-        reports[0], reports[1],
-        "no gradient step yet: the same seed gives the same weights on both"
+        weights[0], weights[1],
+        "the same seed gives the same initial weights on both"
     );
     let config = write(dir.path(), "tiny.toml", TINY);
     cartpole()
@@ -319,6 +306,32 @@ fn malformed_and_impossible_dqn_configs_are_refused() {
             "nstep-buffer.toml",
             "n_step = 20\nbuffer_size = 10\n",
             "at most buffer_size",
+        ),
+        // Each allowed alone, impossible together.
+        (
+            "small-buffer.toml",
+            "buffer_size = 10\nbatch_size = 64\n",
+            "batch_size (64) is larger than buffer_size (10)",
+        ),
+        (
+            "early.toml",
+            "learning_starts = 10\nbatch_size = 64\n",
+            "before one minibatch of transitions is stored",
+        ),
+        (
+            "no-update.toml",
+            "total_timesteps = 1000\nlearning_starts = 995\ntrain_frequency = 16\n",
+            "first comes at environment step 1008",
+        ),
+        (
+            "no-update-2.toml",
+            "total_timesteps = 1000\nlearning_starts = 990\ntrain_frequency = 64\n",
+            "first comes at environment step 1024",
+        ),
+        (
+            "frozen-target.toml",
+            "total_timesteps = 1000\ntarget_update_interval = 2000\n",
+            "would never move",
         ),
     ] {
         let path = write(dir.path(), name, text);
@@ -423,21 +436,7 @@ fn damaged_and_mismatched_checkpoints_are_refused() {
 fn a_non_finite_loss_stops_training_and_keeps_the_last_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
-    let good = DqnConfig {
-        total_timesteps: 600,
-        ..tiny()
-    };
-    train::train(
-        &good,
-        3,
-        &TrainOptions {
-            out: Some(out.clone()),
-            stop: None,
-        },
-        &mut |_| {},
-    )
-    .unwrap();
-    let before = std::fs::read(out.join("last/checkpoint.json")).unwrap();
+    // Checkpoints at step 200; the first gradient steps, at step 300, explode.
     let bad = write(
         dir.path(),
         "explode.toml",
@@ -446,7 +445,7 @@ fn a_non_finite_loss_stops_training_and_keeps_the_last_checkpoint() {
                 "total_timesteps = 1200",
                 "total_timesteps = 5000\nlearning_rate = 1e30\nmax_grad_norm = 1e30",
             )
-            .replace("checkpoint_interval = 600", "checkpoint_interval = 0"),
+            .replace("checkpoint_interval = 600", "checkpoint_interval = 200"),
     );
     cartpole()
         .args(["train-dqn", "--config"])
@@ -460,8 +459,8 @@ fn a_non_finite_loss_stops_training_and_keeps_the_last_checkpoint() {
                 .and(predicate::str::contains("learning_rate")),
         );
     assert_eq!(
-        std::fs::read(out.join("last/checkpoint.json")).unwrap(),
-        before
+        json(&out.join("last/checkpoint.json"))["counters"]["env_steps"],
+        200
     );
     cartpole()
         .args(["evaluate", "--episodes", "2", "--model"])
@@ -501,6 +500,15 @@ fn ctrl_c_saves_and_a_killed_run_leaves_a_loadable_checkpoint() {
             std::thread::sleep(Duration::from_millis(20));
         }
         std::thread::sleep(Duration::from_millis(200));
+        // The folder is the live run's: a second training is refused, even with --overwrite.
+        cartpole()
+            .args(["train-dqn", "--overwrite", "--config"])
+            .arg(&config)
+            .arg("--out")
+            .arg(&out)
+            .assert()
+            .failure()
+            .stderr(predicates::str::contains("is in use by a live run"));
         let status = std::process::Command::new("kill")
             .arg(signal)
             .arg(child.id().to_string())
@@ -517,6 +525,24 @@ fn ctrl_c_saves_and_a_killed_run_leaves_a_loadable_checkpoint() {
             .arg(out.join("last"))
             .assert()
             .success();
+        // A killed run's lock is stale: resuming takes it over and says so.
+        let done = json(&out.join("last/checkpoint.json"))["counters"]["env_steps"]
+            .as_u64()
+            .unwrap();
+        let resumed = cartpole()
+            .arg("train-dqn")
+            .arg("--resume")
+            .arg(&out)
+            .args(["--total-timesteps", &(done + 50).to_string()])
+            .assert()
+            .success();
+        let stderr = String::from_utf8_lossy(&resumed.get_output().stderr).into_owned();
+        assert_eq!(
+            stderr.contains("taking over the stale lock"),
+            !expect_success,
+            "{signal}: {stderr}"
+        );
+        assert!(!out.join(".cartpole-rl.lock").exists());
     }
 }
 

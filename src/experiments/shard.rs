@@ -161,15 +161,6 @@ fn now() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
-fn host_name() -> String {
-    std::fs::read_to_string("/proc/sys/kernel/hostname")
-        .ok()
-        .or_else(|| std::env::var("HOSTNAME").ok())
-        .map(|h| h.trim().to_string())
-        .filter(|h| !h.is_empty())
-        .unwrap_or_else(|| "unknown".to_string())
-}
-
 impl Manifest {
     fn of(sweep: &Sweep, file: &Path) -> Manifest {
         let head = sweep.head();
@@ -336,7 +327,7 @@ pub fn run_shard(
     let started = now();
     let manifest = open_results(sweep, file, dir)?;
     let config_prints = manifest.config_prints();
-    let host = host_name();
+    let host = crate::store::output::host_name();
     let jobs = sweep.jobs();
     let mut todo = Vec::new();
     let mut skipped = 0;

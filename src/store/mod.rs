@@ -6,6 +6,8 @@
 //! its `format` field, so `evaluate --model PATH` can tell a Q-table from a DQN checkpoint and
 //! refuse anything else by name.
 
+pub mod output;
+
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 

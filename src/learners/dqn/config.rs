@@ -257,6 +257,44 @@ impl DqnConfig {
         {
             return Err("eval_threshold must be a finite number".into());
         }
+        self.check_together()
+    }
+
+    /// Settings that are each allowed but cannot work together.
+    fn check_together(&self) -> Result<(), String> {
+        if self.batch_size > self.buffer_size {
+            return Err(format!(
+                "batch_size ({}) is larger than buffer_size ({}): a minibatch would repeat transitions however long the run; make buffer_size at least batch_size",
+                self.batch_size, self.buffer_size
+            ));
+        }
+        if self.learning_starts + 1 < self.batch_size as u64 {
+            return Err(format!(
+                "learning_starts ({}) is less than batch_size - 1 ({}): learning would start before one minibatch of transitions is stored; raise learning_starts",
+                self.learning_starts,
+                self.batch_size - 1
+            ));
+        }
+        // The first gradient step: the first multiple of train_frequency after learning_starts.
+        let first_update = (self.learning_starts / self.train_frequency + 1) * self.train_frequency;
+        if first_update > self.total_timesteps {
+            return Err(format!(
+                "no gradient step fits in total_timesteps ({}): the first comes at environment step {first_update} (the first multiple of train_frequency = {} after learning_starts = {}); raise total_timesteps or lower learning_starts",
+                self.total_timesteps, self.train_frequency, self.learning_starts
+            ));
+        }
+        if self.target_update_interval > self.total_timesteps {
+            return Err(format!(
+                "target_update_interval ({}) is longer than total_timesteps ({}): the target network would never move from its initial weights",
+                self.target_update_interval, self.total_timesteps
+            ));
+        }
+        if self.n_step > 1 && self.gamma == 0.0 {
+            return Err(format!(
+                "n_step is {} but gamma is 0: every reward after the first would count nothing; use n_step = 1",
+                self.n_step
+            ));
+        }
         Ok(())
     }
 

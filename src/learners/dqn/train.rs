@@ -188,22 +188,53 @@ pub fn train(
         progress: Saved::start(seed),
     };
     if let Some(out) = &options.out {
-        prepare_out(out)?;
+        start_out(out)?;
     }
     run_loop(config, run, &plain, &device, options, on_episode)
 }
 
-/// Resumes a run from the `last` checkpoint in `dir` (a training output folder or `dir/last`).
-pub fn resume(
-    dir: &Path,
-    options: &TrainOptions,
-    on_episode: &mut dyn FnMut(&Progress),
-) -> Result<(DqnConfig, TrainReport), TrainError> {
-    let last = if dir.join("last").is_dir() {
+/// The `last` checkpoint folder of the run in `dir` (a training output folder or its `last/`),
+/// or why there is none yet and what to do instead.
+fn last_checkpoint(dir: &Path) -> Result<PathBuf, TrainError> {
+    let last = if dir.join("last").is_dir() || !dir.join(checkpoint::METADATA_FILE).exists() {
         dir.join("last")
     } else {
         dir.to_path_buf()
     };
+    if last.join(checkpoint::METADATA_FILE).is_file() {
+        return Ok(last);
+    }
+    let started = dir.join("metrics.jsonl").is_file() || dir.join("best").is_dir();
+    let reason = if started {
+        // The best checkpoint, if any, knows the run's config and so its checkpoint interval.
+        let interval = checkpoint::read_metadata(&dir.join("best").join(checkpoint::METADATA_FILE))
+            .map(|m| format!("every {} environment steps", m.config.checkpoint_interval))
+            .unwrap_or_else(|_| "every checkpoint_interval environment steps".into());
+        format!(
+            "the run there stopped before its first resumable checkpoint: last/ is written {interval}, on Ctrl-C and at the end of a run; \
+             train it again from the start with the same config and seed (the same run results): cartpole train-dqn --out {} --overwrite",
+            dir.display()
+        )
+    } else {
+        "it holds no training run (no last/checkpoint.json); give the --out folder of a train-dqn run"
+            .into()
+    };
+    Err(TrainError::Resume {
+        path: dir.to_path_buf(),
+        reason,
+    })
+}
+
+/// Resumes a run from the `last` checkpoint in `dir` (a training output folder or `dir/last`).
+/// `total_timesteps`, if given, extends (or cuts back to no less than what is done) the
+/// environment-step budget; everything else continues as saved.
+pub fn resume(
+    dir: &Path,
+    total_timesteps: Option<u64>,
+    options: &TrainOptions,
+    on_episode: &mut dyn FnMut(&Progress),
+) -> Result<(DqnConfig, TrainReport), TrainError> {
+    let last = last_checkpoint(dir)?;
     let meta = checkpoint::read_metadata(&last.join(checkpoint::METADATA_FILE))?;
     let resume_err = |reason: String| TrainError::Resume {
         path: last.clone(),
@@ -214,7 +245,16 @@ pub fn resume(
         .clone()
         .ok_or_else(|| resume_err("this checkpoint holds no training state".into()))?;
     let state = last.join(state_name);
-    let config = meta.config.clone();
+    let mut config = meta.config.clone();
+    if let Some(budget) = total_timesteps {
+        let done = meta.counters.env_steps;
+        if budget <= done {
+            return Err(resume_err(format!(
+                "--total-timesteps {budget} is not more than the {done} environment steps done already; give a larger budget"
+            )));
+        }
+        config.total_timesteps = budget;
+    }
     config.validate().map_err(TrainError::Config)?;
     let plain = config.backend.device();
     let device = plain.clone().autodiff();
@@ -256,6 +296,12 @@ pub fn resume(
         return Err(resume_err(
             "progress.json's environment is not the config's task".into(),
         ));
+    }
+    if let (Some(_), Some(solved)) = (total_timesteps, &progress.solved_at) {
+        return Err(resume_err(format!(
+            "the run solved at environment step {} and a run stops when it solves; there is no budget to extend",
+            solved.env_steps
+        )));
     }
     if progress.counters != meta.counters {
         return Err(resume_err(
@@ -662,6 +708,26 @@ fn prepare_out(out: &Path) -> Result<(), TrainError> {
         path: out.to_path_buf(),
         source,
     })?;
+    Ok(())
+}
+
+/// Prepares the folder of a new run: what an earlier run left there (its checkpoints and
+/// metrics) is removed, so the two never mix. Callers refuse a folder with results unless
+/// asked to replace them (`store::output`).
+fn start_out(out: &Path) -> Result<(), TrainError> {
+    prepare_out(out)?;
+    let gone = |r: std::io::Result<()>, path: PathBuf| match r {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(CheckpointError::Write { path, source: e })
+        }
+        _ => Ok(()),
+    };
+    for sub in ["best", "last"] {
+        let path = out.join(sub);
+        gone(std::fs::remove_dir_all(&path), path)?;
+    }
+    let metrics = out.join("metrics.jsonl");
+    gone(std::fs::remove_file(&metrics), metrics)?;
     Ok(())
 }
 

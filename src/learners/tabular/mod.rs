@@ -98,7 +98,15 @@ pub enum QConfigError {
     Gamma(f64),
     #[error("{field} is 0; it must be at least 1")]
     Zero { field: &'static str },
+    #[error(
+        "max_episodes is {0}; at most {MAX_EPISODES} is allowed (every episode's return and length are kept)"
+    )]
+    TooManyEpisodes(u64),
 }
+
+/// The most episodes one tabular run may take: its result keeps every episode's return and
+/// length (16 bytes each), so this bounds that record to 160 MB.
+pub const MAX_EPISODES: u64 = 10_000_000;
 
 impl QConfig {
     /// Checks every field, naming the first bad one.
@@ -120,6 +128,9 @@ impl QConfig {
             if value == 0 {
                 return Err(QConfigError::Zero { field });
             }
+        }
+        if self.max_episodes > MAX_EPISODES {
+            return Err(QConfigError::TooManyEpisodes(self.max_episodes));
         }
         Ok(())
     }
