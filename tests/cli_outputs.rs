@@ -300,3 +300,53 @@ fn resuming_a_folder_without_a_resumable_checkpoint_says_why_and_what_to_do() {
         .failure()
         .stderr(predicate::str::contains("holds no training run"));
 }
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_during_a_long_evaluation_prints_the_summary_of_the_finished_episodes() {
+    use std::time::Duration;
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/q-table.json");
+    let child = std::process::Command::new(assert_cmd::cargo::cargo_bin("cartpole"))
+        .args(["evaluate", "--json", "--episodes", "100000000", "--model"])
+        .arg(&model)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(700));
+    let status = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let output = child.wait_with_output().unwrap();
+    assert!(output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("interrupted: the summary covers the first"),
+        "{stderr}"
+    );
+    let summary = json_of(&output.stdout);
+    assert_eq!(summary["interrupted"], true);
+    assert_eq!(summary["requested_episodes"], 100_000_000);
+    let done = summary["episodes"].as_u64().unwrap();
+    assert!(done > 0 && done < 100_000_000 && done % 4096 == 0, "{done}");
+    // The same episodes evaluated on purpose give the same figures.
+    let again = json_of(
+        &cartpole_in(Path::new(env!("CARGO_MANIFEST_DIR")))
+            .args([
+                "evaluate",
+                "--json",
+                "--episodes",
+                &done.to_string(),
+                "--model",
+            ])
+            .arg(&model)
+            .assert()
+            .success()
+            .get_output()
+            .stdout,
+    );
+    assert_eq!(again["mean"], summary["mean"]);
+    assert_eq!(again["std"], summary["std"]);
+}
