@@ -127,7 +127,13 @@ fn check_base(learner: Learner, path: &Path) -> Result<(), ConfigError> {
 impl Sweep {
     /// Reads a sweep file and builds and validates every variant's configuration.
     pub fn load(path: &Path) -> Result<Sweep, ConfigError> {
-        let file: SweepFile = config::load_toml(path)?;
+        Sweep::parse(&config::read_text(path)?, path)
+    }
+
+    /// [`Sweep::load`] of the text of a sweep file at `path` (named in errors; its base config
+    /// is found beside it, or among the built-in configs).
+    pub fn parse(text: &str, path: &Path) -> Result<Sweep, ConfigError> {
+        let file: SweepFile = config::from_toml_str(text, path)?;
         let invalid = |message: String| ConfigError::Invalid {
             path: path.to_path_buf(),
             message,

@@ -93,7 +93,12 @@ pub fn read_model_json(path: &Path) -> Result<serde_json::Value, CheckpointError
         path: path.to_path_buf(),
         source,
     })?;
-    serde_json::from_slice(&bytes).map_err(|e| {
+    parse_model_json(&bytes, path)
+}
+
+/// Parses a model's JSON read from `path` (named in errors).
+pub fn parse_model_json(bytes: &[u8], path: &Path) -> Result<serde_json::Value, CheckpointError> {
+    serde_json::from_slice(bytes).map_err(|e| {
         if e.is_eof() {
             CheckpointError::Corrupt {
                 path: path.to_path_buf(),

@@ -24,7 +24,7 @@ use super::model::{QNetwork, QNetworkConfig};
 use crate::eval::EvalSummary;
 use crate::rng;
 use crate::store::{
-    CheckpointError, DQN_FORMAT, check_format, fnv1a64, read_model_json, write_atomic,
+    CheckpointError, DQN_FORMAT, check_format, fnv1a64, parse_model_json, write_atomic,
 };
 use crate::tasks::Task;
 
@@ -235,7 +235,18 @@ pub fn metadata_path(path: &Path) -> PathBuf {
 
 /// Reads and checks `checkpoint.json`.
 pub fn read_metadata(path: &Path) -> Result<DqnMetadata, CheckpointError> {
-    let value = read_model_json(path)?;
+    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    metadata_from_slice(&bytes, path)
+}
+
+/// Parses and checks the bytes of a `checkpoint.json` read from `path` (named in errors). A
+/// file whose tensors would not fit in its weights file is refused here, before any network is
+/// made for it.
+pub fn metadata_from_slice(bytes: &[u8], path: &Path) -> Result<DqnMetadata, CheckpointError> {
+    let value = parse_model_json(bytes, path)?;
     check_format(path, &value, DQN_FORMAT)?;
     let meta: DqnMetadata =
         serde_json::from_value(value).map_err(|e| CheckpointError::Corrupt {
@@ -248,6 +259,12 @@ pub fn read_metadata(path: &Path) -> Result<DqnMetadata, CheckpointError> {
             reason: "its \"network\" differs from \"config.network\"".into(),
         });
     }
+    if let Err(e) = meta.config.validate() {
+        return Err(CheckpointError::Corrupt {
+            path: path.to_path_buf(),
+            reason: format!("its config is not valid: {e}"),
+        });
+    }
     if meta.tensors != tensor_infos(&meta.network, &meta.config.env) {
         return Err(CheckpointError::Corrupt {
             path: path.to_path_buf(),
@@ -255,6 +272,21 @@ pub fn read_metadata(path: &Path) -> Result<DqnMetadata, CheckpointError> {
                 "its tensor list does not match a network with hidden layers {:?} for task {}",
                 meta.network.hidden,
                 meta.config.env.name()
+            ),
+        });
+    }
+    let values: u64 = meta
+        .tensors
+        .iter()
+        .map(|t| t.shape.iter().map(|&d| d as u64).product::<u64>())
+        .sum();
+    if values.saturating_mul(4) > meta.weights.bytes {
+        return Err(CheckpointError::Corrupt {
+            path: path.to_path_buf(),
+            reason: format!(
+                "its network has {values} weights ({} bytes as f32) but its weights file is said to hold {} bytes",
+                values.saturating_mul(4),
+                meta.weights.bytes
             ),
         });
     }
@@ -267,6 +299,45 @@ pub struct LoadedDqn {
     pub metadata: DqnMetadata,
     pub metadata_path: PathBuf,
     pub network: QNetwork,
+}
+
+/// The network `metadata` describes, with its weights from the safetensors `bytes` (checked
+/// to hold exactly the network's tensors). The bytes must be as long as the metadata says, so
+/// no network larger than the file is made.
+pub fn network_from_safetensors(
+    metadata: &DqnMetadata,
+    bytes: Vec<u8>,
+    device: &Device,
+) -> Result<QNetwork, String> {
+    if bytes.len() as u64 != metadata.weights.bytes {
+        return Err(format!(
+            "it has {} bytes but its metadata says {}",
+            bytes.len(),
+            metadata.weights.bytes
+        ));
+    }
+    let mut network = metadata.config.init_network(&mut rng::seeded(0), device);
+    let mut store = SafetensorsStore::from_bytes(Some(bytes));
+    let applied = network.load_from(&mut store).map_err(|e| {
+        format!(
+            "its tensors do not fit a network with hidden layers {:?}, or it is not a safetensors file ({e})",
+            metadata.network.hidden
+        )
+    })?;
+    if !applied.errors.is_empty() || !applied.missing.is_empty() || !applied.unused.is_empty() {
+        return Err(format!(
+            "its tensors do not fit a network with hidden layers {:?} (missing {:?}, unexpected {:?}, errors {:?})",
+            metadata.network.hidden,
+            applied.missing.iter().map(|m| &m.0).collect::<Vec<_>>(),
+            applied.unused,
+            applied
+                .errors
+                .iter()
+                .map(|e| e.to_string())
+                .collect::<Vec<_>>()
+        ));
+    }
+    Ok(network)
 }
 
 /// Loads a checkpoint's network, checking the weights against the metadata.
@@ -299,29 +370,7 @@ pub fn load(path: &Path, device: &Device) -> Result<LoadedDqn, CheckpointError> 
             metadata_path.display()
         )));
     }
-    let mut network = metadata.config.init_network(&mut rng::seeded(0), device);
-    let mut store = SafetensorsStore::from_bytes(Some(bytes));
-    let applied = network
-        .load_from(&mut store)
-        .map_err(|e| {
-            corrupt(format!(
-                "its tensors do not fit a network with hidden layers {:?}, or it is not a safetensors file ({e})",
-                metadata.network.hidden
-            ))
-        })?;
-    if !applied.errors.is_empty() || !applied.missing.is_empty() || !applied.unused.is_empty() {
-        return Err(corrupt(format!(
-            "its tensors do not fit a network with hidden layers {:?} (missing {:?}, unexpected {:?}, errors {:?})",
-            metadata.network.hidden,
-            applied.missing.iter().map(|m| &m.0).collect::<Vec<_>>(),
-            applied.unused,
-            applied
-                .errors
-                .iter()
-                .map(|e| e.to_string())
-                .collect::<Vec<_>>()
-        )));
-    }
+    let network = network_from_safetensors(&metadata, bytes, device).map_err(corrupt)?;
     Ok(LoadedDqn {
         metadata,
         metadata_path,

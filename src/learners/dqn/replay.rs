@@ -223,7 +223,13 @@ impl ReplayBuffer {
     }
 
     /// Reads a buffer written by [`ReplayBuffer::write_to`] (or by a CartPole-only build).
-    pub fn read_from(input: &mut impl Read) -> Result<ReplayBuffer, String> {
+    /// `capacity` and `width` are what the run's config says; a file claiming others is refused
+    /// before its buffer is allocated.
+    pub fn read_from(
+        input: &mut impl Read,
+        expected_capacity: usize,
+        expected_width: usize,
+    ) -> Result<ReplayBuffer, String> {
         let io = |e: std::io::Error| format!("the replay file is truncated or unreadable ({e})");
         let mut magic = [0u8; 8];
         input.read_exact(&mut magic).map_err(io)?;
@@ -253,6 +259,11 @@ impl ReplayBuffer {
         {
             return Err(format!(
                 "the replay header is inconsistent (width {width}, capacity {capacity}, len {len}, position {position})"
+            ));
+        }
+        if (capacity, width) != (expected_capacity, expected_width) {
+            return Err(format!(
+                "it holds a buffer of {capacity} transitions of {width} observed values, but the run's config has buffer_size {expected_capacity} and its task observes {expected_width}"
             ));
         }
         let mut buffer = ReplayBuffer::new(capacity, width);
@@ -418,12 +429,20 @@ mod tests {
         }
         let mut bytes = Vec::new();
         r.write_to(&mut bytes).unwrap();
-        assert_eq!(ReplayBuffer::read_from(&mut bytes.as_slice()).unwrap(), r);
+        assert_eq!(
+            ReplayBuffer::read_from(&mut bytes.as_slice(), 5, 4).unwrap(),
+            r
+        );
         let cut = &bytes[..bytes.len() - 3];
         assert!(
-            ReplayBuffer::read_from(&mut &cut[..])
+            ReplayBuffer::read_from(&mut &cut[..], 5, 4)
                 .unwrap_err()
                 .contains("truncated")
         );
+        // A header claiming another buffer than the config's is refused before allocating.
+        let mut huge = bytes.clone();
+        huge[16..24].copy_from_slice(&90_000_000u64.to_le_bytes());
+        let err = ReplayBuffer::read_from(&mut huge.as_slice(), 5, 4).unwrap_err();
+        assert!(err.contains("90000000 transitions"), "{err}");
     }
 }

@@ -265,6 +265,17 @@ pub fn resume(
         ModuleRecord::from_bytes(Bytes::from_bytes_vec(read(name)?))
             .map_err(|e| resume_err(format!("{name}: {e}")))
     };
+    // The network is made only for metadata whose weights file is as large as it says.
+    let weights = last.join(&meta.weights.file);
+    match std::fs::metadata(&weights) {
+        Ok(m) if m.len() == meta.weights.bytes => {}
+        _ => {
+            return Err(resume_err(format!(
+                "its weights file {} is missing or not the {} bytes checkpoint.json says",
+                meta.weights.file, meta.weights.bytes
+            )));
+        }
+    }
     let skeleton = config.init_network(&mut rng::seeded(0), &device);
     let online = skeleton
         .clone()
@@ -277,16 +288,12 @@ pub fn resume(
     let optimizer = optimizer(&config)
         .from_bytes(Bytes::from_bytes_vec(read("optimizer.bpk")?))
         .map_err(|e| resume_err(format!("optimizer.bpk: {e}")))?;
-    let replay = ReplayBuffer::read_from(&mut read("replay.bin")?.as_slice())
-        .map_err(|e| resume_err(format!("replay.bin: {e}")))?;
-    if replay.width() != config.env.obs_dim() {
-        return Err(resume_err(format!(
-            "replay.bin holds observations of {} values but task {} observes {}",
-            replay.width(),
-            config.env.name(),
-            config.env.obs_dim()
-        )));
-    }
+    let replay = ReplayBuffer::read_from(
+        &mut read("replay.bin")?.as_slice(),
+        config.buffer_size,
+        config.env.obs_dim(),
+    )
+    .map_err(|e| resume_err(format!("replay.bin: {e}")))?;
     let file: ProgressFile = serde_json::from_slice(&read("progress.json")?)
         .map_err(|e| resume_err(format!("progress.json: {e}")))?;
     let (progress, env, rng) = file
@@ -669,7 +676,26 @@ fn save_last(
         let path = path.to_path_buf();
         move |source| CheckpointError::Write { path, source }
     };
+    let fresh = !state.exists();
     std::fs::create_dir_all(&state).map_err(werr(&state))?;
+    let saved = write_last(&dir, &state, state_name, config, run, wall_seconds);
+    if saved.is_err() && fresh {
+        // A full or failing disk: the previous checkpoint stays as it was and what was
+        // written of this one goes, so it takes no space.
+        let _ = std::fs::remove_dir_all(&state);
+    }
+    saved
+}
+
+/// The files of [`save_last`], into its new state folder.
+fn write_last(
+    dir: &Path,
+    state: &Path,
+    state_name: String,
+    config: &DqnConfig,
+    run: &Run,
+    wall_seconds: f64,
+) -> Result<(), TrainError> {
     let record = |net: &QNetwork| {
         net.clone()
             .into_record()
@@ -694,7 +720,7 @@ fn save_last(
     let progress = serde_json::to_vec(&file).expect("progress always serialises");
     write_atomic(&state.join("progress.json"), &progress)?;
     save_checkpoint(
-        &dir,
+        dir,
         "last",
         config,
         &run.online.valid(),

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{QConfig, QRunResult, QTable};
 use crate::store::{
-    CheckpointError, FORMAT_VERSION, Q_TABLE_FORMAT, check_format, read_model_json, write_atomic,
+    CheckpointError, FORMAT_VERSION, Q_TABLE_FORMAT, check_format, parse_model_json, write_atomic,
 };
 
 /// A Q-table with how it was made: the file `train-q` writes.
@@ -52,7 +52,16 @@ impl QTableFile {
 
     /// Loads and checks a file written by [`QTableFile::save`].
     pub fn load(path: &Path) -> Result<QTableFile, CheckpointError> {
-        let value = read_model_json(path)?;
+        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        QTableFile::from_slice(&bytes, path)
+    }
+
+    /// Parses and checks the bytes of a Q-table file read from `path` (named in errors).
+    pub fn from_slice(bytes: &[u8], path: &Path) -> Result<QTableFile, CheckpointError> {
+        let value = parse_model_json(bytes, path)?;
         check_format(path, &value, Q_TABLE_FORMAT)?;
         let file: QTableFile =
             serde_json::from_value(value).map_err(|e| CheckpointError::Corrupt {
