@@ -15,6 +15,7 @@ use cartpole_rl::experiments::robustness::{self as robust, Factor};
 use cartpole_rl::experiments::shard::{self, Shard};
 use cartpole_rl::experiments::sweep::{self, Sweep};
 use cartpole_rl::learners::dqn::config::{Backend, DqnConfig};
+use cartpole_rl::learners::dqn::history;
 use cartpole_rl::learners::dqn::train::{self as dqn_train, Progress, TrainOptions, TrainReport};
 use cartpole_rl::learners::tabular::{self, QConfig, QTableFile};
 use cartpole_rl::learners::{self, Learner, LoadedModel};
@@ -50,8 +51,11 @@ pub enum Command {
     Compare(CompareArgs),
     /// Success rate of saved models as one disturbance grows.
     Robustness(RobustnessArgs),
-    /// Draw a saved model's greedy policy as a map over two observed values (SVG).
+    /// Draw a saved model's greedy policy as a map over two observed values (SVG or PNG).
     PlotPolicy(PlotPolicyArgs),
+    /// Draw a DQN training run's learning curve from its folder: returns, evaluations, epsilon
+    /// and loss against environment steps; for a --seeds folder, median and band across seeds.
+    PlotRun(PlotRunArgs),
     /// Measure throughput.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -298,8 +302,9 @@ pub struct CompareArgs {
     pub eval_seed: u64,
     #[command(flatten)]
     pub disturbance: DisturbanceArgs,
-    /// Also write learning curves (return per episode, mean and band across seeds) as SVG.
-    #[arg(long, value_name = "FILE.svg")]
+    /// Also write learning curves (return per episode, mean and band across seeds), as SVG or
+    /// PNG by the file's extension.
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
     pub plot: Option<PathBuf>,
     /// Threads (default: all available cores).
     #[arg(long)]
@@ -341,8 +346,8 @@ pub struct RobustnessArgs {
     /// Disturbances held fixed while --vary changes (e.g. --push-probability with push-force).
     #[command(flatten)]
     pub disturbance: DisturbanceArgs,
-    /// Also write the curves as SVG.
-    #[arg(long, value_name = "FILE.svg")]
+    /// Also write the curves, as SVG or PNG by the file's extension.
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
     pub plot: Option<PathBuf>,
     /// Print one JSON object instead of a markdown table.
     #[arg(long)]
@@ -357,8 +362,8 @@ pub struct PlotPolicyArgs {
     /// A Q-table file or DQN checkpoint.
     #[arg(long)]
     pub model: PathBuf,
-    /// The SVG file to write.
-    #[arg(long, value_name = "FILE.svg")]
+    /// The file to write, SVG or PNG by its extension.
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
     pub out: PathBuf,
     /// Grid cells along each axis.
     #[arg(long, default_value_t = 80)]
@@ -369,6 +374,22 @@ pub struct PlotPolicyArgs {
     /// The observed value on the y axis, by name (default: the task's; CartPole: theta_dot).
     #[arg(long)]
     pub y: Option<String>,
+    /// Replace an earlier result at the output path (by default an existing result is refused).
+    #[arg(long)]
+    pub overwrite: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct PlotRunArgs {
+    /// The --out folder of `train-dqn` (best/, last/, metrics.jsonl), or of `train-dqn --seeds`
+    /// (seed-N/ folders).
+    pub dir: PathBuf,
+    /// The file to write, SVG or PNG by its extension.
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
+    pub out: PathBuf,
+    /// The plot's title [default: the task and the folder's name].
+    #[arg(long)]
+    pub title: Option<String>,
     /// Replace an earlier result at the output path (by default an existing result is refused).
     #[arg(long)]
     pub overwrite: bool,
@@ -461,6 +482,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Compare(args) => compare(args),
         Command::Robustness(args) => robustness(args),
         Command::PlotPolicy(args) => plot_policy(args),
+        Command::PlotRun(args) => plot_run(args),
         Command::Bench(BenchCommand::Env(args)) => bench_env(args),
         Command::Bench(BenchCommand::Train(args)) => bench_train(args),
         Command::Config(ConfigCommand::List) => {
@@ -786,7 +808,13 @@ fn evaluate(args: EvaluateArgs) -> Result<()> {
     if args.render || args.animate.is_some() {
         let t = eval::rollout(model.policy.as_mut(), &task, &disturbance, args.seed);
         if let Some(path) = &args.animate {
-            plot::episode_gif(path, &t, args.frame_every)?;
+            let physics = args.disturbance.physics().describe();
+            let caption = if physics.is_empty() {
+                format!("{}, {}", task.name(), disturbance.describe())
+            } else {
+                format!("{}, {}; {physics}", task.name(), disturbance.describe())
+            };
+            plot::episode_gif(path, &t, args.frame_every, &caption)?;
             eprintln!(
                 "wrote '{}': {} episode seeded {}, {} steps",
                 path.display(),
@@ -939,7 +967,7 @@ fn compare(args: CompareArgs) -> Result<()> {
     let disturbance = args.disturbance.disturbance(&evaluated)?;
     if let Some(path) = &args.plot {
         // Fail before training, not after.
-        plot::check_folder(path)?;
+        plot::check_output(path)?;
         output::check_file(path, args.overwrite)?;
     }
     let _lock = lock_run_folder(&args.out)?;
@@ -993,7 +1021,7 @@ fn robustness(args: RobustnessArgs) -> Result<()> {
         args.model.len()
     );
     if let Some(path) = &args.plot {
-        plot::check_folder(path)?;
+        plot::check_output(path)?;
         output::check_file(path, args.overwrite)?;
     }
     args.disturbance.check_pushes()?;
@@ -1057,6 +1085,7 @@ fn plot_policy(args: PlotPolicyArgs) -> Result<()> {
         (2..=400).contains(&args.cells),
         "--cells must be between 2 and 400"
     );
+    plot::check_output(&args.out)?;
     output::check_file(&args.out, args.overwrite)?;
     let mut model = learners::load_model(&args.model)?;
     let task = model.task;
@@ -1095,6 +1124,35 @@ fn plot_policy(args: PlotPolicyArgs) -> Result<()> {
         args.cells,
     )?;
     println!("wrote '{}'", args.out.display());
+    Ok(())
+}
+
+fn plot_run(args: PlotRunArgs) -> Result<()> {
+    plot::check_output(&args.out)?;
+    output::check_file(&args.out, args.overwrite)?;
+    let runs = history::read_runs(&args.dir)?;
+    let title = args.title.clone().unwrap_or_else(|| {
+        // The task from any checkpoint of the first run.
+        let first = if runs.len() == 1 && args.dir.join("metrics.jsonl").is_file() {
+            args.dir.clone()
+        } else {
+            args.dir.join(&runs[0].label)
+        };
+        let task = learners::dqn::checkpoint::read_metadata(
+            &learners::dqn::checkpoint::metadata_path(&first),
+        )
+        .map(|m| m.config.env.name().to_string())
+        .unwrap_or_else(|_| "DQN".into());
+        format!("{task}: {}", model_label(&args.dir))
+    });
+    plot::run_curves(&args.out, &runs, &title)?;
+    println!(
+        "wrote '{}': {} run{} from '{}'",
+        args.out.display(),
+        runs.len(),
+        if runs.len() == 1 { "" } else { "s" },
+        args.dir.display()
+    );
     Ok(())
 }
 

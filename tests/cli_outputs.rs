@@ -330,7 +330,10 @@ fn ctrl_c_during_a_long_evaluation_prints_the_summary_of_the_finished_episodes()
     assert_eq!(summary["interrupted"], true);
     assert_eq!(summary["requested_episodes"], 100_000_000);
     let done = summary["episodes"].as_u64().unwrap();
-    assert!(done > 0 && done < 100_000_000 && done % 4096 == 0, "{done}");
+    assert!(
+        done > 0 && done < 100_000_000 && done.is_multiple_of(4096),
+        "{done}"
+    );
     // The same episodes evaluated on purpose give the same figures.
     let again = json_of(
         &cartpole_in(Path::new(env!("CARGO_MANIFEST_DIR")))

@@ -1,10 +1,10 @@
 //! Plots drawn with plotters: learning curves, robustness curves, a policy map (SVG), and an
 //! animated GIF of one episode of any task (drawn from its [`Sketch`]).
 //!
-//! SVGs are drawn into memory and written with [`write_atomic`], so a failed plot never leaves a
-//! half-written file. Text in an SVG is left to the viewer's fonts; the GIF has no text at all
-//! (its step count is a bar), so nothing here needs a font file. A PNG of a labelled plot would
-//! need one, which is why plots are SVG only.
+//! Every plot is SVG or PNG by its file's extension ([`Format`]). Both are drawn into memory and
+//! written with [`write_atomic`], so a failed plot never leaves a half-written file. Text is set
+//! in DejaVu Sans, compiled in from the `dejavu` crate, so a PNG or GIF has its labels on any
+//! machine (an SVG names the font and leaves it to the viewer).
 
 use std::path::{Path, PathBuf};
 
@@ -12,6 +12,7 @@ use plotters::prelude::*;
 
 use crate::eval::{Policy, Trajectory};
 use crate::experiments::robustness;
+use crate::learners::dqn::history::History;
 use crate::stats::Quartiles;
 use crate::store::{CheckpointError, write_atomic};
 use crate::tasks::{LineKind, Sketch, Task};
@@ -31,6 +32,55 @@ pub enum PlotError {
     Write(#[from] CheckpointError),
     #[error("nothing to plot in '{path}': {reason}")]
     Empty { path: PathBuf, reason: String },
+    #[error("cannot write the plot '{path}': plots are .svg or .png files; name one of those")]
+    Format { path: PathBuf },
+}
+
+/// The file format of a plot, from its extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Svg,
+    Png,
+}
+
+impl Format {
+    /// The format `path` names by its extension (any case), or an error saying which there are.
+    pub fn of(path: &Path) -> Result<Format, PlotError> {
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase);
+        match ext.as_deref() {
+            Some("svg") => Ok(Format::Svg),
+            Some("png") => Ok(Format::Png),
+            _ => Err(PlotError::Format {
+                path: path.to_path_buf(),
+            }),
+        }
+    }
+}
+
+/// Registers DejaVu Sans as the `sans-serif` every plot names, once.
+fn register_fonts() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        for (style, bytes) in [
+            (FontStyle::Normal, dejavu::sans::regular()),
+            (FontStyle::Bold, dejavu::sans::bold()),
+            (FontStyle::Italic, dejavu::sans::oblique()),
+            (FontStyle::Oblique, dejavu::sans::oblique()),
+        ] {
+            plotters::style::register_font("sans-serif", style, bytes)
+                .unwrap_or_else(|_| panic!("the embedded DejaVu Sans is a valid font"));
+        }
+    });
+}
+
+/// Checks, before any work, that a plot can go to `path`: its folder exists and its extension
+/// names a format.
+pub fn check_output(path: &Path) -> Result<(), PlotError> {
+    check_folder(path)?;
+    Format::of(path).map(drop)
 }
 
 /// Checks that the folder a plot goes into exists.
@@ -54,6 +104,53 @@ pub fn check_folder(path: &Path) -> Result<(), PlotError> {
     Ok(())
 }
 
+/// Draws a plot with the body, once for each backend, and writes it in the format `path`
+/// names.
+macro_rules! write_plot {
+    ($path:expr, $size:expr, |$root:ident| $body:block) => {
+        match Format::of($path)? {
+            Format::Svg => write_svg($path, $size, |$root| $body),
+            Format::Png => write_png($path, $size, |$root| $body),
+        }
+    };
+}
+
+/// Draws into an RGB buffer with `draw` and writes it as a PNG, atomically, to `path`.
+fn write_png(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(
+        DrawingArea<BitMapBackend, plotters::coord::Shift>,
+    ) -> Result<(), Box<dyn std::error::Error + '_>>,
+) -> Result<(), PlotError> {
+    check_folder(path)?;
+    register_fonts();
+    let draw_err = |message: String| PlotError::Draw {
+        path: path.to_path_buf(),
+        message,
+    };
+    let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        let result = draw(root).map_err(|e| e.to_string());
+        result.map_err(draw_err)?;
+    }
+    let mut bytes = Vec::new();
+    {
+        let mut encoder = png::Encoder::new(&mut bytes, size.0, size.1);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder
+            .write_header()
+            .map_err(|e| draw_err(e.to_string()))?;
+        writer
+            .write_image_data(&rgb)
+            .map_err(|e| draw_err(e.to_string()))?;
+    }
+    write_atomic(path, &bytes)?;
+    Ok(())
+}
+
 /// Draws into an SVG string with `draw` and writes it atomically to `path`.
 fn write_svg(
     path: &Path,
@@ -63,6 +160,7 @@ fn write_svg(
     ) -> Result<(), Box<dyn std::error::Error + '_>>,
 ) -> Result<(), PlotError> {
     check_folder(path)?;
+    register_fonts();
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
@@ -137,7 +235,7 @@ pub fn learning_curves(path: &Path, panels: &[LearningPanel]) -> Result<(), Plot
         });
     }
     let width = 520 * panels.len().max(1) as u32;
-    write_svg(path, (width, 400), |root| {
+    write_plot!(path, (width, 400), |root| {
         root.fill(&WHITE)?;
         let areas = root.split_evenly((1, panels.len().max(1)));
         for (i, ((panel, band), area)) in panels.iter().zip(&bands).zip(&areas).enumerate() {
@@ -211,7 +309,7 @@ pub fn robustness_curves(path: &Path, report: &robustness::Report) -> Result<(),
     let lo = levels.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = levels.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let pad = if hi > lo { 0.03 * (hi - lo) } else { 1.0 };
-    write_svg(path, (640, 420), |root| {
+    write_plot!(path, (640, 420), |root| {
         root.fill(&WHITE)?;
         let mut chart = ChartBuilder::on(&root)
             .caption(
@@ -255,6 +353,326 @@ pub fn robustness_curves(path: &Path, report: &robustness::Report) -> Result<(),
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .draw()?;
+        root.present()?;
+        Ok(())
+    })
+}
+
+/// One series of a [`Panel`].
+enum Series {
+    /// A line through the points.
+    Line {
+        label: String,
+        color: RGBColor,
+        width: u32,
+        points: Vec<(f64, f64)>,
+    },
+    /// A filled band between `(x, low, high)` triples.
+    Band {
+        label: String,
+        color: RGBColor,
+        points: Vec<(f64, f64, f64)>,
+    },
+}
+
+/// One panel of [`run_curves`]: series against environment steps.
+struct Panel {
+    caption: String,
+    y_desc: String,
+    series: Vec<Series>,
+    /// Logarithmic y axis (for the loss, when every value is positive).
+    log_y: bool,
+    /// Where the legend goes (where the curves seldom are).
+    legend: SeriesLabelPosition,
+}
+
+impl Panel {
+    fn y_range(&self) -> (f64, f64) {
+        let ys = self.series.iter().flat_map(|s| match s {
+            Series::Line { points, .. } => points.iter().map(|p| (p.1, p.1)).collect::<Vec<_>>(),
+            Series::Band { points, .. } => points.iter().map(|p| (p.1, p.2)).collect(),
+        });
+        let (lo, hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (a, b)| {
+            (lo.min(a), hi.max(b))
+        });
+        if !(lo.is_finite() && hi.is_finite()) {
+            return (0.0, 1.0);
+        }
+        if self.log_y {
+            return (lo * 0.8, hi * 1.25);
+        }
+        let pad = 0.05 * (hi - lo).max(1e-9);
+        (lo - pad, hi + pad)
+    }
+}
+
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    panel: &Panel,
+    x_max: f64,
+) -> Result<(), Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let (y0, y1) = panel.y_range();
+    let mut builder = ChartBuilder::on(area);
+    builder
+        .caption(&panel.caption, ("sans-serif", 16))
+        .margin(10)
+        .x_label_area_size(34)
+        .y_label_area_size(64);
+    macro_rules! series {
+        ($chart:ident) => {{
+            $chart
+                .configure_mesh()
+                .x_desc("environment steps")
+                .y_desc(panel.y_desc.as_str())
+                .x_label_formatter(&|v| format!("{v:.0}"))
+                .y_label_formatter(&|v| tick(*v, y1 - y0))
+                .y_labels(8)
+                .draw()?;
+            for s in &panel.series {
+                match s {
+                    Series::Line {
+                        label,
+                        color,
+                        width,
+                        points,
+                    } => {
+                        let c = *color;
+                        $chart
+                            .draw_series(LineSeries::new(points.clone(), c.stroke_width(*width)))?
+                            .label(label.as_str())
+                            .legend(move |(x, y)| {
+                                PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2))
+                            });
+                    }
+                    Series::Band {
+                        label,
+                        color,
+                        points,
+                    } => {
+                        let c = *color;
+                        let upper = points.iter().map(|p| (p.0, p.2));
+                        let lower = points.iter().rev().map(|p| (p.0, p.1));
+                        $chart
+                            .draw_series(std::iter::once(Polygon::new(
+                                upper.chain(lower).collect::<Vec<_>>(),
+                                c.mix(0.25).filled(),
+                            )))?
+                            .label(label.as_str())
+                            .legend(move |(x, y)| {
+                                Rectangle::new([(x, y - 5), (x + 18, y + 5)], c.mix(0.25).filled())
+                            });
+                    }
+                }
+            }
+            $chart
+                .configure_series_labels()
+                .position(panel.legend.clone())
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .draw()?;
+        }};
+    }
+    if panel.log_y {
+        let mut chart = builder.build_cartesian_2d(0f64..x_max, (y0..y1).log_scale())?;
+        series!(chart);
+    } else {
+        let mut chart = builder.build_cartesian_2d(0f64..x_max, y0..y1)?;
+        series!(chart);
+    }
+    Ok(())
+}
+
+/// A y tick's label: as few decimals as the axis's span needs, or scientific when small.
+fn tick(v: f64, span: f64) -> String {
+    if v != 0.0 && v.abs() < 0.01 {
+        format!("{v:.1e}")
+    } else if span >= 20.0 {
+        format!("{v:.0}")
+    } else if span >= 2.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.2}")
+    }
+}
+
+/// The value of a step function given by `(step, value)` points at `step`: the latest point
+/// at or before it.
+fn at_step(points: &[(u64, f64)], step: u64) -> Option<f64> {
+    let i = points.partition_point(|p| p.0 <= step);
+    i.checked_sub(1).map(|i| points[i].1)
+}
+
+/// Grid points across the runs for the median and band of a `--seeds` folder.
+pub const RUN_GRID: usize = 200;
+
+/// The learning curve of training runs (one, or a `--seeds` folder's): the training episode
+/// return and the greedy evaluation mean, exploration's epsilon, and the loss, each against
+/// environment steps on its own axes. Several runs are drawn as the median and interquartile
+/// band across them at each of [`RUN_GRID`] steps, over the runs still training there, for as
+/// long as at least half of them are; each run's training return is first the trailing mean of
+/// its last [`SMOOTHING`] episodes.
+pub fn run_curves(path: &Path, runs: &[History], title: &str) -> Result<(), PlotError> {
+    let empty = |reason: &str| PlotError::Empty {
+        path: path.to_path_buf(),
+        reason: reason.into(),
+    };
+    if runs.iter().all(|r| r.episodes.is_empty()) {
+        return Err(empty("no run has a finished episode"));
+    }
+    // One run: its whole length; several: as far as at least half of them go.
+    let mut lasts_down: Vec<u64> = runs.iter().map(History::last_step).collect();
+    lasts_down.sort_unstable_by(|a, b| b.cmp(a));
+    let x_max = lasts_down[runs.len().div_ceil(2) - 1].max(1) as f64;
+    // Per run, each quantity as a step function of environment steps.
+    let curves = |f: &dyn Fn(&History) -> Vec<(u64, f64)>| -> Vec<Vec<(u64, f64)>> {
+        runs.iter().map(f).collect()
+    };
+    let smoothed_return = curves(&|r| {
+        let returns: Vec<f64> = r.episodes.iter().map(|e| e.episode_return).collect();
+        r.episodes
+            .iter()
+            .enumerate()
+            .map(|(i, e)| {
+                let w = &returns[i.saturating_sub(SMOOTHING - 1)..=i];
+                (e.env_steps, w.iter().sum::<f64>() / w.len() as f64)
+            })
+            .collect()
+    });
+    let raw_return = curves(&|r| {
+        r.episodes
+            .iter()
+            .map(|e| (e.env_steps, e.episode_return))
+            .collect()
+    });
+    let evaluation = curves(&|r| r.evaluations.clone());
+    let epsilon = curves(&|r| {
+        r.episodes
+            .iter()
+            .map(|e| (e.env_steps, e.epsilon))
+            .collect()
+    });
+    let loss = curves(&|r| {
+        r.episodes
+            .iter()
+            .filter_map(|e| e.loss.map(|l| (e.env_steps, l)))
+            .collect()
+    });
+    let one = runs.len() == 1;
+    let lines = |c: &[Vec<(u64, f64)>]| -> Vec<(f64, f64)> {
+        c[0].iter().map(|&(s, v)| (s as f64, v)).collect()
+    };
+    // Median and band across runs, on the grid.
+    let lasts: Vec<u64> = runs.iter().map(History::last_step).collect();
+    type MedianAndBand = (Vec<(f64, f64)>, Vec<(f64, f64, f64)>);
+    let across = |c: &[Vec<(u64, f64)>]| -> MedianAndBand {
+        let mut median = Vec::new();
+        let mut band = Vec::new();
+        for g in 0..=RUN_GRID {
+            let step = (x_max * g as f64 / RUN_GRID as f64).round() as u64;
+            let going = lasts.iter().filter(|&&l| l >= step).count();
+            if 2 * going < runs.len() {
+                break;
+            }
+            let values: Vec<f64> = c
+                .iter()
+                .zip(&lasts)
+                .filter(|(_, l)| **l >= step)
+                .filter_map(|(points, _)| at_step(points, step))
+                .collect();
+            if let Some(q) = Quartiles::of(&values) {
+                median.push((step as f64, q.median));
+                band.push((step as f64, q.q1, q.q3));
+            }
+        }
+        (median, band)
+    };
+    let quantity = |c: &[Vec<(u64, f64)>], label: &str, color: RGBColor| -> Vec<Series> {
+        if one {
+            return vec![Series::Line {
+                label: label.into(),
+                color,
+                width: 2,
+                points: lines(c),
+            }];
+        }
+        let (median, band) = across(c);
+        vec![
+            Series::Band {
+                label: format!("{label}: interquartile range"),
+                color,
+                points: band,
+            },
+            Series::Line {
+                label: format!("{label}: median"),
+                color,
+                width: 2,
+                points: median,
+            },
+        ]
+    };
+    let mut returns = Vec::new();
+    if one {
+        returns.push(Series::Line {
+            label: "training episode return".into(),
+            color: RGBColor(190, 190, 190),
+            width: 1,
+            points: lines(&raw_return),
+        });
+        returns.extend(quantity(
+            &smoothed_return,
+            &format!("training return, mean of {SMOOTHING} episodes"),
+            PALETTE[0],
+        ));
+    } else {
+        returns.extend(quantity(
+            &smoothed_return,
+            &format!("training return (mean of {SMOOTHING})"),
+            PALETTE[0],
+        ));
+    }
+    returns.extend(quantity(&evaluation, "greedy evaluation mean", PALETTE[1]));
+    let positive_loss = loss.iter().flatten().all(|p| p.1 > 0.0);
+    let panels = [
+        Panel {
+            caption: if one {
+                title.to_string()
+            } else {
+                format!("{title} ({} runs)", runs.len())
+            },
+            y_desc: "return".into(),
+            series: returns,
+            log_y: false,
+            legend: SeriesLabelPosition::UpperLeft,
+        },
+        Panel {
+            caption: "exploration".into(),
+            y_desc: "epsilon".into(),
+            series: quantity(&epsilon, "epsilon", PALETTE[2]),
+            log_y: false,
+            legend: SeriesLabelPosition::UpperRight,
+        },
+        Panel {
+            caption: "training loss".into(),
+            y_desc: if positive_loss {
+                "mean loss per episode (log)".into()
+            } else {
+                "mean loss per episode".into()
+            },
+            series: quantity(&loss, "loss", PALETTE[3]),
+            log_y: positive_loss && loss.iter().any(|l| !l.is_empty()),
+            legend: SeriesLabelPosition::LowerRight,
+        },
+    ];
+    write_plot!(path, (760, 900), |root| {
+        root.fill(&WHITE)?;
+        let (top, rest) = root.split_vertically(420);
+        let (middle, bottom) = rest.split_vertically(240);
+        for (area, panel) in [&top, &middle, &bottom].into_iter().zip(&panels) {
+            draw_panel(area, panel, x_max)?;
+        }
         root.present()?;
         Ok(())
     })
@@ -335,7 +753,7 @@ pub fn policy_heatmap(
         .filter(|(i, _)| *i != xi && *i != yi)
         .map(|(i, v)| format!("{} = {v}", names[i]))
         .collect();
-    write_svg(path, (640, 540), |root| {
+    write_plot!(path, (640, 540), |root| {
         root.fill(&WHITE)?;
         let mut chart = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", 18))
@@ -390,11 +808,17 @@ pub fn animation_size(view: [f64; 4]) -> (u32, u32) {
 }
 
 /// Writes an episode as an animated GIF: the task's sketch at each frame, a red arrow for each
-/// push, and a bar along the bottom filling with the step count. Every `every`-th state is a
-/// frame, shown for `every` steps' worth of simulated time, so the animation plays in real
-/// time.
-pub fn episode_gif(path: &Path, trajectory: &Trajectory, every: usize) -> Result<(), PlotError> {
+/// push, `caption` (the task and its disturbance, say) and the step count as text, and a bar
+/// along the bottom filling with the steps. Every `every`-th state is a frame, shown for
+/// `every` steps' worth of simulated time, so the animation plays in real time.
+pub fn episode_gif(
+    path: &Path,
+    trajectory: &Trajectory,
+    every: usize,
+    caption: &str,
+) -> Result<(), PlotError> {
     check_folder(path)?;
+    register_fonts();
     let task = trajectory.task;
     let every = every.max(1);
     let delay_ms = (every as f64 * task.seconds_per_step() * 1000.0).round() as u32;
@@ -426,8 +850,13 @@ pub fn episode_gif(path: &Path, trajectory: &Trajectory, every: usize) -> Result
                 .find(|p| *p != 0.0);
             previous = k;
             let sketch = task.sketch(&trajectory.states[k]);
-            let progress = (k as f64 / limit as f64).min(1.0);
-            draw_frame(&root, size, &sketch, push, progress).map_err(|e| draw_err(&e))?;
+            let frame = Frame {
+                caption,
+                step: k,
+                limit,
+                push,
+            };
+            draw_frame(&root, size, &sketch, &frame).map_err(|e| draw_err(&e))?;
             root.present().map_err(|e| draw_err(&e))?;
         }
         Ok(())
@@ -447,14 +876,26 @@ pub fn episode_gif(path: &Path, trajectory: &Trajectory, every: usize) -> Result
     }
 }
 
-/// One frame of [`episode_gif`]: the sketch, a push arrow, and the step bar at `progress`.
+/// What one frame of [`episode_gif`] shows besides the sketch.
+struct Frame<'a> {
+    caption: &'a str,
+    step: usize,
+    /// The step limit (or the episode's length where there is none).
+    limit: usize,
+    /// The latest push since the previous frame, if any.
+    push: Option<f64>,
+}
+
+/// One frame of [`episode_gif`]: the sketch, a push arrow, the caption and step count, and the
+/// step bar.
 fn draw_frame<DB: DrawingBackend>(
     root: &DrawingArea<DB, plotters::coord::Shift>,
     (w, h): (u32, u32),
     sketch: &Sketch,
-    push: Option<f64>,
-    progress: f64,
+    frame: &Frame,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let push = frame.push;
+    let progress = (frame.step as f64 / frame.limit as f64).min(1.0);
     let (w, h) = (w as i32, h as i32);
     let picture_h = h - 24;
     let [x0, x1, y0, y1] = sketch.view;
@@ -504,7 +945,12 @@ fn draw_frame<DB: DrawingBackend>(
             RED.filled(),
         ))?;
     }
-    // The step count as a bar: full at the step limit.
+    let text = ("sans-serif", 14).into_font().color(&BLACK);
+    root.draw(&Text::new(frame.caption.to_string(), (10, 6), text.clone()))?;
+    let count = format!("step {} of {}", frame.step, frame.limit);
+    let (tw, _) = root.estimate_text_size(&count, &text)?;
+    root.draw(&Text::new(count, (w - 10 - tw as i32, 6), text))?;
+    // The step count as a bar too: full at the step limit.
     let bar = h - 16;
     root.draw(&Rectangle::new(
         [(10, bar), (w - 10, bar + 8)],
@@ -573,6 +1019,15 @@ mod tests {
         }
         assert_eq!(grid[0], 0);
         assert_eq!(grid[99], 1);
+    }
+
+    #[test]
+    fn a_step_function_holds_its_latest_value() {
+        let points = [(10, 1.0), (20, 2.0), (20, 3.0), (40, 4.0)];
+        assert_eq!(at_step(&points, 5), None);
+        assert_eq!(at_step(&points, 10), Some(1.0));
+        assert_eq!(at_step(&points, 25), Some(3.0));
+        assert_eq!(at_step(&points, 400), Some(4.0));
     }
 
     #[test]

@@ -1,8 +1,10 @@
 //! Deep Q-Network on Burn: the Q-network ([`model`]), the replay ring buffer ([`replay`]),
-//! hyper-parameters ([`config`]), checkpoints ([`checkpoint`]) and the training loop ([`train`]).
+//! hyper-parameters ([`config`]), checkpoints ([`checkpoint`]), the training loop ([`train`])
+//! and a run's history read back from its folder ([`history`]).
 
 pub mod checkpoint;
 pub mod config;
+pub mod history;
 pub mod model;
 pub mod replay;
 pub mod train;

@@ -332,6 +332,24 @@ pub fn resume(
     Ok((config, report))
 }
 
+/// Every evaluation of the run in `dir` so far, from its `last` checkpoint's training state.
+pub fn evaluations_of(dir: &Path) -> Result<Vec<EvalRecord>, TrainError> {
+    let last = last_checkpoint(dir)?;
+    let meta = checkpoint::read_metadata(&last.join(checkpoint::METADATA_FILE))?;
+    let err = |reason: String| TrainError::Resume {
+        path: last.clone(),
+        reason,
+    };
+    let state = meta
+        .train_state
+        .ok_or_else(|| err("this checkpoint holds no training state".into()))?;
+    let path = last.join(state).join("progress.json");
+    let bytes = std::fs::read(&path).map_err(|e| err(format!("reading progress.json: {e}")))?;
+    let file: ProgressFile =
+        serde_json::from_slice(&bytes).map_err(|e| err(format!("progress.json: {e}")))?;
+    Ok(file.progress.evaluations)
+}
+
 fn optimizer(config: &DqnConfig) -> ModuleOptimizer {
     let clip = config
         .max_grad_norm

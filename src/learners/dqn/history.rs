@@ -1,0 +1,143 @@
+//! The history of a training run, read back from its folder: one line per training episode
+//! from `metrics.jsonl`, and every greedy evaluation from its `last` checkpoint. What
+//! `cartpole plot-run` draws.
+
+use std::path::{Path, PathBuf};
+
+use super::train;
+
+/// A run folder that could not be read as a history.
+#[derive(Debug, thiserror::Error)]
+pub enum HistoryError {
+    #[error("cannot read '{path}': {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("'{path}' line {line} is not a metrics record: {reason}")]
+    Line {
+        path: PathBuf,
+        line: usize,
+        reason: String,
+    },
+    #[error(
+        "'{path}' holds no training run: no metrics.jsonl, and no seed-N/ folders with one; give the --out folder of train-dqn"
+    )]
+    NoRun { path: PathBuf },
+    #[error(transparent)]
+    Train(#[from] train::TrainError),
+}
+
+/// One training episode as `metrics.jsonl` records it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodePoint {
+    /// Environment steps when the episode ended.
+    pub env_steps: u64,
+    pub episode_return: f64,
+    pub epsilon: f64,
+    /// Mean loss over the episode; none before learning starts.
+    pub loss: Option<f64>,
+}
+
+/// A run's episodes and evaluations.
+#[derive(Debug, Clone, PartialEq)]
+pub struct History {
+    /// The run's name: its folder's.
+    pub label: String,
+    pub episodes: Vec<EpisodePoint>,
+    /// `(environment steps, greedy evaluation mean)`, in order.
+    pub evaluations: Vec<(u64, f64)>,
+}
+
+impl History {
+    /// The environment steps the run reached.
+    pub fn last_step(&self) -> u64 {
+        let e = self.episodes.last().map_or(0, |e| e.env_steps);
+        let v = self.evaluations.last().map_or(0, |v| v.0);
+        e.max(v)
+    }
+}
+
+/// Reads one run folder. Evaluations come from the `last` checkpoint; a run stopped before its
+/// first has its episodes only.
+pub fn read(dir: &Path) -> Result<History, HistoryError> {
+    let path = dir.join("metrics.jsonl");
+    let text = std::fs::read_to_string(&path).map_err(|source| HistoryError::Read {
+        path: path.clone(),
+        source,
+    })?;
+    let mut episodes = Vec::new();
+    for (i, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
+        let bad = |reason: String| HistoryError::Line {
+            path: path.clone(),
+            line: i + 1,
+            reason,
+        };
+        let v: serde_json::Value = serde_json::from_str(line).map_err(|e| bad(e.to_string()))?;
+        let number = |key: &str| v.get(key).and_then(serde_json::Value::as_f64);
+        let (Some(steps), Some(ret), Some(epsilon)) = (
+            v.get("env_steps").and_then(serde_json::Value::as_u64),
+            number("episode_return"),
+            number("epsilon"),
+        ) else {
+            return Err(bad("it lacks env_steps, episode_return or epsilon".into()));
+        };
+        episodes.push(EpisodePoint {
+            env_steps: steps,
+            episode_return: ret,
+            epsilon,
+            // Written as null while it is NaN (before learning starts).
+            loss: number("loss").filter(|l| l.is_finite()),
+        });
+    }
+    let evaluations = if dir.join("last").is_dir() {
+        train::evaluations_of(dir)?
+            .iter()
+            .map(|e| (e.env_steps, e.mean))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let label = dir.file_name().map_or_else(
+        || dir.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    Ok(History {
+        label,
+        episodes,
+        evaluations,
+    })
+}
+
+/// Reads a run folder, or a `--seeds` folder's `seed-N/` runs in seed order.
+pub fn read_runs(dir: &Path) -> Result<Vec<History>, HistoryError> {
+    if dir.join("metrics.jsonl").is_file() {
+        return Ok(vec![read(dir)?]);
+    }
+    let entries = std::fs::read_dir(dir).map_err(|source| HistoryError::Read {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let mut seeds: Vec<(u64, PathBuf)> = entries
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let seed = name.strip_prefix("seed-")?.parse().ok()?;
+            e.path()
+                .join("metrics.jsonl")
+                .is_file()
+                .then(|| (seed, e.path()))
+        })
+        .collect();
+    if seeds.is_empty() {
+        return Err(HistoryError::NoRun {
+            path: dir.to_path_buf(),
+        });
+    }
+    seeds.sort();
+    seeds.iter().map(|(_, p)| read(p)).collect()
+}
