@@ -89,14 +89,10 @@ fn small_q_config(dir: &Path) -> PathBuf {
     path
 }
 
-const TINY: &str = "total_timesteps = 1200\nlearning_starts = 200\ntrain_frequency = 100\n\
-gradient_steps = 8\nbuffer_size = 2000\neval_interval = 600\neval_episodes = 5\n\
-checkpoint_interval = 600\n[network]\nhidden = [24, 24]\n";
-
-#[test]
-#[ignore = "mounts a tmpfs (root); run by .ci/run"]
-fn a_full_disk_refuses_the_new_q_table_and_keeps_the_old_one() {
-    let disk = Mount::new("256k");
+/// A tmpfs of `size` holding a Q-table trained there: the disk, the config, the table's path
+/// and its bytes.
+fn disk_with_a_q_table(size: &str) -> (Mount, PathBuf, PathBuf, Vec<u8>) {
+    let disk = Mount::new(size);
     let config = small_q_config(disk._dir.path());
     let table = disk.path.join("q.json");
     cartpole()
@@ -107,6 +103,17 @@ fn a_full_disk_refuses_the_new_q_table_and_keeps_the_old_one() {
         .assert()
         .success();
     let before = std::fs::read(&table).unwrap();
+    (disk, config, table, before)
+}
+
+const TINY: &str = "total_timesteps = 1200\nlearning_starts = 200\ntrain_frequency = 100\n\
+gradient_steps = 8\nbuffer_size = 2000\neval_interval = 600\neval_episodes = 5\n\
+checkpoint_interval = 600\n[network]\nhidden = [24, 24]\n";
+
+#[test]
+#[ignore = "mounts a tmpfs (root); run by .ci/run"]
+fn a_full_disk_refuses_the_new_q_table_and_keeps_the_old_one() {
+    let (disk, config, table, before) = disk_with_a_q_table("256k");
     disk.fill();
     let files = disk.files();
     cartpole()
@@ -171,17 +178,7 @@ fn a_full_disk_stops_a_checkpoint_and_keeps_the_previous_one() {
 #[test]
 #[ignore = "mounts a tmpfs (root); run by .ci/run"]
 fn a_read_only_folder_refuses_writes_and_keeps_what_it_holds() {
-    let disk = Mount::new("1m");
-    let config = small_q_config(disk._dir.path());
-    let table = disk.path.join("q.json");
-    cartpole()
-        .args(["train-q", "--config"])
-        .arg(&config)
-        .arg("--out")
-        .arg(&table)
-        .assert()
-        .success();
-    let before = std::fs::read(&table).unwrap();
+    let (disk, config, table, before) = disk_with_a_q_table("1m");
     disk.remount_read_only();
     cartpole()
         .args(["train-q", "--overwrite", "--config"])
