@@ -353,3 +353,25 @@ fn ctrl_c_during_a_long_evaluation_prints_the_summary_of_the_finished_episodes()
     assert_eq!(again["mean"], summary["mean"]);
     assert_eq!(again["std"], summary["std"]);
 }
+
+#[test]
+fn a_model_trained_under_settings_now_refused_still_evaluates() {
+    // learning_starts 0 with batch 64 is refused for training now, not for a saved model.
+    let dir = tempfile::tempdir().unwrap();
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/dqn-cartpole-v1");
+    let model = dir.path().join("old");
+    std::fs::create_dir(&model).unwrap();
+    for entry in std::fs::read_dir(&shipped).unwrap() {
+        let path = entry.unwrap().path();
+        std::fs::copy(&path, model.join(path.file_name().unwrap())).unwrap();
+    }
+    let meta_path = model.join("checkpoint.json");
+    let mut meta: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&meta_path).unwrap()).unwrap();
+    meta["config"]["learning_starts"] = 0.into();
+    std::fs::write(&meta_path, serde_json::to_vec(&meta).unwrap()).unwrap();
+    cartpole_in(dir.path())
+        .args(["evaluate", "--episodes", "3", "--model", "old"])
+        .assert()
+        .success();
+}

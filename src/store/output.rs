@@ -82,7 +82,8 @@ pub fn check_folder(dir: &Path, overwrite: bool) -> Result<(), OutputError> {
     let mut names: Vec<String> = entries
         .filter_map(|e| e.ok())
         .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n != LOCK_FILE)
+        // The lock, and the private file a lock is linked from (left if a run died between).
+        .filter(|n| !n.starts_with(LOCK_FILE))
         .collect();
     if names.is_empty() {
         return Ok(());

@@ -259,7 +259,14 @@ pub fn metadata_from_slice(bytes: &[u8], path: &Path) -> Result<DqnMetadata, Che
             reason: "its \"network\" differs from \"config.network\"".into(),
         });
     }
-    if let Err(e) = meta.config.validate() {
+    // The network and the task must be sound to make a network for them; the training
+    // settings are checked only when a run trains (so models trained under older rules load).
+    let sound = meta
+        .config
+        .network
+        .validate()
+        .and_then(|()| meta.config.env.validate().map_err(|e| e.to_string()));
+    if let Err(e) = sound {
         return Err(CheckpointError::Corrupt {
             path: path.to_path_buf(),
             reason: format!("its config is not valid: {e}"),
