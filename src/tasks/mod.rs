@@ -767,6 +767,7 @@ pub struct Obs {
 
 impl Obs {
     /// `len` zeros.
+    #[inline]
     pub fn zeros(len: usize) -> Obs {
         assert!(len <= MAX_OBS, "observations have at most {MAX_OBS} values");
         Obs {
@@ -778,12 +779,14 @@ impl Obs {
 
 impl std::ops::Deref for Obs {
     type Target = [f32];
+    #[inline]
     fn deref(&self) -> &[f32] {
         &self.values[..self.len]
     }
 }
 
 impl std::ops::DerefMut for Obs {
+    #[inline]
     fn deref_mut(&mut self) -> &mut [f32] {
         &mut self.values[..self.len]
     }
