@@ -497,10 +497,9 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Command::Config(ConfigCommand::Show { name }) => {
             let (_, text) = config::builtin(Path::new(&name)).ok_or_else(|| {
-                let names: Vec<&str> = config::BUILTIN.iter().map(|(n, _)| *n).collect();
                 anyhow::anyhow!(
                     "no built-in config is named '{name}'; the built-in configs are {}",
-                    names.join(", ")
+                    config::builtin_names()
                 )
             })?;
             print!("{text}");
@@ -750,6 +749,14 @@ fn print_train_report(config: &DqnConfig, r: &TrainReport) {
     }
 }
 
+/// Checks before any work that a plot can be written to `path`: its folder, its format, and
+/// no earlier result there unless `--overwrite`.
+fn check_plot_out(path: &Path, overwrite: bool) -> Result<()> {
+    plot::check_output(path)?;
+    output::check_file(path, overwrite)?;
+    Ok(())
+}
+
 /// Takes a training folder's lock, saying so when it takes over a killed run's.
 fn lock_run_folder(dir: &Path) -> Result<output::RunLock> {
     Ok(output::lock(dir, &mut |m| eprintln!("{m}"))?)
@@ -967,8 +974,7 @@ fn compare(args: CompareArgs) -> Result<()> {
     let disturbance = args.disturbance.disturbance(&evaluated)?;
     if let Some(path) = &args.plot {
         // Fail before training, not after.
-        plot::check_output(path)?;
-        output::check_file(path, args.overwrite)?;
+        check_plot_out(path, args.overwrite)?;
     }
     let _lock = lock_run_folder(&args.out)?;
     output::check_folder(&args.out, args.overwrite)?;
@@ -1021,8 +1027,7 @@ fn robustness(args: RobustnessArgs) -> Result<()> {
         args.model.len()
     );
     if let Some(path) = &args.plot {
-        plot::check_output(path)?;
-        output::check_file(path, args.overwrite)?;
+        check_plot_out(path, args.overwrite)?;
     }
     args.disturbance.check_pushes()?;
     let mut models = Vec::new();
@@ -1085,8 +1090,7 @@ fn plot_policy(args: PlotPolicyArgs) -> Result<()> {
         (2..=400).contains(&args.cells),
         "--cells must be between 2 and 400"
     );
-    plot::check_output(&args.out)?;
-    output::check_file(&args.out, args.overwrite)?;
+    check_plot_out(&args.out, args.overwrite)?;
     let mut model = learners::load_model(&args.model)?;
     let task = model.task;
     let names = task.obs_names();
@@ -1128,21 +1132,10 @@ fn plot_policy(args: PlotPolicyArgs) -> Result<()> {
 }
 
 fn plot_run(args: PlotRunArgs) -> Result<()> {
-    plot::check_output(&args.out)?;
-    output::check_file(&args.out, args.overwrite)?;
+    check_plot_out(&args.out, args.overwrite)?;
     let runs = history::read_runs(&args.dir)?;
     let title = args.title.clone().unwrap_or_else(|| {
-        // The task from any checkpoint of the first run.
-        let first = if runs.len() == 1 && args.dir.join("metrics.jsonl").is_file() {
-            args.dir.clone()
-        } else {
-            args.dir.join(&runs[0].label)
-        };
-        let task = learners::dqn::checkpoint::read_metadata(
-            &learners::dqn::checkpoint::metadata_path(&first),
-        )
-        .map(|m| m.config.env.name().to_string())
-        .unwrap_or_else(|_| "DQN".into());
+        let task = runs.iter().find_map(|r| r.task.as_deref()).unwrap_or("DQN");
         format!("{task}: {}", model_label(&args.dir))
     });
     plot::run_curves(&args.out, &runs, &title)?;

@@ -99,8 +99,8 @@ pub fn builtin(path: &Path) -> Option<(&'static str, &'static str)> {
     BUILTIN.iter().copied().find(|(n, _)| *n == name)
 }
 
-/// The names of the built-in configs, comma-separated, for error messages.
-fn builtin_names() -> String {
+/// The names of the built-in configs, comma-separated, for messages.
+pub fn builtin_names() -> String {
     BUILTIN
         .iter()
         .map(|(n, _)| *n)

@@ -106,6 +106,19 @@ fn disk_with_a_q_table(size: &str) -> (Mount, PathBuf, PathBuf, Vec<u8>) {
     (disk, config, table, before)
 }
 
+/// `train-q --overwrite` of `table` fails, saying it cannot write and why (`os_reason`).
+fn retraining_fails_with(config: &Path, table: &Path, os_reason: &str) {
+    cartpole()
+        .args(["train-q", "--overwrite", "--seed", "1", "--config"])
+        .arg(config)
+        .arg("--out")
+        .arg(table)
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("cannot write"))
+        .stderr(predicate::str::contains(os_reason));
+}
+
 const TINY: &str = "total_timesteps = 1200\nlearning_starts = 200\ntrain_frequency = 100\n\
 gradient_steps = 8\nbuffer_size = 2000\neval_interval = 600\neval_episodes = 5\n\
 checkpoint_interval = 600\n[network]\nhidden = [24, 24]\n";
@@ -116,15 +129,7 @@ fn a_full_disk_refuses_the_new_q_table_and_keeps_the_old_one() {
     let (disk, config, table, before) = disk_with_a_q_table("256k");
     disk.fill();
     let files = disk.files();
-    cartpole()
-        .args(["train-q", "--overwrite", "--seed", "1", "--config"])
-        .arg(&config)
-        .arg("--out")
-        .arg(&table)
-        .assert()
-        .failure()
-        .stderr(predicate::str::contains("cannot write"))
-        .stderr(predicate::str::contains("No space left on device"));
+    retraining_fails_with(&config, &table, "No space left on device");
     assert_eq!(std::fs::read(&table).unwrap(), before);
     assert_eq!(disk.files(), files, "nothing half-written is left behind");
 }
@@ -180,15 +185,7 @@ fn a_full_disk_stops_a_checkpoint_and_keeps_the_previous_one() {
 fn a_read_only_folder_refuses_writes_and_keeps_what_it_holds() {
     let (disk, config, table, before) = disk_with_a_q_table("1m");
     disk.remount_read_only();
-    cartpole()
-        .args(["train-q", "--overwrite", "--config"])
-        .arg(&config)
-        .arg("--out")
-        .arg(&table)
-        .assert()
-        .failure()
-        .stderr(predicate::str::contains("cannot write"))
-        .stderr(predicate::str::contains("Read-only file system"));
+    retraining_fails_with(&config, &table, "Read-only file system");
     assert_eq!(std::fs::read(&table).unwrap(), before);
     cartpole()
         .args(["train-dqn", "--total-timesteps", "600", "--out"])

@@ -241,6 +241,24 @@ fn both_backends_train_and_initialise_identically() {
         weights[0], weights[1],
         "the same seed gives the same initial weights on both"
     );
+    // Acting greedily through either backend takes the same actions: a run whose only gradient
+    // steps come after its last action (learning starts at step 300, the budget's end) counts
+    // the same episodes on both.
+    let counters: Vec<_> = Backend::ALL
+        .iter()
+        .map(|&backend| {
+            let config = DqnConfig {
+                backend,
+                total_timesteps: 300,
+                learning_starts: 200,
+                ..tiny()
+            };
+            train::train(&config, 2, &TrainOptions::default(), &mut |_| {})
+                .unwrap()
+                .counters
+        })
+        .collect();
+    assert_eq!(counters[0], counters[1]);
     let config = write(dir.path(), "tiny.toml", TINY);
     cartpole()
         .args([

@@ -125,9 +125,7 @@ impl Holder {
             pid,
             host: host_name(),
             process_start: process_start(pid),
-            since: std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_secs()),
+            since: unix_seconds(),
         }
     }
 
@@ -143,6 +141,13 @@ impl Holder {
             Some(start) => self.process_start.is_some_and(|s| s != start),
         }
     }
+}
+
+/// Seconds since the Unix epoch.
+fn unix_seconds() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs())
 }
 
 /// This machine's name.
@@ -217,7 +222,7 @@ pub fn lock(dir: &Path, on_stale: &mut dyn FnMut(&str)) -> Result<RunLock, Outpu
                         path: dir.to_path_buf(),
                         pid: other.pid,
                         host: other.host,
-                        held_seconds: Holder::me().since.saturating_sub(other.since),
+                        held_seconds: unix_seconds().saturating_sub(other.since),
                         remote,
                     });
                 }

@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::train;
+use super::{checkpoint, train};
 
 /// A run folder that could not be read as a history.
 #[derive(Debug, thiserror::Error)]
@@ -44,6 +44,8 @@ pub struct EpisodePoint {
 pub struct History {
     /// The run's name: its folder's.
     pub label: String,
+    /// The task's name, from the run's checkpoint (none before its first).
+    pub task: Option<String>,
     pub episodes: Vec<EpisodePoint>,
     /// `(environment steps, greedy evaluation mean)`, in order.
     pub evaluations: Vec<(u64, f64)>,
@@ -102,12 +104,16 @@ pub fn read(dir: &Path) -> Result<History, HistoryError> {
     } else {
         Vec::new()
     };
+    let task = checkpoint::read_metadata(&checkpoint::metadata_path(dir))
+        .ok()
+        .map(|m| m.config.env.name().to_string());
     let label = dir.file_name().map_or_else(
         || dir.display().to_string(),
         |n| n.to_string_lossy().into_owned(),
     );
     Ok(History {
         label,
+        task,
         episodes,
         evaluations,
     })

@@ -225,26 +225,40 @@ fn last_checkpoint(dir: &Path) -> Result<PathBuf, TrainError> {
     })
 }
 
+/// The `last` checkpoint of the run in `dir`: its folder, its metadata and its training-state
+/// folder.
+fn last_state(dir: &Path) -> Result<(PathBuf, DqnMetadata, PathBuf), TrainError> {
+    let last = last_checkpoint(dir)?;
+    let meta = checkpoint::read_metadata(&last.join(checkpoint::METADATA_FILE))?;
+    let state = meta.train_state.clone().ok_or_else(|| TrainError::Resume {
+        path: last.clone(),
+        reason: "this checkpoint holds no training state".into(),
+    })?;
+    let state = last.join(state);
+    Ok((last, meta, state))
+}
+
+/// A training-state folder's `progress.json`, or why it cannot be read.
+fn read_progress(state: &Path) -> Result<ProgressFile, String> {
+    let bytes = std::fs::read(state.join("progress.json"))
+        .map_err(|e| format!("reading progress.json: {e}"))?;
+    serde_json::from_slice(&bytes).map_err(|e| format!("progress.json: {e}"))
+}
+
 /// Resumes a run from the `last` checkpoint in `dir` (a training output folder or `dir/last`).
-/// `total_timesteps`, if given, extends (or cuts back to no less than what is done) the
-/// environment-step budget; everything else continues as saved.
+/// `total_timesteps`, if given, is the run's new environment-step budget, which must exceed the
+/// steps done; everything else continues as saved.
 pub fn resume(
     dir: &Path,
     total_timesteps: Option<u64>,
     options: &TrainOptions,
     on_episode: &mut dyn FnMut(&Progress),
 ) -> Result<(DqnConfig, TrainReport), TrainError> {
-    let last = last_checkpoint(dir)?;
-    let meta = checkpoint::read_metadata(&last.join(checkpoint::METADATA_FILE))?;
+    let (last, meta, state) = last_state(dir)?;
     let resume_err = |reason: String| TrainError::Resume {
         path: last.clone(),
         reason,
     };
-    let state_name = meta
-        .train_state
-        .clone()
-        .ok_or_else(|| resume_err("this checkpoint holds no training state".into()))?;
-    let state = last.join(state_name);
     let mut config = meta.config.clone();
     if let Some(budget) = total_timesteps {
         let done = meta.counters.env_steps;
@@ -294,8 +308,7 @@ pub fn resume(
         config.env.obs_dim(),
     )
     .map_err(|e| resume_err(format!("replay.bin: {e}")))?;
-    let file: ProgressFile = serde_json::from_slice(&read("progress.json")?)
-        .map_err(|e| resume_err(format!("progress.json: {e}")))?;
+    let file = read_progress(&state).map_err(resume_err)?;
     let (progress, env, rng) = file
         .env()
         .map_err(|e| resume_err(format!("progress.json: {e}")))?;
@@ -334,19 +347,11 @@ pub fn resume(
 
 /// Every evaluation of the run in `dir` so far, from its `last` checkpoint's training state.
 pub fn evaluations_of(dir: &Path) -> Result<Vec<EvalRecord>, TrainError> {
-    let last = last_checkpoint(dir)?;
-    let meta = checkpoint::read_metadata(&last.join(checkpoint::METADATA_FILE))?;
-    let err = |reason: String| TrainError::Resume {
-        path: last.clone(),
+    let (_, _, state) = last_state(dir)?;
+    let file = read_progress(&state).map_err(|reason| CheckpointError::Corrupt {
+        path: state.clone(),
         reason,
-    };
-    let state = meta
-        .train_state
-        .ok_or_else(|| err("this checkpoint holds no training state".into()))?;
-    let path = last.join(state).join("progress.json");
-    let bytes = std::fs::read(&path).map_err(|e| err(format!("reading progress.json: {e}")))?;
-    let file: ProgressFile =
-        serde_json::from_slice(&bytes).map_err(|e| err(format!("progress.json: {e}")))?;
+    })?;
     Ok(file.progress.evaluations)
 }
 
