@@ -180,3 +180,57 @@ proptest! {
         }
     }
 }
+
+/// Gymnasium's next-step autoreset, written out for single environments: what
+/// `Batch::step_autoreset` must equal lane by lane, for every task.
+#[test]
+fn the_autoreset_step_is_gymnasiums_next_step_autoreset_of_single_envs() {
+    use cartpole_rl::tasks::{Env, LaneResults, VecEnv};
+    for task in Task::all_defaults() {
+        let task = task
+            .with_parameter_or_none("max_episode_steps", Some(40.0))
+            .unwrap_or(task);
+        let (n, width) = (5, task.obs_dim());
+        let mut batch = VecEnv::new(&task, 100..100 + n as u64);
+        let mut singles: Vec<Env> = (0..n).map(|i| Env::new(&task, 100 + i as u64)).collect();
+        let mut due = vec![false; n];
+        let mut single_due = vec![false; n];
+        let (mut obs, mut rewards) = (vec![0f32; n * width], vec![0f64; n]);
+        let (mut terminated, mut truncated) = (vec![false; n], vec![false; n]);
+        let mut rng = cartpole_rl::rng::seeded(9);
+        let mut resets = 0;
+        for _ in 0..600 {
+            let actions: Vec<usize> = (0..n)
+                .map(|_| cartpole_rl::rng::below(&mut rng, task.actions()))
+                .collect();
+            let out = LaneResults {
+                obs: &mut obs,
+                rewards: &mut rewards,
+                terminated: &mut terminated,
+                truncated: &mut truncated,
+            };
+            batch.step_autoreset(&actions, &mut due, out);
+            for (i, env) in singles.iter_mut().enumerate() {
+                let (reward, te, tr) = if single_due[i] {
+                    env.reset();
+                    resets += 1;
+                    (0.0, false, false)
+                } else {
+                    let r = env.step(actions[i]).unwrap();
+                    (r.reward, r.terminated, r.truncated)
+                };
+                single_due[i] = te || tr;
+                assert_eq!(rewards[i].to_bits(), reward.to_bits(), "{}", task.name());
+                assert_eq!((terminated[i], truncated[i]), (te, tr), "{}", task.name());
+                assert_eq!(due[i], single_due[i]);
+                let row: Vec<u32> = obs[i * width..(i + 1) * width]
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .collect();
+                let want: Vec<u32> = env.observation().iter().map(|v| v.to_bits()).collect();
+                assert_eq!(row, want, "{} lane {i}", task.name());
+            }
+        }
+        assert!(resets > n, "{}: only {resets} resets", task.name());
+    }
+}

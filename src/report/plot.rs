@@ -876,6 +876,34 @@ pub fn episode_gif(
     }
 }
 
+/// One picture of a task's state, as [`episode_gif`] draws its frames: `(width, height,
+/// pixels)` with the pixels row-major RGB, 3 bytes each (a Gymnasium `rgb_array` frame).
+/// `step` of the step limit (or of `step` where there is none) fills the bottom bar.
+pub fn frame_rgb(
+    task: &Task,
+    state: &[f64],
+    step: usize,
+    caption: &str,
+) -> Result<(u32, u32, Vec<u8>), String> {
+    register_fonts();
+    let sketch = task.sketch(state);
+    let size = animation_size(sketch.view);
+    let limit = task.max_episode_steps().map_or(step.max(1), |l| l as usize);
+    let frame = Frame {
+        caption,
+        step,
+        limit,
+        push: None,
+    };
+    let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
+        draw_frame(&root, size, &sketch, &frame).map_err(|e| e.to_string())?;
+        root.present().map_err(|e| e.to_string())?;
+    }
+    Ok((size.0, size.1, rgb))
+}
+
 /// What one frame of [`episode_gif`] shows besides the sketch.
 struct Frame<'a> {
     caption: &'a str,
@@ -969,6 +997,30 @@ fn draw_frame<DB: DrawingBackend>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_rgb_frame_draws_the_state_of_every_task() {
+        for task in Task::all_defaults() {
+            let mut env = crate::tasks::Env::new(&task, 3);
+            let (w, h, first) = frame_rgb(&task, &env.state(), 0, task.name()).unwrap();
+            assert_eq!(first.len(), w as usize * h as usize * 3);
+            assert!(
+                first.iter().any(|&b| b < 100),
+                "{} draws nothing",
+                task.name()
+            );
+            for _ in 0..5 {
+                env.step(0).unwrap();
+            }
+            let (_, _, later) = frame_rgb(&task, &env.state(), 5, task.name()).unwrap();
+            assert_ne!(
+                first,
+                later,
+                "{}'s frame does not follow its state",
+                task.name()
+            );
+        }
+    }
 
     #[test]
     fn the_band_follows_the_runs_still_training() {

@@ -80,6 +80,29 @@ pub fn seeded(seed: u64) -> Rng {
     Rng::new(state, stream)
 }
 
+/// The generator's state as NumPy's `PCG64.state` names it: `(state, inc)`.
+pub fn pcg_state(rng: &Rng) -> (u128, u128) {
+    #[derive(serde::Deserialize)]
+    struct Fields {
+        state: u128,
+        increment: u128,
+    }
+    // `rand_pcg` keeps its fields private but serialises them; the round trip is exact.
+    let text = serde_json::to_string(rng).expect("a PCG state always serialises");
+    let f: Fields = serde_json::from_str(&text).expect("a PCG state always reads back");
+    (f.state, f.increment)
+}
+
+/// The generator NumPy's `PCG64` with `state = {"state": state, "inc": inc}` is; `None` if
+/// `inc` is even (NumPy's increments are always odd).
+pub fn from_pcg_state(state: u128, inc: u128) -> Option<Rng> {
+    if inc.is_multiple_of(2) {
+        return None;
+    }
+    let text = format!(r#"{{"state":{state},"increment":{inc}}}"#);
+    serde_json::from_str(&text).ok()
+}
+
 /// A uniform double in [0, 1) from the top 53 bits of one output, as NumPy's `next_double`.
 #[inline]
 pub fn next_double(rng: &mut Rng) -> f64 {
@@ -145,6 +168,22 @@ pub fn standard_normal(rng: &mut Rng) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    // NumPy 2.4.6: `g = np.random.default_rng(7); g.bit_generator.state`, then after `g.random()`.
+    #[test]
+    fn the_state_is_numpys_pcg64_state_and_restores() {
+        let mut rng = seeded(7);
+        let (state, inc) = pcg_state(&rng);
+        assert_eq!(state, 208745520555909116978795849195383758904);
+        assert_eq!(inc, 261136684632268670825940853076396136793);
+        let copy = from_pcg_state(state, inc).unwrap();
+        next_double(&mut rng);
+        assert_eq!(pcg_state(&rng).0, 202649823521392248019888743452465977457);
+        let mut copy = copy;
+        next_double(&mut copy);
+        assert_eq!(copy, rng);
+        assert!(from_pcg_state(state, inc - 1).is_none());
+    }
 
     // Values printed by NumPy 2.4.6: `np.random.default_rng(s).bit_generator.random_raw(3)`.
     #[test]

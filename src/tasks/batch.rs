@@ -8,6 +8,16 @@
 use super::{Dynamics, Status};
 use crate::rng::{self, Rng};
 
+/// Where [`Batch::step_autoreset`] writes each lane's results.
+#[derive(Debug)]
+pub struct LaneResults<'a> {
+    /// Row-major `[lanes, obs]` observations.
+    pub obs: &'a mut [f32],
+    pub rewards: &'a mut [f64],
+    pub terminated: &'a mut [bool],
+    pub truncated: &'a mut [bool],
+}
+
 /// A batch of independent environments sharing one parameter set.
 #[derive(Debug, Clone)]
 pub struct Batch<D: Dynamics> {
@@ -108,6 +118,45 @@ impl<D: Dynamics> Batch<D> {
         }
     }
 
+    /// One step with Gymnasium's next-step autoreset, writing every lane's results: a lane
+    /// marked in `autoreset` (its episode ended at the previous call) starts a new episode from
+    /// its generator instead of stepping, ignoring its action, and reports reward 0 and no end;
+    /// the others step. `autoreset` is then set for every lane whose episode just ended. `obs`
+    /// is row-major `[lanes, OBS]`.
+    ///
+    /// # Panics
+    /// If a slice does not have one entry (one row of `obs`) per lane, or an action does not
+    /// exist.
+    pub fn step_autoreset(&mut self, actions: &[usize], autoreset: &mut [bool], out: LaneResults) {
+        let n = self.len();
+        assert!(
+            autoreset.len() == n
+                && out.obs.len() == n * D::OBS
+                && out.rewards.len() == n
+                && out.terminated.len() == n
+                && out.truncated.len() == n,
+            "Batch::step_autoreset needs one result of each kind per lane"
+        );
+        // The lanes due for a reset have ended, so `step` leaves them as they are.
+        self.step(actions, None);
+        for (i, due) in autoreset.iter_mut().enumerate() {
+            if *due {
+                self.reset_lane(i);
+                out.rewards[i] = 0.0;
+                out.terminated[i] = false;
+                out.truncated[i] = false;
+                *due = false;
+            } else {
+                let status = self.status[i];
+                out.rewards[i] = self.rewards[i];
+                out.terminated[i] = status == Status::Terminated;
+                out.truncated[i] = status == Status::Truncated;
+                *due = status != Status::Running;
+            }
+            self.observe(i, &mut out.obs[i * D::OBS..(i + 1) * D::OBS]);
+        }
+    }
+
     /// Starts a new episode in every lane whose episode has ended; returns how many.
     pub fn reset_done(&mut self) -> usize {
         let mut count = 0;
@@ -124,6 +173,13 @@ impl<D: Dynamics> Batch<D> {
     pub fn reset_lane(&mut self, i: usize) {
         let state = self.params.start(&mut self.rngs[i]);
         self.set_state(i, state);
+    }
+
+    /// Starts a new episode in lane `i` from a generator seeded with `seed` (as
+    /// `reset(seed=seed)` does).
+    pub fn reseed_lane(&mut self, i: usize, seed: u64) {
+        self.rngs[i] = rng::seeded(seed);
+        self.reset_lane(i);
     }
 
     /// Starts lane `i` from an exact state.

@@ -54,6 +54,16 @@ impl<D: Dynamics> Episode<D> {
         self.status = Status::Running;
     }
 
+    /// The environment's generator (resets and any noise draw from it).
+    pub fn rng(&self) -> &Rng {
+        &self.rng
+    }
+
+    /// Replaces the environment's generator; the episode goes on from its state.
+    pub fn set_rng(&mut self, rng: Rng) {
+        self.rng = rng;
+    }
+
     /// The parameters.
     pub fn params(&self) -> &D {
         &self.params

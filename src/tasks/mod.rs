@@ -24,7 +24,7 @@ pub mod mountain_car;
 pub mod pymath;
 pub mod swingup;
 
-pub use batch::Batch;
+pub use batch::{Batch, LaneResults};
 pub use episode::Episode;
 
 use serde::de::DeserializeOwned;
@@ -370,7 +370,8 @@ pub enum TaskError {
     BadValue {
         task: &'static str,
         name: String,
-        value: f64,
+        /// The value as given (`absent` for none).
+        value: String,
         reason: String,
     },
     #[error("task {task}: {source}")]
@@ -488,6 +489,16 @@ impl Task {
 
     /// The task with parameter `name` set to `value`, checked.
     pub fn with_parameter(&self, name: &str, value: f64) -> Result<Task, TaskError> {
+        self.with_parameter_or_none(name, Some(value))
+    }
+
+    /// [`Task::with_parameter`], where `None` removes an optional parameter (a step limit that
+    /// may be absent: `max_episode_steps = None` never truncates).
+    pub fn with_parameter_or_none(
+        &self,
+        name: &str,
+        value: Option<f64>,
+    ) -> Result<Task, TaskError> {
         let task = self.name();
         let mut map = match serde_json::to_value(self) {
             Ok(serde_json::Value::Object(m)) => m,
@@ -505,8 +516,18 @@ impl Task {
         let bad = |reason: String| TaskError::BadValue {
             task,
             name: name.to_string(),
-            value,
+            value: value.map_or("absent".to_string(), |v| v.to_string()),
             reason,
+        };
+        let Some(value) = value else {
+            if !map[name].is_u64() && !map[name].is_null() {
+                return Err(bad("only a step limit can be absent".into()));
+            }
+            map.insert(name.to_string(), serde_json::Value::Null);
+            let changed: Task = serde_json::from_value(serde_json::Value::Object(map))
+                .map_err(|_| bad("this step limit cannot be absent; give a number".into()))?;
+            changed.validate()?;
+            return Ok(changed);
         };
         // Step limits are the integer parameters (an absent limit is null); they take whole numbers.
         let number = if map[name].is_u64() || map[name].is_null() {
@@ -659,6 +680,16 @@ impl Env {
     pub fn steps(&self) -> u32 {
         each_variant!(Env, self, e => e.steps())
     }
+
+    /// The environment's generator.
+    pub fn rng(&self) -> &Rng {
+        each_variant!(Env, self, e => e.rng())
+    }
+
+    /// Replaces the environment's generator.
+    pub fn set_rng(&mut self, rng: Rng) {
+        each_variant!(Env, self, e => e.set_rng(rng))
+    }
 }
 
 /// Many environments of one task, stepped together.
@@ -701,9 +732,24 @@ impl VecEnv {
         each_variant!(VecEnv, self, b => b.step(actions, Some(pushes)))
     }
 
+    /// One step with Gymnasium's next-step autoreset ([`Batch::step_autoreset`]).
+    pub fn step_autoreset(&mut self, actions: &[usize], autoreset: &mut [bool], out: LaneResults) {
+        each_variant!(VecEnv, self, b => b.step_autoreset(actions, autoreset, out))
+    }
+
     /// Starts a new episode in every finished lane; returns how many.
     pub fn reset_done(&mut self) -> usize {
         each_variant!(VecEnv, self, b => b.reset_done())
+    }
+
+    /// Starts a new episode in lane `i` from its own generator.
+    pub fn reset_lane(&mut self, i: usize) {
+        each_variant!(VecEnv, self, b => b.reset_lane(i))
+    }
+
+    /// Starts a new episode in lane `i` from a generator seeded with `seed`.
+    pub fn reseed_lane(&mut self, i: usize, seed: u64) {
+        each_variant!(VecEnv, self, b => b.reseed_lane(i, seed))
     }
 
     /// Lane `i`'s observed values in `f64`, before the `f32` cast.
@@ -789,5 +835,38 @@ impl std::ops::DerefMut for Obs {
     #[inline]
     fn deref_mut(&mut self) -> &mut [f32] {
         &mut self.values[..self.len]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_step_limit_can_be_removed_and_other_parameters_cannot() {
+        let cartpole = Task::named("cartpole").unwrap();
+        let unlimited = cartpole
+            .with_parameter_or_none("max_episode_steps", None)
+            .unwrap();
+        assert_eq!(unlimited.max_episode_steps(), None);
+        assert_eq!(
+            unlimited
+                .with_parameter("max_episode_steps", 7.0)
+                .unwrap()
+                .max_episode_steps(),
+            Some(7)
+        );
+        let err = cartpole
+            .with_parameter_or_none("gravity", None)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("only a step limit can be absent"), "{err}");
+        // The swing-up's limit is its own parameter and always present.
+        let swingup = Task::named("cartpole-swingup").unwrap();
+        let err = swingup
+            .with_parameter_or_none("time_limit", None)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("cannot be absent"), "{err}");
     }
 }

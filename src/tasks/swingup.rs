@@ -114,6 +114,15 @@ impl Params {
     fn total_m(&self) -> f64 {
         self.cart_mass + self.pole_mass
     }
+
+    /// The force of the package's continuous action `act` (already clipped to [-1, 1] and cast
+    /// to float32, as the package does): `act * force_mag` in float32, then widened. Action
+    /// index `i` is `act = i - 1`; the Python binding's continuous action space steps with
+    /// action 1 (no force) and this force as the push, which adds it to an exact zero.
+    #[inline]
+    pub fn force(&self, act: f32) -> f64 {
+        f64::from(act * self.force_mag as f32)
+    }
 }
 
 impl Dynamics for Params {
@@ -182,8 +191,7 @@ impl Dynamics for Params {
     #[inline]
     fn step(&self, state: &State, action: usize, push: f64, _: &mut Rng) -> State {
         let [x, x_dot, theta, theta_dot] = *state;
-        let act = action as f32 - 1.0;
-        let force = f64::from(act * self.force_mag as f32) + push;
+        let force = self.force(action as f32 - 1.0) + push;
         let (m_p, g, b, l) = (
             self.pole_mass,
             self.gravity,
