@@ -1,0 +1,59 @@
+"""cartpole-rl for Python: the classic-control tasks exact to their references, a fast vector
+env, and the project's trained policies.
+
+Importing the package registers a Gymnasium id for every task::
+
+    import gymnasium as gym
+    import cartpole_rl
+
+    env = gym.make("cartpole_rl/CartPole-v1")
+    envs = gym.make_vec("cartpole_rl/CartPole-v1", num_envs=4096)
+    policy = cartpole_rl.load_policy("models/dqn-cartpole-v1")
+
+The ids are those of `cartpole_rl.TASKS`: ``cartpole_rl/CartPole-v1``,
+``cartpole_rl/Acrobot-v1``, ``cartpole_rl/MountainCar-v0``, ``cartpole_rl/CartPoleSwingUp-v0``
+(the reference's continuous force) and ``cartpole_rl/CartPoleSwingUpDiscrete-v0`` (the three
+forces the project's learners use).
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from . import _core
+from .envs import TASKS, CartPoleRLEnv, CartPoleRLVectorEnv, TaskSpec
+from .policy import Policy, load_policy
+
+__all__ = [
+    "TASKS",
+    "TaskSpec",
+    "CartPoleRLEnv",
+    "CartPoleRLVectorEnv",
+    "Policy",
+    "load_policy",
+    "tasks",
+]
+
+__version__ = "0.1.0"
+
+
+def tasks() -> list[dict]:
+    """The Rust core's tasks: name, reference, observation and action names, limits."""
+    return _core.tasks()
+
+
+def _register() -> None:
+    for spec in TASKS.values():
+        if spec.env_id in registry:
+            continue
+        register(
+            id=spec.env_id,
+            entry_point="cartpole_rl.envs:CartPoleRLEnv",
+            vector_entry_point="cartpole_rl.envs:CartPoleRLVectorEnv",
+            max_episode_steps=spec.max_episode_steps,
+            reward_threshold=spec.reward_threshold,
+            kwargs={"task": spec.task, "continuous": spec.continuous},
+        )
+
+
+_register()

@@ -1,0 +1,58 @@
+"""The project's saved models as Python callables."""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any
+
+import numpy as np
+
+from . import _core
+
+__all__ = ["Policy", "load_policy"]
+
+
+class Policy:
+    """A saved model's greedy policy: observations in, action indices out.
+
+    Called with one observation (shape ``(obs_dim,)``) it returns one ``int``; with a batch
+    (shape ``(n, obs_dim)``) an ``int64`` array of ``n`` actions. Observations are cast to
+    float32, as the tasks return them. The actions are those ``cartpole evaluate`` takes: the
+    same Rust code chooses them.
+    """
+
+    def __init__(self, core: Any, path: str):
+        self._core = core
+        self.path = path
+        #: The task's ``--env`` name (``cartpole``, ``acrobot``, ...).
+        self.task: str = core.task
+        #: ``"Q-table"`` or ``"DQN"``.
+        self.kind: str = core.kind
+        self.obs_dim: int = core.obs_dim
+        self.actions: int = core.actions
+        #: The task's parameters the model was trained with.
+        self.parameters: dict = json.loads(core.parameters)
+
+    def __call__(self, observations) -> Any:
+        obs = np.ascontiguousarray(observations, dtype=np.float32)
+        if obs.ndim == 1:
+            return int(self._core.act(obs.reshape(1, -1))[0])
+        if obs.ndim != 2:
+            raise ValueError(
+                f"observations have shape (obs_dim,) or (n, obs_dim) with obs_dim {self.obs_dim}, not {obs.shape}"
+            )
+        return self._core.act(obs)
+
+    def __repr__(self) -> str:
+        return f"Policy({self.kind} on {self.task}, from {self.path!r})"
+
+
+def load_policy(path: str | os.PathLike) -> Policy:
+    """Loads a Q-table file or a DQN checkpoint (its folder or metadata file) as a policy.
+
+    Raises ``FileNotFoundError`` if nothing is at ``path`` and ``ValueError`` with the reason if
+    what is there is not a sound model.
+    """
+    path = os.fspath(path)
+    return Policy(_core.load_policy(path), path)

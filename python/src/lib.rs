@@ -1,0 +1,610 @@
+//! `cartpole_rl._core`: the project's tasks, batched tasks and saved policies for Python.
+//!
+//! This is the Rust half of the `cartpole_rl` Python package; the Python half
+//! (`python/cartpole_rl/`) wraps these classes in Gymnasium's `Env` and `VectorEnv` and
+//! registers the ids. Everything here runs the main crate's own code: the tasks are
+//! `cartpole_rl::tasks`, the policies `cartpole_rl::learners::load_model`. Misuse from Python
+//! (an unknown task or parameter, an action out of range, a step before reset or after the end,
+//! a damaged model) raises an exception with the reason; nothing here panics on input.
+
+use std::hash::{BuildHasher, Hasher};
+use std::path::PathBuf;
+
+use cartpole_rl::learners::{LoadedModel, load_model};
+use cartpole_rl::report::{plot, render};
+use cartpole_rl::rng;
+use cartpole_rl::tasks::{self, Task};
+use numpy::ndarray::Array3;
+use numpy::{
+    IntoPyArray, PyArray1, PyArray3, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1,
+    PyReadwriteArray2, PyUntypedArrayMethods,
+};
+use pyo3::exceptions::{PyFileNotFoundError, PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// A task by name with parameters changed from a dict (`None` removes a step limit).
+fn task_from(name: &str, params: Option<&Bound<'_, PyDict>>) -> PyResult<Task> {
+    let mut task = Task::named(name).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    if let Some(params) = params {
+        for (key, value) in params.iter() {
+            let key: String = key.extract().map_err(|_| {
+                PyValueError::new_err(format!("parameter names are strings, not {key}"))
+            })?;
+            let value: Option<f64> = if value.is_none() {
+                None
+            } else {
+                Some(value.extract().map_err(|_| {
+                    PyValueError::new_err(format!(
+                        "parameter `{key}` of {name} must be a number (or None for no step limit), not {value}"
+                    ))
+                })?)
+            };
+            task = task
+                .with_parameter_or_none(&key, value)
+                .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        }
+    }
+    Ok(task)
+}
+
+/// A seed from the process's hashing entropy, for `reset(seed=None)` before any seed was given
+/// (Gymnasium then seeds from the operating system's entropy too).
+fn fresh_seed() -> u64 {
+    let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+    h.write_u128(
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos()),
+    );
+    h.finish()
+}
+
+/// The task's parameters as JSON text (every parameter, with `task` naming it).
+#[pyfunction]
+#[pyo3(signature = (name, params=None))]
+fn task_parameters(name: &str, params: Option<&Bound<'_, PyDict>>) -> PyResult<String> {
+    let task = task_from(name, params)?;
+    serde_json::to_string(&task).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+/// The tasks: one dict each with its name, reference, observation width and names, actions,
+/// reward threshold, step limit and seconds per step.
+#[pyfunction]
+#[pyo3(name = "tasks")]
+fn task_list(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
+    Task::all_defaults()
+        .iter()
+        .map(|t| {
+            let d = PyDict::new(py);
+            d.set_item("name", t.name())?;
+            d.set_item("reference", t.reference())?;
+            d.set_item("obs_dim", t.obs_dim())?;
+            d.set_item("obs_names", t.obs_names().to_vec())?;
+            d.set_item("actions", t.actions())?;
+            d.set_item("action_names", t.action_names().to_vec())?;
+            d.set_item("reward_threshold", t.reward_threshold())?;
+            d.set_item("max_episode_steps", t.max_episode_steps())?;
+            d.set_item("seconds_per_step", t.seconds_per_step())?;
+            Ok(d)
+        })
+        .collect()
+}
+
+fn reset_needed(what: &str) -> PyErr {
+    PyRuntimeError::new_err(format!("{what} called before reset; call reset first"))
+}
+
+fn action_error(action: i64, task: &Task) -> PyErr {
+    PyValueError::new_err(format!(
+        "action {action} does not exist in {}; its actions are 0 to {} ({})",
+        task.name(),
+        task.actions() - 1,
+        task.action_names().join(", ")
+    ))
+}
+
+fn check_action(action: i64, task: &Task) -> PyResult<usize> {
+    usize::try_from(action)
+        .ok()
+        .filter(|&a| a < task.actions())
+        .ok_or_else(|| action_error(action, task))
+}
+
+/// One environment of a task, as the reference steps it.
+#[pyclass(module = "cartpole_rl._core")]
+struct Env {
+    env: tasks::Env,
+    task: Task,
+    /// An episode has started (a step is allowed once it has).
+    started: bool,
+    /// The generator was seeded or set (a reset without a seed draws from it).
+    seeded: bool,
+}
+
+impl Env {
+    fn observation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        PyArray1::from_slice(py, &self.env.observation())
+    }
+
+    fn finish<'py>(
+        &self,
+        py: Python<'py>,
+        step: Result<tasks::StepResult, tasks::EnvError>,
+    ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool)> {
+        let r = step.map_err(|e| match e {
+            tasks::EnvError::EpisodeOver { .. } => PyRuntimeError::new_err(e.to_string()),
+            tasks::EnvError::Action { .. } => PyValueError::new_err(e.to_string()),
+        })?;
+        Ok((self.observation(py), r.reward, r.terminated, r.truncated))
+    }
+}
+
+#[pymethods]
+impl Env {
+    #[new]
+    #[pyo3(signature = (task, params=None))]
+    fn new(task: &str, params: Option<&Bound<'_, PyDict>>) -> PyResult<Env> {
+        let task = task_from(task, params)?;
+        Ok(Env {
+            env: tasks::Env::new(&task, 0),
+            task,
+            started: false,
+            seeded: false,
+        })
+    }
+
+    /// Starts an episode: from a generator seeded with `seed` (as the reference's
+    /// `reset(seed=seed)`), or from the environment's own generator; returns the observation.
+    #[pyo3(signature = (seed=None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> Bound<'py, PyArray1<f32>> {
+        match seed {
+            Some(seed) => self.env = tasks::Env::new(&self.task, seed),
+            None if !self.seeded => self.env = tasks::Env::new(&self.task, fresh_seed()),
+            None => self.env.reset(),
+        }
+        self.started = true;
+        self.seeded = true;
+        self.observation(py)
+    }
+
+    /// Takes action index `action`: `(observation, reward, terminated, truncated)`.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: i64,
+    ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool)> {
+        if !self.started {
+            return Err(reset_needed("step"));
+        }
+        let action = check_action(action, &self.task)?;
+        let result = self.env.step(action);
+        self.finish(py, result)
+    }
+
+    /// The swing-up's continuous action in [-1, 1], as its reference takes it (cast to float32,
+    /// times `force_mag` in float32).
+    fn step_continuous<'py>(
+        &mut self,
+        py: Python<'py>,
+        action: f64,
+    ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool)> {
+        if !self.started {
+            return Err(reset_needed("step"));
+        }
+        if !(-1.0..=1.0).contains(&action) {
+            return Err(PyValueError::new_err(format!(
+                "action {action} is outside the action space [-1, 1]"
+            )));
+        }
+        let tasks::Env::CartPoleSwingUp(episode) = &mut self.env else {
+            return Err(PyValueError::new_err(format!(
+                "{} has discrete actions; only cartpole-swingup takes a continuous one",
+                self.task.name()
+            )));
+        };
+        // Action 1 applies no force (0 * force_mag in float32, exactly 0), so the push is the
+        // whole force.
+        let force = episode.params().force(action as f32);
+        let result = episode.step(1, force);
+        self.finish(py, result)
+    }
+
+    /// The exact state, as the reference's `env.unwrapped.state` holds it (float64).
+    #[getter]
+    fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_vec(py, self.env.state())
+    }
+
+    /// Steps in the current episode.
+    #[getter]
+    fn steps(&self) -> u32 {
+        self.env.steps()
+    }
+
+    /// The task's name.
+    #[getter]
+    fn task(&self) -> &'static str {
+        self.task.name()
+    }
+
+    /// Every parameter as JSON text.
+    #[getter]
+    fn parameters(&self) -> PyResult<String> {
+        serde_json::to_string(&self.task).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    }
+
+    /// The generator as NumPy's `PCG64` state names it: `(state, inc)`.
+    fn rng_state(&self) -> (u128, u128) {
+        rng::pcg_state(self.env.rng())
+    }
+
+    /// Replaces the generator with NumPy's `PCG64` in state `(state, inc)`.
+    fn set_rng_state(&mut self, state: u128, inc: u128) -> PyResult<()> {
+        let rng = rng::from_pcg_state(state, inc).ok_or_else(|| {
+            PyValueError::new_err(format!("{inc} is not a PCG64 increment (they are odd)"))
+        })?;
+        self.env.set_rng(rng);
+        self.seeded = true;
+        Ok(())
+    }
+
+    /// The state drawn as an RGB image, `[height, width, 3]` bytes.
+    fn render_rgb<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        let caption = self.task.reference();
+        let (w, h, rgb) = plot::frame_rgb(
+            &self.task,
+            &self.env.state(),
+            self.env.steps() as usize,
+            caption,
+        )
+        .map_err(PyRuntimeError::new_err)?;
+        let image = Array3::from_shape_vec((h as usize, w as usize, 3), rgb)
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        Ok(image.into_pyarray(py))
+    }
+
+    /// The state drawn in text, as `cartpole evaluate --render` draws it.
+    fn render_text(&self) -> String {
+        render::frame(
+            &self.task.sketch(&self.env.state()),
+            self.env.steps(),
+            self.task.max_episode_steps(),
+            0.0,
+        )
+    }
+}
+
+/// Lanes per part at least: below this, a thread's share is not worth handing over.
+const MIN_PART: usize = 8192;
+
+/// Many lanes of one task, with Gymnasium's next-step autoreset: a lane whose episode ended
+/// is reset by the following `step`, which ignores its action and reports reward 0 and no end.
+///
+/// The lanes are split into contiguous parts, one per thread of the pool (at most one per
+/// [`MIN_PART`] lanes), stepped in parallel. Lanes share nothing, so the results do not depend
+/// on the split.
+#[pyclass(module = "cartpole_rl._core")]
+struct VecEnv {
+    parts: Vec<tasks::VecEnv>,
+    /// Lanes of every part but the last (which may have fewer).
+    part_len: usize,
+    lanes: usize,
+    task: Task,
+    started: bool,
+    /// Lanes to reset at the next step.
+    autoreset: Vec<bool>,
+    /// Scratch: the actions as indices.
+    actions: Vec<usize>,
+}
+
+impl VecEnv {
+    /// The part holding lane `i`, and the lane's index in it.
+    fn lane(&mut self, i: usize) -> (&mut tasks::VecEnv, usize) {
+        (&mut self.parts[i / self.part_len], i % self.part_len)
+    }
+
+    fn check_lane(&self, i: usize) -> PyResult<()> {
+        if i >= self.lanes {
+            return Err(PyValueError::new_err(format!(
+                "lane {i} does not exist; there are {}",
+                self.lanes
+            )));
+        }
+        Ok(())
+    }
+}
+
+fn contiguous<T>(slice: Result<T, numpy::AsSliceError>, what: &str) -> PyResult<T> {
+    slice.map_err(|_| PyValueError::new_err(format!("{what} must be a C-contiguous array")))
+}
+
+#[pymethods]
+impl VecEnv {
+    #[new]
+    #[pyo3(signature = (task, num_envs, params=None, threads=None))]
+    fn new(
+        task: &str,
+        num_envs: usize,
+        params: Option<&Bound<'_, PyDict>>,
+        threads: Option<usize>,
+    ) -> PyResult<VecEnv> {
+        if num_envs == 0 {
+            return Err(PyValueError::new_err("num_envs must be at least 1"));
+        }
+        if threads == Some(0) {
+            return Err(PyValueError::new_err("threads must be at least 1"));
+        }
+        let task = task_from(task, params)?;
+        let threads = threads.unwrap_or_else(rayon::current_num_threads);
+        let parts = threads.min(num_envs.div_ceil(MIN_PART)).max(1);
+        let part_len = num_envs.div_ceil(parts);
+        let parts = (0..num_envs)
+            .step_by(part_len)
+            .map(|first| {
+                let last = (first + part_len).min(num_envs);
+                tasks::VecEnv::new(&task, first as u64..last as u64)
+            })
+            .collect();
+        Ok(VecEnv {
+            parts,
+            part_len,
+            lanes: num_envs,
+            task,
+            started: false,
+            autoreset: vec![false; num_envs],
+            actions: vec![0; num_envs],
+        })
+    }
+
+    /// Resets lanes: lane `i` from a generator seeded with `seeds[i]`, or from its own
+    /// generator where that is `None` (a fresh seed if it never had one). With `mask`, only the
+    /// lanes it selects. Writes their observations into `obs` (`[num_envs, obs_dim]`).
+    #[pyo3(signature = (seeds, obs, mask=None))]
+    fn reset(
+        &mut self,
+        seeds: Vec<Option<u64>>,
+        mut obs: PyReadwriteArray2<'_, f32>,
+        mask: Option<Vec<bool>>,
+    ) -> PyResult<()> {
+        let n = self.lanes;
+        if seeds.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "{} seeds for {n} lanes; give one per lane",
+                seeds.len()
+            )));
+        }
+        if mask.as_ref().is_some_and(|m| m.len() != n) {
+            return Err(PyValueError::new_err(format!(
+                "the reset mask needs {n} values"
+            )));
+        }
+        let width = self.task.obs_dim();
+        if obs.shape() != [n, width] {
+            return Err(PyValueError::new_err(format!(
+                "the observation buffer must have shape ({n}, {width})"
+            )));
+        }
+        if !self.started && mask.is_some() {
+            return Err(reset_needed("a masked reset"));
+        }
+        let out = contiguous(obs.as_slice_mut(), "the observation buffer")?;
+        let started = self.started;
+        for i in 0..n {
+            if mask.as_ref().is_some_and(|m| !m[i]) {
+                continue;
+            }
+            let (part, k) = self.lane(i);
+            match seeds[i] {
+                Some(seed) => part.reseed_lane(k, seed),
+                None if !started => part.reseed_lane(k, fresh_seed()),
+                None => part.reset_lane(k),
+            }
+            part.observe(k, &mut out[i * width..(i + 1) * width]);
+            self.autoreset[i] = false;
+        }
+        self.started = true;
+        Ok(())
+    }
+
+    /// Steps every lane with its action (lanes due for an autoreset are reset instead) and
+    /// writes the observations, rewards and end flags into the given arrays.
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        actions: PyReadonlyArray1<'_, i64>,
+        mut obs: PyReadwriteArray2<'_, f32>,
+        mut rewards: PyReadwriteArray1<'_, f64>,
+        mut terminated: PyReadwriteArray1<'_, bool>,
+        mut truncated: PyReadwriteArray1<'_, bool>,
+    ) -> PyResult<()> {
+        if !self.started {
+            return Err(reset_needed("step"));
+        }
+        let n = self.lanes;
+        let width = self.task.obs_dim();
+        let actions = contiguous(actions.as_slice(), "the actions")?;
+        if actions.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "{} actions for {n} lanes; give one per lane",
+                actions.len()
+            )));
+        }
+        if obs.shape() != [n, width] {
+            return Err(PyValueError::new_err(format!(
+                "the observation buffer must have shape ({n}, {width})"
+            )));
+        }
+        let count = self.task.actions() as u64;
+        if let Some(i) = actions.iter().position(|&a| a as u64 >= count) {
+            let e = action_error(actions[i], &self.task);
+            return Err(PyValueError::new_err(format!("lane {i}: {}", e.value(py))));
+        }
+        for (to, &a) in self.actions.iter_mut().zip(actions) {
+            *to = a as usize;
+        }
+        let obs = contiguous(obs.as_slice_mut(), "the observation buffer")?;
+        let rewards = contiguous(rewards.as_slice_mut(), "the rewards")?;
+        let terminated = contiguous(terminated.as_slice_mut(), "the terminated flags")?;
+        let truncated = contiguous(truncated.as_slice_mut(), "the truncated flags")?;
+        if rewards.len() != n || terminated.len() != n || truncated.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "rewards and flags need {n} values each"
+            )));
+        }
+        let len = self.part_len;
+        py.detach(|| {
+            use rayon::prelude::*;
+            self.parts
+                .par_iter_mut()
+                .zip(self.actions.par_chunks(len))
+                .zip(self.autoreset.par_chunks_mut(len))
+                .zip(obs.par_chunks_mut(len * width))
+                .zip(rewards.par_chunks_mut(len))
+                .zip(terminated.par_chunks_mut(len))
+                .zip(truncated.par_chunks_mut(len))
+                .for_each(
+                    |((((((part, actions), due), obs), rewards), terminated), truncated)| {
+                        let out = tasks::LaneResults {
+                            obs,
+                            rewards,
+                            terminated,
+                            truncated,
+                        };
+                        part.step_autoreset(actions, due, out);
+                    },
+                );
+        });
+        Ok(())
+    }
+
+    /// Lane `i`'s exact state (float64).
+    fn state<'py>(&mut self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        self.check_lane(i)?;
+        let (part, k) = self.lane(i);
+        Ok(PyArray1::from_vec(py, part.state(k)))
+    }
+
+    /// The number of lanes.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.lanes
+    }
+
+    /// How many parts the lanes are stepped in (in parallel).
+    #[getter]
+    fn parts(&self) -> usize {
+        self.parts.len()
+    }
+
+    /// The task's name.
+    #[getter]
+    fn task(&self) -> &'static str {
+        self.task.name()
+    }
+
+    /// Every parameter as JSON text.
+    #[getter]
+    fn parameters(&self) -> PyResult<String> {
+        serde_json::to_string(&self.task).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    }
+}
+
+/// A saved model's greedy policy, run by the project's own code.
+#[pyclass(module = "cartpole_rl._core", unsendable)]
+struct Policy {
+    model: LoadedModel,
+    actions: Vec<usize>,
+}
+
+#[pymethods]
+impl Policy {
+    /// The greedy actions of a batch of observations (`[n, obs_dim]`, float32).
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        observations: PyReadonlyArray2<'_, f32>,
+    ) -> PyResult<Bound<'py, PyArray1<i64>>> {
+        let width = self.model.task.obs_dim();
+        let [n, w] = observations.shape() else {
+            unreachable!("a two-dimensional array has two lengths")
+        };
+        if *w != width {
+            return Err(PyValueError::new_err(format!(
+                "observations of {} have {width} values, not {w}; pass an array of shape (n, {width})",
+                self.model.task.name()
+            )));
+        }
+        let obs = contiguous(observations.as_slice(), "the observations")?;
+        if let Some(bad) = obs.iter().position(|v| !v.is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "observation {} holds {}; observations must be finite",
+                bad / width,
+                obs[bad]
+            )));
+        }
+        self.actions.resize(*n, 0);
+        self.model.policy.act_batch(obs, &mut self.actions);
+        Ok(PyArray1::from_iter(
+            py,
+            self.actions.iter().map(|&a| a as i64),
+        ))
+    }
+
+    /// The task the model was trained on (its `--env` name).
+    #[getter]
+    fn task(&self) -> &'static str {
+        self.model.task.name()
+    }
+
+    /// The task's parameters as JSON text.
+    #[getter]
+    fn parameters(&self) -> PyResult<String> {
+        serde_json::to_string(&self.model.task).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    }
+
+    /// `"Q-table"` or `"DQN"`.
+    #[getter]
+    fn kind(&self) -> &'static str {
+        self.model.kind.name()
+    }
+
+    /// Observation width.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.model.task.obs_dim()
+    }
+
+    /// Number of actions.
+    #[getter]
+    fn actions(&self) -> usize {
+        self.model.task.actions()
+    }
+}
+
+/// Loads a Q-table file or a DQN checkpoint (its folder or metadata file).
+#[pyfunction]
+fn load_policy(path: PathBuf) -> PyResult<Policy> {
+    if !path.exists() {
+        return Err(PyFileNotFoundError::new_err(format!(
+            "no model at {}: give a Q-table file or a DQN checkpoint folder",
+            path.display()
+        )));
+    }
+    let model = load_model(&path).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok(Policy {
+        model,
+        actions: Vec::new(),
+    })
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Env>()?;
+    m.add_class::<VecEnv>()?;
+    m.add_class::<Policy>()?;
+    m.add_function(wrap_pyfunction!(task_list, m)?)?;
+    m.add_function(wrap_pyfunction!(task_parameters, m)?)?;
+    m.add_function(wrap_pyfunction!(load_policy, m)?)?;
+    Ok(())
+}

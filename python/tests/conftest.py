@@ -1,0 +1,46 @@
+"""Shared pieces of the package's tests: the reference environments and the project's files."""
+
+from __future__ import annotations
+
+import os
+import pathlib
+
+import gymnasium as gym
+import gymnasium_cartpole_swingup  # noqa: F401  (registers CartPoleSwingUp-v0)
+import numpy as np
+import pytest
+
+import cartpole_rl
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
+
+#: Every id of ours with the reference id it must match.
+IDS = [(spec.env_id, spec.reference_id) for spec in cartpole_rl.TASKS.values()]
+
+
+class DiscreteSwingUp(gym.ActionWrapper):
+    """The reference swing-up stepped with the project's three forces: index a is a - 1."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.action_space = gym.spaces.Discrete(3)
+
+    def action(self, action):
+        return np.array([float(action) - 1.0], dtype=np.float32)
+
+
+def make_reference(env_id: str, **kwargs):
+    """The reference environment for one of our ids, as gymnasium.make builds it."""
+    spec = cartpole_rl.TASKS[env_id]
+    env = gym.make(spec.reference_id, **kwargs)
+    if spec.task == "cartpole-swingup" and not spec.continuous:
+        env = DiscreteSwingUp(env)
+    return env
+
+
+@pytest.fixture(scope="session")
+def cartpole_bin() -> pathlib.Path:
+    """The `cartpole` binary: $CARTPOLE_BIN, else the release build of this checkout."""
+    path = pathlib.Path(os.environ.get("CARTPOLE_BIN", REPO / "target" / "release" / "cartpole"))
+    assert path.is_file(), f"no cartpole binary at {path}: run `cargo build --release` first or set CARTPOLE_BIN"
+    return path

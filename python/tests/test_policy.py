@@ -1,0 +1,94 @@
+"""Saved models loaded with load_policy act as `cartpole evaluate` acts, and damaged ones raise."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import cartpole_rl
+from conftest import REPO
+
+MODELS = ["q-table.json", "dqn-cartpole-v1", "dqn-acrobot-v1", "dqn-mountain-car-v0", "dqn-cartpole-swingup-v0"]
+
+
+def env_id_of(task: str) -> str:
+    return next(s.env_id for s in cartpole_rl.TASKS.values() if s.task == task and not s.continuous)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_a_loaded_policy_plays_the_episodes_cartpole_evaluate_plays(model, cartpole_bin):
+    path = REPO / "models" / model
+    policy = cartpole_rl.load_policy(path)
+    episodes, seed = 12, 1000
+    out = subprocess.run(
+        [cartpole_bin, "evaluate", "--model", path, "--episodes", str(episodes), "--seed", str(seed), "--json"],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    report = json.loads(out.stdout)
+    assert report["env"] == policy.task
+    env = gym.make(env_id_of(policy.task))
+    returns, lengths = [], []
+    for i in range(episodes):
+        # `cartpole evaluate` seeds episode i with seed + i.
+        obs, _ = env.reset(seed=seed + i)
+        total, steps, done = 0.0, 0, False
+        while not done:
+            action = policy(obs)
+            assert isinstance(action, int)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            total += reward
+            steps += 1
+            done = terminated or truncated
+        returns.append(total)
+        lengths.append(steps)
+    assert lengths == report["lengths"]
+    # The same actions give the same rewards; their sum is summed in the same order.
+    assert returns == report["returns"]
+
+
+def test_a_batch_of_observations_gives_one_action_each():
+    policy = cartpole_rl.load_policy(REPO / "models" / "dqn-cartpole-v1")
+    assert (policy.task, policy.kind, policy.obs_dim, policy.actions) == ("cartpole", "DQN", 4, 2)
+    obs = np.random.default_rng(0).uniform(-0.2, 0.2, size=(64, 4)).astype(np.float32)
+    batch = policy(obs)
+    assert batch.dtype == np.int64 and batch.shape == (64,)
+    assert list(batch) == [policy(o) for o in obs]
+    assert set(batch.tolist()) <= {0, 1}
+    # float64 observations are cast to float32, as the tasks return them
+    assert list(policy(obs.astype(np.float64))) == list(batch)
+
+
+def test_bad_observations_raise_with_the_reason():
+    policy = cartpole_rl.load_policy(REPO / "models" / "q-table.json")
+    with pytest.raises(ValueError, match="observations of cartpole have 4 values, not 3"):
+        policy(np.zeros((2, 3), dtype=np.float32))
+    with pytest.raises(ValueError, match="observation 1 holds NaN; observations must be finite"):
+        policy(np.array([[0, 0, 0, 0], [0, np.nan, 0, 0]], dtype=np.float32))
+    with pytest.raises(ValueError, match="shape"):
+        policy(np.zeros((2, 2, 4), dtype=np.float32))
+
+
+def test_damaged_or_missing_models_raise_with_the_reason(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no model at"):
+        cartpole_rl.load_policy(tmp_path / "nothing.json")
+    table = tmp_path / "table.json"
+    text = (REPO / "models" / "q-table.json").read_text()
+    table.write_text(text[: len(text) // 2])
+    with pytest.raises(ValueError, match="table.json"):
+        cartpole_rl.load_policy(table)
+    table.write_text('{"format": "something-else"}')
+    with pytest.raises(ValueError, match="something-else"):
+        cartpole_rl.load_policy(table)
+    folder = tmp_path / "dqn"
+    shutil.copytree(REPO / "models" / "dqn-cartpole-v1", folder)
+    weights = next(folder.glob("*.safetensors"))
+    weights.write_bytes(weights.read_bytes()[:100])
+    with pytest.raises(ValueError, match="safetensors"):
+        cartpole_rl.load_policy(folder)

@@ -1,0 +1,187 @@
+"""Trajectories of every task, single and vector, bit for bit against the references."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import cartpole_rl
+from conftest import IDS, DiscreteSwingUp, make_reference
+
+
+def state_of(env) -> np.ndarray:
+    return np.asarray(env.unwrapped.state, dtype=np.float64)
+
+
+def heuristic(env_id: str, obs: np.ndarray, rng: np.random.Generator):
+    """Actions that make long episodes: balance CartPole, swing MountainCar and Acrobot."""
+    spec = cartpole_rl.TASKS[env_id]
+    if spec.task == "cartpole":
+        return int(obs[2] + 0.5 * obs[3] > 0)
+    if spec.task == "mountain-car":
+        return 2 if obs[1] >= 0 else 0
+    if spec.task == "acrobot":
+        return 2 if obs[4] + obs[5] >= 0 else 0
+    # The swing-up: pump energy, and keep the cart near the middle.
+    u = float(np.clip(np.sign(obs[3] * np.cos(obs[2])) - obs[0] - obs[1], -1.0, 1.0))
+    if spec.continuous:
+        return np.array([u if rng.random() < 0.9 else rng.uniform(-1, 1)], dtype=np.float32)
+    return int(np.sign(u) + 1) if rng.random() < 0.9 else 1
+
+
+def random_action(env_id: str, env, rng: np.random.Generator):
+    if cartpole_rl.TASKS[env_id].continuous:
+        return rng.uniform(-1.0, 1.0, size=1).astype(np.float32)
+    return int(rng.integers(env.action_space.n))
+
+
+def assert_same_step(ours, ref, t):
+    (o1, r1, te1, tr1, i1), (o2, r2, te2, tr2, i2) = ours, ref
+    assert o1.dtype == o2.dtype and o1.shape == o2.shape, t
+    assert o1.tobytes() == o2.tobytes(), (t, o1, o2)
+    assert type(r1) is float and np.float64(r1).tobytes() == np.float64(r2).tobytes(), (t, r1, r2)
+    assert (te1, tr1) == (te2, tr2), (t, te1, tr1, te2, tr2)
+    assert i1 == i2 == {}
+
+
+def run_both(env_id, policy, seed, episodes, kwargs=None, max_steps=None):
+    kwargs = kwargs or {}
+    limit = {} if max_steps is None else {"max_episode_steps": max_steps}
+    ours = gym.make(env_id, **kwargs, **limit)
+    ref = make_reference(env_id, **limit)
+    if "torque_noise_max" in kwargs:
+        ref.unwrapped.torque_noise_max = kwargs["torque_noise_max"]
+    rng = np.random.default_rng(seed)
+    steps = 0
+    ends = set()
+    for episode in range(episodes):
+        # The first reset is seeded; the later ones draw from the environment's generator.
+        s = seed if episode == 0 else None
+        (o1, i1), (o2, i2) = ours.reset(seed=s), ref.reset(seed=s)
+        assert o1.tobytes() == o2.tobytes() and i1 == i2 == {}
+        assert state_of(ours).tobytes() == state_of(ref).tobytes()
+        assert ours.unwrapped.np_random.bit_generator.state == ref.unwrapped.np_random.bit_generator.state
+        obs = o1
+        while True:
+            action = policy(env_id, ours, obs, rng)
+            a, b = ours.step(action), ref.step(action)
+            assert_same_step(a, b, (episode, steps))
+            assert state_of(ours).tobytes() == state_of(ref).tobytes(), (episode, steps)
+            obs, steps = a[0], steps + 1
+            if a[2] or a[3]:
+                ends.add("terminated" if a[2] else "truncated")
+                break
+    assert ours.unwrapped.np_random.bit_generator.state == ref.unwrapped.np_random.bit_generator.state
+    return steps, ends
+
+
+@pytest.mark.parametrize("env_id,reference_id", IDS)
+def test_spaces_equal_the_references(env_id, reference_id):
+    ours, ref = gym.make(env_id), make_reference(env_id)
+    assert ours.observation_space == ref.observation_space
+    assert ours.action_space == ref.action_space
+    assert ours.spec.max_episode_steps == ref.spec.max_episode_steps
+    assert ours.spec.reward_threshold == ref.spec.reward_threshold
+
+
+@pytest.mark.parametrize("env_id,reference_id", IDS)
+@pytest.mark.parametrize("seed", [0, 7, 12345])
+def test_random_actions_match_the_reference(env_id, reference_id, seed):
+    steps, _ = run_both(env_id, lambda e, env, o, rng: random_action(e, env, rng), seed, 12)
+    assert steps > 100
+
+
+@pytest.mark.parametrize("env_id,reference_id", IDS)
+def test_long_episodes_match_the_reference(env_id, reference_id):
+    steps, ends = run_both(env_id, lambda e, env, o, rng: heuristic(e, o, rng), 3, 3)
+    # The heuristics last: CartPole and the swing-up reach their limit, the others their goal
+    # or the limit.
+    assert steps >= 3 * 100, steps
+    assert ends
+
+
+def test_short_time_limits_truncate_as_the_reference():
+    steps, ends = run_both("cartpole_rl/CartPole-v1", lambda e, env, o, rng: heuristic(e, o, rng), 1, 4, max_steps=17)
+    assert ends == {"truncated"} and steps == 4 * 17
+
+
+def test_acrobot_torque_noise_draws_from_the_same_generator():
+    run_both(
+        "cartpole_rl/Acrobot-v1",
+        lambda e, env, o, rng: random_action(e, env, rng),
+        5,
+        3,
+        kwargs={"torque_noise_max": 0.5},
+    )
+
+
+def test_a_generator_set_from_outside_is_the_one_the_task_draws_from():
+    ours, ref = gym.make("cartpole_rl/CartPole-v1"), gym.make("CartPole-v1")
+    ours.reset(seed=1)
+    ref.reset(seed=1)
+    ours.unwrapped.np_random = np.random.default_rng(99)
+    ref.unwrapped.np_random = np.random.default_rng(99)
+    assert ours.reset()[0].tobytes() == ref.reset()[0].tobytes()
+
+
+def reference_vector(env_id: str, n: int):
+    spec = cartpole_rl.TASKS[env_id]
+    if spec.task == "cartpole-swingup":
+        return gym.vector.SyncVectorEnv([lambda: DiscreteSwingUp(gym.make(spec.reference_id)) for _ in range(n)])
+    return gym.make_vec(spec.reference_id, num_envs=n, vectorization_mode="sync")
+
+
+VECTOR_IDS = [(i, r) for i, r in IDS if not cartpole_rl.TASKS[i].continuous]
+
+
+@pytest.mark.parametrize("env_id,reference_id", VECTOR_IDS)
+@pytest.mark.parametrize("copy", [True, False])
+def test_the_vector_env_matches_the_reference_sync_vector_env(env_id, reference_id, copy):
+    n = 6
+    ours = gym.make_vec(env_id, num_envs=n, copy=copy)
+    assert isinstance(ours, cartpole_rl.CartPoleRLVectorEnv)
+    ref = reference_vector(env_id, n)
+    assert ours.single_observation_space == ref.single_observation_space
+    assert ours.single_action_space == ref.single_action_space
+    assert ours.observation_space == ref.observation_space
+    assert ours.action_space == ref.action_space
+    rng = np.random.default_rng(4)
+    o1, _ = ours.reset(seed=11)
+    o2, _ = ref.reset(seed=11)
+    assert o1.tobytes() == o2.tobytes()
+    autoresets = 0
+    limit = cartpole_rl.TASKS[env_id].max_episode_steps
+    for t in range(limit + 300):
+        # Half the lanes balance or swing (long episodes), half act at random.
+        actions = np.array(
+            [heuristic(env_id, o1[i], rng) if i % 2 else int(rng.integers(ours.single_action_space.n)) for i in range(n)],
+            dtype=np.int64,
+        )
+        a, b = ours.step(actions), ref.step(actions)
+        for k, name in enumerate(["observations", "rewards", "terminated", "truncated"]):
+            assert a[k].dtype == b[k].dtype, (t, name)
+            assert a[k].tobytes() == b[k].tobytes(), (t, name, a[k], b[k])
+        for i in range(n):
+            assert ours.state(i).tobytes() == np.asarray(ref.envs[i].unwrapped.state, dtype=np.float64).tobytes()
+        autoresets += int(np.sum(a[2] | a[3]))
+        o1 = a[0].copy()
+    assert autoresets > n
+
+
+def test_a_masked_reset_resets_only_its_lanes_as_the_reference_does():
+    n = 4
+    ours = gym.make_vec("cartpole_rl/CartPole-v1", num_envs=n)
+    ref = gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="sync")
+    ours.reset(seed=2)
+    ref.reset(seed=2)
+    for _ in range(5):
+        a, b = ours.step(np.ones(n, dtype=np.int64)), ref.step(np.ones(n, dtype=np.int64))
+    mask = np.array([True, False, True, False])
+    a, _ = ours.reset(seed=[50, None, 51, None], options={"reset_mask": mask})
+    b, _ = ref.reset(seed=[50, None, 51, None], options={"reset_mask": mask})
+    assert a.tobytes() == b.tobytes()
+    for _ in range(30):
+        a, b = ours.step(np.zeros(n, dtype=np.int64)), ref.step(np.zeros(n, dtype=np.int64))
+        for x, y in zip(a[:4], b[:4]):
+            assert x.tobytes() == y.tobytes()
