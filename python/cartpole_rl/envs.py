@@ -117,6 +117,7 @@ def _action_space(spec: TaskSpec, actions: int) -> spaces.Space:
 
 
 _ACTIONS = {t["name"]: t["actions"] for t in _core.tasks()}
+_START_BOUNDS = {t["name"]: t["start_bounds"] for t in _core.tasks()}
 
 
 def _core_params(spec: TaskSpec, params: dict[str, Any]) -> dict[str, Any]:
@@ -133,13 +134,21 @@ def _core_params(spec: TaskSpec, params: dict[str, Any]) -> dict[str, Any]:
     return params
 
 
-def _check_options(options: dict[str, Any] | None, allowed: tuple[str, ...] = ()) -> None:
+def _start_bounds(task: str, options: dict[str, Any] | None) -> tuple[float, float] | None:
+    """The start bounds that reset `options` ask for, parsed as the reference parses them
+    (`low` and `high` for Gymnasium's classic-control tasks), or None for the usual start."""
+    defaults = _START_BOUNDS[task]
+    allowed = ("low", "high") if defaults is not None else ()
     unknown = sorted(set(options or {}) - set(allowed))
     if unknown:
         raise ValueError(
-            f"reset options {unknown} are not supported here (supported: {list(allowed) or 'none'}); "
-            "reset with a seed instead"
+            f"reset options {unknown} are not supported by {task} (supported: {list(allowed) or 'none'})"
         )
+    if not options:
+        return None
+    from gymnasium.envs.classic_control.utils import maybe_parse_reset_bounds
+
+    return maybe_parse_reset_bounds(options, *defaults)
 
 
 def _check_seed(seed: Any) -> int | None:
@@ -202,13 +211,13 @@ class CartPoleRLEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         seed = _check_seed(seed)
-        _check_options(options)
+        bounds = _start_bounds(self.spec_info.task, options)
         if seed is None and self._np_random is None:
             # Never seeded: a fresh seed, as Gymnasium seeds from entropy.
             seed = secrets.randbits(64)
         if seed is not None:
             super().reset(seed=seed)
-        obs = self._core.reset(seed)
+        obs = self._core.reset(seed, bounds)
         self._pull_rng()
         return obs, {}
 
@@ -351,7 +360,7 @@ class CartPoleRLVectorEnv(VectorEnv):
         seeds = [_check_seed(s) for s in seeds]
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
-        _check_options(options)
+        bounds = _start_bounds(self.spec_info.task, options)
         if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             super().reset(seed=int(seed))
         if mask is not None:
@@ -361,10 +370,10 @@ class CartPoleRLVectorEnv(VectorEnv):
                 raise ValueError("`options['reset_mask']` must select at least one lane")
             if self.copy:
                 self._obs = self._obs.copy()  # the last step returned this array
-            self._core.reset(seeds, self._obs, mask.tolist())
+            self._core.reset(seeds, self._obs, mask.tolist(), bounds)
         else:
             self._buffers()
-            self._core.reset(seeds, self._obs)
+            self._core.reset(seeds, self._obs, None, bounds)
         return (self._obs.copy() if self.copy else self._obs), {}
 
     def step(self, actions):

@@ -86,6 +86,7 @@ fn task_list(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
             d.set_item("reward_threshold", t.reward_threshold())?;
             d.set_item("max_episode_steps", t.max_episode_steps())?;
             d.set_item("seconds_per_step", t.seconds_per_step())?;
+            d.set_item("start_bounds", t.start_bounds())?;
             Ok(d)
         })
         .collect()
@@ -102,6 +103,25 @@ fn action_error(action: i64, task: &Task) -> PyErr {
         task.actions() - 1,
         task.action_names().join(", ")
     ))
+}
+
+/// Reset bounds are for tasks whose reference takes them, finite and in order.
+fn check_bounds(task: &Task, bounds: Option<(f64, f64)>) -> PyResult<()> {
+    let Some((low, high)) = bounds else {
+        return Ok(());
+    };
+    if task.start_bounds().is_none() {
+        return Err(PyValueError::new_err(format!(
+            "{} draws its start without bounds; its reset takes no low or high",
+            task.name()
+        )));
+    }
+    if !(low.is_finite() && high.is_finite() && low <= high) {
+        return Err(PyValueError::new_err(format!(
+            "reset bounds must be finite with low <= high, not low {low}, high {high}"
+        )));
+    }
+    Ok(())
 }
 
 fn check_action(action: i64, task: &Task) -> PyResult<usize> {
@@ -155,17 +175,36 @@ impl Env {
     }
 
     /// Starts an episode: from a generator seeded with `seed` (as the reference's
-    /// `reset(seed=seed)`), or from the environment's own generator; returns the observation.
-    #[pyo3(signature = (seed=None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> Bound<'py, PyArray1<f32>> {
-        match seed {
-            Some(seed) => self.env = tasks::Env::new(&self.task, seed),
-            None if !self.seeded => self.env = tasks::Env::new(&self.task, fresh_seed()),
-            None => self.env.reset(),
+    /// `reset(seed=seed)`), or from the environment's own generator; with `bounds`, drawn
+    /// between them (the reference's `reset(options={"low": ..., "high": ...})`). Returns the
+    /// observation.
+    #[pyo3(signature = (seed=None, bounds=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+        bounds: Option<(f64, f64)>,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        check_bounds(&self.task, bounds)?;
+        let seed = match seed {
+            None if !self.seeded => Some(fresh_seed()),
+            seed => seed,
+        };
+        match (seed, bounds) {
+            (Some(seed), None) => self.env = tasks::Env::new(&self.task, seed),
+            (Some(seed), Some((low, high))) => {
+                // A new environment draws its usual start: draw again, from the freshly
+                // seeded generator, between the bounds.
+                self.env = tasks::Env::new(&self.task, seed);
+                self.env.set_rng(rng::seeded(seed));
+                self.env.reset_between(low, high);
+            }
+            (None, None) => self.env.reset(),
+            (None, Some((low, high))) => self.env.reset_between(low, high),
         }
         self.started = true;
         self.seeded = true;
-        self.observation(py)
+        Ok(self.observation(py))
     }
 
     /// Takes action index `action`: `(observation, reward, terminated, truncated)`.
@@ -360,13 +399,15 @@ impl VecEnv {
     /// Resets lanes: lane `i` from a generator seeded with `seeds[i]`, or from its own
     /// generator where that is `None` (a fresh seed if it never had one). With `mask`, only the
     /// lanes it selects. Writes their observations into `obs` (`[num_envs, obs_dim]`).
-    #[pyo3(signature = (seeds, obs, mask=None))]
+    #[pyo3(signature = (seeds, obs, mask=None, bounds=None))]
     fn reset(
         &mut self,
         seeds: Vec<Option<u64>>,
         mut obs: PyReadwriteArray2<'_, f32>,
         mask: Option<Vec<bool>>,
+        bounds: Option<(f64, f64)>,
     ) -> PyResult<()> {
+        check_bounds(&self.task, bounds)?;
         let n = self.lanes;
         if seeds.len() != n {
             return Err(PyValueError::new_err(format!(
@@ -395,10 +436,15 @@ impl VecEnv {
                 continue;
             }
             let (part, k) = self.lane(i);
-            match seeds[i] {
-                Some(seed) => part.reseed_lane(k, seed),
-                None if !started => part.reseed_lane(k, fresh_seed()),
-                None => part.reset_lane(k),
+            let seed = match seeds[i] {
+                None if !started => Some(fresh_seed()),
+                seed => seed,
+            };
+            match (seed, bounds) {
+                (Some(seed), None) => part.reseed_lane(k, seed),
+                (Some(seed), Some((low, high))) => part.reseed_lane_between(k, seed, low, high),
+                (None, None) => part.reset_lane(k),
+                (None, Some((low, high))) => part.reset_lane_between(k, low, high),
             }
             part.observe(k, &mut out[i * width..(i + 1) * width]);
             self.autoreset[i] = false;

@@ -22,8 +22,10 @@ def test_rgb_and_text_frames_follow_the_state(env_id, reference_id):
     env.reset(seed=0)
     first = env.render()
     assert first.dtype == np.uint8 and first.ndim == 3 and first.shape[2] == 3
-    for _ in range(10):
-        env.step(env.action_space.sample())
+    env.action_space.seed(0)
+    for _ in range(5):
+        if env.step(env.action_space.sample())[2]:
+            break
     assert not np.array_equal(first, env.render())
     text = gym.make(env_id, render_mode="ansi")
     text.reset(seed=0)
@@ -100,8 +102,13 @@ def test_bad_seeds_and_options_are_refused():
         env.reset(seed=-1)
     with pytest.raises(TypeError, match="a seed is an int"):
         env.reset(seed=1.5)
-    with pytest.raises(ValueError, match="reset options \\['low'\\] are not supported"):
-        env.reset(seed=0, options={"low": -0.1})
+    with pytest.raises(ValueError, match="reset options \\['wind'\\] are not supported by cartpole \\(supported: \\['low', 'high'\\]\\)"):
+        env.reset(seed=0, options={"wind": -0.1})
+    with pytest.raises(ValueError, match="Lower bound \\(0.2\\) must be lower than higher bound \\(0.1\\)"):
+        env.reset(seed=0, options={"low": 0.2, "high": 0.1})
+    swing = cartpole_rl.CartPoleRLEnv("cartpole-swingup")
+    with pytest.raises(ValueError, match="reset options \\['initial_state'\\] are not supported by cartpole-swingup"):
+        swing.reset(seed=0, options={"initial_state": [0, 0, 0, 0]})
     vec = cartpole_rl.CartPoleRLVectorEnv("cartpole", num_envs=3)
     with pytest.raises(ValueError, match="the length must match num_envs=3"):
         vec.reset(seed=[1, 2])

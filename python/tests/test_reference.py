@@ -101,6 +101,26 @@ def test_long_episodes_match_the_reference(env_id, reference_id):
     assert ends
 
 
+@pytest.mark.parametrize("env_id", ["cartpole_rl/CartPole-v1", "cartpole_rl/Acrobot-v1", "cartpole_rl/MountainCar-v0"])
+def test_reset_bounds_draw_the_start_as_the_reference(env_id):
+    ours, ref = gym.make(env_id), make_reference(env_id)
+    for seed, options in [(3, {"low": -0.2, "high": 0.3}), (None, {"high": 0.01}), (None, {"low": -0.7}), (4, {}), (None, None)]:
+        a, b = ours.reset(seed=seed, options=options), ref.reset(seed=seed, options=options)
+        assert a[0].tobytes() == b[0].tobytes(), (seed, options)
+        assert state_of(ours).tobytes() == state_of(ref).tobytes()
+        assert ours.unwrapped.np_random.bit_generator.state == ref.unwrapped.np_random.bit_generator.state
+        for _ in range(5):
+            a, b = ours.step(1), ref.step(1)
+            assert_same_step(a, b, (seed, options))
+            if a[2] or a[3]:
+                break
+    vec = gym.make_vec(env_id, num_envs=3)
+    rvec = reference_vector(env_id, 3)
+    options = {"low": -0.15, "high": -0.05}
+    assert vec.reset(seed=8, options=options)[0].tobytes() == rvec.reset(seed=8, options=options)[0].tobytes()
+    assert vec.reset(options=options)[0].tobytes() == rvec.reset(options=options)[0].tobytes()
+
+
 def test_short_time_limits_truncate_as_the_reference():
     steps, ends = run_both("cartpole_rl/CartPole-v1", lambda e, env, o, rng: heuristic(e, o, rng), 1, 4, max_steps=17)
     assert ends == {"truncated"} and steps == 4 * 17

@@ -248,8 +248,15 @@ impl Dynamics for Params {
         self.dt
     }
 
+    const START_BOUNDS: Option<(f64, f64)> = Some((-0.1, 0.1));
+
     fn start(&self, rng: &mut Rng) -> State {
-        std::array::from_fn(|_| rng::uniform(rng, -0.1, 0.1) as f32 as f64)
+        self.start_between(rng, -0.1, 0.1)
+    }
+
+    /// Gymnasium casts the drawn start to float32.
+    fn start_between(&self, rng: &mut Rng, low: f64, high: f64) -> State {
+        std::array::from_fn(|_| rng::uniform(rng, low, high) as f32 as f64)
     }
 
     fn step(&self, s: &State, action: usize, push: f64, rng: &mut Rng) -> State {

@@ -175,11 +175,24 @@ impl<D: Dynamics> Batch<D> {
         self.set_state(i, state);
     }
 
+    /// Starts a new episode in lane `i` drawn between `low` and `high`
+    /// ([`Dynamics::start_between`]).
+    pub fn reset_lane_between(&mut self, i: usize, low: f64, high: f64) {
+        let state = self.params.start_between(&mut self.rngs[i], low, high);
+        self.set_state(i, state);
+    }
+
     /// Starts a new episode in lane `i` from a generator seeded with `seed` (as
     /// `reset(seed=seed)` does).
     pub fn reseed_lane(&mut self, i: usize, seed: u64) {
         self.rngs[i] = rng::seeded(seed);
         self.reset_lane(i);
+    }
+
+    /// [`Batch::reseed_lane`] with the start drawn between `low` and `high`.
+    pub fn reseed_lane_between(&mut self, i: usize, seed: u64, low: f64, high: f64) {
+        self.rngs[i] = rng::seeded(seed);
+        self.reset_lane_between(i, low, high);
     }
 
     /// Starts lane `i` from an exact state.

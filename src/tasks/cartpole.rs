@@ -269,7 +269,12 @@ pub fn is_terminal(params: &Params, state: &State) -> bool {
 /// A start state drawn as Gymnasium draws it: four uniforms in (-0.05, 0.05).
 #[inline]
 pub fn sample_start(rng: &mut Rng) -> State {
-    std::array::from_fn(|_| rng::uniform(rng, -0.05, 0.05))
+    sample_start_between(rng, -0.05, 0.05)
+}
+
+/// [`sample_start`] between `low` and `high` (Gymnasium's `reset(options={"low", "high"})`).
+pub fn sample_start_between(rng: &mut Rng, low: f64, high: f64) -> State {
+    std::array::from_fn(|_| rng::uniform(rng, low, high))
 }
 
 impl Dynamics for Params {
@@ -312,9 +317,15 @@ impl Dynamics for Params {
         self.tau
     }
 
+    const START_BOUNDS: Option<(f64, f64)> = Some((-0.05, 0.05));
+
     #[inline]
     fn start(&self, rng: &mut Rng) -> State {
         sample_start(rng)
+    }
+
+    fn start_between(&self, rng: &mut Rng, low: f64, high: f64) -> State {
+        sample_start_between(rng, low, high)
     }
 
     #[inline]

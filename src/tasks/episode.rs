@@ -47,6 +47,12 @@ impl<D: Dynamics> Episode<D> {
         self.reset_to(state);
     }
 
+    /// Starts a new episode drawn between `low` and `high` ([`Dynamics::start_between`]).
+    pub fn reset_between(&mut self, low: f64, high: f64) {
+        let state = self.params.start_between(&mut self.rng, low, high);
+        self.reset_to(state);
+    }
+
     /// Restarts the episode from an exact state.
     pub fn reset_to(&mut self, state: D::State) {
         self.state = state;

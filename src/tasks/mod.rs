@@ -91,8 +91,20 @@ pub trait Dynamics:
     fn max_episode_steps(&self) -> Option<u32>;
     /// Seconds of simulated time per step (for animations).
     fn seconds_per_step(&self) -> f64;
+    /// The bounds the reference's `reset` draws each start value between, where
+    /// `reset(options={"low": ..., "high": ...})` can replace them (Gymnasium's classic-control
+    /// tasks); `None` where it cannot.
+    const START_BOUNDS: Option<(f64, f64)>;
+
     /// A start state, drawn from `rng` exactly as the reference's `reset` draws it.
     fn start(&self, rng: &mut Rng) -> Self::State;
+    /// A start state drawn as [`Dynamics::start`] draws it but between `low` and `high`
+    /// instead of [`Dynamics::START_BOUNDS`] (the reference's `reset` with those options). A
+    /// task without start bounds draws its usual start.
+    fn start_between(&self, rng: &mut Rng, low: f64, high: f64) -> Self::State {
+        let _ = (low, high);
+        self.start(rng)
+    }
     /// The state after taking `action` from `state`, with `push` added to the actuation (0 for
     /// none). `rng` is the environment's own generator (Acrobot's torque noise draws from it, as
     /// Gymnasium's does).
@@ -471,6 +483,12 @@ impl Task {
         with_task!(self, _p: D => D::PLOT_AXES)
     }
 
+    /// The default bounds of the start draw that the reference's reset options `low` and
+    /// `high` replace, if it has them.
+    pub fn start_bounds(&self) -> Option<(f64, f64)> {
+        with_task!(self, _p: D => D::START_BOUNDS)
+    }
+
     /// The step limit.
     pub fn max_episode_steps(&self) -> Option<u32> {
         with_task!(self, p: D => p.max_episode_steps())
@@ -681,6 +699,12 @@ impl Env {
         each_variant!(Env, self, e => e.steps())
     }
 
+    /// Starts a new episode drawn between `low` and `high` (the reference's
+    /// `reset(options={"low": low, "high": high})`); see [`Task::start_bounds`].
+    pub fn reset_between(&mut self, low: f64, high: f64) {
+        each_variant!(Env, self, e => e.reset_between(low, high))
+    }
+
     /// The environment's generator.
     pub fn rng(&self) -> &Rng {
         each_variant!(Env, self, e => e.rng())
@@ -745,6 +769,17 @@ impl VecEnv {
     /// Starts a new episode in lane `i` from its own generator.
     pub fn reset_lane(&mut self, i: usize) {
         each_variant!(VecEnv, self, b => b.reset_lane(i))
+    }
+
+    /// Starts a new episode in lane `i` drawn between `low` and `high`.
+    pub fn reset_lane_between(&mut self, i: usize, low: f64, high: f64) {
+        each_variant!(VecEnv, self, b => b.reset_lane_between(i, low, high))
+    }
+
+    /// Starts a new episode in lane `i` from a generator seeded with `seed`, drawn between
+    /// `low` and `high`.
+    pub fn reseed_lane_between(&mut self, i: usize, seed: u64, low: f64, high: f64) {
+        each_variant!(VecEnv, self, b => b.reseed_lane_between(i, seed, low, high))
     }
 
     /// Starts a new episode in lane `i` from a generator seeded with `seed`.
@@ -841,6 +876,31 @@ impl std::ops::DerefMut for Obs {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_default_start_bounds_draw_the_usual_start() {
+        fn check<D: Dynamics>(p: &D) {
+            let mut a = crate::rng::seeded(5);
+            let mut b = crate::rng::seeded(5);
+            let usual = p.start(&mut a);
+            match D::START_BOUNDS {
+                Some((low, high)) => {
+                    assert_eq!(p.start_between(&mut b, low, high), usual, "{}", D::NAME);
+                    let narrow = p.start_between(&mut crate::rng::seeded(5), 0.25, 0.25);
+                    assert!(
+                        narrow
+                            .as_ref()
+                            .iter()
+                            .any(|&v| v == 0.25 || v == 0.25f32 as f64)
+                    );
+                }
+                None => assert_eq!(p.start_between(&mut b, 0.0, 1.0), usual, "{}", D::NAME),
+            }
+        }
+        for task in Task::all_defaults() {
+            with_task!(&task, p: D => check::<D>(p));
+        }
+    }
 
     #[test]
     fn a_step_limit_can_be_removed_and_other_parameters_cannot() {

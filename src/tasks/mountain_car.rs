@@ -156,8 +156,15 @@ impl Dynamics for Params {
         1.0 / 30.0
     }
 
+    const START_BOUNDS: Option<(f64, f64)> = Some((-0.6, -0.4));
+
     fn start(&self, rng: &mut Rng) -> State {
-        [rng::uniform(rng, -0.6, -0.4), 0.0]
+        self.start_between(rng, -0.6, -0.4)
+    }
+
+    /// The bounds are the position's; the car starts at rest.
+    fn start_between(&self, rng: &mut Rng, low: f64, high: f64) -> State {
+        [rng::uniform(rng, low, high), 0.0]
     }
 
     #[inline]

@@ -182,6 +182,10 @@ impl Dynamics for Params {
         self.dt
     }
 
+    /// The package's reset draws from a normal distribution (its `initial_state_mean` and
+    /// `initial_state_noise` parameters); its only reset option sets an exact float32 state.
+    const START_BOUNDS: Option<(f64, f64)> = None;
+
     fn start(&self, rng: &mut Rng) -> State {
         std::array::from_fn(|i| {
             self.initial_state_mean[i] + self.initial_state_noise[i] * rng::standard_normal(rng)
