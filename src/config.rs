@@ -46,6 +46,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
         include_str!("../configs/sweep-dqn-activation.toml"),
     ),
     (
+        "sweep-dqn-cartpole-swingup",
+        include_str!("../configs/sweep-dqn-cartpole-swingup.toml"),
+    ),
+    (
         "sweep-dqn-epsilon",
         include_str!("../configs/sweep-dqn-epsilon.toml"),
     ),
