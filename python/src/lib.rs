@@ -61,11 +61,8 @@ fn fresh_seed() -> u64 {
 }
 
 /// The task's parameters as JSON text (every parameter, with `task` naming it).
-#[pyfunction]
-#[pyo3(signature = (name, params=None))]
-fn task_parameters(name: &str, params: Option<&Bound<'_, PyDict>>) -> PyResult<String> {
-    let task = task_from(name, params)?;
-    serde_json::to_string(&task).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+fn task_json(task: &Task) -> PyResult<String> {
+    serde_json::to_string(task).map_err(|e| PyRuntimeError::new_err(e.to_string()))
 }
 
 /// The tasks: one dict each with its name, reference, observation width and names, actions,
@@ -270,7 +267,7 @@ impl Env {
     /// Every parameter as JSON text.
     #[getter]
     fn parameters(&self) -> PyResult<String> {
-        serde_json::to_string(&self.task).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+        task_json(&self.task)
     }
 
     /// The generator as NumPy's `PCG64` state names it: `(state, inc)`.
@@ -552,7 +549,7 @@ impl VecEnv {
     /// Every parameter as JSON text.
     #[getter]
     fn parameters(&self) -> PyResult<String> {
-        serde_json::to_string(&self.task).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+        task_json(&self.task)
     }
 }
 
@@ -606,7 +603,7 @@ impl Policy {
     /// The task's parameters as JSON text.
     #[getter]
     fn parameters(&self) -> PyResult<String> {
-        serde_json::to_string(&self.model.task).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+        task_json(&self.model.task)
     }
 
     /// `"Q-table"` or `"DQN"`.
@@ -650,7 +647,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<VecEnv>()?;
     m.add_class::<Policy>()?;
     m.add_function(wrap_pyfunction!(task_list, m)?)?;
-    m.add_function(wrap_pyfunction!(task_parameters, m)?)?;
     m.add_function(wrap_pyfunction!(load_policy, m)?)?;
     Ok(())
 }
