@@ -85,6 +85,8 @@ def _spec_of(task: str, continuous: bool) -> TaskSpec:
     for spec in TASKS.values():
         if spec.task == task and spec.continuous == continuous:
             return spec
+    if any(spec.task == task for spec in TASKS.values()):
+        raise ValueError(f"{task} has discrete actions only; only cartpole-swingup has a continuous one")
     names = sorted({s.task for s in TASKS.values()})
     raise ValueError(f"unknown task {task!r}; the tasks are: {', '.join(names)}")
 

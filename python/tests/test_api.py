@@ -54,6 +54,8 @@ def test_parameters_change_the_physics_and_bad_ones_are_refused():
         gym.make("cartpole_rl/CartPole-v1", masspole=-1.0)
     with pytest.raises(ValueError, match="must be a number"):
         gym.make("cartpole_rl/CartPole-v1", masspole="heavy")
+    with pytest.raises(ValueError, match="cartpole has discrete actions only"):
+        cartpole_rl.CartPoleRLEnv("cartpole", continuous=True)
     with pytest.raises(ValueError, match="unknown task 'pendulum'; the tasks are: acrobot, cartpole, cartpole-swingup, mountain-car"):
         cartpole_rl.CartPoleRLEnv("pendulum")
 
