@@ -215,6 +215,7 @@ impl<D: Dynamics> Batch<D> {
     }
 
     /// The observation of lane `i` (the reference's reset observation before its first step).
+    #[inline]
     pub fn observe(&self, i: usize, out: &mut [f32]) {
         if self.steps[i] == 0 {
             self.params.observe_start(&self.states[i], out);

@@ -136,6 +136,7 @@ pub trait Dynamics:
     /// The observed values of a state in `f64`, before their `f32` cast (noise is added here).
     fn observe_f64(&self, state: &Self::State, out: &mut [f64]);
     /// The observation of a state, as the reference returns it.
+    #[inline]
     fn observe(&self, state: &Self::State, out: &mut [f32]) {
         let mut v = [0.0; MAX_OBS];
         self.observe_f64(state, &mut v[..Self::OBS]);
@@ -144,6 +145,7 @@ pub trait Dynamics:
         }
     }
     /// The observation right after a reset, where the reference computes it differently.
+    #[inline]
     fn observe_start(&self, state: &Self::State, out: &mut [f32]) {
         self.observe(state, out)
     }
