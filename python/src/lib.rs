@@ -239,10 +239,7 @@ impl Env {
                 self.task.name()
             )));
         };
-        // Action 1 applies no force (0 * force_mag in float32, exactly 0), so the push is the
-        // whole force.
-        let force = episode.params().force(action as f32);
-        let result = episode.step(1, force);
+        let result = episode.step_by(|p, s, _| p.step_with_force(s, p.force(action as f32)));
         self.finish(py, result)
     }
 
@@ -250,12 +247,6 @@ impl Env {
     #[getter]
     fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         PyArray1::from_vec(py, self.env.state())
-    }
-
-    /// Steps in the current episode.
-    #[getter]
-    fn steps(&self) -> u32 {
-        self.env.steps()
     }
 
     /// The task's name.

@@ -133,6 +133,21 @@ def test_bad_vector_actions_raise_and_leave_the_lanes_as_they_were():
         cartpole_rl.CartPoleRLVectorEnv("cartpole", num_envs=0)
 
 
+@pytest.mark.parametrize("task", ["cartpole", "acrobot"])
+def test_the_vector_envs_results_do_not_depend_on_its_threads(task):
+    n = 9000  # above 8,192 lanes, two threads step two parts
+    one = cartpole_rl.CartPoleRLVectorEnv(task, num_envs=n, threads=1)
+    two = cartpole_rl.CartPoleRLVectorEnv(task, num_envs=n, threads=2)
+    assert (one._core.parts, two._core.parts) == (1, 2)
+    a, b = one.reset(seed=5), two.reset(seed=5)
+    assert a[0].tobytes() == b[0].tobytes()
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        actions = rng.integers(one.single_action_space.n, size=n)
+        for x, y in zip(one.step(actions)[:4], two.step(actions)[:4]):
+            assert x.tobytes() == y.tobytes()
+
+
 def test_a_vector_env_without_copy_refills_the_same_arrays():
     vec = gym.make_vec("cartpole_rl/CartPole-v1", num_envs=5, copy=False)
     vec.reset(seed=0)

@@ -94,11 +94,14 @@ def test_random_actions_match_the_reference(env_id, reference_id, seed):
 
 @pytest.mark.parametrize("env_id,reference_id", IDS)
 def test_long_episodes_match_the_reference(env_id, reference_id):
+    spec = cartpole_rl.TASKS[env_id]
     steps, ends = run_both(env_id, lambda e, env, o, rng: heuristic(e, o, rng), 3, 3)
-    # The heuristics last: CartPole and the swing-up reach their limit, the others their goal
-    # or the limit.
-    assert steps >= 3 * 100, steps
-    assert ends
+    # The heuristics last: CartPole and the swing-up balance to their limit in all three
+    # episodes; Acrobot and MountainCar reach their goal in all three.
+    if spec.task in ("cartpole", "cartpole-swingup"):
+        assert ends == {"truncated"} and steps == 3 * spec.max_episode_steps, (steps, ends)
+    else:
+        assert ends == {"terminated"} and steps >= 3 * 100, (steps, ends)
 
 
 @pytest.mark.parametrize("env_id", ["cartpole_rl/CartPole-v1", "cartpole_rl/Acrobot-v1", "cartpole_rl/MountainCar-v0"])

@@ -111,13 +111,29 @@ impl<D: Dynamics> Episode<D> {
                 actions: D::ACTION_NAMES.len(),
             });
         }
+        self.step_by(|p, s, rng| p.step(s, action, push, rng))
+    }
+
+    /// Takes a step to the state `next` computes from the parameters, the state and the
+    /// environment's generator, in place of an action index: for an actuation beyond the task's
+    /// discrete actions (the swing-up's continuous force). Counting, termination and
+    /// truncation are [`Episode::step`]'s.
+    ///
+    /// `#[inline]`, not `#[inline(always)]`: forced inlining into `bench env`'s loop of single
+    /// CartPole steps took it from about 46 M to 33 M steps/s (six alternating runs each), with
+    /// fewer instructions: the dependency chain between steps got longer.
+    #[inline]
+    pub fn step_by(
+        &mut self,
+        next: impl FnOnce(&D, &D::State, &mut Rng) -> D::State,
+    ) -> Result<StepResult, EnvError> {
         if self.status != Status::Running {
             return Err(EnvError::EpisodeOver {
                 status: self.status,
                 steps: self.steps,
             });
         }
-        self.state = self.params.step(&self.state, action, push, &mut self.rng);
+        self.state = next(&self.params, &self.state, &mut self.rng);
         self.steps += 1;
         let terminated = self.params.is_terminal(&self.state);
         let truncated = !terminated

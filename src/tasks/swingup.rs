@@ -117,11 +117,42 @@ impl Params {
 
     /// The force of the package's continuous action `act` (already clipped to [-1, 1] and cast
     /// to float32, as the package does): `act * force_mag` in float32, then widened. Action
-    /// index `i` is `act = i - 1`; the Python binding's continuous action space steps with
-    /// action 1 (no force) and this force as the push, which adds it to an exact zero.
+    /// index `i` is `act = i - 1`.
     #[inline]
     pub fn force(&self, act: f32) -> f64 {
         f64::from(act * self.force_mag as f32)
+    }
+
+    /// The step with a force of `force` N on the cart: the package's closed-form accelerations
+    /// with friction, then Euler, in its order of operations. [`Dynamics::step`] is this with
+    /// an action's force plus the push; the Python binding's continuous action calls it with
+    /// [`Params::force`] of the action.
+    #[inline]
+    pub fn step_with_force(&self, state: &State, force: f64) -> State {
+        let [x, x_dot, theta, theta_dot] = *state;
+        let (m_p, g, b, l) = (
+            self.pole_mass,
+            self.gravity,
+            self.friction,
+            self.pole_length,
+        );
+        let (m_p_l, total_m) = (self.m_p_l(), self.total_m());
+        let s = theta.sin();
+        let c = theta.cos();
+        let xdot_update =
+            (-2.0 * m_p_l * square(theta_dot) * s + 3.0 * m_p * g * s * c + 4.0 * force
+                - 4.0 * b * x_dot)
+                / (4.0 * total_m - 3.0 * m_p * square(c));
+        let thetadot_update = (-3.0 * m_p_l * square(theta_dot) * s * c
+            + 6.0 * total_m * g * s
+            + 6.0 * (force - b * x_dot) * c)
+            / (4.0 * l * total_m - 3.0 * m_p_l * square(c));
+        let x = x + x_dot * self.dt;
+        let theta = theta + theta_dot * self.dt;
+        let x_dot = x_dot + xdot_update * self.dt;
+        let theta_dot = theta_dot + thetadot_update * self.dt;
+        let theta = remainder(theta + PI, 2.0 * PI) - PI;
+        [x, x_dot, theta, theta_dot]
     }
 }
 
@@ -194,31 +225,7 @@ impl Dynamics for Params {
 
     #[inline]
     fn step(&self, state: &State, action: usize, push: f64, _: &mut Rng) -> State {
-        let [x, x_dot, theta, theta_dot] = *state;
-        let force = self.force(action as f32 - 1.0) + push;
-        let (m_p, g, b, l) = (
-            self.pole_mass,
-            self.gravity,
-            self.friction,
-            self.pole_length,
-        );
-        let (m_p_l, total_m) = (self.m_p_l(), self.total_m());
-        let s = theta.sin();
-        let c = theta.cos();
-        let xdot_update =
-            (-2.0 * m_p_l * square(theta_dot) * s + 3.0 * m_p * g * s * c + 4.0 * force
-                - 4.0 * b * x_dot)
-                / (4.0 * total_m - 3.0 * m_p * square(c));
-        let thetadot_update = (-3.0 * m_p_l * square(theta_dot) * s * c
-            + 6.0 * total_m * g * s
-            + 6.0 * (force - b * x_dot) * c)
-            / (4.0 * l * total_m - 3.0 * m_p_l * square(c));
-        let x = x + x_dot * self.dt;
-        let theta = theta + theta_dot * self.dt;
-        let x_dot = x_dot + xdot_update * self.dt;
-        let theta_dot = theta_dot + thetadot_update * self.dt;
-        let theta = remainder(theta + PI, 2.0 * PI) - PI;
-        [x, x_dot, theta, theta_dot]
+        self.step_with_force(state, self.force(action as f32 - 1.0) + push)
     }
 
     #[inline]
