@@ -127,6 +127,11 @@ pub struct TrainDqnArgs {
     /// Threads for --seeds (default: all available cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Seeds per population with --seeds: each population trains its seeds as one stacked
+    /// network on one thread [default: the seeds split evenly over the threads]. 1 trains every
+    /// seed separately, as builds before populations did; the results are the same.
+    #[arg(long, requires = "seeds")]
+    pub population: Option<usize>,
     /// Environment-step budget, overriding the config's total_timesteps; with --resume, the
     /// saved run's new budget.
     #[arg(long)]
@@ -768,11 +773,24 @@ fn train_dqn_seeds(args: &TrainDqnArgs, seeds: SeedRange) -> Result<()> {
     anyhow::ensure!(threads > 0, "--threads must be at least 1");
     let _lock = lock_run_folder(&args.out)?;
     output::check_folder(&args.out, args.overwrite)?;
+    anyhow::ensure!(
+        args.population != Some(0),
+        "--population must be at least 1"
+    );
     let bar = progress_bar(seeds.len() as u64, "{bar:30} seed {pos}/{len} {msg}");
-    let summary = dqn_train::train_seeds(&config, seeds, threads, &args.out, &|r| {
-        bar.inc(1);
-        bar.set_message(format!("seed {} solved {}", r.seed, r.solved));
-    })?;
+    let solved = std::sync::atomic::AtomicUsize::new(0);
+    let total = seeds.len();
+    let summary =
+        dqn_train::train_seeds(&config, seeds, threads, args.population, &args.out, &|r| {
+            use std::sync::atomic::Ordering::Relaxed;
+            let solved = solved.fetch_add(usize::from(r.solved), Relaxed) + usize::from(r.solved);
+            bar.inc(1);
+            let finished = bar.position() as usize;
+            bar.set_message(format!(
+                "solved {solved}, running {}",
+                total.saturating_sub(finished)
+            ));
+        })?;
     bar.finish_and_clear();
     if args.json {
         return print_json(&summary);
@@ -1276,36 +1294,47 @@ fn bench_train(args: BenchTrainArgs) -> Result<()> {
     let mut rows = Vec::new();
     for hidden in [vec![24, 24], vec![64, 64], vec![256, 256]] {
         for backend in Backend::ALL {
-            let mut config = DqnConfig {
-                backend,
-                batch_size: args.batch_size,
-                ..DqnConfig::default()
-            };
-            config.network.hidden = hidden.clone();
-            eprintln!("bench train: {:?} on {}", hidden, backend.name());
-            let t = dqn_train::time_steps(&config, args.iters)?;
-            rows.push(serde_json::json!({
-                "network": format!("4-{}-2", hidden.iter().map(|h| h.to_string()).collect::<Vec<_>>().join("-")),
-                "backend": backend.name(),
-                "batch_size": args.batch_size,
-                "gradient_step_us": t.gradient_step_us,
-                "greedy_action_us": t.greedy_action_us,
-            }));
+            for seeds in [1, 10, 100] {
+                let mut config = DqnConfig {
+                    backend,
+                    batch_size: args.batch_size,
+                    ..DqnConfig::default()
+                };
+                config.network.hidden = hidden.clone();
+                // About the same work per row: fewer repetitions of bigger populations.
+                let iters = (args.iters / seeds as u32).max(10);
+                eprintln!(
+                    "bench train: {:?} on {}, population of {seeds}",
+                    hidden,
+                    backend.name()
+                );
+                let t = dqn_train::time_steps(&config, iters, seeds)?;
+                rows.push(serde_json::json!({
+                    "network": format!("4-{}-2", hidden.iter().map(|h| h.to_string()).collect::<Vec<_>>().join("-")),
+                    "backend": backend.name(),
+                    "seeds": seeds,
+                    "iters": iters,
+                    "batch_size": args.batch_size,
+                    "gradient_step_us": t.gradient_step_us,
+                    "greedy_action_us": t.greedy_action_us,
+                }));
+            }
         }
     }
     if args.json {
         return print_json(&serde_json::json!({ "iters": args.iters, "rows": rows }));
     }
     println!(
-        "| network | backend | gradient step (batch {}) | greedy action (1 state) |",
+        "| network | backend | seeds | gradient step per seed (batch {}) | greedy action per seed |",
         args.batch_size
     );
-    println!("|---|---|---:|---:|");
+    println!("|---|---|---:|---:|---:|");
     for r in &rows {
         println!(
-            "| {} | {} | {:.1} us | {:.2} us |",
+            "| {} | {} | {} | {:.1} us | {:.2} us |",
             r["network"].as_str().unwrap_or_default(),
             r["backend"].as_str().unwrap_or_default(),
+            r["seeds"].as_u64().unwrap_or_default(),
             r["gradient_step_us"].as_f64().unwrap_or(f64::NAN),
             r["greedy_action_us"].as_f64().unwrap_or(f64::NAN)
         );

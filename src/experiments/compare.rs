@@ -165,7 +165,7 @@ pub fn run(
         }
     });
     let dqn_dir = spec.out.join("dqn");
-    let summary = train_seeds(&spec.dqn, spec.seeds, spec.threads, &dqn_dir, &|r| {
+    let summary = train_seeds(&spec.dqn, spec.seeds, spec.threads, None, &dqn_dir, &|r| {
         on_done("dqn", r.seed)
     })?;
     let dqn_runs = summary

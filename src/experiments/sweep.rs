@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::{self, ConfigError};
 use crate::learners::Learner;
 use crate::learners::dqn::config::DqnConfig;
-use crate::learners::dqn::train::{self as dqn_train, TrainOptions};
+use crate::learners::dqn::train::{self as dqn_train, TrainError, TrainReport};
 use crate::learners::tabular::{self, QConfig};
 use crate::stats::{Quartiles, SeedRange, parallel_map};
 use crate::tasks::Task;
@@ -248,23 +248,52 @@ mod nan_as_null {
 
 /// Trains one run of a sweep.
 pub(crate) fn train_one(variant: usize, config: &VariantConfig, seed: u64) -> RunOutcome {
+    train_group(variant, config, &[seed], &|_| {})
+        .pop()
+        .expect("one seed, one outcome")
+}
+
+/// Trains one variant at `seeds`: a DQN variant's seeds as one population (each seed's result
+/// is the one it has alone), a tabular variant's one after another. `on_run` sees each run as
+/// it finishes; the outcomes come back in the order of `seeds`.
+pub(crate) fn train_group(
+    variant: usize,
+    config: &VariantConfig,
+    seeds: &[u64],
+    on_run: &(dyn Fn(&RunOutcome) + Sync),
+) -> Vec<RunOutcome> {
+    let failed = |seed: u64, error: String| RunOutcome {
+        variant,
+        seed,
+        solved: false,
+        episodes_to_solve: None,
+        env_steps_to_solve: None,
+        best_score: f64::NAN,
+        wall_seconds: f64::NAN,
+        error: Some(error),
+    };
     match config {
-        VariantConfig::QLearning(config) => {
-            let (_, r) =
-                tabular::train(config, seed, |_| {}).expect("sweep configs are validated on load");
-            RunOutcome {
-                variant,
-                seed,
-                solved: r.solved,
-                episodes_to_solve: r.solved_after_episodes,
-                env_steps_to_solve: r.steps_to_solve(),
-                best_score: r.best_q,
-                wall_seconds: r.wall_seconds,
-                error: None,
-            }
-        }
+        VariantConfig::QLearning(config) => seeds
+            .iter()
+            .map(|&seed| {
+                let (_, r) = tabular::train(config, seed, |_| {})
+                    .expect("sweep configs are validated on load");
+                let outcome = RunOutcome {
+                    variant,
+                    seed,
+                    solved: r.solved,
+                    episodes_to_solve: r.solved_after_episodes,
+                    env_steps_to_solve: r.steps_to_solve(),
+                    best_score: r.best_q,
+                    wall_seconds: r.wall_seconds,
+                    error: None,
+                };
+                on_run(&outcome);
+                outcome
+            })
+            .collect(),
         VariantConfig::Dqn(config) => {
-            match dqn_train::train(config, seed, &TrainOptions::default(), &mut |_| {}) {
+            let outcome = |seed: u64, r: &Result<TrainReport, TrainError>| match r {
                 Ok(r) => RunOutcome {
                     variant,
                     seed,
@@ -278,16 +307,30 @@ pub(crate) fn train_one(variant: usize, config: &VariantConfig, seed: u64) -> Ru
                         .map_or(r.wall_seconds, |e| e.wall_seconds),
                     error: None,
                 },
-                Err(e) => RunOutcome {
-                    variant,
-                    seed,
-                    solved: false,
-                    episodes_to_solve: None,
-                    env_steps_to_solve: None,
-                    best_score: f64::NAN,
-                    wall_seconds: f64::NAN,
-                    error: Some(e.to_string()),
-                },
+                Err(e) => failed(seed, e.to_string()),
+            };
+            let results = dqn_train::train_population(
+                config,
+                seeds,
+                &|_| None,
+                None,
+                &mut |_, _| {},
+                &mut |i, r| on_run(&outcome(seeds[i], r)),
+            );
+            match results {
+                Ok(results) => seeds
+                    .iter()
+                    .zip(&results)
+                    .map(|(&seed, r)| outcome(seed, r))
+                    .collect(),
+                Err(e) => seeds
+                    .iter()
+                    .map(|&seed| {
+                        let o = failed(seed, e.to_string());
+                        on_run(&o);
+                        o
+                    })
+                    .collect(),
             }
         }
     }
@@ -398,14 +441,30 @@ impl Sweep {
     }
 }
 
-/// Runs every variant at every seed on `threads` threads; `on_run` sees each finished run.
+/// Runs every variant at every seed on `threads` threads, each DQN variant's seeds as
+/// `threads` populations; `on_run` sees each finished run.
 pub fn run(sweep: &Sweep, threads: usize, on_run: impl Fn(&RunOutcome) + Sync) -> SweepReport {
     let start = std::time::Instant::now();
-    let runs = parallel_map(&sweep.jobs(), threads, |&(variant, seed)| {
-        let outcome = train_one(variant, &sweep.variants[variant].config, seed);
-        on_run(&outcome);
-        outcome
-    });
+    let seeds: Vec<u64> = sweep.seeds.seeds().collect();
+    let parts = threads.clamp(1, seeds.len().max(1));
+    let groups: Vec<(usize, &[u64])> = (0..sweep.variants.len())
+        .flat_map(|v| {
+            let seeds = &seeds;
+            (0..parts).map(move |k| {
+                (
+                    v,
+                    &seeds[k * seeds.len() / parts..(k + 1) * seeds.len() / parts],
+                )
+            })
+        })
+        .filter(|(_, g)| !g.is_empty())
+        .collect();
+    let runs = parallel_map(&groups, threads, |&(variant, seeds)| {
+        train_group(variant, &sweep.variants[variant].config, seeds, &on_run)
+    })
+    .into_iter()
+    .flatten()
+    .collect();
     summarize(
         &sweep.head(),
         runs,

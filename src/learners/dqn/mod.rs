@@ -6,6 +6,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod history;
 pub mod model;
+pub mod population;
 pub mod replay;
 pub mod train;
 
@@ -13,6 +14,7 @@ use burn::tensor::Device;
 
 use crate::eval::Policy;
 use model::QNetwork;
+use population::Population;
 
 /// Greedy actions of a network for a batch of observations (row-major `[n, inputs]`); ties go
 /// to the lowest index, as `np.argmax` does.
@@ -25,8 +27,32 @@ pub fn greedy_actions(
     let n = actions.len();
     let input = network.input(observations[..network.inputs() * n].to_vec(), n, device);
     let q = network.forward(input).into_data();
-    let q = q.as_slice::<f32>().expect("the Q-network outputs f32");
-    for (row, action) in q.chunks_exact(network.outputs()).zip(actions.iter_mut()) {
+    argmax_rows(
+        q.as_slice::<f32>().expect("the Q-network outputs f32"),
+        network.outputs(),
+        actions,
+    );
+}
+
+/// One greedy action per seed of a population, for one observation per seed (row-major
+/// `[seeds, inputs]`); ties go to the lowest index.
+pub fn greedy_population_actions(
+    population: &Population,
+    observations: &[f32],
+    device: &Device,
+    actions: &mut [usize],
+) {
+    let input = population.input(observations.to_vec(), 1, device);
+    let q = population.forward(input).into_data();
+    argmax_rows(
+        q.as_slice::<f32>().expect("the Q-network outputs f32"),
+        population.outputs(),
+        actions,
+    );
+}
+
+fn argmax_rows(q: &[f32], width: usize, actions: &mut [usize]) {
+    for (row, action) in q.chunks_exact(width).zip(actions.iter_mut()) {
         let mut best = 0;
         for (a, &v) in row.iter().enumerate().skip(1) {
             if v > row[best] {

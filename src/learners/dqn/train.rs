@@ -16,7 +16,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::nn::loss::{HuberLossConfig, MseLoss, Reduction};
+use burn::nn::loss::{HuberLossConfig, MseLoss};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::store::ModuleRecord;
 use burn::tensor::{Bytes, Device, Int, Tensor, TensorData};
@@ -26,13 +26,14 @@ use serde::{Deserialize, Serialize};
 use super::checkpoint::{self, Counters, DqnMetadata, EvalRecord};
 use super::config::{DqnConfig, Loss, ScheduleUnit};
 use super::model::QNetwork;
+use super::population::{Population, select_optimizer, split_optimizer, stack_optimizer};
 use super::replay::{Batch, ReplayBuffer, Transition};
-use super::{GreedyPolicy, greedy_actions};
+use super::{GreedyPolicy, greedy_population_actions};
 use crate::eval;
 use crate::rng::{self, Rng};
 use crate::stats::{Quartiles, SeedRange, parallel_map};
 use crate::store::{CheckpointError, write_atomic};
-use crate::tasks::{Env, Episode, cartpole};
+use crate::tasks::{Env, Episode, Obs, cartpole};
 
 /// A run that could not go on.
 #[derive(Debug, thiserror::Error)]
@@ -101,15 +102,43 @@ pub struct TrainReport {
     pub out: Option<PathBuf>,
 }
 
-/// Everything that changes during a run: what a `last` checkpoint saves to resume exactly.
-struct Run {
-    online: QNetwork,
-    target: QNetwork,
-    optimizer: ModuleOptimizer,
-    replay: ReplayBuffer,
+/// One seed of a population in training: everything of its run but the networks and the
+/// optimizer, which the population holds for all its seeds.
+struct Lane {
     env: Env,
     rng: Rng,
+    replay: ReplayBuffer,
     progress: Saved,
+    observation: Obs,
+    /// Loss sum and count since the lane's last episode ended.
+    losses: (f64, u32),
+    /// Where the seed's checkpoints and metrics go, if anywhere.
+    out: Option<PathBuf>,
+    metrics: Option<std::io::BufWriter<std::fs::File>>,
+    /// Environment steps done before this process (a resumed run's).
+    started_at_step: u64,
+    /// The seed's place in the caller's list.
+    index: usize,
+    /// This step's epsilon, exploring action (None: greedy) and whether its episode ended.
+    epsilon: f64,
+    action: Option<usize>,
+    episode_done: bool,
+}
+
+/// A population in training: the networks of its running seeds stacked (seed axis first, in the
+/// order of `lanes`), one optimizer for all of them, and the lanes.
+struct Pop {
+    online: Population,
+    target: Population,
+    optimizer: ModuleOptimizer,
+    lanes: Vec<Lane>,
+}
+
+/// One seed's networks and Adam state, cut out of its population in the single network's format.
+struct SeedState {
+    online: QNetwork,
+    target: QNetwork,
+    optimizer: Bytes,
 }
 
 /// The counters and histories of a run, as saved in `state-*/progress.json`.
@@ -165,32 +194,75 @@ impl ProgressFile {
 
 const RECENT: usize = 20;
 
-/// Trains a DQN. See the module documentation for the loop.
+/// Trains a DQN: a population of one seed. See the module documentation for the loop.
 pub fn train(
     config: &DqnConfig,
     seed: u64,
     options: &TrainOptions,
     on_episode: &mut dyn FnMut(&Progress),
 ) -> Result<TrainReport, TrainError> {
+    let mut results = train_population(
+        config,
+        &[seed],
+        &|_| options.out.clone(),
+        options.stop,
+        &mut |_, p| on_episode(p),
+        &mut |_, _| {},
+    )?;
+    results.pop().expect("one seed, one result")
+}
+
+/// Trains `seeds` as one population (see [`Population`]): every seed exactly as it would train
+/// alone, its checkpoints in `out(seed)`. `on_episode(i, p)` sees the episodes of `seeds[i]`,
+/// `on_done(i, r)` its result as soon as it has one (seeds stop at their solving evaluation);
+/// the results come back in the order of `seeds`.
+pub fn train_population(
+    config: &DqnConfig,
+    seeds: &[u64],
+    out: &dyn Fn(u64) -> Option<PathBuf>,
+    stop: Option<&AtomicBool>,
+    on_episode: &mut dyn FnMut(usize, &Progress),
+    on_done: &mut dyn FnMut(usize, &Result<TrainReport, TrainError>),
+) -> Result<Vec<Result<TrainReport, TrainError>>, TrainError> {
     config.validate().map_err(TrainError::Config)?;
     let plain = config.backend.device();
     let device = plain.clone().autodiff();
-    let mut rng = rng::seeded(seed);
     let inputs = config.env.obs_dim();
-    let online = config.init_network(&mut rng, &device);
-    let run = Run {
+    let mut networks = Vec::with_capacity(seeds.len());
+    let mut lanes = Vec::with_capacity(seeds.len());
+    for (index, &seed) in seeds.iter().enumerate() {
+        let mut rng = rng::seeded(seed);
+        networks.push(config.init_network(&mut rng, &device));
+        let out = out(seed);
+        if let Some(out) = &out {
+            start_out(out)?;
+        }
+        lanes.push(Lane::new(
+            Env::new(&config.env, seed),
+            rng,
+            ReplayBuffer::new(config.buffer_size, inputs),
+            Saved::start(seed),
+            out,
+            index,
+        )?);
+    }
+    let online = Population::stack(&networks, &device);
+    let pop = Pop {
         target: online.valid(),
         online,
         optimizer: optimizer(config),
-        replay: ReplayBuffer::new(config.buffer_size, inputs),
-        env: Env::new(&config.env, seed),
-        rng,
-        progress: Saved::start(seed),
+        lanes,
     };
-    if let Some(out) = &options.out {
-        start_out(out)?;
-    }
-    run_loop(config, run, &plain, &device, options, on_episode)
+    Ok(run_population(
+        config,
+        pop,
+        seeds.len(),
+        &plain,
+        &device,
+        stop,
+        on_episode,
+        on_done,
+    ))
 }
 
 /// The `last` checkpoint folder of the run in `dir` (a training output folder or its `last/`),
@@ -299,8 +371,12 @@ pub fn resume(
         .valid()
         .try_load_record(record("target.bpk")?)
         .map_err(|e| resume_err(format!("target.bpk: {e}")))?;
+    let online = Population::stack(&[online], &device);
+    let target = Population::stack(&[target], &plain);
+    let adam = stack_optimizer(vec![Bytes::from_bytes_vec(read("optimizer.bpk")?)], &online)
+        .map_err(|e| resume_err(format!("optimizer.bpk: {e}")))?;
     let optimizer = optimizer(&config)
-        .from_bytes(Bytes::from_bytes_vec(read("optimizer.bpk")?))
+        .from_bytes(adam)
         .map_err(|e| resume_err(format!("optimizer.bpk: {e}")))?;
     let replay = ReplayBuffer::read_from(
         &mut read("replay.bin")?.as_slice(),
@@ -328,20 +404,28 @@ pub fn resume(
             "progress.json and checkpoint.json disagree on the counters".into(),
         ));
     }
-    let run = Run {
+    if let Some(out) = &options.out {
+        prepare_out(out)?;
+        trim_metrics(out, progress.counters.episodes)?;
+    }
+    let lane = Lane::new(env, rng, replay, progress, options.out.clone(), 0)?;
+    let pop = Pop {
         online,
         target,
         optimizer,
-        replay,
-        env,
-        rng,
-        progress,
+        lanes: vec![lane],
     };
-    if let Some(out) = &options.out {
-        prepare_out(out)?;
-        trim_metrics(out, run.progress.counters.episodes)?;
-    }
-    let report = run_loop(&config, run, &plain, &device, options, on_episode)?;
+    let mut results = run_population(
+        &config,
+        pop,
+        1,
+        &plain,
+        &device,
+        options.stop,
+        &mut |_, p| on_episode(p),
+        &mut |_, _| {},
+    );
+    let report = results.pop().expect("one seed, one result")?;
     Ok((config, report))
 }
 
@@ -355,13 +439,11 @@ pub fn evaluations_of(dir: &Path) -> Result<Vec<EvalRecord>, TrainError> {
     Ok(file.progress.evaluations)
 }
 
+/// Adam over a population's stacked parameters. Gradient clipping (`max_grad_norm`) is not
+/// Burn's, which would take one norm over all seeds at once: `learn` clips each seed's slice.
 fn optimizer(config: &DqnConfig) -> ModuleOptimizer {
-    let clip = config
-        .max_grad_norm
-        .map(|n| burn::grad_clipping::GradientClippingConfig::Norm(n as f32));
     AdamConfig::new()
         .with_epsilon(config.adam_epsilon as f32)
-        .with_grad_clipping(clip)
         .init()
 }
 
@@ -384,88 +466,266 @@ impl Saved {
     }
 }
 
-fn run_loop(
+impl Lane {
+    fn new(
+        env: Env,
+        rng: Rng,
+        replay: ReplayBuffer,
+        progress: Saved,
+        out: Option<PathBuf>,
+        index: usize,
+    ) -> Result<Lane, TrainError> {
+        let metrics = match &out {
+            Some(out) => Some(open_metrics(out)?),
+            None => None,
+        };
+        Ok(Lane {
+            observation: env.observation(),
+            started_at_step: progress.counters.env_steps,
+            env,
+            rng,
+            replay,
+            progress,
+            losses: (0.0, 0),
+            out,
+            metrics,
+            index,
+            epsilon: 0.0,
+            action: None,
+            episode_done: false,
+        })
+    }
+
+    /// Whether the lane trains on: budget left and not solved.
+    fn running(&self, config: &DqnConfig) -> bool {
+        self.progress.counters.env_steps < config.total_timesteps
+            && self.progress.solved_at.is_none()
+    }
+}
+
+impl Pop {
+    /// Every lane's networks and Adam state in the single network's format.
+    fn seed_states(&mut self, plain: &Device) -> Result<Vec<SeedState>, TrainError> {
+        let online = self.online.networks(plain);
+        let target = self.target.networks(plain);
+        let adam = self
+            .optimizer
+            .into_bytes()
+            .expect("an in-memory burnpack always encodes");
+        let adam = split_optimizer(adam, &self.online, &online)
+            .map_err(|e| TrainError::Config(format!("splitting the optimizer state: {e}")))?;
+        Ok(online
+            .into_iter()
+            .zip(target)
+            .zip(adam)
+            .map(|((online, target), optimizer)| SeedState {
+                online,
+                target,
+                optimizer,
+            })
+            .collect())
+    }
+
+    /// Keeps the lanes at `keep` (in order), their networks and their Adam state; the others
+    /// leave the population.
+    fn keep(
+        &mut self,
+        keep: &[usize],
+        config: &DqnConfig,
+        plain: &Device,
+        device: &Device,
+    ) -> Result<(), TrainError> {
+        let adam = self
+            .optimizer
+            .into_bytes()
+            .expect("an in-memory burnpack always encodes");
+        let online = self.online.select(keep, device);
+        let adam = select_optimizer(adam, &self.online, keep, &online)
+            .map_err(|e| TrainError::Config(format!("selecting the optimizer state: {e}")))?;
+        self.optimizer = optimizer(config)
+            .from_bytes(adam)
+            .map_err(|e| TrainError::Config(format!("reloading the optimizer state: {e}")))?;
+        self.target = self.target.select(keep, plain);
+        self.online = online;
+        let mut lanes: Vec<Option<Lane>> = self.lanes.drain(..).map(Some).collect();
+        self.lanes = keep
+            .iter()
+            .map(|&i| lanes[i].take().expect("each lane kept once"))
+            .collect();
+        Ok(())
+    }
+}
+
+/// A seed's result as it leaves the population.
+type Outcome = Result<TrainReport, TrainError>;
+
+/// The population's loop: one environment step of every running seed per pass, one batched
+/// gradient step for all of them, and each seed's own bookkeeping, evaluations, checkpoints and
+/// stop. Seeds that finish leave the population at once (their result reported through
+/// `on_done`); the rest go on with their networks and optimizer state cut out unchanged.
+#[allow(clippy::too_many_arguments)]
+fn run_population(
     config: &DqnConfig,
-    mut run: Run,
+    mut pop: Pop,
+    seeds: usize,
     plain: &Device,
     device: &Device,
-    options: &TrainOptions,
-    on_episode: &mut dyn FnMut(&Progress),
-) -> Result<TrainReport, TrainError> {
+    stop: Option<&AtomicBool>,
+    on_episode: &mut dyn FnMut(usize, &Progress),
+    on_done: &mut dyn FnMut(usize, &Outcome),
+) -> Vec<Outcome> {
     let start = Instant::now();
-    let started_at_step = run.progress.counters.env_steps;
     let wall = |p: &Saved| p.wall_seconds_before + start.elapsed().as_secs_f64();
-    let mut batch = Batch::default();
-    let mut policy = run.online.valid();
-    let mut observation = run.env.observation();
+    let mut results: Vec<Option<Outcome>> = (0..seeds).map(|_| None).collect();
+    let mut finish = |lane: &Lane, result: Outcome| {
+        on_done(lane.index, &result);
+        results[lane.index] = Some(result);
+    };
+    let report = |lane: &Lane, interrupted: bool, seconds: f64| {
+        let p = &lane.progress;
+        TrainReport {
+            seed: p.seed,
+            solved: p.solved_at.is_some(),
+            solved_at: p.solved_at.clone(),
+            best: p.best.clone(),
+            evaluations: p.evaluations.clone(),
+            counters: p.counters,
+            wall_seconds: seconds,
+            steps_per_sec: (p.counters.env_steps - lane.started_at_step) as f64
+                / start.elapsed().as_secs_f64().max(1e-9),
+            interrupted,
+            out: lane.out.clone(),
+        }
+    };
     let actions = config.env.actions();
     let threshold = config.solved_threshold();
-    let mut losses = (0.0f64, 0u32);
-    let mut metrics = match &options.out {
-        Some(out) => Some(open_metrics(out)?),
-        None => None,
-    };
+    let mut batch = Batch::default();
+    let mut policy = pop.online.valid();
+    let mut observations = Vec::new();
+    let mut best = Vec::new();
     let mut interrupted = false;
-    let mut action = [0usize];
 
-    while run.progress.counters.env_steps < config.total_timesteps
-        && run.progress.solved_at.is_none()
-    {
-        if options.stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
-            interrupted = true;
-            break;
+    loop {
+        // Seeds that end now: solved at the last evaluation, out of budget, or all of them when
+        // stopped.
+        let ending: Vec<usize> = (0..pop.lanes.len())
+            .filter(|&i| interrupted || !pop.lanes[i].running(config))
+            .collect();
+        if !ending.is_empty() {
+            let ended = end_lanes(
+                config,
+                threshold,
+                &mut pop,
+                &ending,
+                interrupted,
+                plain,
+                &wall,
+                &report,
+            );
+            if !remove_lanes(&mut pop, ended, config, plain, device, &mut finish) {
+                break;
+            }
+            policy = pop.online.valid();
         }
-        let c = run.progress.counters;
-        // 1. Act epsilon-greedily.
-        let epsilon = config.exploration.value(match config.exploration_unit {
-            ScheduleUnit::Step => c.env_steps,
-            ScheduleUnit::Episode => c.episodes,
-        });
-        action[0] = if run.rng.random::<f64>() < epsilon {
-            rng::below(&mut run.rng, actions)
-        } else {
-            greedy_actions(&policy, &observation, plain, &mut action);
-            action[0]
-        };
+        if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+            interrupted = true;
+            continue;
+        }
+        let step = pop.lanes[0].progress.counters.env_steps + 1;
+        // 1. Act epsilon-greedily: each seed draws from its own generator; the greedy actions
+        // of the seeds that need one come from one batched forward pass.
+        let mut any_greedy = false;
+        for lane in &mut pop.lanes {
+            let c = lane.progress.counters;
+            lane.epsilon = config.exploration.value(match config.exploration_unit {
+                ScheduleUnit::Step => c.env_steps,
+                ScheduleUnit::Episode => c.episodes,
+            });
+            lane.action = if lane.rng.random::<f64>() < lane.epsilon {
+                Some(rng::below(&mut lane.rng, actions))
+            } else {
+                any_greedy = true;
+                None
+            };
+        }
+        if any_greedy {
+            observations.clear();
+            for lane in &pop.lanes {
+                observations.extend_from_slice(&lane.observation);
+            }
+            best.resize(pop.lanes.len(), 0);
+            greedy_population_actions(&policy, &observations, plain, &mut best);
+        }
         // 2. Step and remember.
-        let result = run
-            .env
-            .step(action[0])
-            .expect("the episode is reset as soon as it ends");
-        let next = run.env.observation();
-        run.replay.push(&Transition {
-            observation: &observation,
-            action: action[0],
-            reward: result.reward as f32,
-            next_observation: &next,
-            terminated: result.terminated,
-            truncated: result.truncated,
-        });
-        observation = next;
-        run.progress.counters.env_steps += 1;
-        run.progress.episode_return += result.reward;
-        let step = run.progress.counters.env_steps;
+        for (i, lane) in pop.lanes.iter_mut().enumerate() {
+            let action = lane.action.unwrap_or(best.get(i).copied().unwrap_or(0));
+            let result = lane
+                .env
+                .step(action)
+                .expect("the episode is reset as soon as it ends");
+            let next = lane.env.observation();
+            lane.replay.push(&Transition {
+                observation: &lane.observation,
+                action,
+                reward: result.reward as f32,
+                next_observation: &next,
+                terminated: result.terminated,
+                truncated: result.truncated,
+            });
+            lane.observation = next;
+            lane.progress.counters.env_steps += 1;
+            lane.progress.episode_return += result.reward;
+            lane.episode_done = result.done();
+        }
 
-        // 3. Learn.
+        // 3. Learn: one gradient step of the whole population at a time. A seed whose loss is
+        // not finite stops there, its last checkpoint as it was; the others take the rest of
+        // the round's steps without it.
         if step > config.learning_starts && step.is_multiple_of(config.train_frequency) {
             for _ in 0..config.gradient_steps {
-                let loss = learn(config, &mut run, &mut batch, plain, device)?;
-                losses = (losses.0 + f64::from(loss), losses.1 + 1);
+                let losses = learn(config, &mut pop, &mut batch, plain, device);
+                let mut failed = Vec::new();
+                for (i, (lane, &loss)) in pop.lanes.iter_mut().zip(&losses).enumerate() {
+                    let c = &mut lane.progress.counters;
+                    if loss.is_finite() {
+                        c.gradient_steps += 1;
+                        lane.losses = (lane.losses.0 + f64::from(loss), lane.losses.1 + 1);
+                    } else {
+                        failed.push((
+                            i,
+                            Err(TrainError::NonFiniteLoss {
+                                loss,
+                                gradient_steps: c.gradient_steps,
+                                env_steps: c.env_steps,
+                            }),
+                        ));
+                    }
+                }
+                if !remove_lanes(&mut pop, failed, config, plain, device, &mut finish) {
+                    break;
+                }
             }
-            policy = run.online.valid();
+            if pop.lanes.is_empty() {
+                break;
+            }
+            policy = pop.online.valid();
         }
         if step.is_multiple_of(config.target_update_interval) {
-            run.target = if config.tau >= 1.0 {
-                run.online.valid()
+            pop.target = if config.tau >= 1.0 {
+                pop.online.valid()
             } else {
-                let target = std::mem::replace(&mut run.target, policy.clone());
-                target.soft_update(&run.online, config.tau)
+                let target = std::mem::replace(&mut pop.target, policy.clone());
+                target.soft_update(&pop.online, config.tau)
             };
         }
 
-        // 4. Episode bookkeeping.
-        if result.done() {
-            let p = &mut run.progress;
+        // 4. Episode bookkeeping, seed by seed.
+        let mut failed = Vec::new();
+        for (i, lane) in pop.lanes.iter_mut().enumerate() {
+            if !lane.episode_done {
+                continue;
+            }
+            let p = &mut lane.progress;
             p.counters.episodes += 1;
             p.recent_returns.push(p.episode_return);
             if p.recent_returns.len() > RECENT {
@@ -478,152 +738,256 @@ fn run_loop(
                 episode_return: p.episode_return,
                 recent_mean_return: p.recent_returns.iter().sum::<f64>()
                     / p.recent_returns.len() as f64,
-                epsilon,
-                loss: if losses.1 == 0 {
+                epsilon: lane.epsilon,
+                loss: if lane.losses.1 == 0 {
                     f64::NAN
                 } else {
-                    losses.0 / f64::from(losses.1)
+                    lane.losses.0 / f64::from(lane.losses.1)
                 },
-                steps_per_sec: (step - started_at_step) as f64
+                steps_per_sec: (step - lane.started_at_step) as f64
                     / start.elapsed().as_secs_f64().max(1e-9),
                 last_eval_mean: p.evaluations.last().map(|e| e.mean),
             };
-            if let Some(m) = metrics.as_mut() {
-                write_metrics_line(m, &progress)?;
+            if let Some(m) = lane.metrics.as_mut()
+                && let Err(e) = write_metrics_line(m, &progress)
+            {
+                failed.push((i, Err(e)));
             }
-            on_episode(&progress);
-            losses = (0.0, 0);
+            on_episode(lane.index, &progress);
+            lane.losses = (0.0, 0);
             p.episode_return = 0.0;
-            run.env.reset();
-            observation = run.env.observation();
+            lane.env.reset();
+            lane.observation = lane.env.observation();
         }
 
-        // 5. Evaluate, keep the best, stop when solved.
+        // 5. Evaluate, keep the best, stop when solved; save the last checkpoints.
         if config.eval_interval > 0 && step.is_multiple_of(config.eval_interval) {
-            let seconds = wall(&run.progress);
-            evaluate_and_keep(config, threshold, &mut run, plain, options, seconds)?;
+            let networks = policy.networks(plain);
+            for (i, (lane, network)) in pop.lanes.iter_mut().zip(networks).enumerate() {
+                let seconds = wall(&lane.progress);
+                if let Err(e) = evaluate_and_keep(config, threshold, lane, network, plain, seconds)
+                {
+                    failed.push((i, Err(e)));
+                }
+            }
         }
-        if let Some(out) = &options.out
-            && config.checkpoint_interval > 0
+        if config.checkpoint_interval > 0
             && step.is_multiple_of(config.checkpoint_interval)
+            && pop.lanes.iter().any(|l| l.out.is_some())
         {
-            save_last(out, config, &run, wall(&run.progress))?;
+            let states = pop.seed_states(plain);
+            for (i, lane) in pop.lanes.iter().enumerate() {
+                let saved = match (&states, &lane.out) {
+                    (Ok(states), Some(out)) => {
+                        save_last(out, config, lane, &states[i], wall(&lane.progress))
+                    }
+                    (Ok(_), None) => Ok(()),
+                    (Err(e), _) => Err(TrainError::Config(e.to_string())),
+                };
+                if let Err(e) = saved {
+                    failed.push((i, Err(e)));
+                }
+            }
+        }
+        // A seed whose folder cannot be written ends with that error; the rest go on.
+        failed.sort_by_key(|(i, _)| *i);
+        failed.dedup_by_key(|(i, _)| *i);
+        let removed = !failed.is_empty();
+        if !remove_lanes(&mut pop, failed, config, plain, device, &mut finish) {
+            break;
+        }
+        if removed {
+            policy = pop.online.valid();
         }
     }
-    let needs_final_eval = run
-        .progress
-        .evaluations
-        .last()
-        .is_none_or(|e| e.env_steps != run.progress.counters.env_steps);
-    if !interrupted && needs_final_eval && run.progress.solved_at.is_none() {
-        let seconds = wall(&run.progress);
-        evaluate_and_keep(config, threshold, &mut run, plain, options, seconds)?;
-    }
-    let seconds = wall(&run.progress);
-    if let Some(out) = &options.out {
-        save_last(out, config, &run, seconds)?;
-    }
-    let p = run.progress;
-    Ok(TrainReport {
-        seed: p.seed,
-        solved: p.solved_at.is_some(),
-        solved_at: p.solved_at,
-        best: p.best,
-        evaluations: p.evaluations,
-        counters: p.counters,
-        wall_seconds: seconds,
-        steps_per_sec: (p.counters.env_steps - started_at_step) as f64
-            / start.elapsed().as_secs_f64().max(1e-9),
-        interrupted,
-        out: options.out.clone(),
-    })
+    results
+        .into_iter()
+        .map(|r| r.expect("every seed ends with a result"))
+        .collect()
 }
 
-/// One gradient step on a sampled minibatch; returns the loss.
+/// Takes the lanes in `ending` out of the population, each with its result; false when none is
+/// left. A failure to cut the others' state out (never expected) ends them all with it.
+fn remove_lanes(
+    pop: &mut Pop,
+    ending: Vec<(usize, Outcome)>,
+    config: &DqnConfig,
+    plain: &Device,
+    device: &Device,
+    finish: &mut dyn FnMut(&Lane, Outcome),
+) -> bool {
+    if ending.is_empty() {
+        return !pop.lanes.is_empty();
+    }
+    let gone: Vec<usize> = ending.iter().map(|(i, _)| *i).collect();
+    for (i, r) in ending {
+        finish(&pop.lanes[i], r);
+    }
+    let keep: Vec<usize> = (0..pop.lanes.len()).filter(|i| !gone.contains(i)).collect();
+    if keep.is_empty() {
+        pop.lanes.clear();
+        return false;
+    }
+    if let Err(e) = pop.keep(&keep, config, plain, device) {
+        let message = e.to_string();
+        for &i in &keep {
+            finish(&pop.lanes[i], Err(TrainError::Config(message.clone())));
+        }
+        pop.lanes.clear();
+        return false;
+    }
+    true
+}
+
+/// Ends the lanes at `ending`: a final evaluation where the run did not solve and its last
+/// evaluation is older than its last step (not when interrupted), then the `last` checkpoint.
+#[allow(clippy::too_many_arguments)]
+fn end_lanes(
+    config: &DqnConfig,
+    threshold: Option<f64>,
+    pop: &mut Pop,
+    ending: &[usize],
+    interrupted: bool,
+    plain: &Device,
+    wall: &dyn Fn(&Saved) -> f64,
+    report: &dyn Fn(&Lane, bool, f64) -> TrainReport,
+) -> Vec<(usize, Outcome)> {
+    let states = match pop.seed_states(plain) {
+        Ok(s) => s,
+        Err(e) => {
+            let message = e.to_string();
+            return ending
+                .iter()
+                .map(|&i| (i, Err(TrainError::Config(message.clone()))))
+                .collect();
+        }
+    };
+    let mut out = Vec::with_capacity(ending.len());
+    for &i in ending {
+        let state = &states[i];
+        let lane = &mut pop.lanes[i];
+        let needs_final_eval = lane
+            .progress
+            .evaluations
+            .last()
+            .is_none_or(|e| e.env_steps != lane.progress.counters.env_steps);
+        let mut outcome = Ok(());
+        if !interrupted && needs_final_eval && lane.progress.solved_at.is_none() {
+            let seconds = wall(&lane.progress);
+            let network = state.online.clone();
+            outcome = evaluate_and_keep(config, threshold, lane, network, plain, seconds);
+        }
+        let seconds = wall(&lane.progress);
+        if outcome.is_ok()
+            && let Some(dir) = &lane.out
+        {
+            outcome = save_last(dir, config, lane, state, seconds);
+        }
+        out.push((i, outcome.map(|()| report(lane, interrupted, seconds))));
+    }
+    out
+}
+
+/// One gradient step of the whole population, each seed on its own sampled minibatch; returns
+/// each seed's loss (the mean over its minibatch). The loss minimised is the sum of the seeds'
+/// losses, so each seed's gradient is the one it would have alone.
 fn learn(
     config: &DqnConfig,
-    run: &mut Run,
+    pop: &mut Pop,
     batch: &mut Batch,
     plain: &Device,
     device: &Device,
-) -> Result<f32, TrainError> {
+) -> Vec<f32> {
     let n = config.batch_size;
-    run.replay
-        .sample(&mut run.rng, n, config.n_step, config.gamma, batch);
-    let observations = run
-        .online
-        .input(std::mem::take(&mut batch.observations), n, device);
-    let actions = Tensor::<2, Int>::from_data(
-        TensorData::new(std::mem::take(&mut batch.actions), [n, 1]),
-        device,
-    );
-    let next = run
-        .target
-        .input(std::mem::take(&mut batch.next_observations), n, plain);
-    let rewards = Tensor::<2>::from_data(
-        TensorData::new(std::mem::take(&mut batch.rewards), [n, 1]),
-        plain,
-    );
-    let continues = Tensor::<2>::from_data(
-        TensorData::new(std::mem::take(&mut batch.continues), [n, 1]),
-        plain,
-    );
+    let seeds = pop.lanes.len();
+    let mut all = Batch::default();
+    for lane in &mut pop.lanes {
+        lane.replay
+            .sample(&mut lane.rng, n, config.n_step, config.gamma, batch);
+        all.observations.extend_from_slice(&batch.observations);
+        all.actions.extend_from_slice(&batch.actions);
+        all.next_observations
+            .extend_from_slice(&batch.next_observations);
+        all.rewards.extend_from_slice(&batch.rewards);
+        all.continues.extend_from_slice(&batch.continues);
+        all.extra_discounts
+            .extend_from_slice(&batch.extra_discounts);
+    }
+    let column = |values: Vec<f32>, device: &Device| {
+        Tensor::<3>::from_data(TensorData::new(values, [seeds, n, 1]), device)
+    };
+    let observations = pop.online.input(all.observations, n, device);
+    let actions = Tensor::<3, Int>::from_data(TensorData::new(all.actions, [seeds, n, 1]), device);
+    let next = pop.target.input(all.next_observations, n, plain);
+    let rewards = column(all.rewards, plain);
+    let continues = column(all.continues, plain);
 
     // Targets, without autodiff: r + gamma * (1 - terminated) * Q_target(s', a*); with n-step
     // returns r is the discounted sum of up to n rewards and the bootstrap is discounted by
     // gamma^(m - 1) more (a factor left out for n = 1, so one-step targets keep their bits).
-    let next_q = run.target.forward(next.clone());
+    let next_q = pop.target.forward(next.clone());
     let next_value = if config.double_dqn {
-        let best = run.online.valid().forward(next).argmax(1);
-        next_q.gather(1, best)
+        let best = pop.online.valid().forward(next).argmax(2);
+        next_q.gather(2, best)
     } else {
-        next_q.max_dim(1)
+        next_q.max_dim(2)
     };
     let mut bootstrap = next_value.mul(continues).mul_scalar(config.gamma);
-    if !batch.extra_discounts.is_empty() {
-        let extra = Tensor::<2>::from_data(
-            TensorData::new(std::mem::take(&mut batch.extra_discounts), [n, 1]),
-            plain,
-        );
-        bootstrap = bootstrap.mul(extra);
+    if !all.extra_discounts.is_empty() {
+        bootstrap = bootstrap.mul(column(all.extra_discounts, plain));
     }
     let targets = rewards.add(bootstrap);
 
-    let q_taken = run.online.forward(observations).gather(1, actions);
-    let loss = match config.loss {
-        Loss::Mse => MseLoss::new().forward(q_taken, targets.autodiff(), Reduction::Mean),
-        Loss::Huber => {
-            HuberLossConfig::new(1.0)
-                .init()
-                .forward(q_taken, targets.autodiff(), Reduction::Mean)
-        }
+    let q_taken = pop.online.forward(observations).gather(2, actions);
+    let per_sample = match config.loss {
+        Loss::Mse => MseLoss::new().forward_no_reduction(q_taken, targets.autodiff()),
+        Loss::Huber => HuberLossConfig::new(1.0)
+            .init()
+            .forward_no_reduction(q_taken, targets.autodiff()),
     };
-    let value = loss.clone().into_scalar::<f32>();
-    let c = &mut run.progress.counters;
-    if !value.is_finite() {
-        return Err(TrainError::NonFiniteLoss {
-            loss: value,
-            gradient_steps: c.gradient_steps,
-            env_steps: c.env_steps,
-        });
+    let per_seed = per_sample.mean_dim(1);
+    let values = per_seed
+        .clone()
+        .into_data()
+        .try_into_vec::<f32>()
+        .expect("the loss is f32");
+    let mut grads = GradientsParams::from_grads(per_seed.sum().backward(), &pop.online);
+    if let Some(threshold) = config.max_grad_norm {
+        clip_per_seed(&mut grads, &pop.online, threshold as f32);
     }
-    let grads = GradientsParams::from_grads(loss.backward(), &run.online);
-    let online = std::mem::replace(&mut run.online, run.target.clone());
-    run.online = run.optimizer.step(config.learning_rate, online, grads);
-    c.gradient_steps += 1;
-    Ok(value)
+    let online = std::mem::replace(&mut pop.online, pop.target.clone());
+    pop.online = pop.optimizer.step(config.learning_rate, online, grads);
+    values
+}
+
+/// Clips each seed's gradient of each parameter tensor to the L2 norm `threshold`, as Burn's
+/// norm clipping does to a single network's (per parameter tensor).
+fn clip_per_seed(grads: &mut GradientsParams, online: &Population, threshold: f32) {
+    for layer in &online.layers {
+        for id in [layer.weight.id, layer.bias.id] {
+            if let Some(g) = grads.remove::<3>(id) {
+                let norm = g.clone().square().sum_dim(2).sum_dim(1).sqrt();
+                let coef = norm
+                    .add_scalar(f32::MIN_POSITIVE)
+                    .recip()
+                    .mul_scalar(threshold)
+                    .clamp_max(1.0);
+                grads.register(id, g.mul(coef));
+            }
+        }
+    }
 }
 
 fn evaluate_and_keep(
     config: &DqnConfig,
     threshold: Option<f64>,
-    run: &mut Run,
+    lane: &mut Lane,
+    network: QNetwork,
     plain: &Device,
-    options: &TrainOptions,
     wall_seconds: f64,
 ) -> Result<(), TrainError> {
     let mut policy = GreedyPolicy {
-        network: run.online.valid(),
+        network,
         device: plain.clone(),
     };
     let summary = eval::evaluate(
@@ -633,12 +997,12 @@ fn evaluate_and_keep(
         config.eval_episodes,
         config.eval_seed,
     );
-    let record = EvalRecord::new(run.progress.counters, wall_seconds, &summary);
-    let p = &mut run.progress;
+    let record = EvalRecord::new(lane.progress.counters, wall_seconds, &summary);
+    let p = &mut lane.progress;
     p.evaluations.push(record.clone());
     if p.best.as_ref().is_none_or(|b| record.mean > b.mean) {
         p.best = Some(record.clone());
-        if let Some(out) = &options.out {
+        if let Some(out) = &lane.out {
             save_checkpoint(&out.join("best"), "best", config, &policy.network, p, None)?;
         }
     }
@@ -689,11 +1053,12 @@ fn save_checkpoint(
 fn save_last(
     out: &Path,
     config: &DqnConfig,
-    run: &Run,
+    lane: &Lane,
+    nets: &SeedState,
     wall_seconds: f64,
 ) -> Result<(), TrainError> {
     let dir = out.join("last");
-    let state_name = format!("state-{:09}", run.progress.counters.env_steps);
+    let state_name = format!("state-{:09}", lane.progress.counters.env_steps);
     let state = dir.join(&state_name);
     let werr = |path: &Path| {
         let path = path.to_path_buf();
@@ -701,7 +1066,7 @@ fn save_last(
     };
     let fresh = !state.exists();
     std::fs::create_dir_all(&state).map_err(werr(&state))?;
-    let saved = write_last(&dir, &state, state_name, config, run, wall_seconds);
+    let saved = write_last(&dir, &state, state_name, config, lane, nets, wall_seconds);
     if saved.is_err() && fresh {
         // A full or failing disk: the previous checkpoint stays as it was and what was
         // written of this one goes, so it takes no space.
@@ -716,7 +1081,8 @@ fn write_last(
     state: &Path,
     state_name: String,
     config: &DqnConfig,
-    run: &Run,
+    lane: &Lane,
+    nets: &SeedState,
     wall_seconds: f64,
 ) -> Result<(), TrainError> {
     let record = |net: &QNetwork| {
@@ -725,29 +1091,25 @@ fn write_last(
             .into_bytes()
             .expect("an in-memory burnpack always encodes")
     };
-    write_atomic(&state.join("online.bpk"), &record(&run.online))?;
-    write_atomic(&state.join("target.bpk"), &record(&run.target))?;
-    let optimizer = run
-        .optimizer
-        .into_bytes()
-        .expect("an in-memory burnpack always encodes");
-    write_atomic(&state.join("optimizer.bpk"), &optimizer)?;
-    let mut replay = Vec::with_capacity(run.replay.len() * (8 * run.replay.width() + 7) + 40);
-    run.replay
+    write_atomic(&state.join("online.bpk"), &record(&nets.online))?;
+    write_atomic(&state.join("target.bpk"), &record(&nets.target))?;
+    write_atomic(&state.join("optimizer.bpk"), &nets.optimizer)?;
+    let mut replay = Vec::with_capacity(lane.replay.len() * (8 * lane.replay.width() + 7) + 40);
+    lane.replay
         .write_to(&mut replay)
         .expect("writing to memory cannot fail");
     write_atomic(&state.join("replay.bin"), &replay)?;
-    let mut progress = run.progress.clone();
+    let mut progress = lane.progress.clone();
     progress.wall_seconds_before = wall_seconds;
-    let file = ProgressFile::new(progress, &run.env, run.rng.clone());
+    let file = ProgressFile::new(progress, &lane.env, lane.rng.clone());
     let progress = serde_json::to_vec(&file).expect("progress always serialises");
     write_atomic(&state.join("progress.json"), &progress)?;
     save_checkpoint(
         dir,
         "last",
         config,
-        &run.online.valid(),
-        &run.progress,
+        &nets.online,
+        &lane.progress,
         Some(state_name),
     )
 }
@@ -858,60 +1220,70 @@ pub struct SeedsSummary {
     pub wall_seconds: Option<Quartiles>,
     pub gradient_steps: Option<Quartiles>,
     pub total_wall_seconds: f64,
+    /// The process's peak resident memory when the seeds were done (Linux's VmHWM), replay
+    /// buffers included; absent where the system does not report it.
+    pub peak_memory_bytes: Option<u64>,
+    /// Replay storage each seed allocates (`buffer_size` transitions of the task's width).
+    pub replay_bytes_per_seed: usize,
 }
 
-/// Trains every seed in parallel on `threads` threads, each writing to `out/seed-N`.
+/// Trains every seed, each writing to `out/seed-N`, in populations of consecutive seeds run on
+/// `threads` threads: populations of `population` seeds, or by default one population per
+/// thread. A seed's results do not depend on its population.
 pub fn train_seeds(
     config: &DqnConfig,
     seeds: SeedRange,
     threads: usize,
+    population: Option<usize>,
     out: &Path,
     on_done: &(dyn Fn(&SeedRow) + Sync),
 ) -> Result<SeedsSummary, TrainError> {
     config.validate().map_err(TrainError::Config)?;
     let start = Instant::now();
     let list: Vec<u64> = seeds.seeds().collect();
-    let rows = parallel_map(&list, threads, |&seed| {
-        let options = TrainOptions {
-            out: Some(out.join(format!("seed-{seed}"))),
-            stop: None,
-        };
-        let mut returns = Vec::new();
-        let result = train(config, seed, &options, &mut |p| {
-            returns.push(p.episode_return)
-        });
-        let row = match result {
-            Ok(r) => SeedRow {
-                seed,
-                solved: r.solved,
-                env_steps: r.solved_at.as_ref().map(|e| e.env_steps),
-                gradient_steps: r.solved_at.as_ref().map(|e| e.gradient_steps),
-                wall_seconds: r.solved_at.as_ref().map(|e| e.wall_seconds),
-                episodes: r.solved_at.as_ref().map(|e| e.episodes),
-                run_wall_seconds: r
-                    .solved_at
-                    .as_ref()
-                    .map_or(r.wall_seconds, |e| e.wall_seconds),
-                best_mean: r.best.as_ref().map(|e| e.mean),
-                error: None,
-                episode_returns: returns,
+    let threads = threads.clamp(1, list.len().max(1));
+    let parts = match population {
+        Some(size) => list.len().div_ceil(size.max(1)),
+        None => threads,
+    }
+    .max(1);
+    let chunks: Vec<&[u64]> = (0..parts)
+        .map(|k| &list[k * list.len() / parts..(k + 1) * list.len() / parts])
+        .collect();
+    let rows = parallel_map(&chunks, threads, |chunk| {
+        let returns = std::cell::RefCell::new(vec![Vec::new(); chunk.len()]);
+        let mut rows: Vec<Option<SeedRow>> = vec![None; chunk.len()];
+        let result = train_population(
+            config,
+            chunk,
+            &|seed| Some(out.join(format!("seed-{seed}"))),
+            None,
+            &mut |i, p| returns.borrow_mut()[i].push(p.episode_return),
+            &mut |i, r| {
+                let returns = std::mem::take(&mut returns.borrow_mut()[i]);
+                let row = seed_row(chunk[i], r.as_ref(), returns);
+                on_done(&row);
+                rows[i] = Some(row);
             },
-            Err(e) => SeedRow {
-                seed,
-                solved: false,
-                env_steps: None,
-                gradient_steps: None,
-                wall_seconds: None,
-                episodes: None,
-                run_wall_seconds: f64::NAN,
-                best_mean: None,
-                error: Some(e.to_string()),
-                episode_returns: returns,
-            },
-        };
-        on_done(&row);
-        row
-    });
+        );
+        match result {
+            Ok(_) => rows
+                .into_iter()
+                .map(|r| r.expect("every seed reports"))
+                .collect(),
+            Err(e) => chunk
+                .iter()
+                .map(|&seed| {
+                    let row = seed_row(seed, Err(&e), Vec::new());
+                    on_done(&row);
+                    row
+                })
+                .collect::<Vec<_>>(),
+        }
+    })
+    .into_iter()
+    .flatten()
+    .collect::<Vec<SeedRow>>();
     let solved: Vec<&SeedRow> = rows.iter().filter(|r| r.solved).collect();
     let q = |f: &dyn Fn(&SeedRow) -> Option<f64>| {
         Quartiles::of(&solved.iter().filter_map(|r| f(r)).collect::<Vec<_>>())
@@ -925,8 +1297,47 @@ pub fn train_seeds(
         wall_seconds: q(&|r| r.wall_seconds),
         gradient_steps: q(&|r| r.gradient_steps.map(|v| v as f64)),
         total_wall_seconds: start.elapsed().as_secs_f64(),
+        peak_memory_bytes: crate::stats::peak_memory_bytes(),
+        replay_bytes_per_seed: ReplayBuffer::new(config.buffer_size, config.env.obs_dim()).bytes(),
         rows,
     })
+}
+
+/// A seed's row from its result.
+fn seed_row(
+    seed: u64,
+    result: Result<&TrainReport, &TrainError>,
+    episode_returns: Vec<f64>,
+) -> SeedRow {
+    match result {
+        Ok(r) => SeedRow {
+            seed,
+            solved: r.solved,
+            env_steps: r.solved_at.as_ref().map(|e| e.env_steps),
+            gradient_steps: r.solved_at.as_ref().map(|e| e.gradient_steps),
+            wall_seconds: r.solved_at.as_ref().map(|e| e.wall_seconds),
+            episodes: r.solved_at.as_ref().map(|e| e.episodes),
+            run_wall_seconds: r
+                .solved_at
+                .as_ref()
+                .map_or(r.wall_seconds, |e| e.wall_seconds),
+            best_mean: r.best.as_ref().map(|e| e.mean),
+            error: None,
+            episode_returns,
+        },
+        Err(e) => SeedRow {
+            seed,
+            solved: false,
+            env_steps: None,
+            gradient_steps: None,
+            wall_seconds: None,
+            episodes: None,
+            run_wall_seconds: f64::NAN,
+            best_mean: None,
+            error: Some(e.to_string()),
+            episode_returns,
+        },
+    }
 }
 
 impl SeedsSummary {
@@ -964,6 +1375,15 @@ impl SeedsSummary {
             self.threads,
             self.total_wall_seconds
         ));
+        out.push_str(&format!(
+            "replay {:.1} MB per seed; peak memory {}\n",
+            self.replay_bytes_per_seed as f64 / 1e6,
+            self.peak_memory_bytes
+                .map_or("not reported here".into(), |b| format!(
+                    "{:.1} MB",
+                    b as f64 / 1e6
+                ))
+        ));
         for r in self.rows.iter().filter(|r| r.error.is_some()) {
             out.push_str(&format!(
                 "seed {}: {}\n",
@@ -978,64 +1398,91 @@ impl SeedsSummary {
 /// Timings of the training loop's two hot operations, measured through the loop's own code.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct StepTimings {
-    /// Microseconds per gradient step (sample, targets, loss, backward, Adam, target update).
+    /// Seeds in the population timed.
+    pub seeds: usize,
+    /// Microseconds per gradient step of the whole population (sample, targets, loss, backward,
+    /// Adam), divided by its seeds.
     pub gradient_step_us: f64,
-    /// Microseconds per greedy action for one observation.
+    /// Microseconds per greedy action (one observation per seed), divided by the seeds.
     pub greedy_action_us: f64,
 }
 
-/// Times `iters` gradient steps and `iters` greedy actions for `config` (its network, batch
-/// size, backend and update rules) on a replay buffer filled with random transitions.
-pub fn time_steps(config: &DqnConfig, iters: u32) -> Result<StepTimings, TrainError> {
+/// Times `iters` gradient steps and `iters` greedy actions of a population of `seeds` seeds for
+/// `config` (its network, batch size, backend and update rules), each seed's replay buffer
+/// filled with random transitions.
+pub fn time_steps(config: &DqnConfig, iters: u32, seeds: usize) -> Result<StepTimings, TrainError> {
     config.validate().map_err(TrainError::Config)?;
+    if seeds == 0 {
+        return Err(TrainError::Config(
+            "a population needs at least one seed".into(),
+        ));
+    }
     let plain = config.backend.device();
     let device = plain.clone().autodiff();
-    let mut rng = rng::seeded(0);
     let (inputs, outputs) = (config.env.obs_dim(), config.env.actions());
-    let online = config.init_network(&mut rng, &device);
-    let mut run = Run {
+    let mut networks = Vec::new();
+    let mut lanes = Vec::new();
+    for seed in 0..seeds as u64 {
+        let mut rng = rng::seeded(seed);
+        networks.push(config.init_network(&mut rng, &device));
+        let mut env = Env::new(&config.env, seed);
+        let mut replay = ReplayBuffer::new(config.buffer_size.min(10_000), inputs);
+        for _ in 0..replay.capacity() {
+            let a = rng::below(&mut rng, outputs);
+            let before = env.observation();
+            let r = env.step(a).expect("reset after every finished episode");
+            replay.push(&Transition {
+                observation: &before,
+                action: a,
+                reward: r.reward as f32,
+                next_observation: &env.observation(),
+                terminated: r.terminated,
+                truncated: r.truncated,
+            });
+            if r.done() {
+                env.reset();
+            }
+        }
+        lanes.push(Lane::new(
+            env,
+            rng,
+            replay,
+            Saved::start(seed),
+            None,
+            seed as usize,
+        )?);
+    }
+    let online = Population::stack(&networks, &device);
+    let mut pop = Pop {
         target: online.valid(),
         online,
         optimizer: optimizer(config),
-        replay: ReplayBuffer::new(config.buffer_size.min(10_000), inputs),
-        env: Env::new(&config.env, 0),
-        rng: rng::seeded(1),
-        progress: Saved::start(0),
+        lanes,
     };
-    for _ in 0..run.replay.capacity() {
-        let a = rng::below(&mut rng, outputs);
-        let before = run.env.observation();
-        let r = run.env.step(a).expect("reset after every finished episode");
-        run.replay.push(&Transition {
-            observation: &before,
-            action: a,
-            reward: r.reward as f32,
-            next_observation: &run.env.observation(),
-            terminated: r.terminated,
-            truncated: r.truncated,
-        });
-        if r.done() {
-            run.env.reset();
-        }
-    }
     let mut batch = Batch::default();
     for _ in 0..10 {
-        learn(config, &mut run, &mut batch, &plain, &device)?;
+        learn(config, &mut pop, &mut batch, &plain, &device);
     }
     let start = Instant::now();
     for _ in 0..iters {
-        learn(config, &mut run, &mut batch, &plain, &device)?;
+        learn(config, &mut pop, &mut batch, &plain, &device);
     }
-    let gradient_step_us = start.elapsed().as_secs_f64() * 1e6 / f64::from(iters);
-    let policy = run.online.valid();
-    let observation = run.env.observation();
-    let mut action = [0usize];
+    let per = f64::from(iters) * seeds as f64;
+    let gradient_step_us = start.elapsed().as_secs_f64() * 1e6 / per;
+    let policy = pop.online.valid();
+    let observations: Vec<f32> = pop
+        .lanes
+        .iter()
+        .flat_map(|l| l.observation.iter().copied())
+        .collect();
+    let mut actions = vec![0usize; seeds];
     let start = Instant::now();
     for _ in 0..iters {
-        greedy_actions(&policy, &observation, &plain, &mut action);
+        greedy_population_actions(&policy, &observations, &plain, &mut actions);
     }
-    let greedy_action_us = start.elapsed().as_secs_f64() * 1e6 / f64::from(iters);
+    let greedy_action_us = start.elapsed().as_secs_f64() * 1e6 / per;
     Ok(StepTimings {
+        seeds,
         gradient_step_us,
         greedy_action_us,
     })

@@ -1,0 +1,504 @@
+//! A population of Q-networks of one shape, one per seed, trained as one Burn module: every
+//! layer's weights stacked along a leading seed axis, so that a forward pass, its backward pass
+//! and an Adam step of the whole population are one batched matrix product and one set of
+//! elementwise operations each, and seed `i`'s slice computes exactly what seed `i`'s network
+//! alone would (the training loop's population test compares the bits).
+//!
+//! Checkpoints stay per seed and in the single network's format: [`Population::seed`] cuts one
+//! [`QNetwork`] out, [`Population::stack`] puts networks back together, and
+//! [`split_optimizer`] / [`stack_optimizer`] do the same to the Adam state (Burn's optimizer
+//! record, keyed by parameter id, translated through the parameters' paths, which the two
+//! modules share: `layers.K.weight`, `layers.K.bias`).
+
+use std::collections::BTreeMap;
+
+use burn::module::{Module, Param, ParamId};
+use burn::store::burn_pack::{self, Reader, Scalar, Writer};
+use burn::tensor::{Bytes, DType, Device, Tensor, TensorData};
+
+use super::model::{Activation, InputScale, QNetwork};
+use burn::nn::Linear;
+
+/// One layer of every seed: `x W_i + b_i` for each seed `i`.
+#[derive(Module, Debug)]
+pub struct StackedLinear {
+    /// `[seeds, inputs, outputs]`
+    pub weight: Param<Tensor<3>>,
+    /// `[seeds, 1, outputs]`
+    pub bias: Param<Tensor<3>>,
+}
+
+/// The Q-networks of a population, seed axis first.
+#[derive(Module, Debug)]
+pub struct Population {
+    pub layers: Vec<StackedLinear>,
+    #[module(skip)]
+    pub activation: Activation,
+    #[module(skip)]
+    pub input: Option<InputScale>,
+}
+
+fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .try_into_vec::<f32>()
+        .expect("Q-network weights are f32")
+}
+
+impl Population {
+    /// The networks side by side (all of one shape, scaling and activation), on `device`.
+    ///
+    /// # Panics
+    /// If `networks` is empty or their shapes differ (the trainer makes them from one config).
+    pub fn stack(networks: &[QNetwork], device: &Device) -> Population {
+        let first = &networks[0];
+        let seeds = networks.len();
+        let layers = (0..first.layers.len())
+            .map(|k| {
+                let [inputs, outputs] = first.layers[k].weight.dims();
+                let mut weight = Vec::with_capacity(seeds * inputs * outputs);
+                let mut bias = Vec::with_capacity(seeds * outputs);
+                for net in networks {
+                    let layer = &net.layers[k];
+                    assert_eq!(layer.weight.dims(), [inputs, outputs], "one shape");
+                    weight.extend(floats(layer.weight.val()));
+                    bias.extend(floats(
+                        layer.bias.as_ref().expect("layers have biases").val(),
+                    ));
+                }
+                StackedLinear {
+                    weight: Param::from_data(
+                        TensorData::new(weight, [seeds, inputs, outputs]),
+                        device,
+                    ),
+                    bias: Param::from_data(TensorData::new(bias, [seeds, 1, outputs]), device),
+                }
+            })
+            .collect();
+        Population {
+            layers,
+            activation: first.activation,
+            input: first.input.clone(),
+        }
+    }
+
+    /// Seeds in the population.
+    pub fn len(&self) -> usize {
+        self.layers[0].weight.dims()[0]
+    }
+
+    /// Whether it holds no seed (never, for a population made by [`Population::stack`]).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Observed values each network reads.
+    pub fn inputs(&self) -> usize {
+        self.layers[0].weight.dims()[1]
+    }
+
+    /// Q-values each network outputs.
+    pub fn outputs(&self) -> usize {
+        self.layers[self.layers.len() - 1].weight.dims()[2]
+    }
+
+    /// Every seed's network, in order, on `device` (each with new parameter ids).
+    pub fn networks(&self, device: &Device) -> Vec<QNetwork> {
+        let seeds = self.len();
+        let mut layers: Vec<Vec<Linear>> = (0..seeds).map(|_| Vec::new()).collect();
+        for layer in &self.layers {
+            let [_, inputs, outputs] = layer.weight.dims();
+            let weight = floats(layer.weight.val());
+            let bias = floats(layer.bias.val());
+            for (i, net) in layers.iter_mut().enumerate() {
+                let w = weight[i * inputs * outputs..(i + 1) * inputs * outputs].to_vec();
+                let b = bias[i * outputs..(i + 1) * outputs].to_vec();
+                net.push(Linear {
+                    weight: Param::from_data(TensorData::new(w, [inputs, outputs]), device),
+                    bias: Some(Param::from_data(TensorData::new(b, [outputs]), device)),
+                });
+            }
+        }
+        layers
+            .into_iter()
+            .map(|layers| QNetwork {
+                layers,
+                activation: self.activation,
+                input: self.input.clone(),
+            })
+            .collect()
+    }
+
+    /// The network of seed `i` alone, on `device`.
+    pub fn seed(&self, i: usize, device: &Device) -> QNetwork {
+        let mut nets = self.select(&[i], device).networks(device);
+        nets.pop().expect("one network selected")
+    }
+
+    /// The population of the seeds at `indices` (in that order), with new parameter ids.
+    pub fn select(&self, indices: &[usize], device: &Device) -> Population {
+        let pick = |data: Vec<f32>, block: usize| -> Vec<f32> {
+            indices
+                .iter()
+                .flat_map(|&i| data[i * block..(i + 1) * block].iter().copied())
+                .collect()
+        };
+        let layers = self
+            .layers
+            .iter()
+            .map(|layer| {
+                let [_, inputs, outputs] = layer.weight.dims();
+                let w = pick(floats(layer.weight.val()), inputs * outputs);
+                let b = pick(floats(layer.bias.val()), outputs);
+                StackedLinear {
+                    weight: Param::from_data(
+                        TensorData::new(w, [indices.len(), inputs, outputs]),
+                        device,
+                    ),
+                    bias: Param::from_data(TensorData::new(b, [indices.len(), 1, outputs]), device),
+                }
+            })
+            .collect();
+        Population {
+            layers,
+            activation: self.activation,
+            input: self.input.clone(),
+        }
+    }
+
+    /// The input for `rows` observations per seed (row-major `[seeds, rows, inputs]`), each
+    /// value scaled as the config asks, as a tensor on `device`.
+    pub fn input(&self, mut observations: Vec<f32>, rows: usize, device: &Device) -> Tensor<3> {
+        let width = self.inputs();
+        if let Some(s) = &self.input {
+            for row in observations.chunks_exact_mut(width) {
+                for ((v, o), k) in row.iter_mut().zip(&s.offset).zip(&s.scale) {
+                    *v = (*v - o) * k;
+                }
+            }
+        }
+        let seeds = observations.len() / (rows * width).max(1);
+        Tensor::<3>::from_data(TensorData::new(observations, [seeds, rows, width]), device)
+    }
+
+    /// Q-values: `[seeds, rows, inputs]` in, `[seeds, rows, actions]` out.
+    pub fn forward(&self, input: Tensor<3>) -> Tensor<3> {
+        let last = self.layers.len() - 1;
+        let mut x = input;
+        for (i, layer) in self.layers.iter().enumerate() {
+            x = x.matmul(layer.weight.val()).add(layer.bias.val());
+            if i < last {
+                x = match self.activation {
+                    Activation::Relu => burn::tensor::activation::relu(x),
+                    Activation::Tanh => burn::tensor::activation::tanh(x),
+                };
+            }
+        }
+        x
+    }
+
+    /// `tau * online + (1 - tau) * self`, layer by layer (a soft target update).
+    pub fn soft_update(self, online: &Population, tau: f64) -> Population {
+        fn blend(target: Tensor<3>, online: Tensor<3>, tau: f64) -> Tensor<3> {
+            online
+                .without_autodiff()
+                .mul_scalar(tau)
+                .add(target.mul_scalar(1.0 - tau))
+        }
+        let layers = self
+            .layers
+            .into_iter()
+            .zip(&online.layers)
+            .map(|(t, o)| StackedLinear {
+                weight: Param::from_tensor(blend(t.weight.val(), o.weight.val(), tau)),
+                bias: Param::from_tensor(blend(t.bias.val(), o.bias.val(), tau)),
+            })
+            .collect();
+        Population {
+            layers,
+            activation: self.activation,
+            input: self.input,
+        }
+    }
+
+    /// Every parameter's id under its path (`layers.K.weight`, `layers.K.bias`).
+    fn param_ids(&self) -> BTreeMap<String, ParamId> {
+        let mut ids = BTreeMap::new();
+        for (k, layer) in self.layers.iter().enumerate() {
+            ids.insert(format!("layers.{k}.weight"), layer.weight.id);
+            ids.insert(format!("layers.{k}.bias"), layer.bias.id);
+        }
+        ids
+    }
+}
+
+/// Every parameter's id under its path, for a single network.
+fn network_param_ids(net: &QNetwork) -> BTreeMap<String, ParamId> {
+    let mut ids = BTreeMap::new();
+    for (k, layer) in net.layers.iter().enumerate() {
+        ids.insert(format!("layers.{k}.weight"), layer.weight.id);
+        if let Some(b) = &layer.bias {
+            ids.insert(format!("layers.{k}.bias"), b.id);
+        }
+    }
+    ids
+}
+
+/// One parameter's optimizer state: its tensors (field name, shape, raw little-endian bytes)
+/// and its scalars (field name, value), the rank scalar left out.
+#[derive(Debug, Clone, Default)]
+struct ParamState {
+    tensors: Vec<(String, DType, Vec<usize>, Vec<u8>)>,
+    scalars: Vec<(String, Scalar)>,
+}
+
+/// An optimizer record keyed by parameter path.
+type ByPath = BTreeMap<String, ParamState>;
+
+const RANK: &str = "__rank";
+
+/// Reads a Burn optimizer record and keys it by path.
+fn read_by_path(bytes: Bytes) -> Result<ByPath, String> {
+    let reader = Reader::from_bytes(bytes).map_err(|e| e.to_string())?;
+    let paths = reader.metadata().clone();
+    let scalars = reader.scalars().clone();
+    let mut out = ByPath::new();
+    let path_of = |id: &str| -> Result<String, String> {
+        paths
+            .get(id)
+            .cloned()
+            .ok_or_else(|| format!("parameter {id} has no path"))
+    };
+    for (name, value) in scalars {
+        let (id, field) = name
+            .split_once('.')
+            .ok_or_else(|| format!("scalar '{name}' names no parameter"))?;
+        if field == RANK {
+            continue;
+        }
+        out.entry(path_of(id)?)
+            .or_default()
+            .scalars
+            .push((field.to_string(), value));
+    }
+    for tensor in reader.into_tensors().map_err(|e| e.to_string())? {
+        let (name, dtype, shape, _, bytes) = tensor.into_parts().map_err(|e| e.to_string())?;
+        let (id, field) = name
+            .split_once('.')
+            .ok_or_else(|| format!("tensor '{name}' names no parameter"))?;
+        let entry = out.entry(path_of(id)?).or_default();
+        entry
+            .tensors
+            .push((field.to_string(), dtype, shape.to_vec(), bytes.to_vec()));
+    }
+    // Parameters with only a rank scalar (no state) still have an entry.
+    for path in paths.values() {
+        out.entry(path.clone()).or_default();
+    }
+    Ok(out)
+}
+
+/// Writes a record keyed by path as Burn's optimizer record for the parameters `ids`, each of
+/// rank `rank(path)`.
+fn write_by_path(
+    state: &ByPath,
+    ids: &BTreeMap<String, ParamId>,
+    rank: &dyn Fn(&str) -> usize,
+) -> Result<Bytes, String> {
+    let mut tensors = Vec::new();
+    let mut scalars = Vec::new();
+    let mut metadata = Vec::new();
+    for (path, p) in state {
+        let id = ids
+            .get(path)
+            .ok_or_else(|| {
+                format!("the optimizer state has a parameter '{path}' the network lacks")
+            })?
+            .val();
+        metadata.push((id.to_string(), path.clone()));
+        scalars.push((format!("{id}.{RANK}"), Scalar::from(rank(path))));
+        for (field, value) in &p.scalars {
+            scalars.push((format!("{id}.{field}"), *value));
+        }
+        for (field, dtype, shape, bytes) in &p.tensors {
+            tensors.push(burn_pack::Tensor::new(
+                format!("{id}.{field}"),
+                *dtype,
+                shape.clone(),
+                Some(id),
+                Bytes::from_bytes_vec(bytes.clone()),
+            ));
+        }
+    }
+    let mut writer = Writer::new(tensors);
+    for (k, v) in &scalars {
+        writer = writer.with_scalar(k, *v);
+    }
+    for (k, v) in &metadata {
+        writer = writer.with_metadata(k, v);
+    }
+    writer.into_bytes().map_err(|e| e.to_string())
+}
+
+/// A population's state cut into one state per seed, each shaped as a single network's.
+fn split_by_path(state: &ByPath, seeds: usize) -> Result<Vec<ByPath>, String> {
+    let mut per_seed: Vec<ByPath> = (0..seeds).map(|_| ByPath::new()).collect();
+    for (path, p) in state {
+        for (i, seed_state) in per_seed.iter_mut().enumerate() {
+            let mut cut = ParamState {
+                tensors: Vec::new(),
+                scalars: p.scalars.clone(),
+            };
+            for (field, dtype, shape, bytes) in &p.tensors {
+                if shape.len() != 3 || shape[0] != seeds || bytes.len() % seeds != 0 {
+                    return Err(format!(
+                        "optimizer tensor {path}.{field} of shape {shape:?} is not one slice per seed of {seeds}"
+                    ));
+                }
+                let block = bytes.len() / seeds;
+                // [seeds, inputs, outputs] -> [inputs, outputs]; [seeds, 1, outputs] -> [outputs].
+                let single = if path.ends_with(".bias") {
+                    vec![shape[2]]
+                } else {
+                    shape[1..].to_vec()
+                };
+                cut.tensors.push((
+                    field.clone(),
+                    *dtype,
+                    single,
+                    bytes[i * block..(i + 1) * block].to_vec(),
+                ));
+            }
+            seed_state.insert(path.clone(), cut);
+        }
+    }
+    Ok(per_seed)
+}
+
+/// Single networks' states side by side as one population's. Every seed must have the same
+/// layout (all trained the same number of steps, as a population's seeds are).
+fn stack_by_path(states: &[ByPath]) -> Result<ByPath, String> {
+    let seeds = states.len();
+    let mut out = ByPath::new();
+    let Some(first) = states.first() else {
+        return Ok(out);
+    };
+    if states.iter().any(|s| s.len() != first.len()) {
+        return Err("the seeds' optimizer states hold different parameters".into());
+    }
+    for (path, p) in first {
+        let mut stacked = ParamState {
+            tensors: Vec::new(),
+            scalars: p.scalars.clone(),
+        };
+        for (t, (field, dtype, shape, _)) in p.tensors.iter().enumerate() {
+            let mut bytes = Vec::new();
+            for s in states {
+                let q = s
+                    .get(path)
+                    .filter(|q| q.scalars == p.scalars && q.tensors.len() == p.tensors.len())
+                    .ok_or_else(|| format!("the seeds' optimizer states differ at '{path}'"))?;
+                let (f, d, sh, b) = &q.tensors[t];
+                if f != field || d != dtype || sh != shape {
+                    return Err(format!(
+                        "the seeds' optimizer states differ at '{path}.{field}'"
+                    ));
+                }
+                bytes.extend_from_slice(b);
+            }
+            let shape = match (path.ends_with(".bias"), shape.as_slice()) {
+                (true, [outputs]) => vec![seeds, 1, *outputs],
+                (false, [inputs, outputs]) => vec![seeds, *inputs, *outputs],
+                _ => {
+                    return Err(format!(
+                        "optimizer tensor {path}.{field} has shape {shape:?}, not its parameter's"
+                    ));
+                }
+            };
+            stacked.tensors.push((field.clone(), *dtype, shape, bytes));
+        }
+        out.insert(path.clone(), stacked);
+    }
+    Ok(out)
+}
+
+/// The Adam state of a population (`bytes`, from `population`'s optimizer) cut into one record
+/// per seed, each in the format a single network `networks[i]`'s optimizer writes.
+pub fn split_optimizer(
+    bytes: Bytes,
+    population: &Population,
+    networks: &[QNetwork],
+) -> Result<Vec<Bytes>, String> {
+    let per_seed = split_by_path(&read_by_path(bytes)?, population.len())?;
+    per_seed
+        .iter()
+        .zip(networks)
+        .map(|(s, net)| {
+            write_by_path(s, &network_param_ids(net), &|p| {
+                if p.ends_with(".bias") { 1 } else { 2 }
+            })
+        })
+        .collect()
+}
+
+/// Single networks' Adam states (each as a single network's optimizer writes it) put together
+/// as the state of `population`, the stack of those networks.
+pub fn stack_optimizer(records: Vec<Bytes>, population: &Population) -> Result<Bytes, String> {
+    let states = records
+        .into_iter()
+        .map(read_by_path)
+        .collect::<Result<Vec<_>, _>>()?;
+    write_by_path(&stack_by_path(&states)?, &population.param_ids(), &|_| 3)
+}
+
+/// The Adam state of `from`'s seeds at `indices` as the state of `to` (`from.select(indices)`).
+pub fn select_optimizer(
+    bytes: Bytes,
+    from: &Population,
+    indices: &[usize],
+    to: &Population,
+) -> Result<Bytes, String> {
+    let mut per_seed = split_by_path(&read_by_path(bytes)?, from.len())?;
+    let picked: Vec<ByPath> = indices
+        .iter()
+        .map(|&i| std::mem::take(&mut per_seed[i]))
+        .collect();
+    write_by_path(&stack_by_path(&picked)?, &to.param_ids(), &|_| 3)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::learners::dqn::model::QNetworkConfig;
+    use crate::rng;
+
+    #[test]
+    fn stacking_and_cutting_keep_every_weight() {
+        let device = Device::flex();
+        let config = QNetworkConfig::default();
+        let nets: Vec<QNetwork> = (0..3)
+            .map(|s| config.init(4, 2, &mut rng::seeded(s), &device))
+            .collect();
+        let pop = Population::stack(&nets, &device);
+        assert_eq!((pop.len(), pop.inputs(), pop.outputs()), (3, 4, 2));
+        for (i, net) in nets.iter().enumerate() {
+            let cut = pop.seed(i, &device);
+            for (a, b) in cut.layers.iter().zip(&net.layers) {
+                assert_eq!(floats(a.weight.val()), floats(b.weight.val()));
+                assert_eq!(
+                    floats(a.bias.as_ref().unwrap().val()),
+                    floats(b.bias.as_ref().unwrap().val())
+                );
+            }
+        }
+        let x: Vec<f32> = (0..3 * 5 * 4).map(|v| (v as f32 * 0.37).sin()).collect();
+        let q = floats(pop.forward(pop.input(x.clone(), 5, &device)));
+        for (i, net) in nets.iter().enumerate() {
+            let alone =
+                floats(net.forward(net.input(x[i * 20..(i + 1) * 20].to_vec(), 5, &device)));
+            let slice = &q[i * 10..(i + 1) * 10];
+            for (a, b) in alone.iter().zip(slice) {
+                assert!((a - b).abs() <= 1e-6 * a.abs().max(1.0), "{a} vs {b}");
+            }
+        }
+    }
+}

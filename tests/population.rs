@@ -1,0 +1,244 @@
+//! Population training: seeds trained together as one stacked Burn module end bit for bit where
+//! each seed alone does (weights, counters, evaluations, metrics, replay), whenever each seed
+//! leaves the population; and a population's per-seed checkpoints resume as single runs.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use cartpole_rl::learners::dqn::config::{DqnConfig, Loss};
+use cartpole_rl::learners::dqn::train::{self, TrainOptions, TrainReport};
+use cartpole_rl::learners::schedule::Schedule;
+
+fn tiny() -> DqnConfig {
+    DqnConfig {
+        total_timesteps: 1800,
+        learning_starts: 200,
+        train_frequency: 50,
+        gradient_steps: 4,
+        buffer_size: 2000,
+        eval_interval: 300,
+        eval_episodes: 5,
+        checkpoint_interval: 600,
+        learning_rate: 5e-3,
+        exploration: Schedule::Linear {
+            start: 1.0,
+            end: 0.05,
+            duration: 600,
+        },
+        network: cartpole_rl::learners::dqn::model::QNetworkConfig {
+            hidden: vec![24, 24],
+            ..Default::default()
+        },
+        ..DqnConfig::default()
+    }
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn weights_of(dir: &Path) -> Vec<u8> {
+    let meta = json(&dir.join("checkpoint.json"));
+    std::fs::read(dir.join(meta["weights"]["file"].as_str().unwrap())).unwrap()
+}
+
+/// A run folder's results that must not depend on how it was trained: both checkpoints'
+/// weights, the last training state's replay and progress, and the metrics without the rate.
+fn results_of(
+    dir: &Path,
+) -> (
+    Vec<u8>,
+    Vec<u8>,
+    Vec<u8>,
+    serde_json::Value,
+    Vec<serde_json::Value>,
+) {
+    let last = dir.join("last");
+    let state = last.join(
+        json(&last.join("checkpoint.json"))["train_state"]
+            .as_str()
+            .unwrap(),
+    );
+    let mut progress = json(&state.join("progress.json"));
+    // Wall-clock fields differ between any two runs.
+    let strip = |v: &mut serde_json::Value| {
+        fn walk(v: &mut serde_json::Value) {
+            match v {
+                serde_json::Value::Object(m) => {
+                    m.retain(|k, _| !k.contains("wall") && k != "steps_per_sec");
+                    m.values_mut().for_each(walk);
+                }
+                serde_json::Value::Array(a) => a.iter_mut().for_each(walk),
+                _ => {}
+            }
+        }
+        walk(v)
+    };
+    strip(&mut progress);
+    let metrics = std::fs::read_to_string(dir.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            strip(&mut v);
+            v
+        })
+        .collect();
+    (
+        weights_of(&dir.join("best")),
+        weights_of(&last),
+        std::fs::read(state.join("replay.bin")).unwrap(),
+        progress,
+        metrics,
+    )
+}
+
+fn means(r: &TrainReport) -> Vec<(u64, f64)> {
+    r.evaluations
+        .iter()
+        .map(|e| (e.env_steps, e.mean))
+        .collect()
+}
+
+/// Trains `seeds` as one population and each alone; checks every seed agrees; returns the
+/// population's reports.
+fn population_equals_alone(config: &DqnConfig, seeds: &[u64]) -> Vec<TrainReport> {
+    let dir = tempfile::tempdir().unwrap();
+    let pop_dir = dir.path().join("pop");
+    let mut episodes = vec![0u64; seeds.len()];
+    let mut done_order = Vec::new();
+    let reports: Vec<TrainReport> = train::train_population(
+        config,
+        seeds,
+        &|seed| Some(pop_dir.join(format!("seed-{seed}"))),
+        None,
+        &mut |i, _| episodes[i] += 1,
+        &mut |i, r| {
+            assert!(r.is_ok(), "{r:?}");
+            done_order.push(i)
+        },
+    )
+    .unwrap()
+    .into_iter()
+    .map(|r| r.unwrap())
+    .collect();
+    assert_eq!(done_order.len(), seeds.len(), "each seed reports once");
+    for (i, &seed) in seeds.iter().enumerate() {
+        let alone_dir = dir.path().join(format!("alone-{seed}"));
+        let options = TrainOptions {
+            out: Some(alone_dir.clone()),
+            stop: None,
+        };
+        let alone = train::train(config, seed, &options, &mut |_| {}).unwrap();
+        let together = &reports[i];
+        assert_eq!(together.seed, seed);
+        assert_eq!(together.counters, alone.counters, "seed {seed}");
+        assert_eq!(together.solved, alone.solved, "seed {seed}");
+        assert_eq!(means(together), means(&alone), "seed {seed}");
+        assert_eq!(episodes[i], alone.counters.episodes, "seed {seed}");
+        let (a, b) = (
+            results_of(&pop_dir.join(format!("seed-{seed}"))),
+            results_of(&alone_dir),
+        );
+        assert!(a.0 == b.0, "seed {seed}: best weights differ");
+        assert!(a.1 == b.1, "seed {seed}: last weights differ");
+        assert!(a.2 == b.2, "seed {seed}: replay differs");
+        assert_eq!(a.3, b.3, "seed {seed}: progress differs");
+        assert_eq!(a.4, b.4, "seed {seed}: metrics differ");
+    }
+    reports
+}
+
+#[test]
+fn a_population_trains_each_seed_exactly_as_alone_while_seeds_leave_it() {
+    // A threshold that some seeds reach early and some never: seeds leave at their solving
+    // evaluation, the rest train on to the budget, and none is changed by the others.
+    let config = DqnConfig {
+        total_timesteps: 6000,
+        learning_starts: 500,
+        train_frequency: 16,
+        gradient_steps: 5,
+        eval_interval: 1000,
+        eval_episodes: 10,
+        checkpoint_interval: 2000,
+        exploration: Schedule::Linear {
+            start: 1.0,
+            end: 0.04,
+            duration: 3000,
+        },
+        eval_threshold: Some(150.0),
+        ..tiny()
+    };
+    let reports = population_equals_alone(&config, &[0, 1, 2, 3, 4]);
+    let solved: Vec<u64> = reports
+        .iter()
+        .filter_map(|r| r.solved_at.as_ref().map(|e| e.env_steps))
+        .collect();
+    assert!(
+        !solved.is_empty(),
+        "some seed must solve early to leave the population"
+    );
+    assert!(
+        solved.len() < reports.len(),
+        "some seed must train to the budget: {solved:?}"
+    );
+}
+
+#[test]
+fn a_population_with_mse_clipping_soft_targets_and_n_step_equals_alone() {
+    let config = DqnConfig {
+        loss: Loss::Mse,
+        max_grad_norm: Some(0.5),
+        tau: 0.2,
+        target_update_interval: 10,
+        double_dqn: false,
+        n_step: 3,
+        total_timesteps: 900,
+        ..tiny()
+    };
+    population_equals_alone(&config, &[5, 6, 7]);
+}
+
+#[test]
+fn a_stopped_populations_seeds_resume_alone_to_where_a_straight_run_ends() {
+    let config = tiny();
+    let dir = tempfile::tempdir().unwrap();
+    let pop_dir = dir.path().join("pop");
+    let stop = AtomicBool::new(false);
+    let seeds = [3u64, 8];
+    let out = |seed: u64| -> Option<PathBuf> { Some(pop_dir.join(format!("seed-{seed}"))) };
+    let first = train::train_population(
+        &config,
+        &seeds,
+        &out,
+        Some(&stop),
+        &mut |_, p| {
+            if p.env_steps >= 700 {
+                stop.store(true, Ordering::Relaxed);
+            }
+        },
+        &mut |_, _| {},
+    )
+    .unwrap();
+    for r in &first {
+        let r = r.as_ref().unwrap();
+        assert!(r.interrupted && r.counters.env_steps < config.total_timesteps);
+    }
+    for seed in seeds {
+        let folder = pop_dir.join(format!("seed-{seed}"));
+        let options = TrainOptions {
+            out: Some(folder.clone()),
+            stop: None,
+        };
+        let (_, resumed) = train::resume(&folder, None, &options, &mut |_| {}).unwrap();
+        let straight_dir = dir.path().join(format!("straight-{seed}"));
+        let options = TrainOptions {
+            out: Some(straight_dir.clone()),
+            stop: None,
+        };
+        let straight = train::train(&config, seed, &options, &mut |_| {}).unwrap();
+        assert_eq!(resumed.counters, straight.counters);
+        assert_eq!(means(&resumed), means(&straight));
+        assert!(weights_of(&folder.join("last")) == weights_of(&straight_dir.join("last")));
+    }
+}
