@@ -14,6 +14,10 @@ use serde::de::DeserializeOwned;
 /// test keeps them identical to the files.
 pub const BUILTIN: &[(&str, &str)] = &[
     ("dqn", include_str!("../configs/dqn.toml")),
+    (
+        "dqn-64-64-huber",
+        include_str!("../configs/dqn-64-64-huber.toml"),
+    ),
     ("dqn-acrobot", include_str!("../configs/dqn-acrobot.toml")),
     (
         "dqn-cartpole-swingup",
@@ -44,6 +48,18 @@ pub const BUILTIN: &[(&str, &str)] = &[
     (
         "sweep-dqn-activation",
         include_str!("../configs/sweep-dqn-activation.toml"),
+    ),
+    (
+        "sweep-dqn-card",
+        include_str!("../configs/sweep-dqn-card.toml"),
+    ),
+    (
+        "sweep-dqn-card-round2",
+        include_str!("../configs/sweep-dqn-card-round2.toml"),
+    ),
+    (
+        "sweep-dqn-card-round3",
+        include_str!("../configs/sweep-dqn-card-round3.toml"),
     ),
     (
         "sweep-dqn-cartpole-swingup",

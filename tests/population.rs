@@ -20,6 +20,13 @@ fn tiny() -> DqnConfig {
         eval_episodes: 5,
         checkpoint_interval: 600,
         learning_rate: 5e-3,
+        // Fixed here rather than taken from the default, so the seeds' fates stay as the tests
+        // need them (some solve early, some never) when the default changes.
+        loss: Loss::Huber,
+        n_step: 1,
+        normalize_observations: false,
+        double_dqn: true,
+        target_update_interval: 80,
         exploration: Schedule::Linear {
             start: 1.0,
             end: 0.05,

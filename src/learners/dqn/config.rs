@@ -143,29 +143,27 @@ pub struct DqnConfig {
 }
 
 impl Default for DqnConfig {
-    /// The project's tuned default (see configs/dqn.toml for how it was chosen).
+    /// The project's default: the design card's 4-24-24-2 with Adam and MSE, tuned on seeds
+    /// 0..100 and judged on 1000..1100 (see configs/dqn.toml).
     fn default() -> Self {
         DqnConfig {
             env: Task::default(),
-            network: QNetworkConfig {
-                hidden: vec![64, 64],
-                ..QNetworkConfig::default()
-            },
+            network: QNetworkConfig::default(),
             backend: Backend::Flex,
             total_timesteps: 50_000,
-            learning_rate: 3.5e-3,
+            learning_rate: 5e-3,
             adam_epsilon: 1e-8,
             buffer_size: 100_000,
             gamma: 0.99,
-            n_step: 1,
+            n_step: 2,
             batch_size: 64,
             learning_starts: 500,
-            train_frequency: 16,
+            train_frequency: 8,
             gradient_steps: 5,
             target_update_interval: 80,
             tau: 1.0,
             double_dqn: true,
-            loss: Loss::Huber,
+            loss: Loss::Mse,
             max_grad_norm: None,
             exploration: Schedule::Linear {
                 start: 1.0,
@@ -178,7 +176,7 @@ impl Default for DqnConfig {
             eval_threshold: None,
             eval_seed: 1_000_000_000,
             checkpoint_interval: 10_000,
-            normalize_observations: false,
+            normalize_observations: true,
         }
     }
 }
