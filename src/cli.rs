@@ -438,7 +438,7 @@ pub enum BenchCommand {
     /// Environment steps per second of every task (or --env's): one environment on one core,
     /// and batched on all cores.
     Env(BenchEnvArgs),
-    /// Time of one gradient step and one greedy action, for 4-24-24-2, 4-64-64-2 (the default) and 4-256-256-2, per backend.
+    /// Time per seed of one gradient step and one greedy action in populations of 1, 10 and 100 seeds, for 4-24-24-2 (the default), 4-64-64-2 and 4-256-256-2, per backend.
     Train(BenchTrainArgs),
 }
 
@@ -659,6 +659,14 @@ fn show_progress(bar: &indicatif::ProgressBar, p: &Progress) {
 }
 
 fn train_dqn(args: TrainDqnArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.population.is_none() || args.seeds.is_some(),
+        "--population sets the seeds per population of a --seeds run; give --seeds START..END or drop it"
+    );
+    anyhow::ensure!(
+        args.population != Some(0),
+        "--population must be at least 1"
+    );
     if let Some(seeds) = args.seeds {
         return train_dqn_seeds(&args, seeds);
     }
@@ -773,10 +781,6 @@ fn train_dqn_seeds(args: &TrainDqnArgs, seeds: SeedRange) -> Result<()> {
     anyhow::ensure!(threads > 0, "--threads must be at least 1");
     let _lock = lock_run_folder(&args.out)?;
     output::check_folder(&args.out, args.overwrite)?;
-    anyhow::ensure!(
-        args.population != Some(0),
-        "--population must be at least 1"
-    );
     let bar = progress_bar(seeds.len() as u64, "{bar:30} seed {pos}/{len} {msg}");
     let solved = std::sync::atomic::AtomicUsize::new(0);
     let total = seeds.len();

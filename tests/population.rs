@@ -249,3 +249,69 @@ fn a_stopped_populations_seeds_resume_alone_to_where_a_straight_run_ends() {
         assert!(weights_of(&folder.join("last")) == weights_of(&straight_dir.join("last")));
     }
 }
+
+#[test]
+fn train_dqn_seeds_gives_the_same_rows_in_any_population_size_and_refuses_bad_sizes() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("tiny.toml");
+    std::fs::write(
+        &config,
+        "total_timesteps = 900\nlearning_starts = 200\ntrain_frequency = 50\ngradient_steps = 4\n\
+         buffer_size = 2000\neval_interval = 300\neval_episodes = 5\neval_threshold = 30.0\n",
+    )
+    .unwrap();
+    let rows = |extra: &[&str], name: &str| -> Vec<serde_json::Value> {
+        let mut args = vec![
+            "train-dqn",
+            "--config",
+            config.to_str().unwrap(),
+            "--seeds",
+            "0..5",
+        ];
+        args.extend_from_slice(extra);
+        let out = dir.path().join(name);
+        args.extend_from_slice(&["--out", out.to_str().unwrap(), "--json"]);
+        let o = assert_cmd::Command::cargo_bin("cartpole")
+            .unwrap()
+            .args(&args)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        v["rows"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| {
+                let mut r = r.clone();
+                let m = r.as_object_mut().unwrap();
+                m.retain(|k, _| !k.contains("wall"));
+                r
+            })
+            .collect()
+    };
+    let default = rows(&[], "default");
+    assert_eq!(default.len(), 5);
+    assert_eq!(default, rows(&["--population", "1"], "one"));
+    assert_eq!(
+        default,
+        rows(&["--population", "2", "--threads", "1"], "two")
+    );
+    for (args, message) in [
+        (
+            vec!["--seeds", "0..2", "--population", "0"],
+            "--population must be at least 1",
+        ),
+        (vec!["--seed", "1", "--population", "2"], "--population"),
+    ] {
+        let mut all = vec!["train-dqn", "--out", dir.path().to_str().unwrap()];
+        all.extend(args);
+        let o = assert_cmd::Command::cargo_bin("cartpole")
+            .unwrap()
+            .args(&all)
+            .output()
+            .unwrap();
+        assert!(!o.status.success());
+        assert!(String::from_utf8_lossy(&o.stderr).contains(message));
+    }
+}
