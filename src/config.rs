@@ -66,6 +66,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
         include_str!("../configs/sweep-dqn-cartpole-swingup.toml"),
     ),
     (
+        "sweep-dqn-cartpole-swingup-round2",
+        include_str!("../configs/sweep-dqn-cartpole-swingup-round2.toml"),
+    ),
+    (
         "sweep-dqn-epsilon",
         include_str!("../configs/sweep-dqn-epsilon.toml"),
     ),

@@ -496,9 +496,49 @@ mod tests {
             let alone =
                 floats(net.forward(net.input(x[i * 20..(i + 1) * 20].to_vec(), 5, &device)));
             let slice = &q[i * 10..(i + 1) * 10];
-            for (a, b) in alone.iter().zip(slice) {
-                assert!((a - b).abs() <= 1e-6 * a.abs().max(1.0), "{a} vs {b}");
-            }
+            // Bit for bit: a seed's slice of the batched product is its own product.
+            assert_eq!(alone.as_slice(), slice, "seed {i}");
         }
+    }
+
+    #[test]
+    fn an_optimizer_state_splits_selects_and_stacks_back_before_and_after_a_step() {
+        use burn::optim::{AdamConfig, GradientsParams};
+        let plain = Device::flex();
+        let device = plain.clone().autodiff();
+        let config = QNetworkConfig::default();
+        let nets: Vec<QNetwork> = (0..3)
+            .map(|s| config.init(4, 2, &mut rng::seeded(s), &device))
+            .collect();
+        let pop = Population::stack(&nets, &device);
+        let mut adam = AdamConfig::new().init();
+        // No state yet: every transformation gives an empty state.
+        let empty = adam.into_bytes().unwrap();
+        let cut = split_optimizer(empty.clone(), &pop, &nets).unwrap();
+        assert_eq!(cut.len(), 3);
+        let picked = pop.select(&[2, 0], &device);
+        select_optimizer(empty, &pop, &[2, 0], &picked).unwrap();
+        stack_optimizer(cut, &pop).unwrap();
+        // After a step: seed 2's cut state, stacked alone, equals the selection of seed 2.
+        let x = pop.input(vec![0.5; 3 * 4], 1, &device);
+        let grads = GradientsParams::from_grads(pop.forward(x).sum().backward(), &pop);
+        let pop = adam.step(1e-3, pop, grads);
+        let bytes = adam.into_bytes().unwrap();
+        let seeds = pop.networks(&device);
+        let cut = split_optimizer(bytes.clone(), &pop, &seeds).unwrap();
+        let alone = Population::stack(&seeds[2..], &device);
+        let one = pop.select(&[2], &device);
+        let stacked = read_by_path(stack_optimizer(vec![cut[2].clone()], &alone).unwrap()).unwrap();
+        let selected = read_by_path(select_optimizer(bytes, &pop, &[2], &one).unwrap()).unwrap();
+        assert_eq!(stacked.len(), 2 * config.hidden.len() + 2);
+        for (path, p) in &stacked {
+            let q = &selected[path];
+            assert_eq!(p.scalars, q.scalars, "{path}");
+            assert_eq!(p.tensors, q.tensors, "{path}");
+            assert!(!p.tensors.is_empty(), "{path} has Adam moments");
+        }
+        assert!(
+            split_optimizer(Bytes::from_bytes_vec(b"not a pack".to_vec()), &pop, &seeds).is_err()
+        );
     }
 }
