@@ -1,4 +1,5 @@
-//! Deep Q-Network on Burn: the Q-network ([`model`]), the replay ring buffer ([`replay`]),
+//! Deep Q-Network on Burn: the Q-network ([`model`]) and populations of them stacked along a
+//! seed axis ([`population`]), the replay ring buffer ([`replay`]),
 //! hyper-parameters ([`config`]), checkpoints ([`checkpoint`]), the training loop ([`train`])
 //! and a run's history read back from its folder ([`history`]).
 

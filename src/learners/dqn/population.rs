@@ -4,8 +4,8 @@
 //! elementwise operations each, and seed `i`'s slice computes exactly what seed `i`'s network
 //! alone would (the training loop's population test compares the bits).
 //!
-//! Checkpoints stay per seed and in the single network's format: [`Population::seed`] cuts one
-//! [`QNetwork`] out, [`Population::stack`] puts networks back together, and
+//! Checkpoints stay per seed and in the single network's format: [`Population::networks`] cuts
+//! the [`QNetwork`]s out, [`Population::stack`] puts networks back together, and
 //! [`split_optimizer`] / [`stack_optimizer`] do the same to the Adam state (Burn's optimizer
 //! record, keyed by parameter id, translated through the parameters' paths, which the two
 //! modules share: `layers.K.weight`, `layers.K.bias`).
@@ -126,12 +126,6 @@ impl Population {
                 input: self.input.clone(),
             })
             .collect()
-    }
-
-    /// The network of seed `i` alone, on `device`.
-    pub fn seed(&self, i: usize, device: &Device) -> QNetwork {
-        let mut nets = self.select(&[i], device).networks(device);
-        nets.pop().expect("one network selected")
     }
 
     /// The population of the seeds at `indices` (in that order), with new parameter ids.
@@ -480,8 +474,7 @@ mod tests {
             .collect();
         let pop = Population::stack(&nets, &device);
         assert_eq!((pop.len(), pop.inputs(), pop.outputs()), (3, 4, 2));
-        for (i, net) in nets.iter().enumerate() {
-            let cut = pop.seed(i, &device);
+        for (cut, net) in pop.networks(&device).iter().zip(&nets) {
             for (a, b) in cut.layers.iter().zip(&net.layers) {
                 assert_eq!(floats(a.weight.val()), floats(b.weight.val()));
                 assert_eq!(

@@ -9,6 +9,10 @@
 //! time limit bootstrap from their next state, only termination stops bootstrapping. Every
 //! `eval_interval` steps: a greedy evaluation on seeds kept apart from training, the best
 //! checkpoint kept, and a stop once the mean reaches `eval_threshold`.
+//!
+//! The loop runs a population of seeds ([`Population`]) in lockstep: every seed takes its
+//! environment step, the greedy ones through one batched forward pass, and every gradient step
+//! is one for all of them. A single run is a population of one.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
