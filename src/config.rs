@@ -70,6 +70,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
         include_str!("../configs/sweep-dqn-cartpole-swingup-round2.toml"),
     ),
     (
+        "sweep-dqn-cartpole-swingup-round3",
+        include_str!("../configs/sweep-dqn-cartpole-swingup-round3.toml"),
+    ),
+    (
         "sweep-dqn-epsilon",
         include_str!("../configs/sweep-dqn-epsilon.toml"),
     ),

@@ -174,7 +174,11 @@ impl Population {
         Tensor::<3>::from_data(TensorData::new(observations, [seeds, rows, width]), device)
     }
 
-    /// Q-values: `[seeds, rows, inputs]` in, `[seeds, rows, actions]` out.
+    /// Q-values of every seed's network for its own rows.
+    ///
+    /// # Shapes
+    /// - input: `[seeds, rows, inputs]`
+    /// - output: `[seeds, rows, actions]`
     pub fn forward(&self, input: Tensor<3>) -> Tensor<3> {
         let last = self.layers.len() - 1;
         let mut x = input;
