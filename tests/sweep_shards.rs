@@ -183,3 +183,50 @@ fn a_results_folder_refuses_what_is_not_its_own_sweeps() {
     refused(&["sweep", SWEEP, "--shard", "5/4", "--results", d], "K/N");
     refused(&["sweep", SWEEP, "--shard", "1/2"], "--results");
 }
+
+#[test]
+fn a_dqn_sweep_trained_as_shards_of_populations_reports_what_the_whole_sweep_reports() {
+    // DQN variants' seeds train as populations, locally and in each shard; every run's result
+    // is the one it has alone, so how the seeds are grouped changes nothing.
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("base.toml"),
+        "total_timesteps = 900\nlearning_starts = 200\ntrain_frequency = 50\ngradient_steps = 4\n\
+         buffer_size = 2000\neval_interval = 300\neval_episodes = 5\neval_threshold = 40.0\n",
+    )
+    .unwrap();
+    let file = dir.path().join("sweep.toml");
+    std::fs::write(
+        &file,
+        "title = \"tiny\"\nlearner = \"dqn\"\nseeds = \"0..5\"\nbase = \"base.toml\"\n\
+         [[variant]]\nlabel = \"a\"\nset = {}\n\
+         [[variant]]\nlabel = \"b\"\nset = { learning_rate = 1e-3, n_step = 2 }\n",
+    )
+    .unwrap();
+    let file = file.to_str().unwrap();
+    let whole = json_of(&["sweep", file, "--threads", "2"]);
+    let results = dir.path().join("results");
+    for k in 1..=2 {
+        cartpole()
+            .args([
+                "sweep",
+                file,
+                "--threads",
+                "2",
+                "--shard",
+                &format!("{k}/2"),
+            ])
+            .arg("--results")
+            .arg(&results)
+            .assert()
+            .success();
+    }
+    let sharded = report_json(&results);
+    assert_eq!(sharded["runs"].as_array().unwrap().len(), 10);
+    assert_eq!(without_timing(sharded), without_timing(whole.clone()));
+    let one_thread = json_of(&["sweep", file, "--threads", "1"]);
+    assert_eq!(
+        without_timing(one_thread)["variants"],
+        without_timing(whole)["variants"]
+    );
+}

@@ -18,7 +18,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use serde::{Deserialize, Serialize};
 
 use crate::experiments::sweep::{
-    self, RunOutcome, ShardLog, Sweep, SweepHead, SweepReport, train_one,
+    self, RunOutcome, ShardLog, Sweep, SweepHead, SweepReport, train_group,
 };
 use crate::stats::parallel_map;
 use crate::store::{CheckpointError, fnv1a64, write_atomic};
@@ -130,7 +130,8 @@ struct Record {
     /// The shard that trained it, on which host.
     shard: String,
     host: String,
-    /// Seconds since the Unix epoch when training started and when it ended.
+    /// Seconds since the Unix epoch when its population started training and when the run
+    /// ended (a DQN variant's runs in a shard train together as populations).
     started: f64,
     finished: f64,
     outcome: RunOutcome,
@@ -344,25 +345,59 @@ pub fn run_shard(
             todo.push((variant, seed));
         }
     }
-    let written = parallel_map(&todo, threads, |&(variant, seed)| {
-        let run_started = now();
-        let outcome = train_one(variant, &sweep.variants[variant].config, seed);
-        let record = Record {
-            format: RUN_FORMAT.to_string(),
-            version: VERSION,
-            sweep: manifest.fingerprint.clone(),
-            label: sweep.variants[variant].label.clone(),
-            config: config_prints[variant].clone(),
-            shard: shard.to_string(),
-            host: host.clone(),
-            started: run_started,
-            finished: now(),
-            outcome,
-        };
-        let path = dir.join("runs").join(record_name(variant, seed));
-        let result = write_json(&path, &record);
-        on_run(&record.outcome);
-        result.map(|()| record.finished - record.started)
+    // Each variant's runs train as `threads` populations (a DQN variant's seeds together, a
+    // tabular variant's one after another), each run recorded the moment it finishes.
+    let mut groups: Vec<(usize, Vec<u64>)> = Vec::new();
+    for variant in 0..sweep.variants.len() {
+        let seeds: Vec<u64> = todo
+            .iter()
+            .filter(|(v, _)| *v == variant)
+            .map(|&(_, s)| s)
+            .collect();
+        let parts = threads.clamp(1, seeds.len().max(1));
+        for k in 0..parts {
+            let part = seeds[k * seeds.len() / parts..(k + 1) * seeds.len() / parts].to_vec();
+            if !part.is_empty() {
+                groups.push((variant, part));
+            }
+        }
+    }
+    let written = parallel_map(&groups, threads, |(variant, seeds)| {
+        let variant = *variant;
+        let group_started = now();
+        let results = std::sync::Mutex::new(Vec::new());
+        train_group(
+            variant,
+            &sweep.variants[variant].config,
+            seeds,
+            &|outcome: &RunOutcome| {
+                let record = Record {
+                    format: RUN_FORMAT.to_string(),
+                    version: VERSION,
+                    sweep: manifest.fingerprint.clone(),
+                    label: sweep.variants[variant].label.clone(),
+                    config: config_prints[variant].clone(),
+                    shard: shard.to_string(),
+                    host: host.clone(),
+                    started: group_started,
+                    finished: now(),
+                    outcome: outcome.clone(),
+                };
+                let path = dir.join("runs").join(record_name(variant, outcome.seed));
+                let result = write_json(&path, &record);
+                on_run(&record.outcome);
+                results
+                    .lock()
+                    .expect("no writer panics holding it")
+                    .push(result);
+            },
+        );
+        let results = results.into_inner().expect("no writer panics holding it");
+        // The population's span: its runs trained together.
+        results
+            .into_iter()
+            .collect::<Result<Vec<()>, _>>()
+            .map(|_| now() - group_started)
     });
     let mut training_seconds = 0.0;
     for result in written {

@@ -247,12 +247,6 @@ mod nan_as_null {
 }
 
 /// Trains one run of a sweep.
-pub(crate) fn train_one(variant: usize, config: &VariantConfig, seed: u64) -> RunOutcome {
-    train_group(variant, config, &[seed], &|_| {})
-        .pop()
-        .expect("one seed, one outcome")
-}
-
 /// Trains one variant at `seeds`: a DQN variant's seeds as one population (each seed's result
 /// is the one it has alone), a tabular variant's one after another. `on_run` sees each run as
 /// it finishes; the outcomes come back in the order of `seeds`.
@@ -370,7 +364,8 @@ pub struct ShardLog {
     pub trained: usize,
     /// Runs of its share that were recorded already, which it skipped.
     pub skipped: usize,
-    /// The sum of its runs' training seconds.
+    /// The sum of its populations' training seconds (a population's runs train together, so
+    /// each is counted once).
     pub training_seconds: f64,
 }
 
