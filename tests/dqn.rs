@@ -1,13 +1,14 @@
 //! The DQN end to end with tiny budgets: train -> save -> load -> evaluate, determinism, exact
 //! resume, both backends, and every kind of bad input the issue lists.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use assert_cmd::Command;
 use cartpole_rl::learners::dqn::config::{Backend, DqnConfig};
 use cartpole_rl::learners::dqn::train::{self, TrainOptions};
-use cartpole_rl::learners::schedule::Schedule;
+use common::{cartpole, json_file as json, tiny_dqn as tiny, weights_of};
 use predicates::prelude::*;
 
 const TINY: &str = "total_timesteps = 1200\nlearning_starts = 200\ntrain_frequency = 100\n\
@@ -15,48 +16,10 @@ gradient_steps = 8\nbuffer_size = 2000\neval_interval = 600\neval_episodes = 5\n
 checkpoint_interval = 600\nexploration = { kind = \"linear\", start = 1.0, end = 0.05, duration = 600 }\n\
 [network]\nhidden = [24, 24]\n";
 
-fn tiny() -> DqnConfig {
-    DqnConfig {
-        total_timesteps: 1200,
-        learning_starts: 200,
-        train_frequency: 100,
-        gradient_steps: 8,
-        buffer_size: 2000,
-        eval_interval: 600,
-        eval_episodes: 5,
-        checkpoint_interval: 600,
-        exploration: Schedule::Linear {
-            start: 1.0,
-            end: 0.05,
-            duration: 600,
-        },
-        network: cartpole_rl::learners::dqn::model::QNetworkConfig {
-            hidden: vec![24, 24],
-            ..Default::default()
-        },
-        ..DqnConfig::default()
-    }
-}
-
-fn cartpole() -> Command {
-    let mut cmd = Command::cargo_bin("cartpole").unwrap();
-    cmd.current_dir(env!("CARGO_MANIFEST_DIR"));
-    cmd
-}
-
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let path = dir.join(name);
     std::fs::write(&path, text).unwrap();
     path
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-}
-
-fn weights_of(dir: &Path) -> Vec<u8> {
-    let meta = json(&dir.join("checkpoint.json"));
-    std::fs::read(dir.join(meta["weights"]["file"].as_str().unwrap())).unwrap()
 }
 
 #[test]

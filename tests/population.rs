@@ -2,51 +2,33 @@
 //! each seed alone does (weights, counters, evaluations, metrics, replay), whenever each seed
 //! leaves the population; and a population's per-seed checkpoints resume as single runs.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use cartpole_rl::learners::dqn::config::{DqnConfig, Loss};
 use cartpole_rl::learners::dqn::train::{self, TrainOptions, TrainReport};
 use cartpole_rl::learners::schedule::Schedule;
+use common::{json_file as json, weights_of};
 
+/// The shared tiny config, learning more often and longer, with the learning rules fixed here
+/// rather than taken from the default, so the seeds' fates stay as the tests need them (some
+/// solve early, some never) when the default changes.
 fn tiny() -> DqnConfig {
     DqnConfig {
         total_timesteps: 1800,
-        learning_starts: 200,
         train_frequency: 50,
         gradient_steps: 4,
-        buffer_size: 2000,
         eval_interval: 300,
-        eval_episodes: 5,
-        checkpoint_interval: 600,
         learning_rate: 5e-3,
-        // Fixed here rather than taken from the default, so the seeds' fates stay as the tests
-        // need them (some solve early, some never) when the default changes.
         loss: Loss::Huber,
         n_step: 1,
         normalize_observations: false,
         double_dqn: true,
         target_update_interval: 80,
-        exploration: Schedule::Linear {
-            start: 1.0,
-            end: 0.05,
-            duration: 600,
-        },
-        network: cartpole_rl::learners::dqn::model::QNetworkConfig {
-            hidden: vec![24, 24],
-            ..Default::default()
-        },
-        ..DqnConfig::default()
+        ..common::tiny_dqn()
     }
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-}
-
-fn weights_of(dir: &Path) -> Vec<u8> {
-    let meta = json(&dir.join("checkpoint.json"));
-    std::fs::read(dir.join(meta["weights"]["file"].as_str().unwrap())).unwrap()
 }
 
 /// A run folder's results that must not depend on how it was trained: both checkpoints'

@@ -1,5 +1,5 @@
-//! What the CLI tests share: the binary run from the repository root, its JSON output, and a
-//! refusal with its reason.
+//! What the CLI and training tests share: the binary run from the repository root, its JSON
+//! output, a refusal with its reason, a tiny DQN config and a checkpoint's files.
 #![allow(dead_code)] // each test crate uses its own part of this
 
 use assert_cmd::Command;
@@ -62,4 +62,41 @@ pub fn table_without_timing(markdown: &str) -> String {
         })
         .collect::<Vec<_>>()
         .join("\n")
+}
+
+/// A DQN that trains in about a second: 1,200 steps of CartPole, learning every 100 from step
+/// 200, two evaluations of 5 episodes, a checkpoint every 600 steps; the default otherwise.
+pub fn tiny_dqn() -> cartpole_rl::learners::dqn::config::DqnConfig {
+    use cartpole_rl::learners::dqn::config::DqnConfig;
+    DqnConfig {
+        total_timesteps: 1200,
+        learning_starts: 200,
+        train_frequency: 100,
+        gradient_steps: 8,
+        buffer_size: 2000,
+        eval_interval: 600,
+        eval_episodes: 5,
+        checkpoint_interval: 600,
+        exploration: cartpole_rl::learners::schedule::Schedule::Linear {
+            start: 1.0,
+            end: 0.05,
+            duration: 600,
+        },
+        network: cartpole_rl::learners::dqn::model::QNetworkConfig {
+            hidden: vec![24, 24],
+            ..Default::default()
+        },
+        ..DqnConfig::default()
+    }
+}
+
+/// A JSON file's value.
+pub fn json_file(path: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// The weights file of the checkpoint in `dir`, as its `checkpoint.json` names it.
+pub fn weights_of(dir: &std::path::Path) -> Vec<u8> {
+    let meta = json_file(&dir.join("checkpoint.json"));
+    std::fs::read(dir.join(meta["weights"]["file"].as_str().unwrap())).unwrap()
 }

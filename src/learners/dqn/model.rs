@@ -136,6 +136,24 @@ impl InputScale {
                 .collect(),
         }
     }
+
+    /// Scales row-major observations of this map's width in place.
+    pub fn apply(&self, observations: &mut [f32]) {
+        for row in observations.chunks_exact_mut(self.offset.len()) {
+            for ((v, o), k) in row.iter_mut().zip(&self.offset).zip(&self.scale) {
+                *v = (*v - o) * k;
+            }
+        }
+    }
+}
+
+/// `tau * online + (1 - tau) * target`, the online tensor taken without autodiff: one tensor's
+/// soft target update.
+pub(crate) fn blend<const D: usize>(target: Tensor<D>, online: Tensor<D>, tau: f64) -> Tensor<D> {
+    online
+        .without_autodiff()
+        .mul_scalar(tau)
+        .add(target.mul_scalar(1.0 - tau))
 }
 
 /// The Q-network. Layer `i` stores `weight` as `[inputs, outputs]` and computes `x W + b`.
@@ -167,15 +185,10 @@ impl QNetwork {
     /// scaled as the config asks (in place, before the tensor is made, so that the scaling costs
     /// no tensor operations in the training loop), as a tensor on `device`.
     pub fn input(&self, mut observations: Vec<f32>, rows: usize, device: &Device) -> Tensor<2> {
-        let width = self.inputs();
         if let Some(s) = &self.input {
-            for row in observations.chunks_exact_mut(width) {
-                for ((v, o), k) in row.iter_mut().zip(&s.offset).zip(&s.scale) {
-                    *v = (*v - o) * k;
-                }
-            }
+            s.apply(&mut observations);
         }
-        Tensor::<2>::from_data(TensorData::new(observations, [rows, width]), device)
+        Tensor::<2>::from_data(TensorData::new(observations, [rows, self.inputs()]), device)
     }
 
     /// Q-values for a batch of inputs (observations through [`QNetwork::input`]).
@@ -200,12 +213,6 @@ impl QNetwork {
 
     /// `tau * online + (1 - tau) * self`, layer by layer (a soft target update).
     pub fn soft_update(self, online: &QNetwork, tau: f64) -> QNetwork {
-        fn blend<const D: usize>(target: Tensor<D>, online: Tensor<D>, tau: f64) -> Tensor<D> {
-            online
-                .without_autodiff()
-                .mul_scalar(tau)
-                .add(target.mul_scalar(1.0 - tau))
-        }
         let layers = self
             .layers
             .into_iter()

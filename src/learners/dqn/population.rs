@@ -16,7 +16,7 @@ use burn::module::{Module, Param, ParamId};
 use burn::store::burn_pack::{self, Reader, Scalar, Writer};
 use burn::tensor::{Bytes, DType, Device, Tensor, TensorData};
 
-use super::model::{Activation, InputScale, QNetwork};
+use super::model::{Activation, InputScale, QNetwork, blend};
 use burn::nn::Linear;
 
 /// One layer of every seed: `x W_i + b_i` for each seed `i`.
@@ -164,11 +164,7 @@ impl Population {
     pub fn input(&self, mut observations: Vec<f32>, rows: usize, device: &Device) -> Tensor<3> {
         let width = self.inputs();
         if let Some(s) = &self.input {
-            for row in observations.chunks_exact_mut(width) {
-                for ((v, o), k) in row.iter_mut().zip(&s.offset).zip(&s.scale) {
-                    *v = (*v - o) * k;
-                }
-            }
+            s.apply(&mut observations);
         }
         let seeds = observations.len() / (rows * width).max(1);
         Tensor::<3>::from_data(TensorData::new(observations, [seeds, rows, width]), device)
@@ -196,12 +192,6 @@ impl Population {
 
     /// `tau * online + (1 - tau) * self`, layer by layer (a soft target update).
     pub fn soft_update(self, online: &Population, tau: f64) -> Population {
-        fn blend(target: Tensor<3>, online: Tensor<3>, tau: f64) -> Tensor<3> {
-            online
-                .without_autodiff()
-                .mul_scalar(tau)
-                .add(target.mul_scalar(1.0 - tau))
-        }
         let layers = self
             .layers
             .into_iter()

@@ -38,6 +38,27 @@ pub struct Batch {
     pub extra_discounts: Vec<f32>,
 }
 
+impl Batch {
+    /// Empties the batch, with room for `rows` samples of `width` observed values (a
+    /// population's minibatches, sampled one seed after another onto it).
+    pub fn reset(&mut self, rows: usize, width: usize) {
+        for v in [&mut self.observations, &mut self.next_observations] {
+            v.clear();
+            v.reserve(rows * width);
+        }
+        for v in [
+            &mut self.rewards,
+            &mut self.continues,
+            &mut self.extra_discounts,
+        ] {
+            v.clear();
+            v.reserve(rows);
+        }
+        self.actions.clear();
+        self.actions.reserve(rows);
+    }
+}
+
 /// The ring buffer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReplayBuffer {
@@ -137,7 +158,7 @@ impl ReplayBuffer {
         }
     }
 
-    /// Fills `batch` with `size` transitions drawn uniformly (with replacement), with `n`-step
+    /// Appends to `batch` `size` transitions drawn uniformly (with replacement), with `n`-step
     /// returns: for each slot drawn, the rewards of up to `n` consecutive transitions are summed
     /// with discount `gamma` (in f64, then rounded to f32) until one ends its episode or the
     /// newest transition is reached, and the next observation and termination flag are those
@@ -150,12 +171,6 @@ impl ReplayBuffer {
     pub fn sample(&self, rng: &mut Rng, size: usize, n: usize, gamma: f64, batch: &mut Batch) {
         assert!(n > 0, "n-step returns need n >= 1");
         assert!(self.len > 0, "cannot sample an empty replay buffer");
-        batch.observations.clear();
-        batch.next_observations.clear();
-        batch.actions.clear();
-        batch.rewards.clear();
-        batch.continues.clear();
-        batch.extra_discounts.clear();
         for _ in 0..size {
             let first = rng::below(rng, self.len);
             let (last, sum, discount) = self.n_step_from(first, n, gamma);

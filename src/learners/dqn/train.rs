@@ -55,6 +55,10 @@ pub enum TrainError {
     },
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
+    /// A population's stacked state could not be cut per seed (never expected), or an error
+    /// that ended several of its seeds at once, by its message.
+    #[error("{0}")]
+    Population(String),
     #[error("cannot resume from '{path}': {reason}")]
     Resume { path: PathBuf, reason: String },
 }
@@ -516,8 +520,9 @@ impl Pop {
             .optimizer
             .into_bytes()
             .expect("an in-memory burnpack always encodes");
-        let adam = split_optimizer(adam, &self.online, &online)
-            .map_err(|e| TrainError::Config(format!("splitting the optimizer state: {e}")))?;
+        let adam = split_optimizer(adam, &self.online, &online).map_err(|e| {
+            TrainError::Population(format!("splitting a population's optimizer state: {e}"))
+        })?;
         Ok(online
             .into_iter()
             .zip(target)
@@ -544,11 +549,14 @@ impl Pop {
             .into_bytes()
             .expect("an in-memory burnpack always encodes");
         let online = self.online.select(keep, device);
-        let adam = select_optimizer(adam, &self.online, keep, &online)
-            .map_err(|e| TrainError::Config(format!("selecting the optimizer state: {e}")))?;
-        self.optimizer = optimizer(config)
-            .from_bytes(adam)
-            .map_err(|e| TrainError::Config(format!("reloading the optimizer state: {e}")))?;
+        let adam = select_optimizer(adam, &self.online, keep, &online).map_err(|e| {
+            TrainError::Population(format!(
+                "selecting from a population's optimizer state: {e}"
+            ))
+        })?;
+        self.optimizer = optimizer(config).from_bytes(adam).map_err(|e| {
+            TrainError::Population(format!("reloading a population's optimizer state: {e}"))
+        })?;
         self.target = self.target.select(keep, plain);
         self.online = online;
         let mut lanes: Vec<Option<Lane>> = self.lanes.drain(..).map(Some).collect();
@@ -659,10 +667,13 @@ fn run_population(
             }
             best.resize(pop.lanes.len(), 0);
             greedy_population_actions(&policy, &observations, plain, &mut best);
+            for (lane, &b) in pop.lanes.iter_mut().zip(&best) {
+                lane.action.get_or_insert(b);
+            }
         }
         // 2. Step and remember.
-        for (i, lane) in pop.lanes.iter_mut().enumerate() {
-            let action = lane.action.unwrap_or(best.get(i).copied().unwrap_or(0));
+        for lane in &mut pop.lanes {
+            let action = lane.action.expect("every lane chose an action above");
             let result = lane
                 .env
                 .step(action)
@@ -786,7 +797,7 @@ fn run_population(
                         save_last(out, config, lane, &states[i], wall(&lane.progress))
                     }
                     (Ok(_), None) => Ok(()),
-                    (Err(e), _) => Err(TrainError::Config(e.to_string())),
+                    (Err(e), _) => Err(TrainError::Population(e.to_string())),
                 };
                 if let Err(e) = saved {
                     failed.push((i, Err(e)));
@@ -835,7 +846,7 @@ fn remove_lanes(
     if let Err(e) = pop.keep(&keep, config, plain, device) {
         let message = e.to_string();
         for &i in &keep {
-            finish(&pop.lanes[i], Err(TrainError::Config(message.clone())));
+            finish(&pop.lanes[i], Err(TrainError::Population(message.clone())));
         }
         pop.lanes.clear();
         return false;
@@ -862,7 +873,7 @@ fn end_lanes(
             let message = e.to_string();
             return ending
                 .iter()
-                .map(|&i| (i, Err(TrainError::Config(message.clone()))))
+                .map(|&i| (i, Err(TrainError::Population(message.clone()))))
                 .collect();
         }
     };
@@ -904,27 +915,26 @@ fn learn(
 ) -> Vec<f32> {
     let n = config.batch_size;
     let seeds = pop.lanes.len();
-    let mut all = Batch::default();
+    // Every seed's minibatch onto one batch, seed after seed: the `[seeds, n, ...]` tensors.
+    batch.reset(seeds * n, pop.online.inputs());
     for lane in &mut pop.lanes {
         lane.replay
             .sample(&mut lane.rng, n, config.n_step, config.gamma, batch);
-        all.observations.extend_from_slice(&batch.observations);
-        all.actions.extend_from_slice(&batch.actions);
-        all.next_observations
-            .extend_from_slice(&batch.next_observations);
-        all.rewards.extend_from_slice(&batch.rewards);
-        all.continues.extend_from_slice(&batch.continues);
-        all.extra_discounts
-            .extend_from_slice(&batch.extra_discounts);
     }
+    let take = std::mem::take::<Vec<f32>>;
     let column = |values: Vec<f32>, device: &Device| {
         Tensor::<3>::from_data(TensorData::new(values, [seeds, n, 1]), device)
     };
-    let observations = pop.online.input(all.observations, n, device);
-    let actions = Tensor::<3, Int>::from_data(TensorData::new(all.actions, [seeds, n, 1]), device);
-    let next = pop.target.input(all.next_observations, n, plain);
-    let rewards = column(all.rewards, plain);
-    let continues = column(all.continues, plain);
+    let observations = pop.online.input(take(&mut batch.observations), n, device);
+    let actions = Tensor::<3, Int>::from_data(
+        TensorData::new(std::mem::take(&mut batch.actions), [seeds, n, 1]),
+        device,
+    );
+    let next = pop
+        .target
+        .input(take(&mut batch.next_observations), n, plain);
+    let rewards = column(take(&mut batch.rewards), plain);
+    let continues = column(take(&mut batch.continues), plain);
 
     // Targets, without autodiff: r + gamma * (1 - terminated) * Q_target(s', a*); with n-step
     // returns r is the discounted sum of up to n rewards and the bootstrap is discounted by
@@ -937,8 +947,8 @@ fn learn(
         next_q.max_dim(2)
     };
     let mut bootstrap = next_value.mul(continues).mul_scalar(config.gamma);
-    if !all.extra_discounts.is_empty() {
-        bootstrap = bootstrap.mul(column(all.extra_discounts, plain));
+    if !batch.extra_discounts.is_empty() {
+        bootstrap = bootstrap.mul(column(take(&mut batch.extra_discounts), plain));
     }
     let targets = rewards.add(bootstrap);
 
