@@ -190,7 +190,8 @@ fn the_autoreset_step_is_gymnasiums_next_step_autoreset_of_single_envs() {
         let task = task
             .with_parameter_or_none("max_episode_steps", Some(40.0))
             .unwrap_or(task);
-        let (n, width) = (5, task.obs_dim());
+        // Two groups of four lanes (CartPole's vector step) and a tail of three.
+        let (n, width) = (11, task.obs_dim());
         let mut batch = VecEnv::new(&task, 100..100 + n as u64);
         let mut singles: Vec<Env> = (0..n).map(|i| Env::new(&task, 100 + i as u64)).collect();
         let mut due = vec![false; n];
@@ -233,4 +234,88 @@ fn the_autoreset_step_is_gymnasiums_next_step_autoreset_of_single_envs() {
         }
         assert!(resets > n, "{}: only {resets} resets", task.name());
     }
+}
+
+/// CartPole's batch steps four lanes at a time in vector registers where the CPU allows
+/// (`cartpole_rl::tasks::sincos`): lanes in every position of a group and in the tail, ended
+/// lanes beside running ones, pushes, both integrators, other parameters, and angles outside
+/// the vector sine's range (large, tiny, zero, NaN) all equal single environments bit for bit.
+#[test]
+fn cartpole_batch_vector_groups_equal_single_environments() {
+    use cartpole_rl::tasks::cartpole::Integrator;
+    let mut semi = Params {
+        integrator: Integrator::SemiImplicitEuler,
+        ..Params::default()
+    };
+    semi.masspole = 0.3;
+    semi.length = 0.7;
+    semi.theta_threshold_radians = 3.5;
+    semi.max_episode_steps = Some(37);
+    for p in [Params::default(), semi] {
+        let n = 4 * 9 + 3;
+        let mut batch = Batch::new(p, 0..n as u64);
+        let mut singles: Vec<Episode<Params>> = (0..n as u64).map(|s| Episode::new(p, s)).collect();
+        // Start a few lanes where the vector sine hands over to the C library.
+        let odd = [
+            0.0,
+            -0.0,
+            1e-9,
+            0.9,
+            -2.5,
+            3.0,
+            f64::NAN,
+            0.126,
+            -0.12599999999999997,
+        ];
+        for (i, theta) in odd.iter().enumerate() {
+            let lane = 4 * i + i % 4;
+            let state = [0.1, -0.2, *theta, 0.3];
+            batch.set_state(lane, state);
+            singles[lane].reset_to(state);
+        }
+        let mut rng = cartpole_rl::rng::seeded(11);
+        for t in 0..400 {
+            // Reset only some ended lanes, so that ended lanes sit beside running ones.
+            for (i, env) in singles.iter_mut().enumerate() {
+                if env.status() != Status::Running && (i + t) % 3 == 0 {
+                    env.reset();
+                    batch.reset_lane(i);
+                }
+            }
+            let actions: Vec<usize> = (0..n)
+                .map(|_| cartpole_rl::rng::below(&mut rng, 2))
+                .collect();
+            let pushes: Vec<f64> = (0..n)
+                .map(|i| {
+                    if (i + t) % 4 == 0 {
+                        cartpole_rl::rng::uniform(&mut rng, -3.0, 3.0)
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let with_pushes = t % 2 == 0;
+            batch.step(&actions, with_pushes.then_some(&pushes[..]));
+            for (i, env) in singles.iter_mut().enumerate() {
+                if env.status() == Status::Running {
+                    env.step(actions[i], if with_pushes { pushes[i] } else { 0.0 })
+                        .unwrap();
+                }
+                let want = env.state().map(f64::to_bits);
+                assert_eq!(batch.state(i).map(f64::to_bits), want, "lane {i} step {t}");
+                assert_eq!(batch.status(i), env.status(), "lane {i} step {t}");
+                assert_eq!(batch.steps(i), env.steps(), "lane {i} step {t}");
+                assert_eq!(
+                    batch.episode_return(i).to_bits(),
+                    env_return(env),
+                    "lane {i}"
+                );
+            }
+        }
+    }
+}
+
+/// An episode's return so far: CartPole pays 1 per step.
+fn env_return(env: &Episode<Params>) -> u64 {
+    (env.steps() as f64).to_bits()
 }

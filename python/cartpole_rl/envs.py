@@ -291,8 +291,8 @@ class CartPoleRLVectorEnv(VectorEnv):
     Gymnasium's default (next step): the step after a lane's episode ends resets it, ignores
     its action and reports reward 0, not terminated, not truncated. With `copy=False` every
     step returns the same arrays, refilled in place (faster; copy what you keep). The lanes
-    are stepped in parallel on `threads` threads (default: one per core; at most one per 8192
-    lanes); the results do not depend on it.
+    are stepped in parallel on `threads` threads (default: one per core; each thread's share at
+    least 2,048 lanes); the results do not depend on it.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}

@@ -302,13 +302,15 @@ impl Env {
     }
 }
 
-/// Lanes per part at least: below this, a thread's share is not worth handing over.
-const MIN_PART: usize = 8192;
+/// Lanes per part at least: below this, a thread's share is not worth handing over
+/// (CartPole's vector step measured 2,048 lanes in two parts slower than in one, 4,096 faster;
+/// README, "Python").
+const MIN_PART: usize = 2048;
 
 /// Many lanes of one task, with Gymnasium's next-step autoreset: a lane whose episode ended
 /// is reset by the following `step`, which ignores its action and reports reward 0 and no end.
 ///
-/// The lanes are split into contiguous parts, one per thread of the pool (at most one per
+/// The lanes are split into contiguous parts, one per thread of the pool (each of at least
 /// [`MIN_PART`] lanes), stepped in parallel. Lanes share nothing, so the results do not depend
 /// on the split.
 #[pyclass(module = "cartpole_rl._core")]
@@ -364,7 +366,7 @@ impl VecEnv {
         }
         let task = task_from(task, params)?;
         let threads = threads.unwrap_or_else(rayon::current_num_threads);
-        let parts = threads.min(num_envs.div_ceil(MIN_PART)).max(1);
+        let parts = threads.min(num_envs / MIN_PART).max(1);
         let part_len = num_envs.div_ceil(parts);
         let parts = (0..num_envs)
             .step_by(part_len)

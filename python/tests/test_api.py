@@ -135,7 +135,7 @@ def test_bad_vector_actions_raise_and_leave_the_lanes_as_they_were():
 
 @pytest.mark.parametrize("task", ["cartpole", "acrobot"])
 def test_the_vector_envs_results_do_not_depend_on_its_threads(task):
-    n = 9000  # above 8,192 lanes, two threads step two parts
+    n = 4102  # above 2 x 2,048 lanes, two threads step two parts (of 2,051: a tail of three)
     one = cartpole_rl.CartPoleRLVectorEnv(task, num_envs=n, threads=1)
     two = cartpole_rl.CartPoleRLVectorEnv(task, num_envs=n, threads=2)
     assert (one._core.parts, two._core.parts) == (1, 2)

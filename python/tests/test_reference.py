@@ -161,7 +161,7 @@ VECTOR_IDS = [(i, r) for i, r in IDS if not cartpole_rl.TASKS[i].continuous]
 @pytest.mark.parametrize("env_id,reference_id", VECTOR_IDS)
 @pytest.mark.parametrize("copy", [True, False])
 def test_the_vector_env_matches_the_reference_sync_vector_env(env_id, reference_id, copy):
-    n = 6
+    n = 11  # CartPole steps lanes four at a time: two groups, then three lanes on their own
     ours = gym.make_vec(env_id, num_envs=n, copy=copy)
     assert isinstance(ours, cartpole_rl.CartPoleRLVectorEnv)
     ref = reference_vector(env_id, n)

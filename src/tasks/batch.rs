@@ -18,6 +18,111 @@ pub struct LaneResults<'a> {
     pub truncated: &'a mut [bool],
 }
 
+/// Every lane's episode, for [`Dynamics::step_lanes`]: the batch's own vectors, lent out.
+#[derive(Debug)]
+pub struct Lanes<'a, S> {
+    pub states: &'a mut [S],
+    /// Steps taken in each lane's current episode.
+    pub steps: &'a mut [u32],
+    pub status: &'a mut [Status],
+    /// Each lane's reward for its last step (0 before the first).
+    pub rewards: &'a mut [f64],
+    pub returns: &'a mut [f64],
+    pub rngs: &'a mut [Rng],
+    /// The step limit (`u32::MAX` for none).
+    pub limit: u32,
+}
+
+impl<S: Copy> Lanes<'_, S> {
+    /// The number of lanes.
+    pub fn len(&self) -> usize {
+        self.states.len()
+    }
+
+    /// Whether there are no lanes.
+    pub fn is_empty(&self) -> bool {
+        self.states.is_empty()
+    }
+
+    /// Steps lane `i` with [`Dynamics::step`] if it is running.
+    #[inline(always)]
+    pub fn step_one<D: Dynamics<State = S>>(
+        &mut self,
+        params: &D,
+        i: usize,
+        action: usize,
+        push: f64,
+    ) {
+        if self.status[i] == Status::Running {
+            let new = params.step(&self.states[i], action, push, &mut self.rngs[i]);
+            let terminated = params.is_terminal(&new);
+            self.finish(i, new, params.reward(&new, terminated), terminated);
+        }
+    }
+
+    /// Records that running lane `i` stepped into `new` with `reward`: its state, step count,
+    /// return and status (terminated before truncated, as Gymnasium's `TimeLimit` has it).
+    #[inline(always)]
+    pub fn finish(&mut self, i: usize, new: S, reward: f64, terminated: bool) {
+        self.states[i] = new;
+        self.steps[i] += 1;
+        self.rewards[i] = reward;
+        self.returns[i] += reward;
+        self.status[i] = if terminated {
+            Status::Terminated
+        } else if self.steps[i] >= self.limit {
+            Status::Truncated
+        } else {
+            Status::Running
+        };
+    }
+
+    /// Writes lane `i`'s observation, last reward and end flags into `out` (the reference's
+    /// reset observation before the first step).
+    #[inline(always)]
+    pub fn report<D: Dynamics<State = S>>(&self, params: &D, i: usize, out: &mut LaneResults) {
+        self.report_state(params, i, &self.states[i], out);
+    }
+
+    /// [`Lanes::report`] with lane `i`'s state given (a copy the caller already holds, which
+    /// spares reading back what was just written).
+    #[inline(always)]
+    pub fn report_state<D: Dynamics<State = S>>(
+        &self,
+        params: &D,
+        i: usize,
+        state: &S,
+        out: &mut LaneResults,
+    ) {
+        let row = &mut out.obs[i * D::OBS..(i + 1) * D::OBS];
+        if self.steps[i] == 0 {
+            params.observe_start(state, row);
+        } else {
+            params.observe(state, row);
+        }
+        out.rewards[i] = self.rewards[i];
+        out.terminated[i] = self.status[i] == Status::Terminated;
+        out.truncated[i] = self.status[i] == Status::Truncated;
+    }
+}
+
+/// [`Dynamics::step_lanes`] one lane at a time with [`Dynamics::step`] (every task's default).
+#[inline]
+pub fn step_lanes_one_by_one<D: Dynamics>(
+    params: &D,
+    mut lanes: Lanes<D::State>,
+    actions: &[usize],
+    pushes: Option<&[f64]>,
+    mut out: Option<&mut LaneResults>,
+) {
+    for i in 0..lanes.len() {
+        lanes.step_one(params, i, actions[i], pushes.map_or(0.0, |p| p[i]));
+        if let Some(out) = out.as_deref_mut() {
+            lanes.report(params, i, out);
+        }
+    }
+}
+
 /// A batch of independent environments sharing one parameter set.
 #[derive(Debug, Clone)]
 pub struct Batch<D: Dynamics> {
@@ -29,9 +134,6 @@ pub struct Batch<D: Dynamics> {
     /// Each lane's reward for its last step (0 before the first).
     rewards: Vec<f64>,
     rngs: Vec<Rng>,
-    /// Scratch: which lanes step, and their next states.
-    running: Vec<bool>,
-    next: Vec<D::State>,
 }
 
 impl<D: Dynamics> Batch<D> {
@@ -42,14 +144,12 @@ impl<D: Dynamics> Batch<D> {
         let n = rngs.len();
         Batch {
             params,
-            next: states.clone(),
             states,
             steps: vec![0; n],
             status: vec![Status::Running; n],
             returns: vec![0.0; n],
             rewards: vec![0.0; n],
             rngs,
-            running: vec![true; n],
         }
     }
 
@@ -75,6 +175,16 @@ impl<D: Dynamics> Batch<D> {
     /// If `actions` (or `pushes`) does not have one entry per lane, or an action does not exist
     /// (a caller's bug, not input).
     pub fn step(&mut self, actions: &[usize], pushes: Option<&[f64]>) {
+        self.step_reporting(actions, pushes, None);
+    }
+
+    /// [`Batch::step`], then every lane's results into `out`.
+    fn step_reporting(
+        &mut self,
+        actions: &[usize],
+        pushes: Option<&[f64]>,
+        out: Option<&mut LaneResults>,
+    ) {
         let n = self.len();
         assert_eq!(actions.len(), n, "Batch::step needs one action per lane");
         if let Some(p) = pushes {
@@ -85,37 +195,16 @@ impl<D: Dynamics> Batch<D> {
             actions.iter().all(|&a| a < actions_count),
             "an action is out of range"
         );
-        let limit = self.params.max_episode_steps().unwrap_or(u32::MAX);
-        let p = self.params;
-        for (r, s) in self.running.iter_mut().zip(&self.status) {
-            *r = *s == Status::Running;
-        }
-        p.step_lanes(
-            &self.states,
-            actions,
-            pushes,
-            &self.running,
-            &mut self.rngs,
-            &mut self.next,
-        );
-        for i in 0..n {
-            if !self.running[i] {
-                continue;
-            }
-            let new = self.next[i];
-            let terminated = p.is_terminal(&new);
-            self.states[i] = new;
-            self.steps[i] += 1;
-            self.rewards[i] = p.reward(&new, terminated);
-            self.returns[i] += self.rewards[i];
-            self.status[i] = if terminated {
-                Status::Terminated
-            } else if self.steps[i] >= limit {
-                Status::Truncated
-            } else {
-                Status::Running
-            };
-        }
+        let lanes = Lanes {
+            states: &mut self.states,
+            steps: &mut self.steps,
+            status: &mut self.status,
+            rewards: &mut self.rewards,
+            returns: &mut self.returns,
+            rngs: &mut self.rngs,
+            limit: self.params.max_episode_steps().unwrap_or(u32::MAX),
+        };
+        self.params.step_lanes(lanes, actions, pushes, out);
     }
 
     /// One step with Gymnasium's next-step autoreset, writing every lane's results: a lane
@@ -127,7 +216,12 @@ impl<D: Dynamics> Batch<D> {
     /// # Panics
     /// If a slice does not have one entry (one row of `obs`) per lane, or an action does not
     /// exist.
-    pub fn step_autoreset(&mut self, actions: &[usize], autoreset: &mut [bool], out: LaneResults) {
+    pub fn step_autoreset(
+        &mut self,
+        actions: &[usize],
+        autoreset: &mut [bool],
+        mut out: LaneResults,
+    ) {
         let n = self.len();
         assert!(
             autoreset.len() == n
@@ -137,23 +231,20 @@ impl<D: Dynamics> Batch<D> {
                 && out.truncated.len() == n,
             "Batch::step_autoreset needs one result of each kind per lane"
         );
-        // The lanes due for a reset have ended, so `step` leaves them as they are.
-        self.step(actions, None);
+        // The lanes due for a reset have ended, so the step leaves them as they are; their
+        // results are written again after the reset.
+        self.step_reporting(actions, None, Some(&mut out));
         for (i, due) in autoreset.iter_mut().enumerate() {
             if *due {
                 self.reset_lane(i);
+                self.observe(i, &mut out.obs[i * D::OBS..(i + 1) * D::OBS]);
                 out.rewards[i] = 0.0;
                 out.terminated[i] = false;
                 out.truncated[i] = false;
                 *due = false;
             } else {
-                let status = self.status[i];
-                out.rewards[i] = self.rewards[i];
-                out.terminated[i] = status == Status::Terminated;
-                out.truncated[i] = status == Status::Truncated;
-                *due = status != Status::Running;
+                *due = self.status[i] != Status::Running;
             }
-            self.observe(i, &mut out.obs[i * D::OBS..(i + 1) * D::OBS]);
         }
     }
 

@@ -22,9 +22,10 @@ pub mod cartpole;
 mod episode;
 pub mod mountain_car;
 pub mod pymath;
+pub mod sincos;
 pub mod swingup;
 
-pub use batch::{Batch, LaneResults};
+pub use batch::{Batch, LaneResults, Lanes};
 pub use episode::Episode;
 
 use serde::de::DeserializeOwned;
@@ -109,25 +110,20 @@ pub trait Dynamics:
     /// none). `rng` is the environment's own generator (Acrobot's torque noise draws from it, as
     /// Gymnasium's does).
     fn step(&self, state: &Self::State, action: usize, push: f64, rng: &mut Rng) -> Self::State;
-    /// [`Dynamics::step`] for many lanes at once: `next[i]` becomes lane `i`'s next state for
-    /// every lane whose `running[i]` is set (the others' `next` is left as it is). A task may
-    /// override it to step lanes faster than one at a time, with the same arithmetic.
+    /// Steps every running lane of a batch with its action and push (a lane whose episode has
+    /// ended keeps its final state and ignores its action) and, with `out`, writes every lane's
+    /// observation, last reward and end flags as they stand afterwards. The default
+    /// ([`batch::step_lanes_one_by_one`]) steps lane by lane with [`Dynamics::step`]; a task may
+    /// override it to step many lanes at once with the same arithmetic.
     #[inline]
     fn step_lanes(
         &self,
-        states: &[Self::State],
+        lanes: Lanes<Self::State>,
         actions: &[usize],
         pushes: Option<&[f64]>,
-        running: &[bool],
-        rngs: &mut [Rng],
-        next: &mut [Self::State],
+        out: Option<&mut LaneResults>,
     ) {
-        for i in 0..states.len() {
-            if running[i] {
-                let push = pushes.map_or(0.0, |p| p[i]);
-                next[i] = self.step(&states[i], actions[i], push, &mut rngs[i]);
-            }
-        }
+        batch::step_lanes_one_by_one(self, lanes, actions, pushes, out)
     }
     /// Whether a state ends the episode.
     fn is_terminal(&self, state: &Self::State) -> bool;
