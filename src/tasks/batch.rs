@@ -81,19 +81,7 @@ impl<S: Copy> Lanes<'_, S> {
     /// reset observation before the first step).
     #[inline(always)]
     pub fn report<D: Dynamics<State = S>>(&self, params: &D, i: usize, out: &mut LaneResults) {
-        self.report_state(params, i, &self.states[i], out);
-    }
-
-    /// [`Lanes::report`] with lane `i`'s state given (a copy the caller already holds, which
-    /// spares reading back what was just written).
-    #[inline(always)]
-    pub fn report_state<D: Dynamics<State = S>>(
-        &self,
-        params: &D,
-        i: usize,
-        state: &S,
-        out: &mut LaneResults,
-    ) {
+        let state = &self.states[i];
         let row = &mut out.obs[i * D::OBS..(i + 1) * D::OBS];
         if self.steps[i] == 0 {
             params.observe_start(state, row);

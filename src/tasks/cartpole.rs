@@ -42,9 +42,11 @@
 
 use serde::{Deserialize, Serialize};
 
+#[cfg(target_arch = "x86_64")]
+use super::sincos;
 use super::{
     Dynamics, LaneResults, Lanes, ParamsError, Sketch, Success, batch::step_lanes_one_by_one,
-    cart_and_pole, check_positive, sincos,
+    cart_and_pole, check_positive,
 };
 use crate::rng::{self, Rng};
 
