@@ -8,7 +8,8 @@ steps and wall seconds over the solved seeds.
 Hyper-parameters: the RL Zoo's tuned DQNs (hyperparams/dqn.yml) for Acrobot-v1 and
 MountainCar-v0; for the swing-up, which the Zoo does not cover, the Acrobot settings with the
 same three actions (-1, 0, +1 times force_mag, through a discrete-to-continuous wrapper) and the
-same budget as ours, judged by its best evaluation (the package defines no threshold).
+same budget as ours, judged by its best evaluation (the package defines no threshold) and by
+the best evaluation's model played again on 100 fresh episodes (seeds 2,000,000,000 + i).
 
     pip install stable-baselines3==2.9.2 gymnasium==1.4.0 gymnasium-cartpole-swingup==0.1.8
     # (measured with torch 2.15.0, which that pulls from PyPI, on the CPU)
@@ -16,6 +17,7 @@ same budget as ours, judged by its best evaluation (the package defines no thres
 """
 
 import argparse
+import copy
 import json
 import statistics
 import sys
@@ -29,6 +31,9 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.callbacks import BaseCallback
 
 EVAL_SEED = 1_000_000_000
+# Fresh episodes for the best model at the end (the best evaluation is a maximum over noisy
+# evaluations, so it overstates the model it picks; these seeds were not used to pick it).
+FRESH_SEED = 2_000_000_000
 
 # The RL Zoo's tuned Acrobot-v1 DQN, also used for the swing-up.
 ACROBOT_HP = dict(
@@ -98,9 +103,9 @@ def make(task):
     return ThreeForces(env) if task == "cartpole-swingup" else env
 
 
-def greedy_mean(model, task, episodes=100):
+def greedy_mean(model, task, episodes=100, first_seed=EVAL_SEED):
     envs = [make(task) for _ in range(episodes)]
-    obs = np.stack([e.reset(seed=EVAL_SEED + i)[0] for i, e in enumerate(envs)])
+    obs = np.stack([e.reset(seed=first_seed + i)[0] for i, e in enumerate(envs)])
     returns = np.zeros(episodes)
     running = np.ones(episodes, dtype=bool)
     while running.any():
@@ -123,13 +128,16 @@ class Evaluate(BaseCallback):
         self.spec = ZOO[task]
         self.solved_at = None
         self.best = -np.inf
+        self.best_policy = None
         self.evals = []
 
     def _on_step(self):
         if self.num_timesteps % self.spec["eval_interval"] != 0:
             return True
         mean = greedy_mean(self.model, self.task)
-        self.best = max(self.best, mean)
+        if mean > self.best:
+            self.best = mean
+            self.best_policy = copy.deepcopy(self.model.policy.state_dict())
         self.evals.append((self.num_timesteps, mean))
         threshold = self.spec["threshold"]
         if threshold is not None and mean >= threshold:
@@ -156,6 +164,10 @@ def main():
         cb = Evaluate(args.env, start)
         model.learn(total_timesteps=spec["total"], callback=cb)
         wall = time.perf_counter() - start
+        best_fresh = None
+        if cb.best_policy is not None:
+            model.policy.load_state_dict(cb.best_policy)
+            best_fresh = greedy_mean(model, args.env, first_seed=FRESH_SEED)
         row = dict(
             seed=seed,
             solved=cb.solved_at is not None,
@@ -163,6 +175,7 @@ def main():
             wall_seconds=cb.solved_at[1] if cb.solved_at else wall,
             best_mean=cb.best,
             final_mean=cb.evals[-1][1] if cb.evals else None,
+            best_model_fresh_mean=best_fresh,
         )
         rows.append(row)
         print(json.dumps(row), file=sys.stderr, flush=True)
@@ -175,6 +188,7 @@ def main():
         median_env_steps=statistics.median([r["env_steps"] for r in solved]) if solved else None,
         median_wall_seconds=statistics.median([r["wall_seconds"] for r in solved]) if solved else None,
         median_best_mean=statistics.median([r["best_mean"] for r in rows]),
+        median_best_model_fresh_mean=statistics.median([r["best_model_fresh_mean"] for r in rows]),
         rows=rows,
     )
     if args.json:
