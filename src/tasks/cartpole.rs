@@ -452,8 +452,8 @@ mod avx2 {
     }
 
     /// [`Dynamics::step_lanes`] for CartPole: [`advance`]'s arithmetic and [`is_terminal`] on
-    /// four lanes at once, with [`sincos::four_lanes`]; groups with an ended lane are booked by
-    /// [`Lanes::finish`] and [`Lanes::report`], the others by the same rules four at a time.
+    /// four lanes at once, with [`sincos::four_lanes`], and the rules of [`Lanes::finish`] and
+    /// [`Lanes::report`] four lanes at a time, masked to the running ones (`book_four`).
     ///
     /// # Safety
     /// The CPU must support AVX2 and FMA.
@@ -552,26 +552,21 @@ mod avx2 {
                     ])
                 };
                 let status = &lanes.status[i..i + 4];
-                let running = [0, 1, 2, 3].map(|k| status[k] == Status::Running);
-                if running == [true; 4] {
-                    // SAFETY: lanes i..i + 4 exist in every slice (asserted above).
-                    unsafe {
-                        book_four(&mut lanes, i, rows, terminated, reward, out.as_deref_mut())
-                    };
-                    continue;
-                }
-                for (k, row) in rows.iter().enumerate() {
-                    let i = i + k;
-                    if running[k] {
-                        let mut state = [0.0; 4];
-                        // SAFETY: a state is four f64.
-                        unsafe { _mm256_storeu_pd(state.as_mut_ptr(), *row) };
-                        lanes.finish(i, state, reward, terminated & (1 << k) != 0);
-                    }
-                    if let Some(out) = out.as_deref_mut() {
-                        lanes.report(p, i, out);
-                    }
-                }
+                let running = (0..4)
+                    .filter(|&k| status[k] == Status::Running)
+                    .fold(0, |bits, k| bits | 1 << k);
+                // SAFETY: lanes i..i + 4 exist in every slice (asserted above).
+                unsafe {
+                    book_four(
+                        &mut lanes,
+                        i,
+                        rows,
+                        running,
+                        terminated,
+                        reward,
+                        out.as_deref_mut(),
+                    )
+                };
             }
         }
         for i in whole..n {
@@ -582,8 +577,9 @@ mod avx2 {
         }
     }
 
-    /// [`Lanes::finish`] and [`Lanes::report`] for four running lanes `i..i + 4` that stepped
-    /// into `rows`, `terminated` holding a bit per lane.
+    /// [`Lanes::finish`] for the lanes of `i..i + 4` marked in `running` (a bit per lane),
+    /// which stepped into `rows` (`terminated`: a bit per lane), then [`Lanes::report`] for all
+    /// four; the others keep their state, count, reward, return and status.
     ///
     /// # Safety
     /// Lanes `i..i + 4` exist in every slice of `lanes` and `out`.
@@ -593,37 +589,58 @@ mod avx2 {
         lanes: &mut Lanes<State>,
         i: usize,
         rows: [__m256d; 4],
+        running: i32,
         terminated: i32,
         reward: f64,
         out: Option<&mut LaneResults>,
     ) {
-        let rewards = _mm256_set1_pd(reward);
+        let terminated = terminated & running;
+        let lane_bits = _mm_setr_epi32(1, 2, 4, 8);
+        let run32 = _mm_cmpeq_epi32(_mm_and_si128(_mm_set1_epi32(running), lane_bits), lane_bits);
+        let run64 = _mm256_castsi256_pd(_mm256_cvtepi32_epi64(run32));
         // SAFETY: the caller's; a state is four f64 and an observation row four f32.
         unsafe {
+            // A running lane's count goes up by one (the mask is -1 there, 0 elsewhere).
             let steps = lanes.steps.as_mut_ptr().add(i) as *mut __m128i;
-            let count = _mm_add_epi32(_mm_loadu_si128(steps), _mm_set1_epi32(1));
+            let count = _mm_sub_epi32(_mm_loadu_si128(steps), run32);
             _mm_storeu_si128(steps, count);
             let limit = _mm_set1_epi32(lanes.limit as i32);
             let at_limit = _mm_cmpeq_epi32(_mm_max_epu32(count, limit), count);
-            let truncated = _mm_movemask_ps(_mm_castsi128_ps(at_limit)) & !terminated;
+            let truncated = _mm_movemask_ps(_mm_castsi128_ps(at_limit)) & running & !terminated;
+            let mut states = [_mm256_setzero_pd(); 4];
             for (k, row) in rows.iter().enumerate() {
-                _mm256_storeu_pd(lanes.states.as_mut_ptr().add(i + k) as *mut f64, *row);
-                *lanes.status.get_unchecked_mut(i + k) = if terminated & (1 << k) != 0 {
-                    Status::Terminated
-                } else if truncated & (1 << k) != 0 {
-                    Status::Truncated
+                let state = lanes.states.as_mut_ptr().add(i + k) as *mut f64;
+                if running & (1 << k) != 0 {
+                    _mm256_storeu_pd(state, *row);
+                    states[k] = *row;
+                    *lanes.status.get_unchecked_mut(i + k) = if terminated & (1 << k) != 0 {
+                        Status::Terminated
+                    } else if truncated & (1 << k) != 0 {
+                        Status::Truncated
+                    } else {
+                        Status::Running
+                    };
                 } else {
-                    Status::Running
-                };
+                    states[k] = _mm256_loadu_pd(state);
+                }
             }
-            _mm256_storeu_pd(lanes.rewards.as_mut_ptr().add(i), rewards);
+            let last = lanes.rewards.as_mut_ptr().add(i);
+            let rewards = _mm256_blendv_pd(_mm256_loadu_pd(last), _mm256_set1_pd(reward), run64);
+            _mm256_storeu_pd(last, rewards);
             let returns = lanes.returns.as_mut_ptr().add(i);
-            _mm256_storeu_pd(returns, _mm256_add_pd(_mm256_loadu_pd(returns), rewards));
+            let paid = _mm256_and_pd(_mm256_set1_pd(reward), run64);
+            _mm256_storeu_pd(returns, _mm256_add_pd(_mm256_loadu_pd(returns), paid));
             if let Some(out) = out {
-                for (k, row) in rows.iter().enumerate() {
-                    _mm_storeu_ps(out.obs.as_mut_ptr().add(4 * (i + k)), _mm256_cvtpd_ps(*row));
-                    *out.terminated.get_unchecked_mut(i + k) = terminated & (1 << k) != 0;
-                    *out.truncated.get_unchecked_mut(i + k) = truncated & (1 << k) != 0;
+                // A lane ends only by stepping, so after this step every lane has taken one and
+                // reports `observe`, not the reset observation (the same for CartPole anyway).
+                for (k, state) in states.iter().enumerate() {
+                    _mm_storeu_ps(
+                        out.obs.as_mut_ptr().add(4 * (i + k)),
+                        _mm256_cvtpd_ps(*state),
+                    );
+                    let status = *lanes.status.get_unchecked(i + k);
+                    *out.terminated.get_unchecked_mut(i + k) = status == Status::Terminated;
+                    *out.truncated.get_unchecked_mut(i + k) = status == Status::Truncated;
                 }
                 _mm256_storeu_pd(out.rewards.as_mut_ptr().add(i), rewards);
             }
