@@ -452,7 +452,7 @@ mod avx2 {
     }
 
     /// [`Dynamics::step_lanes`] for CartPole: [`advance`]'s arithmetic and [`is_terminal`] on
-    /// four lanes at once, with [`sincos::four_lanes`], and the rules of [`Lanes::finish`] and
+    /// four lanes at once, with [`sincos::sin_cos_many`], and the rules of [`Lanes::finish`] and
     /// [`Lanes::report`] four lanes at a time, masked to the running ones (`book_four`).
     ///
     /// # Safety
@@ -504,8 +504,7 @@ mod avx2 {
         for start in (0..whole).step_by(CHUNK) {
             let m = CHUNK.min(whole - start);
             let states = &lanes.states[start..start + m];
-            let status = &lanes.status[start..start + m];
-            // Pass 1: the states as columns, and their sines and cosines.
+            // Pass 1: the states as columns, then their sines and cosines.
             for g in (0..m).step_by(4) {
                 // SAFETY: lanes g..g + 4 of the chunk exist; a state is four f64. (No closures
                 // here: they would not inherit the target features, and every intrinsic in
@@ -522,17 +521,9 @@ mod avx2 {
                     _mm256_storeu_pd(old.x_dot.as_mut_ptr().add(g), x_dot);
                     _mm256_storeu_pd(old.theta.as_mut_ptr().add(g), theta);
                     _mm256_storeu_pd(old.theta_dot.as_mut_ptr().add(g), theta_dot);
-                    let (s, co, inside) = sincos::four_lanes(theta);
-                    _mm256_storeu_pd(sin.as_mut_ptr().add(g), s);
-                    _mm256_storeu_pd(cos.as_mut_ptr().add(g), co);
-                    // The C library for running lanes outside the vector range.
-                    for k in 0..4 {
-                        if inside & (1 << k) == 0 && status[g + k] == Status::Running {
-                            (sin[g + k], cos[g + k]) = old.theta[g + k].sin_cos();
-                        }
-                    }
                 }
             }
+            sincos::sin_cos_many(&old.theta[..m], &mut sin[..m], &mut cos[..m]);
             // Pass 2: the step.
             for g in (0..m).step_by(4) {
                 let i = start + g;

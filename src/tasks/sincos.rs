@@ -235,7 +235,7 @@ static SINCOSTAB: [u64; 440] = [
 ];
 
 #[cfg(target_arch = "x86_64")]
-pub(crate) use avx2::{four as four_lanes, transpose};
+pub(crate) use avx2::transpose;
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
@@ -288,7 +288,7 @@ mod avx2 {
     /// (the others' results are meaningless).
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    pub(crate) unsafe fn four(x: __m256d) -> (__m256d, __m256d, i32) {
+    unsafe fn four(x: __m256d) -> (__m256d, __m256d, i32) {
         let splat = _mm256_set1_pd;
         let zero = _mm256_setzero_pd();
         let minus_zero = splat(-0.0);
