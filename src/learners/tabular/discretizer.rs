@@ -39,8 +39,24 @@ impl Cut {
         } else if value >= self.hi {
             self.buckets - 1
         } else {
-            (self.scaling * value - self.offset).round_ties_even() as usize
+            round_ties_even(self.scaling * value - self.offset) as usize
         }
+    }
+}
+
+/// `x.round_ties_even()`, bit for bit, without the call to libm's `rint` that baseline x86-64
+/// (no SSE4.1 `roundsd`) compiles it to, which took 9% of a tabular run's time (`perf record`
+/// of `cartpole sweep configs/sweep-q-learning-rate.toml --threads 1`). Below 2^52, adding and
+/// subtracting 2^52 rounds to an integer under the default round-to-nearest-even mode; at or
+/// above it every float is an integer already (and NaN and the infinities pass through).
+#[inline]
+fn round_ties_even(x: f64) -> f64 {
+    const TWO_52: f64 = 4_503_599_627_370_496.0;
+    let a = x.abs();
+    if a < TWO_52 {
+        ((a + TWO_52) - TWO_52).copysign(x)
+    } else {
+        x
     }
 }
 
@@ -181,6 +197,58 @@ impl Discretizer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rounding_equals_round_ties_even_bit_for_bit() {
+        let mut special = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            2.5,
+            -2.5,
+            0.49999999999999994,
+            -0.49999999999999994,
+            4_503_599_627_370_495.5,
+            4_503_599_627_370_496.0,
+            -4_503_599_627_370_495.5,
+            9_007_199_254_740_993.0,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            5e-324,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        for k in 0..64 {
+            let p = 2f64.powi(k);
+            special.extend([p - 0.5, p + 0.5, -(p + 0.5), p.next_up(), p.next_down()]);
+        }
+        let mut rng = crate::rng::seeded(7);
+        for _ in 0..1_000_000 {
+            let bits: u64 = rand::RngExt::random(&mut rng);
+            special.push(f64::from_bits(bits));
+            let small: f64 = rand::RngExt::random(&mut rng);
+            special.push((small - 0.25) * 40.0);
+        }
+        for x in special {
+            if x.is_nan() {
+                // A NaN's payload may differ (rint quiets a signalling one); as an index both
+                // give 0.
+                assert!(round_ties_even(x).is_nan());
+                assert_eq!(round_ties_even(x) as usize, 0);
+                continue;
+            }
+            assert_eq!(
+                round_ties_even(x).to_bits(),
+                x.round_ties_even().to_bits(),
+                "{x:e}"
+            );
+        }
+    }
 
     fn report() -> Discretizer {
         let r = 50f64.to_radians();
