@@ -24,6 +24,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
         include_str!("../configs/dqn-cartpole-swingup.toml"),
     ),
     (
+        "dqn-cartpole-swingup-rounds1-3",
+        include_str!("../configs/dqn-cartpole-swingup-rounds1-3.toml"),
+    ),
+    (
         "dqn-mountain-car",
         include_str!("../configs/dqn-mountain-car.toml"),
     ),
@@ -72,6 +76,14 @@ pub const BUILTIN: &[(&str, &str)] = &[
     (
         "sweep-dqn-cartpole-swingup-round3",
         include_str!("../configs/sweep-dqn-cartpole-swingup-round3.toml"),
+    ),
+    (
+        "sweep-dqn-cartpole-swingup-round4",
+        include_str!("../configs/sweep-dqn-cartpole-swingup-round4.toml"),
+    ),
+    (
+        "sweep-dqn-cartpole-swingup-round5",
+        include_str!("../configs/sweep-dqn-cartpole-swingup-round5.toml"),
     ),
     (
         "sweep-dqn-epsilon",
