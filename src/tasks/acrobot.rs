@@ -282,7 +282,7 @@ impl Dynamics for Params {
             clip(y[2], -self.max_vel_1, self.max_vel_1),
             clip(y[3], -self.max_vel_2, self.max_vel_2),
         ]
-        .map(super::in_register)
+        .map(super::codegen::in_register)
     }
 
     #[inline]

@@ -42,11 +42,12 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::codegen::in_register;
 #[cfg(target_arch = "x86_64")]
 use super::sincos;
 use super::{
     Dynamics, LaneResults, Lanes, ParamsError, Sketch, Success, batch::step_lanes_one_by_one,
-    cart_and_pole, check_positive, in_register,
+    cart_and_pole, check_positive,
 };
 use crate::rng::{self, Rng};
 

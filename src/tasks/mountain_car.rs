@@ -177,7 +177,7 @@ impl Dynamics for Params {
         if position == self.min_position && velocity < 0.0 {
             velocity = 0.0;
         }
-        [position, velocity].map(super::in_register)
+        [position, velocity].map(super::codegen::in_register)
     }
 
     #[inline]

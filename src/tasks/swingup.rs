@@ -152,7 +152,7 @@ impl Params {
         let x_dot = x_dot + xdot_update * self.dt;
         let theta_dot = theta_dot + thetadot_update * self.dt;
         let theta = remainder(theta + PI, 2.0 * PI) - PI;
-        [x, x_dot, theta, theta_dot].map(super::in_register)
+        [x, x_dot, theta, theta_dot].map(super::codegen::in_register)
     }
 }
 
