@@ -49,6 +49,7 @@ use std::f64::consts::PI;
 
 use serde::{Deserialize, Serialize};
 
+use super::codegen::in_register;
 use super::pymath::{clip, numpy_cos_f32, numpy_sin_f32, square};
 use super::{
     Dynamics, Line, LineKind, ParamsError, Sketch, Success, check_non_negative, check_positive,
@@ -282,7 +283,7 @@ impl Dynamics for Params {
             clip(y[2], -self.max_vel_1, self.max_vel_1),
             clip(y[3], -self.max_vel_2, self.max_vel_2),
         ]
-        .map(super::codegen::in_register)
+        .map(in_register)
     }
 
     #[inline]

@@ -34,6 +34,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::codegen::in_register;
 use super::pymath::clip;
 use super::{Dynamics, Line, LineKind, ParamsError, Sketch, Success, check_positive};
 use crate::rng::{self, Rng};
@@ -177,7 +178,7 @@ impl Dynamics for Params {
         if position == self.min_position && velocity < 0.0 {
             velocity = 0.0;
         }
-        [position, velocity].map(super::codegen::in_register)
+        [position, velocity].map(in_register)
     }
 
     #[inline]

@@ -48,6 +48,7 @@ use std::f64::consts::PI;
 
 use serde::{Deserialize, Serialize};
 
+use super::codegen::in_register;
 use super::pymath::{remainder, square};
 use super::{
     Dynamics, ParamsError, Sketch, Success, cart_and_pole, check_non_negative, check_positive,
@@ -152,7 +153,7 @@ impl Params {
         let x_dot = x_dot + xdot_update * self.dt;
         let theta_dot = theta_dot + thetadot_update * self.dt;
         let theta = remainder(theta + PI, 2.0 * PI) - PI;
-        [x, x_dot, theta, theta_dot].map(super::codegen::in_register)
+        [x, x_dot, theta, theta_dot].map(in_register)
     }
 }
 
