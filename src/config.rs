@@ -191,7 +191,16 @@ pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
 }
 
 /// Parses TOML text (from `path`, named in errors) into a value.
+/// A table in an older layout ([`crate::store::upgrade`]) is upgraded first; today's are parsed
+/// from the text, so that errors point at their line.
 pub fn from_toml_str<T: DeserializeOwned>(text: &str, path: &Path) -> Result<T, ConfigError> {
+    if let Ok(table) = toml::from_str::<toml::Table>(text) {
+        let mut upgraded = table.clone();
+        crate::store::upgrade::config_table(&mut upgraded);
+        if upgraded != table {
+            return from_table(upgraded, path);
+        }
+    }
     toml::from_str(text).map_err(|e| ConfigError::Parse {
         path: path.to_path_buf(),
         message: e.to_string().trim_end().to_string(),

@@ -2,20 +2,23 @@
 //! cart-pole swing-up), each exact to its reference implementation, with tabular Q-learning and a
 //! Deep Q-Network on Burn, checkpoints, evaluation, disturbances and experiments over seeds.
 //!
-//! The layout is the architecture, and data flows one way, down this list:
-//! - [`experiments`]: sweeps, the learner comparison and robustness curves; they train and
-//!   evaluate, so they sit above everything they use.
-//! - [`learners`]: tabular Q-learning and the DQN (network, replay, training loop,
-//!   checkpoints), and loading a saved model of either kind.
+//! The layout is the architecture, and data flows one way, down this list (each module imports
+//! only those below it):
+//! - [`report`]: what people look at, drawn from the plain data the others return: markdown
+//!   tables, plots, GIFs and the terminal animation. It sits on top, beside the binary.
+//! - [`experiments`]: sweeps and their shards, the learner comparison and robustness curves;
+//!   they train and evaluate, and return data.
+//! - [`learners`]: tabular Q-learning and the DQN (network, populations, replay, the training
+//!   loop by phase, run folders, resuming, many seeds), and loading a saved model of either kind.
 //! - [`eval`]: greedy evaluation over many episodes in the batched task, with disturbances;
 //!   below the learners, since training evaluates as it goes.
-//! - [`tasks`]: the environments, one shape for all; they know nothing of learners.
-//! - [`report`]: plots and rendering, which draw what the others produce.
-//! - [`rng`], [`stats`], [`store`], [`config`]: small shared pieces at the bottom: NumPy's
-//!   generator, quartiles, seed ranges and the parallel runner, atomic writes and format checks,
-//!   TOML reading.
+//! - [`tasks`]: the environments, one shape for all; they know nothing of learners. [`bench`]
+//!   measures their throughput.
+//! - [`config`], [`stats`], [`store`], [`rng`]: small shared pieces at the bottom: TOML reading,
+//!   quartiles, seed ranges and the parallel runner, atomic writes, locks, file formats and the
+//!   upgrade of older layouts, NumPy's generator.
 //!
-//! The `cartpole` binary uses only this public API; [`bench`] measures throughput for it.
+//! The `cartpole` binary (`src/cli/`, one file per command family) uses only this public API.
 
 pub mod bench;
 pub mod config;

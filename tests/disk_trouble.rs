@@ -10,6 +10,7 @@ use std::sync::atomic::AtomicBool;
 use assert_cmd::Command;
 use predicates::prelude::*;
 
+use cartpole_rl::learners::dqn::resume;
 use cartpole_rl::learners::dqn::train::{self, TrainOptions};
 
 /// A tmpfs of `size` mounted on a fresh folder, unmounted when dropped.
@@ -157,7 +158,7 @@ fn a_full_disk_stops_a_checkpoint_and_keeps_the_previous_one() {
         out: Some(out.clone()),
         stop: Some(&stop),
     };
-    let err = train::resume(&out, Some(1800), &options, &mut |_| {}).unwrap_err();
+    let err = resume::resume(&out, Some(1800), &options, &mut |_| {}).unwrap_err();
     let message = err.to_string();
     assert!(
         message.contains("cannot write") && message.contains("No space left on device"),

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use cartpole_rl::learners::dqn::config::{Backend, DqnConfig};
+use cartpole_rl::learners::dqn::resume;
 use cartpole_rl::learners::dqn::train::{self, TrainOptions};
 use common::{cartpole, json_file as json, tiny_dqn as tiny, weights_of};
 use predicates::prelude::*;
@@ -165,7 +166,7 @@ fn resumed_equals_straight(n_step: usize) -> Vec<u8> {
         out: Some(parted.clone()),
         stop: None,
     };
-    let (_, second) = train::resume(&parted, None, &options, &mut |_| {}).unwrap();
+    let (_, second) = resume::resume(&parted, None, &options, &mut |_| {}).unwrap();
     assert_eq!(second.counters, full.counters);
     assert_eq!(
         weights_of(&parted.join("last")),

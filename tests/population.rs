@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use cartpole_rl::learners::dqn::config::{DqnConfig, Loss};
+use cartpole_rl::learners::dqn::resume;
 use cartpole_rl::learners::dqn::train::{self, TrainOptions, TrainReport};
 use cartpole_rl::learners::schedule::Schedule;
 use common::{json_file as json, weights_of};
@@ -219,7 +220,7 @@ fn a_stopped_populations_seeds_resume_alone_to_where_a_straight_run_ends() {
             out: Some(folder.clone()),
             stop: None,
         };
-        let (_, resumed) = train::resume(&folder, None, &options, &mut |_| {}).unwrap();
+        let (_, resumed) = resume::resume(&folder, None, &options, &mut |_| {}).unwrap();
         let straight_dir = dir.path().join(format!("straight-{seed}"));
         let options = TrainOptions {
             out: Some(straight_dir.clone()),

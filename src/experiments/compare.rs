@@ -8,7 +8,8 @@ use serde::Serialize;
 use crate::eval::disturb::{Disturbance, DisturbanceError, PhysicsChange};
 use crate::eval::{self, EvalSummary};
 use crate::learners::dqn::config::DqnConfig;
-use crate::learners::dqn::train::{TrainError, train_seeds};
+use crate::learners::dqn::error::TrainError;
+use crate::learners::dqn::seeds::train_seeds;
 use crate::learners::load_model;
 use crate::learners::tabular::{self, QConfig, QTableFile};
 use crate::stats::{Quartiles, SeedRange, mean_std, parallel_map};
@@ -22,7 +23,9 @@ pub enum CompareError {
     #[error(transparent)]
     Train(#[from] TrainError),
     #[error(transparent)]
-    Write(#[from] CheckpointError),
+    Save(#[from] CheckpointError),
+    #[error(transparent)]
+    Write(#[from] crate::store::WriteError),
     #[error(
         "the tabular config trains on {q} but the DQN config on {dqn}; compare the learners on one task"
     )]
@@ -127,10 +130,7 @@ pub fn run(
     spec.disturbance.validate(&q_task)?;
     let seeds: Vec<u64> = spec.seeds.seeds().collect();
     let q_dir = spec.out.join("q-learning");
-    std::fs::create_dir_all(&q_dir).map_err(|source| CheckpointError::Write {
-        path: q_dir.clone(),
-        source,
-    })?;
+    crate::store::create_dir_all(&q_dir)?;
     let tabular_runs = parallel_map(&seeds, spec.threads, |&seed| {
         let path = q_dir.join(format!("seed-{seed}.json"));
         let outcome = tabular::train(&spec.q, seed, |_| {});
@@ -265,79 +265,5 @@ fn summarise(learner: &str, seeds: Vec<SeedResult>) -> LearnerSummary {
         across_seed_std: mean_std(&means).1,
         model_means: of(means),
         seeds,
-    }
-}
-
-/// Mean and population standard deviation (NaN for no values).
-impl CompareReport {
-    /// The report's comparison table with measured values.
-    pub fn markdown(&self) -> String {
-        let iqr = Quartiles::iqr;
-        let mut out = format!(
-            "{}: {} seeds ({}..{}), each trained model evaluated over {} greedy episodes from seed {}{}; {} threads, {:.1} s in all\n\n",
-            self.env,
-            self.seeds.len(),
-            self.seeds.start,
-            self.seeds.end,
-            self.episodes,
-            self.eval_seed,
-            {
-                let mut conditions = Vec::new();
-                if self.disturbance != Disturbance::NONE {
-                    conditions.push(self.disturbance.describe());
-                }
-                if self.physics != PhysicsChange::default() {
-                    conditions.push(format!("physics changed: {}", self.physics.describe()));
-                }
-                if conditions.is_empty() {
-                    String::new()
-                } else {
-                    format!(" under {}", conditions.join("; "))
-                }
-            },
-            self.threads,
-            self.wall_seconds
-        );
-        out.push_str("| | tabular Q-learning | DQN |\n|---|---:|---:|\n");
-        let row = |name: &str, f: &dyn Fn(&LearnerSummary) -> String| {
-            let cells: Vec<String> = self.learners.iter().map(f).collect();
-            format!("| {name} | {} |\n", cells.join(" | "))
-        };
-        out.push_str(&row("runs solved", &|l| format!("{}/{}", l.solved, l.runs)));
-        out.push_str(&row("episodes to solve, median [IQR]", &|l| {
-            iqr(l.episodes_to_solve, 0)
-        }));
-        out.push_str(&row("environment steps to solve, median [IQR]", &|l| {
-            iqr(l.env_steps_to_solve, 0)
-        }));
-        out.push_str(&row("training wall s, median [IQR]", &|l| {
-            iqr(l.train_seconds, 3)
-        }));
-        out.push_str(&row("evaluation: mean return ± std", &|l| {
-            format!("{:.1} ± {:.1}", l.eval_mean, l.eval_std)
-        }));
-        out.push_str(&row("evaluation: episodes reaching the step limit", &|l| {
-            format!("{:.1}%", 100.0 * l.share_reaching_limit)
-        }));
-        out.push_str(&row("evaluation: episodes succeeding", &|l| {
-            format!("{:.1}%", 100.0 * l.share_succeeded)
-        }));
-        out.push_str(&row("model mean return across seeds, median [IQR]", &|l| {
-            iqr(l.model_means, 1)
-        }));
-        out.push_str(&row("std of model mean return across seeds", &|l| {
-            format!("{:.1}", l.across_seed_std)
-        }));
-        for l in &self.learners {
-            for r in l.seeds.iter().filter(|r| r.error.is_some()) {
-                out.push_str(&format!(
-                    "\n{} seed {}: {}",
-                    l.learner,
-                    r.seed,
-                    r.error.as_deref().unwrap_or_default()
-                ));
-            }
-        }
-        out
     }
 }

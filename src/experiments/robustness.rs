@@ -198,41 +198,6 @@ pub fn run(
     })
 }
 
-impl Report {
-    /// Levels down, models across: share reaching the limit and mean length.
-    pub fn markdown(&self) -> String {
-        let mut out = format!(
-            "{} greedy episodes per level from seed {}; success = share of episodes succeeding (CartPole and the swing-up: reaching the step limit; Acrobot and MountainCar: reaching the goal)\n\n| {} |",
-            self.episodes,
-            self.seed,
-            self.factor.label()
-        );
-        let mut rule = String::from("|---:|");
-        for c in &self.curves {
-            out.push_str(&format!(" {} success | {} mean return |", c.label, c.label));
-            rule.push_str("---:|---:|");
-        }
-        out.push('\n');
-        out.push_str(&rule);
-        out.push('\n');
-        let levels = self.curves.first().map_or(0, |c| c.points.len());
-        for i in 0..levels {
-            out.push_str(&format!("| {} |", self.curves[0].points[i].level));
-            for c in &self.curves {
-                let p = &c.points[i];
-                out.push_str(&format!(
-                    " {:.0}% | {:.1} ± {:.1} |",
-                    100.0 * p.success,
-                    p.mean,
-                    p.std
-                ));
-            }
-            out.push('\n');
-        }
-        out
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

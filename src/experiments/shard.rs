@@ -21,7 +21,7 @@ use crate::experiments::sweep::{
     self, RunOutcome, ShardLog, Sweep, SweepHead, SweepReport, train_group,
 };
 use crate::stats::parallel_map;
-use crate::store::{CheckpointError, fnv1a64, write_atomic};
+use crate::store::{WriteError, fnv1a64, write_atomic};
 
 /// The `format` of a results folder's `sweep.json`.
 pub const SWEEP_FORMAT: &str = "cartpole-rl/sweep";
@@ -74,7 +74,7 @@ impl std::str::FromStr for Shard {
 #[derive(Debug, thiserror::Error)]
 pub enum ShardError {
     #[error(transparent)]
-    Write(#[from] CheckpointError),
+    Write(#[from] WriteError),
     #[error("cannot read '{path}': {source}")]
     Read {
         path: PathBuf,
@@ -229,7 +229,7 @@ fn write_json(path: &Path, value: &impl Serialize) -> Result<(), ShardError> {
 
 fn create_dir(path: &Path) -> Result<(), ShardError> {
     std::fs::create_dir_all(path).map_err(|source| {
-        ShardError::Write(CheckpointError::Write {
+        ShardError::Write(WriteError {
             path: path.to_path_buf(),
             source,
         })
@@ -330,38 +330,8 @@ pub fn run_shard(
     let config_prints = manifest.config_prints();
     let host = crate::store::output::host_name();
     let jobs = sweep.jobs();
-    let mut todo = Vec::new();
-    let mut skipped = 0;
-    for (i, &(variant, seed)) in jobs.iter().enumerate() {
-        if !shard.owns(i) {
-            continue;
-        }
-        let path = dir.join("runs").join(record_name(variant, seed));
-        if path.exists() {
-            let record: Record = read_json(&path, RUN_FORMAT)?;
-            check_record(&path, &record, &manifest, &config_prints, variant, seed)?;
-            skipped += 1;
-        } else {
-            todo.push((variant, seed));
-        }
-    }
-    // Each variant's runs train as `threads` populations (a DQN variant's seeds together, a
-    // tabular variant's one after another), each run recorded the moment it finishes.
-    let mut groups: Vec<(usize, Vec<u64>)> = Vec::new();
-    for variant in 0..sweep.variants.len() {
-        let seeds: Vec<u64> = todo
-            .iter()
-            .filter(|(v, _)| *v == variant)
-            .map(|&(_, s)| s)
-            .collect();
-        let parts = threads.clamp(1, seeds.len().max(1));
-        for k in 0..parts {
-            let part = seeds[k * seeds.len() / parts..(k + 1) * seeds.len() / parts].to_vec();
-            if !part.is_empty() {
-                groups.push((variant, part));
-            }
-        }
-    }
+    let (todo, skipped) = pending(&jobs, shard, dir, &manifest, &config_prints)?;
+    let groups = populations(sweep.variants.len(), &todo, threads);
     let written = parallel_map(&groups, threads, |(variant, seeds)| {
         let variant = *variant;
         let group_started = now();
@@ -430,6 +400,54 @@ pub fn run_shard(
         recorded,
         total: jobs.len(),
     })
+}
+
+/// The shard's runs that `dir` does not record yet, and how many it records already (each
+/// record checked against the folder's sweep).
+fn pending(
+    jobs: &[(usize, u64)],
+    shard: Shard,
+    dir: &Path,
+    manifest: &Manifest,
+    config_prints: &[String],
+) -> Result<(Vec<(usize, u64)>, usize), ShardError> {
+    let mut todo = Vec::new();
+    let mut skipped = 0;
+    for (i, &(variant, seed)) in jobs.iter().enumerate() {
+        if !shard.owns(i) {
+            continue;
+        }
+        let path = dir.join("runs").join(record_name(variant, seed));
+        if path.exists() {
+            let record: Record = read_json(&path, RUN_FORMAT)?;
+            check_record(&path, &record, manifest, config_prints, variant, seed)?;
+            skipped += 1;
+        } else {
+            todo.push((variant, seed));
+        }
+    }
+    Ok((todo, skipped))
+}
+
+/// Each variant's runs as `threads` populations of consecutive seeds (a DQN variant's seeds
+/// train together, a tabular variant's one after another).
+fn populations(variants: usize, todo: &[(usize, u64)], threads: usize) -> Vec<(usize, Vec<u64>)> {
+    let mut groups = Vec::new();
+    for variant in 0..variants {
+        let seeds: Vec<u64> = todo
+            .iter()
+            .filter(|(v, _)| *v == variant)
+            .map(|&(_, s)| s)
+            .collect();
+        let parts = threads.clamp(1, seeds.len().max(1));
+        for k in 0..parts {
+            let part = seeds[k * seeds.len() / parts..(k + 1) * seeds.len() / parts].to_vec();
+            if !part.is_empty() {
+                groups.push((variant, part));
+            }
+        }
+    }
+    groups
 }
 
 /// Files of a folder of the results, temporary files of unfinished writes left out.

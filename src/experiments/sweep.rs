@@ -11,8 +11,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{self, ConfigError};
 use crate::learners::Learner;
-use crate::learners::dqn::config::DqnConfig;
-use crate::learners::dqn::train::{self as dqn_train, TrainError, TrainReport};
+use crate::learners::dqn::config::{DqnConfig, DqnConfigError};
+use crate::learners::dqn::error::TrainError;
+use crate::learners::dqn::train::{self as dqn_train, TrainReport};
 use crate::learners::tabular::{self, QConfig};
 use crate::stats::{Quartiles, SeedRange, parallel_map};
 use crate::tasks::Task;
@@ -100,20 +101,36 @@ impl VariantConfig {
     }
 }
 
-fn build(learner: Learner, table: toml::Table, path: &Path) -> Result<VariantConfig, String> {
-    let parsed = match learner {
-        Learner::QLearning => config::from_table::<QConfig>(table, path).map(|c| {
-            let checked = c.validate().map_err(|e| e.to_string());
-            checked.map(|()| VariantConfig::QLearning(c))
-        }),
-        Learner::Dqn => config::from_table::<DqnConfig>(table, path)
-            .map(|c| c.validate().map(|()| VariantConfig::Dqn(c))),
+/// Why a variant's merged table is not a config it can train.
+#[derive(Debug, thiserror::Error)]
+enum VariantError {
+    #[error("{0}")]
+    Parse(String),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    QLearning(#[from] tabular::QConfigError),
+    #[error(transparent)]
+    Dqn(#[from] DqnConfigError),
+}
+
+fn build(learner: Learner, table: toml::Table, path: &Path) -> Result<VariantConfig, VariantError> {
+    let parsed = |e: ConfigError| match e {
+        ConfigError::Parse { message, .. } => VariantError::Parse(message),
+        other => VariantError::Config(other),
     };
-    match parsed {
-        Ok(checked) => checked,
-        Err(ConfigError::Parse { message, .. }) => Err(message),
-        Err(other) => Err(other.to_string()),
-    }
+    Ok(match learner {
+        Learner::QLearning => {
+            let c = config::from_table::<QConfig>(table, path).map_err(parsed)?;
+            c.validate()?;
+            VariantConfig::QLearning(c)
+        }
+        Learner::Dqn => {
+            let c = config::from_table::<DqnConfig>(table, path).map_err(parsed)?;
+            c.validate()?;
+            VariantConfig::Dqn(c)
+        }
+    })
 }
 
 /// Parses a base file on its own, so that its errors name its own file.
@@ -515,65 +532,5 @@ pub fn summarize(
         shards,
         variants,
         runs,
-    }
-}
-
-impl SweepReport {
-    /// The report as a markdown table.
-    pub fn markdown(&self) -> String {
-        let threads = match self.threads {
-            1 => "1 thread".to_string(),
-            n => format!("{n} threads"),
-        };
-        let how = match &self.shards {
-            None => format!("{threads}, {:.2} s in all", self.wall_seconds),
-            Some(shards) => format!(
-                "{} shards of up to {threads}, {:.2} s from the first shard's start to the last record",
-                shards.len(),
-                self.wall_seconds
-            ),
-        };
-        let mut out = format!(
-            "### {}\n\n{}, {} seeds ({}..{}), {how}\n\n",
-            self.title,
-            self.env,
-            self.seeds.len(),
-            self.seeds.start,
-            self.seeds.end,
-        );
-        let (score, wall_unit, wall_scale) = match self.learner {
-            Learner::QLearning => ("median best Q", "ms", 1e3),
-            Learner::Dqn => ("median best eval mean", "s", 1.0),
-        };
-        out.push_str(&format!("| configuration | solved | median episodes to solve [IQR] | median env steps to solve | {score} | median wall {wall_unit} to solve | report (one run) |\n"));
-        out.push_str("|---|---:|---:|---:|---:|---:|---:|\n");
-        for v in &self.variants {
-            let episodes = Quartiles::iqr(v.episodes_to_solve, 0);
-            let steps = v
-                .env_steps_to_solve
-                .map_or("-".to_string(), |q| format!("{:.0}", q.median));
-            let best = v
-                .best_score
-                .map_or("-".to_string(), |q| format!("{:.2}", q.median));
-            let wall = v
-                .wall_seconds
-                .map_or("-".to_string(), |q| format!("{:.2}", q.median * wall_scale));
-            let report = v
-                .report_episodes
-                .map_or("not given".to_string(), |e| format!("{e} episodes"));
-            out.push_str(&format!(
-                "| {} | {}/{} | {} | {} | {} | {} | {} |\n",
-                v.label, v.solved, v.runs, episodes, steps, best, wall, report
-            ));
-        }
-        for r in self.runs.iter().filter(|r| r.error.is_some()) {
-            out.push_str(&format!(
-                "\n{} seed {}: {}",
-                self.variants[r.variant].label,
-                r.seed,
-                r.error.as_deref().unwrap_or_default()
-            ));
-        }
-        out
     }
 }

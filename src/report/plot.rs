@@ -14,7 +14,7 @@ use crate::eval::{Policy, Trajectory};
 use crate::experiments::robustness;
 use crate::learners::dqn::history::History;
 use crate::stats::Quartiles;
-use crate::store::{CheckpointError, write_atomic};
+use crate::store::{WriteError, write_atomic};
 use crate::tasks::{LineKind, Sketch, Task};
 
 /// A plot that could not be written.
@@ -29,7 +29,7 @@ pub enum PlotError {
     #[error("cannot draw the plot '{path}': {message}")]
     Draw { path: PathBuf, message: String },
     #[error(transparent)]
-    Write(#[from] CheckpointError),
+    Write(#[from] WriteError),
     #[error("nothing to plot in '{path}': {reason}")]
     Empty { path: PathBuf, reason: String },
     #[error("cannot write the plot '{path}': plots are .svg or .png files; name one of those")]
@@ -508,77 +508,90 @@ fn at_step(points: &[(u64, f64)], step: u64) -> Option<f64> {
 /// Grid points across the runs for the median and band of a `--seeds` folder.
 pub const RUN_GRID: usize = 200;
 
-/// The learning curve of training runs (one, or a `--seeds` folder's): the training episode
-/// return and the greedy evaluation mean, exploration's epsilon, and the loss, each against
-/// environment steps on its own axes. Several runs are drawn as the median and interquartile
-/// band across them at each of [`RUN_GRID`] steps, over the runs still training there, for as
-/// long as at least half of them are; each run's training return is first the trailing mean of
-/// its last [`SMOOTHING`] episodes.
-pub fn run_curves(path: &Path, runs: &[History], title: &str) -> Result<(), PlotError> {
-    let empty = |reason: &str| PlotError::Empty {
-        path: path.to_path_buf(),
-        reason: reason.into(),
-    };
-    if runs.iter().all(|r| r.episodes.is_empty()) {
-        return Err(empty("no run has a finished episode"));
+/// A quantity of every run as a step function of environment steps, one list of points per run.
+type PerRun = Vec<Vec<(u64, f64)>>;
+
+/// A quantity's median and interquartile band across runs.
+type MedianAndBand = (Vec<(f64, f64)>, Vec<(f64, f64, f64)>);
+
+/// What the learning curve draws of each run.
+struct RunSeries {
+    /// The training return, the trailing mean of the last [`SMOOTHING`] episodes.
+    smoothed_return: PerRun,
+    raw_return: PerRun,
+    evaluation: PerRun,
+    epsilon: PerRun,
+    loss: PerRun,
+}
+
+impl RunSeries {
+    fn of(runs: &[History]) -> RunSeries {
+        let each =
+            |f: &dyn Fn(&History) -> Vec<(u64, f64)>| -> PerRun { runs.iter().map(f).collect() };
+        let per_episode =
+            |f: &dyn Fn(&crate::learners::dqn::history::EpisodePoint) -> Option<f64>| {
+                each(&|r| {
+                    r.episodes
+                        .iter()
+                        .filter_map(|e| f(e).map(|v| (e.env_steps, v)))
+                        .collect()
+                })
+            };
+        RunSeries {
+            smoothed_return: each(&|r| {
+                let returns: Vec<f64> = r.episodes.iter().map(|e| e.episode_return).collect();
+                r.episodes
+                    .iter()
+                    .enumerate()
+                    .map(|(i, e)| {
+                        let w = &returns[i.saturating_sub(SMOOTHING - 1)..=i];
+                        (e.env_steps, w.iter().sum::<f64>() / w.len() as f64)
+                    })
+                    .collect()
+            }),
+            raw_return: per_episode(&|e| Some(e.episode_return)),
+            evaluation: each(&|r| r.evaluations.clone()),
+            epsilon: per_episode(&|e| Some(e.epsilon)),
+            loss: per_episode(&|e| e.loss),
+        }
     }
-    // One run: its whole length; several: as far as at least half of them go.
-    let mut lasts_down: Vec<u64> = runs.iter().map(History::last_step).collect();
-    lasts_down.sort_unstable_by(|a, b| b.cmp(a));
-    let x_max = lasts_down[runs.len().div_ceil(2) - 1].max(1) as f64;
-    // Per run, each quantity as a step function of environment steps.
-    let curves = |f: &dyn Fn(&History) -> Vec<(u64, f64)>| -> Vec<Vec<(u64, f64)>> {
-        runs.iter().map(f).collect()
-    };
-    let smoothed_return = curves(&|r| {
-        let returns: Vec<f64> = r.episodes.iter().map(|e| e.episode_return).collect();
-        r.episodes
-            .iter()
-            .enumerate()
-            .map(|(i, e)| {
-                let w = &returns[i.saturating_sub(SMOOTHING - 1)..=i];
-                (e.env_steps, w.iter().sum::<f64>() / w.len() as f64)
-            })
-            .collect()
-    });
-    let raw_return = curves(&|r| {
-        r.episodes
-            .iter()
-            .map(|e| (e.env_steps, e.episode_return))
-            .collect()
-    });
-    let evaluation = curves(&|r| r.evaluations.clone());
-    let epsilon = curves(&|r| {
-        r.episodes
-            .iter()
-            .map(|e| (e.env_steps, e.epsilon))
-            .collect()
-    });
-    let loss = curves(&|r| {
-        r.episodes
-            .iter()
-            .filter_map(|e| e.loss.map(|l| (e.env_steps, l)))
-            .collect()
-    });
-    let one = runs.len() == 1;
-    let lines = |c: &[Vec<(u64, f64)>]| -> Vec<(f64, f64)> {
-        c[0].iter().map(|&(s, v)| (s as f64, v)).collect()
-    };
-    // Median and band across runs, on the grid.
-    let lasts: Vec<u64> = runs.iter().map(History::last_step).collect();
-    type MedianAndBand = (Vec<(f64, f64)>, Vec<(f64, f64, f64)>);
-    let across = |c: &[Vec<(u64, f64)>]| -> MedianAndBand {
+}
+
+/// How the runs' curves become lines: one run as it is, several as the median and
+/// interquartile band across them at each of [`RUN_GRID`] steps, over the runs still training
+/// there, for as long as at least half of them are.
+struct Spread {
+    /// Each run's last environment step.
+    lasts: Vec<u64>,
+    /// The x axis's end: one run's whole length, or as far as at least half of several go.
+    x_max: f64,
+}
+
+impl Spread {
+    fn of(runs: &[History]) -> Spread {
+        let lasts: Vec<u64> = runs.iter().map(History::last_step).collect();
+        let mut down = lasts.clone();
+        down.sort_unstable_by(|a, b| b.cmp(a));
+        let x_max = down[runs.len().div_ceil(2) - 1].max(1) as f64;
+        Spread { lasts, x_max }
+    }
+
+    fn one(&self) -> bool {
+        self.lasts.len() == 1
+    }
+
+    fn median_and_band(&self, c: &[Vec<(u64, f64)>]) -> MedianAndBand {
         let mut median = Vec::new();
         let mut band = Vec::new();
         for g in 0..=RUN_GRID {
-            let step = (x_max * g as f64 / RUN_GRID as f64).round() as u64;
-            let going = lasts.iter().filter(|&&l| l >= step).count();
-            if 2 * going < runs.len() {
+            let step = (self.x_max * g as f64 / RUN_GRID as f64).round() as u64;
+            let going = self.lasts.iter().filter(|&&l| l >= step).count();
+            if 2 * going < self.lasts.len() {
                 break;
             }
             let values: Vec<f64> = c
                 .iter()
-                .zip(&lasts)
+                .zip(&self.lasts)
                 .filter(|(_, l)| **l >= step)
                 .filter_map(|(points, _)| at_step(points, step))
                 .collect();
@@ -588,17 +601,19 @@ pub fn run_curves(path: &Path, runs: &[History], title: &str) -> Result<(), Plot
             }
         }
         (median, band)
-    };
-    let quantity = |c: &[Vec<(u64, f64)>], label: &str, color: RGBColor| -> Vec<Series> {
-        if one {
+    }
+
+    /// The series of one quantity: its line, or its band and median line.
+    fn series(&self, c: &[Vec<(u64, f64)>], label: &str, color: RGBColor) -> Vec<Series> {
+        if self.one() {
             return vec![Series::Line {
                 label: label.into(),
                 color,
                 width: 2,
-                points: lines(c),
+                points: c[0].iter().map(|&(s, v)| (s as f64, v)).collect(),
             }];
         }
-        let (median, band) = across(c);
+        let (median, band) = self.median_and_band(c);
         vec![
             Series::Band {
                 label: format!("{label}: interquartile range"),
@@ -612,32 +627,44 @@ pub fn run_curves(path: &Path, runs: &[History], title: &str) -> Result<(), Plot
                 points: median,
             },
         ]
-    };
+    }
+}
+
+/// The learning curve of training runs (one, or a `--seeds` folder's): the training episode
+/// return and the greedy evaluation mean, exploration's epsilon, and the loss, each against
+/// environment steps on its own axes. Several runs are drawn as their median and band
+/// ([`Spread`]); each run's training return is first the trailing mean of its last
+/// [`SMOOTHING`] episodes.
+pub fn run_curves(path: &Path, runs: &[History], title: &str) -> Result<(), PlotError> {
+    if runs.iter().all(|r| r.episodes.is_empty()) {
+        return Err(PlotError::Empty {
+            path: path.to_path_buf(),
+            reason: "no run has a finished episode".into(),
+        });
+    }
+    let spread = Spread::of(runs);
+    let c = RunSeries::of(runs);
     let mut returns = Vec::new();
-    if one {
+    let smoothed = if spread.one() {
         returns.push(Series::Line {
             label: "training episode return".into(),
             color: RGBColor(190, 190, 190),
             width: 1,
-            points: lines(&raw_return),
+            points: c.raw_return[0]
+                .iter()
+                .map(|&(s, v)| (s as f64, v))
+                .collect(),
         });
-        returns.extend(quantity(
-            &smoothed_return,
-            &format!("training return, mean of {SMOOTHING} episodes"),
-            PALETTE[0],
-        ));
+        format!("training return, mean of {SMOOTHING} episodes")
     } else {
-        returns.extend(quantity(
-            &smoothed_return,
-            &format!("training return (mean of {SMOOTHING})"),
-            PALETTE[0],
-        ));
-    }
-    returns.extend(quantity(&evaluation, "greedy evaluation mean", PALETTE[1]));
-    let positive_loss = loss.iter().flatten().all(|p| p.1 > 0.0);
+        format!("training return (mean of {SMOOTHING})")
+    };
+    returns.extend(spread.series(&c.smoothed_return, &smoothed, PALETTE[0]));
+    returns.extend(spread.series(&c.evaluation, "greedy evaluation mean", PALETTE[1]));
+    let positive_loss = c.loss.iter().flatten().all(|p| p.1 > 0.0);
     let panels = [
         Panel {
-            caption: if one {
+            caption: if spread.one() {
                 title.to_string()
             } else {
                 format!("{title} ({} runs)", runs.len())
@@ -650,7 +677,7 @@ pub fn run_curves(path: &Path, runs: &[History], title: &str) -> Result<(), Plot
         Panel {
             caption: "exploration".into(),
             y_desc: "epsilon".into(),
-            series: quantity(&epsilon, "epsilon", PALETTE[2]),
+            series: spread.series(&c.epsilon, "epsilon", PALETTE[2]),
             log_y: false,
             legend: SeriesLabelPosition::UpperRight,
         },
@@ -661,11 +688,12 @@ pub fn run_curves(path: &Path, runs: &[History], title: &str) -> Result<(), Plot
             } else {
                 "mean loss per episode".into()
             },
-            series: quantity(&loss, "loss", PALETTE[3]),
-            log_y: positive_loss && loss.iter().any(|l| !l.is_empty()),
+            series: spread.series(&c.loss, "loss", PALETTE[3]),
+            log_y: positive_loss && c.loss.iter().any(|l| !l.is_empty()),
             legend: SeriesLabelPosition::LowerRight,
         },
     ];
+    let x_max = spread.x_max;
     write_plot!(path, (760, 900), |root| {
         root.fill(&WHITE)?;
         let (top, rest) = root.split_vertically(420);
@@ -864,7 +892,7 @@ pub fn episode_gif(
     match result {
         Ok(()) => std::fs::rename(&tmp, path).map_err(|source| {
             let _ = std::fs::remove_file(&tmp);
-            PlotError::Write(CheckpointError::Write {
+            PlotError::Write(WriteError {
                 path: path.to_path_buf(),
                 source,
             })

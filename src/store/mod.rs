@@ -7,6 +7,7 @@
 //! refuse anything else by name.
 
 pub mod output;
+pub mod upgrade;
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -18,14 +19,35 @@ pub const DQN_FORMAT: &str = "cartpole-rl/dqn-checkpoint";
 /// The version of both file layouts this build writes and reads.
 pub const FORMAT_VERSION: u32 = 1;
 
+/// A file or folder that could not be written: its full path and the system's reason. Every
+/// file the tool writes reports its failures as this.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write '{path}': {source}")]
+pub struct WriteError {
+    pub path: PathBuf,
+    pub source: std::io::Error,
+}
+
+impl WriteError {
+    /// The error for `path`, as `map_err(WriteError::at(path))` makes it.
+    pub fn at(path: &Path) -> impl FnOnce(std::io::Error) -> WriteError + '_ {
+        move |source| WriteError {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}
+
+/// Creates `path` and the folders above it.
+pub fn create_dir_all(path: &Path) -> Result<(), WriteError> {
+    std::fs::create_dir_all(path).map_err(WriteError::at(path))
+}
+
 /// A model file that could not be written or used.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
-    #[error("cannot write '{path}': {source}")]
-    Write {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Write(#[from] WriteError),
     #[error("cannot read '{path}': {source}")]
     Read {
         path: PathBuf,
@@ -48,8 +70,8 @@ pub fn fnv1a64(bytes: &[u8]) -> u64 {
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
-    let err = |source| CheckpointError::Write {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
+    let err = |source| WriteError {
         path: path.to_path_buf(),
         source,
     };

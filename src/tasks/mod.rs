@@ -320,8 +320,8 @@ pub enum LineKind {
 /// A task and its parameters: the runtime choice behind `--env` and a config's `[env]` table.
 ///
 /// In a file it is a table with a `task` key naming it and the task's parameters beside it
-/// (`task = "acrobot"`, `dt = 0.2`, ...); a table without `task` is CartPole, so files written
-/// before there were other tasks read as they always did.
+/// (`task = "acrobot"`, `dt = 0.2`, ...); [`crate::store::upgrade`] reads older tables that
+/// name no task.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "task", rename_all = "kebab-case")]
 pub enum Task {
@@ -584,9 +584,9 @@ impl std::str::FromStr for Task {
     }
 }
 
-/// The serialised form of a [`Task`] when the `task` key may be missing (files written before
-/// there were other tasks): such a table is CartPole's.
-pub mod serde_default_cartpole {
+/// A [`Task`] in a config, read with messages that name the problem: a missing or unknown
+/// `task`, or a parameter that task does not have (`#[serde(with = "crate::tasks::serde_task")]`).
+pub mod serde_task {
     use super::Task;
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
@@ -595,18 +595,19 @@ pub mod serde_default_cartpole {
     }
 
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Task, D::Error> {
-        let mut value = serde_json::Value::deserialize(d)?;
-        let serde_json::Value::Object(map) = &mut value else {
+        let value = serde_json::Value::deserialize(d)?;
+        let serde_json::Value::Object(map) = &value else {
             return Err(serde::de::Error::custom(
                 "the environment must be a table with a `task` key and the task's parameters",
             ));
         };
         let name = match map.get("task") {
-            None => {
-                map.insert("task".into(), "cartpole".into());
-                "cartpole".to_string()
-            }
             Some(serde_json::Value::String(s)) => s.clone(),
+            None => {
+                return Err(serde::de::Error::custom(
+                    "the environment names no task; add `task = \"cartpole\"` (or acrobot, mountain-car, cartpole-swingup)",
+                ));
+            }
             Some(other) => {
                 return Err(serde::de::Error::custom(format!(
                     "`task` must be a task name such as \"acrobot\", not {other}"

@@ -72,21 +72,18 @@ pub struct Counters {
 #[serde(deny_unknown_fields)]
 pub struct EvalRecord {
     pub env_steps: u64,
-    /// Training episodes finished (absent in checkpoints written before it was recorded).
-    #[serde(default)]
+    /// Training episodes finished.
     pub episodes: u64,
     pub gradient_steps: u64,
     pub wall_seconds: f64,
     /// Mean return.
     pub mean: f64,
     pub std: f64,
-    /// Lowest and highest return (episode lengths in files written before there were other
-    /// tasks, which for CartPole are the same numbers).
+    /// Lowest and highest return.
     pub min: f64,
     pub max: f64,
     pub share_reaching_limit: f64,
-    /// Share of episodes that succeeded by the task's measure (absent in older files).
-    #[serde(default)]
+    /// Share of episodes that succeeded by the task's measure.
     pub share_succeeded: Option<f64>,
 }
 
@@ -108,6 +105,46 @@ impl EvalRecord {
     }
 }
 
+/// Which of a run's two checkpoints a folder holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Role {
+    /// The highest evaluation so far (`best/`).
+    Best,
+    /// The end of the run so far, with what resuming needs (`last/`).
+    Last,
+}
+
+impl Role {
+    /// The checkpoint's folder name inside a run folder.
+    pub fn folder(self) -> &'static str {
+        match self {
+            Role::Best => "best",
+            Role::Last => "last",
+        }
+    }
+}
+
+/// Safetensors bytes that are not the weights of the network their metadata describes.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WeightsError {
+    #[error("it has {found} bytes but its metadata says {expected}")]
+    Length { found: u64, expected: u64 },
+    #[error(
+        "its tensors do not fit a network with hidden layers {hidden:?}, or it is not a safetensors file ({reason})"
+    )]
+    Unreadable { hidden: Vec<usize>, reason: String },
+    #[error(
+        "its tensors do not fit a network with hidden layers {hidden:?} (missing {missing:?}, unexpected {unexpected:?}, errors {errors:?})"
+    )]
+    Mismatch {
+        hidden: Vec<usize>,
+        missing: Vec<String>,
+        unexpected: Vec<String>,
+        errors: Vec<String>,
+    },
+}
+
 /// `checkpoint.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -116,8 +153,7 @@ pub struct DqnMetadata {
     pub format: String,
     /// Always [`FORMAT_VERSION`] when written by this build.
     pub format_version: u32,
-    /// `best` (highest evaluation so far) or `last`.
-    pub role: String,
+    pub role: Role,
     pub crate_version: String,
     pub burn_version: String,
     /// The network's shape (also inside `config`; repeated here for readers of the weights).
@@ -246,8 +282,9 @@ pub fn read_metadata(path: &Path) -> Result<DqnMetadata, CheckpointError> {
 /// file whose tensors would not fit in its weights file is refused here, before any network is
 /// made for it.
 pub fn metadata_from_slice(bytes: &[u8], path: &Path) -> Result<DqnMetadata, CheckpointError> {
-    let value = parse_model_json(bytes, path)?;
+    let mut value = parse_model_json(bytes, path)?;
     check_format(path, &value, DQN_FORMAT)?;
+    crate::store::upgrade::checkpoint(&mut value);
     let meta: DqnMetadata =
         serde_json::from_value(value).map_err(|e| CheckpointError::Corrupt {
             path: path.to_path_buf(),
@@ -261,12 +298,12 @@ pub fn metadata_from_slice(bytes: &[u8], path: &Path) -> Result<DqnMetadata, Che
     }
     // The network and the task must be sound to make a network for them; the training
     // settings are checked only when a run trains (so models trained under older rules load).
-    let sound = meta
-        .config
-        .network
-        .validate()
-        .and_then(|()| meta.config.env.validate().map_err(|e| e.to_string()));
-    if let Err(e) = sound {
+    let unsound = match (meta.config.network.validate(), meta.config.env.validate()) {
+        (Err(e), _) => Some(e.to_string()),
+        (_, Err(e)) => Some(e.to_string()),
+        _ => None,
+    };
+    if let Some(e) = unsound {
         return Err(CheckpointError::Corrupt {
             path: path.to_path_buf(),
             reason: format!("its config is not valid: {e}"),
@@ -315,34 +352,28 @@ pub fn network_from_safetensors(
     metadata: &DqnMetadata,
     bytes: Vec<u8>,
     device: &Device,
-) -> Result<QNetwork, String> {
+) -> Result<QNetwork, WeightsError> {
     if bytes.len() as u64 != metadata.weights.bytes {
-        return Err(format!(
-            "it has {} bytes but its metadata says {}",
-            bytes.len(),
-            metadata.weights.bytes
-        ));
+        return Err(WeightsError::Length {
+            found: bytes.len() as u64,
+            expected: metadata.weights.bytes,
+        });
     }
     let mut network = metadata.config.init_network(&mut rng::seeded(0), device);
     let mut store = SafetensorsStore::from_bytes(Some(bytes));
-    let applied = network.load_from(&mut store).map_err(|e| {
-        format!(
-            "its tensors do not fit a network with hidden layers {:?}, or it is not a safetensors file ({e})",
-            metadata.network.hidden
-        )
-    })?;
+    let applied = network
+        .load_from(&mut store)
+        .map_err(|e| WeightsError::Unreadable {
+            hidden: metadata.network.hidden.clone(),
+            reason: e.to_string(),
+        })?;
     if !applied.errors.is_empty() || !applied.missing.is_empty() || !applied.unused.is_empty() {
-        return Err(format!(
-            "its tensors do not fit a network with hidden layers {:?} (missing {:?}, unexpected {:?}, errors {:?})",
-            metadata.network.hidden,
-            applied.missing.iter().map(|m| &m.0).collect::<Vec<_>>(),
-            applied.unused,
-            applied
-                .errors
-                .iter()
-                .map(|e| e.to_string())
-                .collect::<Vec<_>>()
-        ));
+        return Err(WeightsError::Mismatch {
+            hidden: metadata.network.hidden.clone(),
+            missing: applied.missing.iter().map(|m| m.0.clone()).collect(),
+            unexpected: applied.unused.clone(),
+            errors: applied.errors.iter().map(|e| e.to_string()).collect(),
+        });
     }
     Ok(network)
 }
@@ -377,7 +408,8 @@ pub fn load(path: &Path, device: &Device) -> Result<LoadedDqn, CheckpointError> 
             metadata_path.display()
         )));
     }
-    let network = network_from_safetensors(&metadata, bytes, device).map_err(corrupt)?;
+    let network =
+        network_from_safetensors(&metadata, bytes, device).map_err(|e| corrupt(e.to_string()))?;
     Ok(LoadedDqn {
         metadata,
         metadata_path,

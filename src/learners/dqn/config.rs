@@ -76,9 +76,9 @@ pub enum ScheduleUnit {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DqnConfig {
-    /// The task trained on (a table with `task = "NAME"` and its parameters; CartPole when
-    /// `task` is absent).
-    #[serde(with = "crate::tasks::serde_default_cartpole")]
+    /// The task trained on: a table with `task = "NAME"` and its parameters (an older table
+    /// without `task` is CartPole's, see [`crate::store::upgrade`]).
+    #[serde(with = "crate::tasks::serde_task")]
     pub env: Task,
     /// The Q-network's shape.
     pub network: QNetworkConfig,
@@ -189,10 +189,75 @@ fn is_one(n: &usize) -> bool {
     *n == 1
 }
 
+/// A DQN configuration that cannot be trained: the first bad field, what it holds and what is
+/// allowed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DqnConfigError {
+    #[error("env: {0}")]
+    Env(#[from] crate::tasks::TaskError),
+    #[error(transparent)]
+    Network(#[from] super::model::NetworkError),
+    #[error(transparent)]
+    Schedule(#[from] crate::learners::schedule::ScheduleError),
+    #[error("{field} is 0; it must be at least 1")]
+    Zero { field: &'static str },
+    #[error(
+        "n_step is {n_step}; it must be at least 1 (one-step targets), at most 1000 and at most buffer_size ({buffer_size})"
+    )]
+    NStep { n_step: usize, buffer_size: usize },
+    #[error("buffer_size is {0}; at most 50,000,000 is allowed")]
+    BufferTooLarge(usize),
+    #[error("{field} is {value}; it must be a number greater than 0")]
+    NotPositive { field: &'static str, value: f64 },
+    #[error("gamma is {0}; it must be in [0, 1]")]
+    Gamma(f64),
+    #[error("tau is {0}; it must be in (0, 1]")]
+    Tau(f64),
+    #[error("max_grad_norm is {0}; it must be a number greater than 0 (or absent)")]
+    MaxGradNorm(f64),
+    #[error("eval_threshold must be a finite number")]
+    EvalThreshold,
+    #[error(
+        "batch_size ({batch_size}) is larger than buffer_size ({buffer_size}): a minibatch would repeat transitions however long the run; make buffer_size at least batch_size"
+    )]
+    BatchLargerThanBuffer {
+        batch_size: usize,
+        buffer_size: usize,
+    },
+    #[error(
+        "learning_starts ({learning_starts}) is less than batch_size - 1 ({}): learning would start before one minibatch of transitions is stored; raise learning_starts",
+        batch_size - 1
+    )]
+    LearningStartsTooEarly {
+        learning_starts: u64,
+        batch_size: usize,
+    },
+    #[error(
+        "no gradient step fits in total_timesteps ({total_timesteps}): the first comes at environment step {first_update} (the first multiple of train_frequency = {train_frequency} after learning_starts = {learning_starts}); raise total_timesteps or lower learning_starts"
+    )]
+    NoGradientStep {
+        total_timesteps: u64,
+        first_update: u64,
+        train_frequency: u64,
+        learning_starts: u64,
+    },
+    #[error(
+        "target_update_interval ({target_update_interval}) is longer than total_timesteps ({total_timesteps}): the target network would never move from its initial weights"
+    )]
+    TargetNeverMoves {
+        target_update_interval: u64,
+        total_timesteps: u64,
+    },
+    #[error(
+        "n_step is {0} but gamma is 0: every reward after the first would count nothing; use n_step = 1"
+    )]
+    NStepWithoutDiscount(usize),
+}
+
 impl DqnConfig {
     /// Checks every field, naming the first bad one and what is allowed.
-    pub fn validate(&self) -> Result<(), String> {
-        self.env.validate().map_err(|e| format!("env: {e}"))?;
+    pub fn validate(&self) -> Result<(), DqnConfigError> {
+        self.env.validate()?;
         self.network.validate()?;
         let positive_int = [
             ("total_timesteps", self.total_timesteps),
@@ -202,96 +267,85 @@ impl DqnConfig {
             ("gradient_steps", self.gradient_steps),
             ("eval_episodes", self.eval_episodes as u64),
         ];
-        for (name, v) in positive_int {
+        for (field, v) in positive_int {
             if v == 0 {
-                return Err(format!("{name} is 0; it must be at least 1"));
+                return Err(DqnConfigError::Zero { field });
             }
         }
         if self.n_step == 0 || self.n_step > 1000 || self.n_step > self.buffer_size {
-            return Err(format!(
-                "n_step is {}; it must be at least 1 (one-step targets), at most 1000 and at most buffer_size ({})",
-                self.n_step, self.buffer_size
-            ));
+            return Err(DqnConfigError::NStep {
+                n_step: self.n_step,
+                buffer_size: self.buffer_size,
+            });
         }
         if self.buffer_size > 50_000_000 {
-            return Err(format!(
-                "buffer_size is {}; at most 50,000,000 is allowed",
-                self.buffer_size
-            ));
+            return Err(DqnConfigError::BufferTooLarge(self.buffer_size));
         }
-        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
-            return Err(format!(
-                "learning_rate is {}; it must be a number greater than 0",
-                self.learning_rate
-            ));
-        }
-        if !(self.adam_epsilon.is_finite() && self.adam_epsilon > 0.0) {
-            return Err(format!(
-                "adam_epsilon is {}; it must be a number greater than 0",
-                self.adam_epsilon
-            ));
+        for (field, value) in [
+            ("learning_rate", self.learning_rate),
+            ("adam_epsilon", self.adam_epsilon),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(DqnConfigError::NotPositive { field, value });
+            }
         }
         if !(self.gamma.is_finite() && (0.0..=1.0).contains(&self.gamma)) {
-            return Err(format!("gamma is {}; it must be in [0, 1]", self.gamma));
+            return Err(DqnConfigError::Gamma(self.gamma));
         }
         if self.target_update_interval == 0 {
-            return Err("target_update_interval is 0; it must be at least 1".into());
+            return Err(DqnConfigError::Zero {
+                field: "target_update_interval",
+            });
         }
         if !(self.tau > 0.0 && self.tau <= 1.0) {
-            return Err(format!("tau is {}; it must be in (0, 1]", self.tau));
+            return Err(DqnConfigError::Tau(self.tau));
         }
         if let Some(n) = self.max_grad_norm
             && !(n.is_finite() && n > 0.0)
         {
-            return Err(format!(
-                "max_grad_norm is {n}; it must be a number greater than 0 (or absent)"
-            ));
+            return Err(DqnConfigError::MaxGradNorm(n));
         }
-        self.exploration
-            .validate_unit("exploration")
-            .map_err(|e| e.to_string())?;
+        self.exploration.validate_unit("exploration")?;
         if let Some(t) = self.eval_threshold
             && !t.is_finite()
         {
-            return Err("eval_threshold must be a finite number".into());
+            return Err(DqnConfigError::EvalThreshold);
         }
         self.check_together()
     }
 
     /// Settings that are each allowed but cannot work together.
-    fn check_together(&self) -> Result<(), String> {
+    fn check_together(&self) -> Result<(), DqnConfigError> {
         if self.batch_size > self.buffer_size {
-            return Err(format!(
-                "batch_size ({}) is larger than buffer_size ({}): a minibatch would repeat transitions however long the run; make buffer_size at least batch_size",
-                self.batch_size, self.buffer_size
-            ));
+            return Err(DqnConfigError::BatchLargerThanBuffer {
+                batch_size: self.batch_size,
+                buffer_size: self.buffer_size,
+            });
         }
         if self.learning_starts + 1 < self.batch_size as u64 {
-            return Err(format!(
-                "learning_starts ({}) is less than batch_size - 1 ({}): learning would start before one minibatch of transitions is stored; raise learning_starts",
-                self.learning_starts,
-                self.batch_size - 1
-            ));
+            return Err(DqnConfigError::LearningStartsTooEarly {
+                learning_starts: self.learning_starts,
+                batch_size: self.batch_size,
+            });
         }
         // The first gradient step: the first multiple of train_frequency after learning_starts.
         let first_update = (self.learning_starts / self.train_frequency + 1) * self.train_frequency;
         if first_update > self.total_timesteps {
-            return Err(format!(
-                "no gradient step fits in total_timesteps ({}): the first comes at environment step {first_update} (the first multiple of train_frequency = {} after learning_starts = {}); raise total_timesteps or lower learning_starts",
-                self.total_timesteps, self.train_frequency, self.learning_starts
-            ));
+            return Err(DqnConfigError::NoGradientStep {
+                total_timesteps: self.total_timesteps,
+                first_update,
+                train_frequency: self.train_frequency,
+                learning_starts: self.learning_starts,
+            });
         }
         if self.target_update_interval > self.total_timesteps {
-            return Err(format!(
-                "target_update_interval ({}) is longer than total_timesteps ({}): the target network would never move from its initial weights",
-                self.target_update_interval, self.total_timesteps
-            ));
+            return Err(DqnConfigError::TargetNeverMoves {
+                target_update_interval: self.target_update_interval,
+                total_timesteps: self.total_timesteps,
+            });
         }
         if self.n_step > 1 && self.gamma == 0.0 {
-            return Err(format!(
-                "n_step is {} but gamma is 0: every reward after the first would count nothing; use n_step = 1",
-                self.n_step
-            ));
+            return Err(DqnConfigError::NStepWithoutDiscount(self.n_step));
         }
         Ok(())
     }

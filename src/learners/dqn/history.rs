@@ -4,7 +4,8 @@
 
 use std::path::{Path, PathBuf};
 
-use super::{checkpoint, train};
+use super::error::TrainError;
+use super::{checkpoint, resume};
 
 /// A run folder that could not be read as a history.
 #[derive(Debug, thiserror::Error)]
@@ -25,7 +26,7 @@ pub enum HistoryError {
     )]
     NoRun { path: PathBuf },
     #[error(transparent)]
-    Train(#[from] train::TrainError),
+    Train(#[from] TrainError),
 }
 
 /// One training episode as `metrics.jsonl` records it.
@@ -97,7 +98,7 @@ pub fn read(dir: &Path) -> Result<History, HistoryError> {
         });
     }
     let evaluations = if dir.join("last").is_dir() {
-        train::evaluations_of(dir)?
+        resume::evaluations_of(dir)?
             .iter()
             .map(|e| (e.env_steps, e.mean))
             .collect()

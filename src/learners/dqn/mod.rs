@@ -1,15 +1,23 @@
-//! Deep Q-Network on Burn: the Q-network ([`model`]) and populations of them stacked along a
-//! seed axis ([`population`]), the replay ring buffer ([`replay`]),
-//! hyper-parameters ([`config`]), checkpoints ([`checkpoint`]), the training loop ([`train`])
-//! and a run's history read back from its folder ([`history`]).
+//! Deep Q-Network on Burn. The network ([`model`]) and populations of them stacked along a seed
+//! axis ([`population`]) with their updates ([`update`]), the replay ring buffer ([`replay`]),
+//! hyper-parameters ([`config`]); the training loop by phase ([`train`]), the files of a run
+//! folder ([`run_folder`]) and checkpoints ([`checkpoint`]), resuming ([`resume`]), many seeds at
+//! once ([`seeds`]), the loop's timings ([`timing`]), errors ([`error`]), and a run's history
+//! read back from its folder ([`history`]).
 
 pub mod checkpoint;
 pub mod config;
+pub mod error;
 pub mod history;
 pub mod model;
 pub mod population;
 pub mod replay;
+pub mod resume;
+pub mod run_folder;
+pub mod seeds;
+pub mod timing;
 pub mod train;
+mod update;
 
 use burn::tensor::Device;
 

@@ -52,6 +52,15 @@ impl Default for QNetworkConfig {
     }
 }
 
+/// A network shape that cannot be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NetworkError {
+    #[error("network.hidden[{layer}] is {width}; widths must be 1 to 65536")]
+    Width { layer: usize, width: usize },
+    #[error("network.hidden has {0} layers; at most 16 are allowed")]
+    Depth(usize),
+}
+
 impl QNetworkConfig {
     /// Every layer's `(inputs, outputs)`, input layer first, for `inputs` observed values and
     /// `outputs` actions.
@@ -63,18 +72,15 @@ impl QNetworkConfig {
     }
 
     /// Checks the shape.
-    pub fn validate(&self) -> Result<(), String> {
-        if let Some(i) = self.hidden.iter().position(|&w| w == 0 || w > 65_536) {
-            return Err(format!(
-                "network.hidden[{i}] is {}; widths must be 1 to 65536",
-                self.hidden[i]
-            ));
+    pub fn validate(&self) -> Result<(), NetworkError> {
+        if let Some(layer) = self.hidden.iter().position(|&w| w == 0 || w > 65_536) {
+            return Err(NetworkError::Width {
+                layer,
+                width: self.hidden[layer],
+            });
         }
         if self.hidden.len() > 16 {
-            return Err(format!(
-                "network.hidden has {} layers; at most 16 are allowed",
-                self.hidden.len()
-            ));
+            return Err(NetworkError::Depth(self.hidden.len()));
         }
         Ok(())
     }

@@ -191,10 +191,10 @@ impl Population {
     }
 
     /// `tau * online + (1 - tau) * self`, layer by layer (a soft target update).
-    pub fn soft_update(self, online: &Population, tau: f64) -> Population {
+    pub fn soft_update(&self, online: &Population, tau: f64) -> Population {
         let layers = self
             .layers
-            .into_iter()
+            .iter()
             .zip(&online.layers)
             .map(|(t, o)| StackedLinear {
                 weight: Param::from_tensor(blend(t.weight.val(), o.weight.val(), tau)),
@@ -204,7 +204,7 @@ impl Population {
         Population {
             layers,
             activation: self.activation,
-            input: self.input,
+            input: self.input.clone(),
         }
     }
 
@@ -239,27 +239,59 @@ struct ParamState {
     scalars: Vec<(String, Scalar)>,
 }
 
+/// An optimizer state that could not be read, cut per seed or put back together: never expected
+/// of a state this crate wrote.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OptimizerStateError {
+    #[error("a population's optimizer state is not a readable burnpack: {0}")]
+    Pack(String),
+    #[error("a population's optimizer state names parameter {0} without its path")]
+    NoPath(String),
+    #[error("a population's optimizer state has an entry '{0}' that names no parameter")]
+    Unnamed(String),
+    #[error("the optimizer state has a parameter '{0}' the network lacks")]
+    UnknownParameter(String),
+    #[error("optimizer tensor {tensor} of shape {shape:?} is not one slice per seed of {seeds}")]
+    NotPerSeed {
+        tensor: String,
+        shape: Vec<usize>,
+        seeds: usize,
+    },
+    #[error("the seeds' optimizer states hold different parameters")]
+    DifferentParameters,
+    #[error("the seeds' optimizer states differ at '{0}'")]
+    Differ(String),
+    #[error("optimizer tensor {tensor} has shape {shape:?}, not its parameter's")]
+    Shape { tensor: String, shape: Vec<usize> },
+    #[error("a population's optimizer state does not load into its optimizer: {0}")]
+    Reload(String),
+}
+
+fn pack(e: impl std::fmt::Display) -> OptimizerStateError {
+    OptimizerStateError::Pack(e.to_string())
+}
+
 /// An optimizer record keyed by parameter path.
 type ByPath = BTreeMap<String, ParamState>;
 
 const RANK: &str = "__rank";
 
 /// Reads a Burn optimizer record and keys it by path.
-fn read_by_path(bytes: Bytes) -> Result<ByPath, String> {
-    let reader = Reader::from_bytes(bytes).map_err(|e| e.to_string())?;
+fn read_by_path(bytes: Bytes) -> Result<ByPath, OptimizerStateError> {
+    let reader = Reader::from_bytes(bytes).map_err(pack)?;
     let paths = reader.metadata().clone();
     let scalars = reader.scalars().clone();
     let mut out = ByPath::new();
-    let path_of = |id: &str| -> Result<String, String> {
+    let path_of = |id: &str| -> Result<String, OptimizerStateError> {
         paths
             .get(id)
             .cloned()
-            .ok_or_else(|| format!("parameter {id} has no path"))
+            .ok_or_else(|| OptimizerStateError::NoPath(id.to_string()))
     };
     for (name, value) in scalars {
         let (id, field) = name
             .split_once('.')
-            .ok_or_else(|| format!("scalar '{name}' names no parameter"))?;
+            .ok_or_else(|| OptimizerStateError::Unnamed(name.clone()))?;
         if field == RANK {
             continue;
         }
@@ -268,11 +300,11 @@ fn read_by_path(bytes: Bytes) -> Result<ByPath, String> {
             .scalars
             .push((field.to_string(), value));
     }
-    for tensor in reader.into_tensors().map_err(|e| e.to_string())? {
-        let (name, dtype, shape, _, bytes) = tensor.into_parts().map_err(|e| e.to_string())?;
+    for tensor in reader.into_tensors().map_err(pack)? {
+        let (name, dtype, shape, _, bytes) = tensor.into_parts().map_err(pack)?;
         let (id, field) = name
             .split_once('.')
-            .ok_or_else(|| format!("tensor '{name}' names no parameter"))?;
+            .ok_or_else(|| OptimizerStateError::Unnamed(name.to_string()))?;
         let entry = out.entry(path_of(id)?).or_default();
         entry
             .tensors
@@ -291,16 +323,14 @@ fn write_by_path(
     state: &ByPath,
     ids: &BTreeMap<String, ParamId>,
     rank: &dyn Fn(&str) -> usize,
-) -> Result<Bytes, String> {
+) -> Result<Bytes, OptimizerStateError> {
     let mut tensors = Vec::new();
     let mut scalars = Vec::new();
     let mut metadata = Vec::new();
     for (path, p) in state {
         let id = ids
             .get(path)
-            .ok_or_else(|| {
-                format!("the optimizer state has a parameter '{path}' the network lacks")
-            })?
+            .ok_or_else(|| OptimizerStateError::UnknownParameter(path.clone()))?
             .val();
         metadata.push((id.to_string(), path.clone()));
         scalars.push((format!("{id}.{RANK}"), Scalar::from(rank(path))));
@@ -324,11 +354,11 @@ fn write_by_path(
     for (k, v) in &metadata {
         writer = writer.with_metadata(k, v);
     }
-    writer.into_bytes().map_err(|e| e.to_string())
+    writer.into_bytes().map_err(pack)
 }
 
 /// A population's state cut into one state per seed, each shaped as a single network's.
-fn split_by_path(state: &ByPath, seeds: usize) -> Result<Vec<ByPath>, String> {
+fn split_by_path(state: &ByPath, seeds: usize) -> Result<Vec<ByPath>, OptimizerStateError> {
     let mut per_seed: Vec<ByPath> = (0..seeds).map(|_| ByPath::new()).collect();
     for (path, p) in state {
         for (i, seed_state) in per_seed.iter_mut().enumerate() {
@@ -338,9 +368,11 @@ fn split_by_path(state: &ByPath, seeds: usize) -> Result<Vec<ByPath>, String> {
             };
             for (field, dtype, shape, bytes) in &p.tensors {
                 if shape.len() != 3 || shape[0] != seeds || bytes.len() % seeds != 0 {
-                    return Err(format!(
-                        "optimizer tensor {path}.{field} of shape {shape:?} is not one slice per seed of {seeds}"
-                    ));
+                    return Err(OptimizerStateError::NotPerSeed {
+                        tensor: format!("{path}.{field}"),
+                        shape: shape.clone(),
+                        seeds,
+                    });
                 }
                 let block = bytes.len() / seeds;
                 // [seeds, inputs, outputs] -> [inputs, outputs]; [seeds, 1, outputs] -> [outputs].
@@ -364,14 +396,14 @@ fn split_by_path(state: &ByPath, seeds: usize) -> Result<Vec<ByPath>, String> {
 
 /// Single networks' states side by side as one population's. Every seed must have the same
 /// layout (all trained the same number of steps, as a population's seeds are).
-fn stack_by_path(states: &[ByPath]) -> Result<ByPath, String> {
+fn stack_by_path(states: &[ByPath]) -> Result<ByPath, OptimizerStateError> {
     let seeds = states.len();
     let mut out = ByPath::new();
     let Some(first) = states.first() else {
         return Ok(out);
     };
     if states.iter().any(|s| s.len() != first.len()) {
-        return Err("the seeds' optimizer states hold different parameters".into());
+        return Err(OptimizerStateError::DifferentParameters);
     }
     for (path, p) in first {
         let mut stacked = ParamState {
@@ -384,12 +416,10 @@ fn stack_by_path(states: &[ByPath]) -> Result<ByPath, String> {
                 let q = s
                     .get(path)
                     .filter(|q| q.scalars == p.scalars && q.tensors.len() == p.tensors.len())
-                    .ok_or_else(|| format!("the seeds' optimizer states differ at '{path}'"))?;
+                    .ok_or_else(|| OptimizerStateError::Differ(path.clone()))?;
                 let (f, d, sh, b) = &q.tensors[t];
                 if f != field || d != dtype || sh != shape {
-                    return Err(format!(
-                        "the seeds' optimizer states differ at '{path}.{field}'"
-                    ));
+                    return Err(OptimizerStateError::Differ(format!("{path}.{field}")));
                 }
                 bytes.extend_from_slice(b);
             }
@@ -397,9 +427,10 @@ fn stack_by_path(states: &[ByPath]) -> Result<ByPath, String> {
                 (true, [outputs]) => vec![seeds, 1, *outputs],
                 (false, [inputs, outputs]) => vec![seeds, *inputs, *outputs],
                 _ => {
-                    return Err(format!(
-                        "optimizer tensor {path}.{field} has shape {shape:?}, not its parameter's"
-                    ));
+                    return Err(OptimizerStateError::Shape {
+                        tensor: format!("{path}.{field}"),
+                        shape: shape.clone(),
+                    });
                 }
             };
             stacked.tensors.push((field.clone(), *dtype, shape, bytes));
@@ -415,7 +446,7 @@ pub fn split_optimizer(
     bytes: Bytes,
     population: &Population,
     networks: &[QNetwork],
-) -> Result<Vec<Bytes>, String> {
+) -> Result<Vec<Bytes>, OptimizerStateError> {
     let per_seed = split_by_path(&read_by_path(bytes)?, population.len())?;
     per_seed
         .iter()
@@ -430,12 +461,20 @@ pub fn split_optimizer(
 
 /// Single networks' Adam states (each as a single network's optimizer writes it) put together
 /// as the state of `population`, the stack of those networks.
-pub fn stack_optimizer(records: Vec<Bytes>, population: &Population) -> Result<Bytes, String> {
+pub fn stack_optimizer(
+    records: Vec<Bytes>,
+    population: &Population,
+) -> Result<Bytes, OptimizerStateError> {
     let states = records
         .into_iter()
         .map(read_by_path)
         .collect::<Result<Vec<_>, _>>()?;
     write_by_path(&stack_by_path(&states)?, &population.param_ids(), &|_| 3)
+}
+
+/// Checks that `bytes` reads as a single network's or a population's Adam state.
+pub fn check_optimizer(bytes: &Bytes) -> Result<(), OptimizerStateError> {
+    read_by_path(bytes.clone()).map(drop)
 }
 
 /// The Adam state of `from`'s seeds at `indices` as the state of `to` (`from.select(indices)`).
@@ -444,7 +483,7 @@ pub fn select_optimizer(
     from: &Population,
     indices: &[usize],
     to: &Population,
-) -> Result<Bytes, String> {
+) -> Result<Bytes, OptimizerStateError> {
     let mut per_seed = split_by_path(&read_by_path(bytes)?, from.len())?;
     let picked: Vec<ByPath> = indices
         .iter()

@@ -244,12 +244,12 @@ impl ReplayBuffer {
         input: &mut impl Read,
         expected_capacity: usize,
         expected_width: usize,
-    ) -> Result<ReplayBuffer, String> {
-        let io = |e: std::io::Error| format!("the replay file is truncated or unreadable ({e})");
+    ) -> Result<ReplayBuffer, ReplayFileError> {
+        let io = ReplayFileError::Truncated;
         let mut magic = [0u8; 8];
         input.read_exact(&mut magic).map_err(io)?;
         let mut word = [0u8; 8];
-        let mut next_word = |input: &mut dyn Read| -> Result<usize, String> {
+        let mut next_word = |input: &mut dyn Read| -> Result<usize, ReplayFileError> {
             input.read_exact(&mut word).map_err(io)?;
             Ok(u64::from_le_bytes(word) as usize)
         };
@@ -257,9 +257,7 @@ impl ReplayBuffer {
             m if m == MAGIC => next_word(input)?,
             m if m == MAGIC_V1 => 4,
             _ => {
-                return Err(
-                    "the replay file does not start with the cartpole-rl replay header".into(),
-                );
+                return Err(ReplayFileError::Header);
             }
         };
         let capacity = next_word(input)?;
@@ -272,14 +270,20 @@ impl ReplayBuffer {
             || len > capacity
             || position >= capacity
         {
-            return Err(format!(
-                "the replay header is inconsistent (width {width}, capacity {capacity}, len {len}, position {position})"
-            ));
+            return Err(ReplayFileError::Inconsistent {
+                width,
+                capacity,
+                len,
+                position,
+            });
         }
         if (capacity, width) != (expected_capacity, expected_width) {
-            return Err(format!(
-                "it holds a buffer of {capacity} transitions of {width} observed values, but the run's config has buffer_size {expected_capacity} and its task observes {expected_width}"
-            ));
+            return Err(ReplayFileError::NotTheConfigs {
+                capacity,
+                width,
+                expected_capacity,
+                expected_width,
+            });
         }
         let mut buffer = ReplayBuffer::new(capacity, width);
         let mut record = vec![0u8; 8 * width + 4 + 3];
@@ -302,6 +306,33 @@ impl ReplayBuffer {
         buffer.position = position;
         Ok(buffer)
     }
+}
+
+/// A replay file that cannot be read back as the run's buffer.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayFileError {
+    #[error("the replay file is truncated or unreadable ({0})")]
+    Truncated(std::io::Error),
+    #[error("the replay file does not start with the cartpole-rl replay header")]
+    Header,
+    #[error(
+        "the replay header is inconsistent (width {width}, capacity {capacity}, len {len}, position {position})"
+    )]
+    Inconsistent {
+        width: usize,
+        capacity: usize,
+        len: usize,
+        position: usize,
+    },
+    #[error(
+        "it holds a buffer of {capacity} transitions of {width} observed values, but the run's config has buffer_size {expected_capacity} and its task observes {expected_width}"
+    )]
+    NotTheConfigs {
+        capacity: usize,
+        width: usize,
+        expected_capacity: usize,
+        expected_width: usize,
+    },
 }
 
 #[cfg(test)]
@@ -452,12 +483,15 @@ mod tests {
         assert!(
             ReplayBuffer::read_from(&mut &cut[..], 5, 4)
                 .unwrap_err()
+                .to_string()
                 .contains("truncated")
         );
         // A header claiming another buffer than the config's is refused before allocating.
         let mut huge = bytes.clone();
         huge[16..24].copy_from_slice(&90_000_000u64.to_le_bytes());
-        let err = ReplayBuffer::read_from(&mut huge.as_slice(), 5, 4).unwrap_err();
+        let err = ReplayBuffer::read_from(&mut huge.as_slice(), 5, 4)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("90000000 transitions"), "{err}");
     }
 }

@@ -47,7 +47,7 @@ impl QTableFile {
     /// Saves as pretty JSON, atomically.
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
         let text = serde_json::to_string_pretty(self).expect("a Q-table file always serialises");
-        write_atomic(path, text.as_bytes())
+        Ok(write_atomic(path, text.as_bytes())?)
     }
 
     /// Loads and checks a file written by [`QTableFile::save`].
@@ -61,8 +61,9 @@ impl QTableFile {
 
     /// Parses and checks the bytes of a Q-table file read from `path` (named in errors).
     pub fn from_slice(bytes: &[u8], path: &Path) -> Result<QTableFile, CheckpointError> {
-        let value = parse_model_json(bytes, path)?;
+        let mut value = parse_model_json(bytes, path)?;
         check_format(path, &value, Q_TABLE_FORMAT)?;
+        crate::store::upgrade::q_table_file(&mut value);
         let file: QTableFile =
             serde_json::from_value(value).map_err(|e| CheckpointError::Corrupt {
                 path: path.to_path_buf(),

@@ -9,8 +9,7 @@
 //! alone when the episode terminated (never when it was truncated), so the fix can be measured.
 //! "Solved" is `solved_streak` consecutive episodes each with a return of at least
 //! `solved_return` (for CartPole, where every step earns 1, the report's "lasting at least 150
-//! steps"; the key was called `solved_length` before there were other tasks, and that name
-//! still reads).
+//! steps").
 
 mod discretizer;
 mod file;
@@ -33,9 +32,9 @@ use crate::with_task;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct QConfig {
-    /// The task trained on (a table with `task = "NAME"` and its parameters; CartPole when
-    /// `task` is absent).
-    #[serde(with = "crate::tasks::serde_default_cartpole")]
+    /// The task trained on: a table with `task = "NAME"` and its parameters (an older table
+    /// without `task` is CartPole's, see [`crate::store::upgrade`]).
+    #[serde(with = "crate::tasks::serde_task")]
     pub env: Task,
     /// Buckets per observed value, in the task's observation order; 1 ignores the value.
     pub buckets: Vec<usize>,
@@ -53,7 +52,6 @@ pub struct QConfig {
     pub max_episodes: u64,
     /// An episode counts towards the streak when its return is at least this (for CartPole:
     /// lasting this many steps).
-    #[serde(alias = "solved_length")]
     pub solved_return: f64,
     /// Consecutive qualifying episodes that make the task solved.
     pub solved_streak: u32,
@@ -331,9 +329,7 @@ pub struct QRunResult {
     pub wall_seconds: f64,
     /// Length of every episode, in order.
     pub episode_lengths: Vec<u32>,
-    /// Return of every episode, in order (absent in files written before there were other
-    /// tasks, where it equals the length).
-    #[serde(default)]
+    /// Return of every episode, in order.
     pub episode_returns: Vec<f64>,
 }
 

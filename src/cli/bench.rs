@@ -1,0 +1,187 @@
+//! `bench env` and `bench train`: throughput of the tasks and of the DQN's hot operations.
+
+use anyhow::Result;
+use clap::{Args, Subcommand};
+
+use cartpole_rl::learners::dqn::config::{Backend, DqnConfig};
+use cartpole_rl::learners::dqn::timing;
+use cartpole_rl::tasks::Task;
+
+use super::{available_threads, print_json};
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Environment steps per second of every task (or --env's): one environment on one core,
+    /// and batched on all cores.
+    Env(BenchEnvArgs),
+    /// Time per seed of one gradient step and one greedy action in populations of 1, 10 and 100 seeds, for 4-24-24-2 (the default), 4-64-64-2 and 4-256-256-2, per backend.
+    Train(BenchTrainArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchEnvArgs {
+    /// Only this task [default: every task].
+    #[arg(long)]
+    pub env: Option<Task>,
+    /// Steps for the single-environment measurement.
+    #[arg(long, default_value_t = 50_000_000)]
+    pub steps: u64,
+    /// Lanes in each thread's batched environment.
+    #[arg(long, default_value_t = 256)]
+    pub lanes: usize,
+    /// Threads for the batched measurement (default: all available cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Seed for start states and random actions.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub(super) fn run(command: BenchCommand) -> Result<()> {
+    match command {
+        BenchCommand::Env(args) => bench_env(args),
+        BenchCommand::Train(args) => bench_train(args),
+    }
+}
+
+pub(super) fn bench_env(args: BenchEnvArgs) -> Result<()> {
+    anyhow::ensure!(args.steps > 0, "--steps must be at least 1");
+    anyhow::ensure!(args.lanes > 0, "--lanes must be at least 1");
+    let threads = args.threads.unwrap_or_else(available_threads);
+    anyhow::ensure!(threads > 0, "--threads must be at least 1");
+    let tasks: Vec<Task> = match args.env {
+        Some(t) => vec![t],
+        None => Task::all_defaults().to_vec(),
+    };
+    let mut rows = Vec::new();
+    for task in &tasks {
+        eprintln!(
+            "bench env {}: {} single steps, {threads} threads x {} lanes",
+            task.name(),
+            args.steps,
+            args.lanes
+        );
+        let single = cartpole_rl::bench::env_single(task, args.steps, args.seed);
+        let steps_per_lane = (args.steps / args.lanes as u64).max(1);
+        let batched =
+            cartpole_rl::bench::env_batched(task, threads, args.lanes, steps_per_lane, args.seed);
+        rows.push((task, single, batched));
+    }
+    if args.json {
+        let out: Vec<serde_json::Value> = rows
+            .iter()
+            .map(|(task, single, batched)| {
+                serde_json::json!({
+                    "env": task.name(),
+                    "single": single,
+                    "batched": batched,
+                    "threads": threads,
+                    "lanes_per_thread": args.lanes,
+                    "reference": task.reference(),
+                    "reference_single_steps_per_sec": cartpole_rl::bench::reference_single_steps_per_sec(task),
+                })
+            })
+            .collect();
+        return print_json(&serde_json::json!({ "rows": out }));
+    }
+    println!(
+        "| task | single, 1 core | batched, {threads} threads x {} lanes | reference, single env |",
+        args.lanes
+    );
+    println!("|---|---:|---:|---:|");
+    for (task, single, batched) in &rows {
+        println!(
+            "| {} | {} | {} | {} ({}) |",
+            task.name(),
+            si(single.steps_per_sec),
+            si(batched.steps_per_sec),
+            si(cartpole_rl::bench::reference_single_steps_per_sec(task)),
+            task.reference()
+        );
+    }
+    println!(
+        "\nsteps per second; Gymnasium's vectorised CartPole (256 envs) does {} on this machine kind",
+        si(cartpole_rl::bench::GYMNASIUM_VECTOR_STEPS_PER_SEC)
+    );
+    Ok(())
+}
+
+#[derive(Debug, Args)]
+pub struct BenchTrainArgs {
+    /// Timed repetitions of each operation.
+    #[arg(long, default_value_t = 2000)]
+    pub iters: u32,
+    /// Minibatch size for the gradient step.
+    #[arg(long, default_value_t = 64)]
+    pub batch_size: usize,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub(super) fn bench_train(args: BenchTrainArgs) -> Result<()> {
+    anyhow::ensure!(args.iters > 0, "--iters must be at least 1");
+    let mut rows = Vec::new();
+    for hidden in [vec![24, 24], vec![64, 64], vec![256, 256]] {
+        for backend in Backend::ALL {
+            for seeds in [1, 10, 100] {
+                let mut config = DqnConfig {
+                    backend,
+                    batch_size: args.batch_size,
+                    ..DqnConfig::default()
+                };
+                config.network.hidden = hidden.clone();
+                // About the same work per row: fewer repetitions of bigger populations.
+                let iters = (args.iters / seeds as u32).max(10);
+                eprintln!(
+                    "bench train: {:?} on {}, population of {seeds}",
+                    hidden,
+                    backend.name()
+                );
+                let t = timing::time_steps(&config, iters, seeds)?;
+                rows.push(serde_json::json!({
+                    "network": format!("4-{}-2", hidden.iter().map(|h| h.to_string()).collect::<Vec<_>>().join("-")),
+                    "backend": backend.name(),
+                    "seeds": seeds,
+                    "iters": iters,
+                    "batch_size": args.batch_size,
+                    "gradient_step_us": t.gradient_step_us,
+                    "greedy_action_us": t.greedy_action_us,
+                }));
+            }
+        }
+    }
+    if args.json {
+        return print_json(&serde_json::json!({ "iters": args.iters, "rows": rows }));
+    }
+    println!(
+        "| network | backend | seeds | gradient step per seed (batch {}) | greedy action per seed |",
+        args.batch_size
+    );
+    println!("|---|---|---:|---:|---:|");
+    for r in &rows {
+        println!(
+            "| {} | {} | {} | {:.1} us | {:.2} us |",
+            r["network"].as_str().unwrap_or_default(),
+            r["backend"].as_str().unwrap_or_default(),
+            r["seeds"].as_u64().unwrap_or_default(),
+            r["gradient_step_us"].as_f64().unwrap_or(f64::NAN),
+            r["greedy_action_us"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    Ok(())
+}
+
+/// A rate with an SI suffix: 35.2 M, 166 k.
+pub(super) fn si(value: f64) -> String {
+    if value >= 1e6 {
+        format!("{:.1} M", value / 1e6)
+    } else if value >= 1e3 {
+        format!("{:.0} k", value / 1e3)
+    } else {
+        format!("{value:.0}")
+    }
+}

@@ -1,0 +1,306 @@
+//! The experiments over seeds: `compare`, `robustness`, `sweep` and `sweep-report`.
+
+use anyhow::Result;
+use clap::Args;
+
+use std::path::PathBuf;
+
+use cartpole_rl::experiments::compare as comparison;
+use cartpole_rl::experiments::robustness::{self as robust, Factor};
+use cartpole_rl::experiments::shard::{self, Shard};
+use cartpole_rl::experiments::sweep::{self, Sweep};
+use cartpole_rl::learners::{self, Learner};
+use cartpole_rl::report::{plot, tables};
+use cartpole_rl::stats::SeedRange;
+use cartpole_rl::store::output;
+use cartpole_rl::tasks::Task;
+
+use super::config::{config_path, load_dqn_file, load_q_config};
+use super::evaluate::DisturbanceArgs;
+use super::{
+    ENV_HELP, available_threads, check_plot_out, lock_run_folder, model_label, print_json,
+    progress_bar,
+};
+
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// Seeds to train both learners at, START..END.
+    #[arg(long, default_value = "0..10")]
+    pub seeds: SeedRange,
+    #[arg(long, help = ENV_HELP)]
+    pub env: Option<Task>,
+    /// Tabular config [default: configs/qlearning.toml, or configs/qlearning-ENV.toml].
+    #[arg(long)]
+    pub q_config: Option<PathBuf>,
+    /// DQN config [default: configs/dqn.toml, or configs/dqn-ENV.toml].
+    #[arg(long)]
+    pub dqn_config: Option<PathBuf>,
+    /// Where the trained models go (q-learning/seed-N.json, dqn/seed-N/).
+    #[arg(long, default_value = "runs/compare")]
+    pub out: PathBuf,
+    /// Greedy evaluation episodes per trained model.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: usize,
+    /// Evaluation episode i starts as reset(seed = EVAL_SEED + i).
+    #[arg(long, default_value_t = 1_000_000)]
+    pub eval_seed: u64,
+    #[command(flatten)]
+    pub disturbance: DisturbanceArgs,
+    /// Also write learning curves (return per episode, mean and band across seeds), as SVG or
+    /// PNG by the file's extension.
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
+    pub plot: Option<PathBuf>,
+    /// Threads (default: all available cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print one JSON object instead of a markdown table.
+    #[arg(long)]
+    pub json: bool,
+    /// Replace an earlier result at the output path (by default an existing result is refused).
+    #[arg(long)]
+    pub overwrite: bool,
+}
+
+pub(super) fn compare(args: CompareArgs) -> Result<()> {
+    anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
+    args.disturbance.check_pushes()?;
+    let threads = args.threads.unwrap_or_else(available_threads);
+    anyhow::ensure!(threads > 0, "--threads must be at least 1");
+    let env = args.env.as_ref();
+    let q_path = config_path(args.q_config.as_deref(), Learner::QLearning, env);
+    let q = load_q_config(&q_path, env)?;
+    let dqn_path = config_path(args.dqn_config.as_deref(), Learner::Dqn, env);
+    let dqn = load_dqn_file(&dqn_path, env)?;
+    dqn.validate()
+        .map_err(|e| anyhow::anyhow!("config '{}': {e}", dqn_path.display()))?;
+    let evaluated = args.disturbance.physics().apply(&q.env)?;
+    let disturbance = args.disturbance.disturbance(&evaluated)?;
+    if let Some(path) = &args.plot {
+        // Fail before training, not after.
+        check_plot_out(path, args.overwrite)?;
+    }
+    let _lock = lock_run_folder(&args.out)?;
+    output::check_folder(&args.out, args.overwrite)?;
+    let spec = comparison::CompareSpec {
+        physics: args.disturbance.physics(),
+        q,
+        dqn,
+        seeds: args.seeds,
+        threads,
+        episodes: args.episodes,
+        eval_seed: args.eval_seed,
+        disturbance,
+        out: args.out.clone(),
+    };
+    let bar = progress_bar(
+        2 * args.seeds.len() as u64,
+        "{bar:30} run {pos}/{len} {msg}",
+    );
+    let report = comparison::run(&spec, &|learner, seed| {
+        bar.inc(1);
+        bar.set_message(format!("{learner} seed {seed}"));
+    })?;
+    bar.finish_and_clear();
+    if let Some(path) = &args.plot {
+        let panels: Vec<plot::LearningPanel> = report
+            .learners
+            .iter()
+            .map(|l| plot::LearningPanel {
+                title: l.learner.clone(),
+                runs: l.seeds.iter().map(|r| r.episode_returns.clone()).collect(),
+            })
+            .collect();
+        plot::learning_curves(path, &panels)?;
+        eprintln!("wrote learning curves to '{}'", path.display());
+    }
+    if args.json {
+        return print_json(&report);
+    }
+    print!("{}", tables::compare(&report));
+    println!("\nmodels saved under '{}'", args.out.display());
+    Ok(())
+}
+
+#[derive(Debug, Args)]
+pub struct RobustnessArgs {
+    /// A Q-table file or DQN checkpoint; repeat for several models.
+    #[arg(long, required = true)]
+    pub model: Vec<PathBuf>,
+    /// A name for each model, in order (default: the file or folder name).
+    #[arg(long)]
+    pub label: Vec<String>,
+    /// What to vary: push-force, push-probability, obs-noise-scale, torque-noise, or any
+    /// parameter of the models' task (length, masspole, masscart, force-mag, link_mass_2, ...).
+    #[arg(long)]
+    pub vary: Factor,
+    /// The levels, comma-separated (newtons, probabilities, noise scales, metres, kg).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        required = true,
+        allow_negative_numbers = true
+    )]
+    pub levels: Vec<f64>,
+    /// Greedy episodes per model and level.
+    #[arg(long, default_value_t = 100)]
+    pub episodes: usize,
+    /// Episode i starts as reset(seed = SEED + i), at every level.
+    #[arg(long, default_value_t = 1_000_000)]
+    pub seed: u64,
+    /// Disturbances held fixed while --vary changes (e.g. --push-probability with push-force).
+    #[command(flatten)]
+    pub disturbance: DisturbanceArgs,
+    /// Also write the curves, as SVG or PNG by the file's extension.
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
+    pub plot: Option<PathBuf>,
+    /// Print one JSON object instead of a markdown table.
+    #[arg(long)]
+    pub json: bool,
+    /// Replace an earlier result at the output path (by default an existing result is refused).
+    #[arg(long)]
+    pub overwrite: bool,
+}
+
+pub(super) fn robustness(args: RobustnessArgs) -> Result<()> {
+    anyhow::ensure!(args.episodes > 0, "--episodes must be at least 1");
+    anyhow::ensure!(
+        args.label.is_empty() || args.label.len() == args.model.len(),
+        "give one --label per --model ({} labels for {} models), or none",
+        args.label.len(),
+        args.model.len()
+    );
+    if let Some(path) = &args.plot {
+        check_plot_out(path, args.overwrite)?;
+    }
+    args.disturbance.check_pushes()?;
+    let mut models = Vec::new();
+    for (i, path) in args.model.iter().enumerate() {
+        let label = args
+            .label
+            .get(i)
+            .cloned()
+            .unwrap_or_else(|| model_label(path));
+        models.push((label, learners::load_model(path)?));
+    }
+    let first = models[0].1.task;
+    if let Some((label, m)) = models.iter().find(|(_, m)| m.task.name() != first.name()) {
+        anyhow::bail!(
+            "model '{label}' was trained on {} but the first on {}; compare models of one task",
+            m.task.name(),
+            first.name()
+        );
+    }
+    let disturbance = args.disturbance.disturbance(&first)?;
+    let report = robust::run(
+        &mut models,
+        args.vary,
+        &args.levels,
+        disturbance,
+        args.disturbance.physics(),
+        args.episodes,
+        args.seed,
+    )?;
+    if let Some(path) = &args.plot {
+        plot::robustness_curves(path, &report)?;
+        eprintln!("wrote robustness curves to '{}'", path.display());
+    }
+    if args.json {
+        return print_json(&report);
+    }
+    print!("{}", tables::robustness(&report));
+    Ok(())
+}
+
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    /// Sweep file (see configs/sweep-*.toml).
+    pub file: PathBuf,
+    /// Seeds, START..END, overriding the file's.
+    #[arg(long)]
+    pub seeds: Option<SeedRange>,
+    /// Threads (default: all available cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print one JSON object instead of a markdown table.
+    #[arg(long)]
+    pub json: bool,
+    /// Train only the K-th of N shares of the runs (1 <= K <= N; needs --results), e.g. one
+    /// task of a Slurm job array: scripts/slurm/sweep-array.sh.
+    #[arg(long, value_name = "K/N", requires = "results")]
+    pub shard: Option<Shard>,
+    /// Record each finished run in this folder and skip runs recorded there already, so an
+    /// interrupted run or shard is simply started again; `cartpole sweep-report DIR` prints
+    /// the table once every run is recorded.
+    #[arg(long, value_name = "DIR")]
+    pub results: Option<PathBuf>,
+}
+
+pub(super) fn sweep(args: SweepArgs) -> Result<()> {
+    let mut sweep = Sweep::load(&args.file)?;
+    if let Some(seeds) = args.seeds {
+        sweep.seeds = seeds;
+    }
+    let threads = args.threads.unwrap_or_else(available_threads);
+    anyhow::ensure!(threads > 0, "--threads must be at least 1");
+    let total = (sweep.variants.len() * sweep.seeds.len()) as u64;
+    let Some(dir) = args.results else {
+        let bar = progress_bar(total, "{bar:30} run {pos}/{len}");
+        let report = sweep::run(&sweep, threads, |_| bar.inc(1));
+        bar.finish_and_clear();
+        return print_sweep_report(&report, args.json);
+    };
+    let shard = args.shard.unwrap_or(Shard::WHOLE);
+    let mine = (0..total as usize).filter(|&i| shard.owns(i)).count() as u64;
+    let bar = progress_bar(mine, "{bar:30} run {pos}/{len} of this shard");
+    let done = shard::run_shard(&sweep, &args.file, shard, &dir, threads, |_| bar.inc(1));
+    bar.finish_and_clear();
+    let done = done?;
+    eprintln!(
+        "shard {shard}: trained {} runs, skipped {} recorded before, {:.2} s; '{}' records {} of the sweep's {} runs",
+        done.log.trained,
+        done.log.skipped,
+        done.log.finished - done.log.started,
+        dir.display(),
+        done.recorded,
+        done.total
+    );
+    if done.recorded < done.total {
+        if args.json {
+            return print_json(&serde_json::json!({
+                "shard": done.log,
+                "recorded": done.recorded,
+                "total": done.total,
+            }));
+        }
+        println!(
+            "{} of {} runs recorded in '{}'; when every shard has finished: cartpole sweep-report {}",
+            done.recorded,
+            done.total,
+            dir.display(),
+            dir.display()
+        );
+        return Ok(());
+    }
+    print_sweep_report(&shard::report(&dir)?, args.json)
+}
+
+#[derive(Debug, Args)]
+pub struct SweepReportArgs {
+    /// The results folder of `cartpole sweep FILE --results DIR` (all shards finished).
+    pub dir: PathBuf,
+    /// Print one JSON object instead of a markdown table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub(super) fn sweep_report(args: SweepReportArgs) -> Result<()> {
+    print_sweep_report(&shard::report(&args.dir)?, args.json)
+}
+
+fn print_sweep_report(report: &sweep::SweepReport, json: bool) -> Result<()> {
+    if json {
+        return print_json(report);
+    }
+    print!("{}", tables::sweep(report));
+    Ok(())
+}

@@ -1,0 +1,140 @@
+//! The command line: clap definitions, one file per command family, each `Args` struct beside
+//! the function that turns it into library calls.
+//!
+//! Every command that prints results takes `--json` and then prints one JSON object on stdout
+//! with the same figures; progress and logs go to stderr.
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+
+use std::path::Path;
+
+use cartpole_rl::report::plot;
+use cartpole_rl::store::output;
+
+mod bench;
+mod config;
+mod evaluate;
+mod experiments;
+mod plots;
+mod train;
+
+use bench::BenchCommand;
+use config::ConfigCommand;
+use evaluate::EvaluateArgs;
+use experiments::{CompareArgs, RobustnessArgs, SweepArgs, SweepReportArgs};
+use plots::{PlotPolicyArgs, PlotRunArgs};
+use train::{TrainDqnArgs, TrainQArgs};
+
+/// Learn the classic-control tasks (CartPole-v1, Acrobot-v1, MountainCar-v0, the cart-pole
+/// swing-up), each exact to its reference, with tabular Q-learning and a Burn DQN.
+#[derive(Debug, Parser)]
+#[command(name = "cartpole", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Train a Q-table with the report's tabular Q-learning and save it.
+    TrainQ(TrainQArgs),
+    /// Train a DQN on Burn, checkpointing best and last weights; --seeds trains many in parallel.
+    TrainDqn(TrainDqnArgs),
+    /// Run a saved model's greedy policy on its task and summarise the returns.
+    Evaluate(EvaluateArgs),
+    /// Run a grid of configurations over many seeds in parallel and print a markdown table.
+    Sweep(SweepArgs),
+    /// Print the table of a sweep recorded in a results folder (by shards, say), as `sweep`
+    /// prints it.
+    SweepReport(SweepReportArgs),
+    /// Train both learners over the same seeds and print the report's comparison, measured.
+    Compare(CompareArgs),
+    /// Success rate of saved models as one disturbance grows.
+    Robustness(RobustnessArgs),
+    /// Draw a saved model's greedy policy as a map over two observed values (SVG or PNG).
+    PlotPolicy(PlotPolicyArgs),
+    /// Draw a DQN training run's learning curve from its folder: returns, evaluations, epsilon
+    /// and loss against environment steps; for a --seeds folder, median and band across seeds.
+    PlotRun(PlotRunArgs),
+    /// Measure throughput.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+    /// The configs built into the binary (the files under configs/): list them, or print one
+    /// to start a new config from.
+    #[command(subcommand)]
+    Config(ConfigCommand),
+}
+
+/// The `--env` help, shared by every command that trains.
+const ENV_HELP: &str = "The task: cartpole, acrobot, mountain-car or cartpole-swingup [default: the config's, and without --config cartpole]";
+
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::TrainQ(args) => train::train_q(args),
+        Command::TrainDqn(args) => train::train_dqn(args),
+        Command::Evaluate(args) => evaluate::evaluate(args),
+        Command::Sweep(args) => experiments::sweep(args),
+        Command::SweepReport(args) => experiments::sweep_report(args),
+        Command::Compare(args) => experiments::compare(args),
+        Command::Robustness(args) => experiments::robustness(args),
+        Command::PlotPolicy(args) => plots::plot_policy(args),
+        Command::PlotRun(args) => plots::plot_run(args),
+        Command::Bench(command) => bench::run(command),
+        Command::Config(command) => config::run(command),
+    }
+}
+
+fn print_json(value: &impl serde::Serialize) -> Result<()> {
+    println!(
+        "{}",
+        serde_json::to_string_pretty(value).context("serialising results")?
+    );
+    Ok(())
+}
+
+fn progress_bar(len: u64, template: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::with_draw_target(
+        Some(len),
+        indicatif::ProgressDrawTarget::stderr(),
+    );
+    let style = indicatif::ProgressStyle::with_template(template)
+        .expect("progress templates are constant and valid")
+        .progress_chars("=> ");
+    bar.set_style(style);
+    bar
+}
+
+fn available_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Takes a training folder's lock, saying so when it takes over a killed run's.
+fn lock_run_folder(dir: &Path) -> Result<output::RunLock> {
+    Ok(output::lock(dir, &mut |m| eprintln!("{m}"))?)
+}
+
+/// Checks before any work that a plot can be written to `path`: its folder, its format, and
+/// no earlier result there unless `--overwrite`.
+fn check_plot_out(path: &Path, overwrite: bool) -> Result<()> {
+    plot::check_output(path)?;
+    output::check_file(path, overwrite)?;
+    Ok(())
+}
+
+/// A short name for a model path: its file stem, or for a checkpoint folder named best/last,
+/// the run folder's name with it.
+fn model_label(path: &Path) -> String {
+    let name = |p: &Path| {
+        p.file_stem().map_or_else(
+            || p.display().to_string(),
+            |s| s.to_string_lossy().into_owned(),
+        )
+    };
+    match path.file_name().and_then(|n| n.to_str()) {
+        Some("best" | "last" | "checkpoint.json") => path
+            .parent()
+            .map_or_else(|| name(path), |p| format!("{}/{}", name(p), name(path))),
+        _ => name(path),
+    }
+}

@@ -1,0 +1,184 @@
+//! Resuming a run from its `last/` checkpoint: the networks, the Adam state, the replay buffer,
+//! the environment and the generator read back, checked against one another, and trained on as
+//! a population of one, exactly as the run would have gone on.
+
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use burn::store::ModuleRecord;
+use burn::tensor::Bytes;
+
+use super::checkpoint::{self, DqnMetadata, EvalRecord, Role};
+use super::config::DqnConfig;
+use super::error::{ResumeError, TrainError};
+use super::population::check_optimizer;
+use super::replay::ReplayBuffer;
+use super::run_folder::{self, METRICS_FILE, Progress};
+use super::train::{Seed, TrainOptions, TrainReport, Trainer};
+use super::update::Start;
+use crate::rng;
+use crate::store::CheckpointError;
+
+/// Resumes a run from the `last` checkpoint in `dir` (a training output folder or `dir/last`).
+/// `total_timesteps`, if given, is the run's new environment-step budget, which must exceed the
+/// steps done; everything else continues as saved.
+pub fn resume(
+    dir: &Path,
+    total_timesteps: Option<u64>,
+    options: &TrainOptions,
+    on_episode: &mut dyn FnMut(&Progress),
+) -> Result<(DqnConfig, TrainReport), TrainError> {
+    let (last, meta, state) = last_state(dir)?;
+    let refuse = |reason: ResumeError| TrainError::Resume {
+        path: last.clone(),
+        reason,
+    };
+    let mut config = meta.config.clone();
+    if let Some(budget) = total_timesteps {
+        let done = meta.counters.env_steps;
+        if budget <= done {
+            return Err(refuse(ResumeError::BudgetNotLarger { budget, done }));
+        }
+        config.total_timesteps = budget;
+    }
+    config.validate()?;
+    let seed = read_seed(&config, &last, &meta, &state).map_err(refuse)?;
+    if let (Some(_), Some(solved)) = (total_timesteps, &seed.state.solved_at) {
+        return Err(refuse(ResumeError::AlreadySolved(solved.env_steps)));
+    }
+    if seed.state.counters != meta.counters {
+        return Err(refuse(ResumeError::CountersDisagree));
+    }
+    if let Some(out) = &options.out {
+        run_folder::prepare(out)?;
+        run_folder::trim_metrics(out, seed.state.counters.episodes)?;
+    }
+    let seed = Seed {
+        out: options.out.clone(),
+        ..seed
+    };
+    let trainer = Trainer::new(&config, vec![seed]).map_err(|e| match e {
+        TrainError::Population(e) => refuse(ResumeError::Damaged {
+            file: "optimizer.bpk",
+            reason: e.to_string(),
+        }),
+        other => other,
+    })?;
+    let mut results = trainer.run(options.stop, &mut |_, p| on_episode(p), &mut |_, _| {});
+    let report = results.pop().expect("one seed, one result")?;
+    Ok((config, report))
+}
+
+/// Every evaluation of the run in `dir` so far, from its `last` checkpoint's training state.
+pub fn evaluations_of(dir: &Path) -> Result<Vec<EvalRecord>, TrainError> {
+    let (_, _, state) = last_state(dir)?;
+    let file = run_folder::read_progress(&state).map_err(|e| CheckpointError::Corrupt {
+        path: state.clone(),
+        reason: e.to_string(),
+    })?;
+    Ok(file.progress.evaluations)
+}
+
+/// The saved run in the training-state folder `state` of checkpoint `last`, as a seed to train
+/// on (writing nowhere yet).
+fn read_seed(
+    config: &DqnConfig,
+    last: &Path,
+    meta: &DqnMetadata,
+    state: &Path,
+) -> Result<Seed, ResumeError> {
+    let device = config.backend.device().autodiff();
+    let read = |file: &'static str| {
+        std::fs::read(state.join(file)).map_err(|source| ResumeError::Read { file, source })
+    };
+    let damaged = |file: &'static str| move |e: String| ResumeError::Damaged { file, reason: e };
+    let record = |file: &'static str| {
+        ModuleRecord::from_bytes(Bytes::from_bytes_vec(read(file)?))
+            .map_err(|e| damaged(file)(e.to_string()))
+    };
+    // The network is made only for metadata whose weights file is as large as it says.
+    match std::fs::metadata(last.join(&meta.weights.file)) {
+        Ok(m) if m.len() == meta.weights.bytes => {}
+        _ => {
+            return Err(ResumeError::Weights {
+                file: meta.weights.file.clone(),
+                bytes: meta.weights.bytes,
+            });
+        }
+    }
+    let skeleton = config.init_network(&mut rng::seeded(0), &device);
+    let online = skeleton
+        .clone()
+        .try_load_record(record("online.bpk")?)
+        .map_err(|e| damaged("online.bpk")(e.to_string()))?;
+    let target = skeleton
+        .valid()
+        .try_load_record(record("target.bpk")?)
+        .map_err(|e| damaged("target.bpk")(e.to_string()))?;
+    let optimizer = Bytes::from_bytes_vec(read("optimizer.bpk")?);
+    check_optimizer(&optimizer).map_err(|e| damaged("optimizer.bpk")(e.to_string()))?;
+    let replay = ReplayBuffer::read_from(
+        &mut read("replay.bin")?.as_slice(),
+        config.buffer_size,
+        config.env.obs_dim(),
+    )
+    .map_err(|e| damaged("replay.bin")(e.to_string()))?;
+    let file = run_folder::read_progress(state)?;
+    if file.env.task() != config.env {
+        return Err(ResumeError::TaskMismatch);
+    }
+    Ok(Seed {
+        online,
+        start: Start::Saved { target, optimizer },
+        env: file.env,
+        rng: file.rng,
+        replay,
+        state: file.progress,
+        out: None,
+    })
+}
+
+/// The `last` checkpoint folder of the run in `dir` (a training output folder or its `last/`),
+/// or why there is none yet and what to do instead.
+fn last_checkpoint(dir: &Path) -> Result<PathBuf, TrainError> {
+    let last_dir = dir.join(Role::Last.folder());
+    let last = if last_dir.is_dir() || !dir.join(checkpoint::METADATA_FILE).exists() {
+        last_dir
+    } else {
+        dir.to_path_buf()
+    };
+    if last.join(checkpoint::METADATA_FILE).is_file() {
+        return Ok(last);
+    }
+    let best = dir.join(Role::Best.folder());
+    let started = dir.join(METRICS_FILE).is_file() || best.is_dir();
+    let reason = if started {
+        // The best checkpoint, if any, knows the run's config and so its checkpoint interval.
+        let interval = checkpoint::read_metadata(&best.join(checkpoint::METADATA_FILE))
+            .ok()
+            .map(|m| m.config.checkpoint_interval);
+        ResumeError::NotYetResumable {
+            interval,
+            dir: dir.to_path_buf(),
+        }
+    } else {
+        ResumeError::NoRun
+    };
+    Err(TrainError::Resume {
+        path: dir.to_path_buf(),
+        reason,
+    })
+}
+
+/// The `last` checkpoint of the run in `dir`: its folder, its metadata and its training-state
+/// folder.
+fn last_state(dir: &Path) -> Result<(PathBuf, DqnMetadata, PathBuf), TrainError> {
+    let last = last_checkpoint(dir)?;
+    let meta = checkpoint::read_metadata(&last.join(checkpoint::METADATA_FILE))?;
+    let state = meta.train_state.clone().ok_or_else(|| TrainError::Resume {
+        path: last.clone(),
+        reason: ResumeError::NoTrainState,
+    })?;
+    let state = last.join(state);
+    Ok((last, meta, state))
+}

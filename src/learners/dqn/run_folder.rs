@@ -1,0 +1,266 @@
+//! The files of a DQN run folder: `metrics.jsonl` (one line per training episode), the `best/`
+//! and `last/` checkpoints, and in `last/state-<step>/` what resuming needs (both networks, the
+//! Adam state, the replay buffer, and `progress.json` with the counters, the environment and the
+//! generator). Every file is written atomically; a failed write names its full path.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use burn::module::Module;
+use burn::tensor::Bytes;
+use serde::{Deserialize, Serialize};
+
+use super::checkpoint::{self, Counters, DqnMetadata, EvalRecord, Role};
+use super::config::DqnConfig;
+use super::error::{ResumeError, TrainError};
+use super::model::QNetwork;
+use super::replay::ReplayBuffer;
+use crate::rng::Rng;
+use crate::store::{self, WriteError, write_atomic};
+use crate::tasks::Env;
+
+/// The metrics file's name inside a run folder.
+pub const METRICS_FILE: &str = "metrics.jsonl";
+
+/// One line of `metrics.jsonl`: a training episode as it ended. The progress display sees the
+/// same.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Progress {
+    pub env_steps: u64,
+    pub total_timesteps: u64,
+    pub episodes: u64,
+    pub episode_return: f64,
+    /// Mean return of the last (up to) 20 episodes.
+    pub recent_mean_return: f64,
+    pub epsilon: f64,
+    /// Mean loss since the previous episode ended (NaN before learning starts).
+    pub loss: f64,
+    pub steps_per_sec: f64,
+    /// The last evaluation's mean, if any.
+    pub last_eval_mean: Option<f64>,
+}
+
+/// The counters and histories of a run, as saved in `state-*/progress.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub(super) struct RunState {
+    pub seed: u64,
+    pub counters: Counters,
+    pub episode_return: f64,
+    pub recent_returns: Vec<f64>,
+    pub evaluations: Vec<EvalRecord>,
+    pub best: Option<EvalRecord>,
+    pub solved_at: Option<EvalRecord>,
+    /// Wall seconds spent before this process (for resumed runs).
+    pub wall_seconds_before: f64,
+}
+
+impl RunState {
+    /// A run of `seed` before its first step.
+    pub fn start(seed: u64) -> RunState {
+        RunState {
+            seed,
+            counters: Counters {
+                env_steps: 0,
+                gradient_steps: 0,
+                episodes: 0,
+            },
+            episode_return: 0.0,
+            recent_returns: Vec::new(),
+            evaluations: Vec::new(),
+            best: None,
+            solved_at: None,
+            wall_seconds_before: 0.0,
+        }
+    }
+}
+
+/// `state-*/progress.json`: the counters with the environment and the generator.
+#[derive(Serialize, Deserialize)]
+pub(super) struct ProgressFile {
+    pub progress: RunState,
+    pub env: Env,
+    pub rng: Rng,
+}
+
+/// Makes a run's folder if it is missing.
+pub(super) fn prepare(out: &Path) -> Result<(), WriteError> {
+    store::create_dir_all(out)
+}
+
+/// Prepares the folder of a new run: what an earlier run left there (its checkpoints and
+/// metrics) is removed, so the two never mix. Callers refuse a folder with results unless
+/// asked to replace them (`store::output`).
+pub(super) fn start(out: &Path) -> Result<(), WriteError> {
+    prepare(out)?;
+    let gone = |r: std::io::Result<()>, path: PathBuf| match r {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(WriteError { path, source: e }),
+        _ => Ok(()),
+    };
+    for role in [Role::Best, Role::Last] {
+        let path = out.join(role.folder());
+        gone(std::fs::remove_dir_all(&path), path)?;
+    }
+    let metrics = out.join(METRICS_FILE);
+    gone(std::fs::remove_file(&metrics), metrics)
+}
+
+/// `metrics.jsonl`, open for appending: one line per training episode, flushed as written.
+pub(super) struct MetricsLog {
+    path: PathBuf,
+    file: std::io::BufWriter<std::fs::File>,
+}
+
+impl MetricsLog {
+    pub fn open(out: &Path) -> Result<MetricsLog, WriteError> {
+        let path = out.join(METRICS_FILE);
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)
+            .map_err(WriteError::at(&path))?;
+        Ok(MetricsLog {
+            path,
+            file: std::io::BufWriter::new(file),
+        })
+    }
+
+    pub fn write(&mut self, p: &Progress) -> Result<(), WriteError> {
+        let line = serde_json::to_string(p).expect("progress always serialises");
+        writeln!(self.file, "{line}")
+            .and_then(|_| self.file.flush())
+            .map_err(WriteError::at(&self.path))
+    }
+}
+
+/// Keeps the first `episodes` lines of `metrics.jsonl` (those the resumed checkpoint had seen).
+pub(super) fn trim_metrics(out: &Path, episodes: u64) -> Result<(), WriteError> {
+    let path = out.join(METRICS_FILE);
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Ok(());
+    };
+    let kept: String = text
+        .lines()
+        .take(episodes as usize)
+        .map(|l| format!("{l}\n"))
+        .collect();
+    write_atomic(&path, kept.as_bytes())
+}
+
+/// Writes a checkpoint of `network` into `dir`: its weights, then `checkpoint.json`.
+pub(super) fn save_checkpoint(
+    dir: &Path,
+    role: Role,
+    config: &DqnConfig,
+    network: &QNetwork,
+    state: &RunState,
+    train_state: Option<String>,
+) -> Result<(), TrainError> {
+    store::create_dir_all(dir)?;
+    let weights = checkpoint::write_weights(dir, network, state.counters.env_steps)?;
+    let evaluation = match role {
+        Role::Best => state.best.clone(),
+        Role::Last => state.evaluations.last().cloned(),
+    };
+    let meta = DqnMetadata {
+        format: crate::store::DQN_FORMAT.into(),
+        format_version: crate::store::FORMAT_VERSION,
+        role,
+        crate_version: env!("CARGO_PKG_VERSION").into(),
+        burn_version: checkpoint::BURN_VERSION.into(),
+        network: config.network.clone(),
+        config: config.clone(),
+        seed: state.seed,
+        counters: state.counters,
+        evaluation,
+        weights,
+        tensors: checkpoint::tensor_infos(&config.network, &config.env),
+        train_state,
+    };
+    checkpoint::commit(dir, &meta)?;
+    Ok(())
+}
+
+/// Everything of one seed that its `last/` checkpoint saves.
+pub(super) struct LastCheckpoint<'a> {
+    pub state: &'a RunState,
+    pub env: &'a Env,
+    pub rng: &'a Rng,
+    pub replay: &'a ReplayBuffer,
+    pub online: &'a QNetwork,
+    pub target: &'a QNetwork,
+    /// The Adam state, as a single network's optimizer writes it.
+    pub optimizer: &'a Bytes,
+}
+
+/// Writes `out/last/`: the training state into a new `state-<step>/` folder, then the weights and
+/// `checkpoint.json`. On a failing disk the previous checkpoint stays as it was, and what was
+/// written of this one goes, so it takes no space.
+pub(super) fn save_last(
+    out: &Path,
+    config: &DqnConfig,
+    last: &LastCheckpoint,
+    wall_seconds: f64,
+) -> Result<(), TrainError> {
+    let dir = out.join(Role::Last.folder());
+    let state_name = format!("state-{:09}", last.state.counters.env_steps);
+    let state = dir.join(&state_name);
+    let fresh = !state.exists();
+    store::create_dir_all(&state)?;
+    let saved = write_state(&state, last, wall_seconds).and_then(|()| {
+        save_checkpoint(
+            &dir,
+            Role::Last,
+            config,
+            last.online,
+            last.state,
+            Some(state_name),
+        )
+    });
+    if saved.is_err() && fresh {
+        let _ = std::fs::remove_dir_all(&state);
+    }
+    saved
+}
+
+/// The files of a training-state folder.
+fn write_state(state: &Path, last: &LastCheckpoint, wall_seconds: f64) -> Result<(), TrainError> {
+    let record = |net: &QNetwork| {
+        net.clone()
+            .into_record()
+            .into_bytes()
+            .expect("an in-memory burnpack always encodes")
+    };
+    write_atomic(&state.join("online.bpk"), &record(last.online))?;
+    write_atomic(&state.join("target.bpk"), &record(last.target))?;
+    write_atomic(&state.join("optimizer.bpk"), last.optimizer)?;
+    let replay = &last.replay;
+    let mut bytes = Vec::with_capacity(replay.len() * (8 * replay.width() + 7) + 40);
+    replay
+        .write_to(&mut bytes)
+        .expect("writing to memory cannot fail");
+    write_atomic(&state.join("replay.bin"), &bytes)?;
+    let mut progress = last.state.clone();
+    progress.wall_seconds_before = wall_seconds;
+    let file = ProgressFile {
+        progress,
+        env: last.env.clone(),
+        rng: last.rng.clone(),
+    };
+    let progress = serde_json::to_vec(&file).expect("progress always serialises");
+    write_atomic(&state.join("progress.json"), &progress)?;
+    Ok(())
+}
+
+/// A training-state folder's `progress.json`, upgraded from an older layout where needed.
+pub(super) fn read_progress(state: &Path) -> Result<ProgressFile, ResumeError> {
+    let bytes = std::fs::read(state.join("progress.json")).map_err(|source| ResumeError::Read {
+        file: "progress.json",
+        source,
+    })?;
+    let damaged = |reason: String| ResumeError::Damaged {
+        file: "progress.json",
+        reason,
+    };
+    let bytes = store::upgrade::progress(&bytes).map_err(damaged)?;
+    serde_json::from_slice(&bytes).map_err(|e| damaged(e.to_string()))
+}

@@ -1,0 +1,88 @@
+//! Timings of the training loop's two hot operations, measured through the loop's own code: a
+//! gradient step of a population (sampling included) and its batched greedy action.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::config::DqnConfig;
+use super::error::TrainError;
+use super::greedy_population_actions;
+use super::replay::Transition;
+use super::train::{Seed, Trainer};
+use crate::rng;
+
+/// Per-seed costs of a population's hot operations.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct StepTimings {
+    /// Seeds in the population timed.
+    pub seeds: usize,
+    /// Microseconds per gradient step of the whole population (sample, targets, loss, backward,
+    /// Adam), divided by its seeds.
+    pub gradient_step_us: f64,
+    /// Microseconds per greedy action (one observation per seed), divided by the seeds.
+    pub greedy_action_us: f64,
+}
+
+/// Times `iters` gradient steps and `iters` greedy actions of a population of `seeds` seeds for
+/// `config` (its network, batch size, backend and update rules), each seed's replay buffer
+/// filled with random transitions.
+pub fn time_steps(config: &DqnConfig, iters: u32, seeds: usize) -> Result<StepTimings, TrainError> {
+    config.validate()?;
+    let device = config.backend.device().autodiff();
+    let actions = config.env.actions();
+    let mut population = Vec::with_capacity(seeds);
+    let mut observations = Vec::with_capacity(seeds * config.env.obs_dim());
+    for seed in 0..seeds as u64 {
+        let mut s = Seed::fresh(
+            &DqnConfig {
+                buffer_size: config.buffer_size.min(10_000),
+                ..config.clone()
+            },
+            seed,
+            &device,
+            None,
+        );
+        for _ in 0..s.replay.capacity() {
+            let a = rng::below(&mut s.rng, actions);
+            let before = s.env.observation();
+            let r = s.env.step(a).expect("reset after every finished episode");
+            s.replay.push(&Transition {
+                observation: &before,
+                action: a,
+                reward: r.reward as f32,
+                next_observation: &s.env.observation(),
+                terminated: r.terminated,
+                truncated: r.truncated,
+            });
+            if r.done() {
+                s.env.reset();
+            }
+        }
+        observations.extend_from_slice(&s.env.observation());
+        population.push(s);
+    }
+    let mut trainer = Trainer::new(config, population)?;
+    for _ in 0..10 {
+        trainer.gradient_step();
+    }
+    let start = Instant::now();
+    for _ in 0..iters {
+        trainer.gradient_step();
+    }
+    let per = f64::from(iters) * seeds as f64;
+    let gradient_step_us = start.elapsed().as_secs_f64() * 1e6 / per;
+    let policy = trainer.current_policy();
+    let plain = config.backend.device();
+    let mut greedy = vec![0usize; seeds];
+    let start = Instant::now();
+    for _ in 0..iters {
+        greedy_population_actions(&policy, &observations, &plain, &mut greedy);
+    }
+    let greedy_action_us = start.elapsed().as_secs_f64() * 1e6 / per;
+    Ok(StepTimings {
+        seeds,
+        gradient_step_us,
+        greedy_action_us,
+    })
+}

@@ -1,0 +1,226 @@
+//! Markdown tables of results, drawn from the plain data that the learners and experiments
+//! return; the command line prints them.
+
+use crate::eval::disturb::{Disturbance, PhysicsChange};
+use crate::experiments::compare::{CompareReport, LearnerSummary};
+use crate::experiments::robustness::Report;
+use crate::experiments::sweep::SweepReport;
+use crate::learners::Learner;
+use crate::learners::dqn::seeds::SeedsSummary;
+use crate::stats::Quartiles;
+
+/// `train-dqn --seeds`: per-seed rows, then the share solved with medians and interquartile
+/// ranges, and memory.
+pub fn seeds(s: &SeedsSummary) -> String {
+    let mut out = String::from(
+        "| seed | solved | env steps | gradient steps | wall s | best eval mean |\n|---:|---|---:|---:|---:|---:|\n",
+    );
+    let opt = |v: Option<String>| v.unwrap_or_else(|| "-".into());
+    for r in &s.rows {
+        out.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            r.seed,
+            if r.solved {
+                "yes"
+            } else if r.error.is_some() {
+                "error"
+            } else {
+                "no"
+            },
+            opt(r.env_steps.map(|v| v.to_string())),
+            opt(r.gradient_steps.map(|v| v.to_string())),
+            opt(r.wall_seconds.map(|v| format!("{v:.2}"))),
+            opt(r.best_mean.map(|v| format!("{v:.1}"))),
+        ));
+    }
+    let iqr = Quartiles::iqr;
+    out.push_str(&format!(
+        "\nsolved {}/{} seeds; median [IQR] over solved seeds: env steps {}, gradient steps {}, wall s {}; {} threads, {:.1} s in all\n",
+        s.solved,
+        s.rows.len(),
+        iqr(s.env_steps, 0),
+        iqr(s.gradient_steps, 0),
+        iqr(s.wall_seconds, 2),
+        s.threads,
+        s.total_wall_seconds
+    ));
+    out.push_str(&format!(
+        "replay {:.1} MB per seed; peak memory {}\n",
+        s.replay_bytes_per_seed as f64 / 1e6,
+        s.peak_memory_bytes
+            .map_or("not reported here".into(), |b| format!(
+                "{:.1} MB",
+                b as f64 / 1e6
+            ))
+    ));
+    for r in s.rows.iter().filter(|r| r.error.is_some()) {
+        out.push_str(&format!(
+            "seed {}: {}\n",
+            r.seed,
+            r.error.as_deref().unwrap_or_default()
+        ));
+    }
+    out
+}
+
+/// `compare`: the report's comparison table with measured values.
+pub fn compare(r: &CompareReport) -> String {
+    let iqr = Quartiles::iqr;
+    let mut out = format!(
+        "{}: {} seeds ({}..{}), each trained model evaluated over {} greedy episodes from seed {}{}; {} threads, {:.1} s in all\n\n",
+        r.env,
+        r.seeds.len(),
+        r.seeds.start,
+        r.seeds.end,
+        r.episodes,
+        r.eval_seed,
+        {
+            let mut conditions = Vec::new();
+            if r.disturbance != Disturbance::NONE {
+                conditions.push(r.disturbance.describe());
+            }
+            if r.physics != PhysicsChange::default() {
+                conditions.push(format!("physics changed: {}", r.physics.describe()));
+            }
+            if conditions.is_empty() {
+                String::new()
+            } else {
+                format!(" under {}", conditions.join("; "))
+            }
+        },
+        r.threads,
+        r.wall_seconds
+    );
+    out.push_str("| | tabular Q-learning | DQN |\n|---|---:|---:|\n");
+    let row = |name: &str, f: &dyn Fn(&LearnerSummary) -> String| {
+        let cells: Vec<String> = r.learners.iter().map(f).collect();
+        format!("| {name} | {} |\n", cells.join(" | "))
+    };
+    out.push_str(&row("runs solved", &|l| format!("{}/{}", l.solved, l.runs)));
+    out.push_str(&row("episodes to solve, median [IQR]", &|l| {
+        iqr(l.episodes_to_solve, 0)
+    }));
+    out.push_str(&row("environment steps to solve, median [IQR]", &|l| {
+        iqr(l.env_steps_to_solve, 0)
+    }));
+    out.push_str(&row("training wall s, median [IQR]", &|l| {
+        iqr(l.train_seconds, 3)
+    }));
+    out.push_str(&row("evaluation: mean return ± std", &|l| {
+        format!("{:.1} ± {:.1}", l.eval_mean, l.eval_std)
+    }));
+    out.push_str(&row("evaluation: episodes reaching the step limit", &|l| {
+        format!("{:.1}%", 100.0 * l.share_reaching_limit)
+    }));
+    out.push_str(&row("evaluation: episodes succeeding", &|l| {
+        format!("{:.1}%", 100.0 * l.share_succeeded)
+    }));
+    out.push_str(&row("model mean return across seeds, median [IQR]", &|l| {
+        iqr(l.model_means, 1)
+    }));
+    out.push_str(&row("std of model mean return across seeds", &|l| {
+        format!("{:.1}", l.across_seed_std)
+    }));
+    for l in &r.learners {
+        for r in l.seeds.iter().filter(|r| r.error.is_some()) {
+            out.push_str(&format!(
+                "\n{} seed {}: {}",
+                l.learner,
+                r.seed,
+                r.error.as_deref().unwrap_or_default()
+            ));
+        }
+    }
+    out
+}
+
+/// `robustness`: levels down, models across; share succeeding and mean return.
+pub fn robustness(r: &Report) -> String {
+    let mut out = format!(
+        "{} greedy episodes per level from seed {}; success = share of episodes succeeding (CartPole and the swing-up: reaching the step limit; Acrobot and MountainCar: reaching the goal)\n\n| {} |",
+        r.episodes,
+        r.seed,
+        r.factor.label()
+    );
+    let mut rule = String::from("|---:|");
+    for c in &r.curves {
+        out.push_str(&format!(" {} success | {} mean return |", c.label, c.label));
+        rule.push_str("---:|---:|");
+    }
+    out.push('\n');
+    out.push_str(&rule);
+    out.push('\n');
+    let levels = r.curves.first().map_or(0, |c| c.points.len());
+    for i in 0..levels {
+        out.push_str(&format!("| {} |", r.curves[0].points[i].level));
+        for c in &r.curves {
+            let p = &c.points[i];
+            out.push_str(&format!(
+                " {:.0}% | {:.1} ± {:.1} |",
+                100.0 * p.success,
+                p.mean,
+                p.std
+            ));
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// `sweep` and `sweep-report`: one row per configuration.
+pub fn sweep(s: &SweepReport) -> String {
+    let threads = match s.threads {
+        1 => "1 thread".to_string(),
+        n => format!("{n} threads"),
+    };
+    let how = match &s.shards {
+        None => format!("{threads}, {:.2} s in all", s.wall_seconds),
+        Some(shards) => format!(
+            "{} shards of up to {threads}, {:.2} s from the first shard's start to the last record",
+            shards.len(),
+            s.wall_seconds
+        ),
+    };
+    let mut out = format!(
+        "### {}\n\n{}, {} seeds ({}..{}), {how}\n\n",
+        s.title,
+        s.env,
+        s.seeds.len(),
+        s.seeds.start,
+        s.seeds.end,
+    );
+    let (score, wall_unit, wall_scale) = match s.learner {
+        Learner::QLearning => ("median best Q", "ms", 1e3),
+        Learner::Dqn => ("median best eval mean", "s", 1.0),
+    };
+    out.push_str(&format!("| configuration | solved | median episodes to solve [IQR] | median env steps to solve | {score} | median wall {wall_unit} to solve | report (one run) |\n"));
+    out.push_str("|---|---:|---:|---:|---:|---:|---:|\n");
+    for v in &s.variants {
+        let episodes = Quartiles::iqr(v.episodes_to_solve, 0);
+        let steps = v
+            .env_steps_to_solve
+            .map_or("-".to_string(), |q| format!("{:.0}", q.median));
+        let best = v
+            .best_score
+            .map_or("-".to_string(), |q| format!("{:.2}", q.median));
+        let wall = v
+            .wall_seconds
+            .map_or("-".to_string(), |q| format!("{:.2}", q.median * wall_scale));
+        let report = v
+            .report_episodes
+            .map_or("not given".to_string(), |e| format!("{e} episodes"));
+        out.push_str(&format!(
+            "| {} | {}/{} | {} | {} | {} | {} | {} |\n",
+            v.label, v.solved, v.runs, episodes, steps, best, wall, report
+        ));
+    }
+    for r in s.runs.iter().filter(|r| r.error.is_some()) {
+        out.push_str(&format!(
+            "\n{} seed {}: {}",
+            s.variants[r.variant].label,
+            r.seed,
+            r.error.as_deref().unwrap_or_default()
+        ));
+    }
+    out
+}
