@@ -30,11 +30,19 @@ impl SeedRange {
     }
 }
 
+/// Text that is not a seed range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SeedRangeError {
+    #[error("'{0}' is not a seed range; write START..END (e.g. 0..30) or a count N")]
+    Syntax(String),
+    #[error("seed range '{0}' is empty; END must be greater than START")]
+    Empty(String),
+}
+
 impl std::str::FromStr for SeedRange {
-    type Err = String;
-    fn from_str(s: &str) -> Result<SeedRange, String> {
-        let bad =
-            || format!("'{s}' is not a seed range; write START..END (e.g. 0..30) or a count N");
+    type Err = SeedRangeError;
+    fn from_str(s: &str) -> Result<SeedRange, SeedRangeError> {
+        let bad = || SeedRangeError::Syntax(s.to_string());
         let (start, end) = match s.split_once("..") {
             Some((a, b)) => (
                 a.trim().parse().map_err(|_| bad())?,
@@ -43,9 +51,7 @@ impl std::str::FromStr for SeedRange {
             None => (0, s.trim().parse().map_err(|_| bad())?),
         };
         if end <= start {
-            return Err(format!(
-                "seed range '{s}' is empty; END must be greater than START"
-            ));
+            return Err(SeedRangeError::Empty(s.to_string()));
         }
         Ok(SeedRange { start, end })
     }
@@ -160,6 +166,7 @@ mod tests {
             "a..b"
                 .parse::<SeedRange>()
                 .unwrap_err()
+                .to_string()
                 .contains("START..END")
         );
     }

@@ -86,23 +86,23 @@ pub const DEFAULT_PUSH_PROBABILITY: f64 = 0.05;
 /// The push force a push-probability sweep uses when none is given.
 pub const DEFAULT_PUSH_FORCE: f64 = 10.0;
 
+/// An empty `--vary`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("name what to vary: one of {} or a parameter of the task", Factor::DISTURBANCES.join(", "))]
+pub struct NoFactor;
+
 impl std::str::FromStr for Factor {
-    type Err = String;
+    type Err = NoFactor;
     /// A disturbance name, or a task parameter (hyphens read as underscores, so `force-mag` is
     /// `force_mag`; `torque-noise` is Acrobot's `torque_noise_max`). Whether the parameter exists
     /// is checked against each model's task.
-    fn from_str(s: &str) -> Result<Factor, String> {
+    fn from_str(s: &str) -> Result<Factor, NoFactor> {
         Ok(match s {
             "push-force" => Factor::PushForce,
             "push-probability" => Factor::PushProbability,
             "obs-noise-scale" => Factor::ObsNoiseScale,
             "torque-noise" => Factor::Param("torque_noise_max".into()),
-            "" => {
-                return Err(format!(
-                    "name what to vary: one of {} or a parameter of the task",
-                    Factor::DISTURBANCES.join(", ")
-                ));
-            }
+            "" => return Err(NoFactor),
             other => Factor::Param(other.replace('-', "_")),
         })
     }

@@ -40,13 +40,18 @@ impl Backend {
     }
 }
 
+/// A backend name this build does not have.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("unknown backend '{0}'; choose one of: flex, ndarray")]
+pub struct UnknownBackend(pub String);
+
 impl std::str::FromStr for Backend {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Backend, String> {
+    type Err = UnknownBackend;
+    fn from_str(s: &str) -> Result<Backend, UnknownBackend> {
         Backend::ALL
             .into_iter()
             .find(|b| b.name() == s)
-            .ok_or_else(|| format!("unknown backend '{s}'; choose one of: flex, ndarray"))
+            .ok_or_else(|| UnknownBackend(s.to_string()))
     }
 }
 

@@ -166,9 +166,30 @@ struct QTableSpec {
     values: Vec<Vec<f64>>,
 }
 
+/// Saved rows that do not make a Q-table for their discretizer.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum QTableError {
+    #[error("the table has {rows} rows but buckets {buckets:?} make {states} states")]
+    Rows {
+        rows: usize,
+        buckets: Vec<usize>,
+        states: usize,
+    },
+    #[error("the table's rows have {0} values; a row holds one value per action, 2 to 256")]
+    Actions(usize),
+    #[error("row {row} has {values} values but row 0 has {actions}")]
+    Ragged {
+        row: usize,
+        values: usize,
+        actions: usize,
+    },
+    #[error("row {0} holds a value that is not a finite number")]
+    NotFinite(usize),
+}
+
 impl TryFrom<QTableSpec> for QTable {
-    type Error = String;
-    fn try_from(spec: QTableSpec) -> Result<QTable, String> {
+    type Error = QTableError;
+    fn try_from(spec: QTableSpec) -> Result<QTable, QTableError> {
         QTable::from_rows(spec.discretizer, spec.values)
     }
 }
@@ -194,32 +215,27 @@ impl QTable {
     }
 
     /// A table from saved rows, checked against the discretizer's size.
-    pub fn from_rows(discretizer: Discretizer, rows: Vec<Vec<f64>>) -> Result<QTable, String> {
+    pub fn from_rows(discretizer: Discretizer, rows: Vec<Vec<f64>>) -> Result<QTable, QTableError> {
         if rows.len() != discretizer.states() {
-            return Err(format!(
-                "the table has {} rows but buckets {:?} make {} states",
-                rows.len(),
-                discretizer.buckets(),
-                discretizer.states()
-            ));
+            return Err(QTableError::Rows {
+                rows: rows.len(),
+                buckets: discretizer.buckets(),
+                states: discretizer.states(),
+            });
         }
         let actions = rows.first().map_or(0, Vec::len);
         if !(2..=256).contains(&actions) {
-            return Err(format!(
-                "the table's rows have {actions} values; a row holds one value per action, 2 to 256"
-            ));
+            return Err(QTableError::Actions(actions));
         }
-        if let Some(i) = rows.iter().position(|row| row.len() != actions) {
-            return Err(format!(
-                "row {i} has {} values but row 0 has {actions}",
-                rows[i].len()
-            ));
+        if let Some(row) = rows.iter().position(|r| r.len() != actions) {
+            return Err(QTableError::Ragged {
+                row,
+                values: rows[row].len(),
+                actions,
+            });
         }
-        if let Some(i) = rows
-            .iter()
-            .position(|row| !row.iter().all(|v| v.is_finite()))
-        {
-            return Err(format!("row {i} holds a value that is not a finite number"));
+        if let Some(row) = rows.iter().position(|r| !r.iter().all(|v| v.is_finite())) {
+            return Err(QTableError::NotFinite(row));
         }
         Ok(QTable {
             discretizer,
