@@ -92,3 +92,32 @@ def test_damaged_or_missing_models_raise_with_the_reason(tmp_path):
     weights.write_bytes(weights.read_bytes()[:100])
     with pytest.raises(ValueError, match="safetensors"):
         cartpole_rl.load_policy(folder)
+
+
+def test_refused_calls_leave_their_folder_as_it_was(tmp_path, monkeypatch):
+    """Python's entry points refuse as the command line does: without touching the folder."""
+    monkeypatch.chdir(tmp_path)
+    shutil.copy(REPO / "models" / "q-table.json", "q.json")
+    text = (REPO / "models" / "q-table.json").read_text()
+    (tmp_path / "truncated.json").write_text(text[: len(text) // 2])
+    (tmp_path / "empty").mkdir()
+
+    def tree():
+        return sorted(
+            (str(p.relative_to(tmp_path)), p.is_dir(), None if p.is_dir() else p.read_bytes())
+            for p in tmp_path.rglob("*")
+        )
+
+    before = tree()
+    refusals = [
+        (lambda: cartpole_rl.load_policy("missing.json"), FileNotFoundError, "no model at"),
+        (lambda: cartpole_rl.load_policy("truncated.json"), ValueError, "truncated"),
+        (lambda: cartpole_rl.load_policy("empty"), ValueError, "empty"),
+        (lambda: cartpole_rl.load_policy("q.json")(np.zeros((2, 3))), ValueError, ""),
+        (lambda: cartpole_rl.CartPoleRLEnv("pong"), ValueError, "pong"),
+        (lambda: cartpole_rl.CartPoleRLEnv("cartpole").reset(seed=-1), ValueError, "2\\*\\*64"),
+    ]
+    for call, error, message in refusals:
+        with pytest.raises(error, match=message):
+            call()
+        assert tree() == before, f"{call} changed {tmp_path}"

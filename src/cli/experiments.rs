@@ -79,8 +79,6 @@ pub(super) fn compare(args: CompareArgs) -> Result<()> {
         // Fail before training, not after.
         check_plot_out(path, args.overwrite)?;
     }
-    let _lock = lock_run_folder(&args.out)?;
-    output::check_folder(&args.out, args.overwrite)?;
     let spec = comparison::CompareSpec {
         physics: args.disturbance.physics(),
         q,
@@ -92,6 +90,10 @@ pub(super) fn compare(args: CompareArgs) -> Result<()> {
         disturbance,
         out: args.out.clone(),
     };
+    spec.check()?;
+    output::check_folder(&args.out, args.overwrite)?;
+    let _lock = lock_run_folder(&args.out)?;
+    output::check_folder(&args.out, args.overwrite)?;
     let bar = progress_bar(
         2 * args.seeds.len() as u64,
         "{bar:30} run {pos}/{len} {msg}",

@@ -186,29 +186,20 @@ pub(super) fn train_dqn(args: TrainDqnArgs) -> Result<()> {
         return train_dqn_seeds(&args, seeds);
     }
     static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-    ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::Relaxed))
-        .context("installing the Ctrl-C handler")?;
-    let stop = &STOP;
-    // A fresh run's config is checked before its folder is made.
-    let config = match &args.resume {
-        Some(_) => None,
-        None => Some(load_dqn_config(&args)?),
-    };
-    let out = args.resume.clone().unwrap_or_else(|| args.out.clone());
-    let _lock = lock_run_folder(&out)?;
-    if args.resume.is_none() {
-        output::check_folder(&out, args.overwrite)?;
-    }
-    let options = TrainOptions {
-        out: Some(out),
-        stop: Some(stop),
-    };
     let (config, report) = match &args.resume {
         Some(dir) => {
             anyhow::ensure!(
                 args.backend.is_none() && !args.overwrite,
                 "--resume continues the saved run; drop --backend and --overwrite"
             );
+            resume::check(dir, args.total_timesteps)?;
+            ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::Relaxed))
+                .context("installing the Ctrl-C handler")?;
+            let _lock = lock_run_folder(dir)?;
+            let options = TrainOptions {
+                out: Some(dir.clone()),
+                stop: Some(&STOP),
+            };
             let bar = dqn_bar(0);
             let result = resume::resume(dir, args.total_timesteps, &options, &mut |p| {
                 bar.set_length(p.total_timesteps);
@@ -218,7 +209,16 @@ pub(super) fn train_dqn(args: TrainDqnArgs) -> Result<()> {
             result?
         }
         None => {
-            let config = config.expect("loaded above for a fresh run");
+            let config = load_dqn_config(&args)?;
+            output::check_folder(&args.out, args.overwrite)?;
+            ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::Relaxed))
+                .context("installing the Ctrl-C handler")?;
+            let _lock = lock_run_folder(&args.out)?;
+            output::check_folder(&args.out, args.overwrite)?;
+            let options = TrainOptions {
+                out: Some(args.out.clone()),
+                stop: Some(&STOP),
+            };
             eprintln!(
                 "train-dqn: {} seed {} backend {} {}",
                 config.env.name(),
@@ -245,6 +245,7 @@ pub(super) fn train_dqn_seeds(args: &TrainDqnArgs, seeds: SeedRange) -> Result<(
     let config = load_dqn_config(args)?;
     let threads = args.threads.unwrap_or_else(available_threads);
     anyhow::ensure!(threads > 0, "--threads must be at least 1");
+    output::check_folder(&args.out, args.overwrite)?;
     let _lock = lock_run_folder(&args.out)?;
     output::check_folder(&args.out, args.overwrite)?;
     let bar = progress_bar(seeds.len() as u64, "{bar:30} seed {pos}/{len} {msg}");

@@ -14,6 +14,7 @@ use crate::learners::load_model;
 use crate::learners::tabular::{self, QConfig, QTableFile};
 use crate::stats::{Quartiles, SeedRange, mean_std, parallel_map};
 use crate::store::CheckpointError;
+use crate::tasks::Task;
 
 /// A comparison that could not run.
 #[derive(Debug, thiserror::Error)]
@@ -112,22 +113,32 @@ pub struct CompareReport {
     pub wall_seconds: f64,
 }
 
+impl CompareSpec {
+    /// Checks everything a comparison can check before it writes anything: both configs train
+    /// on one task, and the physics changes and disturbance fit it. Returns the task each
+    /// learner's models are evaluated on.
+    pub fn check(&self) -> Result<(Task, Task), CompareError> {
+        if self.q.env.name() != self.dqn.env.name() {
+            return Err(CompareError::Tasks {
+                q: self.q.env.name(),
+                dqn: self.dqn.env.name(),
+            });
+        }
+        let q_task = self.physics.apply(&self.q.env)?;
+        let dqn_task = self.physics.apply(&self.dqn.env)?;
+        self.disturbance.validate(&q_task)?;
+        Ok((q_task, dqn_task))
+    }
+}
+
 /// Trains both learners at every seed, saves the models under `spec.out`, and evaluates them.
-/// The physics changes are checked before anything is trained.
+/// The spec is checked ([`CompareSpec::check`]) before anything is trained.
 pub fn run(
     spec: &CompareSpec,
     on_done: &(dyn Fn(&str, u64) + Sync),
 ) -> Result<CompareReport, CompareError> {
     let start = std::time::Instant::now();
-    if spec.q.env.name() != spec.dqn.env.name() {
-        return Err(CompareError::Tasks {
-            q: spec.q.env.name(),
-            dqn: spec.dqn.env.name(),
-        });
-    }
-    let q_task = spec.physics.apply(&spec.q.env)?;
-    let dqn_task = spec.physics.apply(&spec.dqn.env)?;
-    spec.disturbance.validate(&q_task)?;
+    let (q_task, dqn_task) = spec.check()?;
     let seeds: Vec<u64> = spec.seeds.seeds().collect();
     let q_dir = spec.out.join("q-learning");
     crate::store::create_dir_all(&q_dir)?;

@@ -55,11 +55,16 @@ impl std::fmt::Display for Shard {
     }
 }
 
-impl std::str::FromStr for Shard {
-    type Err = String;
+/// Text that is not a shard.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("'{0}' is not a shard; write K/N with 1 <= K <= N, e.g. 2/4")]
+pub struct NotAShard(pub String);
 
-    fn from_str(s: &str) -> Result<Shard, String> {
-        let bad = || format!("'{s}' is not a shard; write K/N with 1 <= K <= N, e.g. 2/4");
+impl std::str::FromStr for Shard {
+    type Err = NotAShard;
+
+    fn from_str(s: &str) -> Result<Shard, NotAShard> {
+        let bad = || NotAShard(s.to_string());
         let (k, n) = s.split_once('/').ok_or_else(bad)?;
         let index: usize = k.trim().parse().map_err(|_| bad())?;
         let count: usize = n.trim().parse().map_err(|_| bad())?;
@@ -273,10 +278,22 @@ fn check_record(
 
 /// Opens (or starts) a results folder for `sweep`, refusing one of another sweep.
 fn open_results(sweep: &Sweep, file: &Path, dir: &Path) -> Result<Manifest, ShardError> {
-    create_dir(&dir.join("runs"))?;
-    create_dir(&dir.join("shards"))?;
     let manifest = Manifest::of(sweep, file);
     let path = dir.join("sweep.json");
+    // Another shard starting at the same time may have made runs/ and shards/ already.
+    let foreign =
+        |name: &str| !["runs", "shards"].contains(&name) && !name.starts_with(".sweep.json.tmp");
+    let holds_other = std::fs::read_dir(dir).is_ok_and(|entries| {
+        entries
+            .filter_map(|e| e.ok())
+            .any(|e| foreign(&e.file_name().to_string_lossy()))
+    });
+    if !path.exists() && holds_other {
+        return Err(ShardError::Foreign {
+            path: dir.to_path_buf(),
+            reason: "holds files but no sweep.json, so it is not a sweep's results folder; record the sweep in a new or empty folder".into(),
+        });
+    }
     if path.exists() {
         let found: Manifest = read_json(&path, SWEEP_FORMAT)?;
         if found.fingerprint != manifest.fingerprint {
@@ -298,8 +315,12 @@ fn open_results(sweep: &Sweep, file: &Path, dir: &Path) -> Result<Manifest, Shar
                 ),
             });
         }
+        create_dir(&dir.join("runs"))?;
+        create_dir(&dir.join("shards"))?;
         return Ok(found);
     }
+    create_dir(&dir.join("runs"))?;
+    create_dir(&dir.join("shards"))?;
     // Shards starting together may each write it; they write the same content.
     write_json(&path, &manifest)?;
     Ok(manifest)
@@ -590,7 +611,7 @@ mod tests {
         assert_eq!(s.to_string(), "2/4");
         for bad in ["0/4", "5/4", "1/0", "2", "a/b", "1/2/3", ""] {
             let e = bad.parse::<Shard>().unwrap_err();
-            assert!(e.contains("K/N"), "{bad}: {e}");
+            assert!(e.to_string().contains("K/N"), "{bad}: {e}");
         }
         // Every run belongs to exactly one shard.
         for count in 1..6 {

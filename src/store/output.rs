@@ -168,11 +168,15 @@ fn process_start(pid: u32) -> Option<u64> {
     rest.split_whitespace().nth(19)?.parse().ok()
 }
 
-/// A run folder's lock, released when dropped.
+/// A run folder's lock, released when dropped. Folders that taking the lock created and that
+/// are still empty then (a command refused after it took the lock) are removed with it, so a
+/// refusal leaves nothing behind.
 #[derive(Debug)]
 pub struct RunLock {
     path: PathBuf,
     holder: Holder,
+    /// The outermost folder the lock created, if it created any.
+    created: Option<PathBuf>,
 }
 
 impl Drop for RunLock {
@@ -181,7 +185,35 @@ impl Drop for RunLock {
         if read_holder(&self.path).is_some_and(|h| h == self.holder) {
             let _ = std::fs::remove_file(&self.path);
         }
+        if let (Some(top), Some(dir)) = (&self.created, self.path.parent()) {
+            remove_empty(dir, top);
+        }
     }
+}
+
+/// Removes `dir` and its parents up to `top` while they are empty (inner folder first).
+fn remove_empty(dir: &Path, top: &Path) {
+    let mut d = Some(dir);
+    while let Some(p) = d {
+        if std::fs::remove_dir(p).is_err() || p == top {
+            break;
+        }
+        d = p.parent();
+    }
+}
+
+/// The outermost of `dir` and its parents that does not exist yet, if any does not.
+fn first_missing(dir: &Path) -> Option<PathBuf> {
+    let mut missing = None;
+    let mut d = Some(dir);
+    while let Some(p) = d {
+        if p.as_os_str().is_empty() || p.symlink_metadata().is_ok() {
+            break;
+        }
+        missing = Some(p.to_path_buf());
+        d = p.parent();
+    }
+    missing
 }
 
 fn read_holder(path: &Path) -> Option<Holder> {
@@ -191,6 +223,7 @@ fn read_holder(path: &Path) -> Option<Holder> {
 /// Takes the lock of run folder `dir` (creating the folder), or says who holds it. A stale lock
 /// is taken over, and `on_stale` hears about it.
 pub fn lock(dir: &Path, on_stale: &mut dyn FnMut(&str)) -> Result<RunLock, OutputError> {
+    let created = first_missing(dir);
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     let path = dir.join(LOCK_FILE);
     let holder = Holder::me();
@@ -206,6 +239,7 @@ pub fn lock(dir: &Path, on_stale: &mut dyn FnMut(&str)) -> Result<RunLock, Outpu
                     return Ok(RunLock {
                         path: path.clone(),
                         holder: holder.clone(),
+                        created: created.clone(),
                     });
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
@@ -248,6 +282,11 @@ pub fn lock(dir: &Path, on_stale: &mut dyn FnMut(&str)) -> Result<RunLock, Outpu
         )))
     })();
     let _ = std::fs::remove_file(&tmp);
+    if result.is_err()
+        && let Some(top) = &created
+    {
+        remove_empty(dir, top);
+    }
     result
 }
 
@@ -264,6 +303,27 @@ mod tests {
         drop(first);
         assert!(!dir.path().join(LOCK_FILE).exists());
         lock(dir.path(), &mut |_| panic!("not stale")).unwrap();
+    }
+
+    #[test]
+    fn the_folders_a_lock_made_go_with_it_when_they_are_still_empty() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = dir.path().join("runs/new");
+        drop(lock(&run, &mut |_| panic!("not stale")).unwrap());
+        assert!(
+            !dir.path().join("runs").exists(),
+            "an empty folder was left"
+        );
+        let held = lock(&run, &mut |_| panic!("not stale")).unwrap();
+        std::fs::write(run.join("metrics.jsonl"), b"").unwrap();
+        drop(held);
+        assert!(run.join("metrics.jsonl").is_file());
+        assert!(!run.join(LOCK_FILE).exists());
+        // A folder that was there before stays, empty or not.
+        let existing = dir.path().join("existing");
+        std::fs::create_dir(&existing).unwrap();
+        drop(lock(&existing, &mut |_| panic!("not stale")).unwrap());
+        assert!(existing.is_dir());
     }
 
     #[test]

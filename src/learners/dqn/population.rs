@@ -472,11 +472,6 @@ pub fn stack_optimizer(
     write_by_path(&stack_by_path(&states)?, &population.param_ids(), &|_| 3)
 }
 
-/// Checks that `bytes` reads as a single network's or a population's Adam state.
-pub fn check_optimizer(bytes: &Bytes) -> Result<(), OptimizerStateError> {
-    read_by_path(bytes.clone()).map(drop)
-}
-
 /// The Adam state of `from`'s seeds at `indices` as the state of `to` (`from.select(indices)`).
 pub fn select_optimizer(
     bytes: Bytes,

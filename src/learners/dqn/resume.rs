@@ -11,7 +11,7 @@ use burn::tensor::Bytes;
 use super::checkpoint::{self, DqnMetadata, EvalRecord, Role};
 use super::config::DqnConfig;
 use super::error::{ResumeError, TrainError};
-use super::population::check_optimizer;
+use super::population::{Population, stack_optimizer};
 use super::replay::ReplayBuffer;
 use super::run_folder::{self, METRICS_FILE, Progress};
 use super::train::{Seed, TrainOptions, TrainReport, Trainer};
@@ -28,6 +28,29 @@ pub fn resume(
     options: &TrainOptions,
     on_episode: &mut dyn FnMut(&Progress),
 ) -> Result<(DqnConfig, TrainReport), TrainError> {
+    let (config, seed) = saved_run(dir, total_timesteps)?;
+    if let Some(out) = &options.out {
+        run_folder::prepare(out)?;
+        run_folder::trim_metrics(out, seed.state.counters.episodes)?;
+    }
+    let seed = Seed {
+        out: options.out.clone(),
+        ..seed
+    };
+    let trainer = Trainer::new(&config, vec![seed])?;
+    let mut results = trainer.run(options.stop, &mut |_, p| on_episode(p), &mut |_, _| {});
+    let report = results.pop().expect("one seed, one result")?;
+    Ok((config, report))
+}
+
+/// Checks, reading only, that the run in `dir` can be resumed with `total_timesteps`: what
+/// [`resume`] would refuse, it refuses here before anything is written.
+pub fn check(dir: &Path, total_timesteps: Option<u64>) -> Result<(), TrainError> {
+    saved_run(dir, total_timesteps).map(drop)
+}
+
+/// The saved run in `dir` with its config (and new budget), read and checked, writing nowhere.
+fn saved_run(dir: &Path, total_timesteps: Option<u64>) -> Result<(DqnConfig, Seed), TrainError> {
     let (last, meta, state) = last_state(dir)?;
     let refuse = |reason: ResumeError| TrainError::Resume {
         path: last.clone(),
@@ -49,24 +72,18 @@ pub fn resume(
     if seed.state.counters != meta.counters {
         return Err(refuse(ResumeError::CountersDisagree));
     }
-    if let Some(out) = &options.out {
-        run_folder::prepare(out)?;
-        run_folder::trim_metrics(out, seed.state.counters.episodes)?;
+    // The Adam state must stack into the population the run resumes as.
+    let device = config.backend.device().autodiff();
+    if let Start::Saved { optimizer, .. } = &seed.start {
+        let population = Population::stack(std::slice::from_ref(&seed.online), &device);
+        stack_optimizer(vec![optimizer.clone()], &population).map_err(|e| {
+            refuse(ResumeError::Damaged {
+                file: "optimizer.bpk",
+                reason: e.to_string(),
+            })
+        })?;
     }
-    let seed = Seed {
-        out: options.out.clone(),
-        ..seed
-    };
-    let trainer = Trainer::new(&config, vec![seed]).map_err(|e| match e {
-        TrainError::Population(e) => refuse(ResumeError::Damaged {
-            file: "optimizer.bpk",
-            reason: e.to_string(),
-        }),
-        other => other,
-    })?;
-    let mut results = trainer.run(options.stop, &mut |_, p| on_episode(p), &mut |_, _| {});
-    let report = results.pop().expect("one seed, one result")?;
-    Ok((config, report))
+    Ok((config, seed))
 }
 
 /// Every evaluation of the run in `dir` so far, from its `last` checkpoint's training state.
@@ -116,7 +133,6 @@ fn read_seed(
         .try_load_record(record("target.bpk")?)
         .map_err(|e| damaged("target.bpk")(e.to_string()))?;
     let optimizer = Bytes::from_bytes_vec(read("optimizer.bpk")?);
-    check_optimizer(&optimizer).map_err(|e| damaged("optimizer.bpk")(e.to_string()))?;
     let replay = ReplayBuffer::read_from(
         &mut read("replay.bin")?.as_slice(),
         config.buffer_size,
