@@ -1,10 +1,12 @@
-//! `bench env` and `bench train`: throughput of the tasks and of the DQN's hot operations.
+//! `bench env`, `bench train` and `bench stats`: throughput of the tasks, of the DQN's hot
+//! operations, and of the aggregate estimators' bootstrap.
 
 use anyhow::Result;
 use clap::{Args, Subcommand};
 
 use cartpole_rl::learners::dqn::config::{Backend, DqnConfig};
 use cartpole_rl::learners::dqn::timing;
+use cartpole_rl::stats::aggregate::{Aggregate, Bootstrap, Scores};
 use cartpole_rl::tasks::Task;
 
 use super::{available_threads, print_json};
@@ -16,6 +18,27 @@ pub enum BenchCommand {
     Env(BenchEnvArgs),
     /// Time per seed of one gradient step and one greedy action in populations of 1, 10 and 100 seeds, for 4-24-24-2 (the default), 4-64-64-2 and 4-256-256-2, per backend.
     Train(BenchTrainArgs),
+    /// Seconds for the stratified bootstrap intervals of the four aggregates (mean, median, IQM,
+    /// optimality gap), the probability of improvement and a performance profile, on random
+    /// scores of RUNS runs x TASKS tasks.
+    Stats(BenchStatsArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchStatsArgs {
+    #[arg(long, default_value_t = 100)]
+    pub runs: usize,
+    #[arg(long, default_value_t = 4)]
+    pub tasks: usize,
+    /// Bootstrap repetitions.
+    #[arg(long, default_value_t = 50_000)]
+    pub reps: usize,
+    /// Threads (default: all available cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -44,6 +67,7 @@ pub(super) fn run(command: BenchCommand) -> Result<()> {
     match command {
         BenchCommand::Env(args) => bench_env(args),
         BenchCommand::Train(args) => bench_train(args),
+        BenchCommand::Stats(args) => bench_stats(args),
     }
 }
 
@@ -171,6 +195,73 @@ pub(super) fn bench_train(args: BenchTrainArgs) -> Result<()> {
             r["gradient_step_us"].as_f64().unwrap_or(f64::NAN),
             r["greedy_action_us"].as_f64().unwrap_or(f64::NAN)
         );
+    }
+    Ok(())
+}
+
+pub(super) fn bench_stats(args: BenchStatsArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.runs > 0 && args.tasks > 0,
+        "--runs and --tasks must be at least 1"
+    );
+    anyhow::ensure!(args.reps > 0, "--reps must be at least 1");
+    let threads = args.threads.unwrap_or_else(available_threads);
+    anyhow::ensure!(threads > 0, "--threads must be at least 1");
+    let random = |seed| {
+        let mut rng = cartpole_rl::rng::seeded(seed);
+        let values = (0..args.runs * args.tasks)
+            .map(|_| cartpole_rl::rng::uniform(&mut rng, 0.0, 1.2))
+            .collect();
+        Scores::new(values, args.runs, args.tasks)
+    };
+    let (x, y) = (random(1)?, random(2)?);
+    let bootstrap = Bootstrap {
+        reps: args.reps,
+        threads,
+        ..Bootstrap::default()
+    };
+    let thresholds: Vec<f64> = (0..=12).map(|k| f64::from(k) / 10.0).collect();
+    let time = |f: &dyn Fn()| {
+        let start = std::time::Instant::now();
+        f();
+        start.elapsed().as_secs_f64()
+    };
+    let rows = [
+        (
+            "mean, median, IQM and optimality gap",
+            time(&|| {
+                bootstrap.aggregates(&x, &Aggregate::all(1.0));
+            }),
+        ),
+        (
+            "probability of improvement",
+            time(&|| {
+                bootstrap.improvement(&x, &y);
+            }),
+        ),
+        (
+            "performance profile at 13 thresholds",
+            time(&|| {
+                bootstrap.profile(&x, &thresholds);
+            }),
+        ),
+    ];
+    if args.json {
+        let out: Vec<serde_json::Value> = rows
+            .iter()
+            .map(|(what, seconds)| serde_json::json!({ "estimate": what, "seconds": seconds }))
+            .collect();
+        return print_json(&serde_json::json!({
+            "runs": args.runs, "tasks": args.tasks, "reps": args.reps, "threads": threads, "rows": out,
+        }));
+    }
+    println!(
+        "| {} runs x {} tasks, {} repetitions, {threads} threads | seconds |",
+        args.runs, args.tasks, args.reps
+    );
+    println!("|---|---:|");
+    for (what, seconds) in rows {
+        println!("| {what} | {seconds:.3} |");
     }
     Ok(())
 }

@@ -1,5 +1,8 @@
 //! Small statistics and scheduling pieces shared by the learners and the experiments: seed
-//! ranges, quartiles as NumPy computes them, and a parallel job runner.
+//! ranges, quartiles as NumPy computes them, a parallel job runner, and the aggregate
+//! estimators over runs and tasks with their bootstrap intervals ([`aggregate`]).
+
+pub mod aggregate;
 
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
