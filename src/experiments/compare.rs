@@ -12,6 +12,7 @@ use crate::learners::dqn::error::TrainError;
 use crate::learners::dqn::seeds::train_seeds;
 use crate::learners::load_model;
 use crate::learners::tabular::{self, QConfig, QTableFile};
+use crate::stats::aggregate::{Interval, improvement_interval, iqm_interval};
 use crate::stats::{Quartiles, SeedRange, mean_std, parallel_map};
 use crate::store::CheckpointError;
 use crate::tasks::Task;
@@ -59,6 +60,8 @@ pub struct SeedResult {
     /// Training episodes and environment steps until the solving criterion was met.
     pub episodes_to_solve: Option<u64>,
     pub env_steps_to_solve: Option<u64>,
+    /// Environment steps to solve, or for a run that did not solve all it took (its budget).
+    pub env_steps: Option<u64>,
     /// Wall seconds of training (to the solving point when solved, the whole run otherwise).
     pub train_seconds: f64,
     /// The trained model's greedy evaluation (`None` if it could not be trained or loaded).
@@ -95,6 +98,12 @@ pub struct LearnerSummary {
     pub across_seed_std: f64,
     /// Quartiles across seeds of each model's mean return.
     pub model_means: Option<Quartiles>,
+    /// The interquartile mean across seeds of each model's mean return, with its 95% interval.
+    pub model_means_iqm: Option<Interval>,
+    /// Environment steps to solve over all runs, unsolved runs counted at all the steps they
+    /// took: quartiles, and the IQM with its 95% interval.
+    pub env_steps: Option<Quartiles>,
+    pub env_steps_iqm: Option<Interval>,
     pub seeds: Vec<SeedResult>,
 }
 
@@ -110,6 +119,9 @@ pub struct CompareReport {
     pub disturbance: Disturbance,
     pub physics: PhysicsChange,
     pub learners: Vec<LearnerSummary>,
+    /// The probability that the DQN's model beats Q-learning's on mean evaluation return (one
+    /// seed's against another's), with its 95% interval.
+    pub dqn_beats_q_learning: Option<Interval>,
     pub wall_seconds: f64,
 }
 
@@ -161,6 +173,7 @@ pub fn run(
                     solved: result.solved,
                     episodes_to_solve: result.solved_after_episodes,
                     env_steps_to_solve: result.steps_to_solve(),
+                    env_steps: Some(result.steps_to_solve().unwrap_or(result.steps)),
                     train_seconds: result.wall_seconds,
                     eval: Some(eval),
                     model: path.clone(),
@@ -179,7 +192,7 @@ pub fn run(
     let summary = train_seeds(&spec.dqn, spec.seeds, spec.threads, None, &dqn_dir, &|r| {
         on_done("dqn", r.seed)
     })?;
-    let dqn_runs = summary
+    let dqn_runs: Vec<SeedResult> = summary
         .rows
         .into_iter()
         .map(|row| {
@@ -205,6 +218,7 @@ pub fn run(
                 solved: row.solved,
                 episodes_to_solve: row.episodes,
                 env_steps_to_solve: row.env_steps,
+                env_steps: Some(row.env_steps.unwrap_or(spec.dqn.total_timesteps)),
                 train_seconds: row.run_wall_seconds,
                 eval,
                 model: best,
@@ -221,6 +235,10 @@ pub fn run(
         eval_seed: spec.eval_seed,
         disturbance: spec.disturbance.clone(),
         physics: spec.physics.clone(),
+        dqn_beats_q_learning: improvement_interval(
+            &model_means(&dqn_runs),
+            &model_means(&tabular_runs),
+        ),
         learners: vec![
             summarise("tabular Q-learning", tabular_runs),
             summarise("DQN", dqn_runs),
@@ -235,6 +253,7 @@ fn failed(seed: u64, model: PathBuf, error: String) -> SeedResult {
         solved: false,
         episodes_to_solve: None,
         env_steps_to_solve: None,
+        env_steps: None,
         train_seconds: f64::NAN,
         eval: None,
         model,
@@ -243,13 +262,22 @@ fn failed(seed: u64, model: PathBuf, error: String) -> SeedResult {
     }
 }
 
+/// Each evaluated model's mean return.
+fn model_means(seeds: &[SeedResult]) -> Vec<f64> {
+    seeds
+        .iter()
+        .filter_map(|r| r.eval.as_ref().map(|e| e.mean))
+        .collect()
+}
+
 fn summarise(learner: &str, seeds: Vec<SeedResult>) -> LearnerSummary {
     let solved: Vec<&SeedResult> = seeds.iter().filter(|r| r.solved).collect();
     let of = |v: Vec<f64>| Quartiles::of(&v);
     let pooled = EvalSummary::pooled(seeds.iter().filter_map(|r| r.eval.as_ref()));
-    let means: Vec<f64> = seeds
+    let means = model_means(&seeds);
+    let steps: Vec<f64> = seeds
         .iter()
-        .filter_map(|r| r.eval.as_ref().map(|e| e.mean))
+        .filter_map(|r| r.env_steps.map(|s| s as f64))
         .collect();
     LearnerSummary {
         learner: learner.to_string(),
@@ -274,7 +302,10 @@ fn summarise(learner: &str, seeds: Vec<SeedResult>) -> LearnerSummary {
         share_reaching_limit: pooled.share_reaching_limit,
         share_succeeded: pooled.share_succeeded,
         across_seed_std: mean_std(&means).1,
+        model_means_iqm: iqm_interval(&means),
         model_means: of(means),
+        env_steps_iqm: iqm_interval(&steps),
+        env_steps: of(steps),
         seeds,
     }
 }

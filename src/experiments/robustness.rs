@@ -6,6 +6,8 @@ use serde::Serialize;
 use crate::eval;
 use crate::eval::disturb::{Disturbance, DisturbanceError, PhysicsChange};
 use crate::learners::LoadedModel;
+use crate::stats::Quartiles;
+use crate::stats::aggregate::{Interval, iqm_interval};
 use crate::tasks::Task;
 
 /// What a robustness sweep varies.
@@ -141,6 +143,17 @@ pub struct Report {
     pub seed: u64,
     pub base_disturbance: Disturbance,
     pub curves: Vec<Curve>,
+    /// With several models, each level's spread across them (empty for one model).
+    pub across_models: Vec<AcrossModels>,
+}
+
+/// The models' mean returns at one level: their median and quartiles, and their IQM with its
+/// 95% interval.
+#[derive(Debug, Clone, Serialize)]
+pub struct AcrossModels {
+    pub level: f64,
+    pub mean_return: Option<Quartiles>,
+    pub mean_return_iqm: Option<Interval>,
 }
 
 /// Evaluates every model at every level of `factor`, each on its own training physics changed
@@ -163,7 +176,7 @@ pub fn run(
         let row: Result<Vec<Setting>, _> = levels.iter().map(|&l| factor.apply(l, &base)).collect();
         settings.push(row?);
     }
-    let curves = models
+    let curves: Vec<Curve> = models
         .iter_mut()
         .zip(settings)
         .map(|((label, model), row)| Curve {
@@ -189,12 +202,29 @@ pub fn run(
                 .collect(),
         })
         .collect();
+    let across_models = if curves.len() < 2 {
+        Vec::new()
+    } else {
+        levels
+            .iter()
+            .enumerate()
+            .map(|(i, &level)| {
+                let means: Vec<f64> = curves.iter().map(|c: &Curve| c.points[i].mean).collect();
+                AcrossModels {
+                    level,
+                    mean_return: Quartiles::of(&means),
+                    mean_return_iqm: iqm_interval(&means),
+                }
+            })
+            .collect()
+    };
     Ok(Report {
         factor,
         episodes,
         seed,
         base_disturbance: disturbance,
         curves,
+        across_models,
     })
 }
 

@@ -15,6 +15,7 @@ use crate::learners::dqn::config::{DqnConfig, DqnConfigError};
 use crate::learners::dqn::error::TrainError;
 use crate::learners::dqn::train::{self as dqn_train, TrainReport};
 use crate::learners::tabular::{self, QConfig};
+use crate::stats::aggregate::{Interval, improvement_interval, iqm_interval};
 use crate::stats::{Quartiles, SeedRange, parallel_map};
 use crate::tasks::Task;
 
@@ -362,6 +363,12 @@ pub struct VariantSummary {
     /// Wall seconds to solve, over the solved runs.
     pub wall_seconds: Option<Quartiles>,
     pub report_episodes: Option<u64>,
+    /// The IQM of the environment steps to solve over the solved runs, with its 95% interval.
+    pub env_steps_iqm: Option<Interval>,
+    /// The probability that a run of this variant solves in fewer environment steps than a run
+    /// of the first variant (a run that did not solve loses to one that did and ties with
+    /// another that did not), with its 95% interval; the first's own is 0.5.
+    pub improvement_over_first: Option<Interval>,
 }
 
 /// How one shard of a sharded sweep ran (its last start), as it wrote it into the results
@@ -494,6 +501,15 @@ pub fn summarize(
     wall_seconds: f64,
     shards: Option<Vec<ShardLog>>,
 ) -> SweepReport {
+    // Fewer steps is better: the score is minus the steps, and a run that did not solve scores
+    // below every run that did.
+    let speed_of = |i: usize| -> Vec<f64> {
+        runs.iter()
+            .filter(|r| r.variant == i && r.error.is_none())
+            .map(|r| r.env_steps_to_solve.map_or(f64::MIN, |s| -(s as f64)))
+            .collect()
+    };
+    let first = speed_of(0);
     let variants = head
         .variants
         .iter()
@@ -509,6 +525,10 @@ pub fn summarize(
                 .map(|r| r.best_score)
                 .filter(|s| !s.is_nan())
                 .collect();
+            let steps: Vec<f64> = solved
+                .iter()
+                .filter_map(|r| r.env_steps_to_solve.map(|s| s as f64))
+                .collect();
             VariantSummary {
                 label: v.label.clone(),
                 runs: mine.len(),
@@ -519,6 +539,8 @@ pub fn summarize(
                 best_score: Quartiles::of(&scores),
                 wall_seconds: of_solved(&|r| Some(r.wall_seconds)),
                 report_episodes: v.report_episodes,
+                env_steps_iqm: iqm_interval(&steps),
+                improvement_over_first: improvement_interval(&speed_of(i), &first),
             }
         })
         .collect();

@@ -8,6 +8,7 @@ use crate::experiments::sweep::SweepReport;
 use crate::learners::Learner;
 use crate::learners::dqn::seeds::SeedsSummary;
 use crate::stats::Quartiles;
+use crate::stats::aggregate::Interval;
 
 /// `train-dqn --seeds`: per-seed rows, then the share solved with medians and interquartile
 /// ranges, and memory.
@@ -43,6 +44,14 @@ pub fn seeds(s: &SeedsSummary) -> String {
         iqr(s.wall_seconds, 2),
         s.threads,
         s.total_wall_seconds
+    ));
+    out.push_str(&format!(
+        "over every seed, median [IQR] and IQM [95% CI] (unsolved seeds counted at the budget, {} steps): env steps to solve {}, IQM {}; best evaluation mean {}, IQM {}\n",
+        s.budget,
+        iqr(s.env_steps_all, 0),
+        Interval::show(s.env_steps_iqm, 0),
+        iqr(s.best_eval, 1),
+        Interval::show(s.best_eval_iqm, 1),
     ));
     out.push_str(&format!(
         "replay {:.1} MB per seed; peak memory {}\n",
@@ -118,9 +127,24 @@ pub fn compare(r: &CompareReport) -> String {
     out.push_str(&row("model mean return across seeds, median [IQR]", &|l| {
         iqr(l.model_means, 1)
     }));
+    out.push_str(&row("model mean return across seeds, IQM [95% CI]", &|l| {
+        Interval::show(l.model_means_iqm, 1)
+    }));
     out.push_str(&row("std of model mean return across seeds", &|l| {
         format!("{:.1}", l.across_seed_std)
     }));
+    out.push_str(&row(
+        "environment steps to solve, all runs (unsolved: all they took), median [IQR]",
+        &|l| iqr(l.env_steps, 0),
+    ));
+    out.push_str(&row(
+        "environment steps to solve, all runs (unsolved: all they took), IQM [95% CI]",
+        &|l| Interval::show(l.env_steps_iqm, 0),
+    ));
+    out.push_str(&format!(
+        "\nprobability that a DQN model's mean return beats a Q-learning model's, [95% CI]: {}\n",
+        Interval::show(r.dqn_beats_q_learning, 3)
+    ));
     for l in &r.learners {
         for r in l.seeds.iter().filter(|r| r.error.is_some()) {
             out.push_str(&format!(
@@ -147,6 +171,10 @@ pub fn robustness(r: &Report) -> String {
         out.push_str(&format!(" {} success | {} mean return |", c.label, c.label));
         rule.push_str("---:|---:|");
     }
+    if !r.across_models.is_empty() {
+        out.push_str(" mean return across models, median [IQR] | IQM [95% CI] |");
+        rule.push_str("---:|---:|");
+    }
     out.push('\n');
     out.push_str(&rule);
     out.push('\n');
@@ -160,6 +188,13 @@ pub fn robustness(r: &Report) -> String {
                 100.0 * p.success,
                 p.mean,
                 p.std
+            ));
+        }
+        if let Some(a) = r.across_models.get(i) {
+            out.push_str(&format!(
+                " {} | {} |",
+                Quartiles::iqr(a.mean_return, 1),
+                Interval::show(a.mean_return_iqm, 1)
             ));
         }
         out.push('\n');
@@ -193,8 +228,8 @@ pub fn sweep(s: &SweepReport) -> String {
         Learner::QLearning => ("median best Q", "ms", 1e3),
         Learner::Dqn => ("median best eval mean", "s", 1.0),
     };
-    out.push_str(&format!("| configuration | solved | median episodes to solve [IQR] | median env steps to solve | {score} | median wall {wall_unit} to solve | report (one run) |\n"));
-    out.push_str("|---|---:|---:|---:|---:|---:|---:|\n");
+    out.push_str(&format!("| configuration | solved | median episodes to solve [IQR] | median env steps to solve | env steps to solve, IQM [95% CI] | P(solves in fewer steps than the first) [95% CI] | {score} | median wall {wall_unit} to solve | report (one run) |\n"));
+    out.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for v in &s.variants {
         let episodes = Quartiles::iqr(v.episodes_to_solve, 0);
         let steps = v
@@ -210,8 +245,17 @@ pub fn sweep(s: &SweepReport) -> String {
             .report_episodes
             .map_or("not given".to_string(), |e| format!("{e} episodes"));
         out.push_str(&format!(
-            "| {} | {}/{} | {} | {} | {} | {} | {} |\n",
-            v.label, v.solved, v.runs, episodes, steps, best, wall, report
+            "| {} | {}/{} | {} | {} | {} | {} | {} | {} | {} |\n",
+            v.label,
+            v.solved,
+            v.runs,
+            episodes,
+            steps,
+            Interval::show(v.env_steps_iqm, 0),
+            Interval::show(v.improvement_over_first, 2),
+            best,
+            wall,
+            report
         ));
     }
     for r in s.runs.iter().filter(|r| r.error.is_some()) {

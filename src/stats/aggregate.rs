@@ -352,6 +352,32 @@ impl Bootstrap {
     }
 }
 
+/// The IQM of one task's runs with its 95% interval (50,000 repetitions, seed 0), or `None` for no
+/// runs: what every multi-seed result prints beside its median and interquartile range.
+pub fn iqm_interval(runs: &[f64]) -> Option<Interval> {
+    let scores = Scores::single_task(runs).ok()?;
+    Some(Bootstrap::default().aggregates(&scores, &[Aggregate::Iqm])[0])
+}
+
+/// The probability that a run of X beats a run of Y on one task, with its 95% interval
+/// (50,000 repetitions, seed 0), or `None` when either has no runs.
+pub fn improvement_interval(x: &[f64], y: &[f64]) -> Option<Interval> {
+    let (x, y) = (Scores::single_task(x).ok()?, Scores::single_task(y).ok()?);
+    Some(Bootstrap::default().improvement(&x, &y))
+}
+
+impl Interval {
+    /// `estimate [low-high]` with `digits` decimals; `-` for none.
+    pub fn show(i: Option<Interval>, digits: usize) -> String {
+        i.map_or("-".to_string(), |i| {
+            format!(
+                "{:.*} [{:.*}-{:.*}]",
+                digits, i.estimate, digits, i.low, digits, i.high
+            )
+        })
+    }
+}
+
 /// The `q` quantile (0 to 1) of sorted values with linear interpolation, as `np.percentile`.
 pub fn percentile(sorted: &[f64], q: f64) -> f64 {
     let pos = q * (sorted.len() - 1) as f64;

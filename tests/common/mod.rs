@@ -50,13 +50,20 @@ pub fn without_timing(mut report: serde_json::Value) -> serde_json::Value {
 
 /// A sweep's markdown with the wall-time column and the line of threads and seconds left out.
 pub fn table_without_timing(markdown: &str) -> String {
+    // The wall-time column, by its header.
+    let wall = markdown
+        .lines()
+        .find(|l| l.starts_with("| configuration"))
+        .and_then(|h| h.split('|').position(|c| c.contains("median wall")));
     markdown
         .lines()
         .filter(|l| !l.contains(" s in all") && !l.contains(" s from the first shard"))
         .map(|l| {
             let mut cells: Vec<&str> = l.split('|').collect();
-            if cells.len() > 7 {
-                cells.remove(6);
+            if let Some(w) = wall
+                && cells.len() > w + 1
+            {
+                cells.remove(w);
             }
             cells.join("|")
         })

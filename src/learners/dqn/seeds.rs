@@ -11,6 +11,7 @@ use super::config::DqnConfig;
 use super::error::TrainError;
 use super::replay::ReplayBuffer;
 use super::train::{TrainReport, train_population};
+use crate::stats::aggregate::{Interval, iqm_interval};
 use crate::stats::{Quartiles, SeedRange, parallel_map};
 
 /// One seed of a multi-seed run.
@@ -52,6 +53,16 @@ pub struct SeedsSummary {
     pub peak_memory_bytes: Option<u64>,
     /// Replay storage each seed allocates (`buffer_size` transitions of the task's width).
     pub replay_bytes_per_seed: usize,
+    /// The environment-step budget, at which the seeds that did not solve are counted.
+    pub budget: u64,
+    /// Over every seed that trained (errors left out), unsolved ones counted at the budget:
+    /// environment steps to solve, quartiles and the IQM with its 95% interval.
+    pub env_steps_all: Option<Quartiles>,
+    pub env_steps_iqm: Option<Interval>,
+    /// Over every seed with an evaluation: its best evaluation's mean return, quartiles and the
+    /// IQM with its 95% interval.
+    pub best_eval: Option<Quartiles>,
+    pub best_eval_iqm: Option<Interval>,
 }
 
 /// Trains every seed, each writing to `out/seed-N`, in populations of consecutive seeds run on
@@ -112,6 +123,12 @@ pub fn train_seeds(
     .flatten()
     .collect::<Vec<SeedRow>>();
     let solved: Vec<&SeedRow> = rows.iter().filter(|r| r.solved).collect();
+    let steps: Vec<f64> = rows
+        .iter()
+        .filter(|r| r.error.is_none())
+        .map(|r| r.env_steps.unwrap_or(config.total_timesteps) as f64)
+        .collect();
+    let best: Vec<f64> = rows.iter().filter_map(|r| r.best_mean).collect();
     let q = |f: &dyn Fn(&SeedRow) -> Option<f64>| {
         Quartiles::of(&solved.iter().filter_map(|r| f(r)).collect::<Vec<_>>())
     };
@@ -126,6 +143,11 @@ pub fn train_seeds(
         total_wall_seconds: start.elapsed().as_secs_f64(),
         peak_memory_bytes: crate::stats::peak_memory_bytes(),
         replay_bytes_per_seed: ReplayBuffer::new(config.buffer_size, config.env.obs_dim()).bytes(),
+        budget: config.total_timesteps,
+        env_steps_iqm: iqm_interval(&steps),
+        env_steps_all: Quartiles::of(&steps),
+        best_eval_iqm: iqm_interval(&best),
+        best_eval: Quartiles::of(&best),
         rows,
     })
 }
