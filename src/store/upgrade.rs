@@ -8,12 +8,19 @@
 //! - a Q-table file's result had no `episode_returns` (for CartPole each equals the length);
 //! - an evaluation record had no `episodes` (recorded as 0) and no `share_succeeded` (null);
 //! - a training state's `progress.json` kept a CartPole environment as a bare episode under
-//!   `env`, and any other task's, tagged, under `task_env`.
+//!   `env`, and any other task's, tagged, under `task_env`;
+//! - a training state's `replay.bin` began `CPRLRPL1` and held CartPole's 4 observed values a
+//!   row, with no width recorded.
 
 use serde_json::Value;
 
 /// The task a table without a `task` key was written for.
 const CARTPOLE: &str = "cartpole";
+
+/// The row width of a `replay.bin` whose header is an older one, or `None` for any other header.
+pub fn replay_width(magic: &[u8; 8]) -> Option<usize> {
+    (magic == b"CPRLRPL1").then_some(4)
+}
 
 /// A config table (TOML, before it is typed): its `[env]` names its task, and `solved_length`
 /// is `solved_return`.

@@ -75,8 +75,8 @@ pub struct ReplayBuffer {
     len: usize,
 }
 
-/// Version 1 (CartPole only) held 4 observations per row; version 2 records the width.
-const MAGIC_V1: &[u8; 8] = b"CPRLRPL1";
+/// The header of `replay.bin`, which records the row width after it (older headers are read by
+/// [`crate::store::upgrade::replay_width`]).
 const MAGIC: &[u8; 8] = b"CPRLRPL2";
 
 impl ReplayBuffer {
@@ -237,7 +237,7 @@ impl ReplayBuffer {
         Ok(())
     }
 
-    /// Reads a buffer written by [`ReplayBuffer::write_to`] (or by a CartPole-only build).
+    /// Reads a buffer written by [`ReplayBuffer::write_to`] (or in an older layout).
     /// `capacity` and `width` are what the run's config says; a file claiming others is refused
     /// before its buffer is allocated.
     pub fn read_from(
@@ -253,12 +253,10 @@ impl ReplayBuffer {
             input.read_exact(&mut word).map_err(io)?;
             Ok(u64::from_le_bytes(word) as usize)
         };
-        let width = match &magic {
-            m if m == MAGIC => next_word(input)?,
-            m if m == MAGIC_V1 => 4,
-            _ => {
-                return Err(ReplayFileError::Header);
-            }
+        let width = if &magic == MAGIC {
+            next_word(input)?
+        } else {
+            crate::store::upgrade::replay_width(&magic).ok_or(ReplayFileError::Header)?
         };
         let capacity = next_word(input)?;
         let len = next_word(input)?;
@@ -485,6 +483,13 @@ mod tests {
                 .unwrap_err()
                 .to_string()
                 .contains("truncated")
+        );
+        // The older layout: CartPole's width implied, not recorded.
+        let mut old = b"CPRLRPL1".to_vec();
+        old.extend_from_slice(&bytes[16..]);
+        assert_eq!(
+            ReplayBuffer::read_from(&mut old.as_slice(), 5, 4).unwrap(),
+            r
         );
         // A header claiming another buffer than the config's is refused before allocating.
         let mut huge = bytes.clone();
