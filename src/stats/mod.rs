@@ -117,15 +117,10 @@ impl Quartiles {
         }
         let mut v = values.to_vec();
         v.sort_by(f64::total_cmp);
-        let at = |q: f64| {
-            let pos = q * (v.len() - 1) as f64;
-            let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
-            v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
-        };
         Some(Quartiles {
-            q1: at(0.25),
-            median: at(0.5),
-            q3: at(0.75),
+            q1: aggregate::percentile(&v, 0.25),
+            median: aggregate::percentile(&v, 0.5),
+            q3: aggregate::percentile(&v, 0.75),
         })
     }
 }
