@@ -203,6 +203,17 @@ fn plot_run_draws_a_run_and_the_median_and_band_of_many() {
     let many = std::fs::read_to_string(plot("many", "many.svg")).unwrap();
     assert!(many.contains("(3 runs)") && many.contains("greedy evaluation mean: median"));
     assert!(many.contains("interquartile range"));
+    let iqm = dir.path().join("iqm.svg");
+    cartpole()
+        .arg("plot-run")
+        .arg(dir.path().join("many"))
+        .args(["--iqm", "--out"])
+        .arg(&iqm)
+        .assert()
+        .success();
+    let iqm = std::fs::read_to_string(iqm).unwrap();
+    assert!(iqm.contains("greedy evaluation mean: IQM") && iqm.contains("95% interval of the IQM"));
+    assert!(!iqm.contains("median"));
     let ((w, _), rgb) = read_png(&plot("many", "many.png"));
     assert!(dark_pixels(&rgb, w, 3, 0..30) > 200, "no title text drawn");
     // Not a run folder, and an existing output.

@@ -229,6 +229,7 @@ const CASES: &[(&[&str], &str)] = &[
     (&["compare", "--out", "run"], "holds an earlier result"),
     (&["compare", "--plot", "taken.svg"], "exists already"),
     (&["compare", "--plot", "plot.txt"], ".svg or .png"),
+    (&["compare", "--intervals", "taken.svg"], "exists already"),
     (&["compare", "--out", UNWRITABLE], "cannot use"),
     (&["compare", "--push-force", "3"], "pushes need both"),
     // robustness

@@ -37,6 +37,7 @@ fn seeds_compare_sweep_and_robustness_report_iqms_and_improvements() {
     assert!(seeds["env_steps_all"]["median"].is_number());
 
     let out = dir.path().join("compare");
+    let views = dir.path().join("views.svg");
     let compare = json_of(&[
         "compare",
         "--seeds",
@@ -45,7 +46,20 @@ fn seeds_compare_sweep_and_robustness_report_iqms_and_improvements() {
         "5",
         "--out",
         out.to_str().unwrap(),
+        "--intervals",
+        views.to_str().unwrap(),
     ]);
+    let svg = std::fs::read_to_string(&views).unwrap();
+    for text in [
+        "Mean",
+        "Median",
+        "IQM",
+        "Optimality gap (at 475)",
+        "performance profile",
+        "DQN",
+    ] {
+        assert!(svg.contains(text), "{text} missing from the interval plot");
+    }
     let (p, lo, hi) = interval(&compare["dqn_beats_q_learning"]);
     assert!((0.0..=1.0).contains(&p) && lo >= 0.0 && hi <= 1.0);
     for learner in compare["learners"].as_array().unwrap() {

@@ -50,6 +50,11 @@ pub struct CompareArgs {
     /// PNG by the file's extension.
     #[arg(long, value_name = "FILE.svg|FILE.png")]
     pub plot: Option<PathBuf>,
+    /// Also write rliable's views of the models' mean returns: each learner's mean, median,
+    /// IQM and optimality gap (at the task's reward threshold) with 95% intervals, and their
+    /// performance profiles with bands; SVG or PNG by the file's extension.
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
+    pub intervals: Option<PathBuf>,
     /// Threads (default: all available cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -75,8 +80,8 @@ pub(super) fn compare(args: CompareArgs) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("config '{}': {e}", dqn_path.display()))?;
     let evaluated = args.disturbance.physics().apply(&q.env)?;
     let disturbance = args.disturbance.disturbance(&evaluated)?;
-    if let Some(path) = &args.plot {
-        // Fail before training, not after.
+    // Fail before training, not after.
+    for path in args.plot.iter().chain(&args.intervals) {
         check_plot_out(path, args.overwrite)?;
     }
     let spec = comparison::CompareSpec {
@@ -114,6 +119,19 @@ pub(super) fn compare(args: CompareArgs) -> Result<()> {
             .collect();
         plot::learning_curves(path, &panels)?;
         eprintln!("wrote learning curves to '{}'", path.display());
+    }
+    if let Some(path) = &args.intervals {
+        let views = comparison::aggregate_views(&report, &evaluated);
+        let title = format!(
+            "{}: models' mean evaluation return over {} seeds",
+            report.env,
+            args.seeds.len()
+        );
+        plot::aggregate_views(path, &views, &title)?;
+        eprintln!(
+            "wrote interval estimates and performance profiles to '{}'",
+            path.display()
+        );
     }
     if args.json {
         return print_json(&report);

@@ -90,6 +90,11 @@ pub struct PlotRunArgs {
     /// The plot's title [default: the task and the folder's name].
     #[arg(long)]
     pub title: Option<String>,
+    /// Draw several runs as their interquartile mean with its 95% stratified bootstrap interval
+    /// at each step (rliable's sample-efficiency curve) instead of their median and
+    /// interquartile range.
+    #[arg(long)]
+    pub iqm: bool,
     /// Replace an earlier result at the output path (by default an existing result is refused).
     #[arg(long)]
     pub overwrite: bool,
@@ -102,7 +107,12 @@ pub(super) fn plot_run(args: PlotRunArgs) -> Result<()> {
         let task = runs.iter().find_map(|r| r.task.as_deref()).unwrap_or("DQN");
         format!("{task}: {}", model_label(&args.dir))
     });
-    plot::run_curves(&args.out, &runs, &title)?;
+    let across = if args.iqm {
+        plot::Across::Iqm
+    } else {
+        plot::Across::MedianIqr
+    };
+    plot::run_curves(&args.out, &runs, &title, across)?;
     println!(
         "wrote '{}': {} run{} from '{}'",
         args.out.display(),

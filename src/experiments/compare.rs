@@ -12,7 +12,9 @@ use crate::learners::dqn::error::TrainError;
 use crate::learners::dqn::seeds::train_seeds;
 use crate::learners::load_model;
 use crate::learners::tabular::{self, QConfig, QTableFile};
-use crate::stats::aggregate::{Interval, improvement_interval, iqm_interval};
+use crate::stats::aggregate::{
+    Aggregate, Bootstrap, Interval, Scores, improvement_interval, iqm_interval,
+};
 use crate::stats::{Quartiles, SeedRange, mean_std, parallel_map};
 use crate::store::CheckpointError;
 use crate::tasks::Task;
@@ -308,4 +310,71 @@ fn summarise(learner: &str, seeds: Vec<SeedResult>) -> LearnerSummary {
         env_steps: of(steps),
         seeds,
     }
+}
+
+/// rliable's views of a comparison's models (each model's mean evaluation return a run of one
+/// task): the aggregates with their 95% intervals per learner, and performance profiles with
+/// their bands.
+#[derive(Debug, Clone, Serialize)]
+pub struct AggregateViews {
+    /// The optimality gap's threshold: the task's reward threshold, where it has one.
+    pub gamma: Option<f64>,
+    /// Per learner, each aggregate (mean, median, IQM, and the optimality gap where there is a
+    /// threshold) with its interval.
+    pub aggregates: Vec<(String, Vec<(Aggregate, Interval)>)>,
+    /// The returns the profiles are taken at.
+    pub thresholds: Vec<f64>,
+    /// Per learner, the share of its models above each threshold, with its band.
+    pub profiles: Vec<(String, Vec<Interval>)>,
+}
+
+/// The aggregates (50,000 repetitions) and performance profiles (at 41 returns from the lowest
+/// model's mean to the highest, 2,000 repetitions) of a comparison's models.
+pub fn aggregate_views(report: &CompareReport, task: &Task) -> AggregateViews {
+    let gamma = task.reward_threshold();
+    let mut aggregates = vec![Aggregate::Mean, Aggregate::Median, Aggregate::Iqm];
+    if let Some(gamma) = gamma {
+        aggregates.push(Aggregate::OptimalityGap { gamma });
+    }
+    let means: Vec<(String, Vec<f64>)> = report
+        .learners
+        .iter()
+        .map(|l| (l.learner.clone(), model_means(&l.seeds)))
+        .collect();
+    let all = means.iter().flat_map(|(_, m)| m.iter().copied());
+    let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    let thresholds: Vec<f64> = if lo.is_finite() {
+        (0..=40)
+            .map(|k| lo + (hi - lo) * f64::from(k) / 40.0)
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let bootstrap = Bootstrap::default();
+    let bands = Bootstrap {
+        reps: 2_000,
+        ..bootstrap
+    };
+    let mut views = AggregateViews {
+        gamma,
+        aggregates: Vec::new(),
+        thresholds,
+        profiles: Vec::new(),
+    };
+    for (learner, m) in means {
+        let Ok(scores) = Scores::single_task(&m) else {
+            continue;
+        };
+        let intervals = bootstrap.aggregates(&scores, &aggregates);
+        views.aggregates.push((
+            learner.clone(),
+            aggregates.iter().copied().zip(intervals).collect(),
+        ));
+        views
+            .profiles
+            .push((learner, bands.profile(&scores, &views.thresholds)));
+    }
+    views
 }

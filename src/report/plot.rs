@@ -11,9 +11,11 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::*;
 
 use crate::eval::{Policy, Trajectory};
+use crate::experiments::compare::AggregateViews;
 use crate::experiments::robustness;
 use crate::learners::dqn::history::History;
 use crate::stats::Quartiles;
+use crate::stats::aggregate::{Aggregate, Bootstrap, Interval, Scores};
 use crate::store::{WriteError, write_atomic};
 use crate::tasks::{LineKind, Sketch, Task};
 
@@ -293,6 +295,185 @@ pub fn learning_curves(path: &Path, panels: &[LearningPanel]) -> Result<(), Plot
     })
 }
 
+/// rliable's two views of a comparison's models, side by side: each aggregate of each learner
+/// as its point with its 95% interval (one panel per aggregate, one row per learner), and the
+/// performance profiles (the share of models above each return) with their bands.
+pub fn aggregate_views(path: &Path, views: &AggregateViews, title: &str) -> Result<(), PlotError> {
+    let Some((_, first)) = views.aggregates.first() else {
+        return Err(PlotError::Empty {
+            path: path.to_path_buf(),
+            reason: "no learner has an evaluated model".into(),
+        });
+    };
+    let panels = first.len();
+    let learners: Vec<&str> = views.aggregates.iter().map(|(l, _)| l.as_str()).collect();
+    let profile = Panel {
+        caption: "performance profile".into(),
+        y_desc: "share of models above the return".into(),
+        series: views
+            .profiles
+            .iter()
+            .enumerate()
+            .flat_map(|(i, (learner, bands))| {
+                let color = PALETTE[i % PALETTE.len()];
+                let at = |f: &dyn Fn(&Interval) -> (f64, f64, f64)| {
+                    views
+                        .thresholds
+                        .iter()
+                        .zip(bands)
+                        .map(|(&t, b)| {
+                            let (e, lo, hi) = f(b);
+                            (t, e, lo, hi)
+                        })
+                        .collect::<Vec<_>>()
+                };
+                let points = at(&|b| (b.estimate, b.low, b.high));
+                [
+                    Series::Band {
+                        label: format!("{learner}: 95% band"),
+                        color,
+                        points: points.iter().map(|p| (p.0, p.2, p.3)).collect(),
+                    },
+                    Series::Line {
+                        label: learner.clone(),
+                        color,
+                        width: 2,
+                        points: points.iter().map(|p| (p.0, p.1)).collect(),
+                    },
+                ]
+            })
+            .collect(),
+        log_y: false,
+        legend: SeriesLabelPosition::UpperRight,
+    };
+    let (x0, x1) = match (views.thresholds.first(), views.thresholds.last()) {
+        (Some(&a), Some(&b)) if b > a => (a, b),
+        (Some(&a), _) => (a - 1.0, a + 1.0),
+        _ => (0.0, 1.0),
+    };
+    write_plot!(path, (300 * panels as u32 + 40, 640), |root| {
+        root.fill(&WHITE)?;
+        let root = root.titled(title, ("sans-serif", 18))?;
+        let (top, bottom) = root.split_vertically(300);
+        let columns = top.split_evenly((1, panels));
+        for (k, area) in columns.iter().enumerate() {
+            let intervals: Vec<(usize, Interval)> = views
+                .aggregates
+                .iter()
+                .enumerate()
+                .map(|(i, (_, row))| (i, row[k].1))
+                .collect();
+            let lo = intervals
+                .iter()
+                .map(|(_, i)| i.low)
+                .fold(f64::INFINITY, f64::min);
+            let hi = intervals
+                .iter()
+                .map(|(_, i)| i.high)
+                .fold(f64::NEG_INFINITY, f64::max);
+            let pad = 0.1 * (hi - lo).max(1e-6);
+            let mut chart = ChartBuilder::on(area)
+                .caption(first[k].0.label(), ("sans-serif", 15))
+                .margin(10)
+                .x_label_area_size(30)
+                .y_label_area_size(if k == 0 { 130 } else { 10 })
+                .build_cartesian_2d(
+                    (lo - pad)..(hi + pad),
+                    -0.5f64..(learners.len() as f64 - 0.5),
+                )?;
+            chart
+                .configure_mesh()
+                .disable_y_mesh()
+                .y_labels(learners.len())
+                .y_label_formatter(&|y| {
+                    let i = y.round();
+                    if k == 0 && (y - i).abs() < 1e-6 && i >= 0.0 {
+                        learners
+                            .get(i as usize)
+                            .map_or(String::new(), |l| l.to_string())
+                    } else {
+                        String::new()
+                    }
+                })
+                .x_label_formatter(&|v| tick(*v, hi - lo))
+                .x_labels(4)
+                .draw()?;
+            for (i, interval) in intervals {
+                let color = PALETTE[i % PALETTE.len()];
+                let y = i as f64;
+                chart.draw_series(std::iter::once(Rectangle::new(
+                    [(interval.low, y - 0.3), (interval.high, y + 0.3)],
+                    color.mix(0.45).filled(),
+                )))?;
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(interval.estimate, y - 0.3), (interval.estimate, y + 0.3)],
+                    BLACK.stroke_width(2),
+                )))?;
+            }
+        }
+        let mut area = bottom.clone();
+        area = area.margin(0, 0, 20, 20);
+        draw_profile(&area, &profile, (x0, x1))?;
+        root.present()?;
+        Ok(())
+    })
+}
+
+/// A panel of series against returns from `x.0` to `x.1` (a performance profile).
+fn draw_profile<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    panel: &Panel,
+    x: (f64, f64),
+) -> Result<(), Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let mut chart = ChartBuilder::on(area)
+        .caption(&panel.caption, ("sans-serif", 16))
+        .margin(10)
+        .x_label_area_size(34)
+        .y_label_area_size(64)
+        .build_cartesian_2d(x.0..x.1, 0f64..1.05f64)?;
+    chart
+        .configure_mesh()
+        .x_desc("mean evaluation return of a model")
+        .y_desc(panel.y_desc.as_str())
+        .draw()?;
+    for s in &panel.series {
+        match s {
+            Series::Line {
+                label,
+                color,
+                width,
+                points,
+            } => {
+                let c = *color;
+                chart
+                    .draw_series(LineSeries::new(points.clone(), c.stroke_width(*width)))?
+                    .label(label.as_str())
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2))
+                    });
+            }
+            Series::Band { points, color, .. } => {
+                let upper = points.iter().map(|p| (p.0, p.2));
+                let lower = points.iter().rev().map(|p| (p.0, p.1));
+                chart.draw_series(std::iter::once(Polygon::new(
+                    upper.chain(lower).collect::<Vec<_>>(),
+                    color.mix(0.25).filled(),
+                )))?;
+            }
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(panel.legend.clone())
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()?;
+    Ok(())
+}
+
 /// Success rate against disturbance level, one line per model.
 pub fn robustness_curves(path: &Path, report: &robustness::Report) -> Result<(), PlotError> {
     let levels: Vec<f64> = report
@@ -557,23 +738,58 @@ impl RunSeries {
     }
 }
 
-/// How the runs' curves become lines: one run as it is, several as the median and
-/// interquartile band across them at each of [`RUN_GRID`] steps, over the runs still training
-/// there, for as long as at least half of them are.
+/// How several runs' values at one step are summarised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Across {
+    /// Their median and interquartile range.
+    #[default]
+    MedianIqr,
+    /// Their interquartile mean with its 95% stratified bootstrap interval ([`BAND_REPS`]
+    /// repetitions at each step): rliable's sample-efficiency curve.
+    Iqm,
+}
+
+/// Bootstrap repetitions of each step's IQM interval (as rliable's performance profiles).
+pub const BAND_REPS: usize = 2_000;
+
+/// How the runs' curves become lines: one run as it is, several as their summary ([`Across`])
+/// at each of [`RUN_GRID`] steps, over the runs still training there, for as long as at least
+/// half of them are.
 struct Spread {
     /// Each run's last environment step.
     lasts: Vec<u64>,
     /// The x axis's end: one run's whole length, or as far as at least half of several go.
     x_max: f64,
+    across: Across,
 }
 
 impl Spread {
-    fn of(runs: &[History]) -> Spread {
+    fn of(runs: &[History], across: Across) -> Spread {
         let lasts: Vec<u64> = runs.iter().map(History::last_step).collect();
         let mut down = lasts.clone();
         down.sort_unstable_by(|a, b| b.cmp(a));
         let x_max = down[runs.len().div_ceil(2) - 1].max(1) as f64;
-        Spread { lasts, x_max }
+        Spread {
+            lasts,
+            x_max,
+            across,
+        }
+    }
+
+    /// The centre and band of the runs' values at one step.
+    fn summary(&self, values: &[f64]) -> Option<(f64, f64, f64)> {
+        match self.across {
+            Across::MedianIqr => Quartiles::of(values).map(|q| (q.median, q.q1, q.q3)),
+            Across::Iqm => {
+                let scores = Scores::single_task(values).ok()?;
+                let bootstrap = Bootstrap {
+                    reps: BAND_REPS,
+                    ..Bootstrap::default()
+                };
+                let i = bootstrap.aggregates(&scores, &[Aggregate::Iqm])[0];
+                Some((i.estimate, i.low, i.high))
+            }
+        }
     }
 
     fn one(&self) -> bool {
@@ -595,9 +811,9 @@ impl Spread {
                 .filter(|(_, l)| **l >= step)
                 .filter_map(|(points, _)| at_step(points, step))
                 .collect();
-            if let Some(q) = Quartiles::of(&values) {
-                median.push((step as f64, q.median));
-                band.push((step as f64, q.q1, q.q3));
+            if let Some((centre, low, high)) = self.summary(&values) {
+                median.push((step as f64, centre));
+                band.push((step as f64, low, high));
             }
         }
         (median, band)
@@ -614,14 +830,18 @@ impl Spread {
             }];
         }
         let (median, band) = self.median_and_band(c);
+        let (centre, spread) = match self.across {
+            Across::MedianIqr => ("median", "interquartile range"),
+            Across::Iqm => ("IQM", "95% interval of the IQM"),
+        };
         vec![
             Series::Band {
-                label: format!("{label}: interquartile range"),
+                label: format!("{label}: {spread}"),
                 color,
                 points: band,
             },
             Series::Line {
-                label: format!("{label}: median"),
+                label: format!("{label}: {centre}"),
                 color,
                 width: 2,
                 points: median,
@@ -632,17 +852,22 @@ impl Spread {
 
 /// The learning curve of training runs (one, or a `--seeds` folder's): the training episode
 /// return and the greedy evaluation mean, exploration's epsilon, and the loss, each against
-/// environment steps on its own axes. Several runs are drawn as their median and band
-/// ([`Spread`]); each run's training return is first the trailing mean of its last
-/// [`SMOOTHING`] episodes.
-pub fn run_curves(path: &Path, runs: &[History], title: &str) -> Result<(), PlotError> {
+/// environment steps on its own axes. Several runs are drawn as their median and interquartile
+/// band, or their IQM and its interval, as `across` says ([`Spread`]); each run's training
+/// return is first the trailing mean of its last [`SMOOTHING`] episodes.
+pub fn run_curves(
+    path: &Path,
+    runs: &[History],
+    title: &str,
+    across: Across,
+) -> Result<(), PlotError> {
     if runs.iter().all(|r| r.episodes.is_empty()) {
         return Err(PlotError::Empty {
             path: path.to_path_buf(),
             reason: "no run has a finished episode".into(),
         });
     }
-    let spread = Spread::of(runs);
+    let spread = Spread::of(runs, across);
     let c = RunSeries::of(runs);
     let mut returns = Vec::new();
     let smoothed = if spread.one() {

@@ -129,6 +129,16 @@ impl Aggregate {
         ]
     }
 
+    /// Its name, as rliable's plots title it.
+    pub fn label(self) -> String {
+        match self {
+            Aggregate::Mean => "Mean".into(),
+            Aggregate::Median => "Median".into(),
+            Aggregate::Iqm => "IQM".into(),
+            Aggregate::OptimalityGap { gamma } => format!("Optimality gap (at {gamma})"),
+        }
+    }
+
     /// Its value on `scores`.
     pub fn of(self, scores: &Scores) -> f64 {
         match self {
