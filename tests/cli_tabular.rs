@@ -69,6 +69,46 @@ fn bench_env_prints_json_with_both_measurements() {
 }
 
 #[test]
+fn bench_phases_and_stats_account_for_their_time() {
+    let json_of = |args: &[&str]| -> serde_json::Value {
+        let out = cartpole().args(args).arg("--json").output().unwrap();
+        assert!(out.status.success(), "{args:?}");
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let phases = json_of(&["bench", "phases", "--sizes", "1,2"]);
+    let rows = phases["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    for r in rows {
+        let wall = r["wall_seconds"].as_f64().unwrap();
+        let p = &r["phases"];
+        let parts = [
+            "retire",
+            "act",
+            "step",
+            "sample",
+            "target",
+            "episodes",
+            "evaluate",
+            "checkpoint",
+        ]
+        .iter()
+        .map(|k| p[k].as_f64().unwrap())
+        .chain(
+            ["forward", "backward", "adam"]
+                .iter()
+                .map(|k| p["update"][k].as_f64().unwrap()),
+        );
+        let sum: f64 = parts.sum();
+        // The phases are the loop: they add up to nearly all of the wall time.
+        assert!(sum <= wall && sum > 0.8 * wall, "{sum} of {wall}: {r}");
+        assert!(p["update"]["backward"].as_f64().unwrap() > 0.0);
+        assert!(r["env_steps"].as_u64().unwrap() > 0);
+    }
+    let stats = json_of(&["bench", "stats", "--runs", "10", "--reps", "200"]);
+    assert_eq!(stats["rows"].as_array().unwrap().len(), 3);
+}
+
+#[test]
 fn train_q_then_evaluate_round_trips_through_the_file() {
     let dir = tempfile::tempdir().unwrap();
     let table = dir.path().join("q.json");

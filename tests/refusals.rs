@@ -446,6 +446,15 @@ const CASES: &[(&[&str], &str)] = &[
         "no built-in config is named 'no-such-config'",
     ),
     (
+        &["bench", "phases", "--sizes", "0"],
+        "--sizes must list populations",
+    ),
+    (&["bench", "phases", "--config", "q.toml"], "unknown field"),
+    (
+        &["bench", "stats", "--reps", "0"],
+        "--reps must be at least 1",
+    ),
+    (
         &["config", "list", "--bogus"],
         "unexpected argument '--bogus'",
     ),
@@ -504,6 +513,8 @@ fn every_refused_command_names_the_problem_and_leaves_its_folder_as_it_was() {
         "plot-run",
         "env",
         "train",
+        "stats",
+        "phases",
         "show",
         "list",
     ] {

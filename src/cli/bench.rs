@@ -4,6 +4,9 @@
 use anyhow::Result;
 use clap::{Args, Subcommand};
 
+use std::path::PathBuf;
+
+use cartpole_rl::learners::Learner;
 use cartpole_rl::learners::dqn::config::{Backend, DqnConfig};
 use cartpole_rl::learners::dqn::timing;
 use cartpole_rl::stats::aggregate::{Aggregate, Bootstrap, Scores};
@@ -22,6 +25,25 @@ pub enum BenchCommand {
     /// optimality gap), the probability of improvement and a performance profile, on random
     /// scores of RUNS runs x TASKS tasks.
     Stats(BenchStatsArgs),
+    /// Where DQN training spends its time: one population each of 1, 10, 50 and 100 seeds (or
+    /// --sizes) trained with the config, each phase of the loop in microseconds per seed and
+    /// environment step.
+    Phases(BenchPhasesArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchPhasesArgs {
+    /// DQN config [default: configs/dqn.toml, or configs/dqn-ENV.toml with --env].
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    #[arg(long, help = super::ENV_HELP)]
+    pub env: Option<Task>,
+    /// Seeds per population, comma-separated; a population of N trains seeds 0..N.
+    #[arg(long, value_delimiter = ',', default_value = "1,10,50,100")]
+    pub sizes: Vec<usize>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -68,6 +90,7 @@ pub(super) fn run(command: BenchCommand) -> Result<()> {
         BenchCommand::Env(args) => bench_env(args),
         BenchCommand::Train(args) => bench_train(args),
         BenchCommand::Stats(args) => bench_stats(args),
+        BenchCommand::Phases(args) => bench_phases(args),
     }
 }
 
@@ -263,6 +286,58 @@ pub(super) fn bench_stats(args: BenchStatsArgs) -> Result<()> {
     for (what, seconds) in rows {
         println!("| {what} | {seconds:.3} |");
     }
+    Ok(())
+}
+
+pub(super) fn bench_phases(args: BenchPhasesArgs) -> Result<()> {
+    anyhow::ensure!(
+        !args.sizes.is_empty() && args.sizes.iter().all(|&n| n > 0),
+        "--sizes must list populations of at least 1 seed"
+    );
+    let path = super::config::config_path(args.config.as_deref(), Learner::Dqn, args.env.as_ref());
+    let config = super::config::load_dqn_file(&path, args.env.as_ref())?;
+    config
+        .validate()
+        .map_err(|e| anyhow::anyhow!("config '{}': {e}", path.display()))?;
+    let mut rows = Vec::new();
+    for &n in &args.sizes {
+        eprintln!(
+            "bench phases: {} seeds of '{}' as one population",
+            n,
+            path.display()
+        );
+        let seeds: Vec<u64> = (0..n as u64).collect();
+        rows.push(timing::breakdown(&config, &seeds)?);
+    }
+    if args.json {
+        return print_json(&serde_json::json!({ "config": path, "rows": rows }));
+    }
+    let names = rows[0].phases.named().map(|(name, _)| name);
+    println!(
+        "| seeds | env steps | wall s | us per seed-step | {} |",
+        names.join(" | ")
+    );
+    println!("|---:|---:|---:|---:|{}", "---:|".repeat(names.len()));
+    for r in &rows {
+        let per = |s: f64| 1e6 * s / r.env_steps.max(1) as f64;
+        let cells: Vec<String> = r
+            .phases
+            .named()
+            .iter()
+            .map(|(_, s)| format!("{:.2} ({:.0}%)", per(*s), 100.0 * s / r.wall_seconds))
+            .collect();
+        println!(
+            "| {} | {} | {:.2} | {:.2} | {} |",
+            r.seeds,
+            r.env_steps,
+            r.wall_seconds,
+            per(r.wall_seconds),
+            cells.join(" | ")
+        );
+    }
+    println!(
+        "\nmicroseconds per seed and environment step (share of the wall time); one population on one thread"
+    );
     Ok(())
 }
 

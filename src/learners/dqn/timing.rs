@@ -1,5 +1,6 @@
-//! Timings of the training loop's two hot operations, measured through the loop's own code: a
-//! gradient step of a population (sampling included) and its batched greedy action.
+//! Timings of the training loop, measured through the loop's own code: its two hot operations
+//! (a population's gradient step, sampling included, and its batched greedy action), and where
+//! a whole population's training spends its time, phase by phase.
 
 use std::time::Instant;
 
@@ -9,7 +10,7 @@ use super::config::DqnConfig;
 use super::error::TrainError;
 use super::greedy_population_actions;
 use super::replay::Transition;
-use super::train::{Seed, Trainer};
+use super::train::{PhaseSeconds, Seed, Trainer};
 use crate::rng;
 
 /// Per-seed costs of a population's hot operations.
@@ -84,5 +85,40 @@ pub fn time_steps(config: &DqnConfig, iters: u32, seeds: usize) -> Result<StepTi
         seeds,
         gradient_step_us,
         greedy_action_us,
+    })
+}
+
+/// Where one population's training spent its time.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Breakdown {
+    pub seeds: usize,
+    /// Environment steps of all its seeds together.
+    pub env_steps: u64,
+    pub wall_seconds: f64,
+    pub phases: PhaseSeconds,
+}
+
+/// Trains `seeds` as one population with `config` (writing nothing) and says where the time
+/// went.
+pub fn breakdown(config: &DqnConfig, seeds: &[u64]) -> Result<Breakdown, TrainError> {
+    config.validate()?;
+    let device = config.backend.device().autodiff();
+    let population = seeds
+        .iter()
+        .map(|&seed| Seed::fresh(config, seed, &device, None))
+        .collect();
+    let start = Instant::now();
+    let (results, phases) =
+        Trainer::new(config, population)?.run_timed(None, &mut |_, _| {}, &mut |_, _| {});
+    let wall_seconds = start.elapsed().as_secs_f64();
+    let mut env_steps = 0;
+    for r in results {
+        env_steps += r?.counters.env_steps;
+    }
+    Ok(Breakdown {
+        seeds: seeds.len(),
+        env_steps,
+        wall_seconds,
+        phases,
     })
 }

@@ -32,7 +32,7 @@ use super::model::QNetwork;
 use super::population::Population;
 use super::replay::{Batch, ReplayBuffer, Transition};
 use super::run_folder::{self, LastCheckpoint, MetricsLog, Progress, RunState};
-use super::update::{Networks, SeedNetworks, Start};
+use super::update::{Networks, SeedNetworks, Start, UpdateSeconds};
 use super::{GreedyPolicy, greedy_population_actions};
 use crate::eval;
 use crate::rng::{self, Rng};
@@ -172,6 +172,53 @@ struct Lane {
     failed: Option<TrainError>,
 }
 
+/// Wall seconds a population's training spent in each phase of its loop.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct PhaseSeconds {
+    /// Seeds leaving: final evaluations, `last/` checkpoints, cutting their state out.
+    pub retire: f64,
+    /// Epsilon-greedy actions, with the batched greedy forward pass.
+    pub act: f64,
+    /// Environment steps and replay pushes.
+    pub step: f64,
+    /// Sampling the minibatches from replay.
+    pub sample: f64,
+    /// The gradient steps: targets and forward pass, backward pass, Adam.
+    pub update: UpdateSeconds,
+    /// Target network updates.
+    pub target: f64,
+    /// Episode bookkeeping: metrics lines, resets.
+    pub episodes: f64,
+    /// Greedy evaluations and `best/` checkpoints.
+    pub evaluate: f64,
+    /// `last/` checkpoints.
+    pub checkpoint: f64,
+}
+
+impl PhaseSeconds {
+    /// Every phase's seconds, named, in the loop's order.
+    pub fn named(&self) -> [(&'static str, f64); 11] {
+        [
+            ("retire", self.retire),
+            ("act", self.act),
+            ("step", self.step),
+            ("sample", self.sample),
+            ("forward", self.update.forward),
+            ("backward", self.update.backward),
+            ("adam", self.update.adam),
+            ("target", self.target),
+            ("episodes", self.episodes),
+            ("evaluate", self.evaluate),
+            ("checkpoint", self.checkpoint),
+        ]
+    }
+}
+
+/// Seconds since `start`.
+fn since(start: Instant) -> f64 {
+    start.elapsed().as_secs_f64()
+}
+
 /// A population in training: its networks, what acts for them, and its lanes.
 pub(super) struct Trainer<'c> {
     config: &'c DqnConfig,
@@ -188,6 +235,7 @@ pub(super) struct Trainer<'c> {
     started: Instant,
     interrupted: bool,
     results: Vec<Option<Outcome>>,
+    seconds: PhaseSeconds,
 }
 
 impl<'c> Trainer<'c> {
@@ -240,17 +288,28 @@ impl<'c> Trainer<'c> {
             greedy: Vec::new(),
             started: Instant::now(),
             interrupted: false,
+            seconds: PhaseSeconds::default(),
         })
     }
 
     /// Trains until every seed has left; each seed's result goes to `on_done` as it leaves and
     /// all come back in the order the seeds were given.
     pub fn run(
-        mut self,
+        self,
         stop: Option<&AtomicBool>,
         on_episode: &mut dyn FnMut(usize, &Progress),
         on_done: &mut dyn FnMut(usize, &Outcome),
     ) -> Vec<Outcome> {
+        self.run_timed(stop, on_episode, on_done).0
+    }
+
+    /// [`Trainer::run`], with the seconds spent in each phase.
+    pub fn run_timed(
+        mut self,
+        stop: Option<&AtomicBool>,
+        on_episode: &mut dyn FnMut(usize, &Progress),
+        on_done: &mut dyn FnMut(usize, &Outcome),
+    ) -> (Vec<Outcome>, PhaseSeconds) {
         let config = self.config;
         loop {
             self.retire(on_done);
@@ -269,7 +328,7 @@ impl<'c> Trainer<'c> {
                 self.learn();
             }
             if step.is_multiple_of(config.target_update_interval) {
-                self.networks.update_target(config);
+                self.update_target();
             }
             self.end_episodes(step, on_episode);
             if config.eval_interval > 0 && step.is_multiple_of(config.eval_interval) {
@@ -279,10 +338,12 @@ impl<'c> Trainer<'c> {
                 self.checkpoint();
             }
         }
-        self.results
+        let results = self
+            .results
             .into_iter()
             .map(|r| r.expect("every seed leaves with a result"))
-            .collect()
+            .collect();
+        (results, self.seconds)
     }
 
     /// Seeds that end now leave the population: those a phase failed with their error, and those
@@ -290,6 +351,13 @@ impl<'c> Trainer<'c> {
     /// (where its last is older than its last step and it is not interrupted) and its `last`
     /// checkpoint. The others go on with their networks and Adam state unchanged.
     fn retire(&mut self, on_done: &mut dyn FnMut(usize, &Outcome)) {
+        let start = Instant::now();
+        self.leave(on_done);
+        self.seconds.retire += since(start);
+    }
+
+    /// [`Trainer::retire`]'s work.
+    fn leave(&mut self, on_done: &mut dyn FnMut(usize, &Outcome)) {
         let config = self.config;
         let interrupted = self.interrupted;
         let leaving: Vec<usize> = (0..self.lanes.len())
@@ -369,6 +437,7 @@ impl<'c> Trainer<'c> {
     /// 1. Act epsilon-greedily: each seed draws from its own generator; the greedy actions of
     ///    the seeds that need one come from one batched forward pass.
     fn act(&mut self) {
+        let start = Instant::now();
         let config = self.config;
         let actions = config.env.actions();
         let mut any_greedy = false;
@@ -401,10 +470,12 @@ impl<'c> Trainer<'c> {
                 lane.action.get_or_insert(best);
             }
         }
+        self.seconds.act += since(start);
     }
 
     /// 2. Step every environment and remember the transition.
     fn step_and_remember(&mut self) {
+        let start = Instant::now();
         for lane in &mut self.lanes {
             let action = lane.action.expect("every lane chose an action");
             let result = lane
@@ -425,6 +496,7 @@ impl<'c> Trainer<'c> {
             lane.state.episode_return += result.reward;
             lane.episode_done = result.done();
         }
+        self.seconds.step += since(start);
     }
 
     /// 3. Learn: `gradient_steps` gradient steps of the whole population. A seed whose loss is
@@ -459,6 +531,7 @@ impl<'c> Trainer<'c> {
     /// One gradient step of every seed, each on a minibatch sampled from its own replay with its
     /// own generator; returns each seed's loss.
     pub fn gradient_step(&mut self) -> Vec<f32> {
+        let start = Instant::now();
         let config = self.config;
         self.batch.reset(
             self.lanes.len() * config.batch_size,
@@ -473,7 +546,16 @@ impl<'c> Trainer<'c> {
                 &mut self.batch,
             );
         }
-        self.networks.gradient_step(config, &mut self.batch)
+        self.seconds.sample += since(start);
+        self.networks
+            .gradient_step(config, &mut self.batch, &mut self.seconds.update)
+    }
+
+    /// The target networks move towards the online ones.
+    fn update_target(&mut self) {
+        let start = Instant::now();
+        self.networks.update_target(self.config);
+        self.seconds.target += since(start);
     }
 
     /// The online networks as they are now, without autodiff.
@@ -483,6 +565,7 @@ impl<'c> Trainer<'c> {
 
     /// 4. End the episodes that ended: a metrics line each, then a reset.
     fn end_episodes(&mut self, step: u64, on_episode: &mut dyn FnMut(usize, &Progress)) {
+        let start = Instant::now();
         let config = self.config;
         let seconds = self.started.elapsed().as_secs_f64().max(1e-9);
         for lane in &mut self.lanes {
@@ -522,11 +605,13 @@ impl<'c> Trainer<'c> {
             lane.env.reset();
             lane.observation = lane.env.observation();
         }
+        self.seconds.episodes += since(start);
     }
 
     /// 5. Evaluate every seed greedily, keep its best checkpoint, and mark it solved when it
     ///    reaches the threshold.
     fn evaluate(&mut self) {
+        let start = Instant::now();
         let (config, threshold, plain) = (self.config, self.threshold, &self.plain);
         let networks = self.policy.networks(plain);
         for (lane, network) in self.lanes.iter_mut().zip(networks) {
@@ -538,6 +623,7 @@ impl<'c> Trainer<'c> {
                 lane.failed = Some(e);
             }
         }
+        self.seconds.evaluate += since(start);
     }
 
     /// 6. Save every seed's resumable `last/` checkpoint.
@@ -545,6 +631,7 @@ impl<'c> Trainer<'c> {
         if self.lanes.iter().all(|l| l.out.is_none()) {
             return;
         }
+        let start = Instant::now();
         let config = self.config;
         let networks = self.networks.cut();
         for (i, lane) in self.lanes.iter_mut().enumerate() {
@@ -562,6 +649,7 @@ impl<'c> Trainer<'c> {
                 lane.failed = Some(e);
             }
         }
+        self.seconds.checkpoint += since(start);
     }
 }
 

@@ -26,6 +26,17 @@ pub(super) struct Networks {
     device: Device,
 }
 
+/// Wall seconds of the gradient steps' parts.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct UpdateSeconds {
+    /// Inputs, targets from the target network, the online forward pass and the loss.
+    pub forward: f64,
+    /// The backward pass and gradient clipping.
+    pub backward: f64,
+    /// Adam's step.
+    pub adam: f64,
+}
+
 /// One seed's networks and Adam state, as a single network's run saves them.
 pub(super) struct SeedNetworks {
     pub online: QNetwork,
@@ -101,7 +112,13 @@ impl Networks {
     /// `config.batch_size` rows each); returns each seed's loss (the mean over its minibatch).
     /// The loss minimised is the sum of the seeds' losses, so each seed's gradient is the one it
     /// would have alone.
-    pub fn gradient_step(&mut self, config: &DqnConfig, batch: &mut Batch) -> Vec<f32> {
+    pub fn gradient_step(
+        &mut self,
+        config: &DqnConfig,
+        batch: &mut Batch,
+        seconds: &mut UpdateSeconds,
+    ) -> Vec<f32> {
+        let start = std::time::Instant::now();
         let (plain, device) = (&self.plain, &self.device);
         let n = config.batch_size;
         let seeds = self.online.len();
@@ -149,12 +166,17 @@ impl Networks {
             .into_data()
             .try_into_vec::<f32>()
             .expect("the loss is f32");
+        let forward = std::time::Instant::now();
+        seconds.forward += (forward - start).as_secs_f64();
         let mut grads = GradientsParams::from_grads(per_seed.sum().backward(), &self.online);
         if let Some(threshold) = config.max_grad_norm {
             clip_per_seed(&mut grads, &self.online, threshold as f32);
         }
+        let backward = std::time::Instant::now();
+        seconds.backward += (backward - forward).as_secs_f64();
         let online = std::mem::replace(&mut self.online, self.target.clone());
         self.online = self.optimizer.step(config.learning_rate, online, grads);
+        seconds.adam += backward.elapsed().as_secs_f64();
         values
     }
 
