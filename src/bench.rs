@@ -10,8 +10,7 @@ use crate::rng;
 use crate::tasks::{Batch, Dynamics, Episode, Task, with_task};
 
 /// The reference implementation's single-environment step rate on this kind of machine, with
-/// random actions (steps per second): `python3 scripts/reference_step_rates.py` printed these on
-/// 2026-12-14 (CartPole-v1 155,309; an earlier session measured 166,000).
+/// random actions (steps per second), as `python3 scripts/reference_step_rates.py` prints it.
 pub fn reference_single_steps_per_sec(task: &Task) -> f64 {
     match task.name() {
         "cartpole" => 155_309.0,

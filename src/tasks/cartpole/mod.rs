@@ -216,13 +216,9 @@ fn action_force(params: &Params, action: usize) -> f64 {
 /// Without it, once a loop of single steps is inlined LLVM packs the new angle and the new
 /// angular velocity into one vector register (or stores them as one 16-byte value), and the next
 /// step's `sin(theta)` then waits for this step's divisions, which Euler's `theta + tau *
-/// theta_dot` does not need: `cartpole bench env` ran one environment at 25-27 M steps/s that way
-/// against 43-49 M before the task family (third session). `std::hint::black_box` as the
-/// barrier sent each value through the stack, a store and a load on the chain from one step
-/// to the next: `cartpole bench env --steps 20000000 --env cartpole` ran the single environment
-/// at 29.0-29.1 M steps/s with it, 23.0-23.3 M with no barrier, 34.8-35.3 M with [`in_register`],
-/// and the build from before the task family at 33.6-33.7 M (four alternating runs each, ninth
-/// session).
+/// theta_dot` does not need, which slows the single environment (`cartpole bench env --env
+/// cartpole` measures it). `std::hint::black_box` as the barrier would send each value through
+/// the stack instead, a store and a load on the chain from one step to the next.
 #[inline]
 pub fn step_with_force(params: &Params, state: &State, force: f64) -> State {
     let theta = state[2];
