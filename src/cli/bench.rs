@@ -48,8 +48,10 @@ pub struct BenchPhasesArgs {
 
 #[derive(Debug, Args)]
 pub struct BenchStatsArgs {
+    /// Runs (seeds) per task of the random scores.
     #[arg(long, default_value_t = 100)]
     pub runs: usize,
+    /// Tasks of the random scores.
     #[arg(long, default_value_t = 4)]
     pub tasks: usize,
     /// Bootstrap repetitions.
