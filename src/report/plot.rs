@@ -309,6 +309,7 @@ pub fn aggregate_views(path: &Path, views: &AggregateViews, title: &str) -> Resu
     let learners: Vec<&str> = views.aggregates.iter().map(|(l, _)| l.as_str()).collect();
     let profile = Panel {
         caption: "performance profile".into(),
+        x_desc: "mean evaluation return of a model".into(),
         y_desc: "share of models above the return".into(),
         series: views
             .profiles
@@ -411,67 +412,10 @@ pub fn aggregate_views(path: &Path, views: &AggregateViews, title: &str) -> Resu
                 )))?;
             }
         }
-        let mut area = bottom.clone();
-        area = area.margin(0, 0, 20, 20);
-        draw_profile(&area, &profile, (x0, x1))?;
+        draw_panel(&bottom.margin(0, 0, 20, 20), &profile, (x0, x1))?;
         root.present()?;
         Ok(())
     })
-}
-
-/// A panel of series against returns from `x.0` to `x.1` (a performance profile).
-fn draw_profile<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
-    panel: &Panel,
-    x: (f64, f64),
-) -> Result<(), Box<dyn std::error::Error>>
-where
-    DB::ErrorType: 'static,
-{
-    let mut chart = ChartBuilder::on(area)
-        .caption(&panel.caption, ("sans-serif", 16))
-        .margin(10)
-        .x_label_area_size(34)
-        .y_label_area_size(64)
-        .build_cartesian_2d(x.0..x.1, 0f64..1.05f64)?;
-    chart
-        .configure_mesh()
-        .x_desc("mean evaluation return of a model")
-        .y_desc(panel.y_desc.as_str())
-        .draw()?;
-    for s in &panel.series {
-        match s {
-            Series::Line {
-                label,
-                color,
-                width,
-                points,
-            } => {
-                let c = *color;
-                chart
-                    .draw_series(LineSeries::new(points.clone(), c.stroke_width(*width)))?
-                    .label(label.as_str())
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2))
-                    });
-            }
-            Series::Band { points, color, .. } => {
-                let upper = points.iter().map(|p| (p.0, p.2));
-                let lower = points.iter().rev().map(|p| (p.0, p.1));
-                chart.draw_series(std::iter::once(Polygon::new(
-                    upper.chain(lower).collect::<Vec<_>>(),
-                    color.mix(0.25).filled(),
-                )))?;
-            }
-        }
-    }
-    chart
-        .configure_series_labels()
-        .position(panel.legend.clone())
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()?;
-    Ok(())
 }
 
 /// Success rate against disturbance level, one line per model.
@@ -556,9 +500,11 @@ enum Series {
     },
 }
 
-/// One panel of [`run_curves`]: series against environment steps.
+/// One panel of series against an x axis: [`run_curves`]' quantities against environment steps,
+/// or a performance profile against returns.
 struct Panel {
     caption: String,
+    x_desc: String,
     y_desc: String,
     series: Vec<Series>,
     /// Logarithmic y axis (for the loss, when every value is positive).
@@ -590,7 +536,7 @@ impl Panel {
 fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     panel: &Panel,
-    x_max: f64,
+    x: (f64, f64),
 ) -> Result<(), Box<dyn std::error::Error>>
 where
     DB::ErrorType: 'static,
@@ -606,7 +552,7 @@ where
         ($chart:ident) => {{
             $chart
                 .configure_mesh()
-                .x_desc("environment steps")
+                .x_desc(panel.x_desc.as_str())
                 .y_desc(panel.y_desc.as_str())
                 .x_label_formatter(&|v| format!("{v:.0}"))
                 .y_label_formatter(&|v| tick(*v, y1 - y0))
@@ -657,10 +603,10 @@ where
         }};
     }
     if panel.log_y {
-        let mut chart = builder.build_cartesian_2d(0f64..x_max, (y0..y1).log_scale())?;
+        let mut chart = builder.build_cartesian_2d(x.0..x.1, (y0..y1).log_scale())?;
         series!(chart);
     } else {
-        let mut chart = builder.build_cartesian_2d(0f64..x_max, y0..y1)?;
+        let mut chart = builder.build_cartesian_2d(x.0..x.1, y0..y1)?;
         series!(chart);
     }
     Ok(())
@@ -894,6 +840,7 @@ pub fn run_curves(
             } else {
                 format!("{title} ({} runs)", runs.len())
             },
+            x_desc: "environment steps".into(),
             y_desc: "return".into(),
             series: returns,
             log_y: false,
@@ -901,6 +848,7 @@ pub fn run_curves(
         },
         Panel {
             caption: "exploration".into(),
+            x_desc: "environment steps".into(),
             y_desc: "epsilon".into(),
             series: spread.series(&c.epsilon, "epsilon", PALETTE[2]),
             log_y: false,
@@ -908,6 +856,7 @@ pub fn run_curves(
         },
         Panel {
             caption: "training loss".into(),
+            x_desc: "environment steps".into(),
             y_desc: if positive_loss {
                 "mean loss per episode (log)".into()
             } else {
@@ -924,7 +873,7 @@ pub fn run_curves(
         let (top, rest) = root.split_vertically(420);
         let (middle, bottom) = rest.split_vertically(240);
         for (area, panel) in [&top, &middle, &bottom].into_iter().zip(&panels) {
-            draw_panel(area, panel, x_max)?;
+            draw_panel(area, panel, (0.0, x_max))?;
         }
         root.present()?;
         Ok(())

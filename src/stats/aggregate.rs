@@ -380,10 +380,7 @@ impl Interval {
     /// `estimate [low-high]` with `digits` decimals; `-` for none.
     pub fn show(i: Option<Interval>, digits: usize) -> String {
         i.map_or("-".to_string(), |i| {
-            format!(
-                "{:.*} [{:.*}-{:.*}]",
-                digits, i.estimate, digits, i.low, digits, i.high
-            )
+            super::centre_and_range(i.estimate, i.low, i.high, digits)
         })
     }
 }

@@ -91,6 +91,12 @@ pub fn parallel_map<T: Sync, R: Send>(
     results.into_iter().map(|(_, r)| r).collect()
 }
 
+/// `centre [low-high]` with `digits` decimals: how medians with their IQR and estimates with
+/// their intervals are printed.
+pub fn centre_and_range(centre: f64, low: f64, high: f64, digits: usize) -> String {
+    format!("{centre:.digits$} [{low:.digits$}-{high:.digits$}]")
+}
+
 /// Median and quartiles with linear interpolation (NumPy's default percentile).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Quartiles {
@@ -103,10 +109,7 @@ impl Quartiles {
     /// `median [q1-q3]` with `digits` decimals; `-` for none.
     pub fn iqr(q: Option<Quartiles>, digits: usize) -> String {
         q.map_or("-".to_string(), |q| {
-            format!(
-                "{:.*} [{:.*}-{:.*}]",
-                digits, q.median, digits, q.q1, digits, q.q3
-            )
+            centre_and_range(q.median, q.q1, q.q3, digits)
         })
     }
 
