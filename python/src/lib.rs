@@ -304,7 +304,7 @@ impl Env {
 
 /// Lanes per part at least: below this, a thread's share is not worth handing over
 /// (CartPole's vector step measured 2,048 lanes in two parts slower than in one, 4,096 faster;
-/// README, "Python").
+/// docs/performance.md, "The Python vector env").
 const MIN_PART: usize = 2048;
 
 /// Many lanes of one task, with Gymnasium's next-step autoreset: a lane whose episode ended
@@ -618,10 +618,12 @@ impl Policy {
     }
 }
 
-/// Loads a Q-table file or a DQN checkpoint (its folder or metadata file).
+/// Loads a Q-table file or a DQN checkpoint (its folder or metadata file); `models/NAME` with
+/// nothing on disk there is the shipped model built into the package.
 #[pyfunction]
 fn load_policy(path: PathBuf) -> PyResult<Policy> {
-    if !path.exists() {
+    use cartpole_rl::store::shipped;
+    if !(path.exists() || shipped::is_dir(&path) || shipped::is_file(&path)) {
         return Err(PyFileNotFoundError::new_err(format!(
             "no model at {}: give a Q-table file or a DQN checkpoint folder",
             path.display()

@@ -75,6 +75,23 @@ def test_bad_observations_raise_with_the_reason():
         policy(np.zeros((2, 2, 4), dtype=np.float32))
 
 
+@pytest.mark.parametrize("model", MODELS)
+def test_the_shipped_models_load_in_any_folder(model, tmp_path, monkeypatch):
+    # They are built into the package, so a pip-installed user without a checkout has them.
+    monkeypatch.chdir(tmp_path)
+    built_in = cartpole_rl.load_policy(f"models/{model}")
+    from_checkout = cartpole_rl.load_policy(REPO / "models" / model)
+    assert built_in.task == from_checkout.task
+    env = gym.make(env_id_of(built_in.task))
+    obs, _ = env.reset(seed=3)
+    for _ in range(50):
+        assert built_in(obs) == from_checkout(obs)
+        obs, _, terminated, truncated, _ = env.step(built_in(obs))
+        if terminated or truncated:
+            obs, _ = env.reset()
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_damaged_or_missing_models_raise_with_the_reason(tmp_path):
     with pytest.raises(FileNotFoundError, match="no model at"):
         cartpole_rl.load_policy(tmp_path / "nothing.json")

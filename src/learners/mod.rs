@@ -47,7 +47,7 @@ pub enum ModelKind {
 /// Tells what a model path holds: a Q-table file, or a DQN checkpoint (its folder or its
 /// metadata file).
 pub fn detect(path: &Path) -> Result<ModelKind, CheckpointError> {
-    if path.is_dir() {
+    if crate::store::shipped::is_dir(path) {
         return Ok(ModelKind::Dqn);
     }
     let value = read_model_json(path)?;

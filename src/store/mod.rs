@@ -7,6 +7,7 @@
 //! refuse anything else by name.
 
 pub mod output;
+pub mod shipped;
 pub mod upgrade;
 
 use std::io::Write as _;
@@ -111,7 +112,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
 
 /// Reads a model's JSON, telling truncated or non-JSON files apart from I/O errors.
 pub fn read_model_json(path: &Path) -> Result<serde_json::Value, CheckpointError> {
-    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
+    let bytes = shipped::read(path).map_err(|source| CheckpointError::Read {
         path: path.to_path_buf(),
         source,
     })?;

@@ -24,7 +24,7 @@ use super::model::{QNetwork, QNetworkConfig};
 use crate::eval::EvalSummary;
 use crate::rng;
 use crate::store::{
-    CheckpointError, DQN_FORMAT, check_format, fnv1a64, parse_model_json, write_atomic,
+    CheckpointError, DQN_FORMAT, check_format, fnv1a64, parse_model_json, shipped, write_atomic,
 };
 use crate::tasks::Task;
 
@@ -254,7 +254,7 @@ pub fn commit(dir: &Path, metadata: &DqnMetadata) -> Result<(), CheckpointError>
 /// Where a model path's `checkpoint.json` is: the file itself, `DIR/checkpoint.json`, or for a
 /// training output folder `DIR/best/checkpoint.json` (falling back to `DIR/last`).
 pub fn metadata_path(path: &Path) -> PathBuf {
-    if !path.is_dir() {
+    if !shipped::is_dir(path) {
         return path.to_path_buf();
     }
     for candidate in [
@@ -262,7 +262,7 @@ pub fn metadata_path(path: &Path) -> PathBuf {
         path.join("best").join(METADATA_FILE),
         path.join("last").join(METADATA_FILE),
     ] {
-        if candidate.is_file() {
+        if shipped::is_file(&candidate) {
             return candidate;
         }
     }
@@ -271,7 +271,7 @@ pub fn metadata_path(path: &Path) -> PathBuf {
 
 /// Reads and checks `checkpoint.json`.
 pub fn read_metadata(path: &Path) -> Result<DqnMetadata, CheckpointError> {
-    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
+    let bytes = shipped::read(path).map_err(|source| CheckpointError::Read {
         path: path.to_path_buf(),
         source,
     })?;
@@ -384,7 +384,7 @@ pub fn load(path: &Path, device: &Device) -> Result<LoadedDqn, CheckpointError> 
     let metadata = read_metadata(&metadata_path)?;
     let dir = metadata_path.parent().unwrap_or(Path::new("."));
     let weights_path = dir.join(&metadata.weights.file);
-    let bytes = std::fs::read(&weights_path).map_err(|source| CheckpointError::Read {
+    let bytes = shipped::read(&weights_path).map_err(|source| CheckpointError::Read {
         path: weights_path.clone(),
         source,
     })?;
@@ -408,8 +408,8 @@ pub fn load(path: &Path, device: &Device) -> Result<LoadedDqn, CheckpointError> 
             metadata_path.display()
         )));
     }
-    let network =
-        network_from_safetensors(&metadata, bytes, device).map_err(|e| corrupt(e.to_string()))?;
+    let network = network_from_safetensors(&metadata, bytes.into_owned(), device)
+        .map_err(|e| corrupt(e.to_string()))?;
     Ok(LoadedDqn {
         metadata,
         metadata_path,

@@ -52,7 +52,7 @@ impl QTableFile {
 
     /// Loads and checks a file written by [`QTableFile::save`].
     pub fn load(path: &Path) -> Result<QTableFile, CheckpointError> {
-        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read {
+        let bytes = crate::store::shipped::read(path).map_err(|source| CheckpointError::Read {
             path: path.to_path_buf(),
             source,
         })?;
