@@ -546,7 +546,8 @@ fn the_shipped_configs_load_and_the_default_file_is_the_built_in_default() {
 fn mountain_cars_configs_are_the_tuning_rounds_choices() {
     use cartpole_rl::experiments::sweep::{Sweep, VariantConfig};
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let round6 = Sweep::load(&root.join("configs/sweep-dqn-mountain-car-round6.toml")).unwrap();
+    let round6 =
+        Sweep::load(&root.join("experiments/tuning/sweep-dqn-mountain-car-round6.toml")).unwrap();
     let variant = |i: usize| match &round6.variants[i].config {
         VariantConfig::Dqn(c) => c.clone(),
         VariantConfig::QLearning(_) => panic!("a DQN sweep"),
@@ -558,4 +559,41 @@ fn mountain_cars_configs_are_the_tuning_rounds_choices() {
     assert_eq!(load("dqn-mountain-car.toml"), variant(0));
     assert_eq!(load("dqn-mountain-car-64-64.toml"), variant(2));
     assert_eq!(variant(0).network.hidden, [256, 256]);
+}
+
+#[test]
+fn a_run_folders_config_toml_reads_back_as_the_config_it_was_written_from() {
+    for name in [
+        "dqn",
+        "dqn-acrobot",
+        "dqn-mountain-car",
+        "dqn-cartpole-swingup",
+        "dqn-report",
+    ] {
+        let path = Path::new(name);
+        let config: DqnConfig = cartpole_rl::config::load_toml(path).unwrap();
+        let text = config.to_toml().unwrap();
+        let back: DqnConfig = cartpole_rl::config::from_toml_str(&text, path).unwrap();
+        assert_eq!(back, config, "{name}:\n{text}");
+    }
+}
+
+#[test]
+fn the_tuning_searches_still_load_from_their_folder() {
+    use cartpole_rl::experiments::sweep::Sweep;
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("experiments/tuning");
+    let mut sweeps = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if name.starts_with("sweep-") {
+            let sweep = Sweep::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert!(!sweep.variants.is_empty(), "{name}");
+            sweeps += 1;
+        } else {
+            let config: DqnConfig = cartpole_rl::config::load_toml(&path).unwrap();
+            config.validate().unwrap_or_else(|e| panic!("{name}: {e}"));
+        }
+    }
+    assert_eq!(sweeps, 11);
 }

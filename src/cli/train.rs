@@ -69,7 +69,7 @@ pub struct TrainDqnArgs {
     pub threads: Option<usize>,
     /// Seeds per population with --seeds: each population trains its seeds as one stacked
     /// network on one thread [default: the seeds split evenly over the threads]. 1 trains every
-    /// seed separately, as builds before populations did; the results are the same.
+    /// seed separately; the results are the same.
     #[arg(long, requires = "seeds")]
     pub population: Option<usize>,
     /// Environment-step budget, overriding the config's total_timesteps; with --resume, the
@@ -79,9 +79,52 @@ pub struct TrainDqnArgs {
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
+    /// Also print the run's full config (every key, as the run folder's config.toml holds it)
+    /// before training.
+    #[arg(long, short)]
+    pub verbose: bool,
     /// Replace an earlier result at the output path (by default an existing result is refused).
     #[arg(long)]
     pub overwrite: bool,
+}
+
+/// The first lines of a DQN training: what trains, where, and the settings that matter most;
+/// with `verbose`, every key as TOML.
+fn announce(config: &DqnConfig, who: &str, out: &std::path::Path, verbose: bool) -> Result<()> {
+    let task = &config.env;
+    let widths: Vec<String> = std::iter::once(task.obs_dim())
+        .chain(config.network.hidden.iter().copied())
+        .chain(std::iter::once(task.actions()))
+        .map(|w| w.to_string())
+        .collect();
+    let solved = config.solved_threshold().map_or(
+        "the task has no threshold: the whole budget runs".to_string(),
+        |t| format!("solved at a mean of {t}"),
+    );
+    eprintln!(
+        "train-dqn: {}, {who}, backend {}, into '{}'",
+        task.name(),
+        config.backend.name(),
+        out.display()
+    );
+    eprintln!(
+        "  network {} {}, loss {}, Adam lr {}, batch {}, budget {} steps; {} evaluation episodes every {} steps, {solved}",
+        widths.join("-"),
+        format!("{:?}", config.network.activation).to_lowercase(),
+        format!("{:?}", config.loss).to_lowercase(),
+        config.learning_rate,
+        config.batch_size,
+        config.total_timesteps,
+        config.eval_episodes,
+        config.eval_interval,
+    );
+    if verbose {
+        let toml = config.to_toml().context("writing the config as TOML")?;
+        eprintln!("{}", toml.trim_end());
+    } else {
+        eprintln!("  every setting: --verbose, or config.toml in the run folder");
+    }
+    Ok(())
 }
 
 pub(super) fn train_q(args: TrainQArgs) -> Result<()> {
@@ -219,13 +262,12 @@ pub(super) fn train_dqn(args: TrainDqnArgs) -> Result<()> {
                 out: Some(args.out.clone()),
                 stop: Some(&STOP),
             };
-            eprintln!(
-                "train-dqn: {} seed {} backend {} {}",
-                config.env.name(),
-                args.seed,
-                config.backend.name(),
-                serde_json::to_string(&config)?
-            );
+            announce(
+                &config,
+                &format!("seed {}", args.seed),
+                &args.out,
+                args.verbose,
+            )?;
             let bar = dqn_bar(config.total_timesteps);
             let result = dqn_train::train(&config, args.seed, &options, &mut |p| {
                 show_progress(&bar, p)
@@ -248,6 +290,12 @@ pub(super) fn train_dqn_seeds(args: &TrainDqnArgs, seeds: SeedRange) -> Result<(
     output::check_folder(&args.out, args.overwrite)?;
     let _lock = lock_run_folder(&args.out)?;
     output::check_folder(&args.out, args.overwrite)?;
+    announce(
+        &config,
+        &format!("seeds {}..{} on {threads} threads", seeds.start, seeds.end),
+        &args.out,
+        args.verbose,
+    )?;
     let bar = progress_bar(seeds.len() as u64, "{bar:30} seed {pos}/{len} {msg}");
     let solved = std::sync::atomic::AtomicUsize::new(0);
     let total = seeds.len();

@@ -260,6 +260,12 @@ pub enum DqnConfigError {
 }
 
 impl DqnConfig {
+    /// Every key as TOML, which reads back as this config (TOML integers stop at 2^63 - 1,
+    /// so a larger count is an error).
+    pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
+        toml::to_string(self)
+    }
+
     /// Checks every field, naming the first bad one and what is allowed.
     pub fn validate(&self) -> Result<(), DqnConfigError> {
         self.env.validate()?;

@@ -31,6 +31,7 @@ pub fn resume(
     let (config, seed) = saved_run(dir, total_timesteps)?;
     if let Some(out) = &options.out {
         run_folder::prepare(out)?;
+        run_folder::write_config(out, &config)?;
         run_folder::trim_metrics(out, seed.state.counters.episodes)?;
     }
     let seed = Seed {

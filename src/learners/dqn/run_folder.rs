@@ -22,6 +22,9 @@ use crate::tasks::Env;
 /// The metrics file's name inside a run folder.
 pub const METRICS_FILE: &str = "metrics.jsonl";
 
+/// The run's full config inside a run folder, as TOML that trains the run again.
+pub const CONFIG_FILE: &str = "config.toml";
+
 /// One line of `metrics.jsonl`: a training episode as it ended. The progress display sees the
 /// same.
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -88,10 +91,11 @@ pub(super) fn prepare(out: &Path) -> Result<(), WriteError> {
 }
 
 /// Prepares the folder of a new run: what an earlier run left there (its checkpoints and
-/// metrics) is removed, so the two never mix. Callers refuse a folder with results unless
-/// asked to replace them (`store::output`).
-pub(super) fn start(out: &Path) -> Result<(), WriteError> {
+/// metrics) is removed, so the two never mix, and the run's config is written. Callers refuse
+/// a folder with results unless asked to replace them (`store::output`).
+pub(super) fn start(out: &Path, config: &DqnConfig) -> Result<(), WriteError> {
     prepare(out)?;
+    write_config(out, config)?;
     let gone = |r: std::io::Result<()>, path: PathBuf| match r {
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(WriteError { path, source: e }),
         _ => Ok(()),
@@ -102,6 +106,19 @@ pub(super) fn start(out: &Path) -> Result<(), WriteError> {
     }
     let metrics = out.join(METRICS_FILE);
     gone(std::fs::remove_file(&metrics), metrics)
+}
+
+/// Writes `config.toml`: every key of the run's config, so that `train-dqn --config` on it
+/// trains the same run (with the same seed) and a reader sees every setting in one place.
+pub(super) fn write_config(out: &Path, config: &DqnConfig) -> Result<(), WriteError> {
+    let path = out.join(CONFIG_FILE);
+    let toml = config
+        .to_toml()
+        .map_err(|e| WriteError::at(&path)(std::io::Error::other(e)))?;
+    let text = format!(
+        "# The full config of this run; `cartpole train-dqn --config {CONFIG_FILE}` trains it again.\n{toml}"
+    );
+    write_atomic(&path, text.as_bytes())
 }
 
 /// `metrics.jsonl`, open for appending: one line per training episode, flushed as written.

@@ -110,7 +110,7 @@ pub fn train_population(
     for &seed in seeds {
         let out = out(seed);
         if let Some(out) = &out {
-            run_folder::start(out)?;
+            run_folder::start(out, config)?;
         }
         fresh.push(Seed::fresh(config, seed, &device, out));
     }
