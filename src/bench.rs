@@ -9,20 +9,6 @@ use serde::Serialize;
 use crate::rng;
 use crate::tasks::{Batch, Dynamics, Episode, Task, with_task};
 
-/// The reference implementation's single-environment step rate on this kind of machine, with
-/// random actions (steps per second), as `python3 scripts/reference_step_rates.py` prints it.
-pub fn reference_single_steps_per_sec(task: &Task) -> f64 {
-    match task.name() {
-        "cartpole" => 155_309.0,
-        "acrobot" => 30_262.0,
-        "mountain-car" => 101_238.0,
-        _ => 94_777.0,
-    }
-}
-
-/// Gymnasium's vectorized CartPole with 256 environments on this kind of machine.
-pub const GYMNASIUM_VECTOR_STEPS_PER_SEC: f64 = 5.9e6;
-
 /// How many steps were taken in how long.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Throughput {

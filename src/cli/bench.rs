@@ -130,30 +130,27 @@ pub(super) fn bench_env(args: BenchEnvArgs) -> Result<()> {
                     "threads": threads,
                     "lanes_per_thread": args.lanes,
                     "reference": task.reference(),
-                    "reference_single_steps_per_sec": cartpole_rl::bench::reference_single_steps_per_sec(task),
                 })
             })
             .collect();
         return print_json(&serde_json::json!({ "rows": out }));
     }
     println!(
-        "| task | single, 1 core | batched, {threads} threads x {} lanes | reference, single env |",
+        "| task | single, 1 core | batched, {threads} threads x {} lanes | reference |",
         args.lanes
     );
-    println!("|---|---:|---:|---:|");
+    println!("|---|---:|---:|---|");
     for (task, single, batched) in &rows {
         println!(
-            "| {} | {} | {} | {} ({}) |",
+            "| {} | {} | {} | {} |",
             task.name(),
             si(single.steps_per_sec),
             si(batched.steps_per_sec),
-            si(cartpole_rl::bench::reference_single_steps_per_sec(task)),
             task.reference()
         );
     }
     println!(
-        "\nsteps per second; Gymnasium's vectorised CartPole (256 envs) does {} on this machine kind",
-        si(cartpole_rl::bench::GYMNASIUM_VECTOR_STEPS_PER_SEC)
+        "\nsteps per second, random actions; the references' own rates on this machine: python3 scripts/reference_step_rates.py"
     );
     Ok(())
 }

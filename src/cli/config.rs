@@ -17,7 +17,7 @@ pub enum ConfigCommand {
     List,
     /// Print a built-in config exactly as shipped (redirect it into a file to edit it).
     Show {
-        /// Its name, as `config list` prints it (dqn, qlearning-acrobot, sweep-dqn-tuning, ...).
+        /// Its name, as `config list` prints it (dqn, qlearning-acrobot, sweep-q-buckets, ...).
         name: String,
     },
 }

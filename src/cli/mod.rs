@@ -26,10 +26,18 @@ use experiments::{CompareArgs, RobustnessArgs, SweepArgs, SweepReportArgs};
 use plots::{PlotPolicyArgs, PlotRunArgs};
 use train::{TrainDqnArgs, TrainQArgs};
 
-/// Learn the classic-control tasks (CartPole-v1, Acrobot-v1, MountainCar-v0, the cart-pole
-/// swing-up), each exact to its reference, with tabular Q-learning and a Burn DQN.
+/// Learns the classic-control tasks with tabular Q-learning and a Deep Q-Network on Burn,
+/// checkpoints what it learned, and evaluates saved models.
+///
+/// The four tasks are bit for bit their references: cartpole (Gymnasium 1.4.0's CartPole-v1),
+/// acrobot (Acrobot-v1), mountain-car (MountainCar-v0) and cartpole-swingup
+/// (gymnasium-cartpole-swingup 0.1.8). Every config is built in (`cartpole config list`), so
+/// the tool works in any folder.
+///
+/// Start with `cartpole train-dqn` (CartPole, the default config, into runs/dqn), then
+/// `cartpole evaluate --model runs/dqn`.
 #[derive(Debug, Parser)]
-#[command(name = "cartpole", version, about, long_about = None)]
+#[command(name = "cartpole", version = VERSION)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -65,6 +73,12 @@ pub enum Command {
     #[command(subcommand)]
     Config(ConfigCommand),
 }
+
+/// `--version`: the crate's version with the Burn it runs on, its backends and its tasks.
+const VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (Burn 0.22.1 on the CPU: backends flex, the default, and ndarray; tasks cartpole, acrobot, mountain-car, cartpole-swingup)"
+);
 
 /// The `--env` help, shared by every command that trains.
 const ENV_HELP: &str = "The task: cartpole, acrobot, mountain-car or cartpole-swingup [default: the config's, and without --config cartpole]";

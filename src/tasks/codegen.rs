@@ -6,7 +6,7 @@
 /// straight to the next step's arithmetic: not packed with values that come later in the
 /// step (which made the next step wait for them), and not through the stack as
 /// `std::hint::black_box` sends it (a store and a load on the chain between steps). Figures:
-/// CartPole's `step_with_force` and the README ("`cartpole bench env`").
+/// docs/performance.md ("The environments").
 #[inline(always)]
 pub(crate) fn in_register(v: f64) -> f64 {
     #[cfg(target_arch = "x86_64")]
