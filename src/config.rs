@@ -14,26 +14,14 @@ use serde::de::DeserializeOwned;
 /// test keeps them identical to the files.
 pub const BUILTIN: &[(&str, &str)] = &[
     ("dqn", include_str!("../configs/dqn.toml")),
-    (
-        "dqn-64-64-huber",
-        include_str!("../configs/dqn-64-64-huber.toml"),
-    ),
     ("dqn-acrobot", include_str!("../configs/dqn-acrobot.toml")),
     (
         "dqn-cartpole-swingup",
         include_str!("../configs/dqn-cartpole-swingup.toml"),
     ),
     (
-        "dqn-cartpole-swingup-rounds1-3",
-        include_str!("../configs/dqn-cartpole-swingup-rounds1-3.toml"),
-    ),
-    (
         "dqn-mountain-car",
         include_str!("../configs/dqn-mountain-car.toml"),
-    ),
-    (
-        "dqn-mountain-car-64-64",
-        include_str!("../configs/dqn-mountain-car-64-64.toml"),
     ),
     ("dqn-report", include_str!("../configs/dqn-report.toml")),
     ("qlearning", include_str!("../configs/qlearning.toml")),
@@ -54,38 +42,6 @@ pub const BUILTIN: &[(&str, &str)] = &[
         include_str!("../configs/sweep-dqn-activation.toml"),
     ),
     (
-        "sweep-dqn-card",
-        include_str!("../configs/sweep-dqn-card.toml"),
-    ),
-    (
-        "sweep-dqn-card-round2",
-        include_str!("../configs/sweep-dqn-card-round2.toml"),
-    ),
-    (
-        "sweep-dqn-card-round3",
-        include_str!("../configs/sweep-dqn-card-round3.toml"),
-    ),
-    (
-        "sweep-dqn-cartpole-swingup",
-        include_str!("../configs/sweep-dqn-cartpole-swingup.toml"),
-    ),
-    (
-        "sweep-dqn-cartpole-swingup-round2",
-        include_str!("../configs/sweep-dqn-cartpole-swingup-round2.toml"),
-    ),
-    (
-        "sweep-dqn-cartpole-swingup-round3",
-        include_str!("../configs/sweep-dqn-cartpole-swingup-round3.toml"),
-    ),
-    (
-        "sweep-dqn-cartpole-swingup-round4",
-        include_str!("../configs/sweep-dqn-cartpole-swingup-round4.toml"),
-    ),
-    (
-        "sweep-dqn-cartpole-swingup-round5",
-        include_str!("../configs/sweep-dqn-cartpole-swingup-round5.toml"),
-    ),
-    (
         "sweep-dqn-epsilon",
         include_str!("../configs/sweep-dqn-epsilon.toml"),
     ),
@@ -96,18 +52,6 @@ pub const BUILTIN: &[(&str, &str)] = &[
     (
         "sweep-dqn-memory",
         include_str!("../configs/sweep-dqn-memory.toml"),
-    ),
-    (
-        "sweep-dqn-mountain-car",
-        include_str!("../configs/sweep-dqn-mountain-car.toml"),
-    ),
-    (
-        "sweep-dqn-mountain-car-round6",
-        include_str!("../configs/sweep-dqn-mountain-car-round6.toml"),
-    ),
-    (
-        "sweep-dqn-tuning",
-        include_str!("../configs/sweep-dqn-tuning.toml"),
     ),
     (
         "sweep-q-buckets",
@@ -176,7 +120,7 @@ pub enum ConfigError {
         source: std::io::Error,
     },
     #[error(
-        "cannot read config '{path}': there is no such file, and it names none of the built-in configs ({builtin}); `cartpole config list` shows them"
+        "cannot read config '{path}': there is no such file, and it names none of the built-in configs ({builtin}); `cartpole config list` shows them (the searches that chose them are files in the source tree, under experiments/tuning/)"
     )]
     Missing { path: PathBuf, builtin: String },
     #[error("config '{path}' is not valid: {message}")]
