@@ -330,7 +330,10 @@ fn the_shipped_sweep_configs_load() {
             loaded += 1;
         }
     }
-    assert!(loaded >= 11, "only {loaded} sweep files found");
+    assert_eq!(
+        loaded, 8,
+        "the report's eight experiments are the built-in sweeps"
+    );
 }
 
 #[test]

@@ -557,7 +557,11 @@ fn mountain_cars_configs_are_the_tuning_rounds_choices() {
     };
     // Round 6 chose its first variant, the RL Zoo's settings, over the 64-64 config.
     assert_eq!(load("dqn-mountain-car.toml"), variant(0));
-    assert_eq!(load("dqn-mountain-car-64-64.toml"), variant(2));
+    let tuned: DqnConfig = cartpole_rl::config::load_toml(
+        &root.join("experiments/tuning/dqn-mountain-car-64-64.toml"),
+    )
+    .unwrap();
+    assert_eq!(tuned, variant(2));
     assert_eq!(variant(0).network.hidden, [256, 256]);
 }
 
