@@ -5,10 +5,11 @@ user gets it) and stepped with uniformly random actions, drawn beforehand so tha
 and `reset` are timed. Run with the versions the fixtures use:
 
     pip install gymnasium==1.4.0 gymnasium-cartpole-swingup==0.1.8 numpy==2.4.6
-    python3 scripts/reference_step_rates.py [--steps 200000]
+    python3 scripts/reference_step_rates.py [--steps 200000] [--json]
 """
 
 import argparse
+import json
 import time
 
 import gymnasium as gym
@@ -42,7 +43,11 @@ def rate(gym_id, actions, steps):
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--steps", type=int, default=200_000)
+    parser.add_argument("--json", action="store_true", help="print {task: steps/s} as JSON")
     args = parser.parse_args()
+    if args.json:
+        print(json.dumps({name: rate(gym_id, a, args.steps) for name, (gym_id, a) in TASKS.items()}))
+        return
     print("| task | reference | steps/s |")
     print("|---|---|---:|")
     for name, (gym_id, actions) in TASKS.items():

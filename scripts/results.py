@@ -1,0 +1,466 @@
+#!/usr/bin/env python3
+"""Regenerates docs/results.md: reruns every headline figure on the machine at hand and rewrites
+the page, with the date, CPU, core count and versions at its top and, beside every figure, the
+command that printed it.
+
+    cargo build --release
+    python3 scripts/results.py                     # the Rust figures (about 25 minutes on 2 cores)
+    python3 scripts/results.py --python target/ci-python/bin/python
+        # also the reference environments' step rates and the Python package beside Gymnasium,
+        # with an interpreter that has gymnasium, gymnasium-cartpole-swingup and cartpole_rl
+    python3 scripts/results.py --python PY --sb3   # also Stable-Baselines3's DQN on the same
+        # seeds (scripts/sb3_dqn.py; hours on a CPU)
+
+It runs the release binary (target/release/cartpole, or $CARTPOLE) in a temporary folder, so
+nothing it trains is left behind, and writes docs/results.md only when every part succeeded
+(to a temporary file, then renamed). Sections whose Python packages are missing say so on the
+page instead of giving a figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# Seeds the shipped configs were judged on, apart from those they were chosen on (configs/*.toml
+# say which; the default DQN was chosen on 0..100, the other tasks' on 100..110).
+TASK_SEEDS = {
+    "cartpole": "1000..1100",
+    "acrobot": "0..10",
+    "mountain-car": "0..10",
+    "cartpole-swingup": "0..10",
+}
+POPULATION_SEEDS = "1000..1100"
+
+
+def run(cmd: list[str], cwd: Path, timeout: float = 7200) -> tuple[str, float]:
+    """Runs a command, returning its stdout and wall seconds; stops the script if it fails."""
+    print("$ " + " ".join(cmd), file=sys.stderr, flush=True)
+    start = time.perf_counter()
+    p = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+    wall = time.perf_counter() - start
+    if p.returncode != 0:
+        sys.exit(f"failed ({p.returncode}): {' '.join(cmd)}\n{p.stderr}")
+    return p.stdout, wall
+
+
+def shown(cmd: list[str]) -> str:
+    """The command as a user types it: `cartpole ...` or `python scripts/...`, no temp paths."""
+    words = []
+    for w in cmd:
+        if w == str(CARTPOLE):
+            w = "cartpole"
+        elif w.startswith(str(ROOT) + "/"):
+            w = w[len(str(ROOT)) + 1 :]
+        elif w == PYTHON:
+            w = "python"
+        words.append(w)
+    return "`" + " ".join(words) + "`"
+
+
+def iqr(q, digits=0) -> str:
+    if not q:
+        return "-"
+    return f"{q['median']:,.{digits}f} [{q['q1']:,.{digits}f}-{q['q3']:,.{digits}f}]"
+
+
+def interval(i, digits=0) -> str:
+    if not i:
+        return "-"
+    return f"{i['estimate']:,.{digits}f} [{i['low']:,.{digits}f}, {i['high']:,.{digits}f}]"
+
+
+def rate(x: float) -> str:
+    return f"{x / 1e6:.1f} M" if x >= 1e6 else f"{x / 1e3:.0f} k"
+
+
+def has_modules(python: str, modules: list[str]) -> bool:
+    code = "import " + ", ".join(modules)
+    return subprocess.run([python, "-c", code], capture_output=True).returncode == 0
+
+
+def module_version(python: str, module: str) -> str:
+    p = subprocess.run(
+        [python, "-c", f"import importlib.metadata as m; print(m.version('{module}'))"],
+        capture_output=True,
+        text=True,
+    )
+    return p.stdout.strip() if p.returncode == 0 else "not installed"
+
+
+def machine() -> list[str]:
+    cpu = "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        cpu = platform.processor() or cpu
+    memory = ""
+    try:
+        kb = int(Path("/proc/meminfo").read_text().split()[1])
+        memory = f", {kb / 2**20:.0f} GiB of memory"
+    except (OSError, ValueError, IndexError):
+        pass
+    version, _ = run([str(CARTPOLE), "--version"], ROOT)
+    rustc = subprocess.run(["rustc", "--version"], capture_output=True, text=True).stdout.strip()
+    now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    return [
+        f"- Measured {now} on {cpu}, {os.cpu_count()} cores{memory}, {platform.system()} "
+        f"{platform.release()}.",
+        f"- `{version.strip()}`, built by {rustc or 'an unknown rustc'}.",
+    ]
+
+
+def main_job(tmp: Path) -> list[str]:
+    cmd = [str(CARTPOLE), "train-dqn", "--json"]
+    out, wall = run(cmd, tmp)
+    r = json.loads(out)
+    s = r.get("solved_at")
+    c = r["counters"]
+    lines = ["## The main job", ""]
+    HEADLINE.append([
+        "the main job: CartPole, default config, seed 0",
+        f"solved after {s['env_steps']:,} environment steps, {wall:.1f} s" if s else "not solved",
+        shown(cmd),
+    ])
+    if s:
+        lines.append(
+            f"{shown(cmd)} (CartPole, the default config, seed 0) solved with an evaluation mean "
+            f"of {s['mean']:.1f} after "
+            f"{s['env_steps']:,} environment steps and {s['gradient_steps']:,} gradient steps, "
+            f"{s['wall_seconds']:.2f} s into the run ({wall:.2f} s for the whole process)."
+        )
+    else:
+        lines.append(
+            f"{shown(cmd)} did not solve within {c['env_steps']:,} environment steps "
+            f"({wall:.2f} s)."
+        )
+    return lines + [""]
+
+
+def compare_headline(task: str, seeds: str, r: dict, cmd: list[str]) -> list[str]:
+    cells = []
+    for l in r["learners"]:
+        cells.append(
+            f"{l['solved']}/{l['runs']} solved, return IQM {interval(l['model_means_iqm'], 1)}"
+        )
+    return [f"{task}, seeds {seeds}: tabular Q-learning / DQN", " / ".join(cells), shown(cmd)]
+
+
+def learners(tmp: Path) -> list[str]:
+    lines = [
+        "## Both learners on every task",
+        "",
+        "Each task's shipped configs (`configs/qlearning*.toml`, `configs/dqn*.toml`) trained by "
+        "`compare` on seeds the DQN configs were not chosen on. A model is the Q-table at the end "
+        "of its run or the DQN's `best/`; its return is its mean over 100 greedy episodes on "
+        "seeds apart from training. Environment steps to solve count an unsolved run at all the "
+        "steps it took. Medians with the interquartile range in brackets; IQMs with their 95% "
+        "stratified bootstrap interval.",
+        "",
+        "| task | seeds | learner | solved | env steps to solve | env steps, IQM | model return | model return, IQM | train wall s | command |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    beats = []
+    for task, seeds in TASK_SEEDS.items():
+        figure = "learning-curves.svg" if task == "cartpole" else f"learning-curves-{task}.svg"
+        cmd = [str(CARTPOLE), "compare", "--env", task, "--seeds", seeds, "--out", f"compare-{task}",
+               "--plot", f"figures/{figure}", "--json"]
+        out, wall = run(cmd, tmp)
+        r = json.loads(out)
+        HEADLINE.append(compare_headline(task, seeds, r, cmd))
+        for l in r["learners"]:
+            lines.append(
+                f"| {task} | {seeds} | {l['learner']} | {l['solved']}/{l['runs']} | "
+                f"{iqr(l['env_steps_to_solve'])} | {interval(l['env_steps_iqm'])} | "
+                f"{iqr(l['model_means'], 1)} | {interval(l['model_means_iqm'], 1)} | "
+                f"{iqr(l['train_seconds'], 2)} | {shown(cmd)} ({wall:.0f} s) |"
+            )
+        if r.get("dqn_beats_q_learning"):
+            beats.append(f"{task} {interval(r['dqn_beats_q_learning'], 2)}")
+    lines += [
+        "",
+        "The probability that a DQN model's return beats a Q-learning model's, with its 95% "
+        "interval (the same commands): " + "; ".join(beats) + ".",
+        "",
+        "The swing-up defines no reward threshold, so its DQN runs use their whole budget and none "
+        "counts as solved, and its tabular runs count as solved only after 100 episodes in a row "
+        "of at least 500 (`configs/qlearning-cartpole-swingup.toml`): compare them by their return.",
+        "",
+    ]
+    return lines
+
+
+def populations(tmp: Path) -> list[str]:
+    together = [str(CARTPOLE), "train-dqn", "--seeds", POPULATION_SEEDS, "--out", "together", "--json"]
+    apart = together[:-3] + ["--population", "1", "--out", "apart", "--json"]
+    out_t, wall_t = run(together, tmp)
+    out_a, wall_a = run(apart, tmp)
+    t, a = json.loads(out_t), json.loads(out_a)
+    same = [(row["seed"], row["env_steps"]) for row in t["rows"]] == [
+        (row["seed"], row["env_steps"]) for row in a["rows"]
+    ]
+    lines = [
+        "## Populations",
+        "",
+        f"The default config over seeds {POPULATION_SEEDS}, trained as populations (one per "
+        "thread, every seed of a population in one stacked network) and one training per seed, "
+        "on every core either way.",
+        "",
+        "| how | solved | env steps to solve | wall s, all seeds | peak memory | command |",
+        "|---|---:|---:|---:|---:|---|",
+    ]
+    for name, r, wall, cmd in [("populations", t, wall_t, together), ("one per seed", a, wall_a, apart)]:
+        mem = r.get("peak_memory_bytes")
+        lines.append(
+            f"| {name} | {r['solved']}/{len(r['rows'])} | {iqr(r['env_steps'])} | {wall:.1f} | "
+            f"{(mem or 0) / 2**20:.0f} MB | {shown(cmd)} |"
+        )
+    HEADLINE.append([
+        f"DQN over seeds {POPULATION_SEEDS}: populations against one training per seed",
+        f"{t['solved']}/{len(t['rows'])} solved; {wall_t:.1f} s against {wall_a:.1f} s (x{wall_a / wall_t:.1f})",
+        shown(together),
+    ])
+    lines += [
+        "",
+        f"Populations take {wall_t / wall_a:.2f} times the wall seconds of one training per "
+        f"seed (x{wall_a / wall_t:.1f} faster); the seeds' results are "
+        + ("identical, seed by seed." if same else "**not** identical (a bug: report it).")
+        + " Wall seconds are the processes', start-up, evaluations and checkpoints included.",
+        "",
+    ]
+    return lines
+
+
+def environments(tmp: Path) -> list[str]:
+    cmd = [str(CARTPOLE), "bench", "env", "--json"]
+    out, _ = run(cmd, tmp)
+    r = json.loads(out)
+    refs = {}
+    ref_cmd = None
+    if PYTHON and has_modules(PYTHON, ["gymnasium", "gymnasium_cartpole_swingup"]):
+        ref_cmd = [PYTHON, str(ROOT / "scripts/reference_step_rates.py"), "--json"]
+        ref_out, _ = run(ref_cmd, tmp)
+        refs = json.loads(ref_out)
+    lines = [
+        "## The environments",
+        "",
+        f"Steps per second, random actions: one environment on one core, and a batch of lanes "
+        f"on every core ({shown(cmd)})"
+        + (f"; the reference implementation through `gymnasium.make` ({shown(ref_cmd)})." if ref_cmd else
+           "; the references were not measured (no Python with gymnasium and "
+           "gymnasium-cartpole-swingup was given: `--python PY`)."),
+        "",
+        "| task | single | batched | reference, single | single / reference |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for t in r["rows"]:
+        ref = refs.get(t["env"])
+        single = t["single"]["steps_per_sec"]
+        if t["env"] == "cartpole":
+            HEADLINE.append([
+                "CartPole steps per second: one env on one core; batched on every core",
+                f"{rate(single)}; {rate(t['batched']['steps_per_sec'])}"
+                + (f" (Gymnasium's single env: {rate(ref)})" if ref else ""),
+                shown(cmd),
+            ])
+        lines.append(
+            f"| {t['env']} | {rate(single)} | {rate(t['batched']['steps_per_sec'])} | "
+            + (f"{rate(ref)} | {single / ref:.0f}x |" if ref else "- | - |")
+        )
+    return lines + [""]
+
+
+def phases(tmp: Path) -> list[str]:
+    cmd = [str(CARTPOLE), "bench", "phases"] + (["--sizes", "1,2"] if QUICK else [])
+    out, _ = run(cmd, tmp)
+    return [
+        "## Where DQN training's time goes",
+        "",
+        f"One population of each size with the default config on one thread ({shown(cmd)}):",
+        "",
+        out.strip(),
+        "",
+    ]
+
+
+def figures(tmp: Path) -> list[str]:
+    """Draws the figures the book shows that no other part drew."""
+    made = []
+    commands = [
+        ["plot-policy", "--model", "models/q-table.json", "--out", "figures/policy-q-table.svg"],
+        ["plot-policy", "--model", "models/dqn-cartpole-v1", "--out", "figures/policy-dqn.svg"],
+        ["evaluate", "--model", "models/dqn-cartpole-v1", "--episodes", "1", "--animate",
+         "figures/episode.gif", "--push-probability", "0.05", "--push-force", "20", "--frame-every", "3"],
+        ["evaluate", "--model", "models/dqn-cartpole-swingup-v0", "--episodes", "1", "--animate",
+         "figures/swingup.gif", "--frame-every", "4"],
+        ["plot-run", "together", "--out", "figures/run-seeds.png",
+         "--title", f"cartpole: configs/dqn.toml, seeds {POPULATION_SEEDS}"],
+    ]
+    for vary, levels in [("push-force", "0,10,20,30,40"), ("obs-noise-scale", "0,0.05,0.1,0.2,0.4"),
+                         ("length", "0.25,0.5,0.75,1,2")]:
+        commands.append(["robustness", "--model", "models/q-table.json", "--model", "models/dqn-cartpole-v1",
+                         "--label", "tabular", "--label", "dqn", "--vary", vary, "--levels", levels,
+                         "--plot", f"figures/robustness-{vary.replace('-scale', '')}.svg"])
+    for c in commands:
+        cmd = [str(CARTPOLE)] + c
+        run(cmd, tmp)
+        made.append(f"- {shown(cmd)}")
+    return [
+        "## Figures",
+        "",
+        "The book's figures, drawn by the commands above (learning curves, `run-seeds.png`) and these:",
+        "",
+    ] + made + [""]
+
+
+def python_package(tmp: Path) -> list[str]:
+    lines = ["## The Python package", ""]
+    if not (PYTHON and has_modules(PYTHON, ["gymnasium", "cartpole_rl"])):
+        return lines + [
+            "Not measured: give `--python PY` with an interpreter that has the package "
+            "(`pip install ./python[test]`).",
+            "",
+        ]
+    cmd = [PYTHON, str(ROOT / "scripts/python_bench.py"), "--json"]
+    out, _ = run(cmd, tmp)
+    r = json.loads(out)
+    single, vector = r["single_step_us"], r["vector_steps_per_s"]
+    lines += [
+        f"CartPole-v1 with random actions, Gymnasium {r['gymnasium']} in the same interpreter, "
+        f"the median of three alternating measurements of 2 s each ({shown(cmd)}):",
+        "",
+        "| measured | Gymnasium | cartpole_rl | cartpole_rl, copy=False | cartpole_rl / Gymnasium |",
+        "|---|---:|---:|---:|---:|",
+        f"| one env's `step` through `gymnasium.make` | {single['gymnasium']:.2f} us | "
+        f"{single['ours']:.2f} us | - | {single['gymnasium'] / single['ours']:.1f}x faster |",
+    ]
+    for n in (256, 4096):
+        g, o, nc = vector[f"gymnasium x {n}"], vector[f"ours x {n}"], vector[f"ours, copy=False x {n}"]
+        lines.append(
+            f"| vector env, {n:,} lanes, steps/s | {rate(g)} | {rate(o)} | {rate(nc)} | {o / g:.1f}x |"
+        )
+    return lines + [""]
+
+
+def sb3(tmp: Path) -> list[str]:
+    lines = ["## Stable-Baselines3 on the same seeds", ""]
+    if not (PYTHON and has_modules(PYTHON, ["stable_baselines3", "gymnasium_cartpole_swingup"])):
+        return lines + [
+            "Not measured in this run (`--python PY --sb3` with stable-baselines3 and "
+            "gymnasium-cartpole-swingup installed measures it; hours on a CPU).",
+            "",
+        ]
+    lines += [
+        f"Stable-Baselines3 {module_version(PYTHON, 'stable-baselines3')} (torch "
+        f"{module_version(PYTHON, 'torch')}, CPU) with the RL Zoo's tuned DQN settings, evaluated "
+        "as ours are; compare with the DQN rows above.",
+        "",
+        "| task | seeds | solved | env steps to solve (solved seeds) | best evaluation | wall s per seed | command |",
+        "|---|---|---:|---:|---:|---:|---|",
+    ]
+    for task in ["acrobot", "mountain-car", "cartpole-swingup"]:
+        seeds = TASK_SEEDS[task]
+        cmd = [PYTHON, str(ROOT / "scripts/sb3_dqn.py"), "--env", task, "--seeds", seeds, "--json"]
+        out, _ = run(cmd, tmp, timeout=6 * 3600)
+        r = json.loads(out)
+        rows = r["rows"]
+        solved = [x for x in rows if x.get("solved")]
+        best = statistics.median(x["best_mean"] for x in rows)
+        steps = statistics.median(x["env_steps"] for x in solved) if solved else None
+        wall = statistics.median(x["wall_seconds"] for x in rows)
+        lines.append(
+            f"| {task} | {seeds} | {len(solved)}/{len(rows)} | "
+            f"{'-' if steps is None else f'{steps:,.0f}'} | {best:.1f} | {wall:.0f} | {shown(cmd)} |"
+        )
+    return lines + [""]
+
+
+def main() -> None:
+    global CARTPOLE, PYTHON, QUICK, TASK_SEEDS, POPULATION_SEEDS
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--python", help="an interpreter with gymnasium (and cartpole_rl, stable-baselines3)")
+    p.add_argument("--sb3", action="store_true", help="also train Stable-Baselines3's DQN (hours)")
+    p.add_argument("--out", default=str(ROOT / "docs/results.md"))
+    p.add_argument("--quick", action="store_true",
+                   help="a smoke test of the script in a minute or two: few seeds, two tasks; its page is not for publishing")
+    a = p.parse_args()
+    QUICK = a.quick
+    if QUICK:
+        TASK_SEEDS = {"cartpole": "1000..1003", "acrobot": "0..2"}
+        POPULATION_SEEDS = "1000..1004"
+    CARTPOLE = Path(os.environ.get("CARTPOLE", ROOT / "target/release/cartpole")).resolve()
+    if not CARTPOLE.is_file():
+        sys.exit(f"no binary at {CARTPOLE}: run `cargo build --release` or set CARTPOLE")
+    PYTHON = a.python and str(Path(a.python).absolute())
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="cartpole-results-") as d:
+        tmp = Path(d)
+        facts = machine()
+        machine_line = facts[0].removeprefix("- Measured ").split(" on ", 1)[1]
+        machine_line = "On " + machine_line.rstrip(".") + ":"
+        body = facts + [""]
+        (tmp / "figures").mkdir()
+        for part in [main_job, learners, populations, phases, environments, python_package, figures]:
+            body += part(tmp)
+        if a.sb3:
+            body += sb3(tmp)
+        took = time.perf_counter() - started
+        for f in (tmp / "figures").iterdir():
+            shutil.copyfile(f, ROOT / "docs/figures" / f.name)
+    page = [
+        "# Results",
+        "",
+    ] + (["**A quick smoke run of the script (`--quick`): few seeds; not for publishing.**", ""] if QUICK else []) + [
+        "Every figure on this page was printed by the command beside it, on the machine below, "
+        "in one run of `python3 scripts/results.py` "
+        f"({took / 60:.0f} minutes; it rewrites this page). Wall times are this machine's: "
+        "measure again before comparing with another.",
+        "",
+    ] + body
+    out = Path(a.out)
+    tmp_out = out.with_suffix(".md.tmp")
+    tmp_out.write_text("\n".join(page).rstrip("\n") + "\n")
+    os.replace(tmp_out, out)
+    write_headline(machine_line)
+    print(f"wrote {out}, README.md's headline table and docs/figures/ in {took:.0f} s", file=sys.stderr)
+
+
+def write_headline(machine_line: str) -> None:
+    """Rewrites the README's table of headline results, between its two markers."""
+    readme = ROOT / "README.md"
+    text = readme.read_text()
+    start, end = "<!-- results:start -->", "<!-- results:end -->"
+    if start not in text or end not in text:
+        sys.exit(f"README.md has no {start} ... {end} section to rewrite")
+    rows = ["| result | figure | command |", "|---|---|---|"]
+    rows += [f"| {a} | {b} | {c} |" for a, b, c in HEADLINE]
+    table = "\n".join([start, "", machine_line, "", *rows, "", end])
+    before, rest = text.split(start, 1)
+    after = rest.split(end, 1)[1]
+    tmp = readme.with_suffix(".md.tmp")
+    tmp.write_text(before + table + after)
+    os.replace(tmp, readme)
+
+
+CARTPOLE: Path
+PYTHON: str | None
+HEADLINE: list[list[str]] = []
+QUICK = False
+
+if __name__ == "__main__":
+    main()
