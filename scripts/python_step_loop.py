@@ -6,7 +6,7 @@
 Steps the Rust core (`cartpole_rl._core.VecEnv`) directly, with preallocated arrays and
 random actions drawn beforehand, so that a profiler sees the step and little else:
 `valgrind --tool=callgrind python scripts/python_step_loop.py` counts instructions per lane
-step (README, "Python"). With `--seconds`, it steps for that long instead of `--steps` times and
+step (docs/performance.md, "The Python vector env"). With `--seconds`, it steps for that long instead of `--steps` times and
 prints environment steps per second and how many parts the lanes were split into.
 """
 
