@@ -8,7 +8,7 @@ Importing the package registers a Gymnasium id for every task::
 
     env = gym.make("cartpole_rl/CartPole-v1")
     envs = gym.make_vec("cartpole_rl/CartPole-v1", num_envs=4096)
-    policy = cartpole_rl.load_policy("models/dqn-cartpole-v1")
+    policy = cartpole_rl.load_policy("dqn-cartpole-v1")     # a shipped model, by name or path
 
 The ids are those of `cartpole_rl.TASKS`: ``cartpole_rl/CartPole-v1``,
 ``cartpole_rl/Acrobot-v1``, ``cartpole_rl/MountainCar-v0``, ``cartpole_rl/CartPoleSwingUp-v0``
@@ -31,10 +31,17 @@ __all__ = [
     "CartPoleRLVectorEnv",
     "Policy",
     "load_policy",
+    "models",
     "tasks",
 ]
 
 __version__ = "0.1.0"
+
+
+def models() -> list[str]:
+    """The names of the shipped models built into the package, each loadable by `load_policy`
+    in any folder (a file or folder of that name on disk wins)."""
+    return list(_core.models())
 
 
 def tasks() -> list[dict]:

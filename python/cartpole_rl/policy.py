@@ -49,7 +49,8 @@ class Policy:
 
 
 def load_policy(path: str | os.PathLike) -> Policy:
-    """Loads a Q-table file or a DQN checkpoint (its folder or metadata file) as a policy.
+    """Loads a Q-table file or a DQN checkpoint (its folder or metadata file) as a policy; a
+    shipped model's name (`models()`, or ``models/NAME``) loads the copy built into the package.
 
     Raises ``FileNotFoundError`` if nothing is at ``path`` and ``ValueError`` with the reason if
     what is there is not a sound model.

@@ -618,8 +618,14 @@ impl Policy {
     }
 }
 
-/// Loads a Q-table file or a DQN checkpoint (its folder or metadata file); `models/NAME` with
-/// nothing on disk there is the shipped model built into the package.
+/// The names of the shipped models built into the package, each loadable by `load_policy`.
+#[pyfunction]
+fn models() -> Vec<&'static str> {
+    cartpole_rl::store::shipped::names()
+}
+
+/// Loads a Q-table file or a DQN checkpoint (its folder or metadata file); a shipped model's
+/// name (or `models/NAME`) with nothing on disk there is the copy built into the package.
 #[pyfunction]
 fn load_policy(path: PathBuf) -> PyResult<Policy> {
     use cartpole_rl::store::shipped;
@@ -643,5 +649,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Policy>()?;
     m.add_function(wrap_pyfunction!(task_list, m)?)?;
     m.add_function(wrap_pyfunction!(load_policy, m)?)?;
+    m.add_function(wrap_pyfunction!(models, m)?)?;
     Ok(())
 }

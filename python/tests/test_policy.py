@@ -92,6 +92,19 @@ def test_the_shipped_models_load_in_any_folder(model, tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_the_shipped_models_are_listed_and_load_by_name(tmp_path, monkeypatch):
+    assert cartpole_rl.models() == sorted(p.name for p in (REPO / "models").iterdir() if p.name != "README.md")
+    monkeypatch.chdir(tmp_path)
+    for name in cartpole_rl.models():
+        by_name = cartpole_rl.load_policy(name)
+        by_path = cartpole_rl.load_policy(REPO / "models" / name)
+        assert by_name.task == by_path.task
+        obs = np.zeros(by_name.obs_dim, dtype=np.float32)
+        assert by_name(obs) == by_path(obs)
+    with pytest.raises(FileNotFoundError):
+        cartpole_rl.load_policy("dqn-cartpole")
+
+
 def test_damaged_or_missing_models_raise_with_the_reason(tmp_path):
     with pytest.raises(FileNotFoundError, match="no model at"):
         cartpole_rl.load_policy(tmp_path / "nothing.json")

@@ -1,8 +1,8 @@
 //! The shipped models (`models/`), compiled into the binary as the configs are, so that
 //! `--model models/dqn-cartpole-v1` works in any folder: a model path that names no file or
-//! folder on disk but names a shipped model (`models/NAME` or `./models/NAME`) reads the
-//! built-in copy. A file on disk always wins, so a checkout's own `models/` is the one read
-//! there.
+//! folder on disk but names a shipped model (`models/NAME`, `./models/NAME`, or the bare `NAME`
+//! as [`names`] lists it) reads the built-in copy. A file on disk always wins, so a checkout's
+//! own `models/` is the one read there.
 
 use std::borrow::Cow;
 use std::path::{Component, Path};
@@ -48,8 +48,18 @@ pub const FILES: &[(&str, &[u8])] = &[
     ),
 ];
 
+/// The shipped models' names: the folders and files directly under `models/`, in order.
+pub fn names() -> Vec<&'static str> {
+    let mut names: Vec<&'static str> = FILES
+        .iter()
+        .filter_map(|(p, _)| p.strip_prefix("models/")?.split('/').next())
+        .collect();
+    names.dedup();
+    names
+}
+
 /// The path as `models/...` with `/` between its parts, if it is a relative path under a
-/// `models` folder at the top (`./` in front allowed).
+/// `models` folder at the top (`./` in front allowed) or under a shipped model's bare name.
 fn key(path: &Path) -> Option<String> {
     let mut parts = Vec::new();
     for c in path.components() {
@@ -59,7 +69,11 @@ fn key(path: &Path) -> Option<String> {
             _ => return None,
         }
     }
-    (parts.first() == Some(&"models")).then(|| parts.join("/"))
+    match parts.first() {
+        Some(&"models") => Some(parts.join("/")),
+        Some(first) if names().contains(first) => Some(format!("models/{}", parts.join("/"))),
+        _ => None,
+    }
 }
 
 /// The built-in file `path` names, if there is no such file on disk.
@@ -145,6 +159,35 @@ mod tests {
         assert!(key(Path::new("/models/q-table.json")).is_none());
         assert!(key(Path::new("x/models/q-table.json")).is_none());
         assert!(key(Path::new("models/../models/q-table.json")).is_none());
-        assert!(is_dir(Path::new("models/dqn-cartpole-v1")) || Path::new("models").is_dir());
+        assert!(!is_dir(Path::new("models/no-such-model")));
+        assert!(!is_file(Path::new("models/no-such-model/checkpoint.json")));
+    }
+
+    #[test]
+    fn a_shipped_model_is_named_by_its_bare_name_too() {
+        assert_eq!(
+            names(),
+            [
+                "dqn-acrobot-v1",
+                "dqn-cartpole-swingup-v0",
+                "dqn-cartpole-v1",
+                "dqn-mountain-car-v0",
+                "q-table.json"
+            ]
+        );
+        assert_eq!(
+            key(Path::new("dqn-cartpole-v1")).unwrap(),
+            "models/dqn-cartpole-v1"
+        );
+        assert_eq!(
+            key(Path::new("dqn-cartpole-v1/checkpoint.json")).unwrap(),
+            "models/dqn-cartpole-v1/checkpoint.json"
+        );
+        assert_eq!(
+            key(Path::new("./q-table.json")).unwrap(),
+            "models/q-table.json"
+        );
+        assert!(key(Path::new("dqn-cartpole")).is_none());
+        assert!(key(Path::new("runs/dqn-cartpole-v1")).is_none());
     }
 }
