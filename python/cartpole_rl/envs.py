@@ -209,7 +209,6 @@ class CartPoleRLEnv(gym.Env):
         self.observation_space = _observation_space(task, self.parameters)
         self.action_space = _action_space(self.spec_info, _ACTIONS[task])
         self._continuous = continuous
-        self._step = self._core.step_continuous if continuous else self._core.step
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         seed = _check_seed(seed)
@@ -239,7 +238,10 @@ class CartPoleRLEnv(gym.Env):
                     f"the action is an int in 0..{self.action_space.n - 1}, not {type(action).__name__} {action!r}"
                 )
         try:
-            obs, reward, terminated, truncated = self._step(action)
+            # Looked up on each step, not kept as a bound method: copy.deepcopy copies no bound
+            # method of an extension type, so a copy would step the original's core.
+            step = self._core.step_continuous if self._continuous else self._core.step
+            obs, reward, terminated, truncated = step(action)
         except RuntimeError as e:
             raise gym.error.ResetNeeded(str(e)) from None
         return obs, reward, terminated, truncated, {}

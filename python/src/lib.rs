@@ -21,7 +21,7 @@ use numpy::{
 };
 use pyo3::exceptions::{PyFileNotFoundError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyBytes, PyDict};
 
 /// A task by name with parameters changed from a dict (`None` removes a step limit).
 fn task_from(name: &str, params: Option<&Bound<'_, PyDict>>) -> PyResult<Task> {
@@ -261,6 +261,34 @@ impl Env {
         task_json(&self.task)
     }
 
+    /// Pickling and copying: `__new__` gets the task's name, then `__setstate__` the whole
+    /// state (parameters, physical state, step count, episode status, the generator's exact
+    /// state), so a copy goes on bit for bit as the original would.
+    fn __getnewargs__(&self) -> (&'static str,) {
+        (self.task.name(),)
+    }
+
+    fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let bytes = serde_json::to_vec(&(&self.env, self.started, self.seeded))
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        Ok(PyBytes::new(py, &bytes))
+    }
+
+    fn __setstate__(&mut self, state: &[u8]) -> PyResult<()> {
+        let (env, started, seeded): (tasks::Env, bool, bool) = serde_json::from_slice(state)
+            .map_err(|e| PyValueError::new_err(format!("not a pickled environment: {e}")))?;
+        let task = env.task();
+        task.validate()
+            .map_err(|e| PyValueError::new_err(format!("not a pickled environment: {e}")))?;
+        *self = Env {
+            env,
+            task,
+            started,
+            seeded,
+        };
+        Ok(())
+    }
+
     /// The generator as NumPy's `PCG64` state names it: `(state, inc)`.
     fn rng_state(&self) -> (u128, u128) {
         rng::pcg_state(self.env.rng())
@@ -384,6 +412,55 @@ impl VecEnv {
             autoreset: vec![false; num_envs],
             actions: vec![0; num_envs],
         })
+    }
+
+    /// Pickling and copying: `__new__` gets the task's name and the lane count, then
+    /// `__setstate__` every lane's whole state and the pending autoresets.
+    fn __getnewargs__(&self) -> (&'static str, usize) {
+        (self.task.name(), self.lanes)
+    }
+
+    fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let state = (
+            &self.task,
+            &self.parts,
+            self.part_len,
+            self.started,
+            &self.autoreset,
+        );
+        let bytes =
+            serde_json::to_vec(&state).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        Ok(PyBytes::new(py, &bytes))
+    }
+
+    fn __setstate__(&mut self, state: &[u8]) -> PyResult<()> {
+        type State = (Task, Vec<tasks::VecEnv>, usize, bool, Vec<bool>);
+        let bad = |why: String| PyValueError::new_err(format!("not a pickled vector env: {why}"));
+        let (task, parts, part_len, started, autoreset): State =
+            serde_json::from_slice(state).map_err(|e| bad(e.to_string()))?;
+        task.validate().map_err(|e| bad(e.to_string()))?;
+        let lanes: usize = parts.iter().map(tasks::VecEnv::len).sum();
+        let sound = lanes > 0
+            && autoreset.len() == lanes
+            && part_len > 0
+            && parts.iter().enumerate().all(|(i, p)| {
+                p.lanes_agree()
+                    && p.task() == task
+                    && (p.len() == part_len || (i + 1 == parts.len() && p.len() < part_len))
+            });
+        if !sound {
+            return Err(bad("its lanes do not fit together".to_string()));
+        }
+        *self = VecEnv {
+            parts,
+            part_len,
+            lanes,
+            task,
+            started,
+            autoreset,
+            actions: vec![0; lanes],
+        };
+        Ok(())
     }
 
     /// Resets lanes: lane `i` from a generator seeded with `seeds[i]`, or from its own

@@ -5,6 +5,8 @@
 //! bit-identical. The batch exists for evaluation and throughput, where it removes per-step call
 //! overhead and lays the observations out as the rows of one `[n, obs]` matrix.
 
+use serde::{Deserialize, Serialize};
+
 use super::{Dynamics, Status};
 use crate::rng::{self, Rng};
 
@@ -112,7 +114,8 @@ pub fn step_lanes_one_by_one<D: Dynamics>(
 }
 
 /// A batch of independent environments sharing one parameter set.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(bound = "")]
 pub struct Batch<D: Dynamics> {
     params: D,
     states: Vec<D::State>,
@@ -154,6 +157,21 @@ impl<D: Dynamics> Batch<D> {
     /// The parameters shared by every lane.
     pub fn params(&self) -> &D {
         &self.params
+    }
+
+    /// Whether every lane has each of its parts (a batch read back from a file or a pickle
+    /// might not).
+    pub fn lanes_agree(&self) -> bool {
+        let n = self.states.len();
+        [
+            self.steps.len(),
+            self.status.len(),
+            self.returns.len(),
+            self.rewards.len(),
+            self.rngs.len(),
+        ]
+        .iter()
+        .all(|&l| l == n)
     }
 
     /// Steps every running lane with its action and push (none: 0). Lanes whose episode has

@@ -717,11 +717,14 @@ impl Env {
 }
 
 /// Many environments of one task, stepped together.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum VecEnv {
+    #[serde(rename = "cartpole")]
     CartPole(Batch<cartpole::Params>),
     Acrobot(Batch<acrobot::Params>),
     MountainCar(Batch<mountain_car::Params>),
+    #[serde(rename = "cartpole-swingup")]
     CartPoleSwingUp(Batch<swingup::Params>),
 }
 
@@ -739,6 +742,21 @@ impl VecEnv {
     /// Number of lanes.
     pub fn len(&self) -> usize {
         each_variant!(VecEnv, self, b => b.len())
+    }
+
+    /// Whether every lane has each of its parts (see [`Batch::lanes_agree`]).
+    pub fn lanes_agree(&self) -> bool {
+        each_variant!(VecEnv, self, b => b.lanes_agree())
+    }
+
+    /// The task and parameters every lane runs.
+    pub fn task(&self) -> Task {
+        match self {
+            VecEnv::CartPole(b) => Task::CartPole(*b.params()),
+            VecEnv::Acrobot(b) => Task::Acrobot(*b.params()),
+            VecEnv::MountainCar(b) => Task::MountainCar(*b.params()),
+            VecEnv::CartPoleSwingUp(b) => Task::CartPoleSwingUp(*b.params()),
+        }
     }
 
     /// Whether there are no lanes.

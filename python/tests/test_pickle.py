@@ -1,0 +1,111 @@
+"""Environments pickle and copy: a copy, or an environment unpickled in another process, goes
+on bit for bit as the original would, and is independent of it."""
+
+from __future__ import annotations
+
+import copy
+import multiprocessing
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import cartpole_rl
+
+IDS = sorted(cartpole_rl.TASKS)
+DISCRETE = [i for i in IDS if not cartpole_rl.TASKS[i].continuous]
+
+
+def actions_for(env, n, seed=0):
+    space = env.action_space
+    space.seed(seed)
+    return [space.sample() for _ in range(n)]
+
+
+def rollout(env, actions):
+    """Steps `env` with `actions`, resetting after an episode ends, and returns every result."""
+    out = []
+    for a in actions:
+        obs, reward, terminated, truncated, _ = env.step(a)
+        out.append((np.asarray(obs).tobytes(), float(reward), bool(terminated), bool(truncated)))
+        if terminated or truncated:
+            obs, _ = env.reset()
+            out.append(np.asarray(obs).tobytes())
+    return out
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_a_pickled_env_resets_and_steps_as_a_fresh_one(env_id):
+    # Gymnasium's own test_pickle_env, applied to our ids.
+    env = gym.make(env_id)
+    pickled = pickle.loads(pickle.dumps(env))
+    a, _ = env.reset(seed=123)
+    b, _ = pickled.reset(seed=123)
+    assert a.tobytes() == b.tobytes()
+    action = env.action_space.sample()
+    assert rollout(env, [action]) == rollout(pickled, [action])
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_a_copy_mid_episode_goes_on_as_the_original_and_apart_from_it(env_id, how):
+    env = gym.make(env_id)
+    env.reset(seed=7)
+    rollout(env, actions_for(env, 37, seed=1))
+    twin = pickle.loads(pickle.dumps(env)) if how == "pickle" else copy.deepcopy(env)
+    assert np.array_equal(twin.unwrapped.state, env.unwrapped.state)
+    assert twin.unwrapped.np_random.bit_generator.state == env.unwrapped.np_random.bit_generator.state
+    later = actions_for(env, 600, seed=2)
+    ours = rollout(env, later)
+    # The original has moved on; the copy starts from where the original was.
+    assert rollout(twin, later) == ours
+    assert env.unwrapped.render_mode == twin.unwrapped.render_mode
+
+
+@pytest.mark.parametrize("env_id", DISCRETE)
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_a_vector_env_copy_goes_on_as_the_original(env_id, how):
+    envs = gym.make_vec(env_id, num_envs=5)
+    envs.reset(seed=3)
+    rng = np.random.default_rng(0)
+    n = envs.single_action_space.n
+    for _ in range(40):
+        envs.step(rng.integers(n, size=5))
+    twin = pickle.loads(pickle.dumps(envs)) if how == "pickle" else copy.deepcopy(envs)
+    later = [rng.integers(n, size=5) for _ in range(300)]
+    results = []
+    for e in (envs, twin):
+        steps = []
+        for a in later:
+            obs, rewards, terminated, truncated, _ = e.step(a)
+            steps.append((obs.tobytes(), rewards.tobytes(), terminated.tobytes(), truncated.tobytes()))
+        results.append(steps)
+    assert results[0] == results[1]
+
+
+def _continue(env, actions):
+    return rollout(env, actions)
+
+
+@pytest.mark.parametrize("env_id", ["cartpole_rl/CartPole-v1", "cartpole_rl/Acrobot-v1"])
+def test_an_env_sent_to_a_spawned_process_continues_there_as_here(env_id):
+    env = gym.make(env_id)
+    env.reset(seed=11)
+    rollout(env, actions_for(env, 20))
+    later = actions_for(env, 200, seed=5)
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        there = pool.apply(_continue, (env, later))
+    assert there == rollout(env, later)
+
+
+def test_a_damaged_pickle_is_refused_with_the_reason():
+    env = gym.make("cartpole_rl/CartPole-v1").unwrapped
+    with pytest.raises(ValueError, match="not a pickled environment"):
+        env._core.__setstate__(b"{}")
+    state = env._core.__getstate__().replace(b'"masscart":1.0', b'"masscart":0.0')
+    with pytest.raises(ValueError, match="not a pickled environment"):
+        env._core.__setstate__(state)
+    envs = gym.make_vec("cartpole_rl/CartPole-v1", num_envs=3)
+    with pytest.raises(ValueError, match="not a pickled vector env"):
+        envs._core.__setstate__(b"[1, 2]")
