@@ -286,7 +286,8 @@ class CartPoleRLEnv(gym.Env):
 
 
 class CartPoleRLVectorEnv(VectorEnv):
-    """`num_envs` lanes of one task, stepped in Rust.
+    """`num_envs` lanes of one task, stepped in Rust (the swing-up's continuous force too, with
+    actions of shape ``(num_envs, 1)``).
 
     Seeds follow Gymnasium's `SyncVectorEnv`: `reset(seed=s)` seeds lane `i` with `s + i`, a
     list gives each lane its seed, and `None` continues each lane's generator. Autoreset is
@@ -313,10 +314,6 @@ class CartPoleRLVectorEnv(VectorEnv):
         if render_mode is not None:
             raise ValueError("the vector env does not render; render a single CartPoleRLEnv")
         spec = _spec_of(task, continuous)
-        if continuous:
-            raise ValueError(
-                f"the vector env takes discrete actions; use {_spec_of(task, False).env_id} for the swing-up"
-            )
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a whole number of at least 1, not {num_envs!r}")
         params = dict(params)
@@ -329,6 +326,7 @@ class CartPoleRLVectorEnv(VectorEnv):
         self._core = _core.VecEnv(task, int(num_envs), params, threads)
         self.parameters = json.loads(self._core.parameters)
         self.spec_info = spec
+        self._continuous = continuous
         self.num_envs = int(num_envs)
         self.copy = copy
         self.metadata = {
@@ -381,9 +379,19 @@ class CartPoleRLVectorEnv(VectorEnv):
         return (self._obs.copy() if self.copy else self._obs), {}
 
     def step(self, actions):
-        actions = np.ascontiguousarray(actions, dtype=np.int64)
-        if actions.shape != (self.num_envs,):
-            raise ValueError(f"actions must have shape ({self.num_envs},), not {actions.shape}")
+        if self._continuous:
+            # The swing-up's force per lane, shaped (num_envs, 1) as the batched Box is; cast to
+            # float32 as the package casts it.
+            actions = np.asarray(actions, dtype=np.float32)
+            if actions.shape not in ((self.num_envs, 1), (self.num_envs,)):
+                raise ValueError(f"actions must have shape ({self.num_envs}, 1), not {actions.shape}")
+            actions = np.ascontiguousarray(actions.reshape(self.num_envs))
+            step = self._core.step_continuous
+        else:
+            actions = np.ascontiguousarray(actions, dtype=np.int64)
+            if actions.shape != (self.num_envs,):
+                raise ValueError(f"actions must have shape ({self.num_envs},), not {actions.shape}")
+            step = self._core.step
         if self.copy:
             obs = np.empty_like(self._obs)
             rewards = np.empty_like(self._rewards)
@@ -394,7 +402,7 @@ class CartPoleRLVectorEnv(VectorEnv):
         else:
             obs, rewards, terminated, truncated = self._obs, self._rewards, self._terminated, self._truncated
         try:
-            self._core.step(actions, obs, rewards, terminated, truncated)
+            step(actions, obs, rewards, terminated, truncated)
         except RuntimeError as e:
             raise gym.error.ResetNeeded(str(e)) from None
         return obs, rewards, terminated, truncated, {}

@@ -356,6 +356,59 @@ struct VecEnv {
 }
 
 impl VecEnv {
+    /// Steps every part in parallel with `step(part, its first lane, its autoreset flags, its
+    /// results)`, after checking the result buffers' shapes.
+    fn step_parts(
+        &mut self,
+        py: Python<'_>,
+        obs: &mut PyReadwriteArray2<'_, f32>,
+        rewards: &mut PyReadwriteArray1<'_, f64>,
+        terminated: &mut PyReadwriteArray1<'_, bool>,
+        truncated: &mut PyReadwriteArray1<'_, bool>,
+        step: impl Fn(&mut tasks::VecEnv, usize, &mut [bool], tasks::LaneResults) + Sync,
+    ) -> PyResult<()> {
+        let n = self.lanes;
+        let width = self.task.obs_dim();
+        if obs.shape() != [n, width] {
+            return Err(PyValueError::new_err(format!(
+                "the observation buffer must have shape ({n}, {width})"
+            )));
+        }
+        let obs = contiguous(obs.as_slice_mut(), "the observation buffer")?;
+        let rewards = contiguous(rewards.as_slice_mut(), "the rewards")?;
+        let terminated = contiguous(terminated.as_slice_mut(), "the terminated flags")?;
+        let truncated = contiguous(truncated.as_slice_mut(), "the truncated flags")?;
+        if rewards.len() != n || terminated.len() != n || truncated.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "rewards and flags need {n} values each"
+            )));
+        }
+        let len = self.part_len;
+        py.detach(|| {
+            use rayon::prelude::*;
+            self.parts
+                .par_iter_mut()
+                .enumerate()
+                .zip(self.autoreset.par_chunks_mut(len))
+                .zip(obs.par_chunks_mut(len * width))
+                .zip(rewards.par_chunks_mut(len))
+                .zip(terminated.par_chunks_mut(len))
+                .zip(truncated.par_chunks_mut(len))
+                .for_each(
+                    |((((((k, part), due), obs), rewards), terminated), truncated)| {
+                        let out = tasks::LaneResults {
+                            obs,
+                            rewards,
+                            terminated,
+                            truncated,
+                        };
+                        step(part, k * len, due, out);
+                    },
+                );
+        });
+        Ok(())
+    }
+
     /// The part holding lane `i`, and the lane's index in it.
     fn lane(&mut self, i: usize) -> (&mut tasks::VecEnv, usize) {
         (&mut self.parts[i / self.part_len], i % self.part_len)
@@ -556,39 +609,68 @@ impl VecEnv {
         for (to, &a) in self.actions.iter_mut().zip(actions) {
             *to = a as usize;
         }
-        let obs = contiguous(obs.as_slice_mut(), "the observation buffer")?;
-        let rewards = contiguous(rewards.as_slice_mut(), "the rewards")?;
-        let terminated = contiguous(terminated.as_slice_mut(), "the terminated flags")?;
-        let truncated = contiguous(truncated.as_slice_mut(), "the truncated flags")?;
-        if rewards.len() != n || terminated.len() != n || truncated.len() != n {
+        // Lent out for the step: the parts are stepped through `self`.
+        let actions = std::mem::take(&mut self.actions);
+        let stepped = self.step_parts(
+            py,
+            &mut obs,
+            &mut rewards,
+            &mut terminated,
+            &mut truncated,
+            |part, first, due, out| {
+                part.step_autoreset(&actions[first..first + due.len()], due, out);
+            },
+        );
+        self.actions = actions;
+        stepped
+    }
+
+    /// The swing-up's continuous actions, one per lane in [-1, 1], as its package takes them
+    /// (cast to float32, times `force_mag` in float32), with next-step autoreset; results go
+    /// where `step` writes them.
+    fn step_continuous(
+        &mut self,
+        py: Python<'_>,
+        actions: PyReadonlyArray1<'_, f32>,
+        mut obs: PyReadwriteArray2<'_, f32>,
+        mut rewards: PyReadwriteArray1<'_, f64>,
+        mut terminated: PyReadwriteArray1<'_, bool>,
+        mut truncated: PyReadwriteArray1<'_, bool>,
+    ) -> PyResult<()> {
+        if !self.started {
+            return Err(reset_needed("step"));
+        }
+        if !matches!(self.task, Task::CartPoleSwingUp(_)) {
             return Err(PyValueError::new_err(format!(
-                "rewards and flags need {n} values each"
+                "{} has discrete actions; only cartpole-swingup takes a continuous one",
+                self.task.name()
             )));
         }
-        let len = self.part_len;
-        py.detach(|| {
-            use rayon::prelude::*;
-            self.parts
-                .par_iter_mut()
-                .zip(self.actions.par_chunks(len))
-                .zip(self.autoreset.par_chunks_mut(len))
-                .zip(obs.par_chunks_mut(len * width))
-                .zip(rewards.par_chunks_mut(len))
-                .zip(terminated.par_chunks_mut(len))
-                .zip(truncated.par_chunks_mut(len))
-                .for_each(
-                    |((((((part, actions), due), obs), rewards), terminated), truncated)| {
-                        let out = tasks::LaneResults {
-                            obs,
-                            rewards,
-                            terminated,
-                            truncated,
-                        };
-                        part.step_autoreset(actions, due, out);
-                    },
-                );
-        });
-        Ok(())
+        let n = self.lanes;
+        let forces = contiguous(actions.as_slice(), "the actions")?;
+        if forces.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "{} actions for {n} lanes; give one per lane",
+                forces.len()
+            )));
+        }
+        if let Some(i) = forces.iter().position(|a| !(-1.0..=1.0).contains(a)) {
+            return Err(PyValueError::new_err(format!(
+                "lane {i}: action {} is outside the action space [-1, 1]",
+                forces[i]
+            )));
+        }
+        self.step_parts(
+            py,
+            &mut obs,
+            &mut rewards,
+            &mut terminated,
+            &mut truncated,
+            |part, first, due, out| {
+                part.step_continuous_autoreset(&forces[first..first + due.len()], due, out)
+                    .expect("the task was checked to be the swing-up");
+            },
+        )
     }
 
     /// Lane `i`'s exact state (float64).

@@ -14,7 +14,6 @@ import pytest
 import cartpole_rl
 
 IDS = sorted(cartpole_rl.TASKS)
-DISCRETE = [i for i in IDS if not cartpole_rl.TASKS[i].continuous]
 
 
 def actions_for(env, n, seed=0):
@@ -63,17 +62,20 @@ def test_a_copy_mid_episode_goes_on_as_the_original_and_apart_from_it(env_id, ho
     assert env.unwrapped.render_mode == twin.unwrapped.render_mode
 
 
-@pytest.mark.parametrize("env_id", DISCRETE)
+@pytest.mark.parametrize("env_id", IDS)
 @pytest.mark.parametrize("how", ["pickle", "deepcopy"])
 def test_a_vector_env_copy_goes_on_as_the_original(env_id, how):
     envs = gym.make_vec(env_id, num_envs=5)
     envs.reset(seed=3)
     rng = np.random.default_rng(0)
-    n = envs.single_action_space.n
+    if cartpole_rl.TASKS[env_id].continuous:
+        draw = lambda: rng.uniform(-1, 1, size=(5, 1)).astype(np.float32)  # noqa: E731
+    else:
+        draw = lambda: rng.integers(envs.single_action_space.n, size=5)  # noqa: E731
     for _ in range(40):
-        envs.step(rng.integers(n, size=5))
+        envs.step(draw())
     twin = pickle.loads(pickle.dumps(envs)) if how == "pickle" else copy.deepcopy(envs)
-    later = [rng.integers(n, size=5) for _ in range(300)]
+    later = [draw() for _ in range(300)]
     results = []
     for e in (envs, twin):
         steps = []

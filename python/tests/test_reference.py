@@ -208,3 +208,50 @@ def test_a_masked_reset_resets_only_its_lanes_as_the_reference_does():
         a, b = ours.step(np.zeros(n, dtype=np.int64)), ref.step(np.zeros(n, dtype=np.int64))
         for x, y in zip(a[:4], b[:4]):
             assert x.tobytes() == y.tobytes()
+
+
+@pytest.mark.parametrize("copy", [True, False])
+def test_the_continuous_swing_up_vector_env_matches_the_reference_sync_vector_env(copy):
+    n = 7
+    env_id = "cartpole_rl/CartPoleSwingUp-v0"
+    spec = cartpole_rl.TASKS[env_id]
+    assert spec.continuous
+    ours = gym.make_vec(env_id, num_envs=n, copy=copy)
+    assert isinstance(ours, cartpole_rl.CartPoleRLVectorEnv)
+    ref = gym.make_vec(spec.reference_id, num_envs=n, vectorization_mode="sync")
+    assert ours.single_action_space == ref.single_action_space
+    assert ours.action_space == ref.action_space
+    assert ours.single_observation_space == ref.single_observation_space
+    rng = np.random.default_rng(9)
+    o1, _ = ours.reset(seed=21)
+    o2, _ = ref.reset(seed=21)
+    assert o1.tobytes() == o2.tobytes()
+    ends = 0
+    for t in range(spec.max_episode_steps + 200):
+        actions = np.stack([heuristic(env_id, o1[i], rng) if i % 2 else rng.uniform(-1, 1, size=1).astype(np.float32) for i in range(n)])
+        assert actions.shape == (n, 1) and actions.dtype == np.float32
+        a, b = ours.step(actions), ref.step(actions)
+        for k, name in enumerate(["observations", "rewards", "terminated", "truncated"]):
+            assert a[k].dtype == b[k].dtype, (t, name)
+            assert a[k].tobytes() == b[k].tobytes(), (t, name, a[k], b[k])
+        for i in range(n):
+            assert ours.state(i).tobytes() == np.asarray(ref.envs[i].unwrapped.state, dtype=np.float64).tobytes()
+        ends += int(np.sum(a[2] | a[3]))
+        o1 = a[0].copy()
+    assert ends >= n
+
+
+def test_the_continuous_vector_env_refuses_actions_it_cannot_take():
+    envs = gym.make_vec("cartpole_rl/CartPoleSwingUp-v0", num_envs=3)
+    envs.reset(seed=0)
+    with pytest.raises(ValueError, match=r"lane 1: action 1.5 is outside the action space \[-1, 1\]"):
+        envs.step(np.array([[0.0], [1.5], [0.0]], dtype=np.float32))
+    with pytest.raises(ValueError, match="lane 2"):
+        envs.step(np.array([[0.0], [0.0], [np.nan]], dtype=np.float32))
+    with pytest.raises(ValueError, match=r"shape \(3, 1\)"):
+        envs.step(np.zeros((2, 1), dtype=np.float32))
+    # Refused steps change nothing: the next good step is the first one.
+    twin = gym.make_vec("cartpole_rl/CartPoleSwingUp-v0", num_envs=3)
+    twin.reset(seed=0)
+    good = np.full((3, 1), 0.5, dtype=np.float32)
+    assert envs.step(good)[0].tobytes() == twin.step(good)[0].tobytes()

@@ -228,6 +228,48 @@ impl<D: Dynamics> Batch<D> {
         autoreset: &mut [bool],
         mut out: LaneResults,
     ) {
+        self.check_results(autoreset, &out);
+        // The lanes due for a reset have ended, so the step leaves them as they are; their
+        // results are written again after the reset.
+        self.step_reporting(actions, None, Some(&mut out));
+        self.autoreset(autoreset, &mut out);
+    }
+
+    /// [`Batch::step_autoreset`] with each running lane's next state given by `step(params,
+    /// state, lane)` instead of an action: how the swing-up's continuous forces step, one per
+    /// lane.
+    ///
+    /// # Panics
+    /// If a slice does not have one entry (one row of `obs`) per lane.
+    pub fn step_autoreset_by(
+        &mut self,
+        step: impl Fn(&D, &D::State, usize) -> D::State,
+        autoreset: &mut [bool],
+        mut out: LaneResults,
+    ) {
+        self.check_results(autoreset, &out);
+        let params = self.params;
+        let mut lanes = Lanes {
+            states: &mut self.states,
+            steps: &mut self.steps,
+            status: &mut self.status,
+            rewards: &mut self.rewards,
+            returns: &mut self.returns,
+            rngs: &mut self.rngs,
+            limit: params.max_episode_steps().unwrap_or(u32::MAX),
+        };
+        for i in 0..lanes.len() {
+            if lanes.status[i] == Status::Running {
+                let new = step(&params, &lanes.states[i], i);
+                let terminated = params.is_terminal(&new);
+                lanes.finish(i, new, params.reward(&new, terminated), terminated);
+            }
+            lanes.report(&params, i, &mut out);
+        }
+        self.autoreset(autoreset, &mut out);
+    }
+
+    fn check_results(&self, autoreset: &[bool], out: &LaneResults) {
         let n = self.len();
         assert!(
             autoreset.len() == n
@@ -237,9 +279,11 @@ impl<D: Dynamics> Batch<D> {
                 && out.truncated.len() == n,
             "Batch::step_autoreset needs one result of each kind per lane"
         );
-        // The lanes due for a reset have ended, so the step leaves them as they are; their
-        // results are written again after the reset.
-        self.step_reporting(actions, None, Some(&mut out));
+    }
+
+    /// After a step: the lanes marked in `autoreset` start a new episode and report it (reward
+    /// 0, no end); `autoreset` is then set for every lane whose episode just ended.
+    fn autoreset(&mut self, autoreset: &mut [bool], out: &mut LaneResults) {
         for (i, due) in autoreset.iter_mut().enumerate() {
             if *due {
                 self.reset_lane(i);

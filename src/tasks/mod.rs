@@ -744,6 +744,27 @@ impl VecEnv {
         each_variant!(VecEnv, self, b => b.len())
     }
 
+    /// The swing-up's continuous step with next-step autoreset: lane `i` pushed by
+    /// `forces[i]` in [-1, 1] times `force_mag`, computed in float32 as the package computes it
+    /// (see [`Batch::step_autoreset`]). `None` for a task without a continuous action.
+    pub fn step_continuous_autoreset(
+        &mut self,
+        forces: &[f32],
+        autoreset: &mut [bool],
+        out: LaneResults,
+    ) -> Option<()> {
+        let VecEnv::CartPoleSwingUp(batch) = self else {
+            return None;
+        };
+        assert_eq!(forces.len(), batch.len(), "one force per lane");
+        batch.step_autoreset_by(
+            |p, s, i| p.step_with_force(s, p.force(forces[i])),
+            autoreset,
+            out,
+        );
+        Some(())
+    }
+
     /// Whether every lane has each of its parts (see [`Batch::lanes_agree`]).
     pub fn lanes_agree(&self) -> bool {
         each_variant!(VecEnv, self, b => b.lanes_agree())
