@@ -159,3 +159,8 @@ def test_a_vector_env_without_copy_refills_the_same_arrays():
     a = copying.step(np.zeros(5, dtype=np.int64))
     b = copying.step(np.zeros(5, dtype=np.int64))
     assert not np.shares_memory(a[0], b[0])
+
+
+def test_the_extension_is_built_for_the_stable_abi():
+    # One wheel (cp39-abi3) installs on every CPython from 3.9 on.
+    assert cartpole_rl._core.__file__.endswith(".abi3.so"), cartpole_rl._core.__file__
