@@ -125,7 +125,7 @@ fn the_readme_is_a_front_door_and_the_book_runs_its_examples() {
 fn every_page_of_the_book_is_in_its_table_of_contents_and_every_link_resolves() {
     let docs = root().join("docs");
     let summary = std::fs::read_to_string(docs.join("SUMMARY.md")).unwrap();
-    for (page, text) in pages() {
+    for (page, _) in pages() {
         let Ok(rel) = page.strip_prefix(&docs) else {
             continue;
         };
@@ -134,7 +134,6 @@ fn every_page_of_the_book_is_in_its_table_of_contents_and_every_link_resolves() 
             "docs/SUMMARY.md does not list {}",
             rel.display()
         );
-        let _ = text;
     }
     // Links to files of the repository and between pages resolve (anchors are mdbook's to check).
     for (page, text) in pages()

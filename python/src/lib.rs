@@ -356,6 +356,20 @@ struct VecEnv {
 }
 
 impl VecEnv {
+    /// A step is allowed (an episode has started) and has one action per lane.
+    fn check_step(&self, actions: usize) -> PyResult<()> {
+        if !self.started {
+            return Err(reset_needed("step"));
+        }
+        if actions != self.lanes {
+            return Err(PyValueError::new_err(format!(
+                "{actions} actions for {} lanes; give one per lane",
+                self.lanes
+            )));
+        }
+        Ok(())
+    }
+
     /// Steps every part in parallel with `step(part, its first lane, its autoreset flags, its
     /// results)`, after checking the result buffers' shapes.
     fn step_parts(
@@ -584,23 +598,8 @@ impl VecEnv {
         mut terminated: PyReadwriteArray1<'_, bool>,
         mut truncated: PyReadwriteArray1<'_, bool>,
     ) -> PyResult<()> {
-        if !self.started {
-            return Err(reset_needed("step"));
-        }
-        let n = self.lanes;
-        let width = self.task.obs_dim();
         let actions = contiguous(actions.as_slice(), "the actions")?;
-        if actions.len() != n {
-            return Err(PyValueError::new_err(format!(
-                "{} actions for {n} lanes; give one per lane",
-                actions.len()
-            )));
-        }
-        if obs.shape() != [n, width] {
-            return Err(PyValueError::new_err(format!(
-                "the observation buffer must have shape ({n}, {width})"
-            )));
-        }
+        self.check_step(actions.len())?;
         let count = self.task.actions() as u64;
         if let Some(i) = actions.iter().position(|&a| a as u64 >= count) {
             let e = action_error(actions[i], &self.task);
@@ -637,23 +636,14 @@ impl VecEnv {
         mut terminated: PyReadwriteArray1<'_, bool>,
         mut truncated: PyReadwriteArray1<'_, bool>,
     ) -> PyResult<()> {
-        if !self.started {
-            return Err(reset_needed("step"));
-        }
         if !matches!(self.task, Task::CartPoleSwingUp(_)) {
             return Err(PyValueError::new_err(format!(
                 "{} has discrete actions; only cartpole-swingup takes a continuous one",
                 self.task.name()
             )));
         }
-        let n = self.lanes;
         let forces = contiguous(actions.as_slice(), "the actions")?;
-        if forces.len() != n {
-            return Err(PyValueError::new_err(format!(
-                "{} actions for {n} lanes; give one per lane",
-                forces.len()
-            )));
-        }
+        self.check_step(forces.len())?;
         if let Some(i) = forces.iter().position(|a| !(-1.0..=1.0).contains(a)) {
             return Err(PyValueError::new_err(format!(
                 "lane {i}: action {} is outside the action space [-1, 1]",

@@ -148,6 +148,15 @@ def test_a_generator_set_from_outside_is_the_one_the_task_draws_from():
     assert ours.reset()[0].tobytes() == ref.reset()[0].tobytes()
 
 
+def assert_same_vector_step(a, b, ours, ref, t):
+    """One vector step's results and every lane's exact state, ours against the reference's."""
+    for k, name in enumerate(["observations", "rewards", "terminated", "truncated"]):
+        assert a[k].dtype == b[k].dtype, (t, name)
+        assert a[k].tobytes() == b[k].tobytes(), (t, name, a[k], b[k])
+    for i in range(ours.num_envs):
+        assert ours.state(i).tobytes() == np.asarray(ref.envs[i].unwrapped.state, dtype=np.float64).tobytes()
+
+
 def reference_vector(env_id: str, n: int):
     spec = cartpole_rl.TASKS[env_id]
     if spec.task == "cartpole-swingup":
@@ -182,11 +191,7 @@ def test_the_vector_env_matches_the_reference_sync_vector_env(env_id, reference_
             dtype=np.int64,
         )
         a, b = ours.step(actions), ref.step(actions)
-        for k, name in enumerate(["observations", "rewards", "terminated", "truncated"]):
-            assert a[k].dtype == b[k].dtype, (t, name)
-            assert a[k].tobytes() == b[k].tobytes(), (t, name, a[k], b[k])
-        for i in range(n):
-            assert ours.state(i).tobytes() == np.asarray(ref.envs[i].unwrapped.state, dtype=np.float64).tobytes()
+        assert_same_vector_step(a, b, ours, ref, t)
         autoresets += int(np.sum(a[2] | a[3]))
         o1 = a[0].copy()
     assert autoresets > n
@@ -231,11 +236,7 @@ def test_the_continuous_swing_up_vector_env_matches_the_reference_sync_vector_en
         actions = np.stack([heuristic(env_id, o1[i], rng) if i % 2 else rng.uniform(-1, 1, size=1).astype(np.float32) for i in range(n)])
         assert actions.shape == (n, 1) and actions.dtype == np.float32
         a, b = ours.step(actions), ref.step(actions)
-        for k, name in enumerate(["observations", "rewards", "terminated", "truncated"]):
-            assert a[k].dtype == b[k].dtype, (t, name)
-            assert a[k].tobytes() == b[k].tobytes(), (t, name, a[k], b[k])
-        for i in range(n):
-            assert ours.state(i).tobytes() == np.asarray(ref.envs[i].unwrapped.state, dtype=np.float64).tobytes()
+        assert_same_vector_step(a, b, ours, ref, t)
         ends += int(np.sum(a[2] | a[3]))
         o1 = a[0].copy()
     assert ends >= n

@@ -201,16 +201,8 @@ impl<D: Dynamics> Batch<D> {
             actions.iter().all(|&a| a < actions_count),
             "an action is out of range"
         );
-        let lanes = Lanes {
-            states: &mut self.states,
-            steps: &mut self.steps,
-            status: &mut self.status,
-            rewards: &mut self.rewards,
-            returns: &mut self.returns,
-            rngs: &mut self.rngs,
-            limit: self.params.max_episode_steps().unwrap_or(u32::MAX),
-        };
-        self.params.step_lanes(lanes, actions, pushes, out);
+        let params = self.params;
+        params.step_lanes(self.lanes(), actions, pushes, out);
     }
 
     /// One step with Gymnasium's next-step autoreset, writing every lane's results: a lane
@@ -249,15 +241,7 @@ impl<D: Dynamics> Batch<D> {
     ) {
         self.check_results(autoreset, &out);
         let params = self.params;
-        let mut lanes = Lanes {
-            states: &mut self.states,
-            steps: &mut self.steps,
-            status: &mut self.status,
-            rewards: &mut self.rewards,
-            returns: &mut self.returns,
-            rngs: &mut self.rngs,
-            limit: params.max_episode_steps().unwrap_or(u32::MAX),
-        };
+        let mut lanes = self.lanes();
         for i in 0..lanes.len() {
             if lanes.status[i] == Status::Running {
                 let new = step(&params, &lanes.states[i], i);
@@ -267,6 +251,19 @@ impl<D: Dynamics> Batch<D> {
             lanes.report(&params, i, &mut out);
         }
         self.autoreset(autoreset, &mut out);
+    }
+
+    /// Every lane's episode, lent out to a step.
+    fn lanes(&mut self) -> Lanes<'_, D::State> {
+        Lanes {
+            states: &mut self.states,
+            steps: &mut self.steps,
+            status: &mut self.status,
+            rewards: &mut self.rewards,
+            returns: &mut self.returns,
+            rngs: &mut self.rngs,
+            limit: self.params.max_episode_steps().unwrap_or(u32::MAX),
+        }
     }
 
     fn check_results(&self, autoreset: &[bool], out: &LaneResults) {
