@@ -298,3 +298,66 @@ fn train_dqn_seeds_gives_the_same_rows_in_any_population_size_and_refuses_bad_si
         assert!(String::from_utf8_lossy(&o.stderr).contains(message));
     }
 }
+
+#[test]
+fn ctrl_c_stops_every_seed_of_a_seeds_run_where_it_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    // A budget no test waits for and a threshold no seed reaches: only the signal ends it.
+    std::fs::write(
+        dir.path().join("long.toml"),
+        "total_timesteps = 5000000\neval_threshold = 1e9\n",
+    )
+    .unwrap();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_cartpole"))
+        .args(["train-dqn", "--config", "long.toml", "--seeds", "0..2"])
+        .args(["--out", "r"])
+        .current_dir(dir.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = std::time::Instant::now();
+    let metrics = |seed: u64| dir.path().join(format!("r/seed-{seed}/metrics.jsonl"));
+    while !(0..2).all(|s| std::fs::metadata(metrics(s)).is_ok_and(|m| m.len() > 0)) {
+        assert!(started.elapsed().as_secs() < 60, "the seeds never started");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let kill = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("interrupted: 2 seeds stopped early; each resumes with --resume r/seed-N"),
+        "{stdout}"
+    );
+    for seed in 0..2 {
+        let folder = dir.path().join(format!("r/seed-{seed}"));
+        let saved = json(&folder.join("last/checkpoint.json"))["counters"]["env_steps"]
+            .as_u64()
+            .unwrap();
+        assert!(
+            saved > 0 && saved < 5_000_000,
+            "seed {seed} saved at {saved}"
+        );
+        let more = (saved + 300).to_string();
+        let resumed: serde_json::Value = serde_json::from_slice(
+            &assert_cmd::Command::cargo_bin("cartpole")
+                .unwrap()
+                .args(["train-dqn", "--resume", folder.to_str().unwrap()])
+                .args(["--total-timesteps", &more, "--json"])
+                .output()
+                .unwrap()
+                .stdout,
+        )
+        .unwrap();
+        assert_eq!(resumed["counters"]["env_steps"], saved + 300);
+    }
+}

@@ -9,6 +9,7 @@ Importing the package registers a Gymnasium id for every task::
     env = gym.make("cartpole_rl/CartPole-v1")
     envs = gym.make_vec("cartpole_rl/CartPole-v1", num_envs=4096)
     policy = cartpole_rl.load_policy("dqn-cartpole-v1")     # a shipped model, by name or path
+    result = cartpole_rl.train_dqn(task="cartpole", seeds=range(100), out="runs/study")
 
 The ids are those of `cartpole_rl.TASKS`: ``cartpole_rl/CartPole-v1``,
 ``cartpole_rl/Acrobot-v1``, ``cartpole_rl/MountainCar-v0``, ``cartpole_rl/CartPoleSwingUp-v0``
@@ -23,6 +24,7 @@ from gymnasium.envs.registration import register, registry
 from . import _core
 from .envs import TASKS, CartPoleRLEnv, CartPoleRLVectorEnv, TaskSpec
 from .policy import Policy, load_policy
+from .train import train_dqn, train_q
 
 __all__ = [
     "TASKS",
@@ -33,6 +35,8 @@ __all__ = [
     "load_policy",
     "models",
     "tasks",
+    "train_dqn",
+    "train_q",
 ]
 
 __version__ = "0.1.0"

@@ -1,4 +1,5 @@
-//! `cartpole_rl._core`: the project's tasks, batched tasks and saved policies for Python.
+//! `cartpole_rl._core`: the project's tasks, batched tasks, saved policies and trainers for
+//! Python.
 //!
 //! This is the Rust half of the `cartpole_rl` Python package; the Python half
 //! (`python/cartpole_rl/`) wraps these classes in Gymnasium's `Env` and `VectorEnv` and
@@ -6,6 +7,8 @@
 //! `cartpole_rl::tasks`, the policies `cartpole_rl::learners::load_model`. Misuse from Python
 //! (an unknown task or parameter, an action out of range, a step before reset or after the end,
 //! a damaged model) raises an exception with the reason; nothing here panics on input.
+
+mod train;
 
 use std::hash::{BuildHasher, Hasher};
 use std::path::PathBuf;
@@ -799,5 +802,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(task_list, m)?)?;
     m.add_function(wrap_pyfunction!(load_policy, m)?)?;
     m.add_function(wrap_pyfunction!(models, m)?)?;
+    m.add_function(wrap_pyfunction!(train::train_dqn, m)?)?;
+    m.add_function(wrap_pyfunction!(train::train_q, m)?)?;
     Ok(())
 }

@@ -41,6 +41,6 @@ def make_reference(env_id: str, **kwargs):
 @pytest.fixture(scope="session")
 def cartpole_bin() -> pathlib.Path:
     """The `cartpole` binary: $CARTPOLE_BIN, else the release build of this checkout."""
-    path = pathlib.Path(os.environ.get("CARTPOLE_BIN", REPO / "target" / "release" / "cartpole"))
+    path = pathlib.Path(os.environ.get("CARTPOLE_BIN", REPO / "target" / "release" / "cartpole")).resolve()
     assert path.is_file(), f"no cartpole binary at {path}: run `cargo build --release` first or set CARTPOLE_BIN"
     return path

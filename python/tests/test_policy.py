@@ -143,7 +143,7 @@ def test_refused_calls_leave_their_folder_as_it_was(tmp_path, monkeypatch):
         (lambda: cartpole_rl.load_policy("missing.json"), FileNotFoundError, "no model at"),
         (lambda: cartpole_rl.load_policy("truncated.json"), ValueError, "truncated"),
         (lambda: cartpole_rl.load_policy("empty"), ValueError, "empty"),
-        (lambda: cartpole_rl.load_policy("q.json")(np.zeros((2, 3))), ValueError, ""),
+        (lambda: cartpole_rl.load_policy("q.json")(np.zeros((2, 3))), ValueError, "not 3"),
         (lambda: cartpole_rl.CartPoleRLEnv("pong"), ValueError, "pong"),
         (lambda: cartpole_rl.CartPoleRLEnv("cartpole").reset(seed=-1), ValueError, "2\\*\\*64"),
     ]

@@ -7,6 +7,7 @@ use clap::{Args, Subcommand};
 use std::path::PathBuf;
 
 use cartpole_rl::learners::Learner;
+use cartpole_rl::learners::configs::ConfigSource;
 use cartpole_rl::learners::dqn::config::{Backend, DqnConfig};
 use cartpole_rl::learners::dqn::timing;
 use cartpole_rl::stats::aggregate::{Aggregate, Bootstrap, Scores};
@@ -293,11 +294,10 @@ pub(super) fn bench_phases(args: BenchPhasesArgs) -> Result<()> {
         !args.sizes.is_empty() && args.sizes.iter().all(|&n| n > 0),
         "--sizes must list populations of at least 1 seed"
     );
-    let path = super::config::config_path(args.config.as_deref(), Learner::Dqn, args.env.as_ref());
-    let config = super::config::load_dqn_file(&path, args.env.as_ref())?;
-    config
-        .validate()
-        .map_err(|e| anyhow::anyhow!("config '{}': {e}", path.display()))?;
+    let source = ConfigSource::file(Learner::Dqn, args.config.as_deref(), args.env.as_ref());
+    let config = source.dqn(args.env.as_ref(), "--env")?;
+    source.validate_dqn(&config)?;
+    let path = &source.path;
     let mut rows = Vec::new();
     for &n in &args.sizes {
         eprintln!(

@@ -1,15 +1,9 @@
-//! `config list` and `config show`, and reading the config files that the training commands
-//! are given (or the shipped one for `--env`).
+//! `config list` and `config show`.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Subcommand;
 
-use std::path::{Path, PathBuf};
-
-use cartpole_rl::learners::Learner;
-use cartpole_rl::learners::dqn::config::DqnConfig;
-use cartpole_rl::learners::tabular::QConfig;
-use cartpole_rl::tasks::Task;
+use std::path::Path;
 
 #[derive(Debug, Subcommand)]
 pub enum ConfigCommand {
@@ -46,45 +40,4 @@ pub(super) fn run(command: ConfigCommand) -> Result<()> {
             Ok(())
         }
     }
-}
-
-/// The config file to read: the one given, or the learner's shipped config for `--env`.
-pub(super) fn config_path(given: Option<&Path>, kind: Learner, env: Option<&Task>) -> PathBuf {
-    given.map_or_else(|| kind.default_config(env), Path::to_path_buf)
-}
-
-/// Refuses a config whose task is not the one `--env` names.
-pub(super) fn check_env(
-    config_task: &Task,
-    env: Option<&Task>,
-    path: &Path,
-    kind: Learner,
-) -> Result<()> {
-    if let Some(env) = env {
-        anyhow::ensure!(
-            env.name() == config_task.name(),
-            "config '{}' trains on {} but --env says {}; drop --env, or use a config of {} (such as {})",
-            path.display(),
-            config_task.name(),
-            env.name(),
-            env.name(),
-            kind.default_config(Some(env)).display()
-        );
-    }
-    Ok(())
-}
-
-pub(super) fn load_q_config(path: &Path, env: Option<&Task>) -> Result<QConfig> {
-    let config: QConfig = cartpole_rl::config::load_toml(path)?;
-    check_env(&config.env, env, path, Learner::QLearning)?;
-    config
-        .validate()
-        .with_context(|| format!("config '{}'", path.display()))?;
-    Ok(config)
-}
-
-pub(super) fn load_dqn_file(path: &Path, env: Option<&Task>) -> Result<DqnConfig> {
-    let config: DqnConfig = cartpole_rl::config::load_toml(path)?;
-    check_env(&config.env, env, path, Learner::Dqn)?;
-    Ok(config)
 }

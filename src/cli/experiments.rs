@@ -9,13 +9,13 @@ use cartpole_rl::experiments::compare as comparison;
 use cartpole_rl::experiments::robustness::{self as robust, Factor};
 use cartpole_rl::experiments::shard::{self, Shard};
 use cartpole_rl::experiments::sweep::{self, Sweep};
+use cartpole_rl::learners::configs::ConfigSource;
 use cartpole_rl::learners::{self, Learner};
 use cartpole_rl::report::{plot, tables};
 use cartpole_rl::stats::SeedRange;
 use cartpole_rl::store::output;
 use cartpole_rl::tasks::Task;
 
-use super::config::{config_path, load_dqn_file, load_q_config};
 use super::evaluate::DisturbanceArgs;
 use super::{
     ENV_HELP, available_threads, check_plot_out, lock_run_folder, model_label, print_json,
@@ -72,12 +72,11 @@ pub(super) fn compare(args: CompareArgs) -> Result<()> {
     let threads = args.threads.unwrap_or_else(available_threads);
     anyhow::ensure!(threads > 0, "--threads must be at least 1");
     let env = args.env.as_ref();
-    let q_path = config_path(args.q_config.as_deref(), Learner::QLearning, env);
-    let q = load_q_config(&q_path, env)?;
-    let dqn_path = config_path(args.dqn_config.as_deref(), Learner::Dqn, env);
-    let dqn = load_dqn_file(&dqn_path, env)?;
-    dqn.validate()
-        .map_err(|e| anyhow::anyhow!("config '{}': {e}", dqn_path.display()))?;
+    let q =
+        ConfigSource::file(Learner::QLearning, args.q_config.as_deref(), env).q(env, "--env")?;
+    let dqn_source = ConfigSource::file(Learner::Dqn, args.dqn_config.as_deref(), env);
+    let dqn = dqn_source.dqn(env, "--env")?;
+    dqn_source.validate_dqn(&dqn)?;
     let evaluated = args.disturbance.physics().apply(&q.env)?;
     let disturbance = args.disturbance.disturbance(&evaluated)?;
     // Fail before training, not after.

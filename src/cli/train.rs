@@ -6,6 +6,7 @@ use clap::Args;
 use std::path::PathBuf;
 
 use cartpole_rl::learners::Learner;
+use cartpole_rl::learners::configs::ConfigSource;
 use cartpole_rl::learners::dqn::config::{Backend, DqnConfig};
 use cartpole_rl::learners::dqn::run_folder::Progress;
 use cartpole_rl::learners::dqn::train::{self as dqn_train, TrainOptions, TrainReport};
@@ -16,7 +17,6 @@ use cartpole_rl::stats::SeedRange;
 use cartpole_rl::store::output;
 use cartpole_rl::tasks::Task;
 
-use super::config::{config_path, load_dqn_file, load_q_config};
 use super::{ENV_HELP, available_threads, lock_run_folder, print_json, progress_bar};
 
 #[derive(Debug, Args)]
@@ -128,12 +128,12 @@ fn announce(config: &DqnConfig, who: &str, out: &std::path::Path, verbose: bool)
 }
 
 pub(super) fn train_q(args: TrainQArgs) -> Result<()> {
-    let path = config_path(
-        args.config.as_deref(),
+    let config = ConfigSource::file(
         Learner::QLearning,
+        args.config.as_deref(),
         args.env.as_ref(),
-    );
-    let config = load_q_config(&path, args.env.as_ref())?;
+    )
+    .q(args.env.as_ref(), "--env")?;
     output::check_file(&args.out, args.overwrite)?;
     let bar = progress_bar(config.max_episodes, "{bar:30} episode {pos}/{len} {msg}");
     let (table, result) = tabular::train(&config, args.seed, |e| {
@@ -183,17 +183,15 @@ pub(super) fn train_q(args: TrainQArgs) -> Result<()> {
 }
 
 pub(super) fn load_dqn_config(args: &TrainDqnArgs) -> Result<DqnConfig> {
-    let path = config_path(args.config.as_deref(), Learner::Dqn, args.env.as_ref());
-    let mut config = load_dqn_file(&path, args.env.as_ref())?;
+    let source = ConfigSource::file(Learner::Dqn, args.config.as_deref(), args.env.as_ref());
+    let mut config = source.dqn(args.env.as_ref(), "--env")?;
     if let Some(b) = args.backend {
         config.backend = b;
     }
     if let Some(t) = args.total_timesteps {
         config.total_timesteps = t;
     }
-    config
-        .validate()
-        .map_err(|e| anyhow::anyhow!("config '{}': {e}", path.display()))?;
+    source.validate_dqn(&config)?;
     Ok(config)
 }
 
@@ -284,12 +282,15 @@ pub(super) fn train_dqn(args: TrainDqnArgs) -> Result<()> {
 }
 
 pub(super) fn train_dqn_seeds(args: &TrainDqnArgs, seeds: SeedRange) -> Result<()> {
+    static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
     let config = load_dqn_config(args)?;
     let threads = args.threads.unwrap_or_else(available_threads);
     anyhow::ensure!(threads > 0, "--threads must be at least 1");
     output::check_folder(&args.out, args.overwrite)?;
     let _lock = lock_run_folder(&args.out)?;
     output::check_folder(&args.out, args.overwrite)?;
+    ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::Relaxed))
+        .context("installing the Ctrl-C handler")?;
     announce(
         &config,
         &format!("seeds {}..{} on {threads} threads", seeds.start, seeds.end),
@@ -299,7 +300,13 @@ pub(super) fn train_dqn_seeds(args: &TrainDqnArgs, seeds: SeedRange) -> Result<(
     let bar = progress_bar(seeds.len() as u64, "{bar:30} seed {pos}/{len} {msg}");
     let solved = std::sync::atomic::AtomicUsize::new(0);
     let total = seeds.len();
-    let summary = seeds::train_seeds(&config, seeds, threads, args.population, &args.out, &|r| {
+    let options = seeds::SeedsOptions {
+        threads,
+        population: args.population,
+        out: &args.out,
+        stop: Some(&STOP),
+    };
+    let summary = seeds::train_seeds(&config, seeds, &options, &|_, _| {}, &|r| {
         use std::sync::atomic::Ordering::Relaxed;
         let solved = solved.fetch_add(usize::from(r.solved), Relaxed) + usize::from(r.solved);
         bar.inc(1);
@@ -314,6 +321,13 @@ pub(super) fn train_dqn_seeds(args: &TrainDqnArgs, seeds: SeedRange) -> Result<(
         return print_json(&summary);
     }
     print!("{}", tables::seeds(&summary));
+    let interrupted = summary.rows.iter().filter(|r| r.interrupted).count();
+    if interrupted > 0 {
+        println!(
+            "interrupted: {interrupted} seeds stopped early; each resumes with --resume {}",
+            args.out.join("seed-N").display()
+        );
+    }
     Ok(())
 }
 

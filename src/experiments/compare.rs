@@ -9,7 +9,7 @@ use crate::eval::disturb::{Disturbance, DisturbanceError, PhysicsChange};
 use crate::eval::{self, EvalSummary};
 use crate::learners::dqn::config::DqnConfig;
 use crate::learners::dqn::error::TrainError;
-use crate::learners::dqn::seeds::train_seeds;
+use crate::learners::dqn::seeds::{SeedsOptions, train_seeds};
 use crate::learners::load_model;
 use crate::learners::tabular::{self, QConfig, QTableFile};
 use crate::stats::aggregate::{
@@ -191,7 +191,13 @@ pub fn run(
         }
     });
     let dqn_dir = spec.out.join("dqn");
-    let summary = train_seeds(&spec.dqn, spec.seeds, spec.threads, None, &dqn_dir, &|r| {
+    let options = SeedsOptions {
+        threads: spec.threads,
+        population: None,
+        out: &dqn_dir,
+        stop: None,
+    };
+    let summary = train_seeds(&spec.dqn, spec.seeds, &options, &|_, _| {}, &|r| {
         on_done("dqn", r.seed)
     })?;
     let dqn_runs: Vec<SeedResult> = summary

@@ -1,6 +1,7 @@
 //! The two learners, tabular Q-learning ([`tabular`]) and the DQN ([`dqn`]), their schedules,
-//! and loading a saved model of either kind as a policy.
+//! reading their configs ([`configs`]), and loading a saved model of either kind as a policy.
 
+pub mod configs;
 pub mod dqn;
 pub mod schedule;
 pub mod tabular;

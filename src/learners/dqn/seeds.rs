@@ -3,13 +3,16 @@
 //! layer draws its table).
 
 use std::path::Path;
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use serde::Serialize;
 
+use super::checkpoint::EvalRecord;
 use super::config::DqnConfig;
 use super::error::TrainError;
 use super::replay::ReplayBuffer;
+use super::run_folder::Progress;
 use super::train::{TrainReport, train_population};
 use crate::stats::aggregate::{Interval, iqm_interval};
 use crate::stats::{Quartiles, SeedRange, parallel_map};
@@ -28,11 +31,31 @@ pub struct SeedRow {
     /// Wall seconds of the whole run (to the solving evaluation when solved).
     pub run_wall_seconds: f64,
     pub best_mean: Option<f64>,
+    /// Stopped by the stop flag (Ctrl-C) before solving or using its budget; its `last`
+    /// checkpoint resumes it.
+    pub interrupted: bool,
     /// Why the run failed, if it did.
     pub error: Option<String>,
     /// The return of every training episode (for learning curves; not printed).
     #[serde(skip)]
     pub episode_returns: Vec<f64>,
+    /// Every evaluation of the run, in order (also in its `metrics.jsonl`; not printed).
+    #[serde(skip)]
+    pub evaluations: Vec<EvalRecord>,
+}
+
+/// How a multi-seed run is laid out, and what may stop it.
+#[derive(Debug, Clone, Copy)]
+pub struct SeedsOptions<'a> {
+    /// Threads the populations run on.
+    pub threads: usize,
+    /// Seeds per population [default: the seeds split evenly over the threads].
+    pub population: Option<usize>,
+    /// Seed `N` writes `out/seed-N`.
+    pub out: &'a Path,
+    /// Set to stop every seed cleanly: each saves its `last` checkpoint and reports itself
+    /// interrupted.
+    pub stop: Option<&'a AtomicBool>,
 }
 
 /// Many seeds of one configuration.
@@ -67,16 +90,18 @@ pub struct SeedsSummary {
 
 /// Trains every seed, each writing to `out/seed-N`, in populations of consecutive seeds run on
 /// `threads` threads: populations of `population` seeds, or by default one population per
-/// thread. A seed's results do not depend on its population.
+/// thread. A seed's results do not depend on its population. `on_episode(seed, p)` sees every
+/// training episode's end, `on_done` every seed's row as the seed finishes (both are called from
+/// the training threads).
 pub fn train_seeds(
     config: &DqnConfig,
     seeds: SeedRange,
-    threads: usize,
-    population: Option<usize>,
-    out: &Path,
+    options: &SeedsOptions,
+    on_episode: &(dyn Fn(u64, &Progress) + Sync),
     on_done: &(dyn Fn(&SeedRow) + Sync),
 ) -> Result<SeedsSummary, TrainError> {
     config.validate()?;
+    let (threads, population, out) = (options.threads, options.population, options.out);
     let start = Instant::now();
     let list: Vec<u64> = seeds.seeds().collect();
     let threads = threads.clamp(1, list.len().max(1));
@@ -95,8 +120,11 @@ pub fn train_seeds(
             config,
             chunk,
             &|seed| Some(out.join(format!("seed-{seed}"))),
-            None,
-            &mut |i, p| returns.borrow_mut()[i].push(p.episode_return),
+            options.stop,
+            &mut |i, p| {
+                returns.borrow_mut()[i].push(p.episode_return);
+                on_episode(chunk[i], p);
+            },
             &mut |i, r| {
                 let returns = std::mem::take(&mut returns.borrow_mut()[i]);
                 let row = seed_row(chunk[i], r.as_ref(), returns);
@@ -171,8 +199,10 @@ fn seed_row(
                 .as_ref()
                 .map_or(r.wall_seconds, |e| e.wall_seconds),
             best_mean: r.best.as_ref().map(|e| e.mean),
+            interrupted: r.interrupted,
             error: None,
             episode_returns,
+            evaluations: r.evaluations.clone(),
         },
         Err(e) => SeedRow {
             seed,
@@ -183,8 +213,10 @@ fn seed_row(
             episodes: None,
             run_wall_seconds: f64::NAN,
             best_mean: None,
+            interrupted: false,
             error: Some(e.to_string()),
             episode_returns,
+            evaluations: Vec::new(),
         },
     }
 }

@@ -13,6 +13,7 @@
 
 mod discretizer;
 mod file;
+pub mod seeds;
 
 pub use discretizer::{Discretizer, DiscretizerError};
 pub use file::QTableFile;
