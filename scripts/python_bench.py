@@ -8,7 +8,9 @@ Measures, for CartPole-v1, in this order and `--repeats` times each, alternating
 - vector environments at 256 and 4,096 lanes: environment steps per second of Gymnasium's own
   vectorised CartPole (`make_vec(..., vectorization_mode="vector_entry_point")`), EnvPool's
   (if it is installed) and ours (`make_vec("cartpole_rl/CartPole-v1")`, with copy=True, the
-  default, and copy=False).
+  default, and copy=False);
+- a pickle round trip (`pickle.loads(pickle.dumps(env))`) of one environment mid-episode,
+  through `gymnasium.make` and unwrapped: microseconds each.
 Actions are uniform random, drawn beforehand. Prints the median of the repeats and the ratios
 the Python package's targets name.
 """
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import pickle
 import statistics
 import time
 
@@ -42,6 +45,21 @@ def single_step_us(env_id: str, seconds: float) -> float:
             k += 1
             if terminated or truncated:
                 env.reset()
+    return (time.perf_counter() - start) / k * 1e6
+
+
+def pickle_us(env_id: str, unwrapped: bool, seconds: float) -> float:
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    env.step(1)
+    if unwrapped:
+        env = env.unwrapped
+    k = 0
+    start = time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for _ in range(100):
+            pickle.loads(pickle.dumps(env))
+        k += 100
     return (time.perf_counter() - start) / k * 1e6
 
 
@@ -77,10 +95,15 @@ def main() -> None:
         makers["envpool"] = lambda n: envpool.make("CartPole-v1", env_type="gymnasium", num_envs=n)
 
     single = {"gymnasium": [], "ours": []}
+    pickled = {f"{who}{how}": [] for who in ("gymnasium", "ours") for how in ("", ", unwrapped")}
     vector = {(name, n): [] for name in makers for n in (256, 4096)}
+    ids = {"gymnasium": "CartPole-v1", "ours": "cartpole_rl/CartPole-v1"}
     for _ in range(args.repeats):
         single["gymnasium"].append(single_step_us("CartPole-v1", args.seconds))
         single["ours"].append(single_step_us("cartpole_rl/CartPole-v1", args.seconds))
+        for how in ("", ", unwrapped"):
+            for who, env_id in ids.items():
+                pickled[who + how].append(pickle_us(env_id, bool(how), args.seconds / 2))
         for n in (256, 4096):
             for name, make in makers.items():
                 vector[(name, n)].append(vector_rate(make, n, args.seconds, name == "envpool"))
@@ -89,6 +112,8 @@ def main() -> None:
     result = {
         "single_step_us": {k: med(v) for k, v in single.items()},
         "single_step_us_all": single,
+        "pickle_us": {k: med(v) for k, v in pickled.items()},
+        "pickle_us_all": pickled,
         "vector_steps_per_s": {f"{name} x {n}": med(v) for (name, n), v in vector.items()},
         "vector_steps_per_s_all": {f"{name} x {n}": v for (name, n), v in vector.items()},
         "envpool": getattr(envpool, "__version__", None),
@@ -106,6 +131,8 @@ def main() -> None:
         return
     print(f"single env step (gymnasium.make): Gymnasium {result['single_step_us']['gymnasium']:.2f} us, "
           f"ours {result['single_step_us']['ours']:.2f} us")
+    for key, us in result["pickle_us"].items():
+        print(f"pickle round trip, {key}: {us:.1f} us")
     for key, rate in result["vector_steps_per_s"].items():
         print(f"vector {key:24s} {rate / 1e6:8.2f} M steps/s")
     for key, ratio in result["ratios"].items():

@@ -354,7 +354,37 @@ def python_package(tmp: Path) -> list[str]:
         lines.append(
             f"| vector env, {n:,} lanes, steps/s | {rate(g)} | {rate(o)} | {rate(nc)} | {o / g:.1f}x |"
         )
-    return lines + [""]
+    p = r["pickle_us"]
+    for how, what in (("", "through `gymnasium.make`"), (", unwrapped", "unwrapped")):
+        g, o = p["gymnasium" + how], p["ours" + how]
+        lines.append(
+            f"| `pickle.loads(pickle.dumps(env))` mid-episode, {what} | {g:.0f} us | {o:.0f} us | - | "
+            f"{g / o:.1f}x faster |"
+        )
+    return lines + [""] + python_training(tmp)
+
+
+def python_training(tmp: Path) -> list[str]:
+    """`train_dqn` from Python beside `train-dqn --seeds` on the same 100 seeds, alternating."""
+    code = (
+        "import cartpole_rl, sys; cartpole_rl.train_dqn(seeds=range(100), out=sys.argv[1], "
+        "overwrite=True, progress=False)"
+    )
+    py = [PYTHON, "-c", code, "py"]
+    cli = [str(CARTPOLE), "train-dqn", "--seeds", "0..100", "--out", "cli", "--overwrite"]
+    walls: dict[str, list[float]] = {"py": [], "cli": []}
+    for _ in range(3):
+        for name, cmd in (("py", py), ("cli", cli)):
+            walls[name].append(run(cmd, tmp)[1])
+    ratios = sorted(p / c for p, c in zip(walls["py"], walls["cli"]))
+    med = statistics.median
+    return [
+        "Training from Python: `cartpole_rl.train_dqn(seeds=range(100))` beside `cartpole "
+        "train-dqn --seeds 0..100`, the default config, three alternating runs of each, whole "
+        f"processes: Python {med(walls['py']):.1f} s, the command line {med(walls['cli']):.1f} s "
+        f"(medians), the median of the pairs' ratios {ratios[1]:.2f}.",
+        "",
+    ]
 
 
 def sb3(tmp: Path) -> list[str]:

@@ -194,31 +194,93 @@ class CartPoleRLEnv(gym.Env):
         continuous: bool = False,
         **params: Any,
     ):
-        self.spec_info = _spec_of(task, continuous)
-        self._core = _core.Env(task, _core_params(self.spec_info, params))
-        self.parameters = json.loads(self._core.parameters)
-        self.metadata = {
-            "render_modes": ["rgb_array", "ansi"],
-            "render_fps": self.spec_info.render_fps,
-        }
+        spec = _spec_of(task, continuous)
+        self._adopt(spec, _core.Env(task, _core_params(spec, params)))
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode {render_mode!r} is not supported; use one of {self.metadata['render_modes']}"
             )
         self.render_mode = render_mode
-        self.observation_space = _observation_space(task, self.parameters)
-        self.action_space = _action_space(self.spec_info, _ACTIONS[task])
-        self._continuous = continuous
+        #: Whether the task's generator has been seeded (by a reset, or from entropy).
+        self._seeded = False
+
+    def _adopt(self, spec: TaskSpec, core: Any) -> None:
+        """Takes `core` as the task; what follows from it (parameters, spaces) is built when
+        first asked for."""
+        self.spec_info = spec
+        self._core = core
+        self._continuous = spec.continuous
+        self.metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": spec.render_fps}
+        self._parameters: dict[str, Any] | None = None
+        #: The observation and action spaces, and whether each is the one built here.
+        self._spaces: list[spaces.Space | None] = [None, None]
+        self._built = [True, True]
+
+    @property
+    def parameters(self) -> dict[str, Any]:
+        """The task's parameters, by their reference names."""
+        if self._parameters is None:
+            self._parameters = json.loads(self._core.parameters)
+        return self._parameters
+
+    def _space(self, i: int) -> spaces.Space:
+        if self._spaces[i] is None:
+            task = self.spec_info.task
+            self._spaces[i] = (
+                _observation_space(task, self.parameters)
+                if i == 0
+                else _action_space(self.spec_info, _ACTIONS[task])
+            )
+        return self._spaces[i]
+
+    def _set_space(self, i: int, space: spaces.Space) -> None:
+        self._spaces[i] = space
+        self._built[i] = False
+
+    observation_space = property(
+        lambda self: self._space(0),
+        lambda self, space: self._set_space(0, space),
+        doc="The reference's observation space for the task's parameters.",
+    )
+    action_space = property(
+        lambda self: self._space(1),
+        lambda self, space: self._set_space(1, space),
+        doc="The reference's action space (or the three forces of the discrete swing-up).",
+    )
+
+    def __getstate__(self) -> dict[str, Any]:
+        # What the core determines is left out and rebuilt: the task's spec, parameters and
+        # metadata, the spaces built here and never seeded, and the NumPy generator, whose
+        # state is always the core's (it is set from the core whenever it is handed out).
+        state = self.__dict__.copy()
+        state["spec_info"] = (self.spec_info.task, self._continuous)
+        for name in ("metadata", "_parameters", "_np_random"):
+            state.pop(name, None)
+        state["_spaces"] = [
+            None if built and (space is None or space._np_random is None) else space
+            for space, built in zip(self._spaces, self._built)
+        ]
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        task, continuous = state.pop("spec_info")
+        kept = state.pop("_spaces")
+        self.__dict__.update(state)
+        self._adopt(_spec_of(task, continuous), state["_core"])
+        self._spaces = kept
+        self._built = state["_built"]
+        self._np_random = None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         seed = _check_seed(seed)
         bounds = _start_bounds(self.spec_info.task, options)
-        if seed is None and self._np_random is None:
+        if seed is None and not self._seeded:
             # Never seeded: a fresh seed, as Gymnasium seeds from entropy.
             seed = secrets.randbits(64)
         if seed is not None:
             super().reset(seed=seed)
         obs = self._core.reset(seed, bounds)
+        self._seeded = True
         self._pull_rng()
         return obs, {}
 
@@ -265,11 +327,12 @@ class CartPoleRLEnv(gym.Env):
 
     @property
     def np_random(self) -> np.random.Generator:
-        if self._np_random is None:
+        if not self._seeded:
             # Never seeded: as Gymnasium, a generator from entropy, which the task then uses.
             self._np_random, self._np_random_seed = gym.utils.seeding.np_random()
             state = self._np_random.bit_generator.state["state"]
             self._core.set_rng_state(state["state"], state["inc"])
+            self._seeded = True
         self._pull_rng()
         return self._np_random
 
@@ -283,6 +346,7 @@ class CartPoleRLEnv(gym.Env):
         self._core.set_rng_state(state["state"]["state"], state["state"]["inc"])
         self._np_random = value
         self._np_random_seed = -1
+        self._seeded = True
 
 
 class CartPoleRLVectorEnv(VectorEnv):

@@ -63,6 +63,32 @@ def test_a_copy_mid_episode_goes_on_as_the_original_and_apart_from_it(env_id, ho
 
 
 @pytest.mark.parametrize("env_id", IDS)
+def test_what_pickling_rebuilds_comes_back_as_it_was(env_id):
+    # The spaces, parameters and NumPy generator are left out of the pickle and rebuilt from
+    # the core, unless the user seeded or replaced them: then they travel as they are.
+    env = gym.make(env_id, render_mode="ansi")
+    u = env.unwrapped
+    twin = pickle.loads(pickle.dumps(env)).unwrapped
+    assert twin.observation_space == u.observation_space and twin.action_space == u.action_space
+    assert twin.parameters == u.parameters and twin.metadata == u.metadata
+    assert twin.spec == u.spec and twin.render_mode == u.render_mode == "ansi"
+    # Never seeded: both still seed from entropy, so neither continues the other's generator.
+    assert not twin._seeded
+    u.action_space.seed(5)
+    u.observation_space = gym.spaces.Box(-2.0, 2.0, shape=u.observation_space.shape, dtype=np.float32)
+    u.reset(seed=3)
+    twin = pickle.loads(pickle.dumps(env)).unwrapped
+    assert twin.observation_space == u.observation_space and twin.observation_space.high[0] == 2.0
+    assert [twin.action_space.sample() for _ in range(5)] == [u.action_space.sample() for _ in range(5)]
+    assert twin.np_random.bit_generator.state == u.np_random.bit_generator.state
+    assert twin.np_random_seed == u.np_random_seed == 3
+    # reset(seed=None) continues the restored generator, as the original's.
+    a, _ = u.reset()
+    b, _ = twin.reset()
+    assert a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("env_id", IDS)
 @pytest.mark.parametrize("how", ["pickle", "deepcopy"])
 def test_a_vector_env_copy_goes_on_as_the_original(env_id, how):
     envs = gym.make_vec(env_id, num_envs=5)
