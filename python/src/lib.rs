@@ -264,32 +264,24 @@ impl Env {
         task_json(&self.task)
     }
 
-    /// Pickling and copying: `__new__` gets the task's name, then `__setstate__` the whole
-    /// state (parameters, physical state, step count, episode status, the generator's exact
-    /// state), so a copy goes on bit for bit as the original would.
-    fn __getnewargs__(&self) -> (&'static str,) {
-        (self.task.name(),)
-    }
-
-    fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
-        let bytes = serde_json::to_vec(&(&self.env, self.started, self.seeded))
+    /// Pickling and copying: the whole state (parameters, physical state, step count, episode
+    /// status, the generator's exact state) as bytes, which `_restore_env` turns back into an
+    /// env that goes on bit for bit as this one would.
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
+        let this = slf.borrow();
+        let bytes = serde_json::to_vec(&(&this.env, this.started, this.seeded))
             .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-        Ok(PyBytes::new(py, &bytes))
-    }
-
-    fn __setstate__(&mut self, state: &[u8]) -> PyResult<()> {
-        let (env, started, seeded): (tasks::Env, bool, bool) = serde_json::from_slice(state)
-            .map_err(|e| PyValueError::new_err(format!("not a pickled environment: {e}")))?;
-        let task = env.task();
-        task.validate()
-            .map_err(|e| PyValueError::new_err(format!("not a pickled environment: {e}")))?;
-        *self = Env {
-            env,
-            task,
-            started,
-            seeded,
-        };
-        Ok(())
+        let py = slf.py();
+        let restore = RESTORE_ENV.get_or_try_init(py, || {
+            PyResult::Ok(
+                py.import("cartpole_rl._core")?
+                    .getattr("_restore_env")?
+                    .unbind(),
+            )
+        })?;
+        Ok((restore.bind(py).clone(), (PyBytes::new(py, &bytes),)))
     }
 
     /// The generator as NumPy's `PCG64` state names it: `(state, inc)`.
@@ -337,6 +329,31 @@ impl Env {
 /// (CartPole's vector step measured 2,048 lanes in two parts slower than in one, 4,096 faster;
 /// docs/performance.md, "The Python vector env").
 const MIN_PART: usize = 2048;
+
+/// `Env.__reduce__`'s function, the module's own (pickle checks it is), looked up once.
+static RESTORE_ENV: pyo3::sync::PyOnceLock<Py<PyAny>> = pyo3::sync::PyOnceLock::new();
+
+/// The env a pickle's bytes hold, checked.
+#[pyfunction(name = "_restore_env")]
+fn restore_env(state: &[u8]) -> PyResult<Env> {
+    Env::from_state(state)
+}
+
+impl Env {
+    fn from_state(state: &[u8]) -> PyResult<Env> {
+        let (env, started, seeded): (tasks::Env, bool, bool) = serde_json::from_slice(state)
+            .map_err(|e| PyValueError::new_err(format!("not a pickled environment: {e}")))?;
+        let task = env.task();
+        task.validate()
+            .map_err(|e| PyValueError::new_err(format!("not a pickled environment: {e}")))?;
+        Ok(Env {
+            env,
+            task,
+            started,
+            seeded,
+        })
+    }
+}
 
 /// Many lanes of one task, with Gymnasium's next-step autoreset: a lane whose episode ended
 /// is reset by the following `step`, which ignores its action and reports reward 0 and no end.
@@ -442,6 +459,46 @@ impl VecEnv {
     }
 }
 
+/// `VecEnv.__reduce__`'s function, the module's own, looked up once.
+static RESTORE_VEC_ENV: pyo3::sync::PyOnceLock<Py<PyAny>> = pyo3::sync::PyOnceLock::new();
+
+/// The vector env a pickle's bytes hold, checked.
+#[pyfunction(name = "_restore_vec_env")]
+fn restore_vec_env(state: &[u8]) -> PyResult<VecEnv> {
+    VecEnv::from_state(state)
+}
+
+impl VecEnv {
+    fn from_state(state: &[u8]) -> PyResult<VecEnv> {
+        type State = (Task, Vec<tasks::VecEnv>, usize, bool, Vec<bool>);
+        let bad = |why: String| PyValueError::new_err(format!("not a pickled vector env: {why}"));
+        let (task, parts, part_len, started, autoreset): State =
+            serde_json::from_slice(state).map_err(|e| bad(e.to_string()))?;
+        task.validate().map_err(|e| bad(e.to_string()))?;
+        let lanes: usize = parts.iter().map(tasks::VecEnv::len).sum();
+        let sound = lanes > 0
+            && autoreset.len() == lanes
+            && part_len > 0
+            && parts.iter().enumerate().all(|(i, p)| {
+                p.lanes_agree()
+                    && p.task() == task
+                    && (p.len() == part_len || (i + 1 == parts.len() && p.len() < part_len))
+            });
+        if !sound {
+            return Err(bad("its lanes do not fit together".to_string()));
+        }
+        Ok(VecEnv {
+            parts,
+            part_len,
+            lanes,
+            task,
+            started,
+            autoreset,
+            actions: vec![0; lanes],
+        })
+    }
+}
+
 fn contiguous<T>(slice: Result<T, numpy::AsSliceError>, what: &str) -> PyResult<T> {
     slice.map_err(|_| PyValueError::new_err(format!("{what} must be a C-contiguous array")))
 }
@@ -484,53 +541,30 @@ impl VecEnv {
         })
     }
 
-    /// Pickling and copying: `__new__` gets the task's name and the lane count, then
-    /// `__setstate__` every lane's whole state and the pending autoresets.
-    fn __getnewargs__(&self) -> (&'static str, usize) {
-        (self.task.name(), self.lanes)
-    }
-
-    fn __getstate__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+    /// Pickling and copying: every lane's whole state and the pending autoresets as bytes,
+    /// which `_restore_vec_env` turns back into a vector env.
+    fn __reduce__<'py>(
+        slf: &Bound<'py, Self>,
+    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
+        let this = slf.borrow();
         let state = (
-            &self.task,
-            &self.parts,
-            self.part_len,
-            self.started,
-            &self.autoreset,
+            &this.task,
+            &this.parts,
+            this.part_len,
+            this.started,
+            &this.autoreset,
         );
         let bytes =
             serde_json::to_vec(&state).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-        Ok(PyBytes::new(py, &bytes))
-    }
-
-    fn __setstate__(&mut self, state: &[u8]) -> PyResult<()> {
-        type State = (Task, Vec<tasks::VecEnv>, usize, bool, Vec<bool>);
-        let bad = |why: String| PyValueError::new_err(format!("not a pickled vector env: {why}"));
-        let (task, parts, part_len, started, autoreset): State =
-            serde_json::from_slice(state).map_err(|e| bad(e.to_string()))?;
-        task.validate().map_err(|e| bad(e.to_string()))?;
-        let lanes: usize = parts.iter().map(tasks::VecEnv::len).sum();
-        let sound = lanes > 0
-            && autoreset.len() == lanes
-            && part_len > 0
-            && parts.iter().enumerate().all(|(i, p)| {
-                p.lanes_agree()
-                    && p.task() == task
-                    && (p.len() == part_len || (i + 1 == parts.len() && p.len() < part_len))
-            });
-        if !sound {
-            return Err(bad("its lanes do not fit together".to_string()));
-        }
-        *self = VecEnv {
-            parts,
-            part_len,
-            lanes,
-            task,
-            started,
-            autoreset,
-            actions: vec![0; lanes],
-        };
-        Ok(())
+        let py = slf.py();
+        let restore = RESTORE_VEC_ENV.get_or_try_init(py, || {
+            PyResult::Ok(
+                py.import("cartpole_rl._core")?
+                    .getattr("_restore_vec_env")?
+                    .unbind(),
+            )
+        })?;
+        Ok((restore.bind(py).clone(), (PyBytes::new(py, &bytes),)))
     }
 
     /// Resets lanes: lane `i` from a generator seeded with `seeds[i]`, or from its own
@@ -802,6 +836,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(task_list, m)?)?;
     m.add_function(wrap_pyfunction!(load_policy, m)?)?;
     m.add_function(wrap_pyfunction!(models, m)?)?;
+    m.add_function(wrap_pyfunction!(restore_env, m)?)?;
+    m.add_function(wrap_pyfunction!(restore_vec_env, m)?)?;
     m.add_function(wrap_pyfunction!(train::train_dqn, m)?)?;
     m.add_function(wrap_pyfunction!(train::train_q, m)?)?;
     Ok(())

@@ -129,11 +129,14 @@ def test_an_env_sent_to_a_spawned_process_continues_there_as_here(env_id):
 
 def test_a_damaged_pickle_is_refused_with_the_reason():
     env = gym.make("cartpole_rl/CartPole-v1").unwrapped
+    restore, (state,) = env._core.__reduce__()
     with pytest.raises(ValueError, match="not a pickled environment"):
-        env._core.__setstate__(b"{}")
-    state = env._core.__getstate__().replace(b'"masscart":1.0', b'"masscart":0.0')
+        restore(b"{}")
     with pytest.raises(ValueError, match="not a pickled environment"):
-        env._core.__setstate__(state)
+        restore(state.replace(b'"masscart":1.0', b'"masscart":0.0'))
+    assert restore(state).parameters == env._core.parameters
     envs = gym.make_vec("cartpole_rl/CartPole-v1", num_envs=3)
+    restore, (state,) = envs._core.__reduce__()
     with pytest.raises(ValueError, match="not a pickled vector env"):
-        envs._core.__setstate__(b"[1, 2]")
+        restore(b"[1, 2]")
+    assert restore(state).num_envs == 3
