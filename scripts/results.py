@@ -366,12 +366,13 @@ def python_package(tmp: Path) -> list[str]:
 
 def python_training(tmp: Path) -> list[str]:
     """`train_dqn` from Python beside `train-dqn --seeds` on the same 100 seeds, alternating."""
+    n = 8 if QUICK else 100
     code = (
-        "import cartpole_rl, sys; cartpole_rl.train_dqn(seeds=range(100), out=sys.argv[1], "
+        f"import cartpole_rl, sys; cartpole_rl.train_dqn(seeds=range({n}), out=sys.argv[1], "
         "overwrite=True, progress=False)"
     )
     py = [PYTHON, "-c", code, "py"]
-    cli = [str(CARTPOLE), "train-dqn", "--seeds", "0..100", "--out", "cli", "--overwrite"]
+    cli = [str(CARTPOLE), "train-dqn", "--seeds", f"0..{n}", "--out", "cli", "--overwrite"]
     walls: dict[str, list[float]] = {"py": [], "cli": []}
     for _ in range(3):
         for name, cmd in (("py", py), ("cli", cli)):
@@ -379,8 +380,8 @@ def python_training(tmp: Path) -> list[str]:
     ratios = sorted(p / c for p, c in zip(walls["py"], walls["cli"]))
     med = statistics.median
     return [
-        "Training from Python: `cartpole_rl.train_dqn(seeds=range(100))` beside `cartpole "
-        "train-dqn --seeds 0..100`, the default config, three alternating runs of each, whole "
+        f"Training from Python: `cartpole_rl.train_dqn(seeds=range({n}))` beside `cartpole "
+        f"train-dqn --seeds 0..{n}`, the default config, three alternating runs of each, whole "
         f"processes: Python {med(walls['py']):.1f} s, the command line {med(walls['cli']):.1f} s "
         f"(medians), the median of the pairs' ratios {ratios[1]:.2f}.",
         "",
