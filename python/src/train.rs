@@ -23,7 +23,7 @@ use cartpole_rl::store::output::{self, OutputError};
 use cartpole_rl::tasks::Task;
 use pyo3::exceptions::{PyFileExistsError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 /// What `cartpole_rl.train_dqn` and `train_q` ask for.
@@ -228,6 +228,28 @@ fn seed_folder(out: &Path, seed: u64) -> String {
     out.join(format!("seed-{seed}")).display().to_string()
 }
 
+/// What `train_dqn` and `train_q` return: the command line's `--json` summary with the task,
+/// every key of the config and the folder, row `i` with the fields `extra(i)` gives added.
+fn result_json(
+    summary: &impl Serialize,
+    task: &Task,
+    config: &impl Serialize,
+    out: &Path,
+    extra: impl Fn(usize) -> serde_json::Result<Vec<(&'static str, Value)>>,
+) -> PyResult<String> {
+    let mut value = serde_json::to_value(summary).map_err(value_error)?;
+    let rows = value["rows"].as_array_mut().expect("rows are a list");
+    for (i, row) in rows.iter_mut().enumerate() {
+        for (key, field) in extra(i).map_err(value_error)? {
+            row[key] = field;
+        }
+    }
+    value["env"] = task.name().into();
+    value["config"] = serde_json::to_value(config).map_err(value_error)?;
+    value["out"] = out.display().to_string().into();
+    Ok(value.to_string())
+}
+
 /// `train_dqn`: many seeds of a DQN config in populations, as `train-dqn --seeds` trains them.
 #[pyfunction]
 #[pyo3(signature = (request, callback=None))]
@@ -266,22 +288,17 @@ pub fn train_dqn(
         || seeds::train_seeds(&config, seeds, &options, &on_episode, &on_done),
     )?
     .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-    let mut value = serde_json::to_value(&summary).map_err(value_error)?;
-    for (json, row) in value["rows"]
-        .as_array_mut()
-        .expect("rows are a list")
-        .iter_mut()
-        .zip(&summary.rows)
-    {
-        json["out"] = seed_folder(&request.out, row.seed).into();
-        json["episode_returns"] =
-            serde_json::to_value(&row.episode_returns).map_err(value_error)?;
-        json["evaluations"] = serde_json::to_value(&row.evaluations).map_err(value_error)?;
-    }
-    value["env"] = config.env.name().into();
-    value["config"] = serde_json::to_value(&config).map_err(value_error)?;
-    value["out"] = request.out.display().to_string().into();
-    Ok(value.to_string())
+    result_json(&summary, &config.env, &config, &request.out, |i| {
+        let row = &summary.rows[i];
+        Ok(vec![
+            ("out", seed_folder(&request.out, row.seed).into()),
+            (
+                "episode_returns",
+                serde_json::to_value(&row.episode_returns)?,
+            ),
+            ("evaluations", serde_json::to_value(&row.evaluations)?),
+        ])
+    })
 }
 
 /// `train_q`: many seeds of a tabular config, each table saved as `seed-N.json`.
@@ -328,21 +345,21 @@ pub fn train_q(
         },
     )?
     .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-    let mut value = serde_json::to_value(&summary).map_err(value_error)?;
-    for (json, row) in value["rows"]
-        .as_array_mut()
-        .expect("rows are a list")
-        .iter_mut()
-        .zip(&summary.rows)
-    {
-        json["out"] = format!("{}.json", seed_folder(&request.out, row.seed)).into();
-        json["episode_returns"] =
-            serde_json::to_value(&row.episode_returns).map_err(value_error)?;
-        json["episode_lengths"] =
-            serde_json::to_value(&row.episode_lengths).map_err(value_error)?;
-    }
-    value["env"] = config.env.name().into();
-    value["config"] = serde_json::to_value(&config).map_err(value_error)?;
-    value["out"] = request.out.display().to_string().into();
-    Ok(value.to_string())
+    result_json(&summary, &config.env, &config, &request.out, |i| {
+        let row = &summary.rows[i];
+        Ok(vec![
+            (
+                "out",
+                format!("{}.json", seed_folder(&request.out, row.seed)).into(),
+            ),
+            (
+                "episode_returns",
+                serde_json::to_value(&row.episode_returns)?,
+            ),
+            (
+                "episode_lengths",
+                serde_json::to_value(&row.episode_lengths)?,
+            ),
+        ])
+    })
 }

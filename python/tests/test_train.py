@@ -255,3 +255,16 @@ def test_train_q_gives_the_command_lines_results_per_seed(cartpole_bin, tmp_path
     # A trained table is a policy.
     policy = cartpole_rl.load_policy(result["rows"][0]["out"])
     assert policy.kind == "Q-table"
+
+
+def test_a_progress_bar_is_shown_when_asked_for(tmp_path, capsys, monkeypatch):
+    # Without tqdm, the bar is a line on standard error, rewritten in place.
+    monkeypatch.setitem(sys.modules, "tqdm", None)
+    monkeypatch.setitem(sys.modules, "tqdm.auto", None)
+    cartpole_rl.train_dqn(seeds=range(2), out=tmp_path / "r", total_timesteps=1500, progress=True)
+    err = capsys.readouterr().err
+    assert "\rseeds 2/2, solved" in err and err.endswith("\n")
+    cartpole_rl.train_dqn(seeds=5, out=tmp_path / "one", total_timesteps=1500, progress=True)
+    assert "\rsteps " in capsys.readouterr().err
+    cartpole_rl.train_dqn(seeds=range(2), out=tmp_path / "quiet", total_timesteps=1500, progress=False)
+    assert capsys.readouterr().err == ""
