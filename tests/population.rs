@@ -308,7 +308,7 @@ fn ctrl_c_stops_every_seed_of_a_seeds_run_where_it_resumes() {
         "total_timesteps = 5000000\neval_threshold = 1e9\n",
     )
     .unwrap();
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_cartpole"))
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_cartpole"))
         .args(["train-dqn", "--config", "long.toml", "--seeds", "0..2"])
         .args(["--out", "r"])
         .current_dir(dir.path())
