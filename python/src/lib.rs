@@ -267,21 +267,11 @@ impl Env {
     /// Pickling and copying: the whole state (parameters, physical state, step count, episode
     /// status, the generator's exact state) as bytes, which `_restore_env` turns back into an
     /// env that goes on bit for bit as this one would.
-    fn __reduce__<'py>(
-        slf: &Bound<'py, Self>,
-    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Reduced<'py>> {
         let this = slf.borrow();
         let bytes = serde_json::to_vec(&(&this.env, this.started, this.seeded))
             .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-        let py = slf.py();
-        let restore = RESTORE_ENV.get_or_try_init(py, || {
-            PyResult::Ok(
-                py.import("cartpole_rl._core")?
-                    .getattr("_restore_env")?
-                    .unbind(),
-            )
-        })?;
-        Ok((restore.bind(py).clone(), (PyBytes::new(py, &bytes),)))
+        reduced(slf.py(), &RESTORE_ENV, "_restore_env", &bytes)
     }
 
     /// The generator as NumPy's `PCG64` state names it: `(state, inc)`.
@@ -330,7 +320,24 @@ impl Env {
 /// docs/performance.md, "The Python vector env").
 const MIN_PART: usize = 2048;
 
-/// `Env.__reduce__`'s function, the module's own (pickle checks it is), looked up once.
+/// What `__reduce__` returns: the function that rebuilds the object, and its state's bytes.
+type Reduced<'py> = (Bound<'py, PyAny>, (Bound<'py, PyBytes>,));
+
+/// `__reduce__`'s answer: the module's own function `name` (pickle checks that it is the
+/// module's), looked up once into `cell`, with `state`.
+fn reduced<'py>(
+    py: Python<'py>,
+    cell: &'static pyo3::sync::PyOnceLock<Py<PyAny>>,
+    name: &str,
+    state: &[u8],
+) -> PyResult<Reduced<'py>> {
+    let restore = cell.get_or_try_init(py, || {
+        PyResult::Ok(py.import("cartpole_rl._core")?.getattr(name)?.unbind())
+    })?;
+    Ok((restore.bind(py).clone(), (PyBytes::new(py, state),)))
+}
+
+/// `Env.__reduce__`'s function, looked up once.
 static RESTORE_ENV: pyo3::sync::PyOnceLock<Py<PyAny>> = pyo3::sync::PyOnceLock::new();
 
 /// The env a pickle's bytes hold, checked.
@@ -543,9 +550,7 @@ impl VecEnv {
 
     /// Pickling and copying: every lane's whole state and the pending autoresets as bytes,
     /// which `_restore_vec_env` turns back into a vector env.
-    fn __reduce__<'py>(
-        slf: &Bound<'py, Self>,
-    ) -> PyResult<(Bound<'py, PyAny>, (Bound<'py, PyBytes>,))> {
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<Reduced<'py>> {
         let this = slf.borrow();
         let state = (
             &this.task,
@@ -556,15 +561,7 @@ impl VecEnv {
         );
         let bytes =
             serde_json::to_vec(&state).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
-        let py = slf.py();
-        let restore = RESTORE_VEC_ENV.get_or_try_init(py, || {
-            PyResult::Ok(
-                py.import("cartpole_rl._core")?
-                    .getattr("_restore_vec_env")?
-                    .unbind(),
-            )
-        })?;
-        Ok((restore.bind(py).clone(), (PyBytes::new(py, &bytes),)))
+        reduced(slf.py(), &RESTORE_VEC_ENV, "_restore_vec_env", &bytes)
     }
 
     /// Resets lanes: lane `i` from a generator seeded with `seeds[i]`, or from its own
