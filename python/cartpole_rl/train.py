@@ -117,7 +117,6 @@ def train_dqn(
         progress_interval,
     )
     for row in summary["rows"]:
-        row["episode_returns"] = np.asarray(row["episode_returns"], dtype=np.float64)
         row["evaluations"] = _columns(row["evaluations"])
     return summary
 
@@ -164,7 +163,6 @@ def train_q(
         progress_interval,
     )
     for row in summary["rows"]:
-        row["episode_returns"] = np.asarray(row["episode_returns"], dtype=np.float64)
         row["episode_lengths"] = np.asarray(row["episode_lengths"], dtype=np.int64)
     return summary
 
@@ -219,7 +217,10 @@ def _train(
     finally:
         if bar is not None:
             bar.close()
-    return json.loads(text)
+    summary = json.loads(text)
+    for row in summary["rows"]:
+        row["episode_returns"] = np.asarray(row["episode_returns"], dtype=np.float64)
+    return summary
 
 
 def _seed_range(seeds: Seeds) -> str:

@@ -100,15 +100,13 @@ impl Request {
 
     fn threads(&self) -> usize {
         self.threads
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+            .unwrap_or_else(cartpole_rl::stats::available_threads)
     }
 
     /// The output folder, refused when it holds an earlier result, then locked for the run.
     fn lock_out(&self) -> PyResult<output::RunLock> {
-        output::check_folder(&self.out, self.overwrite).map_err(output_error)?;
-        let lock = output::lock(&self.out, &mut |m| eprintln!("{m}")).map_err(output_error)?;
-        output::check_folder(&self.out, self.overwrite).map_err(output_error)?;
-        Ok(lock)
+        output::claim_folder(&self.out, self.overwrite, &mut |m| eprintln!("{m}"))
+            .map_err(output_error)
     }
 }
 

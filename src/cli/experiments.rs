@@ -13,12 +13,11 @@ use cartpole_rl::learners::configs::ConfigSource;
 use cartpole_rl::learners::{self, Learner};
 use cartpole_rl::report::{plot, tables};
 use cartpole_rl::stats::SeedRange;
-use cartpole_rl::store::output;
 use cartpole_rl::tasks::Task;
 
 use super::evaluate::DisturbanceArgs;
 use super::{
-    ENV_HELP, available_threads, check_plot_out, lock_run_folder, model_label, print_json,
+    ENV_HELP, available_threads, check_plot_out, claim_run_folder, model_label, print_json,
     progress_bar,
 };
 
@@ -95,9 +94,7 @@ pub(super) fn compare(args: CompareArgs) -> Result<()> {
         out: args.out.clone(),
     };
     spec.check()?;
-    output::check_folder(&args.out, args.overwrite)?;
-    let _lock = lock_run_folder(&args.out)?;
-    output::check_folder(&args.out, args.overwrite)?;
+    let _lock = claim_run_folder(&args.out, args.overwrite)?;
     let bar = progress_bar(
         2 * args.seeds.len() as u64,
         "{bar:30} run {pos}/{len} {msg}",

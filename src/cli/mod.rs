@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 use std::path::Path;
 
 use cartpole_rl::report::plot;
+use cartpole_rl::stats::available_threads;
 use cartpole_rl::store::output;
 
 mod bench;
@@ -119,13 +120,17 @@ fn progress_bar(len: u64, template: &str) -> indicatif::ProgressBar {
     bar
 }
 
-fn available_threads() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
-}
-
 /// Takes a training folder's lock, saying so when it takes over a killed run's.
 fn lock_run_folder(dir: &Path) -> Result<output::RunLock> {
     Ok(output::lock(dir, &mut |m| eprintln!("{m}"))?)
+}
+
+/// Claims an output folder for a new run ([`output::claim_folder`]), saying so when it takes
+/// over a killed run's lock.
+fn claim_run_folder(dir: &Path, overwrite: bool) -> Result<output::RunLock> {
+    Ok(output::claim_folder(dir, overwrite, &mut |m| {
+        eprintln!("{m}")
+    })?)
 }
 
 /// Checks before any work that a plot can be written to `path`: its folder, its format, and

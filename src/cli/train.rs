@@ -17,7 +17,9 @@ use cartpole_rl::stats::SeedRange;
 use cartpole_rl::store::output;
 use cartpole_rl::tasks::Task;
 
-use super::{ENV_HELP, available_threads, lock_run_folder, print_json, progress_bar};
+use super::{
+    ENV_HELP, available_threads, claim_run_folder, lock_run_folder, print_json, progress_bar,
+};
 
 #[derive(Debug, Args)]
 pub struct TrainQArgs {
@@ -251,11 +253,9 @@ pub(super) fn train_dqn(args: TrainDqnArgs) -> Result<()> {
         }
         None => {
             let config = load_dqn_config(&args)?;
-            output::check_folder(&args.out, args.overwrite)?;
+            let _lock = claim_run_folder(&args.out, args.overwrite)?;
             ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::Relaxed))
                 .context("installing the Ctrl-C handler")?;
-            let _lock = lock_run_folder(&args.out)?;
-            output::check_folder(&args.out, args.overwrite)?;
             let options = TrainOptions {
                 out: Some(args.out.clone()),
                 stop: Some(&STOP),
@@ -286,9 +286,7 @@ pub(super) fn train_dqn_seeds(args: &TrainDqnArgs, seeds: SeedRange) -> Result<(
     let config = load_dqn_config(args)?;
     let threads = args.threads.unwrap_or_else(available_threads);
     anyhow::ensure!(threads > 0, "--threads must be at least 1");
-    output::check_folder(&args.out, args.overwrite)?;
-    let _lock = lock_run_folder(&args.out)?;
-    output::check_folder(&args.out, args.overwrite)?;
+    let _lock = claim_run_folder(&args.out, args.overwrite)?;
     ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::Relaxed))
         .context("installing the Ctrl-C handler")?;
     announce(

@@ -254,7 +254,7 @@ impl Default for Bootstrap {
             reps: 50_000,
             confidence: 0.95,
             seed: 0,
-            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            threads: super::available_threads(),
         }
     }
 }

@@ -60,6 +60,12 @@ impl std::str::FromStr for SeedRange {
     }
 }
 
+/// The threads this process may run on (1 where the system does not say): the default of every
+/// `--threads`.
+pub fn available_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
 /// `f` applied to every job on `threads` threads, each taking the next job as it finishes one;
 /// the results come back in the jobs' order.
 pub fn parallel_map<T: Sync, R: Send>(

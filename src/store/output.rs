@@ -220,6 +220,20 @@ fn read_holder(path: &Path) -> Option<Holder> {
     serde_json::from_slice(&std::fs::read(path).ok()?).ok()
 }
 
+/// Claims output folder `dir` for a run: refuses an earlier result there (unless `overwrite`,
+/// as [`check_folder`]), takes its lock ([`lock`]), and checks again under the lock, since
+/// another run may have written there between the two.
+pub fn claim_folder(
+    dir: &Path,
+    overwrite: bool,
+    on_stale: &mut dyn FnMut(&str),
+) -> Result<RunLock, OutputError> {
+    check_folder(dir, overwrite)?;
+    let lock = lock(dir, on_stale)?;
+    check_folder(dir, overwrite)?;
+    Ok(lock)
+}
+
 /// Takes the lock of run folder `dir` (creating the folder), or says who holds it. A stale lock
 /// is taken over, and `on_stale` hears about it.
 pub fn lock(dir: &Path, on_stale: &mut dyn FnMut(&str)) -> Result<RunLock, OutputError> {
@@ -372,5 +386,30 @@ mod tests {
         let file = dir.path().join("metrics.jsonl");
         assert!(check_file(&file, false).is_err());
         check_file(&file, true).unwrap();
+    }
+
+    #[test]
+    fn claiming_a_folder_refuses_an_earlier_result_and_locks_a_new_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run");
+        let held = claim_folder(&out, false, &mut |_| {}).unwrap();
+        assert!(out.join(LOCK_FILE).is_file());
+        assert!(matches!(
+            claim_folder(&out, true, &mut |_| {}),
+            Err(OutputError::Locked { .. })
+        ));
+        drop(held);
+        assert!(
+            !out.exists(),
+            "the lock and the empty folder it made are gone"
+        );
+        std::fs::create_dir(&out).unwrap();
+        std::fs::write(out.join("metrics.jsonl"), b"").unwrap();
+        assert!(matches!(
+            claim_folder(&out, false, &mut |_| {}),
+            Err(OutputError::FolderInUse { .. })
+        ));
+        assert!(!out.join(LOCK_FILE).exists(), "a refusal takes no lock");
+        claim_folder(&out, true, &mut |_| {}).unwrap();
     }
 }
