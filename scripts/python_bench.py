@@ -9,8 +9,11 @@ Measures, for CartPole-v1, in this order and `--repeats` times each, alternating
   vectorised CartPole (`make_vec(..., vectorization_mode="vector_entry_point")`), EnvPool's
   (if it is installed) and ours (`make_vec("cartpole_rl/CartPole-v1")`, with copy=True, the
   default, and copy=False);
-- a pickle round trip (`pickle.loads(pickle.dumps(env))`) of one environment mid-episode,
-  through `gymnasium.make` and unwrapped: microseconds each.
+- a pickle round trip (`pickle.loads(pickle.dumps(env))`) of one environment mid-episode (ten
+  steps in), through `gymnasium.make` and unwrapped, and through `gymnasium.make` after the
+  episode's first step, when Gymnasium's `PassiveEnvChecker` still holds the reset's observation
+  (it keeps it until the second step, to check that the env does not reuse its arrays):
+  microseconds each.
 Actions are uniform random, drawn beforehand. Prints the median of the repeats and the ratios
 the Python package's targets name.
 """
@@ -48,10 +51,15 @@ def single_step_us(env_id: str, seconds: float) -> float:
     return (time.perf_counter() - start) / k * 1e6
 
 
-def pickle_us(env_id: str, unwrapped: bool, seconds: float) -> float:
+#: The pickle measurements: (key suffix, steps into the episode, unwrapped).
+PICKLED = [("", 10, False), (", unwrapped", 10, True), (", after the first step", 1, False)]
+
+
+def pickle_us(env_id: str, steps: int, unwrapped: bool, seconds: float) -> float:
     env = gym.make(env_id)
     env.reset(seed=0)
-    env.step(1)
+    for k in range(steps):
+        env.step(k & 1)
     if unwrapped:
         env = env.unwrapped
     k = 0
@@ -95,15 +103,15 @@ def main() -> None:
         makers["envpool"] = lambda n: envpool.make("CartPole-v1", env_type="gymnasium", num_envs=n)
 
     single = {"gymnasium": [], "ours": []}
-    pickled = {f"{who}{how}": [] for who in ("gymnasium", "ours") for how in ("", ", unwrapped")}
+    pickled = {f"{who}{how}": [] for who in ("gymnasium", "ours") for how, _, _ in PICKLED}
     vector = {(name, n): [] for name in makers for n in (256, 4096)}
     ids = {"gymnasium": "CartPole-v1", "ours": "cartpole_rl/CartPole-v1"}
     for _ in range(args.repeats):
         single["gymnasium"].append(single_step_us("CartPole-v1", args.seconds))
         single["ours"].append(single_step_us("cartpole_rl/CartPole-v1", args.seconds))
-        for how in ("", ", unwrapped"):
+        for how, steps, unwrapped in PICKLED:
             for who, env_id in ids.items():
-                pickled[who + how].append(pickle_us(env_id, bool(how), args.seconds / 2))
+                pickled[who + how].append(pickle_us(env_id, steps, unwrapped, args.seconds / 2))
         for n in (256, 4096):
             for name, make in makers.items():
                 vector[(name, n)].append(vector_rate(make, n, args.seconds, name == "envpool"))

@@ -355,12 +355,22 @@ def python_package(tmp: Path) -> list[str]:
             f"| vector env, {n:,} lanes, steps/s | {rate(g)} | {rate(o)} | {rate(nc)} | {o / g:.1f}x |"
         )
     p = r["pickle_us"]
-    for how, what in (("", "through `gymnasium.make`"), (", unwrapped", "unwrapped")):
+    for how, what in (
+        ("", "ten steps into an episode, through `gymnasium.make`"),
+        (", unwrapped", "ten steps into an episode, unwrapped"),
+        (", after the first step", "after an episode's first step, through `gymnasium.make`"),
+    ):
         g, o = p["gymnasium" + how], p["ours" + how]
         lines.append(
-            f"| `pickle.loads(pickle.dumps(env))` mid-episode, {what} | {g:.0f} us | {o:.0f} us | - | "
+            f"| `pickle.loads(pickle.dumps(env))` {what} | {g:.0f} us | {o:.0f} us | - | "
             f"{g / o:.1f}x faster |"
         )
+    lines += [
+        "",
+        "After an episode's first step Gymnasium's `PassiveEnvChecker` still holds the reset's "
+        "observation (it keeps it until the second step, to check that the env does not reuse its "
+        "arrays), so a pickle then carries a NumPy array as well.",
+    ]
     return lines + [""] + python_training(tmp)
 
 
