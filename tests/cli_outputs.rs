@@ -375,3 +375,55 @@ fn a_model_trained_under_settings_now_refused_still_evaluates() {
         .assert()
         .success();
 }
+
+#[test]
+fn training_logs_start_afresh_with_each_run_and_unknown_formats_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "tiny.toml", TINY);
+    let train = |extra: &[&str]| {
+        let out = cartpole_in(dir.path())
+            .args(["train-dqn", "--config", "tiny.toml", "--out", "r", "--json"])
+            .args(extra)
+            .assert()
+            .success();
+        json_of(&out.get_output().stdout)
+    };
+    let events = || -> Vec<PathBuf> {
+        let mut found: Vec<PathBuf> = std::fs::read_dir(dir.path().join("r"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.to_string_lossy().contains("tfevents"))
+            .collect();
+        found.sort();
+        found
+    };
+    let csv = dir.path().join("r/progress.csv");
+    let report = train(&["--log", "tensorboard,csv"]);
+    assert_eq!(events().len(), 1);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some(
+            "time/total_timesteps,time/episodes,time/fps,rollout/ep_rew_mean,rollout/ep_len_mean,\
+             rollout/exploration_rate,train/loss,train/learning_rate,eval/mean_reward"
+        )
+    );
+    // A row per training episode and one per evaluation.
+    let episodes = report["counters"]["episodes"].as_u64().unwrap() as usize;
+    let evaluations = report["evaluations"].as_array().unwrap().len();
+    assert_eq!(lines.count(), episodes + evaluations);
+    // A new run in the folder replaces the old one's logs with its own, or with none.
+    train(&["--overwrite"]);
+    assert!(events().is_empty() && !csv.exists());
+    train(&["--overwrite", "--log", "tensorboard"]);
+    assert_eq!(events().len(), 1);
+    assert!(!csv.exists());
+    cartpole_in(dir.path())
+        .args(["train-dqn", "--log", "tensorboard,parquet", "--out", "x"])
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("unknown log format 'parquet'"))
+        .stderr(predicate::str::contains("tensorboard, csv"));
+    assert!(!dir.path().join("x").exists());
+}

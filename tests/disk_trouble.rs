@@ -144,7 +144,7 @@ fn a_full_disk_stops_a_checkpoint_and_keeps_the_previous_one() {
         cartpole_rl::config::from_toml_str(TINY, Path::new("tiny.toml")).unwrap();
     let options = TrainOptions {
         out: Some(out.clone()),
-        stop: None,
+        ..TrainOptions::default()
     };
     train::train(&config, 3, &options, &mut |_| {}).unwrap();
     let last = out.join("last/checkpoint.json");
@@ -157,6 +157,7 @@ fn a_full_disk_stops_a_checkpoint_and_keeps_the_previous_one() {
     let options = TrainOptions {
         out: Some(out.clone()),
         stop: Some(&stop),
+        ..TrainOptions::default()
     };
     let err = resume::resume(&out, Some(1800), &options, &mut |_| {}).unwrap_err();
     let message = err.to_string();

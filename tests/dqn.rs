@@ -108,6 +108,7 @@ fn the_same_seed_gives_the_same_weights_and_another_seed_does_not() {
         let options = TrainOptions {
             out: Some(out.clone()),
             stop: None,
+            ..Default::default()
         };
         train::train(&tiny(), seed, &options, &mut |_| {}).unwrap();
         weights_of(&out.join("last"))
@@ -143,6 +144,7 @@ fn resumed_equals_straight(n_step: usize) -> Vec<u8> {
         &TrainOptions {
             out: Some(straight.clone()),
             stop: None,
+            ..Default::default()
         },
         &mut |_| {},
     )
@@ -153,6 +155,7 @@ fn resumed_equals_straight(n_step: usize) -> Vec<u8> {
     let options = TrainOptions {
         out: Some(parted.clone()),
         stop: Some(&stop),
+        ..Default::default()
     };
     let first = train::train(&config, 7, &options, &mut |p| {
         if p.env_steps >= 700 {
@@ -165,6 +168,7 @@ fn resumed_equals_straight(n_step: usize) -> Vec<u8> {
     let options = TrainOptions {
         out: Some(parted.clone()),
         stop: None,
+        ..Default::default()
     };
     let (_, second) = resume::resume(&parted, None, &options, &mut |_| {}).unwrap();
     assert_eq!(second.counters, full.counters);
@@ -344,6 +348,7 @@ fn damaged_and_mismatched_checkpoints_are_refused() {
             &TrainOptions {
                 out: Some(out.clone()),
                 stop: None,
+                ..Default::default()
             },
             &mut |_| {},
         )

@@ -101,6 +101,7 @@ fn population_equals_alone(config: &DqnConfig, seeds: &[u64]) -> Vec<TrainReport
         config,
         seeds,
         &|seed| Some(pop_dir.join(format!("seed-{seed}"))),
+        Default::default(),
         None,
         &mut |i, _| episodes[i] += 1,
         &mut |i, r| {
@@ -118,6 +119,7 @@ fn population_equals_alone(config: &DqnConfig, seeds: &[u64]) -> Vec<TrainReport
         let options = TrainOptions {
             out: Some(alone_dir.clone()),
             stop: None,
+            ..Default::default()
         };
         let alone = train::train(config, seed, &options, &mut |_| {}).unwrap();
         let together = &reports[i];
@@ -201,6 +203,7 @@ fn a_stopped_populations_seeds_resume_alone_to_where_a_straight_run_ends() {
         &config,
         &seeds,
         &out,
+        Default::default(),
         Some(&stop),
         &mut |_, p| {
             if p.env_steps >= 700 {
@@ -219,12 +222,14 @@ fn a_stopped_populations_seeds_resume_alone_to_where_a_straight_run_ends() {
         let options = TrainOptions {
             out: Some(folder.clone()),
             stop: None,
+            ..Default::default()
         };
         let (_, resumed) = resume::resume(&folder, None, &options, &mut |_| {}).unwrap();
         let straight_dir = dir.path().join(format!("straight-{seed}"));
         let options = TrainOptions {
             out: Some(straight_dir.clone()),
             stop: None,
+            ..Default::default()
         };
         let straight = train::train(&config, seed, &options, &mut |_| {}).unwrap();
         assert_eq!(resumed.counters, straight.counters);

@@ -54,6 +54,7 @@ def train_dqn(
     threads: Optional[int] = None,
     population: Optional[int] = None,
     overwrite: bool = False,
+    log: Union[None, str, Sequence[str]] = None,
     callback: Optional[Callable[[dict], Any]] = None,
     progress: Optional[bool] = None,
     progress_interval: float = 0.25,
@@ -77,6 +78,10 @@ def train_dqn(
         population: Seeds per population (default: the seeds split evenly over the threads);
             the results do not depend on it.
         overwrite: Replace an earlier result in ``out``.
+        log: Logs besides ``metrics.jsonl``, as ``--log`` takes them: ``"tensorboard"`` (an
+            event file per run folder, for ``tensorboard --logdir out``), ``"csv"``
+            (``progress.csv``), or both, as a list or comma-separated; Stable-Baselines3's
+            scalar names.
         callback: Called on this thread with a dict per event: ``{"kind": "seed", "row": ...}``
             when a seed finishes, and every ``progress_interval`` seconds
             ``{"kind": "progress", "seeds_done", "seeds_total", "solved", "episodes",
@@ -112,6 +117,7 @@ def train_dqn(
         threads,
         population,
         overwrite,
+        log,
         callback,
         progress,
         progress_interval,
@@ -130,6 +136,7 @@ def train_q(
     overrides: Optional[Mapping[str, Any]] = None,
     threads: Optional[int] = None,
     overwrite: bool = False,
+    log: Union[None, str, Sequence[str]] = None,
     callback: Optional[Callable[[dict], Any]] = None,
     progress: Optional[bool] = None,
     progress_interval: float = 0.25,
@@ -138,7 +145,8 @@ def train_q(
     ``cartpole train-q --seed N`` trains it, saving seed ``N``'s table as ``out/seed-N.json``.
 
     The arguments are :func:`train_dqn`'s (the configs are ``qlearning``,
-    ``qlearning-acrobot``, ...). A seed's training is not interrupted; Ctrl-C skips the seeds
+    ``qlearning-acrobot``, ...); with ``log``, seed ``N``'s logs go to ``out/seed-N/``. A
+    seed's training is not interrupted; Ctrl-C skips the seeds
     not yet started (their rows say ``interrupted``) and raises ``KeyboardInterrupt``.
 
     Returns:
@@ -158,6 +166,7 @@ def train_q(
         threads,
         None,
         overwrite,
+        log,
         callback,
         progress,
         progress_interval,
@@ -177,6 +186,7 @@ def _train(
     threads: Optional[int],
     population: Optional[int],
     overwrite: bool,
+    log: Union[None, str, Sequence[str]],
     callback: Optional[Callable[[dict], Any]],
     progress: Optional[bool],
     progress_interval: float,
@@ -191,6 +201,7 @@ def _train(
         "threads": _count("threads", threads),
         "population": _count("population", population),
         "overwrite": bool(overwrite),
+        "log": _log_formats(log),
         "interval": float(progress_interval),
     }
     if isinstance(config, Mapping):
@@ -221,6 +232,15 @@ def _train(
     for row in summary["rows"]:
         row["episode_returns"] = np.asarray(row["episode_returns"], dtype=np.float64)
     return summary
+
+
+def _log_formats(log: Union[None, str, Sequence[str]]) -> Optional[str]:
+    """The formats as ``--log`` takes them, comma-separated."""
+    if log is None or isinstance(log, str):
+        return log
+    if not all(isinstance(f, str) for f in log):
+        raise TypeError(f"log is a format's name or a list of them (tensorboard, csv), not {log!r}")
+    return ",".join(log)
 
 
 def _seed_range(seeds: Seeds) -> str:

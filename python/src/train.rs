@@ -17,6 +17,7 @@ use std::time::{Duration, Instant};
 use cartpole_rl::learners::Learner;
 use cartpole_rl::learners::configs::ConfigSource;
 use cartpole_rl::learners::dqn::seeds::{self, SeedsOptions};
+use cartpole_rl::learners::logs::Logs;
 use cartpole_rl::learners::tabular::seeds as q_seeds;
 use cartpole_rl::stats::SeedRange;
 use cartpole_rl::store::output::{self, OutputError};
@@ -42,6 +43,8 @@ struct Request {
     threads: Option<usize>,
     population: Option<usize>,
     overwrite: bool,
+    /// `--log`'s formats, comma-separated.
+    log: Option<String>,
     /// Seconds between progress reports.
     interval: f64,
 }
@@ -74,6 +77,13 @@ impl Request {
             ));
         }
         Ok(r)
+    }
+
+    fn logs(&self) -> PyResult<Logs> {
+        self.log
+            .as_deref()
+            .map_or(Ok(Logs::NONE), str::parse)
+            .map_err(value_error)
     }
 
     fn task(&self) -> PyResult<Option<Task>> {
@@ -268,6 +278,7 @@ pub fn train_dqn(
         threads: request.threads(),
         population: request.population,
         out: &request.out,
+        logs: request.logs()?,
         stop: Some(&shared.stop),
     };
     let on_episode = |_: u64, p: &cartpole_rl::learners::dqn::run_folder::Progress| {
@@ -320,6 +331,7 @@ pub fn train_q(
     let _lock = request.lock_out()?;
     let shared = Shared::default();
     let threads = request.threads();
+    let logs = request.logs()?;
     let on_done = |row: &q_seeds::QSeedRow| {
         shared.episodes.fetch_add(row.episodes, Ordering::Relaxed);
         shared.env_steps.fetch_max(row.steps, Ordering::Relaxed);
@@ -337,6 +349,7 @@ pub fn train_q(
                 seeds,
                 threads,
                 &request.out,
+                logs,
                 Some(&shared.stop),
                 &on_done,
             )

@@ -63,6 +63,10 @@ pub struct CompareArgs {
     /// Replace an earlier result at the output path (by default an existing result is refused).
     #[arg(long)]
     pub overwrite: bool,
+    /// Logs of every run besides the DQN's metrics.jsonl, comma-separated: tensorboard, csv
+    /// (as train-dqn --log), in dqn/seed-N/ and q-learning/seed-N/.
+    #[arg(long, value_name = "FORMATS", default_value = "jsonl")]
+    pub log: learners::logs::Logs,
 }
 
 pub(super) fn compare(args: CompareArgs) -> Result<()> {
@@ -92,6 +96,7 @@ pub(super) fn compare(args: CompareArgs) -> Result<()> {
         eval_seed: args.eval_seed,
         disturbance,
         out: args.out.clone(),
+        logs: args.log,
     };
     spec.check()?;
     let _lock = claim_run_folder(&args.out, args.overwrite)?;

@@ -11,6 +11,7 @@ use cartpole_rl::learners::dqn::config::{Backend, DqnConfig};
 use cartpole_rl::learners::dqn::run_folder::Progress;
 use cartpole_rl::learners::dqn::train::{self as dqn_train, TrainOptions, TrainReport};
 use cartpole_rl::learners::dqn::{resume, seeds};
+use cartpole_rl::learners::logs::Logs;
 use cartpole_rl::learners::tabular::{self, QTableFile};
 use cartpole_rl::report::tables;
 use cartpole_rl::stats::SeedRange;
@@ -41,6 +42,11 @@ pub struct TrainQArgs {
     /// Replace an earlier result at the output path (by default an existing result is refused).
     #[arg(long)]
     pub overwrite: bool,
+    /// Logs of the run's episodes, comma-separated: tensorboard (an event file), csv
+    /// (progress.csv), with Stable-Baselines3's scalar names, written in the folder named by
+    /// --out without its extension (q-table.json: q-table/).
+    #[arg(long, value_name = "FORMATS", default_value = "jsonl")]
+    pub log: Logs,
 }
 
 #[derive(Debug, Args)]
@@ -88,11 +94,33 @@ pub struct TrainDqnArgs {
     /// Replace an earlier result at the output path (by default an existing result is refused).
     #[arg(long)]
     pub overwrite: bool,
+    /// Logs besides metrics.jsonl, comma-separated: tensorboard (event files for `tensorboard
+    /// --logdir OUT`), csv (progress.csv), with Stable-Baselines3's scalar names; one of each
+    /// per run folder. A resumed run goes on with the logs it has.
+    #[arg(long, value_name = "FORMATS", default_value = "jsonl")]
+    pub log: Logs,
+}
+
+/// The line that says where a run's logs go, if it writes more than metrics.jsonl.
+pub(super) fn announce_logs(logs: Logs, out: &std::path::Path) {
+    if logs != Logs::NONE {
+        eprintln!(
+            "  logs: {} (tensorboard --logdir '{}')",
+            logs.files().join(", "),
+            out.display()
+        );
+    }
 }
 
 /// The first lines of a DQN training: what trains, where, and the settings that matter most;
 /// with `verbose`, every key as TOML.
-fn announce(config: &DqnConfig, who: &str, out: &std::path::Path, verbose: bool) -> Result<()> {
+fn announce(
+    config: &DqnConfig,
+    who: &str,
+    out: &std::path::Path,
+    logs: Logs,
+    verbose: bool,
+) -> Result<()> {
     let task = &config.env;
     let widths: Vec<String> = std::iter::once(task.obs_dim())
         .chain(config.network.hidden.iter().copied())
@@ -120,6 +148,7 @@ fn announce(config: &DqnConfig, who: &str, out: &std::path::Path, verbose: bool)
         config.eval_episodes,
         config.eval_interval,
     );
+    announce_logs(logs, out);
     if verbose {
         let toml = config.to_toml().context("writing the config as TOML")?;
         eprintln!("{}", toml.trim_end());
@@ -151,6 +180,12 @@ pub(super) fn train_q(args: TrainQArgs) -> Result<()> {
     let file = QTableFile::new(args.seed, config, result, table);
     // Checked again after training: another command may have written the file meanwhile.
     output::check_file(&args.out, args.overwrite)?;
+    tabular::write_logs(
+        &tabular::logs_folder(&args.out),
+        args.log,
+        &file.config,
+        &file.result,
+    )?;
     file.save(&args.out)?;
     let r = &file.result;
     if args.json {
@@ -242,6 +277,7 @@ pub(super) fn train_dqn(args: TrainDqnArgs) -> Result<()> {
             let options = TrainOptions {
                 out: Some(dir.clone()),
                 stop: Some(&STOP),
+                logs: args.log,
             };
             let bar = dqn_bar(0);
             let result = resume::resume(dir, args.total_timesteps, &options, &mut |p| {
@@ -259,11 +295,13 @@ pub(super) fn train_dqn(args: TrainDqnArgs) -> Result<()> {
             let options = TrainOptions {
                 out: Some(args.out.clone()),
                 stop: Some(&STOP),
+                logs: args.log,
             };
             announce(
                 &config,
                 &format!("seed {}", args.seed),
                 &args.out,
+                args.log,
                 args.verbose,
             )?;
             let bar = dqn_bar(config.total_timesteps);
@@ -293,6 +331,7 @@ pub(super) fn train_dqn_seeds(args: &TrainDqnArgs, seeds: SeedRange) -> Result<(
         &config,
         &format!("seeds {}..{} on {threads} threads", seeds.start, seeds.end),
         &args.out,
+        args.log,
         args.verbose,
     )?;
     let bar = progress_bar(seeds.len() as u64, "{bar:30} seed {pos}/{len} {msg}");
@@ -302,6 +341,7 @@ pub(super) fn train_dqn_seeds(args: &TrainDqnArgs, seeds: SeedRange) -> Result<(
         threads,
         population: args.population,
         out: &args.out,
+        logs: args.log,
         stop: Some(&STOP),
     };
     let summary = seeds::train_seeds(&config, seeds, &options, &|_, _| {}, &|r| {

@@ -11,6 +11,7 @@ use crate::learners::dqn::config::DqnConfig;
 use crate::learners::dqn::error::TrainError;
 use crate::learners::dqn::seeds::{SeedsOptions, train_seeds};
 use crate::learners::load_model;
+use crate::learners::logs::Logs;
 use crate::learners::tabular::{self, QConfig, QTableFile};
 use crate::stats::aggregate::{
     Aggregate, Bootstrap, Interval, Scores, improvement_interval, iqm_interval,
@@ -52,6 +53,9 @@ pub struct CompareSpec {
     pub physics: PhysicsChange,
     /// Where the trained models go: `q-learning/seed-N.json` and `dqn/seed-N/`.
     pub out: PathBuf,
+    /// The logs every run writes besides the DQN's `metrics.jsonl` (the tabular ones in
+    /// `q-learning/seed-N/`).
+    pub logs: Logs,
 }
 
 /// One trained model, evaluated.
@@ -182,8 +186,15 @@ pub fn run(
                     error: None,
                     episode_returns: returns,
                 };
-                if let Err(e) = QTableFile::new(seed, spec.q.clone(), result, table).save(&path) {
-                    r.error = Some(e.to_string());
+                let logged =
+                    tabular::write_logs(&tabular::logs_folder(&path), spec.logs, &spec.q, &result);
+                let saved = logged.map_err(|e| e.to_string()).and_then(|_| {
+                    QTableFile::new(seed, spec.q.clone(), result, table)
+                        .save(&path)
+                        .map_err(|e| e.to_string())
+                });
+                if let Err(e) = saved {
+                    r.error = Some(e);
                 }
                 r
             }
@@ -195,6 +206,7 @@ pub fn run(
         threads: spec.threads,
         population: None,
         out: &dqn_dir,
+        logs: spec.logs,
         stop: None,
     };
     let summary = train_seeds(&spec.dqn, spec.seeds, &options, &|_, _| {}, &|r| {

@@ -14,6 +14,7 @@ use crate::learners::Learner;
 use crate::learners::dqn::config::{DqnConfig, DqnConfigError};
 use crate::learners::dqn::error::TrainError;
 use crate::learners::dqn::train::{self as dqn_train, TrainReport};
+use crate::learners::logs::Logs;
 use crate::learners::tabular::{self, QConfig};
 use crate::stats::aggregate::{Interval, improvement_interval, iqm_interval};
 use crate::stats::{Quartiles, SeedRange, parallel_map};
@@ -325,6 +326,7 @@ pub(crate) fn train_group(
                 config,
                 seeds,
                 &|_| None,
+                Logs::NONE,
                 None,
                 &mut |_, _| {},
                 &mut |i, r| on_run(&outcome(seeds[i], r)),

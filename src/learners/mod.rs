@@ -3,6 +3,7 @@
 
 pub mod configs;
 pub mod dqn;
+pub mod logs;
 pub mod schedule;
 pub mod tabular;
 

@@ -8,6 +8,7 @@
 
 pub mod output;
 pub mod shipped;
+pub mod tensorboard;
 pub mod upgrade;
 
 use std::io::Write as _;

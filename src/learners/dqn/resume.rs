@@ -36,6 +36,7 @@ pub fn resume(
     }
     let seed = Seed {
         out: options.out.clone(),
+        logs: options.logs,
         ..seed
     };
     let trainer = Trainer::new(&config, vec![seed])?;
@@ -152,6 +153,7 @@ fn read_seed(
         replay,
         state: file.progress,
         out: None,
+        logs: crate::learners::logs::Logs::NONE,
     })
 }
 

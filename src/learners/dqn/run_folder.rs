@@ -15,6 +15,7 @@ use super::config::DqnConfig;
 use super::error::{ResumeError, TrainError};
 use super::model::QNetwork;
 use super::replay::ReplayBuffer;
+use crate::learners::logs::{self, Logs, RunLogs};
 use crate::rng::Rng;
 use crate::store::{self, WriteError, write_atomic};
 use crate::tasks::Env;
@@ -49,6 +50,10 @@ pub(super) struct RunState {
     pub seed: u64,
     pub counters: Counters,
     pub episode_return: f64,
+    /// Loss sum and count over the episode in progress, whose metrics line has their mean (a
+    /// checkpoint without them starts the sum at its step).
+    #[serde(default)]
+    pub episode_loss: (f64, u32),
     pub recent_returns: Vec<f64>,
     pub evaluations: Vec<EvalRecord>,
     pub best: Option<EvalRecord>,
@@ -68,6 +73,7 @@ impl RunState {
                 episodes: 0,
             },
             episode_return: 0.0,
+            episode_loss: (0.0, 0),
             recent_returns: Vec::new(),
             evaluations: Vec::new(),
             best: None,
@@ -105,7 +111,8 @@ pub(super) fn start(out: &Path, config: &DqnConfig) -> Result<(), WriteError> {
         gone(std::fs::remove_dir_all(&path), path)?;
     }
     let metrics = out.join(METRICS_FILE);
-    gone(std::fs::remove_file(&metrics), metrics)
+    gone(std::fs::remove_file(&metrics), metrics)?;
+    logs::remove_from(out)
 }
 
 /// Writes `config.toml`: every key of the run's config, so that `train-dqn --config` on it
@@ -147,6 +154,37 @@ impl MetricsLog {
             .and_then(|_| self.file.flush())
             .map_err(WriteError::at(&self.path))
     }
+}
+
+/// Opens the TensorBoard and CSV logs of the run in `out`: those `logs` asks for and those the
+/// run already writes there; none if neither. A run resumed at `env_steps` (above 0) refills the
+/// logs' rollout means from its `metrics.jsonl`.
+pub(super) fn open_logs(
+    out: &Path,
+    logs: Logs,
+    env_steps: u64,
+) -> Result<Option<RunLogs>, WriteError> {
+    let logs = logs.with_those_in(out);
+    if logs == Logs::NONE {
+        return Ok(None);
+    }
+    #[derive(Deserialize)]
+    struct Line {
+        env_steps: u64,
+        episode_return: f64,
+    }
+    let episodes: Vec<(u64, f64)> = if env_steps > 0 {
+        std::fs::read_to_string(out.join(METRICS_FILE))
+            .unwrap_or_default()
+            .lines()
+            .filter_map(|l| serde_json::from_str::<Line>(l).ok())
+            .map(|l| (l.env_steps, l.episode_return))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let resumed = (env_steps > 0).then_some((env_steps, episodes.as_slice()));
+    RunLogs::open(out, logs, resumed).map(Some)
 }
 
 /// Keeps the first `episodes` lines of `metrics.jsonl` (those the resumed checkpoint had seen).

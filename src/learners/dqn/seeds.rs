@@ -14,6 +14,7 @@ use super::error::TrainError;
 use super::replay::ReplayBuffer;
 use super::run_folder::Progress;
 use super::train::{TrainReport, train_population};
+use crate::learners::logs::Logs;
 use crate::stats::aggregate::{Interval, iqm_interval};
 use crate::stats::{Quartiles, SeedRange, parallel_map};
 
@@ -53,6 +54,8 @@ pub struct SeedsOptions<'a> {
     pub population: Option<usize>,
     /// Seed `N` writes `out/seed-N`.
     pub out: &'a Path,
+    /// The logs each seed writes besides its `metrics.jsonl`.
+    pub logs: Logs,
     /// Set to stop every seed cleanly: each saves its `last` checkpoint and reports itself
     /// interrupted.
     pub stop: Option<&'a AtomicBool>,
@@ -120,6 +123,7 @@ pub fn train_seeds(
             config,
             chunk,
             &|seed| Some(out.join(format!("seed-{seed}"))),
+            options.logs,
             options.stop,
             &mut |i, p| {
                 returns.borrow_mut()[i].push(p.episode_return);

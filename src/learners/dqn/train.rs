@@ -35,6 +35,7 @@ use super::run_folder::{self, LastCheckpoint, MetricsLog, Progress, RunState};
 use super::update::{Networks, SeedNetworks, Start, UpdateSeconds};
 use super::{GreedyPolicy, greedy_population_actions};
 use crate::eval;
+use crate::learners::logs::{self, Logs, RunLogs};
 use crate::rng::{self, Rng};
 use crate::tasks::{Env, Obs};
 
@@ -45,6 +46,8 @@ pub struct TrainOptions<'a> {
     pub out: Option<PathBuf>,
     /// Set to stop cleanly: the last checkpoint is saved and the run returns.
     pub stop: Option<&'a AtomicBool>,
+    /// The logs written besides `metrics.jsonl` (with a checkpoint folder).
+    pub logs: Logs,
 }
 
 /// How a run ended.
@@ -85,6 +88,7 @@ pub fn train(
         config,
         &[seed],
         &|_| options.out.clone(),
+        options.logs,
         options.stop,
         &mut |_, p| on_episode(p),
         &mut |_, _| {},
@@ -93,13 +97,14 @@ pub fn train(
 }
 
 /// Trains `seeds` as one population: every seed exactly as it would train alone, its
-/// checkpoints in `out(seed)` (cleared of an earlier run's). `on_episode(i, p)` sees the
+/// checkpoints and `logs` in `out(seed)` (cleared of an earlier run's). `on_episode(i, p)` sees the
 /// episodes of `seeds[i]`, `on_done(i, r)` its result as soon as it has one (seeds stop at their
 /// solving evaluation); the results come back in the order of `seeds`.
 pub fn train_population(
     config: &DqnConfig,
     seeds: &[u64],
     out: &dyn Fn(u64) -> Option<PathBuf>,
+    logs: Logs,
     stop: Option<&AtomicBool>,
     on_episode: &mut dyn FnMut(usize, &Progress),
     on_done: &mut dyn FnMut(usize, &Outcome),
@@ -112,7 +117,10 @@ pub fn train_population(
         if let Some(out) = &out {
             run_folder::start(out, config)?;
         }
-        fresh.push(Seed::fresh(config, seed, &device, out));
+        fresh.push(Seed {
+            logs,
+            ..Seed::fresh(config, seed, &device, out)
+        });
     }
     Ok(Trainer::new(config, fresh)?.run(stop, on_episode, on_done))
 }
@@ -126,6 +134,8 @@ pub(super) struct Seed {
     pub replay: ReplayBuffer,
     pub state: RunState,
     pub out: Option<PathBuf>,
+    /// The logs it writes in `out` besides `metrics.jsonl` (and those it already writes there).
+    pub logs: Logs,
 }
 
 impl Seed {
@@ -142,6 +152,7 @@ impl Seed {
             replay: ReplayBuffer::new(config.buffer_size, config.env.obs_dim()),
             state: RunState::start(seed),
             out,
+            logs: Logs::NONE,
         }
     }
 }
@@ -154,11 +165,11 @@ struct Lane {
     replay: ReplayBuffer,
     state: RunState,
     observation: Obs,
-    /// Loss sum and count since the lane's last episode ended.
-    losses: (f64, u32),
     /// Where the seed's checkpoints and metrics go, if anywhere.
     out: Option<PathBuf>,
     metrics: Option<MetricsLog>,
+    /// Its TensorBoard and CSV logs.
+    logs: Option<RunLogs>,
     /// Environment steps done before this process (a resumed run's).
     started_at_step: u64,
     /// The seed's place in the caller's list.
@@ -253,9 +264,12 @@ impl<'c> Trainer<'c> {
         for (index, seed) in seeds.into_iter().enumerate() {
             online.push(seed.online);
             starts.push(seed.start);
-            let metrics = match &seed.out {
-                Some(out) => Some(MetricsLog::open(out)?),
-                None => None,
+            let (metrics, logs) = match &seed.out {
+                Some(out) => (
+                    Some(MetricsLog::open(out)?),
+                    run_folder::open_logs(out, seed.logs, seed.state.counters.env_steps)?,
+                ),
+                None => (None, None),
             };
             lanes.push(Lane {
                 observation: seed.env.observation(),
@@ -264,9 +278,9 @@ impl<'c> Trainer<'c> {
                 rng: seed.rng,
                 replay: seed.replay,
                 state: seed.state,
-                losses: (0.0, 0),
                 out: seed.out,
                 metrics,
+                logs,
                 index,
                 epsilon: 0.0,
                 action: None,
@@ -512,7 +526,8 @@ impl<'c> Trainer<'c> {
                 let c = &mut lane.state.counters;
                 if loss.is_finite() {
                     c.gradient_steps += 1;
-                    lane.losses = (lane.losses.0 + f64::from(loss), lane.losses.1 + 1);
+                    let (sum, count) = lane.state.episode_loss;
+                    lane.state.episode_loss = (sum + f64::from(loss), count + 1);
                 } else {
                     lane.failed = Some(TrainError::NonFiniteLoss {
                         loss,
@@ -586,10 +601,9 @@ impl<'c> Trainer<'c> {
                 recent_mean_return: s.recent_returns.iter().sum::<f64>()
                     / s.recent_returns.len() as f64,
                 epsilon: lane.epsilon,
-                loss: if lane.losses.1 == 0 {
-                    f64::NAN
-                } else {
-                    lane.losses.0 / f64::from(lane.losses.1)
+                loss: match s.episode_loss {
+                    (_, 0) => f64::NAN,
+                    (sum, count) => sum / f64::from(count),
                 },
                 steps_per_sec: (step - lane.started_at_step) as f64 / seconds,
                 last_eval_mean: s.evaluations.last().map(|e| e.mean),
@@ -599,8 +613,23 @@ impl<'c> Trainer<'c> {
             {
                 lane.failed = Some(e.into());
             }
+            if let Some(logs) = lane.logs.as_mut() {
+                let episode = logs::Episode {
+                    env_steps: step,
+                    episodes: progress.episodes,
+                    length: u64::from(lane.env.steps()),
+                    episode_return: progress.episode_return,
+                    exploration_rate: progress.epsilon,
+                    loss: Some(progress.loss).filter(|l| !l.is_nan()),
+                    learning_rate: config.learning_rate,
+                    fps: progress.steps_per_sec,
+                };
+                if let Err(e) = logs.episode(&episode) {
+                    lane.failed = Some(e.into());
+                }
+            }
             on_episode(lane.index, &progress);
-            lane.losses = (0.0, 0);
+            lane.state.episode_loss = (0.0, 0);
             lane.state.episode_return = 0.0;
             lane.env.reset();
             lane.observation = lane.env.observation();
@@ -686,6 +715,9 @@ impl Lane {
             config.eval_seed,
         );
         let record = EvalRecord::new(self.state.counters, wall_seconds, &summary);
+        if let Some(logs) = self.logs.as_mut() {
+            logs.evaluation(record.env_steps, record.mean)?;
+        }
         let s = &mut self.state;
         s.evaluations.push(record.clone());
         if s.best.as_ref().is_none_or(|b| record.mean > b.mean) {

@@ -24,8 +24,10 @@ use rand::RngExt as _;
 use serde::{Deserialize, Serialize};
 
 use crate::eval::Policy;
+use crate::learners::logs::{self, Logs};
 use crate::learners::schedule::Schedule;
 use crate::rng;
+use crate::store::WriteError;
 use crate::tasks::{Dynamics, Episode, Task};
 use crate::with_task;
 
@@ -348,6 +350,41 @@ pub struct QRunResult {
     pub episode_lengths: Vec<u32>,
     /// Return of every episode, in order.
     pub episode_returns: Vec<f64>,
+}
+
+/// Where the TensorBoard and CSV logs of the table saved at `table` go: the table's path
+/// without its extension (`q-table.json` -> `q-table/`), or with `.logs` added if it has none.
+pub fn logs_folder(table: &std::path::Path) -> std::path::PathBuf {
+    if table.extension().is_some() {
+        table.with_extension("")
+    } else {
+        let mut name = table.as_os_str().to_os_string();
+        name.push(".logs");
+        name.into()
+    }
+}
+
+/// Writes the TensorBoard and CSV logs `logs` asks for of a finished run of `config` into
+/// `dir`, replacing an earlier run's: every episode, with the schedules' rates it used.
+pub fn write_logs(
+    dir: &std::path::Path,
+    logs: Logs,
+    config: &QConfig,
+    result: &QRunResult,
+) -> Result<(), WriteError> {
+    let fps = result.steps as f64 / result.wall_seconds.max(1e-9);
+    let episodes = (result.episode_lengths.iter().zip(&result.episode_returns))
+        .enumerate()
+        .map(|(i, (&length, &episode_return))| {
+            let i = i as u64;
+            (
+                u64::from(length),
+                episode_return,
+                config.learning_rate.value(i),
+                config.exploration.value(i),
+            )
+        });
+    logs::write_finished(dir, logs, episodes, fps)
 }
 
 impl QRunResult {

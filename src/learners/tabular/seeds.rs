@@ -7,7 +7,8 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::{QConfig, QConfigError, QTableFile, train};
+use super::{QConfig, QConfigError, QTableFile, logs_folder, train, write_logs};
+use crate::learners::logs::Logs;
 use crate::stats::{Quartiles, SeedRange, parallel_map};
 use crate::store::WriteError;
 
@@ -60,7 +61,8 @@ pub struct QSeedsSummary {
     pub total_wall_seconds: f64,
 }
 
-/// Trains every seed on `threads` threads, writing seed `N`'s table to `out/seed-N.json`.
+/// Trains every seed on `threads` threads, writing seed `N`'s table to `out/seed-N.json` (and
+/// the logs `logs` asks for to `out/seed-N/`).
 /// Once `stop` is set, seeds not yet started are skipped (a seed's training takes milliseconds
 /// to seconds, so one that started finishes). `on_done` sees every row as its seed ends.
 pub fn train_seeds(
@@ -68,6 +70,7 @@ pub fn train_seeds(
     seeds: SeedRange,
     threads: usize,
     out: &Path,
+    logs: Logs,
     stop: Option<&AtomicBool>,
     on_done: &(dyn Fn(&QSeedRow) + Sync),
 ) -> Result<QSeedsSummary, QSeedsError> {
@@ -80,7 +83,7 @@ pub fn train_seeds(
         let row = if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
             QSeedRow::without_table(seed, true, None)
         } else {
-            train_one(config, seed, out)
+            train_one(config, seed, out, logs)
         };
         on_done(&row);
         row
@@ -107,16 +110,17 @@ pub fn train_seeds(
 }
 
 /// Trains and saves one seed.
-fn train_one(config: &QConfig, seed: u64, out: &Path) -> QSeedRow {
+fn train_one(config: &QConfig, seed: u64, out: &Path, logs: Logs) -> QSeedRow {
     let (table, result) = match train(config, seed, |_| {}) {
         Ok(trained) => trained,
         Err(e) => return QSeedRow::without_table(seed, false, Some(e.to_string())),
     };
-    let file = QTableFile::new(seed, config.clone(), result, table);
-    let error = file
-        .save(&out.join(format!("seed-{seed}.json")))
+    let path = out.join(format!("seed-{seed}.json"));
+    let error = write_logs(&logs_folder(&path), logs, config, &result)
         .err()
         .map(|e| e.to_string());
+    let file = QTableFile::new(seed, config.clone(), result, table);
+    let error = error.or_else(|| file.save(&path).err().map(|e| e.to_string()));
     let r = file.result;
     QSeedRow {
         seed,
@@ -162,7 +166,8 @@ mod tests {
         let config = QConfig::default();
         let dir = tempfile::tempdir().unwrap();
         let seeds = SeedRange { start: 3, end: 6 };
-        let summary = train_seeds(&config, seeds, 2, dir.path(), None, &|_| {}).unwrap();
+        let summary =
+            train_seeds(&config, seeds, 2, dir.path(), Logs::NONE, None, &|_| {}).unwrap();
         for row in &summary.rows {
             let (_, alone) = train(&config, row.seed, |_| {}).unwrap();
             assert_eq!(row.episodes, alone.episodes, "seed {}", row.seed);
@@ -173,12 +178,31 @@ mod tests {
         }
         let stopped = AtomicBool::new(true);
         let other = tempfile::tempdir().unwrap();
-        let summary =
-            train_seeds(&config, seeds, 2, other.path(), Some(&stopped), &|_| {}).unwrap();
+        let summary = train_seeds(
+            &config,
+            seeds,
+            2,
+            other.path(),
+            Logs::NONE,
+            Some(&stopped),
+            &|_| {},
+        )
+        .unwrap();
         assert!(summary.rows.iter().all(|r| r.interrupted && !r.solved));
         assert_eq!(std::fs::read_dir(other.path()).unwrap().count(), 0);
         // A folder that cannot be made is refused before any training.
         let file = dir.path().join("seed-3.json");
-        assert!(train_seeds(&config, seeds, 1, &file.join("x"), None, &|_| {}).is_err());
+        assert!(
+            train_seeds(
+                &config,
+                seeds,
+                1,
+                &file.join("x"),
+                Logs::NONE,
+                None,
+                &|_| {}
+            )
+            .is_err()
+        );
     }
 }
