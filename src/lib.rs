@@ -27,6 +27,7 @@ pub mod experiments;
 pub mod learners;
 pub mod report;
 pub mod rng;
+pub mod serve;
 pub mod stats;
 pub mod store;
 pub mod tasks;

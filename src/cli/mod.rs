@@ -18,6 +18,7 @@ mod config;
 mod evaluate;
 mod experiments;
 mod plots;
+mod serve;
 mod train;
 
 use bench::BenchCommand;
@@ -25,6 +26,7 @@ use config::ConfigCommand;
 use evaluate::EvaluateArgs;
 use experiments::{CompareArgs, RobustnessArgs, SweepArgs, SweepReportArgs};
 use plots::{PlotPolicyArgs, PlotRunArgs};
+use serve::ServeArgs;
 use train::{TrainDqnArgs, TrainQArgs};
 
 /// Learns the classic-control tasks with tabular Q-learning and a Deep Q-Network on Burn,
@@ -66,6 +68,9 @@ pub enum Command {
     /// Draw a DQN training run's learning curve from its folder: returns, evaluations, epsilon
     /// and loss against environment steps; for a --seeds folder, median and band across seeds.
     PlotRun(PlotRunArgs),
+    /// A local web app: watch a model play any task at its real rate, push it, change its
+    /// physics, and train a new policy from the page.
+    Serve(ServeArgs),
     /// Measure throughput.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -95,6 +100,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Robustness(args) => experiments::robustness(args),
         Command::PlotPolicy(args) => plots::plot_policy(args),
         Command::PlotRun(args) => plots::plot_run(args),
+        Command::Serve(args) => serve::serve(args),
         Command::Bench(command) => bench::run(command),
         Command::Config(command) => config::run(command),
     }

@@ -75,6 +75,11 @@ impl<D: Dynamics> Episode<D> {
         &self.params
     }
 
+    /// Changes the parameters; the episode goes on from its state with the new physics.
+    pub fn set_params(&mut self, params: D) {
+        self.params = params;
+    }
+
     /// The exact state.
     pub fn state(&self) -> D::State {
         self.state

@@ -679,6 +679,26 @@ impl Env {
         each_variant!(Env, self, e => e.step(action, 0.0))
     }
 
+    /// Takes action `action` with `push` added to the actuation ([`Task::push`] says what it
+    /// acts on; tasks without pushes ignore it).
+    pub fn step_pushed(&mut self, action: usize, push: f64) -> Result<StepResult, EnvError> {
+        each_variant!(Env, self, e => e.step(action, push))
+    }
+
+    /// Changes the physics to `task`'s parameters (the same task); the episode goes on from its
+    /// state. Whether it did: a task of another kind changes nothing.
+    #[must_use]
+    pub fn set_task(&mut self, task: &Task) -> bool {
+        match (self, task) {
+            (Env::CartPole(e), Task::CartPole(p)) => e.set_params(*p),
+            (Env::Acrobot(e), Task::Acrobot(p)) => e.set_params(*p),
+            (Env::MountainCar(e), Task::MountainCar(p)) => e.set_params(*p),
+            (Env::CartPoleSwingUp(e), Task::CartPoleSwingUp(p)) => e.set_params(*p),
+            _ => return false,
+        }
+        true
+    }
+
     /// The current observation.
     pub fn observation(&self) -> Obs {
         each_variant!(Env, self, e => e.observation())

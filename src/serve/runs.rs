@@ -1,0 +1,418 @@
+//! Training runs for the web app: runs started from a page (on threads of their own, at most
+//! `max_running` at once, each within the budget cap) and the run folders other processes
+//! write under the same folder, all read as curves for the page. Every run is an ordinary run
+//! folder under the runs folder, never written over.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+
+use serde::{Deserialize, Serialize};
+
+use crate::learners::Learner;
+use crate::learners::configs::ConfigSource;
+use crate::learners::dqn::train::{self as dqn_train, TrainOptions};
+use crate::learners::dqn::{history, run_folder};
+use crate::learners::tabular::{self, QTableFile};
+use crate::tasks::Task;
+
+/// The Q-table a tabular run writes in its folder.
+pub const Q_TABLE_FILE: &str = "q-table.json";
+
+/// What a page asks to train.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartRequest {
+    pub task: String,
+    pub learner: Learner,
+    /// A built-in config's name (`cartpole config list`); by default the task's shipped one.
+    pub config: Option<String>,
+    /// Keys set over the config (its main keys: `learning_rate`, `gamma`, ...).
+    #[serde(default)]
+    pub set: toml::Table,
+    #[serde(default)]
+    pub seed: u64,
+}
+
+/// Why a run did not start: the HTTP status and the message.
+#[derive(Debug)]
+pub struct Refused {
+    pub status: u16,
+    pub message: String,
+}
+
+fn refused(status: u16, message: impl Into<String>) -> Refused {
+    Refused {
+        status,
+        message: message.into(),
+    }
+}
+
+/// A run's points as the page draws them.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Curve {
+    /// `(environment steps, return, epsilon)` at each training episode's end.
+    pub episodes: Vec<(u64, f64, f64)>,
+    /// `(environment steps, mean return)` of each greedy evaluation.
+    pub evaluations: Vec<(u64, f64)>,
+}
+
+/// One run, as the page lists it.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunInfo {
+    pub id: String,
+    pub task: Option<String>,
+    pub learner: Learner,
+    /// `training` (here or by another process), `finished`, `stopped` or `failed`.
+    pub status: String,
+    /// Started from a page of this server.
+    pub here: bool,
+    pub solved: Option<bool>,
+    pub error: Option<String>,
+    /// The id its model plays under, once it has one.
+    pub model: Option<String>,
+}
+
+/// A run this server trains.
+struct Live {
+    learner: Learner,
+    task: String,
+    curve: Mutex<Curve>,
+    /// `training`, `finished`, `stopped` or `failed`.
+    status: Mutex<(String, Option<bool>, Option<String>)>,
+}
+
+/// The runs folder and the runs trained from pages.
+pub struct Runs {
+    dir: PathBuf,
+    max_running: usize,
+    max_budget: u64,
+    stop: AtomicBool,
+    live: Mutex<BTreeMap<String, Arc<Live>>>,
+    threads: Mutex<Vec<JoinHandle<()>>>,
+}
+
+impl Runs {
+    /// The runs in `dir`; at most `max_running` train at once, each within `max_budget`
+    /// environment steps (a tabular run: its config's episodes).
+    pub fn new(dir: PathBuf, max_running: usize, max_budget: u64) -> Runs {
+        Runs {
+            dir,
+            max_running,
+            max_budget,
+            stop: AtomicBool::new(false),
+            live: Mutex::new(BTreeMap::new()),
+            threads: Mutex::new(Vec::new()),
+        }
+    }
+
+    /// The runs folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Starts a run; its id is the name of its new folder under the runs folder.
+    pub fn start(self: &Arc<Self>, request: StartRequest) -> Result<String, Refused> {
+        if self.stop.load(Ordering::Relaxed) {
+            return Err(refused(503, "the server is stopping"));
+        }
+        let task = Task::named(&request.task).map_err(|e| refused(400, e.to_string()))?;
+        let config_path = match &request.config {
+            Some(name) => {
+                let builtin = crate::config::builtin(Path::new(name))
+                    .filter(|(n, _)| n == name)
+                    .ok_or_else(|| {
+                        refused(
+                            400,
+                            format!(
+                                "no built-in config '{name}'; the configs are: {}",
+                                crate::config::builtin_names()
+                            ),
+                        )
+                    })?;
+                Some(PathBuf::from(format!("configs/{}.toml", builtin.0)))
+            }
+            None => None,
+        };
+        let mut source = ConfigSource::file(request.learner, config_path.as_deref(), Some(&task));
+        if !request.set.is_empty() {
+            source.overrides = Some(request.set.clone());
+        }
+        enum Config {
+            Dqn(Box<crate::learners::dqn::config::DqnConfig>),
+            Q(Box<crate::learners::tabular::QConfig>),
+        }
+        let config = match request.learner {
+            Learner::Dqn => {
+                let mut c = source
+                    .dqn(Some(&task), "task")
+                    .map_err(|e| refused(400, e.to_string()))?;
+                c.total_timesteps = c.total_timesteps.min(self.max_budget);
+                source
+                    .validate_dqn(&c)
+                    .map_err(|e| refused(400, e.to_string()))?;
+                Config::Dqn(Box::new(c))
+            }
+            Learner::QLearning => Config::Q(Box::new(
+                source
+                    .q(Some(&task), "task")
+                    .map_err(|e| refused(400, e.to_string()))?,
+            )),
+        };
+        // Counted and claimed under the lock, so two requests cannot both take the last place.
+        let mut live_runs = self.live.lock().expect("runs lock");
+        let running = live_runs
+            .values()
+            .filter(|l| l.status.lock().expect("status lock").0 == "training")
+            .count();
+        if running >= self.max_running {
+            return Err(refused(
+                409,
+                format!(
+                    "{} run(s) are training, the most at once; wait for one to finish (serve --max-runs raises the cap)",
+                    self.max_running
+                ),
+            ));
+        }
+        let (id, dir) = self.claim(&task, request.learner)?;
+        let live = Arc::new(Live {
+            learner: request.learner,
+            task: task.name().into(),
+            curve: Mutex::new(Curve::default()),
+            status: Mutex::new(("training".into(), None, None)),
+        });
+        live_runs.insert(id.clone(), live.clone());
+        drop(live_runs);
+        let runs = self.clone();
+        let seed = request.seed;
+        let handle = std::thread::spawn(move || {
+            let outcome = match config {
+                Config::Dqn(config) => runs.train_dqn(&config, seed, &dir, &live),
+                Config::Q(config) => train_q(&config, seed, &dir, &live),
+            };
+            let stopped = runs.stop.load(Ordering::Relaxed);
+            let mut status = live.status.lock().expect("status lock");
+            *status = match outcome {
+                Ok(solved) if stopped && !solved => ("stopped".into(), Some(false), None),
+                Ok(solved) => ("finished".into(), Some(solved), None),
+                Err(e) => ("failed".into(), None, Some(e)),
+            };
+        });
+        self.threads.lock().expect("threads lock").push(handle);
+        Ok(id)
+    }
+
+    /// A new folder for a run of `task`: `TASK-LEARNER-N` with the first free N.
+    fn claim(&self, task: &Task, learner: Learner) -> Result<(String, PathBuf), Refused> {
+        crate::store::create_dir_all(&self.dir).map_err(|e| refused(500, e.to_string()))?;
+        let learner = match learner {
+            Learner::Dqn => "dqn",
+            Learner::QLearning => "q-learning",
+        };
+        for n in 1.. {
+            let id = format!("{}-{learner}-{n}", task.name());
+            let dir = self.dir.join(&id);
+            match std::fs::create_dir(&dir) {
+                Ok(()) => return Ok((id, dir)),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+                Err(e) => {
+                    return Err(refused(
+                        500,
+                        format!("cannot make '{}': {e}", dir.display()),
+                    ));
+                }
+            }
+        }
+        unreachable!("some number is free")
+    }
+
+    fn train_dqn(
+        &self,
+        config: &crate::learners::dqn::config::DqnConfig,
+        seed: u64,
+        dir: &Path,
+        live: &Live,
+    ) -> Result<bool, String> {
+        let options = TrainOptions {
+            out: Some(dir.to_path_buf()),
+            stop: Some(&self.stop),
+            ..TrainOptions::default()
+        };
+        let interval = config.eval_interval.max(1);
+        let report = dqn_train::train(config, seed, &options, &mut |p| {
+            let mut curve = live.curve.lock().expect("curve lock");
+            curve
+                .episodes
+                .push((p.env_steps, p.episode_return, p.epsilon));
+            // An evaluation runs at every multiple of the interval: the latest is at the last
+            // multiple reached (the exact list replaces these when the run ends).
+            if let Some(mean) = p.last_eval_mean {
+                let at = p.env_steps / interval * interval;
+                if curve.evaluations.last().is_none_or(|&(s, _)| s < at) {
+                    curve.evaluations.push((at, mean));
+                }
+            }
+        })
+        .map_err(|e| e.to_string())?;
+        live.curve.lock().expect("curve lock").evaluations = report
+            .evaluations
+            .iter()
+            .map(|e| (e.env_steps, e.mean))
+            .collect();
+        Ok(report.solved)
+    }
+
+    /// Every run: those trained here and the folders under the runs folder.
+    pub fn list(&self) -> Vec<RunInfo> {
+        let mut out = Vec::new();
+        let live = self.live.lock().expect("runs lock").clone();
+        for (id, run) in &live {
+            let (status, solved, error) = run.status.lock().expect("status lock").clone();
+            out.push(RunInfo {
+                id: id.clone(),
+                task: Some(run.task.clone()),
+                learner: run.learner,
+                status,
+                here: true,
+                solved,
+                error,
+                model: self.model_of(id).map(|(m, _)| m),
+            });
+        }
+        for (id, dir, learner) in self.on_disk() {
+            if live.contains_key(&id) {
+                continue;
+            }
+            let training = dir.join(crate::store::output::LOCK_FILE).exists();
+            let task = match learner {
+                Learner::Dqn => history::read(&dir).ok().and_then(|h| h.task),
+                Learner::QLearning => QTableFile::load(&dir.join(Q_TABLE_FILE))
+                    .ok()
+                    .map(|f| f.config.env.name().to_string()),
+            };
+            out.push(RunInfo {
+                model: self.model_of(&id).map(|(m, _)| m),
+                id,
+                task,
+                learner,
+                status: if training { "training" } else { "finished" }.into(),
+                here: false,
+                solved: None,
+                error: None,
+            });
+        }
+        out
+    }
+
+    /// The run folders under the runs folder: `(name, folder, learner)`.
+    fn on_disk(&self) -> Vec<(String, PathBuf, Learner)> {
+        let mut found = Vec::new();
+        for entry in std::fs::read_dir(&self.dir).into_iter().flatten().flatten() {
+            let dir = entry.path();
+            let Some(name) = dir.file_name().and_then(|n| n.to_str()).map(String::from) else {
+                continue;
+            };
+            if dir.join(run_folder::METRICS_FILE).is_file() {
+                found.push((name, dir, Learner::Dqn));
+            } else if dir.join(Q_TABLE_FILE).is_file() {
+                found.push((name, dir, Learner::QLearning));
+            }
+        }
+        found.sort_by(|a, b| a.0.cmp(&b.0));
+        found
+    }
+
+    /// The points of run `id`, if there is one.
+    pub fn curve(&self, id: &str) -> Option<Curve> {
+        if let Some(run) = self.live.lock().expect("runs lock").get(id) {
+            return Some(run.curve.lock().expect("curve lock").clone());
+        }
+        let (_, dir, learner) = self.on_disk().into_iter().find(|(n, _, _)| n == id)?;
+        Some(match learner {
+            Learner::Dqn => {
+                let h = history::read(&dir).ok()?;
+                Curve {
+                    episodes: h
+                        .episodes
+                        .iter()
+                        .map(|e| (e.env_steps, e.episode_return, e.epsilon))
+                        .collect(),
+                    evaluations: h.evaluations,
+                }
+            }
+            Learner::QLearning => {
+                let file = QTableFile::load(&dir.join(Q_TABLE_FILE)).ok()?;
+                let r = &file.result;
+                let mut steps = 0;
+                Curve {
+                    episodes: (r.episode_lengths.iter().zip(&r.episode_returns))
+                        .enumerate()
+                        .map(|(i, (&l, &ret))| {
+                            steps += u64::from(l);
+                            (steps, ret, file.config.exploration.value(i as u64))
+                        })
+                        .collect(),
+                    evaluations: Vec::new(),
+                }
+            }
+        })
+    }
+
+    /// The model of run `id` (its `best/` checkpoint, or its Q-table) and its id, once written.
+    fn model_of(&self, id: &str) -> Option<(String, PathBuf)> {
+        let dir = self.dir.join(id);
+        let best = dir.join("best");
+        let path = if best.join("checkpoint.json").is_file() {
+            best
+        } else if dir.join(Q_TABLE_FILE).is_file() {
+            dir.join(Q_TABLE_FILE)
+        } else {
+            return None;
+        };
+        Some((format!("run:{id}"), path))
+    }
+
+    /// The runs' models: `(model id, path)`.
+    pub fn models(&self) -> Vec<(String, PathBuf)> {
+        let mut ids: Vec<String> = self
+            .live
+            .lock()
+            .expect("runs lock")
+            .keys()
+            .cloned()
+            .collect();
+        ids.extend(self.on_disk().into_iter().map(|(n, _, _)| n));
+        ids.sort();
+        ids.dedup();
+        ids.iter().filter_map(|id| self.model_of(id)).collect()
+    }
+
+    /// Stops the runs training here, each saving its resumable `last/`, and waits for them.
+    pub fn shutdown(&self) {
+        self.stop.store(true, Ordering::Relaxed);
+        let threads = std::mem::take(&mut *self.threads.lock().expect("threads lock"));
+        for t in threads {
+            let _ = t.join();
+        }
+    }
+}
+
+fn train_q(config: &tabular::QConfig, seed: u64, dir: &Path, live: &Live) -> Result<bool, String> {
+    let mut steps = 0u64;
+    let (table, result) = tabular::train(config, seed, |e| {
+        steps += u64::from(e.length);
+        live.curve.lock().expect("curve lock").episodes.push((
+            steps,
+            e.episode_return,
+            e.exploration,
+        ));
+    })
+    .map_err(|e| e.to_string())?;
+    let solved = result.solved;
+    QTableFile::new(seed, config.clone(), result, table)
+        .save(&dir.join(Q_TABLE_FILE))
+        .map_err(|e| e.to_string())?;
+    Ok(solved)
+}

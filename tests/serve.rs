@@ -1,0 +1,496 @@
+//! `cartpole serve` as a page uses it: a real server on a free loopback port, its HTTP API read
+//! with plain HTTP/1.1, its WebSocket with a real WebSocket client; episodes that match the
+//! project's own evaluation, pushes that change them, training from the page to a model that
+//! plays, and refusals by name.
+
+use std::io::{Read as _, Write as _};
+use std::net::{SocketAddr, TcpStream};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use futures_util::{SinkExt as _, StreamExt as _};
+use serde_json::{Value, json};
+use tokio_tungstenite::tungstenite::Message;
+
+/// A server running in its own empty folder, killed when dropped.
+struct Server {
+    child: Child,
+    addr: SocketAddr,
+    _dir: tempfile::TempDir,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn server(args: &[&str]) -> Server {
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_cartpole"))
+        .args(["serve", "--bind", "127.0.0.1:0"])
+        .args(args)
+        .current_dir(dir.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut out = child.stdout.take().unwrap();
+    let mut line = Vec::new();
+    let mut byte = [0u8];
+    while out.read(&mut byte).unwrap() == 1 && byte[0] != b'\n' {
+        line.push(byte[0]);
+    }
+    let line = String::from_utf8(line).unwrap();
+    let addr = line
+        .strip_prefix("serving on http://")
+        .and_then(|rest| rest.split('/').next())
+        .unwrap_or_else(|| panic!("no address in {line:?}"))
+        .parse()
+        .unwrap();
+    Server {
+        child,
+        addr,
+        _dir: dir,
+    }
+}
+
+/// One HTTP/1.1 request: the status and the body.
+fn http(addr: SocketAddr, method: &str, path: &str, body: Option<&Value>) -> (u16, String) {
+    let mut stream = TcpStream::connect(addr).unwrap();
+    let body = body.map(|b| b.to_string()).unwrap_or_default();
+    write!(
+        stream,
+        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        body.len()
+    )
+    .unwrap();
+    let mut response = String::new();
+    stream.read_to_string(&mut response).unwrap();
+    let status = response[9..12].parse().unwrap();
+    let (_, body) = response.split_once("\r\n\r\n").unwrap();
+    (status, body.to_string())
+}
+
+fn get_json(addr: SocketAddr, path: &str) -> Value {
+    let (status, body) = http(addr, "GET", path, None);
+    assert_eq!(status, 200, "{path}: {body}");
+    serde_json::from_str(&body).unwrap()
+}
+
+type Socket =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+async fn socket(addr: SocketAddr) -> Socket {
+    tokio_tungstenite::connect_async(format!("ws://{addr}/ws"))
+        .await
+        .unwrap()
+        .0
+}
+
+async fn send(ws: &mut Socket, command: Value) {
+    ws.send(Message::Text(command.to_string().into()))
+        .await
+        .unwrap();
+}
+
+async fn next(ws: &mut Socket) -> Value {
+    loop {
+        let message = tokio::time::timeout(Duration::from_secs(30), ws.next())
+            .await
+            .expect("a message within 30 s")
+            .unwrap()
+            .unwrap();
+        if let Message::Text(t) = message {
+            return serde_json::from_str(&t).unwrap();
+        }
+    }
+}
+
+/// The frames of one episode from its start, the commands sent after `at` frames.
+async fn episode(addr: SocketAddr, play: Value, at: u64, then: &[Value]) -> Vec<Value> {
+    let mut ws = socket(addr).await;
+    send(&mut ws, json!({"cmd": "speed", "value": 5.0})).await;
+    send(&mut ws, play).await;
+    let mut frames = Vec::new();
+    loop {
+        let m = next(&mut ws).await;
+        match m["kind"].as_str().unwrap() {
+            "episode" if !frames.is_empty() => return frames,
+            "frame" => {
+                let done = m["status"] != "running";
+                frames.push(m);
+                if frames.len() as u64 == at {
+                    for c in then {
+                        send(&mut ws, c.clone()).await;
+                    }
+                }
+                if done {
+                    return frames;
+                }
+            }
+            "error" => panic!("{m}"),
+            _ => {}
+        }
+    }
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+#[test]
+fn an_empty_folder_serves_the_page_every_task_and_the_shipped_models() {
+    let s = server(&[]);
+    let (status, page) = http(s.addr, "GET", "/", None);
+    assert_eq!(status, 200);
+    assert!(page.contains("<canvas id=\"view\"") && page.contains("new WebSocket"));
+    assert!(
+        !page.contains("http://") && !page.contains("https://"),
+        "nothing is loaded from the internet"
+    );
+    let tasks = get_json(s.addr, "/api/tasks");
+    let names: Vec<&str> = tasks
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        ["cartpole", "acrobot", "mountain-car", "cartpole-swingup"]
+    );
+    assert_eq!(tasks[0]["steps_per_second"], 50.0);
+    let models = get_json(s.addr, "/api/models");
+    for task in &names {
+        assert!(
+            models
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|m| m["task"] == *task && m["source"] == "shipped"),
+            "a shipped model of {task}: {models}"
+        );
+    }
+    // Anything else is refused: no paths, no files of the machine.
+    for path in [
+        "/api/runs/..%2F..%2Fetc%2Fpasswd",
+        "/etc/passwd",
+        "/api/models/x",
+        "/models/q-table.json",
+    ] {
+        let (status, body) = http(s.addr, "GET", path, None);
+        assert_eq!(status, 404, "{path}: {body}");
+    }
+}
+
+#[test]
+fn a_played_episode_is_the_evaluations_and_a_push_changes_it() {
+    let s = server(&[]);
+    let rt = runtime();
+    let play = json!({"cmd": "play", "task": "cartpole", "model": "dqn-cartpole-v1", "seed": 3});
+    let frames = rt.block_on(episode(s.addr, play.clone(), 0, &[]));
+    // The same episode as `evaluate` plays from reset(seed=3).
+    let out = Command::new(env!("CARGO_BIN_EXE_cartpole"))
+        .args([
+            "evaluate",
+            "--model",
+            "models/dqn-cartpole-v1",
+            "--episodes",
+            "1",
+            "--seed",
+            "3",
+            "--json",
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    let eval: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let last = frames.last().unwrap();
+    assert_eq!(last["return"], eval["mean"], "{eval}");
+    assert_eq!(frames.len() as f64, eval["mean"].as_f64().unwrap());
+    let steps: Vec<u64> = frames.iter().map(|f| f["step"].as_u64().unwrap()).collect();
+    assert_eq!(steps, (1..=frames.len() as u64).collect::<Vec<_>>());
+    // A push after 20 frames: the same 20 frames, then another trajectory.
+    let pushed = rt.block_on(episode(
+        s.addr,
+        play,
+        20,
+        &[json!({"cmd": "push", "force": 40.0})],
+    ));
+    assert_eq!(pushed[..20], frames[..20]);
+    let first = pushed
+        .iter()
+        .position(|f| f["push"] != 0.0)
+        .expect("a pushed step");
+    assert!(first >= 20);
+    assert_eq!(pushed[first]["push"], 40.0);
+    assert_ne!(pushed[first]["state"], frames[first]["state"]);
+}
+
+#[test]
+fn frames_come_at_the_tasks_rate_and_bad_commands_are_named() {
+    let s = server(&[]);
+    let rt = runtime();
+    rt.block_on(async {
+        let mut ws = socket(s.addr).await;
+        send(
+            &mut ws,
+            json!({"cmd": "play", "task": "cartpole", "model": null, "seed": 0}),
+        )
+        .await;
+        assert_eq!(next(&mut ws).await["kind"], "episode");
+        let start = Instant::now();
+        for _ in 0..10 {
+            assert_eq!(next(&mut ws).await["kind"], "frame");
+        }
+        // 10 frames at 50 a second: about 0.2 s (the first comes at once).
+        let took = start.elapsed().as_secs_f64();
+        assert!((0.12..1.0).contains(&took), "{took} s for 10 frames");
+        for (command, message) in [
+            (
+                json!({"cmd": "play", "task": "cartpol"}),
+                "unknown task 'cartpol'",
+            ),
+            (
+                json!({"cmd": "play", "task": "acrobot", "model": "dqn-cartpole-v1"}),
+                "trained on cartpole and cannot act in acrobot",
+            ),
+            (
+                json!({"cmd": "play", "task": "cartpole", "model": "../../etc/passwd"}),
+                "no model '../../etc/passwd'",
+            ),
+            (
+                json!({"cmd": "set", "param": "lenght", "value": 1.0}),
+                "lenght",
+            ),
+            (json!({"cmd": "speed", "value": 1000.0}), "outside"),
+            (json!({"cmd": "jump"}), "not a command"),
+        ] {
+            send(&mut ws, command).await;
+            loop {
+                let m = next(&mut ws).await;
+                if m["kind"] == "error" {
+                    assert!(m["message"].as_str().unwrap().contains(message), "{m}");
+                    break;
+                }
+            }
+        }
+        // Physics change mid-episode: the episode goes on with the new parameters.
+        send(
+            &mut ws,
+            json!({"cmd": "set", "param": "length", "value": 1.0}),
+        )
+        .await;
+        loop {
+            let m = next(&mut ws).await;
+            if m["kind"] == "episode" {
+                assert_eq!(m["parameters"]["length"], 1.0);
+                break;
+            }
+        }
+    });
+}
+
+#[test]
+fn a_run_trained_from_the_page_solves_and_its_model_plays() {
+    let s = server(&[]);
+    let (status, body) = http(
+        s.addr,
+        "POST",
+        "/api/runs",
+        Some(&json!({"task": "cartpole", "learner": "dqn", "seed": 0})),
+    );
+    assert_eq!(status, 201, "{body}");
+    let id = serde_json::from_str::<Value>(&body).unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert_eq!(id, "cartpole-dqn-1");
+    let deadline = Instant::now() + Duration::from_secs(300);
+    let run = loop {
+        let r = get_json(s.addr, &format!("/api/runs/{id}"));
+        if r["run"]["status"] != "training" {
+            break r;
+        }
+        assert!(Instant::now() < deadline, "the run did not finish: {r}");
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    assert_eq!(run["run"]["status"], "finished", "{run}");
+    assert_eq!(run["run"]["solved"], true, "{run}");
+    assert!(!run["curve"]["episodes"].as_array().unwrap().is_empty());
+    let evals = run["curve"]["evaluations"].as_array().unwrap();
+    assert!(evals.last().unwrap()[1].as_f64().unwrap() >= 475.0);
+    let model = run["run"]["model"].as_str().unwrap().to_string();
+    assert!(
+        get_json(s.addr, "/api/models")
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|m| m["id"] == model)
+    );
+    // The same run as `train-dqn --seed 0` makes, in an ordinary run folder.
+    let folder = s._dir.path().join("serve-runs").join(&id);
+    assert!(
+        folder.join("best/checkpoint.json").is_file() && folder.join("metrics.jsonl").is_file()
+    );
+    let frames = runtime().block_on(episode(
+        s.addr,
+        json!({"cmd": "play", "task": "cartpole", "model": model, "seed": 0}),
+        0,
+        &[],
+    ));
+    assert!(
+        frames.len() >= 100,
+        "its model balances: {} steps",
+        frames.len()
+    );
+    // Bad requests are named; nothing is written for them.
+    for (request, status, message) in [
+        (
+            json!({"task": "cartpol", "learner": "dqn"}),
+            400,
+            "unknown task 'cartpol'",
+        ),
+        (
+            json!({"task": "cartpole", "learner": "dqn", "config": "../x"}),
+            400,
+            "no built-in config '../x'",
+        ),
+        (
+            json!({"task": "cartpole", "learner": "dqn", "set": {"gamma": 2.0}}),
+            400,
+            "gamma",
+        ),
+        (
+            json!({"task": "cartpole", "learner": "sarsa"}),
+            400,
+            "sarsa",
+        ),
+    ] {
+        let (got, body) = http(s.addr, "POST", "/api/runs", Some(&request));
+        assert_eq!(got, status, "{request}: {body}");
+        assert!(body.contains(message), "{request}: {body}");
+    }
+    let runs = std::fs::read_dir(s._dir.path().join("serve-runs"))
+        .unwrap()
+        .count();
+    assert_eq!(runs, 1);
+}
+
+#[test]
+fn runs_other_processes_write_are_shown_and_a_non_loopback_bind_is_warned_about() {
+    let s = server(&[]);
+    let folder = s._dir.path().join("serve-runs/elsewhere");
+    let ok = Command::new(env!("CARGO_BIN_EXE_cartpole"))
+        .args(["train-dqn", "--total-timesteps", "1000", "--out"])
+        .arg(&folder)
+        .output()
+        .unwrap();
+    assert!(ok.status.success());
+    let runs = get_json(s.addr, "/api/runs");
+    let run = runs
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["id"] == "elsewhere")
+        .expect("listed");
+    assert_eq!(run["here"], false);
+    assert_eq!(run["task"], "cartpole");
+    let curve = get_json(s.addr, "/api/runs/elsewhere");
+    let lines = std::fs::read_to_string(folder.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .count();
+    assert_eq!(curve["curve"]["episodes"].as_array().unwrap().len(), lines);
+    drop(s);
+
+    let mut child = Command::new(env!("CARGO_BIN_EXE_cartpole"))
+        .args(["serve", "--bind", "0.0.0.0:0"])
+        .current_dir(tempfile::tempdir().unwrap().path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut text = String::new();
+    std::io::BufRead::read_line(
+        &mut std::io::BufReader::new(child.stderr.take().unwrap()),
+        &mut text,
+    )
+    .unwrap();
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(text.contains("is not a loopback address"), "{text}");
+}
+
+#[test]
+fn ctrl_c_stops_the_server_and_its_runs_leave_a_resumable_checkpoint() {
+    let mut s = server(&[]);
+    let (status, body) = http(
+        s.addr,
+        "POST",
+        "/api/runs",
+        Some(&json!({"task": "mountain-car", "learner": "dqn"})),
+    );
+    assert_eq!(status, 201, "{body}");
+    // Training: one more run is refused while it is.
+    let (status, body) = http(
+        s.addr,
+        "POST",
+        "/api/runs",
+        Some(&json!({"task": "cartpole", "learner": "dqn"})),
+    );
+    assert_eq!(status, 409, "{body}");
+    assert!(body.contains("--max-runs"), "{body}");
+    let folder = s._dir.path().join("serve-runs/mountain-car-dqn-1");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while std::fs::read_to_string(folder.join("metrics.jsonl")).map_or(0, |t| t.lines().count()) < 3
+    {
+        assert!(Instant::now() < deadline, "no episodes");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let pid = s.child.id().to_string();
+    assert!(
+        Command::new("kill")
+            .args(["-INT", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let started = Instant::now();
+    loop {
+        if let Some(code) = s.child.try_wait().unwrap() {
+            assert!(code.success(), "{code:?}");
+            break;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "the server did not stop"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(folder.join("last/checkpoint.json").is_file());
+    let saved: Value = serde_json::from_str(
+        &std::fs::read_to_string(folder.join("last/checkpoint.json")).unwrap(),
+    )
+    .unwrap();
+    let done = saved["counters"]["env_steps"].as_u64().unwrap();
+    assert!(done > 0);
+    let resumed = Command::new(env!("CARGO_BIN_EXE_cartpole"))
+        .args(["train-dqn", "--resume"])
+        .arg(&folder)
+        .args(["--total-timesteps", &(done + 300).to_string(), "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    let report: Value = serde_json::from_slice(&resumed.stdout).unwrap();
+    assert_eq!(report["counters"]["env_steps"], done + 300);
+}
