@@ -320,6 +320,14 @@ def figures(tmp: Path) -> list[str]:
         cmd = [str(CARTPOLE)] + c
         run(cmd, tmp)
         made.append(f"- {shown(cmd)}")
+    # The web app's screenshots need headless Chromium (Debian's chromium package).
+    if shutil.which("chromium"):
+        cmd = [sys.executable, str(ROOT / "scripts/serve_screenshots.py"), "--cartpole", str(CARTPOLE),
+               "--out", "figures"]
+        run(cmd, tmp)
+        made.append(f"- {shown(cmd)}")
+    else:
+        made.append("- not drawn in this run: `serve-play.png` and `serve-train.png` (no chromium)")
     return [
         "## Figures",
         "",

@@ -494,3 +494,124 @@ fn ctrl_c_stops_the_server_and_its_runs_leave_a_resumable_checkpoint() {
     let report: Value = serde_json::from_slice(&resumed.stdout).unwrap();
     assert_eq!(report["counters"]["env_steps"], done + 300);
 }
+
+/// The process's resident memory in kB (Linux's VmRSS).
+fn resident_kb(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap()
+}
+
+/// 50 pages at once for 30 seconds, each playing CartPole with the shipped DQN at 50 frames a
+/// second: every page gets every frame with no gap longer than a step plus 100 ms, and the
+/// server's memory stays flat. Run alone (`.ci/run` does), since other tests' load would be
+/// measured too: `cargo test --release --test serve -- --ignored`.
+#[test]
+#[ignore]
+fn fifty_pages_get_their_frames_on_time_with_flat_memory() {
+    const PAGES: usize = 50;
+    const SECONDS: u64 = 30;
+    let s = server(&[]);
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    let addr = s.addr;
+    let pid = s.child.id();
+    let memory = std::sync::Mutex::new(Vec::new());
+    let results: Vec<(usize, f64)> = rt.block_on(async {
+        let mut pages = Vec::new();
+        for page in 0..PAGES {
+            pages.push(tokio::spawn(async move {
+                let mut ws = socket(addr).await;
+                send(&mut ws, json!({"cmd": "play", "task": "cartpole", "model": "dqn-cartpole-v1", "seed": page})).await;
+                let end = Instant::now() + Duration::from_secs(SECONDS);
+                let (mut frames, mut worst, mut last) = (0usize, 0f64, None::<Instant>);
+                let mut expected_step = 0;
+                while Instant::now() < end {
+                    let m = next(&mut ws).await;
+                    let now = Instant::now();
+                    if m["kind"] == "episode" {
+                        // The pause between episodes is a second by design.
+                        last = None;
+                        expected_step = 0;
+                        continue;
+                    }
+                    let step = m["step"].as_u64().unwrap();
+                    assert_eq!(step, expected_step + 1, "page {page} missed a frame");
+                    expected_step = step;
+                    if let Some(t) = last {
+                        worst = worst.max(now.duration_since(t).as_secs_f64());
+                    }
+                    last = Some(now);
+                    frames += 1;
+                }
+                (frames, worst)
+            }));
+        }
+        let watch = async {
+            for _ in 0..SECONDS {
+                tokio::time::sleep(Duration::from_secs(1)).await;
+                memory.lock().unwrap().push(resident_kb(pid));
+            }
+        };
+        let (results, ()) = tokio::join!(futures_util::future::join_all(pages), watch);
+        results.into_iter().map(|r| r.unwrap()).collect()
+    });
+    for (page, &(frames, worst)) in results.iter().enumerate() {
+        // 50 a second, less the pauses between episodes (the shipped model plays 500 steps).
+        assert!(
+            frames as f64 >= 0.9 * 50.0 * SECONDS as f64 * 500.0 / 550.0,
+            "page {page}: {frames} frames"
+        );
+        assert!(
+            worst <= 0.02 + 0.1,
+            "page {page}: a gap of {worst:.3} s between frames"
+        );
+    }
+    let memory = memory.into_inner().unwrap();
+    let (early, late) = (memory[4], *memory.last().unwrap());
+    eprintln!(
+        "{PAGES} pages for {SECONDS} s: fewest frames {}, longest gap {:.3} s, resident memory {early} kB at 5 s, {late} kB at the end",
+        results.iter().map(|r| r.0).min().unwrap(),
+        results.iter().map(|r| r.1).fold(0.0, f64::max)
+    );
+    assert!(
+        late <= early + 20_000,
+        "resident memory grew from {early} kB to {late} kB: {memory:?}"
+    );
+}
+
+#[test]
+fn a_reset_to_a_seed_plays_that_seeds_episode_again() {
+    let s = server(&[]);
+    runtime().block_on(async {
+        let mut ws = socket(s.addr).await;
+        send(&mut ws, json!({"cmd": "speed", "value": 5.0})).await;
+        send(
+            &mut ws,
+            json!({"cmd": "play", "task": "cartpole", "model": "dqn-cartpole-v1", "seed": 5}),
+        )
+        .await;
+        let mut runs: Vec<Vec<Value>> = Vec::new();
+        for _ in 0..2 {
+            let mut states = None::<Vec<Value>>;
+            while states.as_ref().is_none_or(|s| s.len() < 10) {
+                let m = next(&mut ws).await;
+                match (m["kind"].as_str().unwrap(), &mut states) {
+                    ("episode", _) => states = Some(Vec::new()),
+                    ("frame", Some(list)) => list.push(m["state"].clone()),
+                    _ => {}
+                }
+            }
+            runs.push(states.unwrap());
+            send(&mut ws, json!({"cmd": "reset", "seed": 5})).await;
+        }
+        assert_eq!(runs[0], runs[1]);
+    });
+}
