@@ -76,3 +76,37 @@ pub fn sweep(data: &[u8]) {
         assert!(!sweep.variants.is_empty());
     }
 }
+
+/// A message of the web app's WebSocket, read as the server reads it; an accepted command is
+/// carried out on an episode of CartPole, as a page's would be.
+pub fn socket_message(data: &[u8]) {
+    use cartpole_rl::serve::{catalog::Catalog, play, runs::Runs};
+    static CATALOG: std::sync::OnceLock<Catalog> = std::sync::OnceLock::new();
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
+    let Ok(command) = play::parse(text) else {
+        return;
+    };
+    let catalog = CATALOG.get_or_init(|| {
+        let runs = Runs::new(
+            std::env::temp_dir().join("cartpole-rl-fuzz-no-runs"),
+            1,
+            1000,
+        );
+        Catalog::new(&[], std::sync::Arc::new(runs)).expect("the shipped models load")
+    });
+    let (send, commands) = std::sync::mpsc::channel();
+    let start = play::Command::Play {
+        task: "cartpole".into(),
+        model: None,
+        seed: 0,
+    };
+    send.send(start).unwrap();
+    send.send(command).unwrap();
+    drop(send);
+    play::run(catalog, commands, &mut |message| {
+        serde_json::to_string(&message).expect("a message serialises");
+        true
+    });
+}

@@ -52,3 +52,8 @@ fn the_config_reader_survives_its_corpus() {
 fn the_sweep_reader_survives_its_corpus() {
     replay("sweep", harness::sweep);
 }
+
+#[test]
+fn the_web_apps_socket_reader_survives_its_corpus() {
+    replay("socket_message", harness::socket_message);
+}

@@ -200,14 +200,14 @@ async fn page_socket(app: Arc<App>, mut ws: WebSocket) {
                     WsMessage::Close(_) => break,
                     _ => continue,
                 };
-                match serde_json::from_str::<play::Command>(&text) {
+                match play::parse(&text) {
                     Ok(command) => {
                         if commands.send(command).is_err() {
                             break;
                         }
                     }
-                    Err(e) => {
-                        let reply = json!({ "kind": "error", "message": format!("not a command: {e}") });
+                    Err(message) => {
+                        let reply = json!({ "kind": "error", "message": message });
                         if ws.send(WsMessage::Text(reply.to_string().into())).await.is_err() {
                             break;
                         }

@@ -77,6 +77,11 @@ pub enum Message {
     Error { message: String },
 }
 
+/// Reads one WebSocket message as a command, or says why it is not one.
+pub fn parse(text: &str) -> Result<Command, String> {
+    serde_json::from_str(text).map_err(|e| format!("not a command: {e}"))
+}
+
 fn status_name(status: Status) -> &'static str {
     match status {
         Status::Running => "running",
