@@ -277,4 +277,17 @@ fn the_page_draws_takes_a_push_and_trains_a_model_that_plays() {
         "its model to play",
     );
     browser.until("return frame && frame.step > 20", "its frames");
+
+    // A longer run, Acrobot's: its curve gains points while it trains.
+    browser.run("document.getElementById('task').value = 'acrobot'; chooseTask(); return true;");
+    browser.click("#train");
+    let first = browser.until(
+        "return shownCurve && document.getElementById('runname').textContent.includes('acrobot-dqn-1') \
+         && shownCurve.episodes.length",
+        "the first points",
+    );
+    browser.until(
+        &format!("return shownCurve.episodes.length > {first}"),
+        "more points while it trains",
+    );
 }
