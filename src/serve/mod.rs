@@ -178,17 +178,15 @@ async fn socket(State(app): Shared, upgrade: WebSocketUpgrade) -> Response {
 /// One open page: its commands go to its episode's thread, the thread's messages to the page.
 async fn page_socket(app: Arc<App>, mut ws: WebSocket) {
     let (commands, inbox) = std::sync::mpsc::channel::<play::Command>();
-    // About a second of frames in flight at most: a page that cannot keep up misses frames, it
-    // does not make the episode wait or the server's memory grow.
+    // About a second of frames in flight at most: a page that cannot keep up slows its own
+    // episode (the thread waits for room), so it misses no step and the server's memory stays
+    // bounded.
     let (frames, mut outbox) = tokio::sync::mpsc::channel::<String>(64);
     let catalog_app = app.clone();
     let player = std::thread::spawn(move || {
         play::run(&catalog_app.catalog, inbox, &mut |message| {
             let text = serde_json::to_string(&message).expect("messages serialise");
-            match frames.try_send(text) {
-                Ok(()) | Err(tokio::sync::mpsc::error::TrySendError::Full(_)) => true,
-                Err(tokio::sync::mpsc::error::TrySendError::Closed(_)) => false,
-            }
+            frames.blocking_send(text).is_ok()
         });
     });
     loop {
