@@ -230,3 +230,87 @@ fn a_dqn_sweep_trained_as_shards_of_populations_reports_what_the_whole_sweep_rep
         without_timing(whole)["variants"]
     );
 }
+
+#[test]
+fn a_sweep_with_logs_writes_each_runs_logs_and_the_same_results() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("base.toml"),
+        "total_timesteps = 900\nlearning_starts = 200\ntrain_frequency = 50\ngradient_steps = 4\n\
+         buffer_size = 2000\neval_interval = 300\neval_episodes = 5\neval_threshold = 1e9\n",
+    )
+    .unwrap();
+    let file = dir.path().join("sweep.toml");
+    std::fs::write(
+        &file,
+        "title = \"tiny\"\nlearner = \"dqn\"\nseeds = \"0..3\"\nbase = \"base.toml\"\n\
+         [[variant]]\nlabel = \"a\"\nset = {}\n\
+         [[variant]]\nlabel = \"b\"\nset = { learning_rate = 1e-3 }\n",
+    )
+    .unwrap();
+    let file = file.to_str().unwrap();
+    let whole = json_of(&["sweep", file, "--threads", "2"]);
+    let results = dir.path().join("results");
+    cartpole()
+        .args([
+            "sweep",
+            file,
+            "--threads",
+            "2",
+            "--log",
+            "tensorboard,csv",
+            "--results",
+        ])
+        .arg(&results)
+        .assert()
+        .success();
+    assert_eq!(
+        without_timing(report_json(&results))["variants"],
+        without_timing(whole)["variants"]
+    );
+    for variant in 0..2 {
+        for seed in 0..3 {
+            let run = results.join(format!("logs/variant-{variant}/seed-{seed}"));
+            let csv = std::fs::read_to_string(run.join("progress.csv")).unwrap();
+            // Episodes and the evaluations at 300, 600 and 900 steps.
+            assert!(csv.lines().count() > 4, "{csv}");
+            assert!(csv.lines().last().unwrap().starts_with("900,"), "{csv}");
+            let events = std::fs::read_dir(&run)
+                .unwrap()
+                .filter(|e| {
+                    e.as_ref()
+                        .unwrap()
+                        .file_name()
+                        .to_string_lossy()
+                        .contains("tfevents")
+                })
+                .count();
+            assert_eq!(events, 1);
+            assert!(
+                !run.join("metrics.jsonl").exists(),
+                "logs only, no run folder"
+            );
+        }
+    }
+    // A tabular sweep's runs too; --log needs --results.
+    let q = dir.path().join("q");
+    cartpole()
+        .args([
+            "sweep",
+            SWEEP,
+            "--seeds",
+            "0..2",
+            "--log",
+            "csv",
+            "--results",
+        ])
+        .arg(&q)
+        .assert()
+        .success();
+    assert!(q.join("logs/variant-0/seed-1/progress.csv").is_file());
+    cartpole()
+        .args(["sweep", SWEEP, "--seeds", "0..2", "--log", "csv"])
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains("--results"));
+}

@@ -254,6 +254,10 @@ pub struct SweepArgs {
     /// the table once every run is recorded.
     #[arg(long, value_name = "DIR")]
     pub results: Option<PathBuf>,
+    /// Training logs of every run, comma-separated: tensorboard, csv (as train-dqn --log), in
+    /// DIR/logs/variant-K/seed-N/ of --results (K counts the variants from 0).
+    #[arg(long, value_name = "FORMATS", requires = "results")]
+    pub log: Option<learners::logs::Logs>,
 }
 
 pub(super) fn sweep(args: SweepArgs) -> Result<()> {
@@ -273,7 +277,10 @@ pub(super) fn sweep(args: SweepArgs) -> Result<()> {
     let shard = args.shard.unwrap_or(Shard::WHOLE);
     let mine = (0..total as usize).filter(|&i| shard.owns(i)).count() as u64;
     let bar = progress_bar(mine, "{bar:30} run {pos}/{len} of this shard");
-    let done = shard::run_shard(&sweep, &args.file, shard, &dir, threads, |_| bar.inc(1));
+    let logs = args.log.unwrap_or_default();
+    let done = shard::run_shard(&sweep, &args.file, shard, &dir, threads, logs, |_| {
+        bar.inc(1)
+    });
     bar.finish_and_clear();
     let done = done?;
     eprintln!(

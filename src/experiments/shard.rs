@@ -18,8 +18,9 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use serde::{Deserialize, Serialize};
 
 use crate::experiments::sweep::{
-    self, RunOutcome, ShardLog, Sweep, SweepHead, SweepReport, train_group,
+    self, RunOutcome, ShardLog, Sweep, SweepHead, SweepLogs, SweepReport, train_group,
 };
+use crate::learners::logs::Logs;
 use crate::stats::parallel_map;
 use crate::store::{WriteError, fnv1a64, write_atomic};
 
@@ -344,8 +345,13 @@ pub fn run_shard(
     shard: Shard,
     dir: &Path,
     threads: usize,
+    logs: Logs,
     on_run: impl Fn(&RunOutcome) + Sync,
 ) -> Result<ShardRun, ShardError> {
+    let logs = (logs != Logs::NONE).then(|| SweepLogs {
+        dir: dir.join("logs"),
+        logs,
+    });
     let started = now();
     let manifest = open_results(sweep, file, dir)?;
     let config_prints = manifest.config_prints();
@@ -361,6 +367,7 @@ pub fn run_shard(
             variant,
             &sweep.variants[variant].config,
             seeds,
+            logs.as_ref(),
             &|outcome: &RunOutcome| {
                 let record = Record {
                     format: RUN_FORMAT.to_string(),

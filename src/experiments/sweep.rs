@@ -265,7 +265,13 @@ mod nan_as_null {
     }
 }
 
-/// Trains one run of a sweep.
+/// Where a sweep's runs write their training logs: `dir/variant-K/seed-N/`.
+#[derive(Debug, Clone)]
+pub struct SweepLogs {
+    pub dir: std::path::PathBuf,
+    pub logs: Logs,
+}
+
 /// Trains one variant at `seeds`: a DQN variant's seeds as one population (each seed's result
 /// is the one it has alone), a tabular variant's one after another. `on_run` sees each run as
 /// it finishes; the outcomes come back in the order of `seeds`.
@@ -273,8 +279,10 @@ pub(crate) fn train_group(
     variant: usize,
     config: &VariantConfig,
     seeds: &[u64],
+    logs: Option<&SweepLogs>,
     on_run: &(dyn Fn(&RunOutcome) + Sync),
 ) -> Vec<RunOutcome> {
+    let log_dir = |seed: u64| logs.map(|l| l.dir.join(format!("variant-{variant}/seed-{seed}")));
     let failed = |seed: u64, error: String| RunOutcome {
         variant,
         seed,
@@ -291,6 +299,12 @@ pub(crate) fn train_group(
             .map(|&seed| {
                 let (_, r) = tabular::train(config, seed, |_| {})
                     .expect("sweep configs are validated on load");
+                let logged = match (logs, log_dir(seed)) {
+                    (Some(l), Some(dir)) => tabular::write_logs(&dir, l.logs, config, &r)
+                        .err()
+                        .map(|e| e.to_string()),
+                    _ => None,
+                };
                 let outcome = RunOutcome {
                     variant,
                     seed,
@@ -299,7 +313,7 @@ pub(crate) fn train_group(
                     env_steps_to_solve: r.steps_to_solve(),
                     best_score: r.best_q,
                     wall_seconds: r.wall_seconds,
-                    error: None,
+                    error: logged,
                 };
                 on_run(&outcome);
                 outcome
@@ -322,15 +336,26 @@ pub(crate) fn train_group(
                 },
                 Err(e) => failed(seed, e.to_string()),
             };
-            let results = dqn_train::train_population(
-                config,
-                seeds,
-                &|_| None,
-                Logs::NONE,
-                None,
-                &mut |_, _| {},
-                &mut |i, r| on_run(&outcome(seeds[i], r)),
-            );
+            let on_done =
+                &mut |i: usize, r: &Result<TrainReport, TrainError>| on_run(&outcome(seeds[i], r));
+            let results = match logs {
+                Some(l) => dqn_train::train_population_logging(
+                    config,
+                    seeds,
+                    l.logs,
+                    &|seed| log_dir(seed).expect("a logs folder"),
+                    on_done,
+                ),
+                None => dqn_train::train_population(
+                    config,
+                    seeds,
+                    &|_| None,
+                    Logs::NONE,
+                    None,
+                    &mut |_, _| {},
+                    on_done,
+                ),
+            };
             match results {
                 Ok(results) => seeds
                     .iter()
@@ -481,7 +506,13 @@ pub fn run(sweep: &Sweep, threads: usize, on_run: impl Fn(&RunOutcome) + Sync) -
         .filter(|(_, g)| !g.is_empty())
         .collect();
     let runs = parallel_map(&groups, threads, |&(variant, seeds)| {
-        train_group(variant, &sweep.variants[variant].config, seeds, &on_run)
+        train_group(
+            variant,
+            &sweep.variants[variant].config,
+            seeds,
+            None,
+            &on_run,
+        )
     })
     .into_iter()
     .flatten()

@@ -154,6 +154,7 @@ fn read_seed(
         state: file.progress,
         out: None,
         logs: crate::learners::logs::Logs::NONE,
+        log_dir: None,
     })
 }
 

@@ -96,6 +96,28 @@ pub fn train(
     results.pop().expect("one seed, one result")
 }
 
+/// [`train_population`] without run folders, each seed writing only the logs `logs` asks for
+/// (fresh) into `log_dir(seed)`: a sweep's runs.
+pub fn train_population_logging(
+    config: &DqnConfig,
+    seeds: &[u64],
+    logs: Logs,
+    log_dir: &dyn Fn(u64) -> PathBuf,
+    on_done: &mut dyn FnMut(usize, &Outcome),
+) -> Result<Vec<Outcome>, TrainError> {
+    config.validate()?;
+    let device = config.backend.device().autodiff();
+    let fresh = seeds
+        .iter()
+        .map(|&seed| Seed {
+            logs,
+            log_dir: Some(log_dir(seed)),
+            ..Seed::fresh(config, seed, &device, None)
+        })
+        .collect();
+    Ok(Trainer::new(config, fresh)?.run(None, &mut |_, _| {}, on_done))
+}
+
 /// Trains `seeds` as one population: every seed exactly as it would train alone, its
 /// checkpoints and `logs` in `out(seed)` (cleared of an earlier run's). `on_episode(i, p)` sees the
 /// episodes of `seeds[i]`, `on_done(i, r)` its result as soon as it has one (seeds stop at their
@@ -136,6 +158,8 @@ pub(super) struct Seed {
     pub out: Option<PathBuf>,
     /// The logs it writes in `out` besides `metrics.jsonl` (and those it already writes there).
     pub logs: Logs,
+    /// Without `out`, where its logs go (started afresh).
+    pub log_dir: Option<PathBuf>,
 }
 
 impl Seed {
@@ -153,6 +177,7 @@ impl Seed {
             state: RunState::start(seed),
             out,
             logs: Logs::NONE,
+            log_dir: None,
         }
     }
 }
@@ -264,12 +289,17 @@ impl<'c> Trainer<'c> {
         for (index, seed) in seeds.into_iter().enumerate() {
             online.push(seed.online);
             starts.push(seed.start);
-            let (metrics, logs) = match &seed.out {
-                Some(out) => (
+            let (metrics, logs) = match (&seed.out, &seed.log_dir) {
+                (Some(out), _) => (
                     Some(MetricsLog::open(out)?),
                     run_folder::open_logs(out, seed.logs, seed.state.counters.env_steps)?,
                 ),
-                None => (None, None),
+                (None, Some(dir)) if seed.logs != Logs::NONE => {
+                    crate::store::create_dir_all(dir)?;
+                    logs::remove_from(dir)?;
+                    (None, Some(RunLogs::open(dir, seed.logs, None)?))
+                }
+                (None, _) => (None, None),
             };
             lanes.push(Lane {
                 observation: seed.env.observation(),
