@@ -6,10 +6,11 @@
 //! Needs chromium and chromedriver on the PATH, so it is ignored by default; `.ci/run` installs
 //! them and runs it: `cargo test --release --test browser -- --ignored`.
 
-use std::io::{Read as _, Write as _};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+
+mod common;
 
 use serde_json::{Value, json};
 
@@ -23,39 +24,8 @@ impl Drop for Killed {
 }
 
 fn http(addr: SocketAddr, method: &str, path: &str, body: &Value) -> Value {
-    let mut stream = TcpStream::connect(addr).unwrap();
-    let body = if body.is_null() {
-        String::new()
-    } else {
-        body.to_string()
-    };
-    write!(
-        stream,
-        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
-        body.len()
-    )
-    .unwrap();
-    // Read to the end of the body its Content-Length gives: chromedriver may keep the
-    // connection open.
-    let mut reader = std::io::BufReader::new(stream);
-    let mut length = 0usize;
-    loop {
-        let mut line = String::new();
-        std::io::BufRead::read_line(&mut reader, &mut line).unwrap();
-        let line = line.trim_end();
-        if line.is_empty() {
-            break;
-        }
-        if let Some((name, value)) = line.split_once(':')
-            && name.eq_ignore_ascii_case("content-length")
-        {
-            length = value.trim().parse().unwrap();
-        }
-    }
-    let mut body = vec![0u8; length];
-    reader.read_exact(&mut body).unwrap();
-    serde_json::from_slice(&body)
-        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&body)))
+    let (_, body) = common::http(addr, method, path, body);
+    serde_json::from_str(&body).unwrap_or_else(|e| panic!("{e}: {body}"))
 }
 
 /// A WebDriver client of one browser.

@@ -19,6 +19,30 @@ fn shard(dir: &Path, k: usize, n: usize, seeds: &str) -> assert_cmd::assert::Ass
         .assert()
 }
 
+/// A DQN sweep of 900 steps per run in `dir` (with its base config): variant "a" the base,
+/// "b" with `b_set`, over `seeds`, solved at `threshold`.
+fn tiny_dqn_sweep(dir: &Path, threshold: &str, seeds: &str, b_set: &str) -> std::path::PathBuf {
+    std::fs::write(
+        dir.join("base.toml"),
+        format!(
+            "total_timesteps = 900\nlearning_starts = 200\ntrain_frequency = 50\ngradient_steps = 4\n\
+             buffer_size = 2000\neval_interval = 300\neval_episodes = 5\neval_threshold = {threshold}\n"
+        ),
+    )
+    .unwrap();
+    let file = dir.join("sweep.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "title = \"tiny\"\nlearner = \"dqn\"\nseeds = \"{seeds}\"\nbase = \"base.toml\"\n\
+             [[variant]]\nlabel = \"a\"\nset = {{}}\n\
+             [[variant]]\nlabel = \"b\"\nset = {{ {b_set} }}\n"
+        ),
+    )
+    .unwrap();
+    file
+}
+
 fn report_json(dir: &Path) -> serde_json::Value {
     json_of(&["sweep-report", dir.to_str().unwrap()])
 }
@@ -189,20 +213,12 @@ fn a_dqn_sweep_trained_as_shards_of_populations_reports_what_the_whole_sweep_rep
     // DQN variants' seeds train as populations, locally and in each shard; every run's result
     // is the one it has alone, so how the seeds are grouped changes nothing.
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(
-        dir.path().join("base.toml"),
-        "total_timesteps = 900\nlearning_starts = 200\ntrain_frequency = 50\ngradient_steps = 4\n\
-         buffer_size = 2000\neval_interval = 300\neval_episodes = 5\neval_threshold = 40.0\n",
-    )
-    .unwrap();
-    let file = dir.path().join("sweep.toml");
-    std::fs::write(
-        &file,
-        "title = \"tiny\"\nlearner = \"dqn\"\nseeds = \"0..5\"\nbase = \"base.toml\"\n\
-         [[variant]]\nlabel = \"a\"\nset = {}\n\
-         [[variant]]\nlabel = \"b\"\nset = { learning_rate = 1e-3, n_step = 2 }\n",
-    )
-    .unwrap();
+    let file = tiny_dqn_sweep(
+        dir.path(),
+        "40.0",
+        "0..5",
+        "learning_rate = 1e-3, n_step = 2",
+    );
     let file = file.to_str().unwrap();
     let whole = json_of(&["sweep", file, "--threads", "2"]);
     let results = dir.path().join("results");
@@ -234,20 +250,7 @@ fn a_dqn_sweep_trained_as_shards_of_populations_reports_what_the_whole_sweep_rep
 #[test]
 fn a_sweep_with_logs_writes_each_runs_logs_and_the_same_results() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(
-        dir.path().join("base.toml"),
-        "total_timesteps = 900\nlearning_starts = 200\ntrain_frequency = 50\ngradient_steps = 4\n\
-         buffer_size = 2000\neval_interval = 300\neval_episodes = 5\neval_threshold = 1e9\n",
-    )
-    .unwrap();
-    let file = dir.path().join("sweep.toml");
-    std::fs::write(
-        &file,
-        "title = \"tiny\"\nlearner = \"dqn\"\nseeds = \"0..3\"\nbase = \"base.toml\"\n\
-         [[variant]]\nlabel = \"a\"\nset = {}\n\
-         [[variant]]\nlabel = \"b\"\nset = { learning_rate = 1e-3 }\n",
-    )
-    .unwrap();
+    let file = tiny_dqn_sweep(dir.path(), "1e9", "0..3", "learning_rate = 1e-3");
     let file = file.to_str().unwrap();
     let whole = json_of(&["sweep", file, "--threads", "2"]);
     let results = dir.path().join("results");
