@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use super::runs::Runs;
 use crate::eval::Policy;
-use crate::learners::{self, ModelKind};
+use crate::learners::{self, Learner, ModelKind};
 use crate::tasks::Task;
 
 /// One model a page can play.
@@ -81,10 +81,17 @@ impl Catalog {
     /// Every model, the runs' included, as they are now.
     pub fn models(&self) -> Vec<ModelEntry> {
         let mut all = self.fixed.clone();
-        for (id, path) in self.runs.models() {
-            if let Ok(e) = entry(id, "run", &path) {
-                all.push(e);
-            }
+        for (id, path, task, learner) in self.runs.models() {
+            all.push(ModelEntry {
+                id,
+                source: "run",
+                task,
+                kind: match learner {
+                    Learner::Dqn => "DQN",
+                    Learner::QLearning => "Q-table",
+                },
+                path,
+            });
         }
         all
     }
@@ -97,8 +104,8 @@ impl Catalog {
                 .runs
                 .models()
                 .into_iter()
-                .find(|(run, _)| run == id)
-                .map(|(_, path)| path)
+                .find(|(run, ..)| run == id)
+                .map(|(_, path, ..)| path)
                 .ok_or_else(|| format!("no model '{id}'; GET /api/models lists them"))?,
         };
         let model = learners::load_model(&path).map_err(|e| e.to_string())?;

@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::learners::Learner;
 use crate::learners::configs::ConfigSource;
+use crate::learners::dqn::config::DqnConfig;
 use crate::learners::dqn::train::{self as dqn_train, TrainOptions};
 use crate::learners::dqn::{history, run_folder};
 use crate::learners::tabular::{self, QTableFile};
@@ -141,7 +142,7 @@ impl Runs {
             source.overrides = Some(request.set.clone());
         }
         enum Config {
-            Dqn(Box<crate::learners::dqn::config::DqnConfig>),
+            Dqn(Box<DqnConfig>),
             Q(Box<crate::learners::tabular::QConfig>),
         }
         let config = match request.learner {
@@ -230,7 +231,7 @@ impl Runs {
 
     fn train_dqn(
         &self,
-        config: &crate::learners::dqn::config::DqnConfig,
+        config: &DqnConfig,
         seed: u64,
         dir: &Path,
         live: &Live,
@@ -286,8 +287,13 @@ impl Runs {
                 continue;
             }
             let training = dir.join(crate::store::output::LOCK_FILE).exists();
+            // The task from the run's config.toml (a small file, read on every listing).
             let task = match learner {
-                Learner::Dqn => history::read(&dir).ok().and_then(|h| h.task),
+                Learner::Dqn => {
+                    crate::config::load_toml::<DqnConfig>(&dir.join(run_folder::CONFIG_FILE))
+                        .ok()
+                        .map(|c| c.env.name().to_string())
+                }
                 Learner::QLearning => QTableFile::load(&dir.join(Q_TABLE_FILE))
                     .ok()
                     .map(|f| f.config.env.name().to_string()),
@@ -374,19 +380,16 @@ impl Runs {
         Some((format!("run:{id}"), path))
     }
 
-    /// The runs' models: `(model id, path)`.
-    pub fn models(&self) -> Vec<(String, PathBuf)> {
-        let mut ids: Vec<String> = self
-            .live
-            .lock()
-            .expect("runs lock")
-            .keys()
-            .cloned()
-            .collect();
-        ids.extend(self.on_disk().into_iter().map(|(n, _, _)| n));
-        ids.sort();
-        ids.dedup();
-        ids.iter().filter_map(|id| self.model_of(id)).collect()
+    /// The runs' models as the catalog lists them: `(model id, path, task, learner)`, from
+    /// what the runs say of themselves (nothing is loaded).
+    pub fn models(&self) -> Vec<(String, PathBuf, String, Learner)> {
+        self.list()
+            .into_iter()
+            .filter_map(|run| {
+                let (model, path) = self.model_of(&run.id)?;
+                Some((model, path, run.task?, run.learner))
+            })
+            .collect()
     }
 
     /// Stops the runs training here, each saving its resumable `last/`, and waits for them.
