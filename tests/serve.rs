@@ -328,6 +328,8 @@ fn a_run_trained_from_the_page_solves_and_its_model_plays() {
     assert!(
         folder.join("best/checkpoint.json").is_file() && folder.join("metrics.jsonl").is_file()
     );
+    // Locked while it trained, as the command line locks a run folder, and released after.
+    assert!(!folder.join(".cartpole-rl.lock").exists());
     let frames = runtime().block_on(episode(
         s.addr,
         json!({"cmd": "play", "task": "cartpole", "model": model, "seed": 0}),

@@ -189,9 +189,14 @@ impl Runs {
         let runs = self.clone();
         let seed = request.seed;
         let handle = std::thread::spawn(move || {
-            let outcome = match config {
-                Config::Dqn(config) => runs.train_dqn(&config, seed, &dir, &live),
-                Config::Q(config) => train_q(&config, seed, &dir, &live),
+            // Locked as the command line locks its run folders: no other process trains into
+            // it meanwhile, and other servers list it as training.
+            let outcome = match crate::store::output::lock(&dir, &mut |_| {}) {
+                Err(e) => Err(e.to_string()),
+                Ok(_lock) => match config {
+                    Config::Dqn(config) => runs.train_dqn(&config, seed, &dir, &live),
+                    Config::Q(config) => train_q(&config, seed, &dir, &live),
+                },
             };
             let stopped = runs.stop.load(Ordering::Relaxed);
             let mut status = live.status.lock().expect("status lock");
