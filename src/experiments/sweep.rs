@@ -272,6 +272,13 @@ pub struct SweepLogs {
     pub logs: Logs,
 }
 
+impl SweepLogs {
+    /// The logs folder of `variant` at `seed`.
+    pub fn of(&self, variant: usize, seed: u64) -> std::path::PathBuf {
+        self.dir.join(format!("variant-{variant}/seed-{seed}"))
+    }
+}
+
 /// Trains one variant at `seeds`: a DQN variant's seeds as one population (each seed's result
 /// is the one it has alone), a tabular variant's one after another. `on_run` sees each run as
 /// it finishes; the outcomes come back in the order of `seeds`.
@@ -282,7 +289,6 @@ pub(crate) fn train_group(
     logs: Option<&SweepLogs>,
     on_run: &(dyn Fn(&RunOutcome) + Sync),
 ) -> Vec<RunOutcome> {
-    let log_dir = |seed: u64| logs.map(|l| l.dir.join(format!("variant-{variant}/seed-{seed}")));
     let failed = |seed: u64, error: String| RunOutcome {
         variant,
         seed,
@@ -299,12 +305,11 @@ pub(crate) fn train_group(
             .map(|&seed| {
                 let (_, r) = tabular::train(config, seed, |_| {})
                     .expect("sweep configs are validated on load");
-                let logged = match (logs, log_dir(seed)) {
-                    (Some(l), Some(dir)) => tabular::write_logs(&dir, l.logs, config, &r)
+                let logged = logs.and_then(|l| {
+                    tabular::write_logs(&l.of(variant, seed), l.logs, config, &r)
                         .err()
-                        .map(|e| e.to_string()),
-                    _ => None,
-                };
+                        .map(|e| e.to_string())
+                });
                 let outcome = RunOutcome {
                     variant,
                     seed,
@@ -343,7 +348,7 @@ pub(crate) fn train_group(
                     config,
                     seeds,
                     l.logs,
-                    &|seed| log_dir(seed).expect("a logs folder"),
+                    &|seed| l.of(variant, seed),
                     on_done,
                 ),
                 None => dqn_train::train_population(

@@ -355,15 +355,11 @@ impl Runs {
             }
             Learner::QLearning => {
                 let file = QTableFile::load(&dir.join(Q_TABLE_FILE)).ok()?;
-                let r = &file.result;
-                let mut steps = 0;
                 Curve {
-                    episodes: (r.episode_lengths.iter().zip(&r.episode_returns))
-                        .enumerate()
-                        .map(|(i, (&l, &ret))| {
-                            steps += u64::from(l);
-                            (steps, ret, file.config.exploration.value(i as u64))
-                        })
+                    episodes: file
+                        .result
+                        .episodes()
+                        .map(|(i, steps, _, ret)| (steps, ret, file.config.exploration.value(i)))
                         .collect(),
                     evaluations: Vec::new(),
                 }

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use super::error::TrainError;
-use super::{checkpoint, resume};
+use super::{checkpoint, resume, run_folder};
 
 /// A run folder that could not be read as a history.
 #[derive(Debug, thiserror::Error)]
@@ -15,12 +15,8 @@ pub enum HistoryError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("'{path}' line {line} is not a metrics record: {reason}")]
-    Line {
-        path: PathBuf,
-        line: usize,
-        reason: String,
-    },
+    #[error(transparent)]
+    Metrics(#[from] run_folder::MetricsError),
     #[error(
         "'{path}' holds no training run: no metrics.jsonl, and no seed-N/ folders with one; give the --out folder of train-dqn"
     )]
@@ -29,16 +25,7 @@ pub enum HistoryError {
     Train(#[from] TrainError),
 }
 
-/// One training episode as `metrics.jsonl` records it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EpisodePoint {
-    /// Environment steps when the episode ended.
-    pub env_steps: u64,
-    pub episode_return: f64,
-    pub epsilon: f64,
-    /// Mean loss over the episode; none before learning starts.
-    pub loss: Option<f64>,
-}
+pub use super::run_folder::EpisodePoint;
 
 /// A run's episodes and evaluations.
 #[derive(Debug, Clone, PartialEq)]
@@ -64,39 +51,7 @@ impl History {
 /// Reads one run folder. Evaluations come from the `last` checkpoint; a run stopped before its
 /// first has its episodes only.
 pub fn read(dir: &Path) -> Result<History, HistoryError> {
-    let path = dir.join("metrics.jsonl");
-    let text = std::fs::read_to_string(&path).map_err(|source| HistoryError::Read {
-        path: path.clone(),
-        source,
-    })?;
-    let mut episodes = Vec::new();
-    for (i, line) in text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-    {
-        let bad = |reason: String| HistoryError::Line {
-            path: path.clone(),
-            line: i + 1,
-            reason,
-        };
-        let v: serde_json::Value = serde_json::from_str(line).map_err(|e| bad(e.to_string()))?;
-        let number = |key: &str| v.get(key).and_then(serde_json::Value::as_f64);
-        let (Some(steps), Some(ret), Some(epsilon)) = (
-            v.get("env_steps").and_then(serde_json::Value::as_u64),
-            number("episode_return"),
-            number("epsilon"),
-        ) else {
-            return Err(bad("it lacks env_steps, episode_return or epsilon".into()));
-        };
-        episodes.push(EpisodePoint {
-            env_steps: steps,
-            episode_return: ret,
-            epsilon,
-            // Written as null while it is NaN (before learning starts).
-            loss: number("loss").filter(|l| l.is_finite()),
-        });
-    }
+    let episodes = run_folder::read_metrics(dir)?;
     let evaluations = if dir.join("last").is_dir() {
         resume::evaluations_of(dir)?
             .iter()

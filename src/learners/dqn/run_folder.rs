@@ -156,6 +156,71 @@ impl MetricsLog {
     }
 }
 
+/// One training episode as `metrics.jsonl` records it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodePoint {
+    /// Environment steps when the episode ended.
+    pub env_steps: u64,
+    pub episode_return: f64,
+    pub epsilon: f64,
+    /// Mean loss over the episode; none before learning starts.
+    pub loss: Option<f64>,
+}
+
+/// A `metrics.jsonl` that could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum MetricsError {
+    #[error("cannot read '{path}': {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("'{path}' line {line} is not a metrics record: {reason}")]
+    Line {
+        path: PathBuf,
+        line: usize,
+        reason: String,
+    },
+}
+
+/// The training episodes the `metrics.jsonl` of the run in `dir` records, in order.
+pub fn read_metrics(dir: &Path) -> Result<Vec<EpisodePoint>, MetricsError> {
+    let path = dir.join(METRICS_FILE);
+    let text = std::fs::read_to_string(&path).map_err(|source| MetricsError::Read {
+        path: path.clone(),
+        source,
+    })?;
+    let mut episodes = Vec::new();
+    for (i, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
+        let bad = |reason: String| MetricsError::Line {
+            path: path.clone(),
+            line: i + 1,
+            reason,
+        };
+        let v: serde_json::Value = serde_json::from_str(line).map_err(|e| bad(e.to_string()))?;
+        let number = |key: &str| v.get(key).and_then(serde_json::Value::as_f64);
+        let (Some(steps), Some(ret), Some(epsilon)) = (
+            v.get("env_steps").and_then(serde_json::Value::as_u64),
+            number("episode_return"),
+            number("epsilon"),
+        ) else {
+            return Err(bad("it lacks env_steps, episode_return or epsilon".into()));
+        };
+        episodes.push(EpisodePoint {
+            env_steps: steps,
+            episode_return: ret,
+            epsilon,
+            // Written as null while it is NaN (before learning starts).
+            loss: number("loss").filter(|l| l.is_finite()),
+        });
+    }
+    Ok(episodes)
+}
+
 /// Opens the TensorBoard and CSV logs of the run in `out`: those `logs` asks for and those the
 /// run already writes there; none if neither. A run resumed at `env_steps` (above 0) refills the
 /// logs' rollout means from its `metrics.jsonl`.
@@ -168,17 +233,12 @@ pub(super) fn open_logs(
     if logs == Logs::NONE {
         return Ok(None);
     }
-    #[derive(Deserialize)]
-    struct Line {
-        env_steps: u64,
-        episode_return: f64,
-    }
+    // A run's own metrics always read; a file that does not starts the means afresh.
     let episodes: Vec<(u64, f64)> = if env_steps > 0 {
-        std::fs::read_to_string(out.join(METRICS_FILE))
+        read_metrics(out)
             .unwrap_or_default()
-            .lines()
-            .filter_map(|l| serde_json::from_str::<Line>(l).ok())
-            .map(|l| (l.env_steps, l.episode_return))
+            .iter()
+            .map(|e| (e.env_steps, e.episode_return))
             .collect()
     } else {
         Vec::new()

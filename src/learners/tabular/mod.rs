@@ -373,21 +373,29 @@ pub fn write_logs(
     result: &QRunResult,
 ) -> Result<(), WriteError> {
     let fps = result.steps as f64 / result.wall_seconds.max(1e-9);
-    let episodes = (result.episode_lengths.iter().zip(&result.episode_returns))
-        .enumerate()
-        .map(|(i, (&length, &episode_return))| {
-            let i = i as u64;
-            (
-                u64::from(length),
-                episode_return,
-                config.learning_rate.value(i),
-                config.exploration.value(i),
-            )
-        });
+    let episodes = result.episodes().map(|(i, _, length, episode_return)| {
+        (
+            u64::from(length),
+            episode_return,
+            config.learning_rate.value(i),
+            config.exploration.value(i),
+        )
+    });
     logs::write_finished(dir, logs, episodes, fps)
 }
 
 impl QRunResult {
+    /// Every episode, in order: `(index, environment steps at its end, length, return)`.
+    pub fn episodes(&self) -> impl Iterator<Item = (u64, u64, u32, f64)> + '_ {
+        let mut steps = 0u64;
+        (self.episode_lengths.iter().zip(&self.episode_returns))
+            .enumerate()
+            .map(move |(i, (&length, &episode_return))| {
+                steps += u64::from(length);
+                (i as u64, steps, length, episode_return)
+            })
+    }
+
     /// Environment steps taken until the solving criterion was met, if it was.
     pub fn steps_to_solve(&self) -> Option<u64> {
         self.solved_after_episodes.map(|e| {
