@@ -228,18 +228,6 @@ fn disturbances_a_task_lacks_are_refused_and_its_own_apply() {
         .success();
     let m = model.to_str().unwrap();
     refused(
-        &[
-            "evaluate",
-            "--model",
-            m,
-            "--push-probability",
-            "0.1",
-            "--push-force",
-            "1",
-        ],
-        "acrobot has no cart to push",
-    );
-    refused(
         &["evaluate", "--model", m, "--length", "1"],
         "task acrobot has no parameter `length`",
     );
@@ -281,6 +269,23 @@ fn disturbances_a_task_lacks_are_refused_and_its_own_apply() {
         "0.5",
     ]);
     assert_ne!(plain["lengths"], shaken["lengths"], "torque noise acts");
+    // Pushes are torques on the joint, in N m.
+    let pushed = |force: &str| {
+        json_of(&[
+            "evaluate",
+            "--model",
+            dqn,
+            "--episodes",
+            "5",
+            "--push-probability",
+            "0.2",
+            "--push-force",
+            force,
+        ])
+    };
+    let (once, twice) = (pushed("2"), pushed("2"));
+    assert_ne!(plain["lengths"], once["lengths"], "pushes act");
+    assert_eq!(once["lengths"], twice["lengths"], "and repeat");
 }
 
 #[test]

@@ -220,6 +220,15 @@ fn a_played_episode_is_the_evaluations_and_a_push_changes_it() {
     assert!(first >= 20);
     assert_eq!(pushed[first]["push"], 40.0);
     assert_ne!(pushed[first]["state"], frames[first]["state"]);
+    // Acrobot's push is a torque on its joint, in N m.
+    let play = json!({"cmd": "play", "task": "acrobot", "model": "dqn-acrobot-v1", "seed": 3});
+    let frames = rt.block_on(episode(s.addr, play.clone(), 0, &[]));
+    let push = [json!({"cmd": "push", "force": -2.0})];
+    let pushed = rt.block_on(episode(s.addr, play, 10, &push));
+    assert_eq!(pushed[..10], frames[..10]);
+    let first = pushed.iter().position(|f| f["push"] != 0.0).unwrap();
+    assert_eq!(pushed[first]["push"], -2.0);
+    assert_ne!(pushed[first]["state"], frames[first]["state"]);
 }
 
 #[test]
@@ -259,6 +268,10 @@ fn frames_come_at_the_tasks_rate_and_bad_commands_are_named() {
                 "lenght",
             ),
             (json!({"cmd": "speed", "value": 1000.0}), "outside"),
+            (
+                json!({"cmd": "push", "force": 101.0}),
+                "a push on the cart is at most 100 N either way",
+            ),
             (json!({"cmd": "jump"}), "not a command"),
         ] {
             send(&mut ws, command).await;

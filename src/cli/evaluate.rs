@@ -55,11 +55,12 @@ pub struct EvaluateArgs {
 /// Disturbances of an evaluation: random pushes, observation noise, changed physics.
 #[derive(Debug, Clone, Args)]
 pub struct DisturbanceArgs {
-    /// Chance per step of a random push on the cart, 0 to 1 (with --push-force; CartPole and
-    /// the swing-up).
+    /// Chance per step of a random push, 0 to 1 (with --push-force).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub push_probability: f64,
-    /// Force of each push in newtons, in a random direction (with --push-probability).
+    /// Size of each push, in a random direction (with --push-probability), added to the
+    /// action's actuation: newtons on a cart, N m of torque on Acrobot's joint, engine forces on
+    /// MountainCar's car.
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub push_force: f64,
     /// Standard deviation of Gaussian noise on each observed value, comma-separated in the
@@ -131,7 +132,7 @@ impl DisturbanceArgs {
         let (p, f) = (self.push_probability, self.push_force);
         anyhow::ensure!(
             (p == 0.0) == (f == 0.0),
-            "pushes need both --push-probability and --push-force (got probability {p}, force {f} N)"
+            "pushes need both --push-probability and --push-force (got probability {p}, force {f})"
         );
         Ok(())
     }
@@ -190,9 +191,13 @@ pub(super) fn evaluate(args: EvaluateArgs) -> Result<()> {
         if let Some(path) = &args.animate {
             let physics = args.disturbance.physics().describe();
             let caption = if physics.is_empty() {
-                format!("{}, {}", task.name(), disturbance.describe())
+                format!("{}, {}", task.name(), disturbance.describe(&task))
             } else {
-                format!("{}, {}; {physics}", task.name(), disturbance.describe())
+                format!(
+                    "{}, {}; {physics}",
+                    task.name(),
+                    disturbance.describe(&task)
+                )
             };
             plot::episode_gif(path, &t, args.frame_every, &caption)?;
             eprintln!(
@@ -308,7 +313,7 @@ pub(super) fn print_eval(
         task.name(),
         s.episodes,
         args.seed,
-        d.describe()
+        d.describe(task)
     );
     // Whole returns (CartPole's, MountainCar's) print as integers, others with two decimals.
     let num = |v: f64| {

@@ -1,4 +1,4 @@
-//! Disturbances for evaluation: random pushes (on the tasks that have a cart to push), noise on
+//! Disturbances for evaluation: random pushes (added to the actuation, in the task's own unit), noise on
 //! what the policy observes (every task), and changed physics (any parameter of a task, by its
 //! reference name; Acrobot's `torque_noise_max` is one).
 //!
@@ -19,7 +19,8 @@ use crate::tasks::{Task, TaskError};
 pub struct Disturbance {
     /// Chance per step of a push (0 to 1).
     pub push_probability: f64,
-    /// Magnitude of a push (N), added to the action's force with a random sign.
+    /// Magnitude of a push in the task's unit ([`Task::push`]: N on a cart, N m on Acrobot's
+    /// joint), added to the action's actuation with a random sign.
     pub push_force: f64,
     /// Standard deviation of the Gaussian noise added to each observed value, in the task's
     /// observation order (empty: no noise); the environment's true state is not changed.
@@ -37,7 +38,7 @@ impl Default for Disturbance {
 pub enum DisturbanceError {
     #[error("push probability {0} is outside [0, 1]; give a chance per step such as 0.05")]
     Probability(f64),
-    #[error("push force {0} N is not a finite number of at least 0")]
+    #[error("push force {0} is not a finite number of at least 0")]
     PushForce(f64),
     #[error(
         "observation noise {value} for {dimension} is not a finite standard deviation of at least 0"
@@ -54,10 +55,6 @@ pub enum DisturbanceError {
     },
     #[error("observation noise scale {0} is not a finite number of at least 0")]
     NoiseScale(f64),
-    #[error(
-        "task {0} has no cart to push; its disturbances are observation noise and its physics parameters"
-    )]
-    NoPushes(&'static str),
     #[error(transparent)]
     Physics(#[from] TaskError),
 }
@@ -84,13 +81,14 @@ impl Disturbance {
             .collect())
     }
 
-    /// The disturbance in words.
-    pub fn describe(&self) -> String {
+    /// The disturbance in words, pushes in `task`'s unit.
+    pub fn describe(&self, task: &Task) -> String {
         let mut parts = Vec::new();
         if self.pushes() {
+            let push = task.push();
             parts.push(format!(
-                "pushes of {} N with probability {} per step",
-                self.push_force, self.push_probability
+                "pushes of {} {} on {} with probability {} per step",
+                self.push_force, push.unit, push.acts_on, self.push_probability
             ));
         }
         if self.noisy() {
@@ -115,9 +113,6 @@ impl Disturbance {
         }
         if !(self.push_force.is_finite() && self.push_force >= 0.0) {
             return Err(DisturbanceError::PushForce(self.push_force));
-        }
-        if self.pushes() && task.push().is_none() {
-            return Err(DisturbanceError::NoPushes(task.name()));
         }
         let names = task.obs_names();
         if !self.obs_noise_std.is_empty() && self.obs_noise_std.len() != names.len() {
@@ -321,15 +316,8 @@ mod tests {
     }
 
     #[test]
-    fn a_disturbance_the_task_lacks_is_refused_by_name() {
+    fn a_parameter_the_task_lacks_is_refused_by_name() {
         let car = Task::named("mountain-car").unwrap();
-        let pushes = Disturbance {
-            push_probability: 0.1,
-            push_force: 1.0,
-            ..Disturbance::NONE
-        };
-        let err = pushes.validate(&car).unwrap_err().to_string();
-        assert!(err.contains("mountain-car has no cart to push"), "{err}");
         let err = PhysicsChange::one("length", 1.0)
             .apply(&car)
             .unwrap_err()

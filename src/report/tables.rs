@@ -9,6 +9,7 @@ use crate::learners::Learner;
 use crate::learners::dqn::seeds::SeedsSummary;
 use crate::stats::Quartiles;
 use crate::stats::aggregate::Interval;
+use crate::tasks::Task;
 
 /// `train-dqn --seeds`: per-seed rows, then the share solved with medians and interquartile
 /// ranges, and memory.
@@ -85,8 +86,10 @@ pub fn compare(r: &CompareReport) -> String {
         r.eval_seed,
         {
             let mut conditions = Vec::new();
-            if r.disturbance != Disturbance::NONE {
-                conditions.push(r.disturbance.describe());
+            if r.disturbance != Disturbance::NONE
+                && let Ok(task) = Task::named(&r.env)
+            {
+                conditions.push(r.disturbance.describe(&task));
             }
             if r.physics != PhysicsChange::default() {
                 conditions.push(format!("physics changed: {}", r.physics.describe()));

@@ -61,7 +61,8 @@ fn error(status: StatusCode, message: impl Into<String>) -> Response {
     (status, Json(json!({ "error": message.into() }))).into_response()
 }
 
-/// The tasks: name, reference, observations, actions, parameters, rate, and what pushes act on.
+/// The tasks: name, reference, observations, actions, parameters, rate, what a push is and the
+/// parameters the page offers sliders for.
 fn tasks() -> serde_json::Value {
     let list: Vec<serde_json::Value> = Task::all_defaults()
         .iter()
@@ -74,6 +75,7 @@ fn tasks() -> serde_json::Value {
                 "parameters": t,
                 "steps_per_second": 1.0 / t.seconds_per_step(),
                 "push": t.push(),
+                "tunable": t.tunable(),
             })
         })
         .collect();

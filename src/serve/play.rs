@@ -153,7 +153,7 @@ impl Episode {
             }
             None => self.held.min(task.actions() - 1),
         };
-        let push = if self.push.1 > 0 && task.push().is_some() {
+        let push = if self.push.1 > 0 {
             self.push.1 -= 1;
             self.push.0
         } else {
@@ -271,12 +271,12 @@ fn apply(
                 .ok_or("no episode is playing; send {\"cmd\": \"play\", \"task\": ...} first")?;
             match other {
                 Command::Push { force } => {
-                    let task = e.env.task();
-                    if task.push().is_none() {
-                        return Err(format!("{} takes no pushes", task.name()));
-                    }
-                    if !(force.is_finite() && force.abs() <= 1000.0) {
-                        return Err(format!("a push is at most 1000 N either way, not {force}"));
+                    let push = e.env.task().push();
+                    if !(force.is_finite() && force.abs() <= push.max) {
+                        return Err(format!(
+                            "a push on {} is at most {} {} either way, not {force}",
+                            push.acts_on, push.max, push.unit
+                        ));
                     }
                     e.push = (force, PUSH_STEPS);
                 }

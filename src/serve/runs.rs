@@ -246,22 +246,21 @@ impl Runs {
             stop: Some(&self.stop),
             ..TrainOptions::default()
         };
-        let interval = config.eval_interval.max(1);
         let report = dqn_train::train(config, seed, &options, &mut |p| {
             let mut curve = live.curve.lock().expect("curve lock");
             curve
                 .episodes
                 .push((p.env_steps, p.episode_return, p.epsilon));
-            // An evaluation runs at every multiple of the interval: the latest is at the last
-            // multiple reached (the exact list replaces these when the run ends).
-            if let Some(mean) = p.last_eval_mean {
-                let at = p.env_steps / interval * interval;
-                if curve.evaluations.last().is_none_or(|&(s, _)| s < at) {
-                    curve.evaluations.push((at, mean));
-                }
+            // Episodes end after the evaluations they span: each is seen at the first episode
+            // end after it, exactly (the step it ran at and its mean).
+            if let (Some(at), Some(mean)) = (p.last_eval_steps, p.last_eval_mean)
+                && curve.evaluations.last().is_none_or(|&(s, _)| s < at)
+            {
+                curve.evaluations.push((at, mean));
             }
         })
         .map_err(|e| e.to_string())?;
+        // Evaluations after the last episode ended, and any two within one episode.
         live.curve.lock().expect("curve lock").evaluations = report
             .evaluations
             .iter()

@@ -52,8 +52,8 @@ use serde::{Deserialize, Serialize};
 use super::codegen::in_register;
 use super::pymath::{clip, numpy_cos_f32, numpy_sin_f32, square};
 use super::{
-    Dynamics, Line, LineKind, ParamsError, Sketch, Success, check_non_negative, check_positive,
-    check_time_step,
+    Dynamics, Line, LineKind, ParamsError, Push, Sketch, Success, check_non_negative,
+    check_positive, check_time_step,
 };
 use crate::rng::{self, Rng};
 
@@ -205,7 +205,23 @@ impl Dynamics for Params {
     /// Half the range of each observed value: 1 for the cosines and sines, 4 pi and 9 pi rad/s
     /// for the velocities.
     const OBS_NOISE_REFERENCE: &'static [f64] = &[1.0, 1.0, 1.0, 1.0, 4.0 * PI, 9.0 * PI];
-    const PUSH: Option<&'static str> = None;
+    /// A torque on the actuated joint, added to the action's: one action's worth, up to five.
+    const PUSH: Push = Push {
+        acts_on: "the joint between the links",
+        unit: "N m",
+        typical: 1.0,
+        max: 5.0,
+    };
+    /// Not `link_length_2`, which Gymnasium's dynamics never read.
+    const TUNABLE: &'static [&'static str] = &[
+        "link_length_1",
+        "link_mass_1",
+        "link_mass_2",
+        "link_com_pos_1",
+        "link_com_pos_2",
+        "link_moi",
+        "gravity",
+    ];
     const SUCCESS: Success = Success::ReachingTheGoal;
     const OBS_RANGES: &'static [(f64, f64)] = &[
         (-1.0, 1.0),

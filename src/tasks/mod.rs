@@ -47,6 +47,20 @@ pub enum Success {
     ReachingTheGoal,
 }
 
+/// A push: an amount added to the actuation for a few steps (evaluation's random pushes, the
+/// app's buttons), in the unit of the task's own actuation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Push {
+    /// What it acts on ("the cart").
+    pub acts_on: &'static str,
+    /// Its unit ("N").
+    pub unit: &'static str,
+    /// A push that disturbs without overwhelming a good policy (the app's default).
+    pub typical: f64,
+    /// The largest push the app offers.
+    pub max: f64,
+}
+
 /// One task's parameters and physics: everything needed to run it, as pure functions.
 pub trait Dynamics:
     Copy + std::fmt::Debug + PartialEq + Default + Send + Sync + Serialize + DeserializeOwned + 'static
@@ -76,8 +90,11 @@ pub trait Dynamics:
     /// The scale of each observed value for `--obs-noise-scale` (noise of scale `s` has standard
     /// deviation `s * OBS_NOISE_REFERENCE[i]`).
     const OBS_NOISE_REFERENCE: &'static [f64];
-    /// What a push disturbance acts on, if the task has pushes ("N on the cart").
-    const PUSH: Option<&'static str>;
+    /// What a push disturbance is on this task: what it acts on and in what unit.
+    const PUSH: Push;
+    /// The physical parameters a user may sensibly vary mid-episode (the app's sliders), by
+    /// their reference names.
+    const TUNABLE: &'static [&'static str];
     /// When an episode counts as a success.
     const SUCCESS: Success;
     /// A plausible range of each observed value (for policy maps).
@@ -457,9 +474,14 @@ impl Task {
         with_task!(self, _p: D => D::OBS_NOISE_REFERENCE)
     }
 
-    /// What pushes act on, if the task has them.
-    pub fn push(&self) -> Option<&'static str> {
+    /// What a push is on this task.
+    pub fn push(&self) -> Push {
         with_task!(self, _p: D => D::PUSH)
+    }
+
+    /// The physical parameters a user may sensibly vary mid-episode.
+    pub fn tunable(&self) -> &'static [&'static str] {
+        with_task!(self, _p: D => D::TUNABLE)
     }
 
     /// When an episode counts as a success.
@@ -958,6 +980,31 @@ mod tests {
         }
         for task in Task::all_defaults() {
             with_task!(&task, p: D => check::<D>(p));
+        }
+    }
+
+    #[test]
+    fn a_push_is_in_the_unit_of_the_actuation_and_none_changes_nothing() {
+        // (task, action, push of one action's worth, the action it then equals)
+        fn check<D: Dynamics>(p: &D, action: usize, push: f64, same_as: usize) {
+            let mut rng = crate::rng::seeded(3);
+            let s = p.start(&mut rng);
+            let stepped = |a: usize, f: f64| p.step(&s, a, f, &mut crate::rng::seeded(4));
+            assert_eq!(stepped(action, push), stepped(same_as, 0.0), "{}", D::NAME);
+            assert_ne!(stepped(action, 0.0), stepped(same_as, 0.0), "{}", D::NAME);
+            assert!(push.abs() <= D::PUSH.max && D::PUSH.typical <= D::PUSH.max);
+            let defaults = serde_json::to_value(p).unwrap();
+            for name in D::TUNABLE {
+                assert!(defaults[name].as_f64().is_some_and(|v| v > 0.0), "{name}");
+            }
+        }
+        for task in Task::all_defaults() {
+            let (action, push, same_as) = match task.name() {
+                "cartpole" => (0, 20.0, 1),
+                "cartpole-swingup" => (1, 10.0, 2),
+                _ => (1, 1.0, 2),
+            };
+            with_task!(&task, p: D => check::<D>(p, action, push, same_as));
         }
     }
 

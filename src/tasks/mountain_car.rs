@@ -36,7 +36,7 @@ use serde::{Deserialize, Serialize};
 
 use super::codegen::in_register;
 use super::pymath::clip;
-use super::{Dynamics, Line, LineKind, ParamsError, Sketch, Success, check_positive};
+use super::{Dynamics, Line, LineKind, ParamsError, Push, Sketch, Success, check_positive};
 use crate::rng::{self, Rng};
 
 /// `[position, velocity]`.
@@ -90,7 +90,14 @@ impl Dynamics for Params {
     const REWARD_THRESHOLD: Option<f64> = Some(-110.0);
     /// Half the track (0.9) and the largest speed (0.07).
     const OBS_NOISE_REFERENCE: &'static [f64] = &[0.9, 0.07];
-    const PUSH: Option<&'static str> = None;
+    /// An acceleration of the car in units of the engine's (`force`), added to the action's.
+    const PUSH: Push = Push {
+        acts_on: "the car",
+        unit: "engine forces",
+        typical: 1.0,
+        max: 5.0,
+    };
+    const TUNABLE: &'static [&'static str] = &["force", "gravity"];
     const SUCCESS: Success = Success::ReachingTheGoal;
     const OBS_RANGES: &'static [(f64, f64)] = &[(-1.2, 0.6), (-0.07, 0.07)];
     /// At rest at the bottom of the valley.
@@ -169,9 +176,12 @@ impl Dynamics for Params {
     }
 
     #[inline]
-    fn step(&self, s: &State, action: usize, _push: f64, _: &mut Rng) -> State {
+    /// A push adds to the action's -1, 0 or +1 before the force multiplies them; with none the
+    /// sum is the action's exactly.
+    fn step(&self, s: &State, action: usize, push: f64, _: &mut Rng) -> State {
         let [mut position, mut velocity] = *s;
-        velocity += (action as f64 - 1.0) * self.force + (3.0 * position).cos() * (-self.gravity);
+        velocity +=
+            (action as f64 - 1.0 + push) * self.force + (3.0 * position).cos() * (-self.gravity);
         velocity = clip(velocity, -self.max_speed, self.max_speed);
         position += velocity;
         position = clip(position, self.min_position, self.max_position);

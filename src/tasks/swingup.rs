@@ -51,8 +51,8 @@ use serde::{Deserialize, Serialize};
 use super::codegen::in_register;
 use super::pymath::{remainder, square};
 use super::{
-    Dynamics, ParamsError, Sketch, Success, cart_and_pole, check_non_negative, check_positive,
-    check_time_step,
+    Dynamics, ParamsError, Push, Sketch, Success, cart_and_pole, check_non_negative,
+    check_positive, check_time_step,
 };
 use crate::rng::{self, Rng};
 
@@ -167,7 +167,21 @@ impl Dynamics for Params {
     const REWARD_THRESHOLD: Option<f64> = None;
     /// The track's half-width, 1 m/s, pi/2 rad and 2 pi rad/s.
     const OBS_NOISE_REFERENCE: &'static [f64] = &[2.4, 1.0, PI / 2.0, 2.0 * PI];
-    const PUSH: Option<&'static str> = Some("N on the cart");
+    /// Twice the action's largest force, up to ten times it.
+    const PUSH: Push = Push {
+        acts_on: "the cart",
+        unit: "N",
+        typical: 20.0,
+        max: 100.0,
+    };
+    const TUNABLE: &'static [&'static str] = &[
+        "cart_mass",
+        "pole_mass",
+        "pole_length",
+        "force_mag",
+        "friction",
+        "gravity",
+    ];
     const SUCCESS: Success = Success::ReachingTheLimit;
     const OBS_RANGES: &'static [(f64, f64)] = &[(-2.4, 2.4), (-3.0, 3.0), (-PI, PI), (-10.0, 10.0)];
     /// The cart at rest in the middle.

@@ -42,6 +42,9 @@ pub struct Progress {
     pub steps_per_sec: f64,
     /// The last evaluation's mean, if any.
     pub last_eval_mean: Option<f64>,
+    /// The environment step of that evaluation (not a column of `metrics.jsonl`).
+    #[serde(skip)]
+    pub last_eval_steps: Option<u64>,
 }
 
 /// The counters and histories of a run, as saved in `state-*/progress.json`.

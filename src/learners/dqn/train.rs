@@ -637,6 +637,7 @@ impl<'c> Trainer<'c> {
                 },
                 steps_per_sec: (step - lane.started_at_step) as f64 / seconds,
                 last_eval_mean: s.evaluations.last().map(|e| e.mean),
+                last_eval_steps: s.evaluations.last().map(|e| e.env_steps),
             };
             if let Some(m) = lane.metrics.as_mut()
                 && let Err(e) = m.write(&progress)

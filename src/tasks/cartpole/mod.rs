@@ -46,7 +46,7 @@ use super::codegen::in_register;
 #[cfg(target_arch = "x86_64")]
 use super::sincos;
 use super::{
-    Dynamics, LaneResults, Lanes, ParamsError, Sketch, Success, batch::step_lanes_one_by_one,
+    Dynamics, LaneResults, Lanes, ParamsError, Push, Sketch, Success, batch::step_lanes_one_by_one,
     cart_and_pole, check_positive,
 };
 use crate::rng::{self, Rng};
@@ -300,7 +300,15 @@ impl Dynamics for Params {
         24.0 * std::f64::consts::PI / 180.0,
         50.0 * std::f64::consts::PI / 180.0,
     ];
-    const PUSH: Option<&'static str> = Some("N on the cart");
+    /// Twice the action's force, up to ten times it.
+    const PUSH: Push = Push {
+        acts_on: "the cart",
+        unit: "N",
+        typical: 20.0,
+        max: 100.0,
+    };
+    const TUNABLE: &'static [&'static str] =
+        &["masscart", "masspole", "length", "force_mag", "gravity"];
     const SUCCESS: Success = Success::ReachingTheLimit;
     /// The track, +-1 m/s, the termination angle, +-2 rad/s.
     const OBS_RANGES: &'static [(f64, f64)] = &[
