@@ -14,6 +14,7 @@ use cartpole_rl::stats::available_threads;
 use cartpole_rl::store::output;
 
 mod bench;
+mod benchmark;
 mod config;
 mod evaluate;
 mod experiments;
@@ -22,6 +23,7 @@ mod serve;
 mod train;
 
 use bench::BenchCommand;
+use benchmark::BenchmarkArgs;
 use config::ConfigCommand;
 use evaluate::EvaluateArgs;
 use experiments::{CompareArgs, RobustnessArgs, SweepArgs, SweepReportArgs};
@@ -61,6 +63,9 @@ pub enum Command {
     SweepReport(SweepReportArgs),
     /// Train both learners over the same seeds and print the report's comparison, measured.
     Compare(CompareArgs),
+    /// Both learners on every task with their shipped configs over seeds no config was tuned
+    /// on: per-task tables and rliable's aggregates across tasks, with intervals and plots.
+    Benchmark(BenchmarkArgs),
     /// Success rate of saved models as one disturbance grows.
     Robustness(RobustnessArgs),
     /// Draw a saved model's greedy policy as a map over two observed values (SVG or PNG).
@@ -97,6 +102,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Sweep(args) => experiments::sweep(args),
         Command::SweepReport(args) => experiments::sweep_report(args),
         Command::Compare(args) => experiments::compare(args),
+        Command::Benchmark(args) => benchmark::benchmark(args),
         Command::Robustness(args) => experiments::robustness(args),
         Command::PlotPolicy(args) => plots::plot_policy(args),
         Command::PlotRun(args) => plots::plot_run(args),

@@ -340,7 +340,9 @@ pub struct AggregateViews {
     /// Per learner, each aggregate (mean, median, IQM, and the optimality gap where there is a
     /// threshold) with its interval.
     pub aggregates: Vec<(String, Vec<(Aggregate, Interval)>)>,
-    /// The returns the profiles are taken at.
+    /// What a score is (the profile's x axis).
+    pub score: String,
+    /// The scores the profiles are taken at.
     pub thresholds: Vec<f64>,
     /// Per learner, the share of its models above each threshold, with its band.
     pub profiles: Vec<(String, Vec<Interval>)>,
@@ -378,6 +380,7 @@ pub fn aggregate_views(report: &CompareReport, task: &Task) -> AggregateViews {
     let mut views = AggregateViews {
         gamma,
         aggregates: Vec::new(),
+        score: "mean evaluation return of a model".to_string(),
         thresholds,
         profiles: Vec::new(),
     };

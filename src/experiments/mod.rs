@@ -1,6 +1,8 @@
-//! Experiments over seeds: sweeps of configurations, the report's learner comparison, and
-//! robustness curves of saved models. Each trains and evaluates through the layers below.
+//! Experiments over seeds: sweeps of configurations, the report's learner comparison, the
+//! benchmark of both learners over the task family, and robustness curves of saved models. Each
+//! trains and evaluates through the layers below.
 
+pub mod benchmark;
 pub mod compare;
 pub mod robustness;
 pub mod shard;

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{self, ConfigError};
+use crate::eval::{self, disturb::Disturbance};
 use crate::learners::Learner;
 use crate::learners::dqn::config::{DqnConfig, DqnConfigError};
 use crate::learners::dqn::error::TrainError;
@@ -245,7 +246,24 @@ pub struct RunOutcome {
     pub wall_seconds: f64,
     /// Why the run failed, if it did.
     pub error: Option<String>,
+    /// Environment steps trained: to the solving point when solved, the whole run otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub env_steps: Option<u64>,
+    /// The mean greedy return of the run's model on [`SCORE_EPISODES`] episodes from
+    /// [`SCORE_SEED`]: a DQN's best evaluation (the model in its `best/`, the episodes its
+    /// configs evaluate on), a tabular run's final table evaluated on the same episodes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub score: Option<f64>,
+    /// A DQN's evaluations as `(environment steps, mean return)`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub evaluations: Vec<(u64, f64)>,
 }
+
+/// Greedy episodes a tabular run's final table is scored on, from [`SCORE_SEED`]: those of
+/// the shipped DQN configs' evaluations.
+pub const SCORE_EPISODES: usize = 100;
+/// The seed of the first scoring episode.
+pub const SCORE_SEED: u64 = 1_000_000_000;
 
 /// An `f64` that may be NaN, as JSON's `null` (serde_json writes NaN as null but cannot read it
 /// back as a number).
@@ -298,13 +316,23 @@ pub(crate) fn train_group(
         best_score: f64::NAN,
         wall_seconds: f64::NAN,
         error: Some(error),
+        env_steps: None,
+        score: None,
+        evaluations: Vec::new(),
     };
     match config {
         VariantConfig::QLearning(config) => seeds
             .iter()
             .map(|&seed| {
-                let (_, r) = tabular::train(config, seed, |_| {})
+                let (mut table, r) = tabular::train(config, seed, |_| {})
                     .expect("sweep configs are validated on load");
+                let score = eval::evaluate(
+                    &mut table,
+                    &config.env,
+                    &Disturbance::NONE,
+                    SCORE_EPISODES,
+                    SCORE_SEED,
+                );
                 let logged = logs.and_then(|l| {
                     tabular::write_logs(&l.of(variant, seed), l.logs, config, &r)
                         .err()
@@ -319,6 +347,9 @@ pub(crate) fn train_group(
                     best_score: r.best_q,
                     wall_seconds: r.wall_seconds,
                     error: logged,
+                    env_steps: Some(r.steps_to_solve().unwrap_or(r.steps)),
+                    score: Some(score.mean),
+                    evaluations: Vec::new(),
                 };
                 on_run(&outcome);
                 outcome
@@ -338,6 +369,17 @@ pub(crate) fn train_group(
                         .as_ref()
                         .map_or(r.wall_seconds, |e| e.wall_seconds),
                     error: None,
+                    env_steps: Some(
+                        r.solved_at
+                            .as_ref()
+                            .map_or(r.counters.env_steps, |e| e.env_steps),
+                    ),
+                    score: r.best.as_ref().map(|e| e.mean),
+                    evaluations: r
+                        .evaluations
+                        .iter()
+                        .map(|e| (e.env_steps, e.mean))
+                        .collect(),
                 },
                 Err(e) => failed(seed, e.to_string()),
             };

@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::*;
 
 use crate::eval::{Policy, Trajectory};
+use crate::experiments::benchmark::Curve;
 use crate::experiments::compare::AggregateViews;
 use crate::experiments::robustness;
 use crate::learners::dqn::history::History;
@@ -309,8 +310,8 @@ pub fn aggregate_views(path: &Path, views: &AggregateViews, title: &str) -> Resu
     let learners: Vec<&str> = views.aggregates.iter().map(|(l, _)| l.as_str()).collect();
     let profile = Panel {
         caption: "performance profile".into(),
-        x_desc: "mean evaluation return of a model".into(),
-        y_desc: "share of models above the return".into(),
+        x_desc: views.score.clone(),
+        y_desc: "share of runs above the score".into(),
         series: views
             .profiles
             .iter()
@@ -483,6 +484,66 @@ pub fn robustness_curves(path: &Path, report: &robustness::Report) -> Result<(),
     })
 }
 
+/// rliable's sample-efficiency curves, one panel per task: the IQM of the DQN runs' normalised
+/// evaluation return against environment steps, with its 95% band.
+pub fn sample_efficiency(path: &Path, curves: &[Curve], title: &str) -> Result<(), PlotError> {
+    let curves: Vec<&Curve> = curves.iter().filter(|c| !c.steps.is_empty()).collect();
+    if curves.is_empty() {
+        return Err(PlotError::Empty {
+            path: path.to_path_buf(),
+            reason: "no DQN run was evaluated".into(),
+        });
+    }
+    let panels: Vec<(Panel, f64)> = curves
+        .iter()
+        .map(|c| {
+            let color = PALETTE[0];
+            let x = |i: usize| c.steps[i] as f64;
+            let panel = Panel {
+                caption: c.task.clone(),
+                x_desc: "environment steps".into(),
+                y_desc: "normalised evaluation return, IQM".into(),
+                series: vec![
+                    Series::Band {
+                        label: "95% interval".into(),
+                        color,
+                        points: (0..c.steps.len())
+                            .map(|i| (x(i), c.iqm[i].low, c.iqm[i].high))
+                            .collect(),
+                    },
+                    Series::Line {
+                        label: "IQM across runs".into(),
+                        color,
+                        width: 2,
+                        points: (0..c.steps.len())
+                            .map(|i| (x(i), c.iqm[i].estimate))
+                            .collect(),
+                    },
+                ],
+                log_y: false,
+                legend: SeriesLabelPosition::LowerRight,
+            };
+            (panel, x(c.steps.len() - 1))
+        })
+        .collect();
+    let columns = panels.len().min(2);
+    let rows = panels.len().div_ceil(columns);
+    write_plot!(
+        path,
+        (520 * columns as u32, 380 * rows as u32 + 30),
+        |root| {
+            root.fill(&WHITE)?;
+            let root = root.titled(title, ("sans-serif", 18))?;
+            let areas = root.split_evenly((rows, columns));
+            for ((panel, x_max), area) in panels.iter().zip(&areas) {
+                draw_panel(area, panel, (0.0, *x_max))?;
+            }
+            root.present()?;
+            Ok(())
+        }
+    )
+}
+
 /// One series of a [`Panel`].
 enum Series {
     /// A line through the points.
@@ -554,7 +615,7 @@ where
                 .configure_mesh()
                 .x_desc(panel.x_desc.as_str())
                 .y_desc(panel.y_desc.as_str())
-                .x_label_formatter(&|v| format!("{v:.0}"))
+                .x_label_formatter(&|v| tick(*v, x.1 - x.0))
                 .y_label_formatter(&|v| tick(*v, y1 - y0))
                 .y_labels(8)
                 .draw()?;

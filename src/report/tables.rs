@@ -2,6 +2,7 @@
 //! return; the command line prints them.
 
 use crate::eval::disturb::{Disturbance, PhysicsChange};
+use crate::experiments::benchmark::{BenchmarkReport, learner_label};
 use crate::experiments::compare::{CompareReport, LearnerSummary};
 use crate::experiments::robustness::Report;
 use crate::experiments::sweep::SweepReport;
@@ -268,6 +269,79 @@ pub fn sweep(s: &SweepReport) -> String {
             r.seed,
             r.error.as_deref().unwrap_or_default()
         ));
+    }
+    out
+}
+
+/// `benchmark`: the normalisation, a row per task and learner, the aggregates across tasks and
+/// the probability that the DQN beats Q-learning.
+pub fn benchmark(r: &BenchmarkReport) -> String {
+    let iqr = Quartiles::iqr;
+    let mut out = format!(
+        "### Benchmark: both learners, shipped configs, seeds {}..{} ({} per task and learner)\n\n{} threads, {:.1} s in all\n\n",
+        r.seeds.start,
+        r.seeds.end,
+        r.seeds.len(),
+        r.threads,
+        r.wall_seconds
+    );
+    out.push_str("Scores are normalised per task, (return - random) / (reference - random):\n\n| task | random policy | reference | the reference is |\n|---|---:|---:|---|\n");
+    for n in &r.normalisation {
+        out.push_str(&format!(
+            "| {} | {:.2} | {} | {} |\n",
+            n.task, n.random, n.reference, n.reference_is
+        ));
+    }
+    out.push_str("\n| task | learner | config | solved | return, median [IQR] | return, IQM [95% CI] | normalised, IQM [95% CI] | env steps to solve (unsolved: all they took), median [IQR] | IQM [95% CI] |\n|---|---|---|---:|---:|---:|---:|---:|---:|\n");
+    for c in &r.cells {
+        out.push_str(&format!(
+            "| {} | {} | {} | {}/{} | {} | {} | {} | {} | {} |\n",
+            c.task,
+            learner_label(c.learner),
+            c.config,
+            c.solved,
+            c.runs,
+            iqr(c.score, 1),
+            Interval::show(c.score_iqm, 1),
+            Interval::show(c.normalised_iqm, 2),
+            iqr(c.env_steps, 0),
+            Interval::show(c.env_steps_iqm, 0),
+        ));
+    }
+    if let Some((_, first)) = r.aggregates.first() {
+        out.push_str("\nAcross tasks, on normalised scores (stratified bootstrap, 50,000 repetitions, 95% CI):\n\n| learner |");
+        for (a, _) in first {
+            out.push_str(&format!(" {} |", a.label()));
+        }
+        out.push_str(&format!("\n|---|{}\n", "---:|".repeat(first.len())));
+        for (learner, row) in &r.aggregates {
+            out.push_str(&format!("| {} |", learner_label(*learner)));
+            for (_, i) in row {
+                out.push_str(&format!(" {} |", Interval::show(Some(*i), 2)));
+            }
+            out.push('\n');
+        }
+    }
+    let per_task: Vec<String> = r
+        .dqn_beats_q_learning
+        .iter()
+        .map(|(t, i)| format!("{t} {}", Interval::show(Some(*i), 2)))
+        .collect();
+    out.push_str(&format!(
+        "\nprobability that a DQN run's score beats a Q-learning run's [95% CI]: {}; over all tasks {}\n",
+        per_task.join(", "),
+        Interval::show(r.dqn_beats_q_learning_overall, 2)
+    ));
+    for c in &r.cells {
+        for o in c.outcomes.iter().filter(|o| o.error.is_some()) {
+            out.push_str(&format!(
+                "\n{} {} seed {}: {}",
+                c.task,
+                learner_label(c.learner),
+                o.seed,
+                o.error.as_deref().unwrap_or_default()
+            ));
+        }
     }
     out
 }

@@ -79,6 +79,11 @@ impl Scores {
         self.tasks
     }
 
+    /// The scores, row-major `runs x tasks`.
+    pub fn values(&self) -> &[f64] {
+        &self.values
+    }
+
     fn at(&self, run: usize, task: usize) -> f64 {
         self.values[run * self.tasks + task]
     }

@@ -1,0 +1,147 @@
+//! `benchmark`: both learners over the task family, with rliable's statistics.
+
+use anyhow::Result;
+use clap::Args;
+
+use std::path::PathBuf;
+
+use cartpole_rl::experiments::benchmark::{self, DEFAULT_SEEDS, learner_label};
+use cartpole_rl::experiments::shard::Shard;
+use cartpole_rl::report::{plot, tables};
+use cartpole_rl::stats::SeedRange;
+use cartpole_rl::tasks::Task;
+
+use super::{available_threads, check_plot_out, print_json, progress_bar};
+
+#[derive(Debug, Args)]
+pub struct BenchmarkArgs {
+    /// Seeds of every task and learner, START..END (the default is apart from every seed a
+    /// shipped config was chosen or judged on).
+    #[arg(long, default_value = DEFAULT_SEEDS)]
+    pub seeds: SeedRange,
+    /// Tasks, comma-separated [default: cartpole, acrobot, mountain-car, cartpole-swingup].
+    #[arg(long, value_delimiter = ',', value_name = "TASK,...")]
+    pub tasks: Vec<Task>,
+    /// Threads (default: all available cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Record each finished run in this folder (a sweep's results folder per task and learner,
+    /// DIR/TASK-LEARNER/) and skip runs recorded there already, so an interrupted benchmark or
+    /// shard is simply started again.
+    #[arg(long, value_name = "DIR")]
+    pub results: Option<PathBuf>,
+    /// Train only the K-th of N shares of every task and learner's runs (needs --results);
+    /// the benchmark prints its report once every share is recorded.
+    #[arg(long, value_name = "K/N", requires = "results")]
+    pub shard: Option<Shard>,
+    /// Write the plots into this folder, each as SVG and PNG: aggregates (interval estimates
+    /// and performance profiles) and sample-efficiency.
+    #[arg(long, value_name = "DIR")]
+    pub plots: Option<PathBuf>,
+    /// Replace plots written before (by default an existing plot is refused).
+    #[arg(long)]
+    pub overwrite: bool,
+    /// Print one JSON object instead of markdown tables.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The plots' file names, without extension.
+const PLOTS: [&str; 2] = ["aggregates", "sample-efficiency"];
+
+pub(super) fn benchmark(args: BenchmarkArgs) -> Result<()> {
+    let start = std::time::Instant::now();
+    let threads = args.threads.unwrap_or_else(available_threads);
+    anyhow::ensure!(threads > 0, "--threads must be at least 1");
+    let tasks = if args.tasks.is_empty() {
+        Task::all_defaults().to_vec()
+    } else {
+        args.tasks.clone()
+    };
+    let plots: Vec<PathBuf> = match &args.plots {
+        Some(dir) => PLOTS
+            .iter()
+            .flat_map(|name| ["svg", "png"].map(|ext| dir.join(format!("{name}.{ext}"))))
+            .collect(),
+        None => Vec::new(),
+    };
+    // Fail before training, not after.
+    for path in &plots {
+        check_plot_out(path, args.overwrite)?;
+    }
+    let cells = benchmark::cells(args.seeds, &tasks)?;
+    let total = (cells.len() * args.seeds.len()) as u64;
+    let shard = args.shard.unwrap_or(Shard::WHOLE);
+    let bar = progress_bar(total, "{bar:30} run {pos}/{len} {msg}");
+    let trained = benchmark::train(
+        &cells,
+        threads,
+        args.results.as_deref().map(|d| (d, shard)),
+        &|cell, run| {
+            bar.inc(1);
+            bar.set_message(format!(
+                "{} on {}, seed {}",
+                learner_label(cell.learner),
+                cell.task.name(),
+                run.seed
+            ));
+        },
+    );
+    bar.finish_and_clear();
+    let runs = match trained? {
+        Ok(runs) => runs,
+        Err((recorded, total)) => {
+            let dir = args
+                .results
+                .as_deref()
+                .expect("only a results folder is incomplete");
+            if args.json {
+                return print_json(&serde_json::json!({
+                    "shard": shard.to_string(),
+                    "recorded": recorded,
+                    "total": total,
+                }));
+            }
+            println!(
+                "shard {shard}: '{}' records {recorded} of the benchmark's {total} runs; when every shard has finished, run `cartpole benchmark --results {}` (without --shard) for the report",
+                dir.display(),
+                dir.display()
+            );
+            return Ok(());
+        }
+    };
+    let report = benchmark::summarize(&cells, runs, threads, start.elapsed().as_secs_f64());
+    if let Some(dir) = &args.plots {
+        let title = format!(
+            "{} tasks, {} seeds each: normalised scores",
+            report.normalisation.len(),
+            args.seeds.len()
+        );
+        for ext in ["svg", "png"] {
+            plot::aggregate_views(
+                &dir.join(format!("aggregates.{ext}")),
+                &report.views(),
+                &title,
+            )?;
+            plot::sample_efficiency(
+                &dir.join(format!("sample-efficiency.{ext}")),
+                &report.curves,
+                "DQN: IQM of the normalised evaluation return with its 95% interval",
+            )?;
+        }
+        eprintln!(
+            "wrote {} into '{}'",
+            plots
+                .iter()
+                .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+                .collect::<Vec<_>>()
+                .join(", "),
+            dir.display()
+        );
+    }
+    if args.json {
+        return print_json(&report);
+    }
+    print!("{}", tables::benchmark(&report));
+    Ok(())
+}

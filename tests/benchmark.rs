@@ -1,0 +1,163 @@
+//! `cartpole benchmark`: its scores are the ones the learners' own commands give at the same
+//! seeds, its normalisation is measured, its aggregates are rliable's of those scores, and a
+//! results folder records, resumes and shards it to the same report.
+
+mod common;
+
+use common::{cartpole, json_of, refused};
+use serde_json::Value;
+
+const ONE_TASK: [&str; 5] = ["benchmark", "--tasks", "cartpole", "--seeds", "0..3"];
+
+/// The report without what depends on the clock.
+fn untimed(mut report: Value) -> Value {
+    let top = report.as_object_mut().unwrap();
+    top.remove("wall_seconds");
+    for cell in top["cells"].as_array_mut().unwrap() {
+        for run in cell["outcomes"].as_array_mut().unwrap() {
+            run.as_object_mut().unwrap().remove("wall_seconds");
+        }
+    }
+    report
+}
+
+#[test]
+fn scores_are_the_learners_own_and_aggregate_as_rliable_does() {
+    let report = json_of(&ONE_TASK);
+    let cells = report["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 2);
+    assert_eq!(cells[0]["learner"], "q-learning");
+    assert_eq!(cells[1]["learner"], "dqn");
+    // A uniformly random policy lasts about 22 steps on CartPole; the reference is its
+    // reward threshold.
+    let norm = &report["normalisation"][0];
+    let random = norm["random"].as_f64().unwrap();
+    assert!((20.0..25.0).contains(&random), "{norm}");
+    assert_eq!(norm["reference"], 475.0);
+
+    // The DQN's score at seed 1 is the best evaluation `train-dqn --seed 1` reaches.
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("dqn");
+    let alone = json_of(&["train-dqn", "--seed", "1", "--out", run.to_str().unwrap()]);
+    let dqn_run = &cells[1]["outcomes"][1];
+    assert_eq!(dqn_run["seed"], 1);
+    assert_eq!(dqn_run["score"], alone["best"]["mean"], "{alone}");
+    assert_eq!(dqn_run["solved"], alone["solved"]);
+
+    // Q-learning's at seed 2 is its final table's greedy return over the 100 episodes from
+    // seed 1,000,000,000.
+    let table = dir.path().join("q.json");
+    let table = table.to_str().unwrap();
+    cartpole()
+        .args(["train-q", "--seed", "2", "--out", table])
+        .assert()
+        .success();
+    let eval = json_of(&[
+        "evaluate",
+        "--model",
+        table,
+        "--episodes",
+        "100",
+        "--seed",
+        "1000000000",
+    ]);
+    let q_run = &cells[0]["outcomes"][2];
+    assert_eq!(q_run["seed"], 2);
+    assert_eq!(q_run["score"], eval["mean"], "{eval}");
+
+    // With one task, the pooled IQM is the task's IQM of the normalised scores.
+    let normalised: Vec<f64> = cells[1]["outcomes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| (r["score"].as_f64().unwrap() - random) / (475.0 - random))
+        .collect();
+    let aggregates = &report["aggregates"][1];
+    assert_eq!(aggregates[0], "dqn");
+    let iqm = aggregates[1]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|a| a[0]["name"] == "iqm")
+        .unwrap();
+    assert_eq!(iqm[1], cells[1]["normalised_iqm"]);
+    // Three runs: the IQM trims a quarter of three from each end (scipy's trim_mean keeps
+    // all three), so it is their mean.
+    let mean = normalised.iter().sum::<f64>() / 3.0;
+    assert!((iqm[1]["estimate"].as_f64().unwrap() - mean).abs() < 1e-12);
+    let low = iqm[1]["low"].as_f64().unwrap();
+    let high = iqm[1]["high"].as_f64().unwrap();
+    assert!(low <= mean && mean <= high, "{iqm}");
+    // P(X > X) is 1/2 on one task; a curve per DQN task.
+    let p = &report["dqn_beats_q_learning"][0];
+    assert_eq!(p[0], "cartpole");
+    assert_eq!(report["curves"][0]["task"], "cartpole");
+    let steps = report["curves"][0]["steps"].as_array().unwrap();
+    assert!(!steps.is_empty());
+    // The same command gives the same report.
+    assert_eq!(untimed(json_of(&ONE_TASK)), untimed(report));
+}
+
+#[test]
+fn a_results_folder_resumes_and_shards_to_the_same_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let results = dir.path().join("results");
+    let results = results.to_str().unwrap();
+    let whole = untimed(json_of(&ONE_TASK));
+    let with = |extra: &[&str]| {
+        let mut args = ONE_TASK.to_vec();
+        args.extend(["--results", results]);
+        args.extend(extra);
+        json_of(&args)
+    };
+    let first = with(&["--shard", "1/2"]);
+    assert_eq!(first["total"], 6, "{first}");
+    assert!(first["recorded"].as_u64().unwrap() < 6, "{first}");
+    assert!(
+        std::path::Path::new(results)
+            .join("cartpole-dqn/sweep.json")
+            .is_file()
+    );
+    with(&["--shard", "2/2"]);
+    let report = untimed(with(&[]));
+    assert_eq!(report, whole);
+    // A folder of other seeds is refused by name.
+    refused(
+        &[
+            "benchmark",
+            "--tasks",
+            "cartpole",
+            "--seeds",
+            "5..7",
+            "--results",
+            results,
+        ],
+        "belongs to another sweep",
+    );
+}
+
+#[test]
+fn plots_are_written_in_both_formats_and_bad_input_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let plots = dir.path().to_str().unwrap();
+    let mut args = ONE_TASK.to_vec();
+    args.extend(["--plots", plots]);
+    cartpole().args(&args).assert().success();
+    for name in [
+        "aggregates.svg",
+        "aggregates.png",
+        "sample-efficiency.svg",
+        "sample-efficiency.png",
+    ] {
+        let bytes = std::fs::read(dir.path().join(name)).unwrap();
+        assert!(bytes.len() > 1000, "{name}");
+    }
+    let svg = std::fs::read_to_string(dir.path().join("aggregates.svg")).unwrap();
+    assert!(svg.contains("IQM") && svg.contains("performance profile"));
+    refused(&args, "exists");
+    refused(
+        &["benchmark", "--tasks", "cartpol"],
+        "unknown task 'cartpol'",
+    );
+    refused(&["benchmark", "--seeds", "3..3"], "seeds");
+}
