@@ -34,15 +34,12 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# Seeds the shipped configs were judged on, apart from those they were chosen on (configs/*.toml
-# say which; the default DQN was chosen on 0..100, the other tasks' on 100..110).
-TASK_SEEDS = {
-    "cartpole": "1000..1100",
-    "acrobot": "0..10",
-    "mountain-car": "0..10",
-    "cartpole-swingup": "0..10",
-}
+# Seeds the default DQN config was judged on, apart from those it was chosen on (0..100); the
+# benchmark takes its own default seeds, apart from every task's.
+CARTPOLE_SEEDS = "1000..1100"
 POPULATION_SEEDS = "1000..1100"
+# `cartpole benchmark`'s default seeds.
+BENCHMARK_SEEDS = "20000..20020"
 
 
 def run(cmd: list[str], cwd: Path, timeout: float = 7200) -> tuple[str, float]:
@@ -162,47 +159,76 @@ def compare_headline(task: str, seeds: str, r: dict, cmd: list[str]) -> list[str
 
 
 def learners(tmp: Path) -> list[str]:
+    """The report's comparison on CartPole, then the benchmark of both learners on every task."""
     lines = [
-        "## Both learners on every task",
+        "## Both learners on CartPole",
         "",
-        "Each task's shipped configs (`configs/qlearning*.toml`, `configs/dqn*.toml`) trained by "
-        "`compare` on seeds the DQN configs were not chosen on. A model is the Q-table at the end "
-        "of its run or the DQN's `best/`; its return is its mean over 100 greedy episodes on "
-        "seeds apart from training. Environment steps to solve count an unsolved run at all the "
-        "steps it took. Medians with the interquartile range in brackets; IQMs with their 95% "
-        "stratified bootstrap interval.",
+        "The shipped configs (`configs/qlearning.toml`, `configs/dqn.toml`) trained by `compare` on "
+        "seeds the DQN config was not chosen on. A model is the Q-table at the end of its run or "
+        "the DQN's `best/`; its return is its mean over 100 greedy episodes on seeds apart from "
+        "training. Environment steps to solve count an unsolved run at all the steps it took. "
+        "Medians with the interquartile range in brackets; IQMs with their 95% stratified "
+        "bootstrap interval.",
         "",
         "| task | seeds | learner | solved | env steps to solve | env steps, IQM | model return | model return, IQM | train wall s | command |",
         "|---|---|---|---:|---:|---:|---:|---:|---:|---|",
     ]
-    beats = []
-    for task, seeds in TASK_SEEDS.items():
-        figure = "learning-curves.svg" if task == "cartpole" else f"learning-curves-{task}.svg"
-        cmd = [str(CARTPOLE), "compare", "--env", task, "--seeds", seeds, "--out", f"compare-{task}",
-               "--plot", f"figures/{figure}", "--json"]
-        out, wall = run(cmd, tmp)
-        r = json.loads(out)
-        HEADLINE.append(compare_headline(task, seeds, r, cmd))
-        for l in r["learners"]:
-            lines.append(
-                f"| {task} | {seeds} | {l['learner']} | {l['solved']}/{l['runs']} | "
-                f"{iqr(l['env_steps_to_solve'])} | {interval(l['env_steps_iqm'])} | "
-                f"{iqr(l['model_means'], 1)} | {interval(l['model_means_iqm'], 1)} | "
-                f"{iqr(l['train_seconds'], 2)} | {shown(cmd)} ({wall:.0f} s) |"
-            )
-        if r.get("dqn_beats_q_learning"):
-            beats.append(f"{task} {interval(r['dqn_beats_q_learning'], 2)}")
+    task, seeds = "cartpole", CARTPOLE_SEEDS
+    cmd = [str(CARTPOLE), "compare", "--env", task, "--seeds", seeds, "--out", f"compare-{task}",
+           "--plot", "figures/learning-curves.svg", "--json"]
+    out, wall = run(cmd, tmp)
+    r = json.loads(out)
+    HEADLINE.append(compare_headline(task, seeds, r, cmd))
+    for l in r["learners"]:
+        lines.append(
+            f"| {task} | {seeds} | {l['learner']} | {l['solved']}/{l['runs']} | "
+            f"{iqr(l['env_steps_to_solve'])} | {interval(l['env_steps_iqm'])} | "
+            f"{iqr(l['model_means'], 1)} | {interval(l['model_means_iqm'], 1)} | "
+            f"{iqr(l['train_seconds'], 2)} | {shown(cmd)} ({wall:.0f} s) |"
+        )
     lines += [
         "",
         "The probability that a DQN model's return beats a Q-learning model's, with its 95% "
-        "interval (the same commands): " + "; ".join(beats) + ".",
-        "",
-        "The swing-up defines no reward threshold, so its DQN runs use their whole budget and none "
-        "counts as solved, and its tabular runs count as solved only after 100 episodes in a row "
-        "of at least 500 (`configs/qlearning-cartpole-swingup.toml`): compare them by their return.",
+        f"interval (the same command): {interval(r['dqn_beats_q_learning'], 2)}.",
         "",
     ]
-    return lines
+    return lines + benchmark(tmp)
+
+
+def benchmark(tmp: Path) -> list[str]:
+    """`cartpole benchmark`: both learners, every task, its default seeds; its plots."""
+    (tmp / "benchmark-figures").mkdir()
+    cmd = [str(CARTPOLE), "benchmark", "--plots", "benchmark-figures"]
+    if QUICK:
+        cmd += ["--tasks", "cartpole,acrobot", "--seeds", "20000..20003"]
+    out, wall = run(cmd, tmp)
+    json_out, _ = run(cmd + ["--json", "--overwrite"], tmp)
+    r = json.loads(json_out)
+    for f in (tmp / "benchmark-figures").iterdir():
+        shutil.copyfile(f, tmp / "figures" / f"benchmark-{f.name}")
+    n = r["seeds"]["end"] - r["seeds"]["start"]
+    by = {l: dict(a) for l, a in ((l, [(x["name"], i) for x, i in agg]) for l, agg in r["aggregates"])}
+    cells = [f"{label}: IQM {interval(by[key]['iqm'], 2)}" for key, label in
+             [("q-learning", "tabular Q-learning"), ("dqn", "DQN")] if key in by]
+    HEADLINE.append([
+        f"the benchmark: both learners, {len(r['normalisation'])} tasks, {n} seeds each, normalised scores",
+        "; ".join(cells) + f"; P(DQN > Q-learning) {interval(r['dqn_beats_q_learning_overall'], 2)}; {wall:.0f} s",
+        shown(cmd),
+    ])
+    body = out.split("\n", 2)[2] if out.startswith("###") else out
+    return [
+        "## The benchmark",
+        "",
+        f"{shown(cmd)} ({wall:.0f} s, then once more with `--json` for the figures above; "
+        "[what it measures](experiments.md#benchmark-both-learners-over-the-task-family)):",
+        "",
+        body.rstrip("\n"),
+        "",
+        "![the benchmark's interval estimates and performance profiles](figures/benchmark-aggregates.svg)",
+        "",
+        "![the DQN's sample-efficiency curves](figures/benchmark-sample-efficiency.svg)",
+        "",
+    ]
 
 
 def populations(tmp: Path) -> list[str]:
@@ -417,13 +443,13 @@ def sb3(tmp: Path) -> list[str]:
     lines += [
         f"Stable-Baselines3 {module_version(PYTHON, 'stable-baselines3')} (torch "
         f"{module_version(PYTHON, 'torch')}, CPU) with the RL Zoo's tuned DQN settings, evaluated "
-        "as ours are; compare with the DQN rows above.",
+        "as ours are, on the benchmark's seeds; compare with its DQN rows above.",
         "",
         "| task | seeds | solved | env steps to solve (solved seeds) | best evaluation | wall s per seed | command |",
         "|---|---|---:|---:|---:|---:|---|",
     ]
     for task in ["acrobot", "mountain-car", "cartpole-swingup"]:
-        seeds = TASK_SEEDS[task]
+        seeds = BENCHMARK_SEEDS
         cmd = [PYTHON, str(ROOT / "scripts/sb3_dqn.py"), "--env", task, "--seeds", seeds, "--json"]
         out, _ = run(cmd, tmp, timeout=6 * 3600)
         r = json.loads(out)
@@ -440,7 +466,7 @@ def sb3(tmp: Path) -> list[str]:
 
 
 def main() -> None:
-    global CARTPOLE, PYTHON, QUICK, TASK_SEEDS, POPULATION_SEEDS
+    global CARTPOLE, PYTHON, QUICK, CARTPOLE_SEEDS, POPULATION_SEEDS
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--python", help="an interpreter with gymnasium (and cartpole_rl, stable-baselines3)")
     p.add_argument("--sb3", action="store_true", help="also train Stable-Baselines3's DQN (hours)")
@@ -450,7 +476,7 @@ def main() -> None:
     a = p.parse_args()
     QUICK = a.quick
     if QUICK:
-        TASK_SEEDS = {"cartpole": "1000..1003", "acrobot": "0..2"}
+        CARTPOLE_SEEDS = "1000..1003"
         POPULATION_SEEDS = "1000..1004"
     CARTPOLE = Path(os.environ.get("CARTPOLE", ROOT / "target/release/cartpole")).resolve()
     if not CARTPOLE.is_file():

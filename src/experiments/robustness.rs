@@ -291,6 +291,8 @@ mod tests {
             task: Task::named("mountain-car").unwrap(),
             disturbance: Disturbance::NONE,
         };
-        assert!(Factor::PushForce.apply(5.0, &car).is_err());
+        assert!(Factor::PushForce.apply(-5.0, &car).is_err());
+        // Every task takes pushes, in its own unit.
+        assert!(Factor::PushForce.apply(5.0, &car).is_ok());
     }
 }
