@@ -9,7 +9,9 @@
 //! - [`experiments`]: sweeps and their shards, the learner comparison and robustness curves;
 //!   they train and evaluate, and return data.
 //! - [`learners`]: tabular Q-learning and the DQN (network, populations, replay, the training
-//!   loop by phase, run folders, resuming, many seeds), and loading a saved model of either kind.
+//!   loop by phase, run folders, resuming, many seeds), and loading a saved model of any kind.
+//! - [`control`]: the classical controllers (LQR, the energy-based swing-up) as policies that
+//!   load and play as saved models do; below the learners, which load them.
 //! - [`eval`]: greedy evaluation over many episodes in the batched task, with disturbances;
 //!   below the learners, since training evaluates as it goes.
 //! - [`tasks`]: the environments, one shape for all; they know nothing of learners. [`bench`]
@@ -22,6 +24,7 @@
 
 pub mod bench;
 pub mod config;
+pub mod control;
 pub mod eval;
 pub mod experiments;
 pub mod learners;

@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::control::{CONTROLLER_FORMAT, ControllerFile};
 use crate::eval::Policy;
 use crate::store::{CheckpointError, DQN_FORMAT, Q_TABLE_FORMAT, format_of, read_model_json};
 use crate::tasks::Task;
@@ -44,6 +45,8 @@ impl Learner {
 pub enum ModelKind {
     QTable,
     Dqn,
+    /// A classical controller ([`crate::control`]): no learning, its gains from its task.
+    Controller,
 }
 
 /// Tells what a model path holds: a Q-table file, or a DQN checkpoint (its folder or its
@@ -56,10 +59,11 @@ pub fn detect(path: &Path) -> Result<ModelKind, CheckpointError> {
     match format_of(&value) {
         Some(Q_TABLE_FORMAT) => Ok(ModelKind::QTable),
         Some(DQN_FORMAT) => Ok(ModelKind::Dqn),
+        Some(CONTROLLER_FORMAT) => Ok(ModelKind::Controller),
         Some(other) => Err(CheckpointError::Foreign {
             path: path.to_path_buf(),
             reason: format!(
-                "its format '{other}' is neither '{Q_TABLE_FORMAT}' nor '{DQN_FORMAT}'"
+                "its format '{other}' is none of '{Q_TABLE_FORMAT}', '{DQN_FORMAT}' and '{CONTROLLER_FORMAT}'"
             ),
         }),
         None => Err(CheckpointError::Foreign {
@@ -83,11 +87,13 @@ impl ModelKind {
         match self {
             ModelKind::QTable => "Q-table",
             ModelKind::Dqn => "DQN",
+            ModelKind::Controller => "controller",
         }
     }
 }
 
-/// Loads a Q-table file or a DQN checkpoint (folder or metadata file), whichever `path` holds.
+/// Loads a Q-table file, a DQN checkpoint (folder or metadata file) or a controller file,
+/// whichever `path` holds.
 /// DQN weights run on the default (flex) backend. Files written before there were other tasks
 /// record no task and load as CartPole.
 pub fn load_model(path: &Path) -> Result<LoadedModel, CheckpointError> {
@@ -110,6 +116,14 @@ pub fn load_model(path: &Path) -> Result<LoadedModel, CheckpointError> {
                     network: loaded.network,
                     device,
                 }),
+            }
+        }
+        ModelKind::Controller => {
+            let controller = ControllerFile::load(path)?;
+            LoadedModel {
+                kind: ModelKind::Controller,
+                task: controller.task,
+                policy: Box::new(controller),
             }
         }
     })

@@ -48,6 +48,7 @@ fn entry(id: String, source: &'static str, path: &Path) -> Result<ModelEntry, St
         kind: match model.kind {
             ModelKind::Dqn => "DQN",
             ModelKind::QTable => "Q-table",
+            ModelKind::Controller => "controller",
         },
         path: path.to_path_buf(),
     })

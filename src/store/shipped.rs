@@ -43,6 +43,14 @@ pub const FILES: &[(&str, &[u8])] = &[
         include_bytes!("../../models/dqn-mountain-car-v0/weights-000086000.safetensors"),
     ),
     (
+        "models/energy-swingup.json",
+        include_bytes!("../../models/energy-swingup.json"),
+    ),
+    (
+        "models/lqr-cartpole.json",
+        include_bytes!("../../models/lqr-cartpole.json"),
+    ),
+    (
         "models/q-table.json",
         include_bytes!("../../models/q-table.json"),
     ),
