@@ -207,12 +207,12 @@ def benchmark(tmp: Path) -> list[str]:
     for f in (tmp / "benchmark-figures").iterdir():
         shutil.copyfile(f, tmp / "figures" / f"benchmark-{f.name}")
     n = r["seeds"]["end"] - r["seeds"]["start"]
-    by = {l: dict(a) for l, a in ((l, [(x["name"], i) for x, i in agg]) for l, agg in r["aggregates"])}
-    cells = [f"{label}: IQM {interval(by[key]['iqm'], 2)}" for key, label in
-             [("q-learning", "tabular Q-learning"), ("dqn", "DQN")] if key in by]
+    by = {l: dict((x["name"], i) for x, i in agg) for l, agg in r["aggregates"]}
+    cells = [f"{l}: IQM {interval(a['iqm'], 2)}" for l, a in by.items()]
+    versus = r["improvements"][0]
     HEADLINE.append([
         f"the benchmark: both learners, {len(r['normalisation'])} tasks, {n} seeds each, normalised scores",
-        "; ".join(cells) + f"; P(DQN > Q-learning) {interval(r['dqn_beats_q_learning_overall'], 2)}; {wall:.0f} s",
+        "; ".join(cells) + f"; P({versus['x']} > {versus['y']}) {interval(versus['overall'], 2)}; {wall:.0f} s",
         shown(cmd),
     ])
     body = out.split("\n", 2)[2] if out.startswith("###") else out

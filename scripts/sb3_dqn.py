@@ -14,11 +14,17 @@ the best evaluation's model played again on 100 fresh episodes (seeds 2,000,000,
     pip install stable-baselines3==2.9.2 gymnasium==1.4.0 gymnasium-cartpole-swingup==0.1.8
     # (measured with torch 2.15.0, which that pulls from PyPI, on the CPU)
     python3 scripts/sb3_dqn.py --env acrobot --seeds 0..3
+    # SB3 beside ours in `cartpole benchmark`: every task on the benchmark's seeds, into one
+    # scores file (runs already in it are kept), then `cartpole benchmark --scores sb3.json`
+    for t in cartpole acrobot mountain-car cartpole-swingup; do
+        python3 scripts/sb3_dqn.py --env $t --seeds 20000..20020 --benchmark-scores sb3.json
+    done
 """
 
 import argparse
 import copy
 import json
+import os
 import statistics
 import sys
 import time
@@ -51,6 +57,25 @@ ACROBOT_HP = dict(
 )
 
 ZOO = {
+    "cartpole": dict(
+        gym_id="CartPole-v1",
+        threshold=475.0,
+        total=50_000,
+        eval_interval=500,
+        hp=dict(
+            learning_rate=2.3e-3,
+            batch_size=64,
+            buffer_size=100_000,
+            learning_starts=1_000,
+            gamma=0.99,
+            target_update_interval=10,
+            train_freq=256,
+            gradient_steps=128,
+            exploration_fraction=0.16,
+            exploration_final_eps=0.04,
+            policy_kwargs=dict(net_arch=[256, 256]),
+        ),
+    ),
     "acrobot": dict(
         gym_id="Acrobot-v1",
         threshold=-100.0,
@@ -146,11 +171,39 @@ class Evaluate(BaseCallback):
         return True
 
 
+def add_score(path, task, seed, cb):
+    """Adds one run to a `cartpole-rl/benchmark-scores` file: its score as ours is taken (the best
+    evaluation's mean over the 100 episodes from EVAL_SEED), its steps and its evaluations."""
+    try:
+        with open(path) as f:
+            scores = json.load(f)
+    except FileNotFoundError:
+        scores = dict(format="cartpole-rl/benchmark-scores", format_version=1,
+                      learner="Stable-Baselines3 DQN", runs=[])
+    steps = cb.solved_at[0] if cb.solved_at else ZOO[task]["total"]
+    run = dict(
+        task=task,
+        seed=seed,
+        solved=cb.solved_at is not None,
+        score=cb.best if cb.evals else None,
+        env_steps_to_solve=cb.solved_at[0] if cb.solved_at else None,
+        env_steps=steps,
+        evaluations=[[s, m] for s, m in cb.evals],
+    )
+    scores["runs"] = [r for r in scores["runs"] if (r["task"], r["seed"]) != (task, seed)] + [run]
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(scores, f, indent=1)
+    os.replace(tmp, path)
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--env", choices=sorted(ZOO), required=True)
     parser.add_argument("--seeds", default="0..3")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--benchmark-scores", metavar="FILE",
+                        help="add each run to this scores file for `cartpole benchmark --scores`")
     args = parser.parse_args()
     torch.set_num_threads(1)
     a, b = (int(x) for x in args.seeds.split(".."))
@@ -178,6 +231,8 @@ def main():
             best_model_fresh_mean=best_fresh,
         )
         rows.append(row)
+        if args.benchmark_scores:
+            add_score(args.benchmark_scores, args.env, seed, cb)
         print(json.dumps(row), file=sys.stderr, flush=True)
     solved = [r for r in rows if r["solved"]]
     summary = dict(

@@ -5,7 +5,7 @@
 mod common;
 
 use common::{cartpole, json_of, refused};
-use serde_json::Value;
+use serde_json::{Value, json};
 
 const ONE_TASK: [&str; 5] = ["benchmark", "--tasks", "cartpole", "--seeds", "0..3"];
 
@@ -26,8 +26,8 @@ fn scores_are_the_learners_own_and_aggregate_as_rliable_does() {
     let report = json_of(&ONE_TASK);
     let cells = report["cells"].as_array().unwrap();
     assert_eq!(cells.len(), 2);
-    assert_eq!(cells[0]["learner"], "q-learning");
-    assert_eq!(cells[1]["learner"], "dqn");
+    assert_eq!(cells[0]["learner"], "tabular Q-learning");
+    assert_eq!(cells[1]["learner"], "DQN");
     // A uniformly random policy lasts about 22 steps on CartPole; the reference is its
     // reward threshold.
     let norm = &report["normalisation"][0];
@@ -73,7 +73,7 @@ fn scores_are_the_learners_own_and_aggregate_as_rliable_does() {
         .map(|r| (r["score"].as_f64().unwrap() - random) / (475.0 - random))
         .collect();
     let aggregates = &report["aggregates"][1];
-    assert_eq!(aggregates[0], "dqn");
+    assert_eq!(aggregates[0], "DQN");
     let iqm = aggregates[1]
         .as_array()
         .unwrap()
@@ -88,10 +88,15 @@ fn scores_are_the_learners_own_and_aggregate_as_rliable_does() {
     let low = iqm[1]["low"].as_f64().unwrap();
     let high = iqm[1]["high"].as_f64().unwrap();
     assert!(low <= mean && mean <= high, "{iqm}");
-    // P(X > X) is 1/2 on one task; a curve per DQN task.
-    let p = &report["dqn_beats_q_learning"][0];
-    assert_eq!(p[0], "cartpole");
+    // The DQN against Q-learning, per task; a curve per DQN task.
+    let p = &report["improvements"][0];
+    assert_eq!(
+        (&p["x"], &p["y"]),
+        (&json!("DQN"), &json!("tabular Q-learning"))
+    );
+    assert_eq!(p["per_task"][0][0], "cartpole");
     assert_eq!(report["curves"][0]["task"], "cartpole");
+    assert_eq!(report["curves"][0]["learner"], "DQN");
     let steps = report["curves"][0]["steps"].as_array().unwrap();
     assert!(!steps.is_empty());
     // The same command gives the same report.
@@ -160,4 +165,51 @@ fn plots_are_written_in_both_formats_and_bad_input_is_named() {
         "unknown task 'cartpol'",
     );
     refused(&["benchmark", "--seeds", "3..3"], "seeds");
+}
+
+#[test]
+fn another_learners_scores_sit_beside_ours() {
+    let ours = json_of(&ONE_TASK);
+    // Our DQN's own runs, written as another tool's scores file.
+    let runs: Vec<Value> = ours["cells"][1]["outcomes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| {
+            json!({
+                "task": "cartpole",
+                "seed": o["seed"],
+                "solved": o["solved"],
+                "score": o["score"],
+                "env_steps_to_solve": o["env_steps_to_solve"],
+                "env_steps": o["env_steps"],
+                "evaluations": o["evaluations"],
+            })
+        })
+        .collect();
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("copy.json");
+    let write = |runs: &[Value]| {
+        let scores = json!({"format": "cartpole-rl/benchmark-scores", "format_version": 1,
+                            "learner": "a copy", "runs": runs});
+        std::fs::write(&file, scores.to_string()).unwrap();
+    };
+    write(&runs);
+    let path = file.to_str().unwrap();
+    let mut args = ONE_TASK.to_vec();
+    args.extend(["--scores", path]);
+    let both = json_of(&args);
+    let cells = both["cells"].as_array().unwrap();
+    assert_eq!(cells.len(), 3);
+    assert_eq!(cells[2]["learner"], "a copy");
+    assert_eq!(cells[2]["score_iqm"], cells[1]["score_iqm"]);
+    assert_eq!(both["aggregates"][2][1], both["aggregates"][1][1]);
+    let copy = &both["improvements"][1];
+    assert_eq!(copy["y"], "a copy");
+    assert_eq!(copy["per_task"][0][1]["estimate"], 0.5);
+    assert_eq!(both["curves"][1]["learner"], "a copy");
+    assert_eq!(both["curves"][1]["iqm"], both["curves"][0]["iqm"]);
+    // A file without every seed is refused before anything trains.
+    write(&runs[..2]);
+    refused(&args, "it has 0 runs of cartpole at seed 2");
 }

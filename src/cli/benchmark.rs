@@ -41,6 +41,11 @@ pub struct BenchmarkArgs {
     /// Replace plots written before (by default an existing plot is refused).
     #[arg(long)]
     pub overwrite: bool,
+    /// Another learner's runs on the same tasks and seeds, put beside ours in every table and
+    /// plot (repeatable): a scores file, as `scripts/sb3_dqn.py --benchmark-scores FILE` writes
+    /// for Stable-Baselines3's DQN.
+    #[arg(long, value_name = "FILE")]
+    pub scores: Vec<PathBuf>,
     /// Print one JSON object instead of markdown tables.
     #[arg(long)]
     pub json: bool,
@@ -70,6 +75,14 @@ pub(super) fn benchmark(args: BenchmarkArgs) -> Result<()> {
         check_plot_out(path, args.overwrite)?;
     }
     let cells = benchmark::cells(args.seeds, &tasks)?;
+    let imported = args
+        .scores
+        .iter()
+        .map(|path| {
+            benchmark::ScoresFile::load(path, args.seeds, &tasks)
+                .map(|file| benchmark::Row::imported(&file, path, args.seeds, &tasks))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
     let total = (cells.len() * args.seeds.len()) as u64;
     let shard = args.shard.unwrap_or(Shard::WHOLE);
     let bar = progress_bar(total, "{bar:30} run {pos}/{len} {msg}");
@@ -110,7 +123,13 @@ pub(super) fn benchmark(args: BenchmarkArgs) -> Result<()> {
             return Ok(());
         }
     };
-    let report = benchmark::summarize(&cells, runs, threads, start.elapsed().as_secs_f64());
+    let mut rows: Vec<benchmark::Row> = cells
+        .iter()
+        .zip(runs)
+        .map(|(c, outcomes)| benchmark::Row::of(c, outcomes))
+        .collect();
+    rows.extend(imported.into_iter().flatten());
+    let report = benchmark::summarize(rows, args.seeds, threads, start.elapsed().as_secs_f64());
     if let Some(dir) = &args.plots {
         let title = format!(
             "{} tasks, {} seeds each: normalised scores",
@@ -126,7 +145,7 @@ pub(super) fn benchmark(args: BenchmarkArgs) -> Result<()> {
             plot::sample_efficiency(
                 &dir.join(format!("sample-efficiency.{ext}")),
                 &report.curves,
-                "DQN: IQM of the normalised evaluation return with its 95% interval",
+                "IQM of the normalised evaluation return with its 95% interval",
             )?;
         }
         eprintln!(

@@ -9,7 +9,7 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::config::ConfigError;
 use crate::eval::{self, Policy, disturb::Disturbance};
@@ -43,14 +43,8 @@ pub enum BenchmarkError {
     Config(#[from] ConfigError),
     #[error(transparent)]
     Results(#[from] ShardError),
-    #[error(
-        "'{dir}' records {recorded} of the benchmark's {total} runs; run the other shards (or this command without --shard), they train only what is missing"
-    )]
-    Incomplete {
-        dir: PathBuf,
-        recorded: usize,
-        total: usize,
-    },
+    #[error("cannot use the scores file '{path}': {reason}")]
+    Scores { path: PathBuf, reason: String },
 }
 
 /// One task and learner: the sweep of its shipped config over the seeds.
@@ -185,11 +179,147 @@ impl Normalisation {
     }
 }
 
+/// Runs of another learner on the benchmark's tasks and seeds, written by another tool
+/// (`scripts/sb3_dqn.py --benchmark-scores FILE` for Stable-Baselines3's DQN), so the benchmark
+/// puts it beside ours in the same tables and plots.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScoresFile {
+    pub format: String,
+    pub format_version: u32,
+    /// The learner's name in tables and plots.
+    pub learner: String,
+    pub runs: Vec<ScoredRun>,
+}
+
+/// One run of a [`ScoresFile`], measured as ours are.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScoredRun {
+    pub task: String,
+    pub seed: u64,
+    pub solved: bool,
+    /// The mean greedy return over the 100 episodes from seed 1,000,000,000 of the model the
+    /// run ends with (for a DQN, its best evaluation); `null` if it has none.
+    pub score: Option<f64>,
+    pub env_steps_to_solve: Option<u64>,
+    /// Environment steps trained.
+    pub env_steps: Option<u64>,
+    /// `(environment steps, mean return)` of its evaluations.
+    #[serde(default)]
+    pub evaluations: Vec<(u64, f64)>,
+}
+
+/// The `format` of a scores file.
+pub const SCORES_FORMAT: &str = "cartpole-rl/benchmark-scores";
+
+impl ScoresFile {
+    /// Reads a scores file and checks that it has exactly one run of every task at every seed.
+    pub fn load(
+        path: &Path,
+        seeds: SeedRange,
+        tasks: &[Task],
+    ) -> Result<ScoresFile, BenchmarkError> {
+        let bad = |reason: String| BenchmarkError::Scores {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+        let file: ScoresFile = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        if file.format != SCORES_FORMAT || file.format_version != 1 {
+            return Err(bad(format!(
+                "its format is '{}' version {}, not '{SCORES_FORMAT}' version 1",
+                file.format, file.format_version
+            )));
+        }
+        for task in tasks {
+            for seed in seeds.seeds() {
+                let n = file
+                    .runs
+                    .iter()
+                    .filter(|r| r.task == task.name() && r.seed == seed)
+                    .count();
+                if n != 1 {
+                    return Err(bad(format!(
+                        "it has {n} runs of {} at seed {seed}; the benchmark needs one of every task at every seed {}..{}",
+                        task.name(),
+                        seeds.start,
+                        seeds.end
+                    )));
+                }
+            }
+        }
+        Ok(file)
+    }
+
+    /// Its runs of `task` at `seeds`, in seed order, as outcomes.
+    fn outcomes(&self, task: &Task, seeds: SeedRange) -> Vec<RunOutcome> {
+        seeds
+            .seeds()
+            .filter_map(|seed| {
+                let r = self
+                    .runs
+                    .iter()
+                    .find(|r| r.task == task.name() && r.seed == seed)?;
+                Some(RunOutcome {
+                    variant: 0,
+                    seed,
+                    solved: r.solved,
+                    episodes_to_solve: None,
+                    env_steps_to_solve: r.env_steps_to_solve,
+                    best_score: r.score.unwrap_or(f64::NAN),
+                    wall_seconds: f64::NAN,
+                    error: None,
+                    env_steps: r.env_steps,
+                    score: r.score,
+                    evaluations: r.evaluations.clone(),
+                })
+            })
+            .collect()
+    }
+}
+
+/// One learner's runs on one task, as the report summarises them.
+#[derive(Debug, Clone)]
+pub struct Row {
+    pub task: Task,
+    /// The learner as tables name it.
+    pub learner: String,
+    /// Its config, or the scores file it came from.
+    pub config: String,
+    pub outcomes: Vec<RunOutcome>,
+}
+
+impl Row {
+    /// A cell's runs.
+    pub fn of(cell: &Cell, outcomes: Vec<RunOutcome>) -> Row {
+        Row {
+            task: cell.task,
+            learner: learner_label(cell.learner).to_string(),
+            config: cell.config.display().to_string(),
+            outcomes,
+        }
+    }
+
+    /// A scores file's runs of every task.
+    pub fn imported(file: &ScoresFile, path: &Path, seeds: SeedRange, tasks: &[Task]) -> Vec<Row> {
+        tasks
+            .iter()
+            .map(|t| Row {
+                task: *t,
+                learner: file.learner.clone(),
+                config: path.display().to_string(),
+                outcomes: file.outcomes(t, seeds),
+            })
+            .collect()
+    }
+}
+
 /// One task and learner's row.
 #[derive(Debug, Clone, Serialize)]
 pub struct CellSummary {
     pub task: String,
-    pub learner: Learner,
+    pub learner: String,
     pub config: String,
     pub runs: usize,
     pub solved: usize,
@@ -205,14 +335,25 @@ pub struct CellSummary {
     pub outcomes: Vec<RunOutcome>,
 }
 
-/// A sample-efficiency curve: the IQM of a task's DQN runs' normalised evaluation return at
-/// each evaluation step, with its 95% interval (a run that stopped on solving keeps its last
-/// evaluation).
+/// A sample-efficiency curve: the IQM of one learner's runs' normalised evaluation return on a
+/// task at each evaluation step, with its 95% interval (a run that stopped on solving keeps its
+/// last evaluation).
 #[derive(Debug, Clone, Serialize)]
 pub struct Curve {
     pub task: String,
+    pub learner: String,
     pub steps: Vec<u64>,
     pub iqm: Vec<Interval>,
+}
+
+/// The probability that a run of `x` scores above a run of `y`, per task and over all tasks
+/// (the per-task probabilities averaged), with 95% intervals.
+#[derive(Debug, Clone, Serialize)]
+pub struct Improvement {
+    pub x: String,
+    pub y: String,
+    pub per_task: Vec<(String, Interval)>,
+    pub overall: Option<Interval>,
 }
 
 /// A finished benchmark.
@@ -227,15 +368,13 @@ pub struct BenchmarkReport {
     /// Per learner, rliable's aggregates of the normalised scores over runs and tasks (the
     /// optimality gap at 1), with their 95% intervals; runs without a score on every task are
     /// left out.
-    pub aggregates: Vec<(Learner, Vec<(Aggregate, Interval)>)>,
-    /// The probability that a DQN run scores above a Q-learning run, per task and over all
-    /// tasks (the per-task probabilities averaged), with 95% intervals.
-    pub dqn_beats_q_learning: Vec<(String, Interval)>,
-    pub dqn_beats_q_learning_overall: Option<Interval>,
+    pub aggregates: Vec<(String, Vec<(Aggregate, Interval)>)>,
+    /// The DQN against Q-learning, then against each imported learner.
+    pub improvements: Vec<Improvement>,
     /// The normalised scores the performance profiles are taken at.
     pub thresholds: Vec<f64>,
     /// Per learner, the share of runs (over all tasks) above each threshold, with its band.
-    pub profiles: Vec<(Learner, Vec<Interval>)>,
+    pub profiles: Vec<(String, Vec<Interval>)>,
     pub curves: Vec<Curve>,
 }
 
@@ -281,17 +420,21 @@ pub fn train(
     Ok(Ok(runs))
 }
 
-/// The report of every cell's runs (as [`train`] returns them).
+/// The report of every learner's runs on every task (each learner with a row per task).
 pub fn summarize(
-    cells: &[Cell],
-    runs: Vec<Vec<RunOutcome>>,
+    rows: Vec<Row>,
+    seeds: SeedRange,
     threads: usize,
     wall_seconds: f64,
 ) -> BenchmarkReport {
     let mut tasks: Vec<Task> = Vec::new();
-    for c in cells {
-        if !tasks.iter().any(|t| t.name() == c.task.name()) {
-            tasks.push(c.task);
+    let mut learners: Vec<String> = Vec::new();
+    for r in &rows {
+        if !tasks.iter().any(|t| t.name() == r.task.name()) {
+            tasks.push(r.task);
+        }
+        if !learners.contains(&r.learner) {
+            learners.push(r.learner.clone());
         }
     }
     let normalisation: Vec<Normalisation> = tasks.iter().map(Normalisation::of).collect();
@@ -303,45 +446,56 @@ pub fn summarize(
     };
     let bootstrap = Bootstrap::default();
     let single = |v: &[f64]| Scores::single_task(v).ok();
-    let summaries: Vec<CellSummary> = cells
+    let iqm = |v: &[f64]| single(v).map(|s| bootstrap.aggregates(&s, &[Aggregate::Iqm])[0]);
+    let bands = Bootstrap {
+        reps: 2_000,
+        ..bootstrap
+    };
+    let curves = rows
         .iter()
-        .zip(runs)
-        .map(|(c, outcomes)| {
-            let scores: Vec<f64> = outcomes.iter().filter_map(|r| r.score).collect();
-            let normalised: Vec<f64> = scores.iter().map(|&s| norm_of(&c.task).apply(s)).collect();
-            let steps: Vec<f64> = outcomes
+        .filter_map(|r| curve(r, norm_of(&r.task), &bands))
+        .collect();
+    let summaries: Vec<CellSummary> = rows
+        .into_iter()
+        .map(|r| {
+            let scores: Vec<f64> = r.outcomes.iter().filter_map(|o| o.score).collect();
+            let normalised: Vec<f64> = scores.iter().map(|&s| norm_of(&r.task).apply(s)).collect();
+            let steps: Vec<f64> = r
+                .outcomes
                 .iter()
-                .filter(|r| r.error.is_none())
-                .filter_map(|r| r.env_steps_to_solve.or(r.env_steps).map(|s| s as f64))
+                .filter(|o| o.error.is_none())
+                .filter_map(|o| o.env_steps_to_solve.or(o.env_steps).map(|s| s as f64))
                 .collect();
-            let iqm = |v: &[f64]| single(v).map(|s| bootstrap.aggregates(&s, &[Aggregate::Iqm])[0]);
             CellSummary {
-                task: c.task.name().to_string(),
-                learner: c.learner,
-                config: c.config.display().to_string(),
-                runs: outcomes.len(),
-                solved: outcomes.iter().filter(|r| r.solved).count(),
+                task: r.task.name().to_string(),
+                learner: r.learner,
+                config: r.config,
+                runs: r.outcomes.len(),
+                solved: r.outcomes.iter().filter(|o| o.solved).count(),
                 score: Quartiles::of(&scores),
                 score_iqm: iqm(&scores),
                 normalised_iqm: iqm(&normalised),
                 env_steps: Quartiles::of(&steps),
                 env_steps_iqm: iqm(&steps),
-                outcomes,
+                outcomes: r.outcomes,
             }
         })
         .collect();
-    // Each learner's normalised scores as runs x tasks, run n being the n-th seed of every task.
-    let matrix = |learner: Learner| -> Option<Scores> {
+    let row = |learner: &str, task: &Task| {
+        summaries
+            .iter()
+            .find(|s| s.learner == learner && s.task == task.name())
+    };
+    // A learner's normalised scores as runs x tasks, run n being the n-th seed of every task.
+    let matrix = |learner: &str| -> Option<Scores> {
         let per_task: Vec<Vec<Option<f64>>> = tasks
             .iter()
             .map(|t| {
-                summaries
-                    .iter()
-                    .find(|s| s.learner == learner && s.task == t.name())
+                row(learner, t)
                     .map(|s| {
                         s.outcomes
                             .iter()
-                            .map(|r| r.score.map(|v| norm_of(t).apply(v)))
+                            .map(|o| o.score.map(|v| norm_of(t).apply(v)))
                             .collect()
                     })
                     .unwrap_or_default()
@@ -351,90 +505,74 @@ pub fn summarize(
         let mut values = Vec::new();
         let mut kept = 0;
         for n in 0..runs {
-            let row: Option<Vec<f64>> = per_task.iter().map(|t| t[n]).collect();
-            if let Some(row) = row {
-                values.extend(row);
+            let scores: Option<Vec<f64>> = per_task.iter().map(|t| t[n]).collect();
+            if let Some(scores) = scores {
+                values.extend(scores);
                 kept += 1;
             }
         }
         Scores::new(values, kept, tasks.len()).ok()
     };
-    let learners: Vec<(Learner, Scores)> = LEARNERS
+    let matrices: Vec<(String, Scores)> = learners
         .iter()
-        .filter_map(|&l| matrix(l).map(|m| (l, m)))
+        .filter_map(|l| matrix(l).map(|m| (l.clone(), m)))
         .collect();
     let all = Aggregate::all(1.0);
-    let aggregates = learners
+    let aggregates = matrices
         .iter()
         .map(|(l, m)| {
-            (
-                *l,
-                all.iter()
-                    .copied()
-                    .zip(bootstrap.aggregates(m, &all))
-                    .collect(),
-            )
+            let intervals = bootstrap.aggregates(m, &all);
+            (l.clone(), all.iter().copied().zip(intervals).collect())
         })
         .collect();
-    let of = |learner: Learner, task: &str| {
-        summaries
-            .iter()
-            .find(|s| s.learner == learner && s.task == task)
-            .map(|s| {
-                s.outcomes
-                    .iter()
-                    .filter_map(|r| r.score)
-                    .collect::<Vec<f64>>()
-            })
+    let scores_of = |learner: &str, task: &Task| -> Vec<f64> {
+        row(learner, task)
+            .map(|s| s.outcomes.iter().filter_map(|o| o.score).collect())
             .unwrap_or_default()
     };
-    let dqn_beats_q_learning = tasks
+    let dqn = learner_label(Learner::Dqn);
+    let improvements = learners
         .iter()
-        .filter_map(|t| {
-            let (x, y) = (
-                single(&of(Learner::Dqn, t.name()))?,
-                single(&of(Learner::QLearning, t.name()))?,
-            );
-            Some((t.name().to_string(), bootstrap.improvement(&x, &y)))
+        .filter(|l| l.as_str() != dqn)
+        .map(|other| Improvement {
+            x: dqn.to_string(),
+            y: other.clone(),
+            per_task: tasks
+                .iter()
+                .filter_map(|t| {
+                    let x = single(&scores_of(dqn, t))?;
+                    let y = single(&scores_of(other, t))?;
+                    Some((t.name().to_string(), bootstrap.improvement(&x, &y)))
+                })
+                .collect(),
+            overall: {
+                let find = |l: &str| matrices.iter().find(|(m, _)| m == l).map(|(_, s)| s);
+                match (find(dqn), find(other)) {
+                    (Some(x), Some(y)) => Some(bootstrap.improvement(x, y)),
+                    _ => None,
+                }
+            },
         })
         .collect();
-    let find = |l: Learner| learners.iter().find(|(m, _)| *m == l).map(|(_, s)| s);
-    let dqn_beats_q_learning_overall = match (find(Learner::Dqn), find(Learner::QLearning)) {
-        (Some(x), Some(y)) => Some(bootstrap.improvement(x, y)),
-        _ => None,
-    };
-    let bands = Bootstrap {
-        reps: 2_000,
-        ..bootstrap
-    };
-    let (lo, hi) = learners
+    let (lo, hi) = matrices
         .iter()
         .flat_map(|(_, m)| m.values().iter().copied())
         .fold((0.0f64, 1.0f64), |(a, b), v| (a.min(v), b.max(v)));
     let thresholds: Vec<f64> = (0..=40)
         .map(|k| lo + (hi - lo) * f64::from(k) / 40.0)
         .collect();
-    let profiles = learners
+    let profiles = matrices
         .iter()
-        .map(|(l, m)| (*l, bands.profile(m, &thresholds)))
-        .collect();
-    let curves = cells
-        .iter()
-        .zip(&summaries)
-        .filter(|(c, _)| c.learner == Learner::Dqn)
-        .filter_map(|(c, s)| curve(c, &s.outcomes, norm_of(&c.task), &bands))
+        .map(|(l, m)| (l.clone(), bands.profile(m, &thresholds)))
         .collect();
     BenchmarkReport {
-        seeds: cells
-            .first()
-            .map_or(SeedRange { start: 0, end: 0 }, |c| c.sweep.seeds),
+        seeds,
         threads,
         wall_seconds,
         normalisation,
         cells: summaries,
         aggregates,
-        dqn_beats_q_learning,
-        dqn_beats_q_learning_overall,
+        improvements,
         thresholds,
         profiles,
         curves,
@@ -444,72 +582,56 @@ pub fn summarize(
 impl BenchmarkReport {
     /// The aggregates and performance profiles in the form `compare --intervals` draws them.
     pub fn views(&self) -> AggregateViews {
-        let named = |l: &Learner| learner_label(*l).to_string();
         AggregateViews {
             gamma: Some(1.0),
-            aggregates: self
-                .aggregates
-                .iter()
-                .map(|(l, a)| (named(l), a.clone()))
-                .collect(),
+            aggregates: self.aggregates.clone(),
             score: "normalised score of a run on a task".to_string(),
             thresholds: self.thresholds.clone(),
-            profiles: self
-                .profiles
-                .iter()
-                .map(|(l, p)| (named(l), p.clone()))
-                .collect(),
+            profiles: self.profiles.clone(),
         }
     }
 }
 
-/// The sample-efficiency curve of a DQN cell's runs, at every multiple of its evaluation
-/// interval at which every run has been evaluated, up to the last evaluation of any.
-fn curve(
-    cell: &Cell,
-    outcomes: &[RunOutcome],
-    norm: &Normalisation,
-    bands: &Bootstrap,
-) -> Option<Curve> {
-    let VariantConfig::Dqn(config) = &cell.sweep.variants[0].config else {
-        return None;
-    };
-    let interval = config.eval_interval.max(1);
-    let runs: Vec<&RunOutcome> = outcomes
+/// The sample-efficiency curve of a row's runs, at every step where one of them was evaluated
+/// and every run has been, up to the last evaluation of any; `None` for runs without
+/// evaluations (tabular ones).
+fn curve(row: &Row, norm: &Normalisation, bands: &Bootstrap) -> Option<Curve> {
+    let runs: Vec<&RunOutcome> = row
+        .outcomes
         .iter()
         .filter(|r| !r.evaluations.is_empty())
         .collect();
     if runs.is_empty() {
         return None;
     }
-    // Up to the last evaluation of the run that trained longest: past it every run has
-    // stopped.
-    let last = runs
+    let mut at: Vec<u64> = runs
         .iter()
-        .filter_map(|r| r.evaluations.last().map(|e| e.0))
-        .max()
-        .unwrap_or(0);
+        .flat_map(|r| r.evaluations.iter().map(|e| e.0))
+        .collect();
+    at.sort_unstable();
+    at.dedup();
     let mut steps = Vec::new();
     let mut iqm = Vec::new();
-    for at in (interval..=last.min(config.total_timesteps)).step_by(interval as usize) {
-        // Each run's last evaluation at or before `at`.
+    for step in at {
+        // Each run's last evaluation at or before `step`.
         let values: Option<Vec<f64>> = runs
             .iter()
             .map(|r| {
                 r.evaluations
                     .iter()
-                    .take_while(|e| e.0 <= at)
+                    .take_while(|e| e.0 <= step)
                     .last()
                     .map(|e| norm.apply(e.1))
             })
             .collect();
         let Some(values) = values else { continue };
         let scores = Scores::single_task(&values).ok()?;
-        steps.push(at);
+        steps.push(step);
         iqm.push(bands.aggregates(&scores, &[Aggregate::Iqm])[0]);
     }
     Some(Curve {
-        task: cell.task.name().to_string(),
+        task: row.task.name().to_string(),
+        learner: row.learner.clone(),
         steps,
         iqm,
     })

@@ -484,46 +484,61 @@ pub fn robustness_curves(path: &Path, report: &robustness::Report) -> Result<(),
     })
 }
 
-/// rliable's sample-efficiency curves, one panel per task: the IQM of the DQN runs' normalised
-/// evaluation return against environment steps, with its 95% band.
+/// rliable's sample-efficiency curves, one panel per task: the IQM of each learner's runs'
+/// normalised evaluation return against environment steps, with its 95% band.
 pub fn sample_efficiency(path: &Path, curves: &[Curve], title: &str) -> Result<(), PlotError> {
     let curves: Vec<&Curve> = curves.iter().filter(|c| !c.steps.is_empty()).collect();
     if curves.is_empty() {
         return Err(PlotError::Empty {
             path: path.to_path_buf(),
-            reason: "no DQN run was evaluated".into(),
+            reason: "no run was evaluated during training".into(),
         });
     }
-    let panels: Vec<(Panel, f64)> = curves
+    let mut tasks: Vec<&str> = Vec::new();
+    let mut learners: Vec<&str> = Vec::new();
+    for c in &curves {
+        if !tasks.contains(&c.task.as_str()) {
+            tasks.push(&c.task);
+        }
+        if !learners.contains(&c.learner.as_str()) {
+            learners.push(&c.learner);
+        }
+    }
+    let panels: Vec<(Panel, f64)> = tasks
         .iter()
-        .map(|c| {
-            let color = PALETTE[0];
-            let x = |i: usize| c.steps[i] as f64;
+        .map(|&task| {
+            let mut series = Vec::new();
+            let mut x_max = 1.0f64;
+            for c in curves.iter().filter(|c| c.task == task) {
+                let k = learners.iter().position(|l| *l == c.learner).unwrap_or(0);
+                let color = PALETTE[(k + 1) % PALETTE.len()];
+                let x = |i: usize| c.steps[i] as f64;
+                x_max = x_max.max(x(c.steps.len() - 1));
+                series.push(Series::Band {
+                    label: format!("{}: 95% interval", c.learner),
+                    color,
+                    points: (0..c.steps.len())
+                        .map(|i| (x(i), c.iqm[i].low, c.iqm[i].high))
+                        .collect(),
+                });
+                series.push(Series::Line {
+                    label: format!("{}: IQM across runs", c.learner),
+                    color,
+                    width: 2,
+                    points: (0..c.steps.len())
+                        .map(|i| (x(i), c.iqm[i].estimate))
+                        .collect(),
+                });
+            }
             let panel = Panel {
-                caption: c.task.clone(),
+                caption: task.to_string(),
                 x_desc: "environment steps".into(),
                 y_desc: "normalised evaluation return, IQM".into(),
-                series: vec![
-                    Series::Band {
-                        label: "95% interval".into(),
-                        color,
-                        points: (0..c.steps.len())
-                            .map(|i| (x(i), c.iqm[i].low, c.iqm[i].high))
-                            .collect(),
-                    },
-                    Series::Line {
-                        label: "IQM across runs".into(),
-                        color,
-                        width: 2,
-                        points: (0..c.steps.len())
-                            .map(|i| (x(i), c.iqm[i].estimate))
-                            .collect(),
-                    },
-                ],
+                series,
                 log_y: false,
                 legend: SeriesLabelPosition::LowerRight,
             };
-            (panel, x(c.steps.len() - 1))
+            (panel, x_max)
         })
         .collect();
     let columns = panels.len().min(2);

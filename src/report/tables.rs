@@ -2,7 +2,7 @@
 //! return; the command line prints them.
 
 use crate::eval::disturb::{Disturbance, PhysicsChange};
-use crate::experiments::benchmark::{BenchmarkReport, learner_label};
+use crate::experiments::benchmark::BenchmarkReport;
 use crate::experiments::compare::{CompareReport, LearnerSummary};
 use crate::experiments::robustness::Report;
 use crate::experiments::sweep::SweepReport;
@@ -297,7 +297,7 @@ pub fn benchmark(r: &BenchmarkReport) -> String {
         out.push_str(&format!(
             "| {} | {} | {} | {}/{} | {} | {} | {} | {} | {} |\n",
             c.task,
-            learner_label(c.learner),
+            c.learner,
             c.config,
             c.solved,
             c.runs,
@@ -315,29 +315,34 @@ pub fn benchmark(r: &BenchmarkReport) -> String {
         }
         out.push_str(&format!("\n|---|{}\n", "---:|".repeat(first.len())));
         for (learner, row) in &r.aggregates {
-            out.push_str(&format!("| {} |", learner_label(*learner)));
+            out.push_str(&format!("| {learner} |"));
             for (_, i) in row {
                 out.push_str(&format!(" {} |", Interval::show(Some(*i), 2)));
             }
             out.push('\n');
         }
     }
-    let per_task: Vec<String> = r
-        .dqn_beats_q_learning
-        .iter()
-        .map(|(t, i)| format!("{t} {}", Interval::show(Some(*i), 2)))
-        .collect();
-    out.push_str(&format!(
-        "\nprobability that a DQN run's score beats a Q-learning run's [95% CI]: {}; over all tasks {}\n",
-        per_task.join(", "),
-        Interval::show(r.dqn_beats_q_learning_overall, 2)
-    ));
+    out.push('\n');
+    for i in &r.improvements {
+        let per_task: Vec<String> = i
+            .per_task
+            .iter()
+            .map(|(t, p)| format!("{t} {}", Interval::show(Some(*p), 2)))
+            .collect();
+        out.push_str(&format!(
+            "probability that a {} run's score beats a {} run's [95% CI]: {}; over all tasks {}\n",
+            i.x,
+            i.y,
+            per_task.join(", "),
+            Interval::show(i.overall, 2)
+        ));
+    }
     for c in &r.cells {
         for o in c.outcomes.iter().filter(|o| o.error.is_some()) {
             out.push_str(&format!(
                 "\n{} {} seed {}: {}",
                 c.task,
-                learner_label(c.learner),
+                c.learner,
                 o.seed,
                 o.error.as_deref().unwrap_or_default()
             ));
