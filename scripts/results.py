@@ -198,10 +198,11 @@ def learners(tmp: Path) -> list[str]:
 def benchmark(tmp: Path) -> list[str]:
     """`cartpole benchmark`: both learners, every task, its default seeds; its plots."""
     (tmp / "benchmark-figures").mkdir()
-    cmd = [str(CARTPOLE), "benchmark", "--plots", "benchmark-figures"]
+    cmd = [str(CARTPOLE), "benchmark", "--results", "benchmark", "--plots", "benchmark-figures"]
     if QUICK:
         cmd += ["--tasks", "cartpole,acrobot", "--seeds", "20000..20003"]
     out, wall = run(cmd, tmp)
+    # Every run is recorded in the results folder now, so this reports without training.
     json_out, _ = run(cmd + ["--json", "--overwrite"], tmp)
     r = json.loads(json_out)
     for f in (tmp / "benchmark-figures").iterdir():
@@ -219,8 +220,7 @@ def benchmark(tmp: Path) -> list[str]:
     return [
         "## The benchmark",
         "",
-        f"{shown(cmd)} ({wall:.0f} s, then once more with `--json` for the figures above; "
-        "[what it measures](experiments.md#benchmark-both-learners-over-the-task-family)):",
+        f"{shown(cmd)} ({wall:.0f} s; [what it measures](experiments.md#benchmark-both-learners-over-the-task-family)):",
         "",
         body.rstrip("\n"),
         "",

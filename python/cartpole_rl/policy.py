@@ -27,7 +27,7 @@ class Policy:
         self.path = path
         #: The task's ``--env`` name (``cartpole``, ``acrobot``, ...).
         self.task: str = core.task
-        #: ``"Q-table"`` or ``"DQN"``.
+        #: ``"Q-table"``, ``"DQN"`` or ``"controller"``.
         self.kind: str = core.kind
         self.obs_dim: int = core.obs_dim
         self.actions: int = core.actions
@@ -49,7 +49,8 @@ class Policy:
 
 
 def load_policy(path: str | os.PathLike) -> Policy:
-    """Loads a Q-table file or a DQN checkpoint (its folder or metadata file) as a policy; a
+    """Loads a Q-table file, a DQN checkpoint (its folder or metadata file) or a controller file
+    (LQR, the energy-based swing-up) as a policy; a
     shipped model's name (`models()`, or ``models/NAME``) loads the copy built into the package.
 
     Raises ``FileNotFoundError`` if nothing is at ``path`` and ``ValueError`` with the reason if

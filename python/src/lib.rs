@@ -782,7 +782,7 @@ impl Policy {
         task_json(&self.model.task)
     }
 
-    /// `"Q-table"` or `"DQN"`.
+    /// `"Q-table"`, `"DQN"` or `"controller"`.
     #[getter]
     fn kind(&self) -> &'static str {
         self.model.kind.name()
@@ -807,14 +807,15 @@ fn models() -> Vec<&'static str> {
     cartpole_rl::store::shipped::names()
 }
 
-/// Loads a Q-table file or a DQN checkpoint (its folder or metadata file); a shipped model's
+/// Loads a Q-table file, a DQN checkpoint (its folder or metadata file) or a controller file; a
+/// shipped model's
 /// name (or `models/NAME`) with nothing on disk there is the copy built into the package.
 #[pyfunction]
 fn load_policy(path: PathBuf) -> PyResult<Policy> {
     use cartpole_rl::store::shipped;
     if !(path.exists() || shipped::is_dir(&path) || shipped::is_file(&path)) {
         return Err(PyFileNotFoundError::new_err(format!(
-            "no model at {}: give a Q-table file or a DQN checkpoint folder",
+            "no model at {}: give a Q-table file, a DQN checkpoint folder or a controller file",
             path.display()
         )));
     }

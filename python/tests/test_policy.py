@@ -13,7 +13,8 @@ import pytest
 import cartpole_rl
 from conftest import REPO
 
-MODELS = ["q-table.json", "dqn-cartpole-v1", "dqn-acrobot-v1", "dqn-mountain-car-v0", "dqn-cartpole-swingup-v0"]
+MODELS = ["q-table.json", "dqn-cartpole-v1", "dqn-acrobot-v1", "dqn-mountain-car-v0", "dqn-cartpole-swingup-v0",
+          "lqr-cartpole.json", "energy-swingup.json"]
 
 
 def env_id_of(task: str) -> str:
