@@ -14,9 +14,10 @@ use crate::tasks::Task;
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Factor {
-    /// Push magnitude (N), at the base push probability (0.05 if none is given).
+    /// Push magnitude (in the task's unit), at the base push probability (0.05 if none is given).
     PushForce,
-    /// Push probability per step, at the base push force (10 N if none is given).
+    /// Push probability per step, at the base push force (if none is given, one action's worth:
+    /// half the task's typical push, 10 N on CartPole).
     PushProbability,
     /// Observation noise as a multiple of the task's reference scale.
     ObsNoiseScale,
@@ -70,7 +71,7 @@ impl Factor {
             Factor::PushProbability => {
                 s.disturbance.push_probability = level;
                 if s.disturbance.push_force == 0.0 {
-                    s.disturbance.push_force = DEFAULT_PUSH_FORCE;
+                    s.disturbance.push_force = s.task.push().typical / 2.0;
                 }
             }
             Factor::ObsNoiseScale => {
@@ -85,8 +86,6 @@ impl Factor {
 
 /// The push probability a push-force sweep uses when none is given.
 pub const DEFAULT_PUSH_PROBABILITY: f64 = 0.05;
-/// The push force a push-probability sweep uses when none is given.
-pub const DEFAULT_PUSH_FORCE: f64 = 10.0;
 
 /// An empty `--vary`.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -180,6 +180,8 @@ mod tests {
                 "dqn-cartpole-swingup-v0",
                 "dqn-cartpole-v1",
                 "dqn-mountain-car-v0",
+                "energy-swingup.json",
+                "lqr-cartpole.json",
                 "q-table.json"
             ]
         );

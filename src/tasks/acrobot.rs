@@ -205,11 +205,11 @@ impl Dynamics for Params {
     /// Half the range of each observed value: 1 for the cosines and sines, 4 pi and 9 pi rad/s
     /// for the velocities.
     const OBS_NOISE_REFERENCE: &'static [f64] = &[1.0, 1.0, 1.0, 1.0, 4.0 * PI, 9.0 * PI];
-    /// A torque on the actuated joint, added to the action's: one action's worth, up to five.
+    /// A torque on the actuated joint, added to the action's: two actions' worth, up to five.
     const PUSH: Push = Push {
         acts_on: "the joint between the links",
         unit: "N m",
-        typical: 1.0,
+        typical: 2.0,
         max: 5.0,
     };
     /// Not `link_length_2`, which Gymnasium's dynamics never read.

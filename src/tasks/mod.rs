@@ -55,7 +55,8 @@ pub struct Push {
     pub acts_on: &'static str,
     /// Its unit ("N").
     pub unit: &'static str,
-    /// A push that disturbs without overwhelming a good policy (the app's default).
+    /// A push that disturbs without overwhelming a good policy: two actions' worth (the app's
+    /// default; `robustness` pushes with half of it unless told).
     pub typical: f64,
     /// The largest push the app offers.
     pub max: f64,

@@ -90,11 +90,12 @@ impl Dynamics for Params {
     const REWARD_THRESHOLD: Option<f64> = Some(-110.0);
     /// Half the track (0.9) and the largest speed (0.07).
     const OBS_NOISE_REFERENCE: &'static [f64] = &[0.9, 0.07];
-    /// An acceleration of the car in units of the engine's (`force`), added to the action's.
+    /// An acceleration of the car in units of the engine's (`force`), added to the action's:
+    /// two actions' worth, up to five.
     const PUSH: Push = Push {
         acts_on: "the car",
         unit: "engine forces",
-        typical: 1.0,
+        typical: 2.0,
         max: 5.0,
     };
     const TUNABLE: &'static [&'static str] = &["force", "gravity"];
