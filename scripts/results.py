@@ -228,6 +228,9 @@ def benchmark(tmp: Path) -> list[str]:
         "",
         "![the DQN's sample-efficiency curves](figures/benchmark-sample-efficiency.svg)",
         "",
+        "The same plots as PNG: [aggregates](figures/benchmark-aggregates.png), "
+        "[sample efficiency](figures/benchmark-sample-efficiency.png).",
+        "",
     ]
 
 
