@@ -213,19 +213,15 @@ pub fn lqr_gain(a: &Mat, b: &[f64; 4], q: &[f64; 4], r: f64) -> Result<[f64; 4],
         let pc: Mat = std::array::from_fn(|i| {
             std::array::from_fn(|j| (0..4).map(|m| p[i][m] * closed[m][j]).sum())
         });
-        let mut next: Mat = std::array::from_fn(|i| {
+        let raw: Mat = std::array::from_fn(|i| {
             std::array::from_fn(|j| {
                 (0..4).map(|m| closed[m][i] * pc[m][j]).sum::<f64>() + r * k[i] * k[j]
             })
         });
-        for i in 0..4 {
-            next[i][i] += q[i];
-            for j in 0..i {
-                let mean = 0.5 * (next[i][j] + next[j][i]);
-                next[i][j] = mean;
-                next[j][i] = mean;
-            }
-        }
+        // Symmetric by construction, and kept so against rounding.
+        let next: Mat = std::array::from_fn(|i| {
+            std::array::from_fn(|j| 0.5 * (raw[i][j] + raw[j][i]) + if i == j { q[i] } else { 0.0 })
+        });
         let scale = next.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
         let moved = (0..16).fold(0.0f64, |m, n| {
             m.max((next[n / 4][n % 4] - p[n / 4][n % 4]).abs())
