@@ -102,8 +102,8 @@ pub(super) fn benchmark(args: BenchmarkArgs) -> Result<()> {
     );
     bar.finish_and_clear();
     let runs = match trained? {
-        Ok(runs) => runs,
-        Err((recorded, total)) => {
+        benchmark::Trained::All(runs) => runs,
+        benchmark::Trained::Partly { recorded, total } => {
             let dir = args
                 .results
                 .as_deref()

@@ -378,22 +378,30 @@ pub struct BenchmarkReport {
     pub curves: Vec<Curve>,
 }
 
+/// What [`train`] leaves.
+#[derive(Debug)]
+pub enum Trained {
+    /// Every cell's runs, in the order of the cells.
+    All(Vec<Vec<RunOutcome>>),
+    /// A results folder that still lacks runs of other shards: how many it records, of how many.
+    Partly { recorded: usize, total: usize },
+}
+
 /// Trains what the benchmark needs: every cell's runs, in memory, or with `results` the runs
-/// `shard` owns that the folder does not record yet. `on_run` sees each finished run. Returns
-/// every cell's runs, or `None` when a results folder still lacks runs of other shards (how many
-/// it records and of how many).
-#[allow(clippy::type_complexity)]
+/// `shard` owns that the folder does not record yet. `on_run` sees each finished run.
 pub fn train(
     cells: &[Cell],
     threads: usize,
     results: Option<(&Path, Shard)>,
     on_run: &(dyn Fn(&Cell, &RunOutcome) + Sync),
-) -> Result<Result<Vec<Vec<RunOutcome>>, (usize, usize)>, BenchmarkError> {
+) -> Result<Trained, BenchmarkError> {
     let Some((dir, shard)) = results else {
-        return Ok(Ok(cells
-            .iter()
-            .map(|c| sweep::run(&c.sweep, threads, |r| on_run(c, r)).runs)
-            .collect()));
+        return Ok(Trained::All(
+            cells
+                .iter()
+                .map(|c| sweep::run(&c.sweep, threads, |r| on_run(c, r)).runs)
+                .collect(),
+        ));
     };
     crate::store::create_dir_all(dir).map_err(ShardError::from)?;
     let (mut recorded, mut total) = (0, 0);
@@ -411,13 +419,13 @@ pub fn train(
         total += done.total;
     }
     if recorded < total {
-        return Ok(Err((recorded, total)));
+        return Ok(Trained::Partly { recorded, total });
     }
     let mut runs = Vec::new();
     for c in cells {
         runs.push(shard::report(&dir.join(c.folder()))?.runs);
     }
-    Ok(Ok(runs))
+    Ok(Trained::All(runs))
 }
 
 /// The report of every learner's runs on every task (each learner with a row per task).
