@@ -21,8 +21,12 @@ fn evaluate(model: &str, extra: &[&str]) -> serde_json::Value {
     json_of(&args)
 }
 
-fn controller_file(dir: &std::path::Path, name: &str, body: &str) -> String {
+/// A controller file in `dir`: `controller` designed for `env`.
+fn controller_file(dir: &std::path::Path, name: &str, controller: &str, env: &str) -> String {
     let path = dir.join(name);
+    let body = format!(
+        r#"{{"format": "cartpole-rl/controller", "format_version": 1, "controller": {controller}, "env": {env}}}"#
+    );
     std::fs::write(&path, body).unwrap();
     path.to_str().unwrap().to_string()
 }
@@ -35,8 +39,8 @@ fn lqr_balances_and_its_gains_follow_the_pole() {
     let long = controller_file(
         dir.path(),
         "lqr-long.json",
-        r#"{"format": "cartpole-rl/controller", "format_version": 1,
-            "controller": {"kind": "lqr"}, "env": {"task": "cartpole", "length": 2.0}}"#,
+        r#"{"kind": "lqr"}"#,
+        r#"{"task": "cartpole", "length": 2.0}"#,
     );
     // On a pole four times as long, the nominal gains lose it; gains designed for it hold it.
     let nominal_on_long = evaluate("models/lqr-cartpole.json", &["--length", "2"]);
@@ -62,25 +66,26 @@ fn a_controller_is_refused_where_it_cannot_work() {
     let acrobot = controller_file(
         dir.path(),
         "lqr-acrobot.json",
-        r#"{"format": "cartpole-rl/controller", "format_version": 1,
-            "controller": {"kind": "lqr"}, "env": {"task": "acrobot"}}"#,
+        r#"{"kind": "lqr"}"#,
+        r#"{"task": "acrobot"}"#,
     );
     refused(
         &["evaluate", "--model", &acrobot],
         "the lqr controller works on cartpole and cartpole-swingup, not acrobot",
     );
+    let cartpole = r#"{"task": "cartpole"}"#;
     let costs = controller_file(
         dir.path(),
         "lqr-bad.json",
-        r#"{"format": "cartpole-rl/controller", "format_version": 1,
-            "controller": {"kind": "lqr", "r": 0.0}, "env": {"task": "cartpole"}}"#,
+        r#"{"kind": "lqr", "r": 0.0}"#,
+        cartpole,
     );
     refused(&["evaluate", "--model", &costs], "r above 0");
     let typo = controller_file(
         dir.path(),
         "lqr-typo.json",
-        r#"{"format": "cartpole-rl/controller", "format_version": 1,
-            "controller": {"kind": "lqr", "rr": 1.0}, "env": {"task": "cartpole"}}"#,
+        r#"{"kind": "lqr", "rr": 1.0}"#,
+        cartpole,
     );
     refused(&["evaluate", "--model", &typo], "unknown field `rr`");
     // A controller on another task than it was designed for is refused as a model would be.

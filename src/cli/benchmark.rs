@@ -5,7 +5,7 @@ use clap::Args;
 
 use std::path::PathBuf;
 
-use cartpole_rl::experiments::benchmark::{self, DEFAULT_SEEDS, learner_label};
+use cartpole_rl::experiments::benchmark::{self, DEFAULT_SEEDS};
 use cartpole_rl::experiments::shard::Shard;
 use cartpole_rl::report::{plot, tables};
 use cartpole_rl::stats::SeedRange;
@@ -94,7 +94,7 @@ pub(super) fn benchmark(args: BenchmarkArgs) -> Result<()> {
             bar.inc(1);
             bar.set_message(format!(
                 "{} on {}, seed {}",
-                learner_label(cell.learner),
+                cell.learner.label(),
                 cell.task.name(),
                 run.seed
             ));

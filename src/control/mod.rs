@@ -159,34 +159,29 @@ pub enum ControlError {
 
 type Mat = [[f64; 4]; 4];
 
-/// The linearised step around the upright pole at rest: `A` and `B`.
+/// The linearised step around the upright pole at rest, `A` and `B`, of a cart-pole task
+/// (`None` for the others).
 pub fn linearise(task: &Task) -> Option<(Mat, [f64; 4])> {
-    // The step with a force of `f` N: the action and push that give it.
-    let step = |s: [f64; 4], f: f64| -> [f64; 4] {
-        let mut rng = crate::rng::seeded(0);
-        match task {
-            Task::CartPole(p) => p.step(&s, 0, p.force_mag + f, &mut rng),
-            Task::CartPoleSwingUp(p) => p.step(&s, 1, f, &mut rng),
-            _ => unreachable!("only cart-poles are linearised"),
+    // The step with a force of `f` N on the cart, from the action and push that give it.
+    let step: Box<dyn Fn([f64; 4], f64) -> [f64; 4]> = match task {
+        Task::CartPole(p) => {
+            Box::new(|s, f| p.step(&s, 0, p.force_mag + f, &mut crate::rng::seeded(0)))
         }
+        Task::CartPoleSwingUp(p) => Box::new(|s, f| p.step(&s, 1, f, &mut crate::rng::seeded(0))),
+        _ => return None,
     };
-    if !matches!(task, Task::CartPole(_) | Task::CartPoleSwingUp(_)) {
-        return None;
-    }
     let h = 1e-6;
-    let mut a = [[0.0; 4]; 4];
-    for j in 0..4 {
+    let central = |plus: ([f64; 4], f64), minus: ([f64; 4], f64)| -> [f64; 4] {
+        let (fp, fm) = (step(plus.0, plus.1), step(minus.0, minus.1));
+        std::array::from_fn(|i| (fp[i] - fm[i]) / (2.0 * h))
+    };
+    let columns: [[f64; 4]; 4] = std::array::from_fn(|j| {
         let mut plus = [0.0; 4];
-        let mut minus = [0.0; 4];
         plus[j] = h;
-        minus[j] = -h;
-        let (fp, fm) = (step(plus, 0.0), step(minus, 0.0));
-        for i in 0..4 {
-            a[i][j] = (fp[i] - fm[i]) / (2.0 * h);
-        }
-    }
-    let (fp, fm) = (step([0.0; 4], h), step([0.0; 4], -h));
-    let b = std::array::from_fn(|i| (fp[i] - fm[i]) / (2.0 * h));
+        central((plus, 0.0), (plus.map(|v| -v), 0.0))
+    });
+    let a = std::array::from_fn(|i| std::array::from_fn(|j| columns[j][i]));
+    let b = central(([0.0; 4], h), ([0.0; 4], -h));
     Some((a, b))
 }
 

@@ -60,22 +60,7 @@ pub struct Cell {
 impl Cell {
     /// Its results folder's name, `TASK-LEARNER`.
     pub fn folder(&self) -> String {
-        format!("{}-{}", self.task.name(), learner_name(self.learner))
-    }
-}
-
-fn learner_name(learner: Learner) -> &'static str {
-    match learner {
-        Learner::QLearning => "q-learning",
-        Learner::Dqn => "dqn",
-    }
-}
-
-/// The learner as tables and plots name it.
-pub fn learner_label(learner: Learner) -> &'static str {
-    match learner {
-        Learner::QLearning => "tabular Q-learning",
-        Learner::Dqn => "DQN",
+        format!("{}-{}", self.task.name(), self.learner.name())
     }
 }
 
@@ -99,7 +84,7 @@ pub fn cells(seeds: SeedRange, tasks: &[Task]) -> Result<Vec<Cell>, ConfigError>
                 learner,
                 config: source.path.clone(),
                 sweep: Sweep {
-                    title: format!("benchmark: {} on {}", learner_label(learner), task.name()),
+                    title: format!("benchmark: {} on {}", learner.label(), task.name()),
                     learner,
                     task: *task,
                     seeds,
@@ -295,7 +280,7 @@ impl Row {
     pub fn of(cell: &Cell, outcomes: Vec<RunOutcome>) -> Row {
         Row {
             task: cell.task,
-            learner: learner_label(cell.learner).to_string(),
+            learner: cell.learner.label().to_string(),
             config: cell.config.display().to_string(),
             outcomes,
         }
@@ -538,7 +523,7 @@ pub fn summarize(
             .map(|s| s.outcomes.iter().filter_map(|o| o.score).collect())
             .unwrap_or_default()
     };
-    let dqn = learner_label(Learner::Dqn);
+    let dqn = Learner::Dqn.label();
     let improvements = learners
         .iter()
         .filter(|l| l.as_str() != dqn)

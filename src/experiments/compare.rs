@@ -10,9 +10,9 @@ use crate::eval::{self, EvalSummary};
 use crate::learners::dqn::config::DqnConfig;
 use crate::learners::dqn::error::TrainError;
 use crate::learners::dqn::seeds::{SeedsOptions, train_seeds};
-use crate::learners::load_model;
 use crate::learners::logs::Logs;
 use crate::learners::tabular::{self, QConfig, QTableFile};
+use crate::learners::{Learner, load_model};
 use crate::stats::aggregate::{
     Aggregate, Bootstrap, Interval, Scores, improvement_interval, iqm_interval,
 };
@@ -158,12 +158,12 @@ pub fn run(
     let start = std::time::Instant::now();
     let (q_task, dqn_task) = spec.check()?;
     let seeds: Vec<u64> = spec.seeds.seeds().collect();
-    let q_dir = spec.out.join("q-learning");
+    let q_dir = spec.out.join(Learner::QLearning.name());
     crate::store::create_dir_all(&q_dir)?;
     let tabular_runs = parallel_map(&seeds, spec.threads, |&seed| {
         let path = q_dir.join(format!("seed-{seed}.json"));
         let outcome = tabular::train(&spec.q, seed, |_| {});
-        on_done("q-learning", seed);
+        on_done(Learner::QLearning.name(), seed);
         match outcome {
             Ok((mut table, result)) => {
                 let eval = eval::evaluate(
@@ -201,7 +201,7 @@ pub fn run(
             Err(e) => failed(seed, path, e.to_string()),
         }
     });
-    let dqn_dir = spec.out.join("dqn");
+    let dqn_dir = spec.out.join(Learner::Dqn.name());
     let options = SeedsOptions {
         threads: spec.threads,
         population: None,
@@ -210,7 +210,7 @@ pub fn run(
         stop: None,
     };
     let summary = train_seeds(&spec.dqn, spec.seeds, &options, &|_, _| {}, &|r| {
-        on_done("dqn", r.seed)
+        on_done(Learner::Dqn.name(), r.seed)
     })?;
     let dqn_runs: Vec<SeedResult> = summary
         .rows
@@ -260,8 +260,8 @@ pub fn run(
             &model_means(&tabular_runs),
         ),
         learners: vec![
-            summarise("tabular Q-learning", tabular_runs),
-            summarise("DQN", dqn_runs),
+            summarise(Learner::QLearning.label(), tabular_runs),
+            summarise(Learner::Dqn.label(), dqn_runs),
         ],
         wall_seconds: start.elapsed().as_secs_f64(),
     })

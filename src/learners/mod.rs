@@ -26,6 +26,22 @@ pub enum Learner {
 }
 
 impl Learner {
+    /// Its name in sweep files, run folders and JSON: `q-learning`, `dqn`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Learner::QLearning => "q-learning",
+            Learner::Dqn => "dqn",
+        }
+    }
+
+    /// Its name in tables and plots: `tabular Q-learning`, `DQN`.
+    pub fn label(self) -> &'static str {
+        match self {
+            Learner::QLearning => "tabular Q-learning",
+            Learner::Dqn => "DQN",
+        }
+    }
+
     /// The shipped config of this learner for `task`: `configs/qlearning.toml` and
     /// `configs/dqn.toml` for CartPole, `configs/{qlearning,dqn}-NAME.toml` for the others.
     pub fn default_config(self, task: Option<&Task>) -> PathBuf {

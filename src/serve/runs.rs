@@ -213,10 +213,7 @@ impl Runs {
     /// A new folder for a run of `task`: `TASK-LEARNER-N` with the first free N.
     fn claim(&self, task: &Task, learner: Learner) -> Result<(String, PathBuf), Refused> {
         crate::store::create_dir_all(&self.dir).map_err(|e| refused(500, e.to_string()))?;
-        let learner = match learner {
-            Learner::Dqn => "dqn",
-            Learner::QLearning => "q-learning",
-        };
+        let learner = learner.name();
         for n in 1.. {
             let id = format!("{}-{learner}-{n}", task.name());
             let dir = self.dir.join(&id);
