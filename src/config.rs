@@ -13,6 +13,9 @@ use serde::de::DeserializeOwned;
 /// The configs shipped under `configs/`, by name (the file stem), compiled into the binary; a
 /// test keeps them identical to the files.
 pub const BUILTIN: &[(&str, &str)] = &[
+    ("bc", include_str!("../configs/bc.toml")),
+    ("cmaes", include_str!("../configs/cmaes.toml")),
+    ("dagger", include_str!("../configs/dagger.toml")),
     ("dqn", include_str!("../configs/dqn.toml")),
     ("dqn-acrobot", include_str!("../configs/dqn-acrobot.toml")),
     (
@@ -24,6 +27,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
         include_str!("../configs/dqn-mountain-car.toml"),
     ),
     ("dqn-report", include_str!("../configs/dqn-report.toml")),
+    ("ga", include_str!("../configs/ga.toml")),
     ("qlearning", include_str!("../configs/qlearning.toml")),
     (
         "qlearning-acrobot",

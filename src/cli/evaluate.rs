@@ -288,7 +288,7 @@ pub(super) fn print_eval(
     d: &Disturbance,
     args: &EvaluateArgs,
 ) -> Result<()> {
-    let what = model.kind.name();
+    let what = model.label;
     if args.json {
         let mut out = serde_json::to_value(s).context("serialising results")?;
         out["model"] = args.model.display().to_string().into();

@@ -21,6 +21,8 @@ mod experiments;
 mod plots;
 mod serve;
 mod train;
+mod train_ga;
+mod train_imitation;
 
 use bench::BenchCommand;
 use benchmark::BenchmarkArgs;
@@ -30,6 +32,8 @@ use experiments::{CompareArgs, RobustnessArgs, SweepArgs, SweepReportArgs};
 use plots::{PlotPolicyArgs, PlotRunArgs};
 use serve::ServeArgs;
 use train::{TrainDqnArgs, TrainQArgs};
+use train_ga::TrainGaArgs;
+use train_imitation::TrainImitationArgs;
 
 /// Learns the classic-control tasks with tabular Q-learning and a Deep Q-Network on Burn,
 /// checkpoints what it learned, and evaluates saved models.
@@ -54,6 +58,12 @@ pub enum Command {
     TrainQ(TrainQArgs),
     /// Train a DQN on Burn, checkpointing best and last weights; --seeds trains many in parallel.
     TrainDqn(TrainDqnArgs),
+    /// Train a policy network by neuroevolution: a plain genetic algorithm or CMA-ES; its
+    /// checkpoints are DQN checkpoints, so every model command reads them.
+    TrainGa(TrainGaArgs),
+    /// Train a network to act as an expert does (any saved model or controller): behaviour
+    /// cloning or DAgger, counting the expert's labels.
+    TrainImitation(TrainImitationArgs),
     /// Run a saved model's greedy policy on its task and summarise the returns.
     Evaluate(EvaluateArgs),
     /// Run a grid of configurations over many seeds in parallel and print a markdown table.
@@ -98,6 +108,8 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::TrainQ(args) => train::train_q(args),
         Command::TrainDqn(args) => train::train_dqn(args),
+        Command::TrainGa(args) => train_ga::train_ga(args),
+        Command::TrainImitation(args) => train_imitation::train_imitation(args),
         Command::Evaluate(args) => evaluate::evaluate(args),
         Command::Sweep(args) => experiments::sweep(args),
         Command::SweepReport(args) => experiments::sweep_report(args),

@@ -63,7 +63,7 @@ pub(super) fn plot_policy(args: PlotPolicyArgs) -> Result<()> {
     let map = plot::PolicyMap::of(&task, x, y);
     let title = format!(
         "{} greedy policy on {}: {}",
-        model.kind.name(),
+        model.label,
         task.name(),
         model_label(&args.model)
     );

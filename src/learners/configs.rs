@@ -9,6 +9,8 @@ use serde::de::DeserializeOwned;
 
 use super::Learner;
 use super::dqn::config::DqnConfig;
+use super::evolution::EvolutionConfig;
+use super::imitation::ImitationConfig;
 use super::tabular::QConfig;
 use crate::config::{self, ConfigError};
 use crate::tasks::Task;
@@ -89,6 +91,36 @@ impl ConfigSource {
 
     /// Checks a DQN config read from this source, the error naming it.
     pub fn validate_dqn(&self, config: &DqnConfig) -> Result<(), ConfigError> {
+        config.validate().map_err(|e| self.invalid(e))
+    }
+
+    /// A neuroevolution config, of `task` when one is named (by `option`). Not yet validated:
+    /// callers override keys first, then call [`ConfigSource::validate_evolution`].
+    pub fn evolution(
+        &self,
+        task: Option<&Task>,
+        option: &str,
+    ) -> Result<EvolutionConfig, ConfigError> {
+        let config: EvolutionConfig = self.read()?;
+        match task {
+            Some(task) if task.name() != config.env.name() => Err(self.invalid(format_args!(
+                "it trains on {} but {option} says {}; drop {option}, or give a config whose [env] has task = \"{}\" (start one from `cartpole config show {}`)",
+                config.env.name(),
+                task.name(),
+                task.name(),
+                self.path.display()
+            ))),
+            _ => Ok(config),
+        }
+    }
+
+    /// Checks a neuroevolution config read from this source, the error naming it.
+    pub fn validate_evolution(&self, config: &EvolutionConfig) -> Result<(), ConfigError> {
+        config.validate().map_err(|e| self.invalid(e))
+    }
+
+    /// Checks an imitation config read from this source, the error naming it.
+    pub fn validate_imitation(&self, config: &ImitationConfig) -> Result<(), ConfigError> {
         config.validate().map_err(|e| self.invalid(e))
     }
 

@@ -3,6 +3,8 @@
 
 pub mod configs;
 pub mod dqn;
+pub mod evolution;
+pub mod imitation;
 pub mod logs;
 pub mod schedule;
 pub mod tabular;
@@ -95,6 +97,9 @@ pub struct LoadedModel {
     pub task: Task,
     /// Its greedy policy.
     pub policy: Box<dyn Policy>,
+    /// What made it, as output names it: `Q-table`, `controller`, or for a network checkpoint
+    /// its learner (`DQN`, `CMA-ES`, `GA`, `BC`, `DAgger`).
+    pub label: &'static str,
 }
 
 impl ModelKind {
@@ -120,6 +125,7 @@ pub fn load_model(path: &Path) -> Result<LoadedModel, CheckpointError> {
                 kind: ModelKind::QTable,
                 task: file.config.env,
                 policy: Box::new(file.table),
+                label: ModelKind::QTable.name(),
             }
         }
         ModelKind::Dqn => {
@@ -127,7 +133,8 @@ pub fn load_model(path: &Path) -> Result<LoadedModel, CheckpointError> {
             let loaded = dqn::checkpoint::load(path, &device)?;
             LoadedModel {
                 kind: ModelKind::Dqn,
-                task: loaded.metadata.config.env,
+                task: *loaded.metadata.config.task(),
+                label: loaded.metadata.config.label(),
                 policy: Box::new(dqn::GreedyPolicy {
                     network: loaded.network,
                     device,
@@ -139,6 +146,7 @@ pub fn load_model(path: &Path) -> Result<LoadedModel, CheckpointError> {
             LoadedModel {
                 kind: ModelKind::Controller,
                 task: controller.task,
+                label: ModelKind::Controller.name(),
                 policy: Box::new(controller),
             }
         }

@@ -8,6 +8,8 @@ use crate::experiments::robustness::Report;
 use crate::experiments::sweep::SweepReport;
 use crate::learners::Learner;
 use crate::learners::dqn::seeds::SeedsSummary;
+use crate::learners::evolution::train::EvolutionSeeds;
+use crate::learners::imitation::ImitationSeeds;
 use crate::stats::Quartiles;
 use crate::stats::aggregate::Interval;
 use crate::tasks::Task;
@@ -63,6 +65,106 @@ pub fn seeds(s: &SeedsSummary) -> String {
                 "{:.1} MB",
                 b as f64 / 1e6
             ))
+    ));
+    for r in s.rows.iter().filter(|r| r.error.is_some()) {
+        out.push_str(&format!(
+            "seed {}: {}\n",
+            r.seed,
+            r.error.as_deref().unwrap_or_default()
+        ));
+    }
+    out
+}
+
+/// `train-ga --seeds`: per-seed rows, then the share solved with medians, IQRs and IQMs.
+pub fn evolution_seeds(s: &EvolutionSeeds) -> String {
+    let mut out = String::from(
+        "| seed | solved | env steps | generations | wall s | best eval mean |\n|---:|---|---:|---:|---:|---:|\n",
+    );
+    let opt = |v: Option<String>| v.unwrap_or_else(|| "-".into());
+    for r in &s.rows {
+        out.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            r.seed,
+            if r.solved {
+                "yes"
+            } else if r.error.is_some() {
+                "error"
+            } else {
+                "no"
+            },
+            opt(r.env_steps.map(|v| v.to_string())),
+            opt(r.generations.map(|v| v.to_string())),
+            opt(r.wall_seconds.map(|v| format!("{v:.2}"))),
+            opt(r.best_mean.map(|v| format!("{v:.1}"))),
+        ));
+    }
+    let iqr = Quartiles::iqr;
+    out.push_str(&format!(
+        "\n{}: solved {}/{} seeds; median [IQR] over solved seeds: env steps {}, wall s {}; {} threads, {:.1} s in all\n",
+        s.method,
+        s.solved,
+        s.rows.len(),
+        iqr(s.env_steps, 0),
+        iqr(s.wall_seconds, 2),
+        s.threads,
+        s.total_wall_seconds
+    ));
+    out.push_str(&format!(
+        "over every seed, median [IQR] and IQM [95% CI] (unsolved seeds counted at the budget, {} steps): env steps to solve {}, IQM {}; best evaluation mean {}, IQM {}\n",
+        s.budget,
+        iqr(s.env_steps_all, 0),
+        Interval::show(s.env_steps_iqm, 0),
+        iqr(s.best_eval, 1),
+        Interval::show(s.best_eval_iqm, 1),
+    ));
+    for r in s.rows.iter().filter(|r| r.error.is_some()) {
+        out.push_str(&format!(
+            "seed {}: {}\n",
+            r.seed,
+            r.error.as_deref().unwrap_or_default()
+        ));
+    }
+    out
+}
+
+/// `train-imitation --seeds`: per-seed rows, then the share solved and the expert labels it took.
+pub fn imitation_seeds(s: &ImitationSeeds) -> String {
+    let mut out = String::from(
+        "| seed | solved | labels | wall s | best eval mean |\n|---:|---|---:|---:|---:|\n",
+    );
+    let opt = |v: Option<String>| v.unwrap_or_else(|| "-".into());
+    for r in &s.rows {
+        out.push_str(&format!(
+            "| {} | {} | {} | {} | {} |\n",
+            r.seed,
+            if r.solved {
+                "yes"
+            } else if r.error.is_some() {
+                "error"
+            } else {
+                "no"
+            },
+            opt(r.labels_to_solve.map(|v| v.to_string())),
+            opt(r.wall_seconds.map(|v| format!("{v:.2}"))),
+            opt(r.best_mean.map(|v| format!("{v:.1}"))),
+        ));
+    }
+    let iqr = Quartiles::iqr;
+    out.push_str(&format!(
+        "\n{} from '{}' (its own evaluation mean {}): solved {}/{} seeds; expert labels to solve, median [IQR] over solved seeds {}; over every seed (unsolved at the budget, {} labels) {}, IQM {}; {} threads, {:.1} s in all\n",
+        s.method,
+        s.expert.display(),
+        s.expert_eval_mean
+            .map_or("-".to_string(), |m| format!("{m:.1}")),
+        s.solved,
+        s.rows.len(),
+        iqr(s.labels, 0),
+        s.budget,
+        iqr(s.labels_all, 0),
+        Interval::show(s.labels_iqm, 0),
+        s.threads,
+        s.total_wall_seconds
     ));
     for r in s.rows.iter().filter(|r| r.error.is_some()) {
         out.push_str(&format!(

@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use super::runs::Runs;
 use crate::eval::Policy;
-use crate::learners::{self, Learner, ModelKind};
+use crate::learners::{self, Learner};
 use crate::tasks::Task;
 
 /// One model a page can play.
@@ -45,11 +45,7 @@ fn entry(id: String, source: &'static str, path: &Path) -> Result<ModelEntry, St
         id,
         source,
         task: model.task.name().into(),
-        kind: match model.kind {
-            ModelKind::Dqn => "DQN",
-            ModelKind::QTable => "Q-table",
-            ModelKind::Controller => "controller",
-        },
+        kind: model.label,
         path: path.to_path_buf(),
     })
 }

@@ -1,5 +1,7 @@
-//! DQN checkpoints: the weights as safetensors plus a JSON file with everything needed to use
-//! and trust them.
+//! Network checkpoints: the weights as safetensors plus a JSON file with everything needed to
+//! use and trust them. The DQN writes them, and so does neuroevolution
+//! ([`crate::learners::evolution`]), whose networks are of the same kind; `config` tells which
+//! trained the network.
 //!
 //! A checkpoint folder holds `checkpoint.json` and the weights file it names
 //! (`weights-<step>.safetensors`); a resumable one also names a `state-<step>/` folder with the
@@ -22,6 +24,8 @@ use serde::{Deserialize, Serialize};
 use super::config::DqnConfig;
 use super::model::{QNetwork, QNetworkConfig};
 use crate::eval::EvalSummary;
+use crate::learners::evolution::EvolutionConfig;
+use crate::learners::imitation::ImitationConfig;
 use crate::rng;
 use crate::store::{
     CheckpointError, DQN_FORMAT, check_format, fnv1a64, parse_model_json, shipped, write_atomic,
@@ -159,7 +163,7 @@ pub struct DqnMetadata {
     /// The network's shape (also inside `config`; repeated here for readers of the weights).
     pub network: QNetworkConfig,
     /// The full training configuration.
-    pub config: DqnConfig,
+    pub config: TrainingConfig,
     pub seed: u64,
     pub counters: Counters,
     /// The evaluation of these weights, where one was made.
@@ -168,6 +172,88 @@ pub struct DqnMetadata {
     pub tensors: Vec<TensorInfo>,
     /// The folder with what resuming needs, for `last` checkpoints.
     pub train_state: Option<String>,
+}
+
+/// The configuration a checkpoint's network was trained with: a DQN's, a neuroevolution run's
+/// or an imitation run's, told apart by their keys (only imitation has an `expert`; of the
+/// others, only neuroevolution has a `method`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum TrainingConfig {
+    Dqn(DqnConfig),
+    Evolution(EvolutionConfig),
+    Imitation(ImitationConfig),
+}
+
+impl<'de> Deserialize<'de> for TrainingConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error as _;
+        let value = serde_json::Value::deserialize(d)?;
+        if value.get("expert").is_some() {
+            ImitationConfig::deserialize(value).map(TrainingConfig::Imitation)
+        } else if value.get("method").is_some() {
+            EvolutionConfig::deserialize(value).map(TrainingConfig::Evolution)
+        } else {
+            DqnConfig::deserialize(value).map(TrainingConfig::Dqn)
+        }
+        .map_err(D::Error::custom)
+    }
+}
+
+impl TrainingConfig {
+    /// The network's shape.
+    pub fn network(&self) -> &QNetworkConfig {
+        match self {
+            TrainingConfig::Dqn(c) => &c.network,
+            TrainingConfig::Evolution(c) => &c.network,
+            TrainingConfig::Imitation(c) => &c.network,
+        }
+    }
+
+    /// The task trained on.
+    pub fn task(&self) -> &Task {
+        match self {
+            TrainingConfig::Dqn(c) => &c.env,
+            TrainingConfig::Evolution(c) => &c.env,
+            TrainingConfig::Imitation(c) => &c.env,
+        }
+    }
+
+    /// What trained the network: `dqn`, `cma-es`, `ga`, `bc` or `dagger`.
+    pub fn learner(&self) -> &'static str {
+        match self {
+            TrainingConfig::Dqn(_) => "dqn",
+            TrainingConfig::Evolution(c) => c.method.name(),
+            TrainingConfig::Imitation(c) => c.method.name(),
+        }
+    }
+
+    /// What trained the network, as output names it: `DQN`, `CMA-ES`, `GA`, `BC` or `DAgger`.
+    pub fn label(&self) -> &'static str {
+        match self.learner() {
+            "dqn" => "DQN",
+            "cma-es" => "CMA-ES",
+            "ga" => "GA",
+            "bc" => "BC",
+            _ => "DAgger",
+        }
+    }
+
+    /// A network of the config's shape, weights drawn from `rng`, with the config's
+    /// observation scaling.
+    pub fn init_network(&self, rng: &mut rng::Rng, device: &Device) -> QNetwork {
+        match self {
+            TrainingConfig::Dqn(c) => c.init_network(rng, device),
+            TrainingConfig::Evolution(c) => {
+                c.network
+                    .init_for(&c.env, c.normalize_observations, rng, device)
+            }
+            TrainingConfig::Imitation(c) => {
+                c.network
+                    .init_for(&c.env, c.normalize_observations, rng, device)
+            }
+        }
+    }
 }
 
 /// The safetensors bytes of a network.
@@ -290,7 +376,7 @@ pub fn metadata_from_slice(bytes: &[u8], path: &Path) -> Result<DqnMetadata, Che
             path: path.to_path_buf(),
             reason: e.to_string(),
         })?;
-    if meta.network != meta.config.network {
+    if &meta.network != meta.config.network() {
         return Err(CheckpointError::Corrupt {
             path: path.to_path_buf(),
             reason: "its \"network\" differs from \"config.network\"".into(),
@@ -298,7 +384,10 @@ pub fn metadata_from_slice(bytes: &[u8], path: &Path) -> Result<DqnMetadata, Che
     }
     // The network and the task must be sound to make a network for them; the training
     // settings are checked only when a run trains (so models trained under older rules load).
-    let unsound = match (meta.config.network.validate(), meta.config.env.validate()) {
+    let unsound = match (
+        meta.config.network().validate(),
+        meta.config.task().validate(),
+    ) {
         (Err(e), _) => Some(e.to_string()),
         (_, Err(e)) => Some(e.to_string()),
         _ => None,
@@ -309,13 +398,13 @@ pub fn metadata_from_slice(bytes: &[u8], path: &Path) -> Result<DqnMetadata, Che
             reason: format!("its config is not valid: {e}"),
         });
     }
-    if meta.tensors != tensor_infos(&meta.network, &meta.config.env) {
+    if meta.tensors != tensor_infos(&meta.network, meta.config.task()) {
         return Err(CheckpointError::Corrupt {
             path: path.to_path_buf(),
             reason: format!(
                 "its tensor list does not match a network with hidden layers {:?} for task {}",
                 meta.network.hidden,
-                meta.config.env.name()
+                meta.config.task().name()
             ),
         });
     }

@@ -367,13 +367,8 @@ impl DqnConfig {
         rng: &mut crate::rng::Rng,
         device: &burn::tensor::Device,
     ) -> super::model::QNetwork {
-        let mut net = self
-            .network
-            .init(self.env.obs_dim(), self.env.actions(), rng, device);
-        if self.normalize_observations {
-            net.input = Some(super::model::InputScale::onto_unit(self.env.obs_ranges()));
-        }
-        net
+        self.network
+            .init_for(&self.env, self.normalize_observations, rng, device)
     }
 
     /// The mean evaluation return that counts as solved, if there is one.

@@ -54,6 +54,8 @@ pub enum ResumeError {
     },
     #[error("this checkpoint holds no training state")]
     NoTrainState,
+    #[error("its network was trained by {0}, not by a DQN; train-dqn resumes only its own runs")]
+    NotDqn(&'static str),
     #[error(
         "--total-timesteps {budget} is not more than the {done} environment steps done already; give a larger budget"
     )]

@@ -62,7 +62,7 @@ pub fn read(dir: &Path) -> Result<History, HistoryError> {
     };
     let task = checkpoint::read_metadata(&checkpoint::metadata_path(dir))
         .ok()
-        .map(|m| m.config.env.name().to_string());
+        .map(|m| m.config.task().name().to_string());
     let label = dir.file_name().map_or_else(
         || dir.display().to_string(),
         |n| n.to_string_lossy().into_owned(),

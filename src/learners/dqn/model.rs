@@ -121,6 +121,25 @@ impl QNetworkConfig {
     }
 }
 
+impl QNetworkConfig {
+    /// A network for `task` ([`QNetworkConfig::init`] from its observations to its actions),
+    /// its observations first mapped from their plausible ranges onto [-1, 1] when `normalize`
+    /// is set: what every learner's config starts from.
+    pub fn init_for(
+        &self,
+        task: &crate::tasks::Task,
+        normalize: bool,
+        rng: &mut Rng,
+        device: &Device,
+    ) -> QNetwork {
+        let mut net = self.init(task.obs_dim(), task.actions(), rng, device);
+        if normalize {
+            net.input = Some(InputScale::onto_unit(task.obs_ranges()));
+        }
+        net
+    }
+}
+
 /// A fixed affine map of the observation before the first layer: `(x - offset) * scale`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct InputScale {

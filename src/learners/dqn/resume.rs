@@ -8,7 +8,7 @@ use burn::module::Module;
 use burn::store::ModuleRecord;
 use burn::tensor::Bytes;
 
-use super::checkpoint::{self, DqnMetadata, EvalRecord, Role};
+use super::checkpoint::{self, DqnMetadata, EvalRecord, Role, TrainingConfig};
 use super::config::DqnConfig;
 use super::error::{ResumeError, TrainError};
 use super::population::{Population, stack_optimizer};
@@ -58,7 +58,10 @@ fn saved_run(dir: &Path, total_timesteps: Option<u64>) -> Result<(DqnConfig, See
         path: last.clone(),
         reason,
     };
-    let mut config = meta.config.clone();
+    let mut config = match &meta.config {
+        TrainingConfig::Dqn(c) => c.clone(),
+        other => return Err(refuse(ResumeError::NotDqn(other.learner()))),
+    };
     if let Some(budget) = total_timesteps {
         let done = meta.counters.env_steps;
         if budget <= done {
@@ -176,7 +179,10 @@ fn last_checkpoint(dir: &Path) -> Result<PathBuf, TrainError> {
         // The best checkpoint, if any, knows the run's config and so its checkpoint interval.
         let interval = checkpoint::read_metadata(&best.join(checkpoint::METADATA_FILE))
             .ok()
-            .map(|m| m.config.checkpoint_interval);
+            .and_then(|m| match m.config {
+                TrainingConfig::Dqn(c) => Some(c.checkpoint_interval),
+                _ => None,
+            });
         ResumeError::NotYetResumable {
             interval,
             dir: dir.to_path_buf(),

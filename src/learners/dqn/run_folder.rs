@@ -286,7 +286,7 @@ pub(super) fn save_checkpoint(
         crate_version: env!("CARGO_PKG_VERSION").into(),
         burn_version: checkpoint::BURN_VERSION.into(),
         network: config.network.clone(),
-        config: config.clone(),
+        config: checkpoint::TrainingConfig::Dqn(config.clone()),
         seed: state.seed,
         counters: state.counters,
         evaluation,
