@@ -23,7 +23,19 @@ def env_id_of(task: str) -> str:
 
 @pytest.mark.parametrize("model", MODELS)
 def test_a_loaded_policy_plays_the_episodes_cartpole_evaluate_plays(model, cartpole_bin):
-    path = REPO / "models" / model
+    plays_as_evaluate_plays(REPO / "models" / model, cartpole_bin)
+
+
+@pytest.mark.parametrize("command", [["train-ga", "--method", "cma-es"], ["train-ga", "--method", "ga"],
+                                     ["train-imitation", "--method", "dagger"], ["train-imitation", "--method", "bc"]])
+def test_evolved_and_imitating_networks_load_as_the_dqns_do(command, tmp_path, cartpole_bin):
+    out = tmp_path / "run"
+    subprocess.run([cartpole_bin, *command, "--seed", "1", "--out", out], check=True, capture_output=True, cwd=REPO)
+    plays_as_evaluate_plays(out, cartpole_bin)
+
+
+def plays_as_evaluate_plays(path, cartpole_bin):
+    """The policy `load_policy` makes of `path` plays 12 episodes as `cartpole evaluate` does."""
     policy = cartpole_rl.load_policy(path)
     episodes, seed = 12, 1000
     out = subprocess.run(

@@ -21,6 +21,13 @@ pub enum HistoryError {
         "'{path}' holds no training run: no metrics.jsonl, and no seed-N/ folders with one; give the --out folder of train-dqn"
     )]
     NoRun { path: PathBuf },
+    #[error(
+        "'{path}' holds a {learner} run, which has no training episodes to draw; plot-run draws train-dqn runs (its metrics.jsonl has one line per generation or iteration)"
+    )]
+    NotDqn {
+        path: PathBuf,
+        learner: &'static str,
+    },
     #[error(transparent)]
     Train(#[from] TrainError),
 }
@@ -51,6 +58,15 @@ impl History {
 /// Reads one run folder. Evaluations come from the `last` checkpoint; a run stopped before its
 /// first has its episodes only.
 pub fn read(dir: &Path) -> Result<History, HistoryError> {
+    let meta = checkpoint::read_metadata(&checkpoint::metadata_path(dir)).ok();
+    if let Some(m) = &meta
+        && !matches!(m.config, checkpoint::TrainingConfig::Dqn(_))
+    {
+        return Err(HistoryError::NotDqn {
+            path: dir.to_path_buf(),
+            learner: m.config.learner(),
+        });
+    }
     let episodes = run_folder::read_metrics(dir)?;
     let evaluations = if dir.join("last").is_dir() {
         resume::evaluations_of(dir)?
@@ -60,9 +76,7 @@ pub fn read(dir: &Path) -> Result<History, HistoryError> {
     } else {
         Vec::new()
     };
-    let task = checkpoint::read_metadata(&checkpoint::metadata_path(dir))
-        .ok()
-        .map(|m| m.config.task().name().to_string());
+    let task = meta.map(|m| m.config.task().name().to_string());
     let label = dir.file_name().map_or_else(
         || dir.display().to_string(),
         |n| n.to_string_lossy().into_owned(),

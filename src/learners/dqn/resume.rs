@@ -58,9 +58,8 @@ fn saved_run(dir: &Path, total_timesteps: Option<u64>) -> Result<(DqnConfig, See
         path: last.clone(),
         reason,
     };
-    let mut config = match &meta.config {
-        TrainingConfig::Dqn(c) => c.clone(),
-        other => return Err(refuse(ResumeError::NotDqn(other.learner()))),
+    let TrainingConfig::Dqn(mut config) = meta.config.clone() else {
+        return Err(refuse(ResumeError::NotDqn(meta.config.learner())));
     };
     if let Some(budget) = total_timesteps {
         let done = meta.counters.env_steps;
@@ -201,6 +200,12 @@ fn last_checkpoint(dir: &Path) -> Result<PathBuf, TrainError> {
 fn last_state(dir: &Path) -> Result<(PathBuf, DqnMetadata, PathBuf), TrainError> {
     let last = last_checkpoint(dir)?;
     let meta = checkpoint::read_metadata(&last.join(checkpoint::METADATA_FILE))?;
+    if !matches!(meta.config, TrainingConfig::Dqn(_)) {
+        return Err(TrainError::Resume {
+            path: last,
+            reason: ResumeError::NotDqn(meta.config.learner()),
+        });
+    }
     let state = meta.train_state.clone().ok_or_else(|| TrainError::Resume {
         path: last.clone(),
         reason: ResumeError::NoTrainState,
