@@ -67,6 +67,59 @@ pub struct CompareArgs {
     /// (as train-dqn --log), in dqn/seed-N/ and q-learning/seed-N/.
     #[arg(long, value_name = "FORMATS", default_value = "jsonl")]
     pub log: learners::logs::Logs,
+    /// Others beside the two, comma-separated, each with its shipped file, in OUT/NAME/: ga
+    /// (configs/ga.toml), cma-es (configs/cmaes.toml), bc (configs/bc.toml), dagger
+    /// (configs/dagger.toml), lqr (models/lqr-cartpole.json), energy-swingup
+    /// (models/energy-swingup.json).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub with: Vec<OtherName>,
+}
+
+/// A learner or controller `compare --with` adds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum OtherName {
+    Ga,
+    CmaEs,
+    Bc,
+    Dagger,
+    Lqr,
+    EnergySwingup,
+}
+
+impl OtherName {
+    fn load(self) -> Result<comparison::Other> {
+        let source = |path: &str| ConfigSource {
+            path: PathBuf::from(path),
+            table: None,
+            overrides: None,
+        };
+        let evolution = |path: &str| -> Result<comparison::Other> {
+            let source = source(path);
+            let config = source.evolution(None, "--with")?;
+            source.validate_evolution(&config)?;
+            Ok(comparison::Other::Evolution(config))
+        };
+        let imitation = |path: &str| -> Result<comparison::Other> {
+            let source = source(path);
+            let config = source.read()?;
+            source.validate_imitation(&config)?;
+            Ok(comparison::Other::Imitation(config))
+        };
+        match self {
+            OtherName::Ga => evolution("configs/ga.toml"),
+            OtherName::CmaEs => evolution("configs/cmaes.toml"),
+            OtherName::Bc => imitation("configs/bc.toml"),
+            OtherName::Dagger => imitation("configs/dagger.toml"),
+            OtherName::Lqr => Ok(comparison::Other::Controller {
+                path: "models/lqr-cartpole.json".into(),
+                label: "LQR".into(),
+            }),
+            OtherName::EnergySwingup => Ok(comparison::Other::Controller {
+                path: "models/energy-swingup.json".into(),
+                label: "energy swing-up".into(),
+            }),
+        }
+    }
 }
 
 pub(super) fn compare(args: CompareArgs) -> Result<()> {
@@ -97,22 +150,35 @@ pub(super) fn compare(args: CompareArgs) -> Result<()> {
         disturbance,
         out: args.out.clone(),
         logs: args.log,
+        others: args
+            .with
+            .iter()
+            .map(|o| o.load())
+            .collect::<Result<Vec<_>>>()?,
     };
     spec.check()?;
     let _lock = claim_run_folder(&args.out, args.overwrite)?;
-    let bar = progress_bar(
-        2 * args.seeds.len() as u64,
-        "{bar:30} run {pos}/{len} {msg}",
-    );
+    let runs: usize = spec
+        .others
+        .iter()
+        .map(|o| match o {
+            comparison::Other::Controller { .. } => 1,
+            _ => args.seeds.len(),
+        })
+        .sum::<usize>()
+        + 2 * args.seeds.len();
+    let bar = progress_bar(runs as u64, "{bar:30} run {pos}/{len} {msg}");
     let report = comparison::run(&spec, &|learner, seed| {
         bar.inc(1);
         bar.set_message(format!("{learner} seed {seed}"));
     })?;
     bar.finish_and_clear();
     if let Some(path) = &args.plot {
+        // The learners with training episodes to draw (neuroevolution and imitation have none).
         let panels: Vec<plot::LearningPanel> = report
             .learners
             .iter()
+            .filter(|l| l.seeds.iter().any(|r| !r.episode_returns.is_empty()))
             .map(|l| plot::LearningPanel {
                 title: l.learner.clone(),
                 runs: l.seeds.iter().map(|r| r.episode_returns.clone()).collect(),

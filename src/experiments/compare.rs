@@ -1,5 +1,6 @@
 //! The report's comparison, measured: tabular Q-learning and the DQN trained over the same seeds,
-//! then every trained model evaluated greedily (optionally under a disturbance).
+//! optionally beside the other learners (neuroevolution, imitation) and a classical controller,
+//! then every model evaluated greedily on the same episodes (optionally under a disturbance).
 
 use std::path::PathBuf;
 
@@ -10,6 +11,9 @@ use crate::eval::{self, EvalSummary};
 use crate::learners::dqn::config::DqnConfig;
 use crate::learners::dqn::error::TrainError;
 use crate::learners::dqn::seeds::{SeedsOptions, train_seeds};
+use crate::learners::evolution::EvolutionConfig;
+use crate::learners::evolution::train as evolution;
+use crate::learners::imitation::{self, ImitationConfig};
 use crate::learners::logs::Logs;
 use crate::learners::tabular::{self, QConfig, QTableFile};
 use crate::learners::{Learner, load_model};
@@ -35,6 +39,58 @@ pub enum CompareError {
         "the tabular config trains on {q} but the DQN config on {dqn}; compare the learners on one task"
     )]
     Tasks { q: &'static str, dqn: &'static str },
+    #[error(
+        "{learner} acts in {found} but the comparison is on {task}; compare the learners on one task"
+    )]
+    OtherTask {
+        learner: String,
+        found: &'static str,
+        task: &'static str,
+    },
+    #[error(transparent)]
+    Evolution(#[from] crate::learners::evolution::train::EvolutionError),
+    #[error(transparent)]
+    Imitation(#[from] crate::learners::imitation::ImitationError),
+}
+
+/// A learner or controller compared beside the two learners of the report.
+#[derive(Debug, Clone)]
+pub enum Other {
+    /// Neuroevolution (CMA-ES or the GA), trained at every seed.
+    Evolution(EvolutionConfig),
+    /// Imitation (BC or DAgger), trained at every seed.
+    Imitation(ImitationConfig),
+    /// A classical controller's file and its name: designed, not trained, so one model for
+    /// every seed.
+    Controller { path: PathBuf, label: String },
+}
+
+impl Other {
+    /// Its column in the table and its folder under the comparison's `out`.
+    pub fn name(&self) -> String {
+        match self {
+            Other::Evolution(c) => c.method.name().to_string(),
+            Other::Imitation(c) => c.method.name().to_string(),
+            Other::Controller { path, .. } => path
+                .file_stem()
+                .map_or("controller".into(), |s| s.to_string_lossy().into_owned()),
+        }
+    }
+
+    /// Its name in the table's header.
+    pub fn label(&self) -> String {
+        match self {
+            Other::Evolution(c) => match c.method.name() {
+                "ga" => "GA".into(),
+                _ => "CMA-ES".into(),
+            },
+            Other::Imitation(c) => match c.method {
+                imitation::ImitationMethod::Bc => "BC".into(),
+                imitation::ImitationMethod::Dagger => "DAgger".into(),
+            },
+            Other::Controller { label, .. } => format!("{label} (controller)"),
+        }
+    }
 }
 
 /// What to compare and how to evaluate.
@@ -56,6 +112,8 @@ pub struct CompareSpec {
     /// The logs every run writes besides the DQN's `metrics.jsonl` (the tabular ones in
     /// `q-learning/seed-N/`).
     pub logs: Logs,
+    /// Learners and controllers compared beside the two, each in `out/NAME/`.
+    pub others: Vec<Other>,
 }
 
 /// One trained model, evaluated.
@@ -128,6 +186,8 @@ pub struct CompareReport {
     /// The probability that the DQN's model beats Q-learning's on mean evaluation return (one
     /// seed's against another's), with its 95% interval.
     pub dqn_beats_q_learning: Option<Interval>,
+    /// The same for each other learner or controller compared, by its label.
+    pub dqn_beats_others: Vec<(String, Option<Interval>)>,
     pub wall_seconds: f64,
 }
 
@@ -145,6 +205,28 @@ impl CompareSpec {
         let q_task = self.physics.apply(&self.q.env)?;
         let dqn_task = self.physics.apply(&self.dqn.env)?;
         self.disturbance.validate(&q_task)?;
+        for other in &self.others {
+            let found = match other {
+                Other::Evolution(c) => {
+                    c.validate()
+                        .map_err(crate::learners::evolution::train::EvolutionError::from)?;
+                    c.env.name()
+                }
+                Other::Imitation(c) => {
+                    c.validate().map_err(imitation::ImitationError::from)?;
+                    imitation::load_expert(c)?;
+                    c.env.name()
+                }
+                Other::Controller { path, .. } => load_model(path)?.task.name(),
+            };
+            if found != q_task.name() {
+                return Err(CompareError::OtherTask {
+                    learner: other.label(),
+                    found,
+                    task: q_task.name(),
+                });
+            }
+        }
         Ok((q_task, dqn_task))
     }
 }
@@ -247,7 +329,33 @@ pub fn run(
             }
         })
         .collect();
+    let dqn_means = model_means(&dqn_runs);
+    let dqn_beats_q_learning = improvement_interval(&dqn_means, &model_means(&tabular_runs));
+    let mut others = Vec::new();
+    for other in &spec.others {
+        let runs = train_other(spec, other, &dqn_task, &seeds, on_done)?;
+        others.push((other.label(), runs));
+    }
+    let dqn_beats_others = others
+        .iter()
+        .map(|(label, runs)| {
+            (
+                label.clone(),
+                improvement_interval(&dqn_means, &model_means(runs)),
+            )
+        })
+        .collect();
+    let mut learners = vec![
+        summarise(Learner::QLearning.label(), tabular_runs),
+        summarise(Learner::Dqn.label(), dqn_runs),
+    ];
+    learners.extend(
+        others
+            .into_iter()
+            .map(|(label, runs)| summarise(&label, runs)),
+    );
     Ok(CompareReport {
+        dqn_beats_others,
         env: q_task.name().to_string(),
         seeds: spec.seeds,
         threads: spec.threads,
@@ -255,16 +363,112 @@ pub fn run(
         eval_seed: spec.eval_seed,
         disturbance: spec.disturbance.clone(),
         physics: spec.physics.clone(),
-        dqn_beats_q_learning: improvement_interval(
-            &model_means(&dqn_runs),
-            &model_means(&tabular_runs),
-        ),
-        learners: vec![
-            summarise(Learner::QLearning.label(), tabular_runs),
-            summarise(Learner::Dqn.label(), dqn_runs),
-        ],
+        dqn_beats_q_learning,
+        learners,
         wall_seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+/// Trains (or for a controller, loads) another learner at every seed and evaluates its models
+/// on the comparison's episodes in `task`.
+fn train_other(
+    spec: &CompareSpec,
+    other: &Other,
+    task: &Task,
+    seeds: &[u64],
+    on_done: &(dyn Fn(&str, u64) + Sync),
+) -> Result<Vec<SeedResult>, CompareError> {
+    let name = other.name();
+    let dir = spec.out.join(&name);
+    crate::store::create_dir_all(&dir)?;
+    let evaluate = |model: &std::path::Path| -> Result<EvalSummary, String> {
+        let mut m = load_model(model).map_err(|e| e.to_string())?;
+        Ok(eval::evaluate(
+            m.policy.as_mut(),
+            task,
+            &spec.disturbance,
+            spec.episodes,
+            spec.eval_seed,
+        ))
+    };
+    let result = |seed: u64,
+                  model: PathBuf,
+                  solved_at: Option<&crate::learners::dqn::checkpoint::EvalRecord>,
+                  budget: u64,
+                  wall: f64| {
+        let (eval, error) = match evaluate(&model) {
+            Ok(e) => (Some(e), None),
+            Err(e) => (None, Some(e)),
+        };
+        SeedResult {
+            seed,
+            solved: solved_at.is_some(),
+            episodes_to_solve: solved_at.map(|e| e.episodes),
+            env_steps_to_solve: solved_at.map(|e| e.env_steps),
+            env_steps: Some(solved_at.map_or(budget, |e| e.env_steps)),
+            train_seconds: solved_at.map_or(wall, |e| e.wall_seconds),
+            eval,
+            model,
+            error,
+            episode_returns: Vec::new(),
+        }
+    };
+    let runs = match other {
+        Other::Evolution(config) => parallel_map(seeds, spec.threads, |&seed| {
+            let run = dir.join(format!("seed-{seed}"));
+            let trained = crate::store::create_dir_all(&run)
+                .map_err(|e| e.to_string())
+                .and_then(|()| {
+                    evolution::train(config, seed, Some(&run), None, &mut |_| {})
+                        .map_err(|e| e.to_string())
+                });
+            on_done(&name, seed);
+            match trained {
+                Ok(r) => result(
+                    seed,
+                    run.join("best"),
+                    r.solved_at.as_ref(),
+                    config.total_timesteps,
+                    r.wall_seconds,
+                ),
+                Err(e) => failed(seed, run, e),
+            }
+        }),
+        Other::Imitation(config) => parallel_map(seeds, spec.threads, |&seed| {
+            let run = dir.join(format!("seed-{seed}"));
+            let trained = crate::store::create_dir_all(&run)
+                .map_err(|e| e.to_string())
+                .and_then(|()| {
+                    imitation::train(config, seed, Some(&run), &mut |_| {})
+                        .map_err(|e| e.to_string())
+                });
+            on_done(&name, seed);
+            match trained {
+                Ok(r) => result(
+                    seed,
+                    run.join("best"),
+                    r.solved_at.as_ref(),
+                    (config.labels_per_iteration * config.iterations) as u64,
+                    r.wall_seconds,
+                ),
+                Err(e) => failed(seed, run, e),
+            }
+        }),
+        Other::Controller { path, .. } => {
+            let mut r = result(seeds[0], path.clone(), None, 0, 0.0);
+            // Designed, not trained: it needs no environment steps, and it "solves" the task
+            // where its own evaluation reaches the threshold.
+            r.solved = r
+                .eval
+                .as_ref()
+                .zip(task.reward_threshold())
+                .is_some_and(|(e, t)| e.mean >= t);
+            r.env_steps_to_solve = r.solved.then_some(0);
+            on_done(&name, seeds[0]);
+            vec![r]
+        }
+    };
+    Ok(runs)
 }
 
 fn failed(seed: u64, model: PathBuf, error: String) -> SeedResult {

@@ -206,7 +206,12 @@ pub fn compare(r: &CompareReport) -> String {
         r.threads,
         r.wall_seconds
     );
-    out.push_str("| | tabular Q-learning | DQN |\n|---|---:|---:|\n");
+    let names: Vec<&str> = r.learners.iter().map(|l| l.learner.as_str()).collect();
+    out.push_str(&format!(
+        "| | {} |\n|---|{}\n",
+        names.join(" | "),
+        "---:|".repeat(names.len())
+    ));
     let row = |name: &str, f: &dyn Fn(&LearnerSummary) -> String| {
         let cells: Vec<String> = r.learners.iter().map(f).collect();
         format!("| {name} | {} |\n", cells.join(" | "))
@@ -251,6 +256,12 @@ pub fn compare(r: &CompareReport) -> String {
         "\nprobability that a DQN model's mean return beats a Q-learning model's, [95% CI]: {}\n",
         Interval::show(r.dqn_beats_q_learning, 3)
     ));
+    for (label, p) in &r.dqn_beats_others {
+        out.push_str(&format!(
+            "probability that a DQN model's mean return beats a {label} model's, [95% CI]: {}\n",
+            Interval::show(*p, 3)
+        ));
+    }
     for l in &r.learners {
         for r in l.seeds.iter().filter(|r| r.error.is_some()) {
             out.push_str(&format!(
