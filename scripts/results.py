@@ -40,6 +40,9 @@ CARTPOLE_SEEDS = "1000..1100"
 POPULATION_SEEDS = "1000..1100"
 # `cartpole benchmark`'s default seeds.
 BENCHMARK_SEEDS = "20000..20020"
+# Seeds no learner's config was chosen on (the neuroevolution and imitation configs were set by
+# hand looking at seeds 0..10 and 1000..1010): every learner and LQR side by side.
+OTHERS_SEEDS = "3000..3100"
 
 
 def run(cmd: list[str], cwd: Path, timeout: float = 7200) -> tuple[str, float]:
@@ -192,7 +195,47 @@ def learners(tmp: Path) -> list[str]:
         f"interval (the same command): {interval(r['dqn_beats_q_learning'], 2)}.",
         "",
     ]
-    return lines + benchmark(tmp)
+    return lines + other_learners(tmp) + benchmark(tmp)
+
+
+def other_learners(tmp: Path) -> list[str]:
+    """Every learner and the LQR controller on CartPole, on seeds none of their configs saw."""
+    task, seeds = "cartpole", OTHERS_SEEDS
+    cmd = [str(CARTPOLE), "compare", "--env", task, "--seeds", seeds, "--with", "cma-es,ga,bc,dagger,lqr",
+           "--out", "compare-all", "--json"]
+    out, wall = run(cmd, tmp)
+    r = json.loads(out)
+    lines = [
+        "## Every learner and the LQR controller on CartPole",
+        "",
+        "The report's future work: a genetic algorithm (`configs/ga.toml`), CMA-ES "
+        "(`configs/cmaes.toml`), behaviour cloning and DAgger from the shipped LQR controller "
+        "(`configs/bc.toml`, `configs/dagger.toml`), beside both learners and the controller, "
+        f"on seeds {seeds}, which none of their configs was chosen on. For BC and DAgger the "
+        "environment steps are the expert's labels. A model's return is its mean over 100 greedy "
+        "episodes from seed 1,000,000.",
+        "",
+        "| learner | solved | env steps (labels) to solve | env steps, IQM | model return | model return, IQM | train wall s | command |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for l in r["learners"]:
+        lines.append(
+            f"| {l['learner']} | {l['solved']}/{l['runs']} | {iqr(l['env_steps_to_solve'])} | "
+            f"{interval(l['env_steps_iqm'])} | {iqr(l['model_means'], 1)} | "
+            f"{interval(l['model_means_iqm'], 1)} | {iqr(l['train_seconds'], 2)} | "
+            f"{shown(cmd)} ({wall:.0f} s) |"
+        )
+    lines += ["", "The probability that a DQN model's return beats each other's, with its 95% interval "
+              "(the same command): "
+              + "; ".join(f"{label} {interval(p, 2)}" for label, p in r["dqn_beats_others"]) + ".", ""]
+    by = {l["learner"]: l for l in r["learners"]}
+    HEADLINE.append([
+        f"{task}, seeds {seeds}: CMA-ES / GA / DAgger (labels) / LQR",
+        " / ".join(f"{by[k]['solved']}/{by[k]['runs']} solved, return IQM {interval(by[k]['model_means_iqm'], 1)}"
+                   for k in ["CMA-ES", "GA", "DAgger", "LQR (controller)"]),
+        shown(cmd),
+    ])
+    return lines
 
 
 def benchmark(tmp: Path) -> list[str]:
@@ -469,7 +512,7 @@ def sb3(tmp: Path) -> list[str]:
 
 
 def main() -> None:
-    global CARTPOLE, PYTHON, QUICK, CARTPOLE_SEEDS, POPULATION_SEEDS
+    global CARTPOLE, PYTHON, QUICK, CARTPOLE_SEEDS, POPULATION_SEEDS, OTHERS_SEEDS
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--python", help="an interpreter with gymnasium (and cartpole_rl, stable-baselines3)")
     p.add_argument("--sb3", action="store_true", help="also train Stable-Baselines3's DQN (hours)")
@@ -481,6 +524,7 @@ def main() -> None:
     if QUICK:
         CARTPOLE_SEEDS = "1000..1003"
         POPULATION_SEEDS = "1000..1004"
+        OTHERS_SEEDS = "3000..3003"
     CARTPOLE = Path(os.environ.get("CARTPOLE", ROOT / "target/release/cartpole")).resolve()
     if not CARTPOLE.is_file():
         sys.exit(f"no binary at {CARTPOLE}: run `cargo build --release` or set CARTPOLE")

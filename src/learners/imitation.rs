@@ -537,3 +537,28 @@ pub fn train_seeds(
         rows,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped(name: &str) -> ImitationConfig {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("configs")
+            .join(name);
+        crate::config::load_toml(&path).unwrap()
+    }
+
+    #[test]
+    fn the_shipped_configs_load_and_dagger_toml_is_the_built_in_default() {
+        assert_eq!(shipped("dagger.toml"), ImitationConfig::default());
+        let bc = shipped("bc.toml");
+        assert_eq!(
+            bc,
+            ImitationConfig {
+                method: ImitationMethod::Bc,
+                ..ImitationConfig::default()
+            }
+        );
+    }
+}

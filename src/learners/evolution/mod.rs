@@ -245,3 +245,38 @@ impl EvolutionConfig {
         toml::to_string(self)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped(name: &str) -> EvolutionConfig {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("configs")
+            .join(name);
+        crate::config::load_toml(&path).unwrap()
+    }
+
+    #[test]
+    fn the_shipped_configs_load_and_cmaes_toml_is_the_built_in_default() {
+        assert_eq!(shipped("cmaes.toml"), EvolutionConfig::default());
+        let ga = shipped("ga.toml");
+        ga.validate().unwrap();
+        assert_eq!(ga.method.name(), "ga");
+    }
+
+    #[test]
+    fn bad_settings_are_named() {
+        let mut c = EvolutionConfig {
+            population: 1,
+            ..EvolutionConfig::default()
+        };
+        assert_eq!(c.validate(), Err(EvolutionConfigError::Population(1)));
+        c.population = 16;
+        c.network.hidden = vec![64, 64];
+        assert!(matches!(
+            c.validate(),
+            Err(EvolutionConfigError::TooManyGenes(4610))
+        ));
+    }
+}
