@@ -21,7 +21,8 @@ pub struct EvaluateArgs {
     /// was trained on.
     #[arg(long)]
     pub model: PathBuf,
-    /// The task to evaluate on; it must be the model's own (default: the model's).
+    /// The task to evaluate on: the model's own (the default), or one of the same observations
+    /// and actions (cartpole-physical for a CartPole model).
     #[arg(long)]
     pub env: Option<Task>,
     /// Greedy episodes to run.
@@ -155,18 +156,22 @@ impl DisturbanceArgs {
     }
 }
 
-/// A model and the task it is evaluated on: its own (which `env`, if given, must name), with the
-/// physics changes made.
+/// A model and the task it is evaluated on: its own, or `env` where that acts as the model's own
+/// (a CartPole model on the physical cart-pole), with the physics changes made.
 pub(super) fn model_and_task(
     path: &Path,
     env: Option<&Task>,
     d: &DisturbanceArgs,
 ) -> Result<(LoadedModel, Task)> {
     let model = learners::load_model(path)?;
-    if let Some(env) = env {
-        model.check_task(env, path)?;
-    }
-    let task = d.physics().apply(&model.task)?;
+    let base = match env {
+        Some(env) => {
+            model.check_task(env, path)?;
+            *env
+        }
+        None => model.task,
+    };
+    let task = d.physics().apply(&base)?;
     Ok((model, task))
 }
 

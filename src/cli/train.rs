@@ -229,6 +229,7 @@ pub(super) fn load_dqn_config(args: &TrainDqnArgs) -> Result<DqnConfig> {
         config.total_timesteps = t;
     }
     source.validate_dqn(&config)?;
+    dqn_train::check_init_weights(&config)?;
     Ok(config)
 }
 

@@ -155,9 +155,10 @@ pub fn load_model(path: &Path) -> Result<LoadedModel, CheckpointError> {
 
 impl LoadedModel {
     /// Checks that the model can act in `task`: the same task (its parameters may differ, as
-    /// disturbances change them).
+    /// disturbances change them), or one of the same observations and actions (a CartPole model
+    /// on the physical cart-pole).
     pub fn check_task(&self, task: &Task, path: &Path) -> Result<(), CheckpointError> {
-        if task.name() != self.task.name() {
+        if task.family() != self.task.family() {
             return Err(CheckpointError::Foreign {
                 path: path.to_path_buf(),
                 reason: format!(

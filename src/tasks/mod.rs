@@ -6,6 +6,7 @@
 //! | `acrobot` | Gymnasium 1.4.0 `Acrobot-v1` | 6 | torque -1 / 0 / +1 | -1 per step, 0 on reaching the goal | tip above the bar; 500 steps |
 //! | `mountain-car` | Gymnasium 1.4.0 `MountainCar-v0` | 2 | push left / none / right | -1 per step | car at the flag; 200 steps |
 //! | `cartpole-swingup` | `gymnasium-cartpole-swingup` 0.1.8 `CartPoleSwingUp-v0` | 4 | force -1 / 0 / +1 x force_mag | cos(theta) cos(x) | cart off the track; 1000 steps |
+//! | `cartpole-physical` | none: CartPole's task on a laboratory rig's physics ([`physical`]) | 4 | motor voltage -/+ | +1 per step | as CartPole |
 //!
 //! Every task has the same parts, the [`Dynamics`] trait: parameters with the reference's
 //! defaults and names, a seeded start state, a pure step function, termination, reward and
@@ -22,6 +23,7 @@ pub mod cartpole;
 mod codegen;
 mod episode;
 pub mod mountain_car;
+pub mod physical;
 pub mod pymath;
 pub mod sincos;
 pub mod swingup;
@@ -349,6 +351,9 @@ pub enum Task {
     MountainCar(mountain_car::Params),
     #[serde(rename = "cartpole-swingup")]
     CartPoleSwingUp(swingup::Params),
+    /// Not a reference's task: CartPole's task on a laboratory rig's physics.
+    #[serde(rename = "cartpole-physical")]
+    CartPolePhysical(physical::Params),
 }
 
 /// Runs `$body` with `$p` bound to the task's concrete parameters; `$D` names their type.
@@ -376,6 +381,11 @@ macro_rules! with_task {
                 type $D = $crate::tasks::swingup::Params;
                 $body
             }
+            $crate::tasks::Task::CartPolePhysical($p) => {
+                #[allow(dead_code)]
+                type $D = $crate::tasks::physical::Params;
+                $body
+            }
         }
     };
 }
@@ -383,7 +393,7 @@ pub use with_task;
 
 /// A task name that is not one of ours.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("unknown task '{0}'; the tasks are: {names}", names = Task::all_defaults().map(|t| t.name()).join(", "))]
+#[error("unknown task '{0}'; the tasks are: {names}", names = Task::all().map(|t| t.name()).join(", "))]
 pub struct UnknownTask(pub String);
 
 /// A change of a task's parameters that cannot be made.
@@ -417,7 +427,8 @@ impl Default for Task {
 }
 
 impl Task {
-    /// Every task with its reference parameters.
+    /// Every task a reference defines, with its reference parameters (the task family the
+    /// learners are benchmarked on).
     pub fn all_defaults() -> [Task; 4] {
         [
             Task::CartPole(Default::default()),
@@ -427,9 +438,16 @@ impl Task {
         ]
     }
 
+    /// The four reference tasks and the physical cart-pole ([`physical`]), which is CartPole's
+    /// task on other physics rather than a reference's.
+    pub fn all() -> [Task; 5] {
+        let [a, b, c, d] = Task::all_defaults();
+        [a, b, c, d, Task::CartPolePhysical(Default::default())]
+    }
+
     /// The task named `name` with its reference parameters.
     pub fn named(name: &str) -> Result<Task, UnknownTask> {
-        Task::all_defaults()
+        Task::all()
             .into_iter()
             .find(|t| t.name() == name)
             .ok_or_else(|| UnknownTask(name.to_string()))
@@ -438,6 +456,15 @@ impl Task {
     /// The `--env` name.
     pub fn name(&self) -> &'static str {
         with_task!(self, _p: D => D::NAME)
+    }
+
+    /// The task whose observations and actions this one shares, so that a policy of one acts
+    /// in the other: `cartpole` for the physical cart-pole, each task's own name otherwise.
+    pub fn family(&self) -> &'static str {
+        match self {
+            Task::CartPolePhysical(_) => "cartpole",
+            other => other.name(),
+        }
     }
 
     /// The reference implementation's id.
@@ -628,7 +655,7 @@ pub mod serde_task {
             Some(serde_json::Value::String(s)) => s.clone(),
             None => {
                 return Err(serde::de::Error::custom(
-                    "the environment names no task; add `task = \"cartpole\"` (or acrobot, mountain-car, cartpole-swingup)",
+                    "the environment names no task; add `task = \"cartpole\"` (or acrobot, mountain-car, cartpole-swingup, cartpole-physical)",
                 ));
             }
             Some(other) => {
@@ -655,6 +682,8 @@ pub enum Env {
     MountainCar(Episode<mountain_car::Params>),
     #[serde(rename = "cartpole-swingup")]
     CartPoleSwingUp(Episode<swingup::Params>),
+    #[serde(rename = "cartpole-physical")]
+    CartPolePhysical(Episode<physical::Params>),
 }
 
 /// Runs `$body` with `$e` bound to the inner value of whichever task variant of enum `$enum`
@@ -666,6 +695,7 @@ macro_rules! each_variant {
             $enum::Acrobot($e) => $body,
             $enum::MountainCar($e) => $body,
             $enum::CartPoleSwingUp($e) => $body,
+            $enum::CartPolePhysical($e) => $body,
         }
     };
 }
@@ -679,6 +709,7 @@ impl Env {
             Task::Acrobot(p) => Env::Acrobot(Episode::new(p, seed)),
             Task::MountainCar(p) => Env::MountainCar(Episode::new(p, seed)),
             Task::CartPoleSwingUp(p) => Env::CartPoleSwingUp(Episode::new(p, seed)),
+            Task::CartPolePhysical(p) => Env::CartPolePhysical(Episode::new(p, seed)),
         }
     }
 
@@ -689,6 +720,7 @@ impl Env {
             Env::Acrobot(e) => Task::Acrobot(*e.params()),
             Env::MountainCar(e) => Task::MountainCar(*e.params()),
             Env::CartPoleSwingUp(e) => Task::CartPoleSwingUp(*e.params()),
+            Env::CartPolePhysical(e) => Task::CartPolePhysical(*e.params()),
         }
     }
 
@@ -717,6 +749,7 @@ impl Env {
             (Env::Acrobot(e), Task::Acrobot(p)) => e.set_params(*p),
             (Env::MountainCar(e), Task::MountainCar(p)) => e.set_params(*p),
             (Env::CartPoleSwingUp(e), Task::CartPoleSwingUp(p)) => e.set_params(*p),
+            (Env::CartPolePhysical(e), Task::CartPolePhysical(p)) => e.set_params(*p),
             _ => return false,
         }
         true
@@ -769,6 +802,8 @@ pub enum VecEnv {
     MountainCar(Batch<mountain_car::Params>),
     #[serde(rename = "cartpole-swingup")]
     CartPoleSwingUp(Batch<swingup::Params>),
+    #[serde(rename = "cartpole-physical")]
+    CartPolePhysical(Batch<physical::Params>),
 }
 
 impl VecEnv {
@@ -779,6 +814,7 @@ impl VecEnv {
             Task::Acrobot(p) => VecEnv::Acrobot(Batch::new(p, seeds)),
             Task::MountainCar(p) => VecEnv::MountainCar(Batch::new(p, seeds)),
             Task::CartPoleSwingUp(p) => VecEnv::CartPoleSwingUp(Batch::new(p, seeds)),
+            Task::CartPolePhysical(p) => VecEnv::CartPolePhysical(Batch::new(p, seeds)),
         }
     }
 
@@ -820,6 +856,7 @@ impl VecEnv {
             VecEnv::Acrobot(b) => Task::Acrobot(*b.params()),
             VecEnv::MountainCar(b) => Task::MountainCar(*b.params()),
             VecEnv::CartPoleSwingUp(b) => Task::CartPoleSwingUp(*b.params()),
+            VecEnv::CartPolePhysical(b) => Task::CartPolePhysical(*b.params()),
         }
     }
 

@@ -145,6 +145,16 @@ pub struct DqnConfig {
     /// (MountainCar's velocity spans 0.14 where its position spans 1.8).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub normalize_observations: bool,
+    /// Start from this saved network's weights instead of drawing them (fine-tuning a model of
+    /// the same shape, trained on this task or one of the same observations and actions); the
+    /// target network, Adam and the replay start afresh.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init_weights: Option<std::path::PathBuf>,
+    /// Domain randomisation: before every training episode, each parameter named here is drawn
+    /// uniformly from its `[low, high]` (`randomize = { length = [0.25, 1.0] }`); evaluations
+    /// run on `env` as it is.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub randomize: std::collections::BTreeMap<String, [f64; 2]>,
 }
 
 impl Default for DqnConfig {
@@ -182,6 +192,8 @@ impl Default for DqnConfig {
             eval_seed: 1_000_000_000,
             checkpoint_interval: 10_000,
             normalize_observations: true,
+            init_weights: None,
+            randomize: Default::default(),
         }
     }
 }
@@ -198,6 +210,8 @@ fn is_one(n: &usize) -> bool {
 /// allowed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DqnConfigError {
+    #[error("randomize.{name}: {reason}")]
+    Randomize { name: String, reason: String },
     #[error("env: {0}")]
     Env(#[from] crate::tasks::TaskError),
     #[error(transparent)]
@@ -270,6 +284,24 @@ impl DqnConfig {
     pub fn validate(&self) -> Result<(), DqnConfigError> {
         self.env.validate()?;
         self.network.validate()?;
+        for (name, &[low, high]) in &self.randomize {
+            if !(low <= high) {
+                return Err(DqnConfigError::Randomize {
+                    name: name.clone(),
+                    reason: format!(
+                        "its range [{low}, {high}] is empty; give [low, high] with low <= high"
+                    ),
+                });
+            }
+            for value in [low, high] {
+                self.env
+                    .with_parameter(name, value)
+                    .map_err(|e| DqnConfigError::Randomize {
+                        name: name.clone(),
+                        reason: e.to_string(),
+                    })?;
+            }
+        }
         let positive_int = [
             ("total_timesteps", self.total_timesteps),
             ("buffer_size", self.buffer_size as u64),
@@ -362,6 +394,27 @@ impl DqnConfig {
     }
 
     /// A network of the config's shape for its task, weights drawn from `rng`, on `device`.
+    /// The task of training episode `episode` (counted from 0) of `seed`: `env` with every
+    /// `randomize` parameter drawn uniformly in its range, from a generator of the seed and the
+    /// episode alone (so a resumed run draws what an uninterrupted one does); `None` without
+    /// randomisation.
+    pub fn episode_task(&self, seed: u64, episode: u64) -> Option<crate::tasks::Task> {
+        if self.randomize.is_empty() {
+            return None;
+        }
+        let mut rng = crate::rng::seeded(
+            seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ episode.wrapping_add(0x5851_f42d_4c95_7f2d),
+        );
+        let mut task = self.env;
+        for (name, &[low, high]) in &self.randomize {
+            let value = crate::rng::uniform(&mut rng, low, high);
+            task = task
+                .with_parameter(name, value)
+                .expect("validate checked both ends of every range");
+        }
+        Some(task)
+    }
+
     pub fn init_network(
         &self,
         rng: &mut crate::rng::Rng,

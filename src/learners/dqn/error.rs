@@ -22,6 +22,8 @@ pub enum TrainError {
         gradient_steps: u64,
         env_steps: u64,
     },
+    #[error("init_weights '{path}' cannot start this run: {reason}")]
+    InitWeights { path: PathBuf, reason: String },
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
     #[error(transparent)]

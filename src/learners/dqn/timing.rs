@@ -31,6 +31,7 @@ pub struct StepTimings {
 pub fn time_steps(config: &DqnConfig, iters: u32, seeds: usize) -> Result<StepTimings, TrainError> {
     config.validate()?;
     let device = config.backend.device().autodiff();
+    let weights = super::train::initial_weights(config, &device)?;
     let actions = config.env.actions();
     let mut population = Vec::with_capacity(seeds);
     let mut observations = Vec::with_capacity(seeds * config.env.obs_dim());
@@ -43,6 +44,7 @@ pub fn time_steps(config: &DqnConfig, iters: u32, seeds: usize) -> Result<StepTi
             seed,
             &device,
             None,
+            weights.as_ref(),
         );
         for _ in 0..s.replay.capacity() {
             let a = rng::below(&mut s.rng, actions);
@@ -103,9 +105,10 @@ pub struct Breakdown {
 pub fn breakdown(config: &DqnConfig, seeds: &[u64]) -> Result<Breakdown, TrainError> {
     config.validate()?;
     let device = config.backend.device().autodiff();
+    let weights = super::train::initial_weights(config, &device)?;
     let population = seeds
         .iter()
-        .map(|&seed| Seed::fresh(config, seed, &device, None))
+        .map(|&seed| Seed::fresh(config, seed, &device, None, weights.as_ref()))
         .collect();
     let start = Instant::now();
     let (results, phases) =

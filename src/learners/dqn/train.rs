@@ -107,12 +107,13 @@ pub fn train_population_logging(
 ) -> Result<Vec<Outcome>, TrainError> {
     config.validate()?;
     let device = config.backend.device().autodiff();
+    let weights = initial_weights(config, &device)?;
     let fresh = seeds
         .iter()
         .map(|&seed| Seed {
             logs,
             log_dir: Some(log_dir(seed)),
-            ..Seed::fresh(config, seed, &device, None)
+            ..Seed::fresh(config, seed, &device, None, weights.as_ref())
         })
         .collect();
     Ok(Trainer::new(config, fresh)?.run(None, &mut |_, _| {}, on_done))
@@ -133,6 +134,7 @@ pub fn train_population(
 ) -> Result<Vec<Outcome>, TrainError> {
     config.validate()?;
     let device = config.backend.device().autodiff();
+    let weights = initial_weights(config, &device)?;
     let mut fresh = Vec::with_capacity(seeds.len());
     for &seed in seeds {
         let out = out(seed);
@@ -141,10 +143,58 @@ pub fn train_population(
         }
         fresh.push(Seed {
             logs,
-            ..Seed::fresh(config, seed, &device, out)
+            ..Seed::fresh(config, seed, &device, out, weights.as_ref())
         });
     }
     Ok(Trainer::new(config, fresh)?.run(stop, on_episode, on_done))
+}
+
+/// Checks that the config's `init_weights`, if it names any, can start its runs (before any
+/// folder is claimed).
+pub fn check_init_weights(config: &DqnConfig) -> Result<(), TrainError> {
+    initial_weights(config, &config.backend.device().autodiff()).map(drop)
+}
+
+/// The network of the config's `init_weights`, on `device`, checked to fit the config: the same
+/// shape, observation scaling and observations and actions.
+pub(super) fn initial_weights(
+    config: &DqnConfig,
+    device: &Device,
+) -> Result<Option<QNetwork>, TrainError> {
+    let Some(path) = &config.init_weights else {
+        return Ok(None);
+    };
+    let refuse = |reason: String| TrainError::InitWeights {
+        path: path.clone(),
+        reason,
+    };
+    let loaded = super::checkpoint::load(path, device).map_err(|e| refuse(e.to_string()))?;
+    let saved = &loaded.metadata.config;
+    if saved.task().family() != config.env.family() {
+        return Err(refuse(format!(
+            "it acts in {} and this run trains on {}",
+            saved.task().name(),
+            config.env.name()
+        )));
+    }
+    if saved.network() != &config.network {
+        return Err(refuse(format!(
+            "its network has hidden layers {:?} ({:?}) and this run's {:?} ({:?}); give the run its [network]",
+            saved.network().hidden,
+            saved.network().activation,
+            config.network.hidden,
+            config.network.activation
+        )));
+    }
+    let mut network = loaded.network;
+    let scaled = network.input.is_some();
+    if scaled != config.normalize_observations {
+        return Err(refuse(format!(
+            "it was trained with normalize_observations = {scaled}; set the same here"
+        )));
+    }
+    network.input = config.init_network(&mut rng::seeded(0), device).input;
+    Ok(Some(network))
 }
 
 /// One seed as it joins a population: its networks' start and everything else of its run.
@@ -163,15 +213,27 @@ pub(super) struct Seed {
 }
 
 impl Seed {
-    /// A new run of `seed`: its network drawn from its generator on `device` (autodiff), its
-    /// environment at its first reset, its replay empty.
-    pub fn fresh(config: &DqnConfig, seed: u64, device: &Device, out: Option<PathBuf>) -> Seed {
+    /// A new run of `seed`: its network drawn from its generator on `device` (autodiff), or
+    /// `weights` where the config starts from saved ones (drawn all the same, so that the
+    /// generator goes on as in any run), its environment at its first reset, its replay empty.
+    pub fn fresh(
+        config: &DqnConfig,
+        seed: u64,
+        device: &Device,
+        out: Option<PathBuf>,
+        weights: Option<&QNetwork>,
+    ) -> Seed {
         let mut rng = rng::seeded(seed);
-        let online = config.init_network(&mut rng, device);
+        let drawn = config.init_network(&mut rng, device);
+        let online = weights.cloned().unwrap_or(drawn);
+        let mut env = Env::new(&config.env, seed);
+        if let Some(task) = config.episode_task(seed, 0) {
+            let _ = env.set_task(&task);
+        }
         Seed {
             online,
             start: Start::Fresh,
-            env: Env::new(&config.env, seed),
+            env,
             rng,
             replay: ReplayBuffer::new(config.buffer_size, config.env.obs_dim()),
             state: RunState::start(seed),
@@ -663,6 +725,10 @@ impl<'c> Trainer<'c> {
             lane.state.episode_loss = (0.0, 0);
             lane.state.episode_return = 0.0;
             lane.env.reset();
+            if let Some(task) = config.episode_task(lane.state.seed, lane.state.counters.episodes) {
+                // The start state does not depend on the physics, so it stands.
+                let _ = lane.env.set_task(&task);
+            }
             lane.observation = lane.env.observation();
         }
         self.seconds.episodes += since(start);
