@@ -26,6 +26,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
         "dqn-mountain-car",
         include_str!("../configs/dqn-mountain-car.toml"),
     ),
+    (
+        "dqn-randomized",
+        include_str!("../configs/dqn-randomized.toml"),
+    ),
     ("dqn-report", include_str!("../configs/dqn-report.toml")),
     ("ga", include_str!("../configs/ga.toml")),
     ("qlearning", include_str!("../configs/qlearning.toml")),

@@ -122,19 +122,32 @@ fn the_same_seed_gives_the_same_weights_and_another_seed_does_not() {
 fn a_resumed_run_ends_exactly_where_an_uninterrupted_one_does() {
     // One-step and 3-step targets; the n-step sums are taken from the replay when sampled, so
     // a resumed run needs nothing more than the buffer. The two train different weights.
-    let one = resumed_equals_straight(1);
-    let three = resumed_equals_straight(3);
+    let one = resumed_equals_straight(1, false);
+    let three = resumed_equals_straight(3, false);
     assert_ne!(one, three, "n_step = 3 must change the targets");
+    // Domain randomisation draws each episode's physics from the seed and the episode alone,
+    // so a resumed run draws what an uninterrupted one does.
+    let randomized = resumed_equals_straight(1, true);
+    assert_ne!(one, randomized, "randomised physics must change the run");
 }
 
 /// Trains straight and with a stop and resume; checks they agree; returns the last weights.
-fn resumed_equals_straight(n_step: usize) -> Vec<u8> {
+fn resumed_equals_straight(n_step: usize, randomized: bool) -> Vec<u8> {
     let dir = tempfile::tempdir().unwrap();
     let config = DqnConfig {
         tau: 0.1,
         target_update_interval: 3,
         double_dqn: true,
         n_step,
+        randomize: if randomized {
+            [
+                ("length".to_string(), [0.3, 0.8]),
+                ("masscart".to_string(), [0.5, 2.0]),
+            ]
+            .into()
+        } else {
+            Default::default()
+        },
         ..tiny()
     };
     let straight = dir.path().join("straight");

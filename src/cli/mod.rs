@@ -19,6 +19,7 @@ mod config;
 mod evaluate;
 mod experiments;
 mod plots;
+mod reality_gap;
 mod serve;
 mod train;
 mod train_ga;
@@ -30,6 +31,7 @@ use config::ConfigCommand;
 use evaluate::EvaluateArgs;
 use experiments::{CompareArgs, RobustnessArgs, SweepArgs, SweepReportArgs};
 use plots::{PlotPolicyArgs, PlotRunArgs};
+use reality_gap::RealityGapArgs;
 use serve::ServeArgs;
 use train::{TrainDqnArgs, TrainQArgs};
 use train_ga::TrainGaArgs;
@@ -78,6 +80,9 @@ pub enum Command {
     Benchmark(BenchmarkArgs),
     /// Success rate of saved models as one disturbance grows.
     Robustness(RobustnessArgs),
+    /// The reality gap: DQNs trained on CartPole evaluated and fine-tuned on the physical
+    /// cart-pole, beside domain randomisation, training there from scratch and LQR.
+    RealityGap(RealityGapArgs),
     /// Draw a saved model's greedy policy as a map over two observed values (SVG or PNG).
     PlotPolicy(PlotPolicyArgs),
     /// Draw a DQN training run's learning curve from its folder: returns, evaluations, epsilon
@@ -116,6 +121,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Compare(args) => experiments::compare(args),
         Command::Benchmark(args) => benchmark::benchmark(args),
         Command::Robustness(args) => experiments::robustness(args),
+        Command::RealityGap(args) => reality_gap::reality_gap(args),
         Command::PlotPolicy(args) => plots::plot_policy(args),
         Command::PlotRun(args) => plots::plot_run(args),
         Command::Serve(args) => serve::serve(args),

@@ -589,18 +589,33 @@ impl BenchmarkReport {
 /// and every run has been, up to the last evaluation of any; `None` for runs without
 /// evaluations (tabular ones).
 fn curve(row: &Row, norm: &Normalisation, bands: &Bootstrap) -> Option<Curve> {
-    let runs: Vec<&RunOutcome> = row
+    let runs: Vec<Vec<(u64, f64)>> = row
         .outcomes
         .iter()
-        .filter(|r| !r.evaluations.is_empty())
+        .map(|r| {
+            r.evaluations
+                .iter()
+                .map(|e| (e.0, norm.apply(e.1)))
+                .collect()
+        })
         .collect();
+    iqm_curve(row.task.name(), &row.learner, &runs, bands)
+}
+
+/// The sample-efficiency curve of some runs' evaluations `(environment steps, score)`: at every
+/// step one of them evaluated, the IQM across runs of each run's last score so far, with its
+/// interval (runs without evaluations left out; `None` if no run has any).
+pub fn iqm_curve(
+    task: &str,
+    learner: &str,
+    runs: &[Vec<(u64, f64)>],
+    bands: &Bootstrap,
+) -> Option<Curve> {
+    let runs: Vec<&Vec<(u64, f64)>> = runs.iter().filter(|r| !r.is_empty()).collect();
     if runs.is_empty() {
         return None;
     }
-    let mut at: Vec<u64> = runs
-        .iter()
-        .flat_map(|r| r.evaluations.iter().map(|e| e.0))
-        .collect();
+    let mut at: Vec<u64> = runs.iter().flat_map(|r| r.iter().map(|e| e.0)).collect();
     at.sort_unstable();
     at.dedup();
     let mut steps = Vec::new();
@@ -609,13 +624,7 @@ fn curve(row: &Row, norm: &Normalisation, bands: &Bootstrap) -> Option<Curve> {
         // Each run's last evaluation at or before `step`.
         let values: Option<Vec<f64>> = runs
             .iter()
-            .map(|r| {
-                r.evaluations
-                    .iter()
-                    .take_while(|e| e.0 <= step)
-                    .last()
-                    .map(|e| norm.apply(e.1))
-            })
+            .map(|r| r.iter().take_while(|e| e.0 <= step).last().map(|e| e.1))
             .collect();
         let Some(values) = values else { continue };
         let scores = Scores::single_task(&values).ok()?;
@@ -623,8 +632,8 @@ fn curve(row: &Row, norm: &Normalisation, bands: &Bootstrap) -> Option<Curve> {
         iqm.push(bands.aggregates(&scores, &[Aggregate::Iqm])[0]);
     }
     Some(Curve {
-        task: row.task.name().to_string(),
-        learner: row.learner.clone(),
+        task: task.to_string(),
+        learner: learner.to_string(),
         steps,
         iqm,
     })

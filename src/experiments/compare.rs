@@ -555,16 +555,26 @@ pub struct AggregateViews {
 /// The aggregates (50,000 repetitions) and performance profiles (at 41 returns from the lowest
 /// model's mean to the highest, 2,000 repetitions) of a comparison's models.
 pub fn aggregate_views(report: &CompareReport, task: &Task) -> AggregateViews {
-    let gamma = task.reward_threshold();
-    let mut aggregates = vec![Aggregate::Mean, Aggregate::Median, Aggregate::Iqm];
-    if let Some(gamma) = gamma {
-        aggregates.push(Aggregate::OptimalityGap { gamma });
-    }
     let means: Vec<(String, Vec<f64>)> = report
         .learners
         .iter()
         .map(|l| (l.learner.clone(), model_means(&l.seeds)))
         .collect();
+    views_of(
+        &means,
+        task.reward_threshold(),
+        "mean evaluation return of a model",
+    )
+}
+
+/// rliable's views of groups of models' scores (a run of one task each): the aggregates (50,000
+/// repetitions; the optimality gap at `gamma`, where given) and performance profiles (at 41
+/// scores from the lowest to the highest, 2,000 repetitions). `score` says what a score is.
+pub fn views_of(means: &[(String, Vec<f64>)], gamma: Option<f64>, score: &str) -> AggregateViews {
+    let mut aggregates = vec![Aggregate::Mean, Aggregate::Median, Aggregate::Iqm];
+    if let Some(gamma) = gamma {
+        aggregates.push(Aggregate::OptimalityGap { gamma });
+    }
     let all = means.iter().flat_map(|(_, m)| m.iter().copied());
     let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
         (a.min(v), b.max(v))
@@ -584,12 +594,12 @@ pub fn aggregate_views(report: &CompareReport, task: &Task) -> AggregateViews {
     let mut views = AggregateViews {
         gamma,
         aggregates: Vec::new(),
-        score: "mean evaluation return of a model".to_string(),
+        score: score.to_string(),
         thresholds,
         profiles: Vec::new(),
     };
     for (learner, m) in means {
-        let Ok(scores) = Scores::single_task(&m) else {
+        let Ok(scores) = Scores::single_task(m) else {
             continue;
         };
         let intervals = bootstrap.aggregates(&scores, &aggregates);
@@ -599,7 +609,7 @@ pub fn aggregate_views(report: &CompareReport, task: &Task) -> AggregateViews {
         ));
         views
             .profiles
-            .push((learner, bands.profile(&scores, &views.thresholds)));
+            .push((learner.clone(), bands.profile(&scores, &views.thresholds)));
     }
     views
 }

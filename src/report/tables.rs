@@ -4,6 +4,7 @@
 use crate::eval::disturb::{Disturbance, PhysicsChange};
 use crate::experiments::benchmark::BenchmarkReport;
 use crate::experiments::compare::{CompareReport, LearnerSummary};
+use crate::experiments::reality_gap::GapReport;
 use crate::experiments::robustness::Report;
 use crate::experiments::sweep::SweepReport;
 use crate::learners::Learner;
@@ -172,6 +173,61 @@ pub fn imitation_seeds(s: &ImitationSeeds) -> String {
             r.seed,
             r.error.as_deref().unwrap_or_default()
         ));
+    }
+    out
+}
+
+/// `reality-gap`: every arm on the simulation and on the physical model.
+pub fn reality_gap(r: &GapReport) -> String {
+    let mut out = format!(
+        "reality gap: seeds {}..{}, every model evaluated on cartpole (the simulation) and on cartpole-physical over {} greedy episodes from seed {}\n\n",
+        r.seeds.start, r.seeds.end, r.episodes, r.eval_seed
+    );
+    out.push_str("| arm | models | simulation return, IQM [95% CI] | physical return, IQM [95% CI] | physical episodes lasting to the limit | physical steps to solve there, median [IQR] | solved there |\n|---|---:|---:|---:|---:|---:|---:|\n");
+    for a in &r.arms {
+        let steps: Vec<f64> = a.physical_steps.iter().map(|&s| s as f64).collect();
+        let (steps, solved) = if a.physical_steps.is_empty() {
+            ("-".to_string(), "-".to_string())
+        } else {
+            (
+                Quartiles::iqr(Quartiles::of(&steps), 0),
+                format!("{}/{}", a.physical_solved, a.physical_steps.len()),
+            )
+        };
+        out.push_str(&format!(
+            "| {} | {} | {} | {} | {:.1}% | {} | {} |\n",
+            a.arm,
+            a.models,
+            Interval::show(a.simulation_iqm, 1),
+            Interval::show(a.physical_iqm, 1),
+            100.0 * a.physical_success,
+            steps,
+            solved
+        ));
+    }
+    out.push('\n');
+    for a in &r.arms {
+        out.push_str(&format!("- {}: {}\n", a.arm, a.what));
+    }
+    let ranges: Vec<String> = r
+        .randomized
+        .iter()
+        .map(|(k, [lo, hi])| format!("{k} [{lo}, {hi}]"))
+        .collect();
+    out.push_str(&format!(
+        "\nrandomised parameters: {}; fine-tuning and training from scratch on the physical model: {} steps each\n",
+        ranges.join(", "),
+        r.finetune_steps
+    ));
+    out.push_str(&format!(
+        "probability that a fine-tuned model beats a plain one on the physical model [95% CI]: {}\nprobability that a randomised model beats a plain one on the physical model [95% CI]: {}\n",
+        Interval::show(r.finetuned_beats_plain, 3),
+        Interval::show(r.randomized_beats_plain, 3)
+    ));
+    for a in &r.arms {
+        for e in &a.errors {
+            out.push_str(&format!("{}: {e}\n", a.arm));
+        }
     }
     out
 }

@@ -429,3 +429,46 @@ impl DqnConfig {
         self.eval_threshold.or(self.env.reward_threshold())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn randomised_physics_are_drawn_in_range_per_episode_and_bad_ranges_refused() {
+        let config = DqnConfig {
+            randomize: [("length".to_string(), [0.3, 0.8])].into(),
+            ..DqnConfig::default()
+        };
+        config.validate().unwrap();
+        let length = |seed, episode| match config.episode_task(seed, episode) {
+            Some(crate::tasks::Task::CartPole(p)) => p.length,
+            other => panic!("{other:?}"),
+        };
+        let drawn: Vec<f64> = (0..50).map(|e| length(3, e)).collect();
+        assert!(drawn.iter().all(|l| (0.3..=0.8).contains(l)), "{drawn:?}");
+        assert!(drawn.windows(2).any(|w| w[0] != w[1]));
+        assert_eq!(
+            length(3, 7),
+            length(3, 7),
+            "a seed and an episode give one draw"
+        );
+        assert_ne!(length(3, 7), length(4, 7));
+        assert_eq!(DqnConfig::default().episode_task(3, 7), None);
+        for (name, range, message) in [
+            ("length", [0.8, 0.3], "is empty"),
+            ("lenght", [0.3, 0.8], "has no parameter `lenght`"),
+            ("length", [-1.0, 0.5], "length"),
+        ] {
+            let bad = DqnConfig {
+                randomize: [(name.to_string(), range)].into(),
+                ..DqnConfig::default()
+            };
+            let err = bad.validate().unwrap_err().to_string();
+            assert!(
+                err.starts_with(&format!("randomize.{name}")) && err.contains(message),
+                "{err}"
+            );
+        }
+    }
+}

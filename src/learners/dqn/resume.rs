@@ -144,7 +144,11 @@ fn read_seed(
     )
     .map_err(|e| damaged("replay.bin")(e.to_string()))?;
     let file = run_folder::read_progress(state)?;
-    if file.env.task() != config.env {
+    // With domain randomisation the episode under way has its own drawn physics.
+    let expected = config
+        .episode_task(file.progress.seed, file.progress.counters.episodes)
+        .unwrap_or(config.env);
+    if file.env.task() != expected {
         return Err(ResumeError::TaskMismatch);
     }
     Ok(Seed {
