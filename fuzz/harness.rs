@@ -29,7 +29,7 @@ pub fn q_table(data: &[u8]) {
 /// A DQN checkpoint's `checkpoint.json`.
 pub fn checkpoint_json(data: &[u8]) {
     if let Ok(meta) = checkpoint::metadata_from_slice(data, Path::new("checkpoint.json")) {
-        assert_eq!(meta.network, meta.config.network);
+        assert_eq!(&meta.network, meta.config.network());
     }
 }
 

@@ -43,6 +43,8 @@ BENCHMARK_SEEDS = "20000..20020"
 # Seeds no learner's config was chosen on (the neuroevolution and imitation configs were set by
 # hand looking at seeds 0..10 and 1000..1010): every learner and LQR side by side.
 OTHERS_SEEDS = "3000..3100"
+# The reality gap's seeds (its arms' configs were not tuned on any).
+GAP_SEEDS = "0..100"
 
 
 def run(cmd: list[str], cwd: Path, timeout: float = 7200) -> tuple[str, float]:
@@ -195,7 +197,7 @@ def learners(tmp: Path) -> list[str]:
         f"interval (the same command): {interval(r['dqn_beats_q_learning'], 2)}.",
         "",
     ]
-    return lines + other_learners(tmp) + benchmark(tmp)
+    return lines + other_learners(tmp) + reality_gap(tmp) + benchmark(tmp)
 
 
 def other_learners(tmp: Path) -> list[str]:
@@ -233,6 +235,52 @@ def other_learners(tmp: Path) -> list[str]:
         f"{task}, seeds {seeds}: CMA-ES / GA / DAgger (labels) / LQR",
         " / ".join(f"{by[k]['solved']}/{by[k]['runs']} solved, return IQM {interval(by[k]['model_means_iqm'], 1)}"
                    for k in ["CMA-ES", "GA", "DAgger", "LQR (controller)"]),
+        shown(cmd),
+    ])
+    return lines
+
+
+def reality_gap(tmp: Path) -> list[str]:
+    """`cartpole reality-gap`: CartPole models on the physical cart-pole, fine-tuned there, beside
+    domain randomisation, training there from scratch and LQR; its two figures."""
+    seeds = GAP_SEEDS
+    cmd = [str(CARTPOLE), "reality-gap", "--seeds", seeds, "--out", "reality-gap",
+           "--plot", "figures/reality-gap.svg", "--curves", "figures/reality-gap-curves.svg", "--json"]
+    out, wall = run(cmd, tmp)
+    r = json.loads(out)
+    lines = [
+        "## The reality gap: CartPole to the physical cart-pole",
+        "",
+        f"`cartpole reality-gap` on seeds {seeds} ({wall:.0f} s): every model's mean return over "
+        f"{r['episodes']} greedy episodes from seed {r['eval_seed']} on CartPole (the simulation) and "
+        "on `cartpole-physical` (Florian's equations with friction, a DC motor, a step of delay and "
+        f"encoders, on Quanser IP02 parameters); fine-tuning and training from scratch get {r['finetune_steps']} "
+        "environment steps on the physical model. IQMs with their 95% stratified bootstrap intervals.",
+        "",
+        "| arm | models | simulation return, IQM | physical return, IQM | physical episodes lasting 500 steps | physical steps to solve there | solved there |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for a in r["arms"]:
+        steps = a["physical_steps"]
+        solved = f"{a['physical_solved']}/{len(steps)}" if steps else "-"
+        median = f"{statistics.median(steps):,.0f}" if steps else "-"
+        lines.append(
+            f"| {a['arm']} | {a['models']} | {interval(a['simulation_iqm'], 1)} | {interval(a['physical_iqm'], 1)} | "
+            f"{100 * a['physical_success']:.1f}% | {median} | {solved} |"
+        )
+    lines += [
+        "",
+        "The probability that a fine-tuned model beats a plain one on the physical model: "
+        f"{interval(r['finetuned_beats_plain'], 2)}; a randomised one: {interval(r['randomized_beats_plain'], 2)} "
+        f"({shown(cmd)}).",
+        "",
+    ]
+    plain = next(a for a in r["arms"] if a["arm"] == "plain")
+    tuned = next(a for a in r["arms"] if a["arm"] == "fine-tuned")
+    HEADLINE.append([
+        f"reality gap, seeds {seeds}: plain DQN on the simulation / on the physical cart-pole / fine-tuned there",
+        f"return IQM {interval(plain['simulation_iqm'], 1)} / {interval(plain['physical_iqm'], 1)} / "
+        f"{interval(tuned['physical_iqm'], 1)}",
         shown(cmd),
     ])
     return lines
@@ -512,7 +560,7 @@ def sb3(tmp: Path) -> list[str]:
 
 
 def main() -> None:
-    global CARTPOLE, PYTHON, QUICK, CARTPOLE_SEEDS, POPULATION_SEEDS, OTHERS_SEEDS
+    global CARTPOLE, PYTHON, QUICK, CARTPOLE_SEEDS, POPULATION_SEEDS, OTHERS_SEEDS, GAP_SEEDS
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--python", help="an interpreter with gymnasium (and cartpole_rl, stable-baselines3)")
     p.add_argument("--sb3", action="store_true", help="also train Stable-Baselines3's DQN (hours)")
@@ -525,6 +573,7 @@ def main() -> None:
         CARTPOLE_SEEDS = "1000..1003"
         POPULATION_SEEDS = "1000..1004"
         OTHERS_SEEDS = "3000..3003"
+        GAP_SEEDS = "0..3"
     CARTPOLE = Path(os.environ.get("CARTPOLE", ROOT / "target/release/cartpole")).resolve()
     if not CARTPOLE.is_file():
         sys.exit(f"no binary at {CARTPOLE}: run `cargo build --release` or set CARTPOLE")

@@ -104,3 +104,43 @@ fn a_controller_is_refused_where_it_cannot_work() {
         "compare models of one task",
     );
 }
+
+/// The Riccati iteration's gains against SciPy's `solve_discrete_are` on the same matrices
+/// (`tests/data/make_lqr_fixtures.py`), and the gains of the task's own linearisation against
+/// the same: the analytic Euler step of each parameter set.
+#[test]
+fn lqr_gains_match_scipys_riccati_solution() {
+    use cartpole_rl::control::{linearise, lqr_gain};
+    use cartpole_rl::tasks::Task;
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/lqr_fixtures.json");
+    let fixture: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    for case in fixture["cases"].as_array().unwrap() {
+        let a: [[f64; 4]; 4] = serde_json::from_value(case["a"].clone()).unwrap();
+        let b: [f64; 4] = serde_json::from_value(case["b"].clone()).unwrap();
+        let q: [f64; 4] = serde_json::from_value(case["q"].clone()).unwrap();
+        let r = case["r"].as_f64().unwrap();
+        let scipy: [f64; 4] = serde_json::from_value(case["gain"].clone()).unwrap();
+        let ours = lqr_gain(&a, &b, &q, r).unwrap();
+        for i in 0..4 {
+            // The iteration stops when P moves by under 1e-10 of its scale.
+            assert!(
+                (ours[i] - scipy[i]).abs() <= 1e-7 * scipy[i].abs().max(1.0),
+                "{case}: {ours:?} against SciPy's {scipy:?}"
+            );
+        }
+        let mut task = Task::named("cartpole").unwrap();
+        for (name, value) in case["params"].as_object().unwrap() {
+            task = task.with_parameter(name, value.as_f64().unwrap()).unwrap();
+        }
+        let (a, b) = linearise(&task).unwrap();
+        let linearised = lqr_gain(&a, &b, &q, r).unwrap();
+        for i in 0..4 {
+            // Central differences of the step agree with its derivative to about 1e-8.
+            assert!(
+                (linearised[i] - scipy[i]).abs() <= 1e-5 * scipy[i].abs().max(1.0),
+                "{case}: {linearised:?} against SciPy's {scipy:?}"
+            );
+        }
+    }
+}

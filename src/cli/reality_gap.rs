@@ -133,7 +133,7 @@ pub(super) fn reality_gap(args: RealityGapArgs) -> Result<()> {
         plot::sample_efficiency(
             path,
             &curves,
-            "IQM of the evaluation return on the physical cart-pole with its 95% interval",
+            "on the physical cart-pole: fine-tuned and from scratch",
         )?;
         eprintln!("wrote the fine-tuning curves to '{}'", path.display());
     }
