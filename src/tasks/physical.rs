@@ -300,7 +300,7 @@ impl Params {
         self.read_sensors(next, Some((state[6], state[8])), rng)
     }
 
-    fn from_start(&self, start: [f64; 4], rng: &mut Rng) -> State {
+    fn started(&self, start: [f64; 4], rng: &mut Rng) -> State {
         let s = [
             start[0], start[1], start[2], start[3], 0.0, NO_ACTION, 0.0, 0.0, 0.0, 0.0,
         ];
@@ -396,12 +396,12 @@ impl Dynamics for Params {
     /// first readings (their noise drawn after it).
     fn start(&self, rng: &mut Rng) -> State {
         let start = sample_start(rng);
-        self.from_start(start, rng)
+        self.started(start, rng)
     }
 
     fn start_between(&self, rng: &mut Rng, low: f64, high: f64) -> State {
         let start = sample_start_between(rng, low, high);
-        self.from_start(start, rng)
+        self.started(start, rng)
     }
 
     #[inline]
@@ -497,7 +497,7 @@ mod tests {
                 rng::uniform(&mut rng, -1.0, 1.0) * [2.0, 2.0, 0.2, 2.0][i]
             });
             let action = rng::below(&mut rng, 2);
-            let physical = p.advance(&p.from_start(s, &mut rng), action, 0.0, &mut rng);
+            let physical = p.advance(&p.started(s, &mut rng), action, 0.0, &mut rng);
             let gym = cartpole::step(&c, &s, cartpole::Action::from_index(action));
             for i in 0..4 {
                 assert!(
@@ -533,7 +533,7 @@ mod tests {
     fn the_delay_applies_each_action_one_step_late() {
         let p = Params::default();
         let mut rng = rng::seeded(1);
-        let s0 = p.from_start([0.0; 4], &mut rng);
+        let s0 = p.started([0.0; 4], &mut rng);
         // First step: nothing applied yet, so the pole, upright at rest, stays put.
         let s1 = p.advance(&s0, 1, 0.0, &mut rng);
         assert_eq!(s1[..4], [0.0; 4]);

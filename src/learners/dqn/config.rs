@@ -285,7 +285,7 @@ impl DqnConfig {
         self.env.validate()?;
         self.network.validate()?;
         for (name, &[low, high]) in &self.randomize {
-            if !(low <= high) {
+            if low.partial_cmp(&high).is_none_or(|o| o.is_gt()) {
                 return Err(DqnConfigError::Randomize {
                     name: name.clone(),
                     reason: format!(

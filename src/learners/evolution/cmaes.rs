@@ -150,10 +150,9 @@ impl CmaEs {
             self.mean[i] = old[i] + self.sigma * y_w[i];
         }
         // C^(-1/2) y_w = B D^-1 B' y_w.
-        let mut bty = vec![0.0; n];
-        for j in 0..n {
-            bty[j] = (0..n).map(|i| self.b[i * n + j] * y_w[i]).sum::<f64>() / self.d[j];
-        }
+        let bty: Vec<f64> = (0..n)
+            .map(|j| (0..n).map(|i| self.b[i * n + j] * y_w[i]).sum::<f64>() / self.d[j])
+            .collect();
         let ks = (self.cs * (2.0 - self.cs) * self.mu_eff).sqrt();
         for i in 0..n {
             let inv_sqrt_y: f64 = (0..n).map(|j| self.b[i * n + j] * bty[j]).sum();
@@ -164,8 +163,8 @@ impl CmaEs {
         let decay = 1.0 - (1.0 - self.cs).powf(2.0 * self.generation as f64);
         let hsig = ps_norm / decay.sqrt() / self.chi_n < 1.4 + 2.0 / (n as f64 + 1.0);
         let kc = (self.cc * (2.0 - self.cc) * self.mu_eff).sqrt();
-        for i in 0..n {
-            self.pc[i] = (1.0 - self.cc) * self.pc[i] + if hsig { kc * y_w[i] } else { 0.0 };
+        for (pc, y) in self.pc.iter_mut().zip(&y_w) {
+            *pc = (1.0 - self.cc) * *pc + if hsig { kc * y } else { 0.0 };
         }
         let lost = if hsig {
             0.0

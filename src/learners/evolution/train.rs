@@ -187,7 +187,7 @@ pub fn train(
         let spent = counters.env_steps >= config.total_timesteps;
         let stopped = stop.is_some_and(|s| s.load(Ordering::Relaxed));
         let mut eval_mean = None;
-        if report.generations % config.eval_interval == 0 || spent || stopped {
+        if report.generations.is_multiple_of(config.eval_interval) || spent || stopped {
             let network = shape.network(&candidate, &device);
             let record = evaluate(config, &network, counters, start.elapsed().as_secs_f64());
             eval_mean = Some(record.mean);
