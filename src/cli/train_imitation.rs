@@ -7,7 +7,8 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use cartpole_rl::learners::configs::ConfigSource;
-use cartpole_rl::learners::imitation::{self, ImitationConfig, ImitationReport};
+use cartpole_rl::learners::imitation::ImitationConfig;
+use cartpole_rl::learners::imitation::train::{self as imitation, ImitationReport};
 use cartpole_rl::report::tables;
 use cartpole_rl::stats::SeedRange;
 

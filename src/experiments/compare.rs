@@ -13,6 +13,7 @@ use crate::learners::dqn::error::TrainError;
 use crate::learners::dqn::seeds::{SeedsOptions, train_seeds};
 use crate::learners::evolution::EvolutionConfig;
 use crate::learners::evolution::train as evolution;
+use crate::learners::imitation::train as imitation_train;
 use crate::learners::imitation::{self, ImitationConfig};
 use crate::learners::logs::Logs;
 use crate::learners::tabular::{self, QConfig, QTableFile};
@@ -50,7 +51,7 @@ pub enum CompareError {
     #[error(transparent)]
     Evolution(#[from] crate::learners::evolution::train::EvolutionError),
     #[error(transparent)]
-    Imitation(#[from] crate::learners::imitation::ImitationError),
+    Imitation(#[from] crate::learners::imitation::train::ImitationError),
 }
 
 /// A learner or controller compared beside the two learners of the report.
@@ -213,8 +214,9 @@ impl CompareSpec {
                     c.env.name()
                 }
                 Other::Imitation(c) => {
-                    c.validate().map_err(imitation::ImitationError::from)?;
-                    imitation::load_expert(c)?;
+                    c.validate()
+                        .map_err(imitation_train::ImitationError::from)?;
+                    imitation_train::load_expert(c)?;
                     c.env.name()
                 }
                 Other::Controller { path, .. } => load_model(path)?.task.name(),
@@ -439,7 +441,7 @@ fn train_other(
             let trained = crate::store::create_dir_all(&run)
                 .map_err(|e| e.to_string())
                 .and_then(|()| {
-                    imitation::train(config, seed, Some(&run), &mut |_| {})
+                    imitation_train::train(config, seed, Some(&run), &mut |_| {})
                         .map_err(|e| e.to_string())
                 });
             on_done(&name, seed);

@@ -10,7 +10,7 @@ use crate::experiments::sweep::SweepReport;
 use crate::learners::Learner;
 use crate::learners::dqn::seeds::SeedsSummary;
 use crate::learners::evolution::train::EvolutionSeeds;
-use crate::learners::imitation::ImitationSeeds;
+use crate::learners::imitation::train::ImitationSeeds;
 use crate::stats::Quartiles;
 use crate::stats::aggregate::Interval;
 use crate::tasks::Task;

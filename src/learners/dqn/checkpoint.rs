@@ -310,6 +310,39 @@ pub fn write_weights(
     })
 }
 
+/// Writes a checkpoint of `network` into `dir` (made if missing): its weights, then
+/// `checkpoint.json` with `config`, `seed`, `counters`, `evaluation` and the training state's
+/// folder, if any. Every learner of networks saves through this.
+pub fn save(
+    dir: &Path,
+    role: Role,
+    config: TrainingConfig,
+    seed: u64,
+    counters: Counters,
+    evaluation: Option<EvalRecord>,
+    network: &QNetwork,
+    train_state: Option<String>,
+) -> Result<(), CheckpointError> {
+    crate::store::create_dir_all(dir)?;
+    let weights = write_weights(dir, network, counters.env_steps)?;
+    let meta = DqnMetadata {
+        format: DQN_FORMAT.into(),
+        format_version: crate::store::FORMAT_VERSION,
+        role,
+        crate_version: env!("CARGO_PKG_VERSION").into(),
+        burn_version: BURN_VERSION.into(),
+        network: config.network().clone(),
+        tensors: tensor_infos(config.network(), config.task()),
+        config,
+        seed,
+        counters,
+        evaluation,
+        weights,
+        train_state,
+    };
+    commit(dir, &meta)
+}
+
 /// Writes `checkpoint.json` (the commit point) and removes files of older checkpoints in `dir`.
 pub fn commit(dir: &Path, metadata: &DqnMetadata) -> Result<(), CheckpointError> {
     let text = serde_json::to_string_pretty(metadata).expect("metadata always serialises");

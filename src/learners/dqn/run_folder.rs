@@ -10,7 +10,7 @@ use burn::module::Module;
 use burn::tensor::Bytes;
 use serde::{Deserialize, Serialize};
 
-use super::checkpoint::{self, Counters, DqnMetadata, EvalRecord, Role};
+use super::checkpoint::{self, Counters, EvalRecord, Role, TrainingConfig};
 use super::config::DqnConfig;
 use super::error::{ResumeError, TrainError};
 use super::model::QNetwork;
@@ -273,28 +273,20 @@ pub(super) fn save_checkpoint(
     state: &RunState,
     train_state: Option<String>,
 ) -> Result<(), TrainError> {
-    store::create_dir_all(dir)?;
-    let weights = checkpoint::write_weights(dir, network, state.counters.env_steps)?;
     let evaluation = match role {
         Role::Best => state.best.clone(),
         Role::Last => state.evaluations.last().cloned(),
     };
-    let meta = DqnMetadata {
-        format: crate::store::DQN_FORMAT.into(),
-        format_version: crate::store::FORMAT_VERSION,
+    checkpoint::save(
+        dir,
         role,
-        crate_version: env!("CARGO_PKG_VERSION").into(),
-        burn_version: checkpoint::BURN_VERSION.into(),
-        network: config.network.clone(),
-        config: checkpoint::TrainingConfig::Dqn(config.clone()),
-        seed: state.seed,
-        counters: state.counters,
+        TrainingConfig::Dqn(config.clone()),
+        state.seed,
+        state.counters,
         evaluation,
-        weights,
-        tensors: checkpoint::tensor_infos(&config.network, &config.env),
+        network,
         train_state,
-    };
-    checkpoint::commit(dir, &meta)?;
+    )?;
     Ok(())
 }
 

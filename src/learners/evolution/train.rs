@@ -15,9 +15,7 @@ use super::genome::{self, Shape};
 use super::{EvolutionConfig, EvolutionConfigError, Method};
 use crate::eval::disturb::Disturbance;
 use crate::learners::dqn::GreedyPolicy;
-use crate::learners::dqn::checkpoint::{
-    self, Counters, DqnMetadata, EvalRecord, Role, TrainingConfig,
-};
+use crate::learners::dqn::checkpoint::{self, Counters, EvalRecord, Role, TrainingConfig};
 use crate::learners::dqn::model::QNetwork;
 use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE};
 use crate::rng::{self, Rng};
@@ -277,30 +275,21 @@ fn save(
     network: &QNetwork,
     record: &EvalRecord,
 ) -> Result<(), EvolutionError> {
-    let dir = out.join(role.folder());
-    store::create_dir_all(&dir)?;
     let counters = Counters {
         env_steps: record.env_steps,
         gradient_steps: 0,
         episodes: record.episodes,
     };
-    let weights = checkpoint::write_weights(&dir, network, counters.env_steps)?;
-    let meta = DqnMetadata {
-        format: store::DQN_FORMAT.into(),
-        format_version: store::FORMAT_VERSION,
+    checkpoint::save(
+        &out.join(role.folder()),
         role,
-        crate_version: env!("CARGO_PKG_VERSION").into(),
-        burn_version: checkpoint::BURN_VERSION.into(),
-        network: config.network.clone(),
-        config: TrainingConfig::Evolution(config.clone()),
+        TrainingConfig::Evolution(config.clone()),
         seed,
         counters,
-        evaluation: Some(record.clone()),
-        weights,
-        tensors: checkpoint::tensor_infos(&config.network, &config.env),
-        train_state: None,
-    };
-    checkpoint::commit(&dir, &meta)?;
+        Some(record.clone()),
+        network,
+        None,
+    )?;
     Ok(())
 }
 
