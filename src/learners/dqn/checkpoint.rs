@@ -310,35 +310,37 @@ pub fn write_weights(
     })
 }
 
+/// What a checkpoint records besides its weights.
+#[derive(Debug, Clone)]
+pub struct CheckpointInfo {
+    pub role: Role,
+    pub config: TrainingConfig,
+    pub seed: u64,
+    pub counters: Counters,
+    pub evaluation: Option<EvalRecord>,
+    /// The folder with what resuming needs, for a DQN's `last` checkpoints.
+    pub train_state: Option<String>,
+}
+
 /// Writes a checkpoint of `network` into `dir` (made if missing): its weights, then
-/// `checkpoint.json` with `config`, `seed`, `counters`, `evaluation` and the training state's
-/// folder, if any. Every learner of networks saves through this.
-pub fn save(
-    dir: &Path,
-    role: Role,
-    config: TrainingConfig,
-    seed: u64,
-    counters: Counters,
-    evaluation: Option<EvalRecord>,
-    network: &QNetwork,
-    train_state: Option<String>,
-) -> Result<(), CheckpointError> {
+/// `checkpoint.json` with `info`. Every learner of networks saves through this.
+pub fn save(dir: &Path, network: &QNetwork, info: CheckpointInfo) -> Result<(), CheckpointError> {
     crate::store::create_dir_all(dir)?;
-    let weights = write_weights(dir, network, counters.env_steps)?;
+    let weights = write_weights(dir, network, info.counters.env_steps)?;
     let meta = DqnMetadata {
         format: DQN_FORMAT.into(),
         format_version: crate::store::FORMAT_VERSION,
-        role,
+        role: info.role,
         crate_version: env!("CARGO_PKG_VERSION").into(),
         burn_version: BURN_VERSION.into(),
-        network: config.network().clone(),
-        tensors: tensor_infos(config.network(), config.task()),
-        config,
-        seed,
-        counters,
-        evaluation,
+        network: info.config.network().clone(),
+        tensors: tensor_infos(info.config.network(), info.config.task()),
+        config: info.config,
+        seed: info.seed,
+        counters: info.counters,
+        evaluation: info.evaluation,
         weights,
-        train_state,
+        train_state: info.train_state,
     };
     commit(dir, &meta)
 }

@@ -10,7 +10,7 @@ use burn::module::Module;
 use burn::tensor::Bytes;
 use serde::{Deserialize, Serialize};
 
-use super::checkpoint::{self, Counters, EvalRecord, Role, TrainingConfig};
+use super::checkpoint::{self, CheckpointInfo, Counters, EvalRecord, Role, TrainingConfig};
 use super::config::DqnConfig;
 use super::error::{ResumeError, TrainError};
 use super::model::QNetwork;
@@ -277,16 +277,15 @@ pub(super) fn save_checkpoint(
         Role::Best => state.best.clone(),
         Role::Last => state.evaluations.last().cloned(),
     };
-    checkpoint::save(
-        dir,
+    let info = CheckpointInfo {
         role,
-        TrainingConfig::Dqn(config.clone()),
-        state.seed,
-        state.counters,
+        config: TrainingConfig::Dqn(config.clone()),
+        seed: state.seed,
+        counters: state.counters,
         evaluation,
-        network,
         train_state,
-    )?;
+    };
+    checkpoint::save(dir, network, info)?;
     Ok(())
 }
 

@@ -15,7 +15,9 @@ use super::genome::{self, Shape};
 use super::{EvolutionConfig, EvolutionConfigError, Method};
 use crate::eval::disturb::Disturbance;
 use crate::learners::dqn::GreedyPolicy;
-use crate::learners::dqn::checkpoint::{self, Counters, EvalRecord, Role, TrainingConfig};
+use crate::learners::dqn::checkpoint::{
+    self, CheckpointInfo, Counters, EvalRecord, Role, TrainingConfig,
+};
 use crate::learners::dqn::model::QNetwork;
 use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE};
 use crate::rng::{self, Rng};
@@ -280,16 +282,15 @@ fn save(
         gradient_steps: 0,
         episodes: record.episodes,
     };
-    checkpoint::save(
-        &out.join(role.folder()),
+    let info = CheckpointInfo {
         role,
-        TrainingConfig::Evolution(config.clone()),
+        config: TrainingConfig::Evolution(config.clone()),
         seed,
         counters,
-        Some(record.clone()),
-        network,
-        None,
-    )?;
+        evaluation: Some(record.clone()),
+        train_state: None,
+    };
+    checkpoint::save(&out.join(role.folder()), network, info)?;
     Ok(())
 }
 

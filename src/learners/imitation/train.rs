@@ -17,7 +17,9 @@ use super::{ImitationConfig, ImitationConfigError, ImitationMethod};
 use crate::eval::Policy;
 use crate::eval::disturb::Disturbance;
 use crate::learners::dqn::GreedyPolicy;
-use crate::learners::dqn::checkpoint::{self, Counters, EvalRecord, Role, TrainingConfig};
+use crate::learners::dqn::checkpoint::{
+    self, CheckpointInfo, Counters, EvalRecord, Role, TrainingConfig,
+};
 use crate::learners::dqn::model::QNetwork;
 use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE};
 use crate::rng;
@@ -272,16 +274,15 @@ fn save(
         gradient_steps: record.gradient_steps,
         episodes: record.episodes,
     };
-    checkpoint::save(
-        &out.join(role.folder()),
+    let info = CheckpointInfo {
         role,
-        TrainingConfig::Imitation(config.clone()),
+        config: TrainingConfig::Imitation(config.clone()),
         seed,
         counters,
-        Some(record.clone()),
-        network,
-        None,
-    )?;
+        evaluation: Some(record.clone()),
+        train_state: None,
+    };
+    checkpoint::save(&out.join(role.folder()), network, info)?;
     Ok(())
 }
 
