@@ -322,6 +322,25 @@ pub struct CheckpointInfo {
     pub train_state: Option<String>,
 }
 
+impl CheckpointInfo {
+    /// A checkpoint without training state whose counters are those of the evaluation it
+    /// records (neuroevolution's and imitation's).
+    pub fn evaluated(role: Role, config: TrainingConfig, seed: u64, record: &EvalRecord) -> Self {
+        CheckpointInfo {
+            role,
+            config,
+            seed,
+            counters: Counters {
+                env_steps: record.env_steps,
+                gradient_steps: record.gradient_steps,
+                episodes: record.episodes,
+            },
+            evaluation: Some(record.clone()),
+            train_state: None,
+        }
+    }
+}
+
 /// Writes a checkpoint of `network` into `dir` (made if missing): its weights, then
 /// `checkpoint.json` with `info`. Every learner of networks saves through this.
 pub fn save(dir: &Path, network: &QNetwork, info: CheckpointInfo) -> Result<(), CheckpointError> {

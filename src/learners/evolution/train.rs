@@ -277,19 +277,12 @@ fn save(
     network: &QNetwork,
     record: &EvalRecord,
 ) -> Result<(), EvolutionError> {
-    let counters = Counters {
-        env_steps: record.env_steps,
-        gradient_steps: 0,
-        episodes: record.episodes,
-    };
-    let info = CheckpointInfo {
+    let info = CheckpointInfo::evaluated(
         role,
-        config: TrainingConfig::Evolution(config.clone()),
+        TrainingConfig::Evolution(config.clone()),
         seed,
-        counters,
-        evaluation: Some(record.clone()),
-        train_state: None,
-    };
+        record,
+    );
     checkpoint::save(&out.join(role.folder()), network, info)?;
     Ok(())
 }

@@ -269,19 +269,12 @@ fn save(
     network: &QNetwork,
     record: &EvalRecord,
 ) -> Result<(), ImitationError> {
-    let counters = Counters {
-        env_steps: record.env_steps,
-        gradient_steps: record.gradient_steps,
-        episodes: record.episodes,
-    };
-    let info = CheckpointInfo {
+    let info = CheckpointInfo::evaluated(
         role,
-        config: TrainingConfig::Imitation(config.clone()),
+        TrainingConfig::Imitation(config.clone()),
         seed,
-        counters,
-        evaluation: Some(record.clone()),
-        train_state: None,
-    };
+        record,
+    );
     checkpoint::save(&out.join(role.folder()), network, info)?;
     Ok(())
 }
