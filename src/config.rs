@@ -19,6 +19,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("dqn", include_str!("../configs/dqn.toml")),
     ("dqn-acrobot", include_str!("../configs/dqn-acrobot.toml")),
     (
+        "dqn-cartpole-physical",
+        include_str!("../configs/dqn-cartpole-physical.toml"),
+    ),
+    (
         "dqn-cartpole-swingup",
         include_str!("../configs/dqn-cartpole-swingup.toml"),
     ),
@@ -36,6 +40,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
     (
         "qlearning-acrobot",
         include_str!("../configs/qlearning-acrobot.toml"),
+    ),
+    (
+        "qlearning-cartpole-physical",
+        include_str!("../configs/qlearning-cartpole-physical.toml"),
     ),
     (
         "qlearning-cartpole-swingup",
