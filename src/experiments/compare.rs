@@ -13,8 +13,8 @@ use crate::learners::dqn::error::TrainError;
 use crate::learners::dqn::seeds::{SeedsOptions, train_seeds};
 use crate::learners::evolution::EvolutionConfig;
 use crate::learners::evolution::train as evolution;
+use crate::learners::imitation::ImitationConfig;
 use crate::learners::imitation::train as imitation_train;
-use crate::learners::imitation::{self, ImitationConfig};
 use crate::learners::logs::Logs;
 use crate::learners::tabular::{self, QConfig, QTableFile};
 use crate::learners::{Learner, load_model};
@@ -81,14 +81,8 @@ impl Other {
     /// Its name in the table's header.
     pub fn label(&self) -> String {
         match self {
-            Other::Evolution(c) => match c.method.name() {
-                "ga" => "GA".into(),
-                _ => "CMA-ES".into(),
-            },
-            Other::Imitation(c) => match c.method {
-                imitation::ImitationMethod::Bc => "BC".into(),
-                imitation::ImitationMethod::Dagger => "DAgger".into(),
-            },
+            Other::Evolution(c) => c.method.label().into(),
+            Other::Imitation(c) => c.method.label().into(),
             Other::Controller { label, .. } => format!("{label} (controller)"),
         }
     }

@@ -15,6 +15,21 @@ use crate::stats::Quartiles;
 use crate::stats::aggregate::Interval;
 use crate::tasks::Task;
 
+/// A multi-seed table's solved cell: `yes`, `no`, or `error` for a seed that failed.
+fn outcome(solved: bool, error: Option<&str>) -> &'static str {
+    match (solved, error) {
+        (true, _) => "yes",
+        (false, Some(_)) => "error",
+        (false, None) => "no",
+    }
+}
+
+/// A line `seed N: why` for every seed that failed.
+fn failures<'a>(rows: impl Iterator<Item = (u64, Option<&'a str>)>) -> String {
+    rows.filter_map(|(seed, e)| e.map(|e| format!("seed {seed}: {e}\n")))
+        .collect()
+}
+
 /// `train-dqn --seeds`: per-seed rows, then the share solved with medians and interquartile
 /// ranges, and memory.
 pub fn seeds(s: &SeedsSummary) -> String {
@@ -26,13 +41,7 @@ pub fn seeds(s: &SeedsSummary) -> String {
         out.push_str(&format!(
             "| {} | {} | {} | {} | {} | {} |\n",
             r.seed,
-            if r.solved {
-                "yes"
-            } else if r.error.is_some() {
-                "error"
-            } else {
-                "no"
-            },
+            outcome(r.solved, r.error.as_deref()),
             opt(r.env_steps.map(|v| v.to_string())),
             opt(r.gradient_steps.map(|v| v.to_string())),
             opt(r.wall_seconds.map(|v| format!("{v:.2}"))),
@@ -67,13 +76,9 @@ pub fn seeds(s: &SeedsSummary) -> String {
                 b as f64 / 1e6
             ))
     ));
-    for r in s.rows.iter().filter(|r| r.error.is_some()) {
-        out.push_str(&format!(
-            "seed {}: {}\n",
-            r.seed,
-            r.error.as_deref().unwrap_or_default()
-        ));
-    }
+    out.push_str(&failures(
+        s.rows.iter().map(|r| (r.seed, r.error.as_deref())),
+    ));
     out
 }
 
@@ -87,13 +92,7 @@ pub fn evolution_seeds(s: &EvolutionSeeds) -> String {
         out.push_str(&format!(
             "| {} | {} | {} | {} | {} | {} |\n",
             r.seed,
-            if r.solved {
-                "yes"
-            } else if r.error.is_some() {
-                "error"
-            } else {
-                "no"
-            },
+            outcome(r.solved, r.error.as_deref()),
             opt(r.env_steps.map(|v| v.to_string())),
             opt(r.generations.map(|v| v.to_string())),
             opt(r.wall_seconds.map(|v| format!("{v:.2}"))),
@@ -119,13 +118,9 @@ pub fn evolution_seeds(s: &EvolutionSeeds) -> String {
         iqr(s.best_eval, 1),
         Interval::show(s.best_eval_iqm, 1),
     ));
-    for r in s.rows.iter().filter(|r| r.error.is_some()) {
-        out.push_str(&format!(
-            "seed {}: {}\n",
-            r.seed,
-            r.error.as_deref().unwrap_or_default()
-        ));
-    }
+    out.push_str(&failures(
+        s.rows.iter().map(|r| (r.seed, r.error.as_deref())),
+    ));
     out
 }
 
@@ -139,13 +134,7 @@ pub fn imitation_seeds(s: &ImitationSeeds) -> String {
         out.push_str(&format!(
             "| {} | {} | {} | {} | {} |\n",
             r.seed,
-            if r.solved {
-                "yes"
-            } else if r.error.is_some() {
-                "error"
-            } else {
-                "no"
-            },
+            outcome(r.solved, r.error.as_deref()),
             opt(r.labels_to_solve.map(|v| v.to_string())),
             opt(r.wall_seconds.map(|v| format!("{v:.2}"))),
             opt(r.best_mean.map(|v| format!("{v:.1}"))),
@@ -167,13 +156,9 @@ pub fn imitation_seeds(s: &ImitationSeeds) -> String {
         s.threads,
         s.total_wall_seconds
     ));
-    for r in s.rows.iter().filter(|r| r.error.is_some()) {
-        out.push_str(&format!(
-            "seed {}: {}\n",
-            r.seed,
-            r.error.as_deref().unwrap_or_default()
-        ));
-    }
+    out.push_str(&failures(
+        s.rows.iter().map(|r| (r.seed, r.error.as_deref())),
+    ));
     out
 }
 

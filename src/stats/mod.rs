@@ -60,6 +60,20 @@ impl std::str::FromStr for SeedRange {
     }
 }
 
+/// Environment steps (or labels) to solve over every run that ran, an unsolved run (`None`)
+/// counted at `budget`: their quartiles, and their IQM with its 95% interval, as every
+/// multi-seed summary reports them.
+pub fn to_solve(
+    solved_at: impl IntoIterator<Item = Option<u64>>,
+    budget: u64,
+) -> (Option<Quartiles>, Option<aggregate::Interval>) {
+    let steps: Vec<f64> = solved_at
+        .into_iter()
+        .map(|s| s.unwrap_or(budget) as f64)
+        .collect();
+    (Quartiles::of(&steps), aggregate::iqm_interval(&steps))
+}
+
 /// The threads this process may run on (1 where the system does not say): the default of every
 /// `--threads`.
 pub fn available_threads() -> usize {

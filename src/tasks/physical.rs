@@ -274,12 +274,15 @@ impl Params {
         } else {
             0.0
         };
-        let damping = self.back_emf_damping() + self.cart_damping;
+        let (gain, damping) = (
+            self.force_per_volt(),
+            self.back_emf_damping() + self.cart_damping,
+        );
         let mut s = [state[0], state[1], state[2], state[3]];
         let mut voltage = state[4];
         for _ in 0..self.substeps {
             voltage = command + (voltage - command) * decay;
-            let force = self.force_per_volt() * voltage - damping * s[1] + push;
+            let force = gain * voltage - damping * s[1] + push;
             let (x_acc, theta_acc, _) = self.accelerations(&s, force);
             let [x, x_dot, theta, theta_dot] = s;
             s = match self.integrator {

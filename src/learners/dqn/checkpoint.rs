@@ -230,29 +230,27 @@ impl TrainingConfig {
 
     /// What trained the network, as output names it: `DQN`, `CMA-ES`, `GA`, `BC` or `DAgger`.
     pub fn label(&self) -> &'static str {
-        match self.learner() {
-            "dqn" => "DQN",
-            "cma-es" => "CMA-ES",
-            "ga" => "GA",
-            "bc" => "BC",
-            _ => "DAgger",
+        match self {
+            TrainingConfig::Dqn(_) => "DQN",
+            TrainingConfig::Evolution(c) => c.method.label(),
+            TrainingConfig::Imitation(c) => c.method.label(),
+        }
+    }
+
+    /// Whether the network maps its observations onto [-1, 1] first.
+    pub fn normalize_observations(&self) -> bool {
+        match self {
+            TrainingConfig::Dqn(c) => c.normalize_observations,
+            TrainingConfig::Evolution(c) => c.normalize_observations,
+            TrainingConfig::Imitation(c) => c.normalize_observations,
         }
     }
 
     /// A network of the config's shape, weights drawn from `rng`, with the config's
     /// observation scaling.
     pub fn init_network(&self, rng: &mut rng::Rng, device: &Device) -> QNetwork {
-        match self {
-            TrainingConfig::Dqn(c) => c.init_network(rng, device),
-            TrainingConfig::Evolution(c) => {
-                c.network
-                    .init_for(&c.env, c.normalize_observations, rng, device)
-            }
-            TrainingConfig::Imitation(c) => {
-                c.network
-                    .init_for(&c.env, c.normalize_observations, rng, device)
-            }
-        }
+        self.network()
+            .init_for(self.task(), self.normalize_observations(), rng, device)
     }
 }
 

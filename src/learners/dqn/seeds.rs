@@ -155,11 +155,12 @@ pub fn train_seeds(
     .flatten()
     .collect::<Vec<SeedRow>>();
     let solved: Vec<&SeedRow> = rows.iter().filter(|r| r.solved).collect();
-    let steps: Vec<f64> = rows
-        .iter()
-        .filter(|r| r.error.is_none())
-        .map(|r| r.env_steps.unwrap_or(config.total_timesteps) as f64)
-        .collect();
+    let (env_steps_all, env_steps_iqm) = crate::stats::to_solve(
+        rows.iter()
+            .filter(|r| r.error.is_none())
+            .map(|r| r.env_steps),
+        config.total_timesteps,
+    );
     let best: Vec<f64> = rows.iter().filter_map(|r| r.best_mean).collect();
     let q = |f: &dyn Fn(&SeedRow) -> Option<f64>| {
         Quartiles::of(&solved.iter().filter_map(|r| f(r)).collect::<Vec<_>>())
@@ -176,8 +177,8 @@ pub fn train_seeds(
         peak_memory_bytes: crate::stats::peak_memory_bytes(),
         replay_bytes_per_seed: ReplayBuffer::new(config.buffer_size, config.env.obs_dim()).bytes(),
         budget: config.total_timesteps,
-        env_steps_iqm: iqm_interval(&steps),
-        env_steps_all: Quartiles::of(&steps),
+        env_steps_iqm,
+        env_steps_all,
         best_eval_iqm: iqm_interval(&best),
         best_eval: Quartiles::of(&best),
         rows,

@@ -79,6 +79,14 @@ impl Method {
             Method::Ga { .. } => "ga",
         }
     }
+
+    /// Its name in tables: `CMA-ES` or `GA`.
+    pub fn label(&self) -> &'static str {
+        match self {
+            Method::CmaEs { .. } => "CMA-ES",
+            Method::Ga { .. } => "GA",
+        }
+    }
 }
 
 /// Everything that defines a neuroevolution run except the seed.

@@ -368,11 +368,12 @@ pub fn train_seeds(
     let q = |f: &dyn Fn(&EvolutionRow) -> Option<f64>| {
         Quartiles::of(&solved.iter().filter_map(|r| f(r)).collect::<Vec<_>>())
     };
-    let steps: Vec<f64> = rows
-        .iter()
-        .filter(|r| r.error.is_none())
-        .map(|r| r.env_steps.unwrap_or(config.total_timesteps) as f64)
-        .collect();
+    let (env_steps_all, env_steps_iqm) = crate::stats::to_solve(
+        rows.iter()
+            .filter(|r| r.error.is_none())
+            .map(|r| r.env_steps),
+        config.total_timesteps,
+    );
     let best: Vec<f64> = rows.iter().filter_map(|r| r.best_mean).collect();
     Ok(EvolutionSeeds {
         method: config.method.name(),
@@ -383,8 +384,8 @@ pub fn train_seeds(
         budget: config.total_timesteps,
         env_steps: q(&|r| r.env_steps.map(|v| v as f64)),
         wall_seconds: q(&|r| r.wall_seconds),
-        env_steps_iqm: iqm_interval(&steps),
-        env_steps_all: Quartiles::of(&steps),
+        env_steps_iqm,
+        env_steps_all,
         best_eval_iqm: iqm_interval(&best),
         best_eval: Quartiles::of(&best),
         rows,

@@ -46,6 +46,14 @@ impl ImitationMethod {
             ImitationMethod::Dagger => "dagger",
         }
     }
+
+    /// Its name in tables: `BC` or `DAgger`.
+    pub fn label(self) -> &'static str {
+        match self {
+            ImitationMethod::Bc => "BC",
+            ImitationMethod::Dagger => "DAgger",
+        }
+    }
 }
 
 /// Everything that defines an imitation run except the seed.

@@ -358,11 +358,12 @@ pub fn train_seeds(
         .iter()
         .filter_map(|r| r.labels_to_solve.map(|v| v as f64))
         .collect();
-    let all: Vec<f64> = rows
-        .iter()
-        .filter(|r| r.error.is_none())
-        .map(|r| r.labels_to_solve.unwrap_or(budget) as f64)
-        .collect();
+    let (labels_all, labels_iqm) = crate::stats::to_solve(
+        rows.iter()
+            .filter(|r| r.error.is_none())
+            .map(|r| r.labels_to_solve),
+        budget,
+    );
     Ok(ImitationSeeds {
         method: config.method.name(),
         expert: config.expert.clone(),
@@ -372,8 +373,8 @@ pub fn train_seeds(
         solved: solved.len(),
         budget,
         labels: crate::stats::Quartiles::of(&solved),
-        labels_all: crate::stats::Quartiles::of(&all),
-        labels_iqm: crate::stats::aggregate::iqm_interval(&all),
+        labels_all,
+        labels_iqm,
         total_wall_seconds: start.elapsed().as_secs_f64(),
         rows,
     })
