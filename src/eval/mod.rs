@@ -18,6 +18,24 @@ pub trait Policy {
     fn act_batch(&mut self, observations: &[f32], actions: &mut [usize]);
 }
 
+/// Several policies acting at once, each on its own rows: a population's networks, whose
+/// greedy actions come from one batched forward pass.
+pub trait Policies {
+    /// Writes one action index per row: `observations` is row-major `[members, rows, obs]`,
+    /// `actions` `[members, rows]`, member `m`'s rows acted on by its own policy alone (what a
+    /// row gets must not depend on the other rows).
+    fn act_members(&mut self, observations: &[f32], rows: usize, actions: &mut [usize]);
+}
+
+/// One policy as a group of one.
+struct One<'a>(&'a mut dyn Policy);
+
+impl Policies for One<'_> {
+    fn act_members(&mut self, observations: &[f32], _rows: usize, actions: &mut [usize]) {
+        self.0.act_batch(observations, actions);
+    }
+}
+
 /// Returns and lengths over an evaluation, summarised.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EvalSummary {
@@ -224,11 +242,51 @@ pub fn evaluate_with(
     disturbance: &Disturbance,
     episodes: usize,
     seed: u64,
-    mut options: EvalOptions,
+    options: EvalOptions,
 ) -> EvalSummary {
+    let mut one = One(policy);
+    evaluate_members(&mut one, 1, task, disturbance, episodes, seed, options)
+        .pop()
+        .expect("one member, one summary")
+}
+
+/// [`evaluate`] of each of `members` policies at once, on the same episodes: summary `m` is
+/// exactly what [`evaluate`] of member `m` alone gives.
+pub fn evaluate_each(
+    policies: &mut dyn Policies,
+    members: usize,
+    task: &Task,
+    disturbance: &Disturbance,
+    episodes: usize,
+    seed: u64,
+) -> Vec<EvalSummary> {
+    let options = EvalOptions::default();
+    evaluate_members(
+        policies,
+        members,
+        task,
+        disturbance,
+        episodes,
+        seed,
+        options,
+    )
+}
+
+/// The evaluation of `members` policies in chunks of `options.chunk` episodes each.
+fn evaluate_members(
+    policies: &mut dyn Policies,
+    members: usize,
+    task: &Task,
+    disturbance: &Disturbance,
+    episodes: usize,
+    seed: u64,
+    mut options: EvalOptions,
+) -> Vec<EvalSummary> {
     let chunk = options.chunk.max(1);
     let success = task.success();
-    let mut tally = Tally::keeping(episodes <= KEEP_EPISODES);
+    let mut tallies: Vec<Tally> = (0..members)
+        .map(|_| Tally::keeping(episodes <= KEEP_EPISODES))
+        .collect();
     let mut first = 0;
     while first < episodes {
         if options
@@ -239,26 +297,28 @@ pub fn evaluate_with(
         }
         let n = chunk.min(episodes - first);
         let start = seed.wrapping_add(first as u64);
-        let batch = run_episodes(policy, task, disturbance, n, start, None);
-        for i in 0..n {
-            let status = batch.status(i);
-            let succeeded = match success {
-                Success::ReachingTheLimit => status == Status::Truncated,
-                Success::ReachingTheGoal => status == Status::Terminated,
-            };
-            tally.add(
-                batch.episode_return(i),
-                batch.steps(i),
-                status == Status::Truncated,
-                succeeded,
-            );
+        let batch = run_episodes(policies, members, task, disturbance, n, start, None);
+        for (m, tally) in tallies.iter_mut().enumerate() {
+            for i in m * n..(m + 1) * n {
+                let status = batch.status(i);
+                let succeeded = match success {
+                    Success::ReachingTheLimit => status == Status::Truncated,
+                    Success::ReachingTheGoal => status == Status::Terminated,
+                };
+                tally.add(
+                    batch.episode_return(i),
+                    batch.steps(i),
+                    status == Status::Truncated,
+                    succeeded,
+                );
+            }
         }
         first += n;
         if let Some(f) = options.on_progress.as_mut() {
             f(first);
         }
     }
-    tally.summary()
+    tallies.into_iter().map(Tally::summary).collect()
 }
 
 /// One greedy episode, step by step: what an animation draws.
@@ -293,15 +353,28 @@ pub fn rollout(
         rewards: Vec::new(),
         status: Status::Running,
     };
-    let batch = run_episodes(policy, task, disturbance, 1, seed, Some(&mut trajectory));
+    let mut one = One(policy);
+    let batch = run_episodes(
+        &mut one,
+        1,
+        task,
+        disturbance,
+        1,
+        seed,
+        Some(&mut trajectory),
+    );
     trajectory.states.push(batch.state(0));
     trajectory.status = batch.status(0);
     trajectory
 }
 
-/// Steps every episode to its end; `record` receives lane 0's steps.
+/// Steps every episode of every member to its end, member `m`'s episode `i` in lane
+/// `m * episodes + i` seeded `seed + i`; `record` receives lane 0's steps. Each step the members
+/// act on their running episodes in seed order, as many rows each as the member with most
+/// (rows past a member's own are copies of its last, their actions unused).
 fn run_episodes(
-    policy: &mut dyn Policy,
+    policies: &mut dyn Policies,
+    members: usize,
     task: &Task,
     disturbance: &Disturbance,
     episodes: usize,
@@ -309,34 +382,59 @@ fn run_episodes(
     mut record: Option<&mut Trajectory>,
 ) -> VecEnv {
     let width = task.obs_dim();
-    let seeds = (0..episodes as u64).map(|i| seed.wrapping_add(i));
-    let mut batch = VecEnv::new(task, seeds.clone());
-    let mut disturbances: Vec<EpisodeDisturbance> = seeds
-        .map(|s| EpisodeDisturbance::new(disturbance.clone(), s))
+    let lanes = members * episodes;
+    let seed_of = |lane: usize| seed.wrapping_add((lane % episodes.max(1)) as u64);
+    let mut batch = VecEnv::new(task, (0..lanes).map(seed_of));
+    let mut disturbances: Vec<EpisodeDisturbance> = (0..lanes)
+        .map(|lane| EpisodeDisturbance::new(disturbance.clone(), seed_of(lane)))
         .collect();
-    let mut running: Vec<usize> = (0..episodes).collect();
-    let mut observations = vec![0f32; width * episodes];
-    let mut chosen = vec![0usize; episodes];
-    let mut actions = vec![0usize; episodes];
-    let mut pushes = vec![0f64; episodes];
+    // Each member's running lanes, in seed order.
+    let mut running: Vec<Vec<usize>> = (0..members)
+        .map(|m| (m * episodes..(m + 1) * episodes).collect())
+        .collect();
+    let mut observations = vec![0f32; width * lanes];
+    let mut chosen = vec![0usize; lanes];
+    let mut actions = vec![0usize; lanes];
+    let mut pushes = vec![0f64; lanes];
     let mut values = [0f64; MAX_OBS];
-    while !running.is_empty() {
-        let n = running.len();
-        for (row, &lane) in observations.chunks_exact_mut(width).zip(&running) {
-            let d = &mut disturbances[lane];
-            if d.noisy() {
-                batch.observe_f64(lane, &mut values[..width]);
-                d.observe(&values[..width], row);
-            } else {
-                batch.observe(lane, row);
+    loop {
+        let rows = running.iter().map(Vec::len).max().unwrap_or(0);
+        if rows == 0 {
+            break;
+        }
+        for (m, lanes) in running.iter().enumerate() {
+            let block = &mut observations[m * rows * width..(m + 1) * rows * width];
+            for (row, &lane) in block.chunks_exact_mut(width).zip(lanes) {
+                let d = &mut disturbances[lane];
+                if d.noisy() {
+                    batch.observe_f64(lane, &mut values[..width]);
+                    d.observe(&values[..width], row);
+                } else {
+                    batch.observe(lane, row);
+                }
+            }
+            if !lanes.is_empty() && lanes.len() < rows {
+                let (filled, rest) = block.split_at_mut(lanes.len() * width);
+                let last = &filled[filled.len() - width..];
+                for row in rest.chunks_exact_mut(width) {
+                    row.copy_from_slice(last);
+                }
+            } else if lanes.is_empty() {
+                block.fill(0.0);
             }
         }
-        policy.act_batch(&observations[..width * n], &mut chosen[..n]);
-        for (&lane, &action) in running.iter().zip(&chosen) {
-            actions[lane] = action;
-            pushes[lane] = disturbances[lane].push();
+        policies.act_members(
+            &observations[..members * rows * width],
+            rows,
+            &mut chosen[..members * rows],
+        );
+        for (m, lanes) in running.iter().enumerate() {
+            for (&lane, &action) in lanes.iter().zip(&chosen[m * rows..]) {
+                actions[lane] = action;
+                pushes[lane] = disturbances[lane].push();
+            }
         }
-        let recording = record.is_some() && running.first() == Some(&0);
+        let recording = record.is_some() && running[0].first() == Some(&0);
         if let Some(t) = record.as_deref_mut()
             && recording
         {
@@ -351,7 +449,9 @@ fn run_episodes(
         {
             t.rewards.push(batch.last_reward(0));
         }
-        running.retain(|&lane| batch.status(lane) == Status::Running);
+        for lanes in &mut running {
+            lanes.retain(|&lane| batch.status(lane) == Status::Running);
+        }
     }
     batch
 }

@@ -5,6 +5,7 @@
 //! once ([`seeds`]), the loop's timings ([`timing`]), errors ([`error`]), and a run's history
 //! read back from its folder ([`history`]).
 
+mod adam;
 pub mod checkpoint;
 pub mod config;
 pub mod error;
@@ -21,7 +22,7 @@ mod update;
 
 use burn::tensor::Device;
 
-use crate::eval::Policy;
+use crate::eval::{Policies, Policy};
 use model::QNetwork;
 use population::Population;
 
@@ -51,7 +52,20 @@ pub fn greedy_population_actions(
     device: &Device,
     actions: &mut [usize],
 ) {
-    let input = population.input(observations.to_vec(), 1, device);
+    greedy_population_rows(population, observations, 1, device, actions);
+}
+
+/// Greedy actions of every seed of a population for `rows` observations each (row-major
+/// `[seeds, rows, inputs]`, actions `[seeds, rows]`): one batched forward pass, each row's action
+/// what the seed's network alone picks for it.
+fn greedy_population_rows(
+    population: &Population,
+    observations: &[f32],
+    rows: usize,
+    device: &Device,
+    actions: &mut [usize],
+) {
+    let input = population.input(observations.to_vec(), rows, device);
     let q = population.forward(input).into_data();
     argmax_rows(
         q.as_slice::<f32>().expect("the Q-network outputs f32"),
@@ -82,5 +96,18 @@ pub struct GreedyPolicy {
 impl Policy for GreedyPolicy {
     fn act_batch(&mut self, observations: &[f32], actions: &mut [usize]) {
         greedy_actions(&self.network, observations, &self.device, actions);
+    }
+}
+
+/// A population's networks (without autodiff) acting greedily, each on its own rows: what the
+/// training loop's evaluations run, every seed's episodes stepped together.
+pub struct GreedyPopulation<'a> {
+    pub population: &'a Population,
+    pub device: Device,
+}
+
+impl Policies for GreedyPopulation<'_> {
+    fn act_members(&mut self, observations: &[f32], rows: usize, actions: &mut [usize]) {
+        greedy_population_rows(self.population, observations, rows, &self.device, actions);
     }
 }

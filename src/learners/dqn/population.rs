@@ -38,7 +38,7 @@ pub struct Population {
     pub input: Option<InputScale>,
 }
 
-fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+pub(super) fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data()
         .try_into_vec::<f32>()
         .expect("Q-network weights are f32")
@@ -128,6 +128,32 @@ impl Population {
             .collect()
     }
 
+    /// Seed `i`'s network, on the population's device (with new parameter ids).
+    pub fn network(&self, i: usize) -> QNetwork {
+        let layers = self
+            .layers
+            .iter()
+            .map(|layer| {
+                let [_, inputs, outputs] = layer.weight.dims();
+                let weight = layer
+                    .weight
+                    .val()
+                    .narrow(0, i, 1)
+                    .reshape([inputs, outputs]);
+                let bias = layer.bias.val().narrow(0, i, 1).reshape([outputs]);
+                Linear {
+                    weight: Param::from_tensor(weight),
+                    bias: Some(Param::from_tensor(bias)),
+                }
+            })
+            .collect();
+        QNetwork {
+            layers,
+            activation: self.activation,
+            input: self.input.clone(),
+        }
+    }
+
     /// The population of the seeds at `indices` (in that order), with new parameter ids.
     pub fn select(&self, indices: &[usize], device: &Device) -> Population {
         let pick = |data: Vec<f32>, block: usize| -> Vec<f32> {
@@ -209,7 +235,7 @@ impl Population {
     }
 
     /// Every parameter's id under its path (`layers.K.weight`, `layers.K.bias`).
-    fn param_ids(&self) -> BTreeMap<String, ParamId> {
+    pub(super) fn param_ids(&self) -> BTreeMap<String, ParamId> {
         let mut ids = BTreeMap::new();
         for (k, layer) in self.layers.iter().enumerate() {
             ids.insert(format!("layers.{k}.weight"), layer.weight.id);
@@ -234,9 +260,9 @@ fn network_param_ids(net: &QNetwork) -> BTreeMap<String, ParamId> {
 /// One parameter's optimizer state: its tensors (field name, shape, raw little-endian bytes)
 /// and its scalars (field name, value), the rank scalar left out.
 #[derive(Debug, Clone, Default)]
-struct ParamState {
-    tensors: Vec<(String, DType, Vec<usize>, Vec<u8>)>,
-    scalars: Vec<(String, Scalar)>,
+pub(super) struct ParamState {
+    pub tensors: Vec<(String, DType, Vec<usize>, Vec<u8>)>,
+    pub scalars: Vec<(String, Scalar)>,
 }
 
 /// An optimizer state that could not be read, cut per seed or put back together: never expected
@@ -272,12 +298,12 @@ fn pack(e: impl std::fmt::Display) -> OptimizerStateError {
 }
 
 /// An optimizer record keyed by parameter path.
-type ByPath = BTreeMap<String, ParamState>;
+pub(super) type ByPath = BTreeMap<String, ParamState>;
 
 const RANK: &str = "__rank";
 
 /// Reads a Burn optimizer record and keys it by path.
-fn read_by_path(bytes: Bytes) -> Result<ByPath, OptimizerStateError> {
+pub(super) fn read_by_path(bytes: Bytes) -> Result<ByPath, OptimizerStateError> {
     let reader = Reader::from_bytes(bytes).map_err(pack)?;
     let paths = reader.metadata().clone();
     let scalars = reader.scalars().clone();
@@ -319,7 +345,7 @@ fn read_by_path(bytes: Bytes) -> Result<ByPath, OptimizerStateError> {
 
 /// Writes a record keyed by path as Burn's optimizer record for the parameters `ids`, each of
 /// rank `rank(path)`.
-fn write_by_path(
+pub(super) fn write_by_path(
     state: &ByPath,
     ids: &BTreeMap<String, ParamId>,
     rank: &dyn Fn(&str) -> usize,
@@ -472,21 +498,6 @@ pub fn stack_optimizer(
     write_by_path(&stack_by_path(&states)?, &population.param_ids(), &|_| 3)
 }
 
-/// The Adam state of `from`'s seeds at `indices` as the state of `to` (`from.select(indices)`).
-pub fn select_optimizer(
-    bytes: Bytes,
-    from: &Population,
-    indices: &[usize],
-    to: &Population,
-) -> Result<Bytes, OptimizerStateError> {
-    let mut per_seed = split_by_path(&read_by_path(bytes)?, from.len())?;
-    let picked: Vec<ByPath> = indices
-        .iter()
-        .map(|&i| std::mem::take(&mut per_seed[i]))
-        .collect();
-    write_by_path(&stack_by_path(&picked)?, &to.param_ids(), &|_| 3)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -523,7 +534,7 @@ mod tests {
     }
 
     #[test]
-    fn an_optimizer_state_splits_selects_and_stacks_back_before_and_after_a_step() {
+    fn an_optimizer_state_splits_and_stacks_back_before_and_after_a_step() {
         use burn::optim::{AdamConfig, GradientsParams};
         let plain = Device::flex();
         let device = plain.clone().autodiff();
@@ -535,25 +546,21 @@ mod tests {
         let mut adam = AdamConfig::new().init();
         // No state yet: every transformation gives an empty state.
         let empty = adam.into_bytes().unwrap();
-        let cut = split_optimizer(empty.clone(), &pop, &nets).unwrap();
+        let cut = split_optimizer(empty, &pop, &nets).unwrap();
         assert_eq!(cut.len(), 3);
-        let picked = pop.select(&[2, 0], &device);
-        select_optimizer(empty, &pop, &[2, 0], &picked).unwrap();
         stack_optimizer(cut, &pop).unwrap();
-        // After a step: seed 2's cut state, stacked alone, equals the selection of seed 2.
+        // After a step: the seeds' cut states stacked back are the population's.
         let x = pop.input(vec![0.5; 3 * 4], 1, &device);
         let grads = GradientsParams::from_grads(pop.forward(x).sum().backward(), &pop);
         let pop = adam.step(1e-3, pop, grads);
         let bytes = adam.into_bytes().unwrap();
         let seeds = pop.networks(&device);
         let cut = split_optimizer(bytes.clone(), &pop, &seeds).unwrap();
-        let alone = Population::stack(&seeds[2..], &device);
-        let one = pop.select(&[2], &device);
-        let stacked = read_by_path(stack_optimizer(vec![cut[2].clone()], &alone).unwrap()).unwrap();
-        let selected = read_by_path(select_optimizer(bytes, &pop, &[2], &one).unwrap()).unwrap();
+        let stacked = read_by_path(stack_optimizer(cut, &pop).unwrap()).unwrap();
+        let original = read_by_path(bytes).unwrap();
         assert_eq!(stacked.len(), 2 * config.hidden.len() + 2);
         for (path, p) in &stacked {
-            let q = &selected[path];
+            let q = &original[path];
             assert_eq!(p.scalars, q.scalars, "{path}");
             assert_eq!(p.tensors, q.tensors, "{path}");
             assert!(!p.tensors.is_empty(), "{path} has Adam moments");

@@ -33,8 +33,8 @@ use super::population::Population;
 use super::replay::{Batch, ReplayBuffer, Transition};
 use super::run_folder::{self, LastCheckpoint, MetricsLog, Progress, RunState};
 use super::update::{Networks, SeedNetworks, Start, UpdateSeconds};
-use super::{GreedyPolicy, greedy_population_actions};
-use crate::eval;
+use super::{GreedyPolicy, GreedyPopulation, greedy_population_actions};
+use crate::eval::{self, EvalSummary, disturb::Disturbance};
 use crate::learners::logs::{self, Logs, RunLogs};
 use crate::rng::{self, Rng};
 use crate::tasks::{Env, Obs};
@@ -491,14 +491,8 @@ impl<'c> Trainer<'c> {
         let keep: Vec<usize> = (0..self.lanes.len())
             .filter(|i| !leaving.contains(i))
             .collect();
-        if !keep.is_empty()
-            && let Err(e) = self.networks.keep(&keep, config)
-        {
-            for &i in &keep {
-                self.finish(i, Err(TrainError::Population(e.clone())), on_done);
-            }
-            self.lanes.clear();
-            return;
+        if !keep.is_empty() {
+            self.networks.keep(&keep);
         }
         let mut lanes: Vec<Option<Lane>> = self.lanes.drain(..).map(Some).collect();
         self.lanes = keep
@@ -734,18 +728,30 @@ impl<'c> Trainer<'c> {
         self.seconds.episodes += since(start);
     }
 
-    /// 5. Evaluate every seed greedily, keep its best checkpoint, and mark it solved when it
-    ///    reaches the threshold.
+    /// 5. Evaluate every seed greedily, all seeds' episodes stepped together, keep its best
+    ///    checkpoint, and mark it solved when it reaches the threshold.
     fn evaluate(&mut self) {
         let start = Instant::now();
-        let (config, threshold, plain) = (self.config, self.threshold, &self.plain);
-        let networks = self.policy.networks(plain);
-        for (lane, network) in self.lanes.iter_mut().zip(networks) {
+        let (config, threshold) = (self.config, self.threshold);
+        let mut policies = GreedyPopulation {
+            population: &self.policy,
+            device: self.plain.clone(),
+        };
+        let summaries = eval::evaluate_each(
+            &mut policies,
+            self.lanes.len(),
+            &config.env,
+            &Disturbance::NONE,
+            config.eval_episodes,
+            config.eval_seed,
+        );
+        for (i, (lane, summary)) in self.lanes.iter_mut().zip(&summaries).enumerate() {
             if lane.failed.is_some() {
                 continue;
             }
             let seconds = lane.wall_seconds(self.started);
-            if let Err(e) = lane.evaluate(config, threshold, network, plain, seconds) {
+            let network = || self.policy.network(i);
+            if let Err(e) = lane.record(config, threshold, summary, &network, seconds) {
                 lane.failed = Some(e);
             }
         }
@@ -790,8 +796,7 @@ impl Lane {
         self.state.wall_seconds_before + started.elapsed().as_secs_f64()
     }
 
-    /// A greedy evaluation of `network`: recorded, its checkpoint kept when it is the best so
-    /// far, and the run solved when it reaches `threshold`.
+    /// A greedy evaluation of `network` alone, recorded as [`Lane::record`] records it.
     fn evaluate(
         &mut self,
         config: &DqnConfig,
@@ -807,11 +812,31 @@ impl Lane {
         let summary = eval::evaluate(
             &mut policy,
             &config.env,
-            &eval::disturb::Disturbance::NONE,
+            &Disturbance::NONE,
             config.eval_episodes,
             config.eval_seed,
         );
-        let record = EvalRecord::new(self.state.counters, wall_seconds, &summary);
+        let network = policy.network;
+        self.record(
+            config,
+            threshold,
+            &summary,
+            &|| network.clone(),
+            wall_seconds,
+        )
+    }
+
+    /// An evaluation's `summary`: recorded, the checkpoint of its `network` kept when it is the
+    /// best so far, and the run solved when it reaches `threshold`.
+    fn record(
+        &mut self,
+        config: &DqnConfig,
+        threshold: Option<f64>,
+        summary: &EvalSummary,
+        network: &dyn Fn() -> QNetwork,
+        wall_seconds: f64,
+    ) -> Result<(), TrainError> {
+        let record = EvalRecord::new(self.state.counters, wall_seconds, summary);
         if let Some(logs) = self.logs.as_mut() {
             logs.evaluation(record.env_steps, record.mean)?;
         }
@@ -821,7 +846,7 @@ impl Lane {
             s.best = Some(record.clone());
             if let Some(out) = &self.out {
                 let dir = out.join(Role::Best.folder());
-                run_folder::save_checkpoint(&dir, Role::Best, config, &policy.network, s, None)?;
+                run_folder::save_checkpoint(&dir, Role::Best, config, &network(), s, None)?;
             }
         }
         if threshold.is_some_and(|t| record.mean >= t) {

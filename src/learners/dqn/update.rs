@@ -5,14 +5,13 @@
 
 use burn::module::Module as _;
 use burn::nn::loss::{HuberLossConfig, MseLoss};
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::GradientsParams;
 use burn::tensor::{Bytes, Device, Int, Tensor, TensorData};
 
+use super::adam::PopulationAdam;
 use super::config::{DqnConfig, Loss};
 use super::model::QNetwork;
-use super::population::{
-    OptimizerStateError, Population, select_optimizer, split_optimizer, stack_optimizer,
-};
+use super::population::{OptimizerStateError, Population, split_optimizer, stack_optimizer};
 use super::replay::Batch;
 
 /// A population's networks, seed axis first, in the order of the trainer's lanes.
@@ -21,7 +20,7 @@ pub(super) struct Networks {
     pub online: Population,
     /// The networks the TD targets come from, on the plain device.
     pub target: Population,
-    optimizer: ModuleOptimizer,
+    optimizer: PopulationAdam,
     plain: Device,
     device: Device,
 }
@@ -52,14 +51,8 @@ pub(super) enum Start {
     Saved { target: QNetwork, optimizer: Bytes },
 }
 
-/// Adam over a population's stacked parameters. Gradient clipping (`max_grad_norm`) is not
-/// Burn's, which would take one norm over all seeds at once: the gradient step clips each seed's
-/// slice.
-fn adam(config: &DqnConfig) -> ModuleOptimizer {
-    AdamConfig::new()
-        .with_epsilon(config.adam_epsilon as f32)
-        .init()
-}
+// Gradient clipping (`max_grad_norm`) is not Burn's, which would take one norm over all seeds at
+// once: the gradient step clips each seed's slice before Adam's step.
 
 impl Networks {
     /// The seeds' networks stacked: `online[i]` (on the autodiff device) starting as `starts[i]`
@@ -80,8 +73,9 @@ impl Networks {
                 records.push(optimizer);
             }
         }
+        let epsilon = config.adam_epsilon as f32;
         let (target, optimizer) = if targets.is_empty() {
-            (stacked.valid(), adam(config))
+            (stacked.valid(), PopulationAdam::new(epsilon, &stacked))
         } else {
             assert_eq!(
                 targets.len(),
@@ -89,9 +83,7 @@ impl Networks {
                 "every seed fresh or every seed saved"
             );
             let state = stack_optimizer(records, &stacked)?;
-            let optimizer = adam(config)
-                .from_bytes(state)
-                .map_err(|e| OptimizerStateError::Reload(e.to_string()))?;
+            let optimizer = PopulationAdam::from_record(epsilon, state, &stacked)?;
             (Population::stack(&targets, plain), optimizer)
         };
         Ok(Networks {
@@ -175,7 +167,9 @@ impl Networks {
         let backward = std::time::Instant::now();
         seconds.backward += (backward - forward).as_secs_f64();
         let online = std::mem::replace(&mut self.online, self.target.clone());
-        self.online = self.optimizer.step(config.learning_rate, online, grads);
+        self.online = self
+            .optimizer
+            .step(config.learning_rate, online, &mut grads);
         seconds.adam += backward.elapsed().as_secs_f64();
         values
     }
@@ -193,11 +187,11 @@ impl Networks {
     pub fn cut(&mut self) -> Result<Vec<SeedNetworks>, OptimizerStateError> {
         let online = self.online.networks(&self.plain);
         let target = self.target.networks(&self.plain);
-        let adam = self
-            .optimizer
-            .into_bytes()
-            .expect("an in-memory burnpack always encodes");
-        let adam = split_optimizer(adam, &self.online, &online)?;
+        let adam = split_optimizer(
+            self.optimizer.to_record(&self.online)?,
+            &self.online,
+            &online,
+        )?;
         Ok(online
             .into_iter()
             .zip(target)
@@ -212,19 +206,10 @@ impl Networks {
 
     /// Keeps the seeds at `keep` (in that order), their networks and their Adam state; the
     /// others leave.
-    pub fn keep(&mut self, keep: &[usize], config: &DqnConfig) -> Result<(), OptimizerStateError> {
-        let adam = self
-            .optimizer
-            .into_bytes()
-            .expect("an in-memory burnpack always encodes");
-        let online = self.online.select(keep, &self.device);
-        let adam = select_optimizer(adam, &self.online, keep, &online)?;
-        self.optimizer = self::adam(config)
-            .from_bytes(adam)
-            .map_err(|e| OptimizerStateError::Reload(e.to_string()))?;
+    pub fn keep(&mut self, keep: &[usize]) {
+        self.optimizer.keep(keep, self.online.len());
+        self.online = self.online.select(keep, &self.device);
         self.target = self.target.select(keep, &self.plain);
-        self.online = online;
-        Ok(())
     }
 }
 
