@@ -617,5 +617,5 @@ fn the_tuning_searches_still_load_from_their_folder() {
             config.validate().unwrap_or_else(|e| panic!("{name}: {e}"));
         }
     }
-    assert_eq!(sweeps, 13);
+    assert_eq!(sweeps, 14);
 }
