@@ -171,15 +171,35 @@ impl ReplayBuffer {
     pub fn sample(&self, rng: &mut Rng, size: usize, n: usize, gamma: f64, batch: &mut Batch) {
         assert!(n > 0, "n-step returns need n >= 1");
         assert!(self.len > 0, "cannot sample an empty replay buffer");
+        // The tasks' widths as constants, so a row is copied by a few moves, not a call.
+        match self.width {
+            2 => self.sample_rows::<2>(rng, size, n, gamma, batch),
+            4 => self.sample_rows::<4>(rng, size, n, gamma, batch),
+            5 => self.sample_rows::<5>(rng, size, n, gamma, batch),
+            6 => self.sample_rows::<6>(rng, size, n, gamma, batch),
+            _ => self.sample_rows::<0>(rng, size, n, gamma, batch),
+        }
+    }
+
+    /// [`ReplayBuffer::sample`] for rows of `W` values (`W = 0`: the buffer's width).
+    fn sample_rows<const W: usize>(
+        &self,
+        rng: &mut Rng,
+        size: usize,
+        n: usize,
+        gamma: f64,
+        batch: &mut Batch,
+    ) {
+        let w = if W == 0 { self.width } else { W };
         for _ in 0..size {
             let first = rng::below(rng, self.len);
             let (last, sum, discount) = self.n_step_from(first, n, gamma);
             batch
                 .observations
-                .extend_from_slice(&self.observations[self.row(first)]);
+                .extend_from_slice(&self.observations[first * w..first * w + w]);
             batch
                 .next_observations
-                .extend_from_slice(&self.next_observations[self.row(last)]);
+                .extend_from_slice(&self.next_observations[last * w..last * w + w]);
             batch.actions.push(i64::from(self.actions[first]));
             // One reward widened to f64 and back is the same f32.
             batch.rewards.push(sum as f32);
