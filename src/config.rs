@@ -31,6 +31,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
         include_str!("../configs/dqn-mountain-car.toml"),
     ),
     (
+        "dqn-mountain-car-zoo",
+        include_str!("../configs/dqn-mountain-car-zoo.toml"),
+    ),
+    (
         "dqn-randomized",
         include_str!("../configs/dqn-randomized.toml"),
     ),

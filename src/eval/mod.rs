@@ -515,6 +515,48 @@ mod tests {
         }
     }
 
+    struct Biased;
+    impl Policy for Biased {
+        fn act_batch(&mut self, obs: &[f32], actions: &mut [usize]) {
+            for (row, a) in obs.chunks_exact(4).zip(actions.iter_mut()) {
+                *a = usize::from(row[2] + 0.2 * row[3] > 0.01);
+            }
+        }
+    }
+
+    /// Member 0 balances, member 1 always pushes right, member 2 balances with a bias: each on
+    /// its own rows, whatever the rows past its running episodes hold.
+    struct Three;
+    impl Policies for Three {
+        fn act_members(&mut self, obs: &[f32], rows: usize, actions: &mut [usize]) {
+            for m in 0..3 {
+                let o = &obs[m * rows * 4..(m + 1) * rows * 4];
+                let a = &mut actions[m * rows..(m + 1) * rows];
+                match m {
+                    0 => Balance.act_batch(o, a),
+                    1 => AlwaysRight.act_batch(o, a),
+                    _ => Biased.act_batch(o, a),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn members_evaluated_together_get_what_each_gets_alone() {
+        let task = cartpole();
+        for disturbance in [Disturbance::NONE, pushed(0.1, 2.0)] {
+            let together = evaluate_each(&mut Three, 3, &task, &disturbance, 30, 7);
+            let alone = [
+                evaluate(&mut Balance, &task, &disturbance, 30, 7),
+                evaluate(&mut AlwaysRight, &task, &disturbance, 30, 7),
+                evaluate(&mut Biased, &task, &disturbance, 30, 7),
+            ];
+            assert_eq!(together, alone);
+            // The members' episodes end at different steps, so rows were padded.
+            assert_ne!(alone[0].mean_length, alone[1].mean_length);
+        }
+    }
+
     #[test]
     fn pooled_summaries_count_every_episode_once() {
         let a = evaluate(&mut Balance, &cartpole(), &Disturbance::NONE, 2, 0);
