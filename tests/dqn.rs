@@ -574,7 +574,14 @@ fn mountain_cars_configs_are_the_tuning_rounds_choices() {
         cartpole_rl::config::load_toml(&root.join("configs").join(name)).unwrap()
     };
     // Round 6 chose its first variant, the RL Zoo's settings, over the 64-64 config.
-    assert_eq!(load("dqn-mountain-car.toml"), variant(0));
+    assert_eq!(load("dqn-mountain-car-zoo.toml"), variant(0));
+    // Round 9 chose its first variant, 3-step returns on a 64-64 network, for the shipped one.
+    let round9 =
+        Sweep::load(&root.join("experiments/tuning/sweep-dqn-mountain-car-round9.toml")).unwrap();
+    match &round9.variants[0].config {
+        VariantConfig::Dqn(c) => assert_eq!(&load("dqn-mountain-car.toml"), c),
+        VariantConfig::QLearning(_) => panic!("a DQN sweep"),
+    }
     let tuned: DqnConfig = cartpole_rl::config::load_toml(
         &root.join("experiments/tuning/dqn-mountain-car-64-64.toml"),
     )

@@ -245,35 +245,14 @@ pub fn evaluate_with(
     options: EvalOptions,
 ) -> EvalSummary {
     let mut one = One(policy);
-    evaluate_members(&mut one, 1, task, disturbance, episodes, seed, options)
+    evaluate_each(&mut one, 1, task, disturbance, episodes, seed, options)
         .pop()
         .expect("one member, one summary")
 }
 
-/// [`evaluate`] of each of `members` policies at once, on the same episodes: summary `m` is
-/// exactly what [`evaluate`] of member `m` alone gives.
+/// [`evaluate_with`] of each of `members` policies at once, on the same episodes: summary `m`
+/// is exactly what [`evaluate_with`] of member `m` alone gives.
 pub fn evaluate_each(
-    policies: &mut dyn Policies,
-    members: usize,
-    task: &Task,
-    disturbance: &Disturbance,
-    episodes: usize,
-    seed: u64,
-) -> Vec<EvalSummary> {
-    let options = EvalOptions::default();
-    evaluate_members(
-        policies,
-        members,
-        task,
-        disturbance,
-        episodes,
-        seed,
-        options,
-    )
-}
-
-/// The evaluation of `members` policies in chunks of `options.chunk` episodes each.
-fn evaluate_members(
     policies: &mut dyn Policies,
     members: usize,
     task: &Task,
@@ -545,7 +524,8 @@ mod tests {
     fn members_evaluated_together_get_what_each_gets_alone() {
         let task = cartpole();
         for disturbance in [Disturbance::NONE, pushed(0.1, 2.0)] {
-            let together = evaluate_each(&mut Three, 3, &task, &disturbance, 30, 7);
+            let options = EvalOptions::default();
+            let together = evaluate_each(&mut Three, 3, &task, &disturbance, 30, 7, options);
             let alone = [
                 evaluate(&mut Balance, &task, &disturbance, 30, 7),
                 evaluate(&mut AlwaysRight, &task, &disturbance, 30, 7),

@@ -46,7 +46,11 @@ fn params(layer: &StackedLinear) -> [&Param<Tensor<3>>; 2] {
 
 /// The path of parameter `p`, as Burn's record names it.
 fn path(p: usize) -> String {
-    let field = if p % 2 == 0 { "weight" } else { "bias" };
+    let field = if p.is_multiple_of(2) {
+        "weight"
+    } else {
+        "bias"
+    };
     format!("layers.{}.{field}", p / 2)
 }
 
@@ -142,17 +146,28 @@ impl PopulationAdam {
         })
     }
 
-    /// Keeps the state of the seeds at `keep` (in that order) of a population of `seeds`.
-    pub fn keep(&mut self, keep: &[usize], seeds: usize) {
+    /// The state of the seeds at `keep` (in that order) of a population of `seeds`, the others'
+    /// moments not copied.
+    pub fn select(&self, keep: &[usize], seeds: usize) -> PopulationAdam {
         let pick = |values: &[f32]| -> Vec<f32> {
             let block = values.len() / seeds;
             keep.iter()
                 .flat_map(|&i| values[i * block..(i + 1) * block].iter().copied())
                 .collect()
         };
-        for m in self.moments.iter_mut().flatten() {
-            m.first = pick(&m.first);
-            m.second = pick(&m.second);
+        PopulationAdam {
+            moments: self
+                .moments
+                .iter()
+                .map(|m| {
+                    m.as_ref().map(|m| Moments {
+                        time: m.time,
+                        first: pick(&m.first),
+                        second: pick(&m.second),
+                    })
+                })
+                .collect(),
+            ..*self
         }
     }
 
@@ -241,6 +256,7 @@ mod tests {
     use crate::learners::dqn::model::{QNetwork, QNetworkConfig};
     use crate::learners::dqn::population::split_optimizer;
     use crate::rng;
+    use burn::module::Module as _;
     use burn::optim::AdamConfig;
     use burn::tensor::Device;
 
@@ -284,7 +300,7 @@ mod tests {
                 assert_eq!(weights(&burns), weights(&ours), "{backend:?}, step {step}");
             }
             // The records cut per seed are byte for byte those of Burn's optimizer.
-            let seeds = ours.networks(&device);
+            let seeds: Vec<QNetwork> = (0..3).map(|i| ours.valid().network(i)).collect();
             let theirs = split_optimizer(reference.into_bytes().unwrap(), &burns, &seeds).unwrap();
             let mine = split_optimizer(adam.to_record(&ours).unwrap(), &ours, &seeds).unwrap();
             assert_eq!(theirs, mine, "{backend:?}");
@@ -308,7 +324,7 @@ mod tests {
         let mut g = grads(&pop, 0, &device);
         let pop = adam.step(1e-3, pop, &mut g);
         let before = adam.clone();
-        adam.keep(&[2, 0], 3);
+        let adam = adam.select(&[2, 0], 3);
         for (kept, all) in adam
             .moments
             .iter()

@@ -4,8 +4,8 @@
 //! elementwise operations each, and seed `i`'s slice computes exactly what seed `i`'s network
 //! alone would (the training loop's population test compares the bits).
 //!
-//! Checkpoints stay per seed and in the single network's format: [`Population::networks`] cuts
-//! the [`QNetwork`]s out, [`Population::stack`] puts networks back together, and
+//! Checkpoints stay per seed and in the single network's format: [`Population::network`] cuts
+//! a seed's [`QNetwork`] out, [`Population::stack`] puts networks back together, and
 //! [`split_optimizer`] / [`stack_optimizer`] do the same to the Adam state (Burn's optimizer
 //! record, keyed by parameter id, translated through the parameters' paths, which the two
 //! modules share: `layers.K.weight`, `layers.K.bias`).
@@ -99,33 +99,6 @@ impl Population {
     /// Q-values each network outputs.
     pub fn outputs(&self) -> usize {
         self.layers[self.layers.len() - 1].weight.dims()[2]
-    }
-
-    /// Every seed's network, in order, on `device` (each with new parameter ids).
-    pub fn networks(&self, device: &Device) -> Vec<QNetwork> {
-        let seeds = self.len();
-        let mut layers: Vec<Vec<Linear>> = (0..seeds).map(|_| Vec::new()).collect();
-        for layer in &self.layers {
-            let [_, inputs, outputs] = layer.weight.dims();
-            let weight = floats(layer.weight.val());
-            let bias = floats(layer.bias.val());
-            for (i, net) in layers.iter_mut().enumerate() {
-                let w = weight[i * inputs * outputs..(i + 1) * inputs * outputs].to_vec();
-                let b = bias[i * outputs..(i + 1) * outputs].to_vec();
-                net.push(Linear {
-                    weight: Param::from_data(TensorData::new(w, [inputs, outputs]), device),
-                    bias: Some(Param::from_data(TensorData::new(b, [outputs]), device)),
-                });
-            }
-        }
-        layers
-            .into_iter()
-            .map(|layers| QNetwork {
-                layers,
-                activation: self.activation,
-                input: self.input.clone(),
-            })
-            .collect()
     }
 
     /// Seed `i`'s network, on the population's device (with new parameter ids).
@@ -513,7 +486,8 @@ mod tests {
             .collect();
         let pop = Population::stack(&nets, &device);
         assert_eq!((pop.len(), pop.inputs(), pop.outputs()), (3, 4, 2));
-        for (cut, net) in pop.networks(&device).iter().zip(&nets) {
+        for (i, net) in nets.iter().enumerate() {
+            let cut = pop.network(i);
             for (a, b) in cut.layers.iter().zip(&net.layers) {
                 assert_eq!(floats(a.weight.val()), floats(b.weight.val()));
                 assert_eq!(
@@ -554,7 +528,7 @@ mod tests {
         let grads = GradientsParams::from_grads(pop.forward(x).sum().backward(), &pop);
         let pop = adam.step(1e-3, pop, grads);
         let bytes = adam.into_bytes().unwrap();
-        let seeds = pop.networks(&device);
+        let seeds: Vec<QNetwork> = (0..3).map(|i| pop.valid().network(i)).collect();
         let cut = split_optimizer(bytes.clone(), &pop, &seeds).unwrap();
         let stacked = read_by_path(stack_optimizer(cut, &pop).unwrap()).unwrap();
         let original = read_by_path(bytes).unwrap();

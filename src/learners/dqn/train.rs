@@ -475,16 +475,24 @@ impl<'c> Trainer<'c> {
         if leaving.is_empty() {
             return;
         }
-        let cut = leaving
+        // Only the seeds that end well need their state cut out.
+        let ending: Vec<usize> = leaving
             .iter()
-            .any(|&i| self.lanes[i].failed.is_none())
-            .then(|| self.networks.cut());
+            .copied()
+            .filter(|&i| self.lanes[i].failed.is_none())
+            .collect();
+        let cut = self.networks.cut(&ending);
         for &i in &leaving {
             let outcome = match (self.lanes[i].failed.take(), &cut) {
                 (Some(e), _) => Err(e),
-                (None, Some(Ok(networks))) => self.end(i, &networks[i]),
-                (None, Some(Err(e))) => Err(TrainError::Population(e.clone())),
-                (None, None) => unreachable!("the networks are cut when a seed ends"),
+                (None, Ok(networks)) => {
+                    let k = ending
+                        .iter()
+                        .position(|&j| j == i)
+                        .expect("cut when ending");
+                    self.end(i, &networks[k])
+                }
+                (None, Err(e)) => Err(TrainError::Population(e.clone())),
             };
             self.finish(i, outcome, on_done);
         }
@@ -744,6 +752,7 @@ impl<'c> Trainer<'c> {
             &Disturbance::NONE,
             config.eval_episodes,
             config.eval_seed,
+            eval::EvalOptions::default(),
         );
         for (i, (lane, summary)) in self.lanes.iter_mut().zip(&summaries).enumerate() {
             if lane.failed.is_some() {
@@ -765,7 +774,8 @@ impl<'c> Trainer<'c> {
         }
         let start = Instant::now();
         let config = self.config;
-        let networks = self.networks.cut();
+        let all: Vec<usize> = (0..self.lanes.len()).collect();
+        let networks = self.networks.cut(&all);
         for (i, lane) in self.lanes.iter_mut().enumerate() {
             let (Some(out), None) = (&lane.out, &lane.failed) else {
                 continue;

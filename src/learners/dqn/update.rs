@@ -51,9 +51,6 @@ pub(super) enum Start {
     Saved { target: QNetwork, optimizer: Bytes },
 }
 
-// Gradient clipping (`max_grad_norm`) is not Burn's, which would take one norm over all seeds at
-// once: the gradient step clips each seed's slice before Adam's step.
-
 impl Networks {
     /// The seeds' networks stacked: `online[i]` (on the autodiff device) starting as `starts[i]`
     /// says. Every seed starts fresh, or every seed from a saved run.
@@ -183,38 +180,41 @@ impl Networks {
         };
     }
 
-    /// Every seed's networks and Adam state in the single network's format.
-    pub fn cut(&mut self) -> Result<Vec<SeedNetworks>, OptimizerStateError> {
-        let online = self.online.networks(&self.plain);
-        let target = self.target.networks(&self.plain);
-        let adam = split_optimizer(
-            self.optimizer.to_record(&self.online)?,
-            &self.online,
-            &online,
-        )?;
-        Ok(online
-            .into_iter()
-            .zip(target)
-            .zip(adam)
-            .map(|((online, target), optimizer)| SeedNetworks {
-                online,
-                target,
-                optimizer,
+    /// The networks and Adam state of the seeds at `seeds`, each in the single network's
+    /// format; the others' are not copied.
+    pub fn cut(&self, seeds: &[usize]) -> Result<Vec<SeedNetworks>, OptimizerStateError> {
+        let all = self.online.len();
+        let policy = self.online.valid();
+        seeds
+            .iter()
+            .map(|&i| {
+                let online = policy.network(i);
+                let alone = Population::stack(std::slice::from_ref(&online), &self.plain);
+                let record = self.optimizer.select(&[i], all).to_record(&alone)?;
+                let optimizer = split_optimizer(record, &alone, std::slice::from_ref(&online))?
+                    .pop()
+                    .expect("one seed, one record");
+                Ok(SeedNetworks {
+                    online,
+                    target: self.target.network(i),
+                    optimizer,
+                })
             })
-            .collect())
+            .collect()
     }
 
     /// Keeps the seeds at `keep` (in that order), their networks and their Adam state; the
     /// others leave.
     pub fn keep(&mut self, keep: &[usize]) {
-        self.optimizer.keep(keep, self.online.len());
+        self.optimizer = self.optimizer.select(keep, self.online.len());
         self.online = self.online.select(keep, &self.device);
         self.target = self.target.select(keep, &self.plain);
     }
 }
 
 /// Clips each seed's gradient of each parameter tensor to the L2 norm `threshold`, as Burn's
-/// norm clipping does to a single network's (per parameter tensor).
+/// norm clipping does to a single network's (per parameter tensor); Burn's own, over the stacked
+/// tensor, would take one norm over all seeds at once.
 fn clip_per_seed(grads: &mut GradientsParams, online: &Population, threshold: f32) {
     for layer in &online.layers {
         for id in [layer.weight.id, layer.bias.id] {
