@@ -349,8 +349,9 @@ pub fn rollout(
 
 /// Steps every episode of every member to its end, member `m`'s episode `i` in lane
 /// `m * episodes + i` seeded `seed + i`; `record` receives lane 0's steps. Each step the members
-/// act on their running episodes in seed order, as many rows each as the member with most
-/// (rows past a member's own are copies of its last, their actions unused).
+/// act on their running episodes in seed order, as many rows each as the member with most (rows
+/// past a member's own hold earlier observations; their actions are unused, and no row's action
+/// depends on another row).
 fn run_episodes(
     policies: &mut dyn Policies,
     members: usize,
@@ -391,15 +392,6 @@ fn run_episodes(
                 } else {
                     batch.observe(lane, row);
                 }
-            }
-            if !lanes.is_empty() && lanes.len() < rows {
-                let (filled, rest) = block.split_at_mut(lanes.len() * width);
-                let last = &filled[filled.len() - width..];
-                for row in rest.chunks_exact_mut(width) {
-                    row.copy_from_slice(last);
-                }
-            } else if lanes.is_empty() {
-                block.fill(0.0);
             }
         }
         policies.act_members(

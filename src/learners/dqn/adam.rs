@@ -78,14 +78,12 @@ impl PopulationAdam {
             activation,
             input,
         } = population;
-        let mut p = 0;
         let layers = layers
             .into_iter()
-            .map(|layer| {
-                let weight = self.step_param(p, lr, layer.weight, grads);
-                let bias = self.step_param(p + 1, lr, layer.bias, grads);
-                p += 2;
-                StackedLinear { weight, bias }
+            .enumerate()
+            .map(|(k, layer)| StackedLinear {
+                weight: self.step_param(2 * k, lr, layer.weight, grads),
+                bias: self.step_param(2 * k + 1, lr, layer.bias, grads),
             })
             .collect();
         Population {
@@ -179,13 +177,12 @@ impl PopulationAdam {
         for (p, (moments, param)) in self.moments.iter().zip(tensors).enumerate() {
             let Some(m) = moments else { continue };
             let shape = param.val().dims().to_vec();
-            let bytes = |v: &[f32]| bytemuck_bytes(v);
             state.insert(
                 path(p),
                 ParamState {
                     tensors: vec![
-                        (FIRST.into(), DType::F32, shape.clone(), bytes(&m.first)),
-                        (SECOND.into(), DType::F32, shape, bytes(&m.second)),
+                        (FIRST.into(), DType::F32, shape.clone(), le_bytes(&m.first)),
+                        (SECOND.into(), DType::F32, shape, le_bytes(&m.second)),
                     ],
                     scalars: vec![(TIME.into(), Scalar::UInt(m.time as u64))],
                 },
@@ -245,7 +242,7 @@ impl PopulationAdam {
 }
 
 /// Little-endian bytes of `values`, as a record stores them.
-fn bytemuck_bytes(values: &[f32]) -> Vec<u8> {
+fn le_bytes(values: &[f32]) -> Vec<u8> {
     values.iter().flat_map(|v| v.to_le_bytes()).collect()
 }
 

@@ -481,16 +481,14 @@ impl<'c> Trainer<'c> {
             .copied()
             .filter(|&i| self.lanes[i].failed.is_none())
             .collect();
-        let cut = self.networks.cut(&ending);
+        // In the order of `ending`, which is `leaving`'s without the failed seeds.
+        let mut cut = self.networks.cut(&ending).map(Vec::into_iter);
         for &i in &leaving {
-            let outcome = match (self.lanes[i].failed.take(), &cut) {
+            let outcome = match (self.lanes[i].failed.take(), &mut cut) {
                 (Some(e), _) => Err(e),
                 (None, Ok(networks)) => {
-                    let k = ending
-                        .iter()
-                        .position(|&j| j == i)
-                        .expect("cut when ending");
-                    self.end(i, &networks[k])
+                    let networks = networks.next().expect("one cut per ending seed");
+                    self.end(i, &networks)
                 }
                 (None, Err(e)) => Err(TrainError::Population(e.clone())),
             };
