@@ -620,3 +620,475 @@ fn a_reset_to_a_seed_plays_that_seeds_episode_again() {
         assert_eq!(runs[0], runs[1]);
     });
 }
+
+/// One raw HTTP/1.1 request, headers as given (`Host` among them, or not): the status and body.
+fn raw(addr: SocketAddr, head: &str, body: &[u8]) -> (u16, String) {
+    use std::io::Write as _;
+    let mut stream = std::net::TcpStream::connect(addr).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(30)))
+        .unwrap();
+    // The server may answer before it reads a body it refuses; a write it cut short is fine.
+    let _ = stream
+        .write_all(head.as_bytes())
+        .and_then(|()| stream.write_all(body));
+    let mut text = Vec::new();
+    let _ = stream.read_to_end(&mut text);
+    let text = String::from_utf8_lossy(&text).into_owned();
+    let status = text
+        .get(9..12)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no status in {text:?}"));
+    let body = text
+        .split_once("\r\n\r\n")
+        .map_or("", |(_, b)| b)
+        .to_string();
+    (status, body)
+}
+
+/// A request with `host` and extra header lines, and a JSON body when `body` is not empty.
+fn request(
+    addr: SocketAddr,
+    method: &str,
+    path: &str,
+    host: Option<&str>,
+    extra: &str,
+    body: &str,
+) -> (u16, String) {
+    let host = host.map_or_else(String::new, |h| format!("Host: {h}\r\n"));
+    let head = format!(
+        "{method} {path} HTTP/1.1\r\n{host}{extra}Connection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n",
+        body.len()
+    );
+    raw(addr, &head, body.as_bytes())
+}
+
+/// Every file under `root` but those under `skip`: its path, length and modification time.
+fn tree(
+    root: &std::path::Path,
+    skip: &std::path::Path,
+) -> Vec<(std::path::PathBuf, u64, std::time::SystemTime)> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap().flatten() {
+            let path = entry.path();
+            if path.starts_with(skip) {
+                continue;
+            }
+            let meta = std::fs::symlink_metadata(&path).unwrap();
+            if meta.is_dir() {
+                stack.push(path.clone());
+            }
+            out.push((path, meta.len(), meta.modified().unwrap()));
+        }
+    }
+    out.sort();
+    out
+}
+
+fn accessed(path: &std::path::Path) -> std::time::SystemTime {
+    std::fs::metadata(path).unwrap().accessed().unwrap()
+}
+
+/// Sets `path`'s access time a day before its modification time, so that the filesystem
+/// (relatime, Linux's default) records the next read of it.
+fn age_access_time(path: &std::path::Path) {
+    let ok = Command::new("touch")
+        .args(["-a", "-d", "2001-01-01 00:00:00"])
+        .arg(path)
+        .status()
+        .unwrap();
+    assert!(ok.success());
+}
+
+/// A hostile request and its answer: what it tries, the method, the path, the `Host` (none: no
+/// header), more header lines, the body, the status and what the answer must name.
+type Hostile<'a> = (
+    &'a str,
+    &'a str,
+    &'a str,
+    Option<&'a str>,
+    String,
+    String,
+    u16,
+    &'a str,
+);
+
+#[test]
+fn hostile_requests_are_refused_and_nothing_outside_the_runs_folder_is_opened() {
+    let s = server(&["--runs", "serve-runs"]);
+    let root = s._dir.path().to_path_buf();
+    let runs = root.join("serve-runs");
+    // Canaries outside --runs: a plain file and a real model, each recording any read.
+    let outside = root.join("outside");
+    std::fs::create_dir_all(outside.join("model")).unwrap();
+    std::fs::write(outside.join("canary.txt"), "not for the server\n").unwrap();
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/dqn-cartpole-v1");
+    for entry in std::fs::read_dir(&shipped).unwrap().flatten() {
+        std::fs::copy(entry.path(), outside.join("model").join(entry.file_name())).unwrap();
+    }
+    let canaries: Vec<_> = tree(&outside, &runs)
+        .into_iter()
+        .map(|(p, ..)| p)
+        .filter(|p| p.is_file())
+        .collect();
+    assert!(canaries.len() >= 3);
+    // This filesystem must record reads, or the canaries would say nothing.
+    let probe = root.join("probe.txt");
+    std::fs::write(&probe, "probe").unwrap();
+    age_access_time(&probe);
+    let before = accessed(&probe);
+    std::fs::read(&probe).unwrap();
+    assert_ne!(
+        accessed(&probe),
+        before,
+        "this filesystem does not record reads (noatime)"
+    );
+    for c in &canaries {
+        age_access_time(c);
+    }
+    let read_times: Vec<_> = canaries.iter().map(|c| accessed(c)).collect();
+    let files_before = tree(&root, &runs);
+
+    let addr = s.addr;
+    let host = addr.to_string();
+    let here = Some(host.as_str());
+    let other_port = format!("127.0.0.1:{}", addr.port().wrapping_add(1).max(1));
+    let canary = outside.join("canary.txt").display().to_string();
+    let model = outside.join("model").display().to_string();
+    let run = |body: Value| body.to_string();
+    let dqn = |set: Value| run(json!({"task": "cartpole", "learner": "dqn", "set": set}));
+    let q = |set: Value| run(json!({"task": "cartpole", "learner": "q-learning", "set": set}));
+    let big = "x".repeat(20 * 1024);
+    let evil_here = format!("evil.example:{}", addr.port());
+    let cases: Vec<Hostile> = vec![
+        ("init_weights naming a system file", "POST", "/api/runs", here, String::new(), dqn(json!({"init_weights": "/etc/passwd"})), 400, "set.init_weights"),
+        ("init_weights naming a model outside --runs", "POST", "/api/runs", here, String::new(), dqn(json!({"init_weights": model})), 400, "set.init_weights"),
+        ("init_weights by a relative path", "POST", "/api/runs", here, String::new(), dqn(json!({"init_weights": "outside/model"})), 400, "set.init_weights"),
+        ("a key naming an output folder", "POST", "/api/runs", here, String::new(), dqn(json!({"out": "/tmp/x"})), 400, "set.out"),
+        ("a config that is a path", "POST", "/api/runs", here, String::new(), run(json!({"task": "cartpole", "learner": "dqn", "config": canary})), 400, "no built-in config"),
+        ("a config that climbs out", "POST", "/api/runs", here, String::new(), run(json!({"task": "cartpole", "learner": "dqn", "config": "../outside/canary"})), 400, "no built-in config"),
+        ("a config by file name", "POST", "/api/runs", here, String::new(), run(json!({"task": "cartpole", "learner": "dqn", "config": "configs/dqn.toml"})), 400, "no built-in config"),
+        ("a task that is a path", "POST", "/api/runs", here, String::new(), run(json!({"task": canary, "learner": "dqn"})), 400, "unknown task"),
+        ("a learner that is a path", "POST", "/api/runs", here, String::new(), run(json!({"task": "cartpole", "learner": "../../x"})), 400, "learner '../../x'"),
+        ("evaluation episodes by the hundred million", "POST", "/api/runs", here, String::new(), dqn(json!({"eval_episodes": 100_000_000})), 400, "set.eval_episodes"),
+        ("Q-learning's episodes by the ten million", "POST", "/api/runs", here, String::new(), q(json!({"max_episodes": 10_000_000})), 400, "set.max_episodes"),
+        ("a DQN budget by its config's name", "POST", "/api/runs", here, String::new(), dqn(json!({"total_timesteps": 1_000_000_000})), 400, "set.total_timesteps"),
+        ("a network a million wide", "POST", "/api/runs", here, String::new(), dqn(json!({"network": {"hidden": [1_000_000]}})), 400, "set.network"),
+        ("a replay buffer of a billion", "POST", "/api/runs", here, String::new(), dqn(json!({"buffer_size": 1_000_000_000})), 400, "set.buffer_size"),
+        ("a DQN budget over the cap", "POST", "/api/runs", here, String::new(), dqn(json!({"budget": 1_000_000_000_000u64})), 400, "--max-budget"),
+        ("a Q-learning budget over 5,000 episodes", "POST", "/api/runs", here, String::new(), q(json!({"budget": 5001})), 400, "5000 episodes"),
+        ("a budget of nothing", "POST", "/api/runs", here, String::new(), dqn(json!({"budget": 0})), 400, "set.budget"),
+        ("a negative budget", "POST", "/api/runs", here, String::new(), dqn(json!({"budget": -5})), 400, "set.budget"),
+        ("a fractional budget", "POST", "/api/runs", here, String::new(), dqn(json!({"budget": 1.5})), 400, "set.budget"),
+        ("a budget as text", "POST", "/api/runs", here, String::new(), dqn(json!({"budget": "100"})), 400, "set.budget"),
+        ("a huge learning rate", "POST", "/api/runs", here, String::new(), dqn(json!({"learning_rate": 1e308})), 400, "set.learning_rate"),
+        ("a negative learning rate", "POST", "/api/runs", here, String::new(), dqn(json!({"learning_rate": -0.1})), 400, "set.learning_rate"),
+        ("a learning rate of zero", "POST", "/api/runs", here, String::new(), q(json!({"learning_rate": 0})), 400, "set.learning_rate"),
+        ("a DQN's learning rate of Q-learning's size", "POST", "/api/runs", here, String::new(), dqn(json!({"learning_rate": 0.5})), 400, "outside 0.00001 to 0.1"),
+        ("a learning rate as NaN text", "POST", "/api/runs", here, String::new(), dqn(json!({"learning_rate": "NaN"})), 400, "set.learning_rate"),
+        ("an infinite learning rate", "POST", "/api/runs", here, String::new(), r#"{"task": "cartpole", "learner": "dqn", "set": {"learning_rate": 1e999}}"#.into(), 400, "not JSON"),
+        ("NaN as JavaScript writes it", "POST", "/api/runs", here, String::new(), r#"{"task": "cartpole", "learner": "dqn", "set": {"gamma": NaN}}"#.into(), 400, "not JSON"),
+        ("gamma of one", "POST", "/api/runs", here, String::new(), dqn(json!({"gamma": 1.0})), 400, "set.gamma"),
+        ("gamma too short-sighted", "POST", "/api/runs", here, String::new(), q(json!({"gamma": 0.5})), 400, "set.gamma"),
+        ("gamma as null", "POST", "/api/runs", here, String::new(), dqn(json!({"gamma": null})), 400, "set.gamma"),
+        ("a negative seed", "POST", "/api/runs", here, String::new(), run(json!({"task": "cartpole", "learner": "dqn", "seed": -1})), 400, "seed"),
+        ("a seed past 2^32-1", "POST", "/api/runs", here, String::new(), run(json!({"task": "cartpole", "learner": "dqn", "seed": 4_294_967_296u64})), 400, "seed"),
+        ("a fractional seed", "POST", "/api/runs", here, String::new(), run(json!({"task": "cartpole", "learner": "dqn", "seed": 1.5})), 400, "seed"),
+        ("an unknown key naming a folder", "POST", "/api/runs", here, String::new(), run(json!({"task": "cartpole", "learner": "dqn", "out": "/tmp"})), 400, "unknown key 'out'"),
+        ("a resume of another folder", "POST", "/api/runs", here, String::new(), run(json!({"task": "cartpole", "learner": "dqn", "resume": model})), 400, "unknown key 'resume'"),
+        ("a body that is a list", "POST", "/api/runs", here, String::new(), "[]".into(), 400, "JSON object"),
+        ("a body that is not JSON", "POST", "/api/runs", here, String::new(), "task=cartpole".into(), 400, "not JSON"),
+        ("set as text", "POST", "/api/runs", here, String::new(), run(json!({"task": "cartpole", "learner": "dqn", "set": "learning_rate=1"})), 400, "set must be an object"),
+        ("a body over 16 KiB", "POST", "/api/runs", here, String::new(), format!(r#"{{"task": "cartpole", "learner": "dqn", "pad": "{big}"}}"#), 413, "16384 bytes"),
+        ("a foreign Host on the page", "GET", "/", Some("evil.example:8080"), String::new(), String::new(), 421, "is not this server's address"),
+        ("a foreign Host with the right port", "GET", "/api/models", Some(evil_here.as_str()), String::new(), String::new(), 421, "is not this server's address"),
+        ("a foreign Host starting a run", "POST", "/api/runs", Some("evil.example"), String::new(), dqn(json!({})), 421, "is not this server's address"),
+        ("another port's Host", "GET", "/api/runs", Some(&other_port), String::new(), String::new(), 421, "is not this server's address"),
+        ("no Host at all", "GET", "/api/tasks", None, String::new(), String::new(), 421, "Host"),
+        ("another site's page starting a run", "POST", "/api/runs", here, "Origin: http://evil.example\r\n".into(), dqn(json!({})), 403, "http://evil.example"),
+        ("a sandboxed page starting a run", "POST", "/api/runs", here, "Origin: null\r\n".into(), dqn(json!({})), 403, "'null'"),
+        ("another port's page starting a run", "POST", "/api/runs", here, format!("Origin: http://{other_port}\r\n"), dqn(json!({})), 403, "cannot drive"),
+        ("another site's page stopping a run", "POST", "/api/runs/cartpole-dqn-1/stop", here, "Origin: https://evil.example\r\n".into(), String::new(), 403, "cannot drive"),
+        ("another site's page opening a WebSocket", "GET", "/ws", here, "Origin: http://evil.example\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Version: 13\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n".into(), String::new(), 403, "cannot drive"),
+        ("a WebSocket through a foreign Host", "GET", "/ws", Some("evil.example"), "Upgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Version: 13\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n".into(), String::new(), 421, "is not this server's address"),
+        ("stopping a run that does not exist", "POST", "/api/runs/cartpole-dqn-1/stop", here, String::new(), String::new(), 404, "no run 'cartpole-dqn-1'"),
+        ("stopping a path", "POST", "/api/runs/..%2F..%2Fetc%2Fpasswd/stop", here, String::new(), String::new(), 404, "no run"),
+        ("a run's curve by a path", "GET", "/api/runs/..%2Foutside%2Fmodel", here, String::new(), String::new(), 404, "no run"),
+        ("a file by a climbing path", "GET", "/../outside/canary.txt", here, String::new(), String::new(), 404, "nothing here"),
+    ];
+    assert!(cases.len() >= 40);
+    for (what, method, path, host, extra, body, status, names) in &cases {
+        let (got, answer) = request(addr, method, path, *host, extra, body);
+        assert_eq!(got, *status, "{what}: {answer}");
+        assert!(
+            answer.contains(names),
+            "{what}: {answer} should name {names}"
+        );
+    }
+    // A body that claims a gigabyte is refused from its headers alone.
+    let (got, answer) = raw(
+        addr,
+        &format!(
+            "POST /api/runs HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\nContent-Length: 1000000000\r\n\r\n"
+        ),
+        b"",
+    );
+    assert_eq!(got, 413, "{answer}");
+
+    // The WebSocket: models by path, a flood of commands, an oversized message.
+    runtime().block_on(async {
+        let mut ws = socket(addr).await;
+        for model in [
+            "/etc/passwd",
+            model.as_str(),
+            "outside/model",
+            "../serve-runs",
+        ] {
+            send(
+                &mut ws,
+                json!({"cmd": "play", "task": "cartpole", "model": model}),
+            )
+            .await;
+            let m = next(&mut ws).await;
+            assert_eq!(m["kind"], "error", "{m}");
+            assert!(m["message"].as_str().unwrap().contains("no model"), "{m}");
+        }
+        send(
+            &mut ws,
+            json!({"cmd": "set", "param": "../../etc/passwd", "value": 1.0}),
+        )
+        .await;
+        assert_eq!(next(&mut ws).await["kind"], "error");
+        // Pausing for a second first, so that the window holds none of the above.
+        tokio::time::sleep(Duration::from_millis(1100)).await;
+        for _ in 0..300 {
+            send(&mut ws, json!({"cmd": "speed", "value": 1.0})).await;
+        }
+        let mut refused = 0;
+        while let Ok(Some(Ok(m))) =
+            tokio::time::timeout(Duration::from_millis(500), ws.next()).await
+        {
+            if let Message::Text(t) = m {
+                let v: Value = serde_json::from_str(&t).unwrap();
+                assert!(
+                    v["message"]
+                        .as_str()
+                        .unwrap()
+                        .contains("100 commands in a second"),
+                    "{v}"
+                );
+                refused += 1;
+            }
+        }
+        assert!((100..=200).contains(&refused), "{refused} of 300 refused");
+        tokio::time::sleep(Duration::from_millis(1100)).await;
+        send(
+            &mut ws,
+            json!({"cmd": "play", "task": "cartpole", "model": null}),
+        )
+        .await;
+        assert_eq!(
+            next(&mut ws).await["kind"],
+            "episode",
+            "taken again after a second"
+        );
+        let huge = json!({"cmd": "push", "force": 1.0, "pad": "x".repeat(20 * 1024)});
+        let _ = ws.send(Message::Text(huge.to_string().into())).await;
+        let closed = loop {
+            match tokio::time::timeout(Duration::from_secs(10), ws.next()).await {
+                Ok(Some(Ok(Message::Text(_)))) => continue,
+                Ok(Some(Ok(Message::Close(_)) | Err(_)) | None) => break true,
+                Ok(Some(Ok(_))) => continue,
+                Err(_) => break false,
+            }
+        };
+        assert!(closed, "a message over 16 KiB closes the socket");
+        // A WebSocket from another site is refused at the handshake.
+        use tokio_tungstenite::tungstenite::client::IntoClientRequest as _;
+        let mut foreign = format!("ws://{addr}/ws").into_client_request().unwrap();
+        foreign
+            .headers_mut()
+            .insert("Origin", "http://evil.example".parse().unwrap());
+        match tokio_tungstenite::connect_async(foreign).await {
+            Err(tokio_tungstenite::tungstenite::Error::Http(r)) => assert_eq!(r.status(), 403),
+            other => panic!(
+                "a foreign page's WebSocket was not refused: {:?}",
+                other.map(|_| ())
+            ),
+        }
+    });
+
+    // Nothing outside --runs was read or written, and no run started.
+    for (c, t) in canaries.iter().zip(&read_times) {
+        assert_eq!(accessed(c), *t, "'{}' was read", c.display());
+    }
+    assert_eq!(tree(&root, &runs), files_before);
+    assert!(!runs.exists() || std::fs::read_dir(&runs).unwrap().count() == 0);
+    // A page of this server still starts a run at once, from either of its names.
+    let (got, answer) = request(
+        addr,
+        "POST",
+        "/api/runs",
+        Some(&format!("localhost:{}", addr.port())),
+        &format!("Origin: http://localhost:{}\r\n", addr.port()),
+        &q(json!({"budget": 50, "learning_rate": 0.5, "gamma": 0.99})),
+    );
+    assert_eq!(got, 201, "{answer}");
+}
+
+/// Waits until run `id` is no longer training, at most `limit`; its listing then.
+fn until_not_training(addr: SocketAddr, id: &str, limit: Duration) -> Value {
+    let started = Instant::now();
+    loop {
+        let r = get_json(addr, &format!("/api/runs/{id}"));
+        if r["run"]["status"] != "training" {
+            return r;
+        }
+        assert!(
+            started.elapsed() < limit,
+            "still training after {limit:?}: {}",
+            r["run"]
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn a_run_stopped_from_the_page_stops_within_a_second_and_resumes_exactly() {
+    let s = server(&[]);
+    let root = s._dir.path().to_path_buf();
+    // A learning rate at the bottom of its range: the run goes on, unsolved, until stopped.
+    let start = json!({"task": "cartpole", "learner": "dqn", "seed": 5,
+                       "set": {"learning_rate": 1e-5, "budget": 30000}});
+    let (status, body) = http(s.addr, "POST", "/api/runs", Some(&start));
+    assert_eq!(status, 201, "{body}");
+    let id = "cartpole-dqn-1";
+    let folder = root.join("serve-runs").join(id);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while std::fs::read_to_string(folder.join("metrics.jsonl")).map_or(0, |t| t.lines().count())
+        < 20
+    {
+        assert!(Instant::now() < deadline, "no episodes");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let asked = Instant::now();
+    let (status, body) = http(s.addr, "POST", &format!("/api/runs/{id}/stop"), None);
+    assert_eq!(status, 202, "{body}");
+    let run = until_not_training(s.addr, id, Duration::from_secs(1));
+    let took = asked.elapsed();
+    assert_eq!(run["run"]["status"], "stopped", "{run}");
+    assert!(took < Duration::from_secs(1), "stopped after {took:?}");
+    // Its place is free at once: a Q-learning run starts (5,000 Acrobot episodes take seconds),
+    // and is stopped with its table saved.
+    let (status, body) = http(
+        s.addr,
+        "POST",
+        "/api/runs",
+        Some(&json!({"task": "acrobot", "learner": "q-learning", "set": {"budget": 5000}})),
+    );
+    assert_eq!(status, 201, "{body}");
+    let q_id = "acrobot-q-learning-1";
+    let (status, body) = http(s.addr, "POST", &format!("/api/runs/{q_id}/stop"), None);
+    assert_eq!(status, 202, "{body}");
+    let q_run = until_not_training(s.addr, q_id, Duration::from_secs(1));
+    assert_eq!(q_run["run"]["status"], "stopped", "{q_run}");
+    let table: Value = serde_json::from_str(
+        &std::fs::read_to_string(root.join("serve-runs").join(q_id).join("q-table.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(table["result"]["interrupted"], true);
+    assert!(table["result"]["episodes"].as_u64().unwrap() < 5000);
+    // A stopped run cannot be stopped again.
+    let (status, body) = http(s.addr, "POST", &format!("/api/runs/{id}/stop"), None);
+    assert_eq!(status, 409, "{body}");
+
+    // Resumed, the DQN ends exactly where the same run never stopped ends.
+    let saved: Value = serde_json::from_str(
+        &std::fs::read_to_string(folder.join("last/checkpoint.json")).unwrap(),
+    )
+    .unwrap();
+    let done = saved["counters"]["env_steps"].as_u64().unwrap();
+    assert!(done > 0 && done < 30000, "{done}");
+    let cartpole = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_cartpole"))
+            .args(args)
+            .current_dir(&root)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice::<Value>(&out.stdout).unwrap()
+    };
+    let resumed = cartpole(&["train-dqn", "--resume", folder.to_str().unwrap(), "--json"]);
+    let config = folder.join("config.toml");
+    let straight = cartpole(&[
+        "train-dqn",
+        "--config",
+        config.to_str().unwrap(),
+        "--seed",
+        "5",
+        "--out",
+        "straight",
+        "--json",
+    ]);
+    assert_eq!(resumed["counters"], straight["counters"]);
+    assert_eq!(resumed["counters"]["env_steps"], 30000);
+    let means = |r: &Value| -> Vec<Value> {
+        r["evaluations"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["mean"].clone())
+            .collect()
+    };
+    assert_eq!(means(&resumed), means(&straight));
+    let weights = |dir: &std::path::Path| {
+        let meta: Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("checkpoint.json")).unwrap())
+                .unwrap();
+        std::fs::read(dir.join(meta["weights"]["file"].as_str().unwrap())).unwrap()
+    };
+    assert_eq!(
+        weights(&folder.join("last")),
+        weights(&root.join("straight/last"))
+    );
+}
+
+/// The costliest run a page can start at the default caps: MountainCar's RL Zoo config (a
+/// 256-256 network, 8 gradient steps every 16 environment steps, 100 evaluation episodes every
+/// 2,000), with the smallest learning rate a page may set so that it never solves and runs its
+/// whole budget, the most `--max-budget` allows. It must free the server within 5 minutes. Run
+/// alone by `.ci/run`, as its time is the point.
+#[test]
+#[ignore]
+fn the_costliest_run_a_page_can_start_ends_within_five_minutes() {
+    let s = server(&[]);
+    let start = json!({"task": "mountain-car", "learner": "dqn", "config": "dqn-mountain-car-zoo",
+                       "set": {"learning_rate": 1e-5, "budget": 150_000}});
+    let started = Instant::now();
+    let (status, body) = http(s.addr, "POST", "/api/runs", Some(&start));
+    assert_eq!(status, 201, "{body}");
+    let run = until_not_training(s.addr, "mountain-car-dqn-1", Duration::from_secs(300));
+    let took = started.elapsed();
+    println!("the costliest page run took {:.1} s", took.as_secs_f64());
+    assert_eq!(run["run"]["status"], "finished", "{run}");
+    assert_eq!(run["run"]["solved"], false, "{run}");
+    let saved: Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            s._dir
+                .path()
+                .join("serve-runs/mountain-car-dqn-1/last/checkpoint.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        saved["counters"]["env_steps"], 150_000,
+        "the whole budget ran"
+    );
+}

@@ -28,8 +28,9 @@ pub struct ServeArgs {
     /// Runs training at once at most.
     #[arg(long, default_value_t = 1)]
     pub max_runs: usize,
-    /// A DQN run's environment steps at most (its config's budget is cut to it).
-    #[arg(long, default_value_t = 200_000)]
+    /// A DQN run's environment steps at most (its config's budget is cut to it; a page may ask
+    /// for up to this many).
+    #[arg(long, default_value_t = 150_000)]
     pub max_budget: u64,
 }
 

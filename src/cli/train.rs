@@ -167,7 +167,7 @@ pub(super) fn train_q(args: TrainQArgs) -> Result<()> {
     .q(args.env.as_ref(), "--env")?;
     output::check_file(&args.out, args.overwrite)?;
     let bar = progress_bar(config.max_episodes, "{bar:30} episode {pos}/{len} {msg}");
-    let (table, result) = tabular::train(&config, args.seed, |e| {
+    let (table, result) = tabular::train(&config, args.seed, None, |e| {
         bar.set_position(e.episode + 1);
         if e.episode % 16 == 0 {
             bar.set_message(format!(

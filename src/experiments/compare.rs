@@ -240,7 +240,7 @@ pub fn run(
     crate::store::create_dir_all(&q_dir)?;
     let tabular_runs = parallel_map(&seeds, spec.threads, |&seed| {
         let path = q_dir.join(format!("seed-{seed}.json"));
-        let outcome = tabular::train(&spec.q, seed, |_| {});
+        let outcome = tabular::train(&spec.q, seed, None, |_| {});
         on_done(Learner::QLearning.name(), seed);
         match outcome {
             Ok((mut table, result)) => {

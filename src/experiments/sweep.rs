@@ -324,7 +324,7 @@ pub(crate) fn train_group(
         VariantConfig::QLearning(config) => seeds
             .iter()
             .map(|&seed| {
-                let (mut table, r) = tabular::train(config, seed, |_| {})
+                let (mut table, r) = tabular::train(config, seed, None, |_| {})
                     .expect("sweep configs are validated on load");
                 let score = eval::evaluate(
                     &mut table,

@@ -9,6 +9,7 @@
 //! are named by id, never by a path.
 
 pub mod catalog;
+pub mod guard;
 pub mod play;
 pub mod runs;
 
@@ -21,11 +22,13 @@ use axum::extract::ws::{Message as WsMessage, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path as UrlPath, State};
 use axum::http::{StatusCode, header};
 use axum::response::{Html, IntoResponse, Response};
-use axum::routing::get;
+use axum::routing::{get, post};
 use serde_json::json;
 
 use catalog::Catalog;
 use runs::{Runs, StartRequest};
+
+use axum::extract::rejection::BytesRejection;
 
 use crate::tasks::Task;
 
@@ -108,26 +111,55 @@ async fn list_runs(State(app): Shared) -> Json<serde_json::Value> {
     Json(json!(list))
 }
 
-async fn start_run(State(app): Shared, body: axum::body::Bytes) -> Response {
-    let request: StartRequest = match serde_json::from_slice(&body) {
-        Ok(r) => r,
+/// A request body's size at most.
+pub const MAX_BODY: usize = 16 * 1024;
+
+/// A page's WebSocket commands in any one second at most; more are refused.
+pub const MAX_COMMANDS_PER_SECOND: usize = 100;
+
+fn refusal(refused: runs::Refused) -> Response {
+    error(
+        StatusCode::from_u16(refused.status).unwrap_or(StatusCode::BAD_REQUEST),
+        refused.message,
+    )
+}
+
+async fn start_run(
+    State(app): Shared,
+    body: Result<axum::body::Bytes, BytesRejection>,
+) -> Response {
+    let body = match body {
+        Ok(body) => body,
         Err(e) => {
             return error(
-                StatusCode::BAD_REQUEST,
+                e.status(),
                 format!(
-                    "a run request is JSON with task, learner and optionally config, set, seed: {e}"
+                    "{}; a run request is at most {MAX_BODY} bytes",
+                    e.body_text()
                 ),
             );
         }
     };
+    let request = match StartRequest::parse(&body) {
+        Ok(r) => r,
+        Err(message) => return error(StatusCode::BAD_REQUEST, message),
+    };
     let runs = app.runs.clone();
     match tokio::task::spawn_blocking(move || runs.start(request)).await {
         Ok(Ok(id)) => (StatusCode::CREATED, Json(json!({ "id": id }))).into_response(),
-        Ok(Err(refused)) => error(
-            StatusCode::from_u16(refused.status).unwrap_or(StatusCode::BAD_REQUEST),
-            refused.message,
-        ),
+        Ok(Err(refused)) => refusal(refused),
         Err(e) => error(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()),
+    }
+}
+
+async fn stop_run(State(app): Shared, UrlPath(id): UrlPath<String>) -> Response {
+    match app.runs.stop_run(&id) {
+        Ok(()) => (
+            StatusCode::ACCEPTED,
+            Json(json!({ "id": id, "status": "stopping" })),
+        )
+            .into_response(),
+        Err(refused) => refusal(refused),
     }
 }
 
@@ -170,7 +202,7 @@ async fn socket(State(app): Shared, upgrade: WebSocketUpgrade) -> Response {
         );
     }
     upgrade
-        .max_message_size(64 * 1024)
+        .max_message_size(MAX_BODY)
         .on_upgrade(move |ws| async move {
             page_socket(app.clone(), ws).await;
             app.pages.fetch_sub(1, Ordering::SeqCst);
@@ -185,6 +217,7 @@ async fn page_socket(app: Arc<App>, mut ws: WebSocket) {
     // bounded.
     let (frames, mut outbox) = tokio::sync::mpsc::channel::<String>(64);
     let catalog_app = app.clone();
+    let mut recent = std::collections::VecDeque::with_capacity(MAX_COMMANDS_PER_SECOND);
     let player = std::thread::spawn(move || {
         play::run(&catalog_app.catalog, inbox, &mut |message| {
             let text = serde_json::to_string(&message).expect("messages serialise");
@@ -200,6 +233,23 @@ async fn page_socket(app: Arc<App>, mut ws: WebSocket) {
                     WsMessage::Close(_) => break,
                     _ => continue,
                 };
+                // The times of the last commands taken: one more within a second of the
+                // oldest of a full window is refused.
+                let now = std::time::Instant::now();
+                if recent.len() == MAX_COMMANDS_PER_SECOND {
+                    if recent.front().is_some_and(|&t: &std::time::Instant| now.duration_since(t).as_secs_f64() < 1.0) {
+                        let reply = json!({
+                            "kind": "error",
+                            "message": format!("more than {MAX_COMMANDS_PER_SECOND} commands in a second: this one was refused"),
+                        });
+                        if ws.send(WsMessage::Text(reply.to_string().into())).await.is_err() {
+                            break;
+                        }
+                        continue;
+                    }
+                    recent.pop_front();
+                }
+                recent.push_back(now);
                 match play::parse(&text) {
                     Ok(command) => {
                         if commands.send(command).is_err() {
@@ -253,8 +303,10 @@ pub fn serve(options: ServeOptions, ready: &mut dyn FnMut(SocketAddr)) -> anyhow
         .route("/api/models", get(list_models))
         .route("/api/runs", get(list_runs).post(start_run))
         .route("/api/runs/{id}", get(run_curve))
+        .route("/api/runs/{id}/stop", post(stop_run))
         .route("/ws", get(socket))
         .fallback(not_found)
+        .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY))
         .with_state(app);
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -268,7 +320,12 @@ pub fn serve(options: ServeOptions, ready: &mut dyn FnMut(SocketAddr)) -> anyhow
                     options.bind
                 )
             })?;
-        ready(listener.local_addr()?);
+        let bound = listener.local_addr()?;
+        ready(bound);
+        let router = router.layer(axum::middleware::from_fn_with_state(
+            guard::Guard::new(bound),
+            guard::check,
+        ));
         axum::serve(listener, router)
             .with_graceful_shutdown(async {
                 let _ = tokio::signal::ctrl_c().await;

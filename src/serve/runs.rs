@@ -9,7 +9,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use crate::learners::Learner;
 use crate::learners::configs::ConfigSource;
@@ -22,19 +22,172 @@ use crate::tasks::Task;
 /// The Q-table a tabular run writes in its folder.
 pub const Q_TABLE_FILE: &str = "q-table.json";
 
-/// What a page asks to train.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// Episodes a Q-learning run from a page may take at most.
+pub const MAX_Q_EPISODES: u64 = 5_000;
+
+/// The range a page's learning rate must be in: Adam's step size for a DQN, and for
+/// Q-learning the constant rate that replaces its config's schedule (the report's decays from
+/// 0.5 to 0.1).
+pub fn learning_rates(learner: Learner) -> (f64, f64) {
+    match learner {
+        Learner::Dqn => (1e-5, 0.1),
+        Learner::QLearning => (1e-3, 1.0),
+    }
+}
+
+/// The range a page's discount factor must be in.
+pub const GAMMAS: (f64, f64) = (0.8, 0.9999);
+
+/// What a page asks to train: ids (the task, the learner, a built-in config) and the few
+/// settings a page may choose, each in its range. Nothing in it names a path.
+#[derive(Debug, Clone, PartialEq)]
 pub struct StartRequest {
     pub task: String,
     pub learner: Learner,
     /// A built-in config's name (`cartpole config list`); by default the task's shipped one.
     pub config: Option<String>,
-    /// Keys set over the config (its main keys: `learning_rate`, `gamma`, ...).
-    #[serde(default)]
-    pub set: toml::Table,
-    #[serde(default)]
+    pub settings: Settings,
+    /// The training seed, 0 to 2^32-1.
     pub seed: u64,
+}
+
+/// The settings a page may put over a config.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Settings {
+    pub learning_rate: Option<f64>,
+    pub gamma: Option<f64>,
+    /// Environment steps for a DQN, episodes for Q-learning.
+    pub budget: Option<u64>,
+}
+
+/// The keys a run request has.
+const REQUEST_KEYS: &str = "task, learner, config, set and seed";
+
+/// The keys `set` may have.
+const SETTING_KEYS: &str = "learning_rate, gamma and budget";
+
+fn string_at(value: &serde_json::Value, key: &str) -> Result<String, String> {
+    value
+        .as_str()
+        .map(String::from)
+        .ok_or_else(|| format!("{key} must be a string (an id), not {value}"))
+}
+
+fn number_in(value: &serde_json::Value, key: &str, (low, high): (f64, f64)) -> Result<f64, String> {
+    let x = value
+        .as_f64()
+        .ok_or_else(|| format!("{key} must be a number from {low} to {high}, not {value}"))?;
+    if !(x.is_finite() && (low..=high).contains(&x)) {
+        return Err(format!("{key} {x} is outside {low} to {high}"));
+    }
+    Ok(x)
+}
+
+fn count_at(value: &serde_json::Value, key: &str, max: u64) -> Result<u64, String> {
+    match value.as_u64() {
+        Some(n) if n <= max => Ok(n),
+        _ => Err(format!(
+            "{key} must be a whole number from 0 to {max}, not {value}"
+        )),
+    }
+}
+
+impl StartRequest {
+    /// Reads a request body, refusing any key it does not know and any value out of its range,
+    /// by name. The budget's cap depends on the learner and the server: [`Runs::start`]
+    /// checks it.
+    pub fn parse(body: &[u8]) -> Result<StartRequest, String> {
+        let value: serde_json::Value = serde_json::from_slice(body).map_err(|e| {
+            format!("a run request is JSON with {REQUEST_KEYS}; this is not JSON: {e}")
+        })?;
+        let serde_json::Value::Object(fields) = value else {
+            return Err(format!(
+                "a run request is a JSON object with {REQUEST_KEYS}, not {value}"
+            ));
+        };
+        let mut task = None;
+        let mut learner = None;
+        let mut request = StartRequest {
+            task: String::new(),
+            learner: Learner::Dqn,
+            config: None,
+            settings: Settings::default(),
+            seed: 0,
+        };
+        let mut settings = None;
+        for (key, value) in &fields {
+            match key.as_str() {
+                "task" => task = Some(string_at(value, key)?),
+                "learner" => {
+                    let name = string_at(value, key)?;
+                    learner = Some(
+                        [Learner::Dqn, Learner::QLearning]
+                            .into_iter()
+                            .find(|l| l.name() == name)
+                            .ok_or_else(|| {
+                                format!("learner '{name}' is not one of dqn and q-learning")
+                            })?,
+                    );
+                }
+                "config" => {
+                    if !value.is_null() {
+                        request.config = Some(string_at(value, key)?);
+                    }
+                }
+                "seed" => request.seed = count_at(value, key, u64::from(u32::MAX))?,
+                "set" => settings = Some(value),
+                other => {
+                    return Err(format!(
+                        "unknown key '{other}': a run request has {REQUEST_KEYS}"
+                    ));
+                }
+            }
+        }
+        request.task =
+            task.ok_or_else(|| format!("task is missing: a run request has {REQUEST_KEYS}"))?;
+        request.learner = learner.ok_or_else(|| {
+            format!("learner is missing (dqn or q-learning): a run request has {REQUEST_KEYS}")
+        })?;
+        if let Some(value) = settings {
+            request.settings = Settings::parse(value, request.learner)?;
+        }
+        Ok(request)
+    }
+}
+
+impl Settings {
+    fn parse(value: &serde_json::Value, learner: Learner) -> Result<Settings, String> {
+        let serde_json::Value::Object(fields) = value else {
+            return Err(format!(
+                "set must be an object with {SETTING_KEYS}, not {value}"
+            ));
+        };
+        let mut settings = Settings::default();
+        for (key, value) in fields {
+            let name = format!("set.{key}");
+            match key.as_str() {
+                "learning_rate" => {
+                    settings.learning_rate =
+                        Some(number_in(value, &name, learning_rates(learner))?);
+                }
+                "gamma" => settings.gamma = Some(number_in(value, &name, GAMMAS)?),
+                "budget" => match value.as_u64() {
+                    Some(n) if n > 0 => settings.budget = Some(n),
+                    _ => {
+                        return Err(format!(
+                            "{name} must be a whole number of at least 1 (environment steps for a DQN, episodes for Q-learning), not {value}"
+                        ));
+                    }
+                },
+                other => {
+                    return Err(format!(
+                        "unknown key 'set.{other}': a page may set only {SETTING_KEYS}"
+                    ));
+                }
+            }
+        }
+        Ok(settings)
+    }
 }
 
 /// Why a run did not start: the HTTP status and the message.
@@ -83,6 +236,8 @@ struct Live {
     curve: Mutex<Curve>,
     /// `training`, `finished`, `stopped` or `failed`.
     status: Mutex<(String, Option<bool>, Option<String>)>,
+    /// Set to stop it (from its page or as the server stops).
+    stop: AtomicBool,
 }
 
 /// The runs folder and the runs trained from pages.
@@ -137,10 +292,8 @@ impl Runs {
             }
             None => None,
         };
-        let mut source = ConfigSource::file(request.learner, config_path.as_deref(), Some(&task));
-        if !request.set.is_empty() {
-            source.overrides = Some(request.set.clone());
-        }
+        let source = ConfigSource::file(request.learner, config_path.as_deref(), Some(&task));
+        let settings = &request.settings;
         enum Config {
             Dqn(Box<DqnConfig>),
             Q(Box<crate::learners::tabular::QConfig>),
@@ -150,17 +303,55 @@ impl Runs {
                 let mut c = source
                     .dqn(Some(&task), "task")
                     .map_err(|e| refused(400, e.to_string()))?;
-                c.total_timesteps = c.total_timesteps.min(self.max_budget);
+                c.total_timesteps = match settings.budget {
+                    Some(n) if n > self.max_budget => {
+                        return Err(refused(
+                            400,
+                            format!(
+                                "set.budget {n} is over this server's cap of {} environment steps for a DQN (serve --max-budget raises it)",
+                                self.max_budget
+                            ),
+                        ));
+                    }
+                    Some(n) => n,
+                    None => c.total_timesteps.min(self.max_budget),
+                };
+                if let Some(lr) = settings.learning_rate {
+                    c.learning_rate = lr;
+                }
+                if let Some(gamma) = settings.gamma {
+                    c.gamma = gamma;
+                }
                 source
                     .validate_dqn(&c)
                     .map_err(|e| refused(400, e.to_string()))?;
                 Config::Dqn(Box::new(c))
             }
-            Learner::QLearning => Config::Q(Box::new(
-                source
+            Learner::QLearning => {
+                let mut c = source
                     .q(Some(&task), "task")
-                    .map_err(|e| refused(400, e.to_string()))?,
-            )),
+                    .map_err(|e| refused(400, e.to_string()))?;
+                c.max_episodes = match settings.budget {
+                    Some(n) if n > MAX_Q_EPISODES => {
+                        return Err(refused(
+                            400,
+                            format!(
+                                "set.budget {n} is over the cap of {MAX_Q_EPISODES} episodes for Q-learning"
+                            ),
+                        ));
+                    }
+                    Some(n) => n,
+                    None => c.max_episodes.min(MAX_Q_EPISODES),
+                };
+                if let Some(lr) = settings.learning_rate {
+                    c.learning_rate = crate::learners::schedule::Schedule::Constant { value: lr };
+                }
+                if let Some(gamma) = settings.gamma {
+                    c.gamma = gamma;
+                }
+                c.validate().map_err(|e| refused(400, e.to_string()))?;
+                Config::Q(Box::new(c))
+            }
         };
         // Counted and claimed under the lock, so two requests cannot both take the last place.
         let mut live_runs = self.live.lock().expect("runs lock");
@@ -183,10 +374,10 @@ impl Runs {
             task: task.name().into(),
             curve: Mutex::new(Curve::default()),
             status: Mutex::new(("training".into(), None, None)),
+            stop: AtomicBool::new(false),
         });
         live_runs.insert(id.clone(), live.clone());
         drop(live_runs);
-        let runs = self.clone();
         let seed = request.seed;
         let handle = std::thread::spawn(move || {
             // Locked as the command line locks its run folders: no other process trains into
@@ -194,15 +385,14 @@ impl Runs {
             let outcome = match crate::store::output::lock(&dir, &mut |_| {}) {
                 Err(e) => Err(e.to_string()),
                 Ok(_lock) => match config {
-                    Config::Dqn(config) => runs.train_dqn(&config, seed, &dir, &live),
+                    Config::Dqn(config) => train_dqn(&config, seed, &dir, &live),
                     Config::Q(config) => train_q(&config, seed, &dir, &live),
                 },
             };
-            let stopped = runs.stop.load(Ordering::Relaxed);
             let mut status = live.status.lock().expect("status lock");
             *status = match outcome {
-                Ok(solved) if stopped && !solved => ("stopped".into(), Some(false), None),
-                Ok(solved) => ("finished".into(), Some(solved), None),
+                Ok(Ended::Stopped) => ("stopped".into(), Some(false), None),
+                Ok(Ended::Finished { solved }) => ("finished".into(), Some(solved), None),
                 Err(e) => ("failed".into(), None, Some(e)),
             };
         });
@@ -231,39 +421,26 @@ impl Runs {
         unreachable!("some number is free")
     }
 
-    fn train_dqn(
-        &self,
-        config: &DqnConfig,
-        seed: u64,
-        dir: &Path,
-        live: &Live,
-    ) -> Result<bool, String> {
-        let options = TrainOptions {
-            out: Some(dir.to_path_buf()),
-            stop: Some(&self.stop),
-            ..TrainOptions::default()
+    /// Stops run `id`, trained here: it saves what it has (a DQN its resumable `last/`, a
+    /// Q-learning run its table as it stands) within a second, is listed as `stopped` and
+    /// frees its place.
+    pub fn stop_run(&self, id: &str) -> Result<(), Refused> {
+        let live = self.live.lock().expect("runs lock");
+        let Some(run) = live.get(id) else {
+            return Err(if self.on_disk().iter().any(|(n, ..)| n == id) {
+                refused(
+                    409,
+                    format!("run '{id}' was not started from this server, so it cannot stop it"),
+                )
+            } else {
+                refused(404, format!("no run '{id}'; GET /api/runs lists them"))
+            });
         };
-        let report = dqn_train::train(config, seed, &options, &mut |p| {
-            let mut curve = live.curve.lock().expect("curve lock");
-            curve
-                .episodes
-                .push((p.env_steps, p.episode_return, p.epsilon));
-            // Episodes end after the evaluations they span: each is seen at the first episode
-            // end after it, exactly (the step it ran at and its mean).
-            if let (Some(at), Some(mean)) = (p.last_eval_steps, p.last_eval_mean)
-                && curve.evaluations.last().is_none_or(|&(s, _)| s < at)
-            {
-                curve.evaluations.push((at, mean));
-            }
-        })
-        .map_err(|e| e.to_string())?;
-        // Evaluations after the last episode ended, and any two within one episode.
-        live.curve.lock().expect("curve lock").evaluations = report
-            .evaluations
-            .iter()
-            .map(|e| (e.env_steps, e.mean))
-            .collect();
-        Ok(report.solved)
+        if run.status.lock().expect("status lock").0 != "training" {
+            return Err(refused(409, format!("run '{id}' is not training")));
+        }
+        run.stop.store(true, Ordering::Relaxed);
+        Ok(())
     }
 
     /// Every run: those trained here and the folders under the runs folder.
@@ -392,6 +569,9 @@ impl Runs {
     /// Stops the runs training here, each saving its resumable `last/`, and waits for them.
     pub fn shutdown(&self) {
         self.stop.store(true, Ordering::Relaxed);
+        for run in self.live.lock().expect("runs lock").values() {
+            run.stop.store(true, Ordering::Relaxed);
+        }
         let threads = std::mem::take(&mut *self.threads.lock().expect("threads lock"));
         for t in threads {
             let _ = t.join();
@@ -399,9 +579,50 @@ impl Runs {
     }
 }
 
-fn train_q(config: &tabular::QConfig, seed: u64, dir: &Path, live: &Live) -> Result<bool, String> {
+/// How a run trained here ended.
+enum Ended {
+    Finished { solved: bool },
+    Stopped,
+}
+
+fn train_dqn(config: &DqnConfig, seed: u64, dir: &Path, live: &Live) -> Result<Ended, String> {
+    let options = TrainOptions {
+        out: Some(dir.to_path_buf()),
+        stop: Some(&live.stop),
+        ..TrainOptions::default()
+    };
+    let report = dqn_train::train(config, seed, &options, &mut |p| {
+        let mut curve = live.curve.lock().expect("curve lock");
+        curve
+            .episodes
+            .push((p.env_steps, p.episode_return, p.epsilon));
+        // Episodes end after the evaluations they span: each is seen at the first episode
+        // end after it, exactly (the step it ran at and its mean).
+        if let (Some(at), Some(mean)) = (p.last_eval_steps, p.last_eval_mean)
+            && curve.evaluations.last().is_none_or(|&(s, _)| s < at)
+        {
+            curve.evaluations.push((at, mean));
+        }
+    })
+    .map_err(|e| e.to_string())?;
+    // Evaluations after the last episode ended, and any two within one episode.
+    live.curve.lock().expect("curve lock").evaluations = report
+        .evaluations
+        .iter()
+        .map(|e| (e.env_steps, e.mean))
+        .collect();
+    Ok(if report.interrupted {
+        Ended::Stopped
+    } else {
+        Ended::Finished {
+            solved: report.solved,
+        }
+    })
+}
+
+fn train_q(config: &tabular::QConfig, seed: u64, dir: &Path, live: &Live) -> Result<Ended, String> {
     let mut steps = 0u64;
-    let (table, result) = tabular::train(config, seed, |e| {
+    let (table, result) = tabular::train(config, seed, Some(&live.stop), |e| {
         steps += u64::from(e.length);
         live.curve.lock().expect("curve lock").episodes.push((
             steps,
@@ -410,9 +631,15 @@ fn train_q(config: &tabular::QConfig, seed: u64, dir: &Path, live: &Live) -> Res
         ));
     })
     .map_err(|e| e.to_string())?;
-    let solved = result.solved;
+    let ended = if result.interrupted {
+        Ended::Stopped
+    } else {
+        Ended::Finished {
+            solved: result.solved,
+        }
+    };
     QTableFile::new(seed, config.clone(), result, table)
         .save(&dir.join(Q_TABLE_FILE))
         .map_err(|e| e.to_string())?;
-    Ok(solved)
+    Ok(ended)
 }

@@ -18,6 +18,7 @@ pub mod seeds;
 pub use discretizer::{Discretizer, DiscretizerError};
 pub use file::QTableFile;
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use rand::RngExt as _;
@@ -350,6 +351,10 @@ pub struct QRunResult {
     pub episode_lengths: Vec<u32>,
     /// Return of every episode, in order.
     pub episode_returns: Vec<f64>,
+    /// Stopped by the stop flag before its budget or its streak ended it (the table is as it
+    /// stood then). Written only when true.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub interrupted: bool,
 }
 
 /// Where the TensorBoard and CSV logs of the table saved at `table` go: the table's path
@@ -411,12 +416,13 @@ impl QRunResult {
 pub fn train(
     config: &QConfig,
     seed: u64,
+    stop: Option<&AtomicBool>,
     mut on_episode: impl FnMut(&EpisodeStats),
 ) -> Result<(QTable, QRunResult), QConfigError> {
     config.validate()?;
     let table = QTable::zeros(config.discretizer()?, config.env.actions());
     Ok(
-        with_task!(&config.env, p: D => train_on(Episode::new(*p, seed), table, config, seed, &mut on_episode)),
+        with_task!(&config.env, p: D => train_on(Episode::new(*p, seed), table, config, seed, stop, &mut on_episode)),
     )
 }
 
@@ -426,6 +432,7 @@ fn train_on<D: Dynamics>(
     mut table: QTable,
     config: &QConfig,
     seed: u64,
+    stop: Option<&AtomicBool>,
     on_episode: &mut impl FnMut(&EpisodeStats),
 ) -> (QTable, QRunResult) {
     let start = Instant::now();
@@ -437,7 +444,12 @@ fn train_on<D: Dynamics>(
     let mut lengths = Vec::new();
     let mut returns = Vec::new();
     let mut steps = 0u64;
+    let mut interrupted = false;
     for episode in 0..config.max_episodes {
+        if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+            interrupted = true;
+            break;
+        }
         let learning_rate = config.learning_rate.value(episode);
         let exploration = config.exploration.value(episode);
         if episode > 0 {
@@ -502,6 +514,7 @@ fn train_on<D: Dynamics>(
         wall_seconds: start.elapsed().as_secs_f64(),
         episode_lengths: lengths,
         episode_returns: returns,
+        interrupted,
     };
     (table, result)
 }
@@ -514,15 +527,15 @@ mod tests {
     #[test]
     fn the_same_seed_trains_the_same_table() {
         let config = QConfig::default();
-        let (a, ra) = train(&config, 5, |_| {}).unwrap();
-        let (b, rb) = train(&config, 5, |_| {}).unwrap();
+        let (a, ra) = train(&config, 5, None, |_| {}).unwrap();
+        let (b, rb) = train(&config, 5, None, |_| {}).unwrap();
         assert_eq!(a, b);
         assert_eq!(ra.episode_lengths, rb.episode_lengths);
     }
 
     #[test]
     fn the_report_config_learns_to_balance() {
-        let (table, result) = train(&QConfig::default(), 0, |_| {}).unwrap();
+        let (table, result) = train(&QConfig::default(), 0, None, |_| {}).unwrap();
         assert!(result.solved, "{:?}", result.solved_after_episodes);
         assert!(
             result.best_q > 50.0 && result.best_q < 101.0,
@@ -543,8 +556,8 @@ mod tests {
             terminal_masking: true,
             ..QConfig::default()
         };
-        let (a, _) = train(&QConfig::default(), 1, |_| {}).unwrap();
-        let (b, _) = train(&masked, 1, |_| {}).unwrap();
+        let (a, _) = train(&QConfig::default(), 1, None, |_| {}).unwrap();
+        let (b, _) = train(&masked, 1, None, |_| {}).unwrap();
         assert_ne!(a, b);
     }
 
@@ -589,7 +602,7 @@ mod tests {
             max_episodes: 30,
             ..QConfig::default()
         };
-        let (table, result) = train(&config, 0, |_| {}).unwrap();
+        let (table, result) = train(&config, 0, None, |_| {}).unwrap();
         assert_eq!(table.actions(), 3);
         assert_eq!(result.episode_returns.len(), 30);
         assert!(

@@ -111,7 +111,7 @@ pub fn train_seeds(
 
 /// Trains and saves one seed.
 fn train_one(config: &QConfig, seed: u64, out: &Path, logs: Logs) -> QSeedRow {
-    let (table, result) = match train(config, seed, |_| {}) {
+    let (table, result) = match train(config, seed, None, |_| {}) {
         Ok(trained) => trained,
         Err(e) => return QSeedRow::without_table(seed, false, Some(e.to_string())),
     };
@@ -169,7 +169,7 @@ mod tests {
         let summary =
             train_seeds(&config, seeds, 2, dir.path(), Logs::NONE, None, &|_| {}).unwrap();
         for row in &summary.rows {
-            let (_, alone) = train(&config, row.seed, |_| {}).unwrap();
+            let (_, alone) = train(&config, row.seed, None, |_| {}).unwrap();
             assert_eq!(row.episodes, alone.episodes, "seed {}", row.seed);
             assert_eq!(row.episodes_to_solve, alone.solved_after_episodes);
             assert_eq!(row.episode_returns, alone.episode_returns);
