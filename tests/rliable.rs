@@ -5,10 +5,11 @@
 //! estimates on both sides (rliable's from NumPy's generator, ours from our own), so they match
 //! only within Monte-Carlo error: an endpoint at probability `p` estimated from `B` repetitions
 //! has a standard error of `sqrt(p (1 - p) / B)` in probability, and the difference of two
-//! independent estimates `sqrt(2)` times that. rliable's endpoint must lie between our bootstrap
-//! distribution's quantiles at `p` plus and minus five such standard errors, which converts the
-//! error into score units through our own distribution (and so also holds where it is lumpy,
-//! with ties or few runs).
+//! independent estimates `sqrt(2)` times that. rliable's endpoint and the one our code prints
+//! must both lie between our bootstrap distribution's quantiles at `p` plus and minus five such
+//! standard errors, which converts the error into score units through our own distribution (and
+//! so also holds where it is lumpy, with ties or few runs). Every estimate takes at least 10,000
+//! repetitions, so the band is narrow.
 
 use cartpole_rl::stats::aggregate::{
     Aggregate, Bootstrap, Estimate, Scores, percentile, performance_profile,
@@ -48,7 +49,10 @@ fn floats(v: &Value) -> Vec<f64> {
     }
 }
 
-/// Checks rliable's endpoints `low` and `high` against our distribution of `estimate`.
+/// Checks the interval endpoints our code prints against rliable's `low` and `high`: both must
+/// lie in the band of our bootstrap distribution's quantiles at `p` plus and minus five
+/// standard errors of a difference of two estimates, so the two are within that band's width
+/// of each other.
 fn within_monte_carlo_error(
     name: &str,
     estimate: &Estimate,
@@ -64,6 +68,7 @@ fn within_monte_carlo_error(
     };
     let distribution = bootstrap.distribution(estimate);
     let ours = bootstrap.intervals(estimate);
+    assert_eq!(ours.len(), low.len(), "{name}: one interval per estimate");
     for (i, (&lo, &hi)) in low.iter().zip(high).enumerate() {
         let mut column: Vec<f64> = distribution.iter().map(|r| r[i]).collect();
         column.sort_by(f64::total_cmp);
@@ -73,9 +78,16 @@ fn within_monte_carlo_error(
                 percentile(&column, (p - delta).max(0.0)),
                 percentile(&column, (p + delta).min(1.0)),
             );
+            for (who, x) in [("rliable's", theirs), ("ours", mine)] {
+                assert!(
+                    a - 1e-12 <= x && x <= b + 1e-12,
+                    "{name} [{i}] at {p}: {who} endpoint out of band (rliable {theirs}, ours {mine}, allowed [{a}, {b}])"
+                );
+            }
             assert!(
-                a - 1e-12 <= theirs && theirs <= b + 1e-12,
-                "{name} [{i}] at {p}: rliable {theirs}, ours {mine}, allowed [{a}, {b}]"
+                (mine - theirs).abs() <= b - a + 1e-12,
+                "{name} [{i}] at {p}: rliable {theirs}, ours {mine}, further apart than {}",
+                b - a
             );
         }
     }

@@ -18,7 +18,7 @@ from rliable import metrics
 OUT = Path(__file__).parent / "rliable_fixtures.json"
 GAMMA = 1.0
 REPS = 50_000
-SMALL_REPS = 2_000  # for the probability of improvement and profiles, as rliable's profiles
+SMALL_REPS = 10_000  # for the probability of improvement and profiles, slower in rliable
 
 
 def aggregates(scores):
