@@ -1,7 +1,9 @@
-//! A refused command touches nothing: every subcommand, given a bad flag value, an unknown task,
-//! a config of another task or learner, a damaged or missing model, an output that exists or a
-//! folder that cannot be written, exits non-zero, says what is wrong, and leaves its working
-//! folder exactly as it was (names, sizes, contents; no new empty folders, no lock files).
+//! A refused command touches nothing: every subcommand `cartpole --help` lists, given a bad flag
+//! value, an unknown task, a config of another task or learner, a damaged or missing model, an
+//! output that exists or a folder that cannot be written, exits non-zero, says what is wrong,
+//! and leaves its working folder and the folder beside it, where some command lines point their
+//! `--out`, `--results`, `--plots` or `--runs`, exactly as they were (names, sizes, contents; no
+//! new empty folders, no lock files).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -11,12 +13,17 @@ use assert_cmd::Command;
 /// A path no process can create anything under, even as root.
 const UNWRITABLE: &str = "/proc/cartpole-rl-refusals/out";
 
-/// A working folder holding a few files to be refused about: models good and bad, configs of
-/// each learner and of another task, and outputs that exist.
+/// A folder of its own per command line: `work/`, where it runs, holding a few files to be
+/// refused about (models good and bad, configs of each learner and of another task, outputs
+/// that exist), and `elsewhere/` beside it, which command lines name as outputs by `../`. The
+/// whole of it must be as before after a refusal.
 fn workdir() -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let d = dir.path();
+    std::fs::create_dir(dir.path().join("elsewhere")).unwrap();
+    std::fs::write(dir.path().join("elsewhere/kept.txt"), "kept\n").unwrap();
+    std::fs::create_dir(dir.path().join("work")).unwrap();
+    let d = &dir.path().join("work");
     std::fs::copy(root.join("models/q-table.json"), d.join("q.json")).unwrap();
     std::fs::create_dir(d.join("dqn")).unwrap();
     for entry in std::fs::read_dir(root.join("models/dqn-cartpole-v1")).unwrap() {
@@ -459,7 +466,203 @@ const CASES: &[(&[&str], &str)] = &[
         "unexpected argument '--bogus'",
     ),
     (&["no-such-command"], "unrecognized subcommand"),
+    // train-ga
+    (
+        &["train-ga", "--method", "pso"],
+        "invalid value 'pso' for '--method",
+    ),
+    (&["train-ga", "--config", "q.toml"], "buckets"),
+    (&["train-ga", "--env", "pong"], "unknown task 'pong'"),
+    (
+        &["train-ga", "--total-timesteps", "0"],
+        "total_timesteps is 0",
+    ),
+    (
+        &["train-ga", "--seeds", "5..2"],
+        "seed range '5..2' is empty",
+    ),
+    (
+        &[
+            "train-ga",
+            "--seeds",
+            "0..2",
+            "--threads",
+            "0",
+            "--out",
+            "../elsewhere/ga",
+        ],
+        "--threads must be at least 1",
+    ),
+    (&["train-ga", "--out", "run"], "holds an earlier result"),
+    (&["train-ga", "--out", UNWRITABLE], "cannot use"),
+    // train-imitation
+    (
+        &["train-imitation", "--expert", "missing.json"],
+        "missing.json",
+    ),
+    (
+        &[
+            "train-imitation",
+            "--expert",
+            "foreign.json",
+            "--out",
+            "../elsewhere/bc",
+        ],
+        "not a cartpole-rl model",
+    ),
+    (
+        &["train-imitation", "--method", "sarsa", "--expert", "q.json"],
+        "invalid value 'sarsa' for '--method",
+    ),
+    (
+        &[
+            "train-imitation",
+            "--expert",
+            "q.json",
+            "--config",
+            "dqn.toml",
+        ],
+        "backend",
+    ),
+    (
+        &["train-imitation", "--expert", "q.json", "--out", "run"],
+        "holds an earlier result",
+    ),
+    (
+        &[
+            "train-imitation",
+            "--expert",
+            "q.json",
+            "--seeds",
+            "0..2",
+            "--threads",
+            "0",
+        ],
+        "--threads must be at least 1",
+    ),
+    // benchmark
+    (
+        &["benchmark", "--seeds", "5..2"],
+        "seed range '5..2' is empty",
+    ),
+    (&["benchmark", "--tasks", "pong"], "unknown task 'pong'"),
+    (&["benchmark", "--shard", "1/2"], "--results <DIR>"),
+    (
+        &[
+            "benchmark",
+            "--shard",
+            "3/2",
+            "--results",
+            "../elsewhere/results",
+        ],
+        "'3/2' is not a shard",
+    ),
+    (&["benchmark", "--scores", "missing.json"], "missing.json"),
+    (
+        &["benchmark", "--scores", "foreign.json"],
+        "unknown field `hello`",
+    ),
+    (
+        &["benchmark", "--plots", "taken.svg"],
+        "is a file, not a folder",
+    ),
+    (
+        &[
+            "benchmark",
+            "--threads",
+            "0",
+            "--results",
+            "../elsewhere/results",
+            "--plots",
+            "../elsewhere/plots",
+        ],
+        "--threads must be at least 1",
+    ),
+    // reality-gap
+    (
+        &["reality-gap", "--seeds", "5..2"],
+        "seed range '5..2' is empty",
+    ),
+    (&["reality-gap", "--config", "q.toml"], "buckets"),
+    (
+        &[
+            "reality-gap",
+            "--episodes",
+            "0",
+            "--out",
+            "../elsewhere/gap",
+        ],
+        "--episodes must be at least 1",
+    ),
+    (
+        &["reality-gap", "--finetune-epsilon", "2"],
+        "is a probability",
+    ),
+    (&["reality-gap", "--plot", "taken.svg"], "exists already"),
+    (&["reality-gap", "--plot", "x.txt"], ".svg or .png"),
+    (&["reality-gap", "--out", "run"], "holds an earlier result"),
+    // serve
+    (
+        &["serve", "--bind", "nothing"],
+        "invalid socket address syntax",
+    ),
+    (
+        &["serve", "--max-pages", "0", "--runs", "../elsewhere/runs"],
+        "--max-pages must be at least 1",
+    ),
+    (
+        &["serve", "--max-runs", "0"],
+        "--max-runs must be at least 1",
+    ),
+    (
+        &["serve", "--max-budget", "0"],
+        "--max-budget must be at least 1",
+    ),
+    (
+        &["serve", "--model", "missing.json"],
+        "--model 'missing.json'",
+    ),
+    (
+        &[
+            "serve",
+            "--model",
+            "foreign.json",
+            "--runs",
+            "../elsewhere/runs",
+        ],
+        "not a cartpole-rl model",
+    ),
 ];
+
+/// The commands `cartpole --help` lists (with `bench` and `config` standing for their own
+/// subcommands, as `bench --help` and `config --help` list them).
+fn every_command() -> Vec<String> {
+    let listed = |args: &[&str]| -> Vec<String> {
+        let out = Command::cargo_bin("cartpole")
+            .unwrap()
+            .args(args)
+            .arg("--help")
+            .output()
+            .unwrap();
+        let text = String::from_utf8(out.stdout).unwrap();
+        text.lines()
+            .skip_while(|l| !l.starts_with("Commands:"))
+            .skip(1)
+            .take_while(|l| l.starts_with("  "))
+            .filter_map(|l| l.split_whitespace().next())
+            .filter(|name| *name != "help")
+            .map(String::from)
+            .collect()
+    };
+    let mut all = Vec::new();
+    for name in listed(&[]) {
+        match name.as_str() {
+            "bench" | "config" => all.extend(listed(&[&name])),
+            _ => all.push(name),
+        }
+    }
+    all
+}
 
 #[test]
 fn every_refused_command_names_the_problem_and_leaves_its_folder_as_it_was() {
@@ -470,7 +673,7 @@ fn every_refused_command_names_the_problem_and_leaves_its_folder_as_it_was() {
         let before = tree(dir.path());
         let out = Command::cargo_bin("cartpole")
             .unwrap()
-            .current_dir(dir.path())
+            .current_dir(dir.path().join("work"))
             .args(*args)
             .output()
             .unwrap();
@@ -500,24 +703,13 @@ fn every_refused_command_names_the_problem_and_leaves_its_folder_as_it_was() {
             other => other,
         })
         .collect();
-    assert!(CASES.len() >= 60, "{} refused command lines", CASES.len());
-    for name in [
-        "train-q",
-        "train-dqn",
-        "evaluate",
-        "sweep",
-        "sweep-report",
-        "compare",
-        "robustness",
-        "plot-policy",
-        "plot-run",
-        "env",
-        "train",
-        "stats",
-        "phases",
-        "show",
-        "list",
-    ] {
-        assert!(subcommands.contains(name), "no refusal of {name}");
+    assert!(CASES.len() >= 100, "{} refused command lines", CASES.len());
+    let commands = every_command();
+    assert!(commands.len() >= 20, "{commands:?}");
+    for name in &commands {
+        assert!(
+            subcommands.contains(name.as_str()),
+            "no refusal of {name}: add its cases to CASES"
+        );
     }
 }
