@@ -994,10 +994,7 @@ fn a_run_stopped_from_the_page_stops_within_a_second_and_resumes_exactly() {
     assert_eq!(status, 202, "{body}");
     let q_run = until_not_training(s.addr, q_id, Duration::from_secs(1));
     assert_eq!(q_run["run"]["status"], "stopped", "{q_run}");
-    let table: Value = serde_json::from_str(
-        &std::fs::read_to_string(root.join("serve-runs").join(q_id).join("q-table.json")).unwrap(),
-    )
-    .unwrap();
+    let table = common::json_file(&root.join("serve-runs").join(q_id).join("q-table.json"));
     assert_eq!(table["result"]["interrupted"], true);
     assert!(table["result"]["episodes"].as_u64().unwrap() < 5000);
     // A stopped run cannot be stopped again.
@@ -1005,36 +1002,20 @@ fn a_run_stopped_from_the_page_stops_within_a_second_and_resumes_exactly() {
     assert_eq!(status, 409, "{body}");
 
     // Resumed, the DQN ends exactly where the same run never stopped ends.
-    let saved: Value = serde_json::from_str(
-        &std::fs::read_to_string(folder.join("last/checkpoint.json")).unwrap(),
-    )
-    .unwrap();
+    let saved = common::json_file(&folder.join("last/checkpoint.json"));
     let done = saved["counters"]["env_steps"].as_u64().unwrap();
     assert!(done > 0 && done < 30000, "{done}");
-    let cartpole = |args: &[&str]| {
-        let out = Command::new(env!("CARGO_BIN_EXE_cartpole"))
-            .args(args)
-            .current_dir(&root)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice::<Value>(&out.stdout).unwrap()
-    };
-    let resumed = cartpole(&["train-dqn", "--resume", folder.to_str().unwrap(), "--json"]);
+    let resumed = common::json_of(&["train-dqn", "--resume", folder.to_str().unwrap()]);
     let config = folder.join("config.toml");
-    let straight = cartpole(&[
+    let straight_dir = root.join("straight");
+    let straight = common::json_of(&[
         "train-dqn",
         "--config",
         config.to_str().unwrap(),
         "--seed",
         "5",
         "--out",
-        "straight",
-        "--json",
+        straight_dir.to_str().unwrap(),
     ]);
     assert_eq!(resumed["counters"], straight["counters"]);
     assert_eq!(resumed["counters"]["env_steps"], 30000);
@@ -1047,15 +1028,9 @@ fn a_run_stopped_from_the_page_stops_within_a_second_and_resumes_exactly() {
             .collect()
     };
     assert_eq!(means(&resumed), means(&straight));
-    let weights = |dir: &std::path::Path| {
-        let meta: Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.join("checkpoint.json")).unwrap())
-                .unwrap();
-        std::fs::read(dir.join(meta["weights"]["file"].as_str().unwrap())).unwrap()
-    };
     assert_eq!(
-        weights(&folder.join("last")),
-        weights(&root.join("straight/last"))
+        common::weights_of(&folder.join("last")),
+        common::weights_of(&straight_dir.join("last"))
     );
 }
 
