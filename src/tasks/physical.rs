@@ -8,7 +8,10 @@
 //! - **Friction**, with the equations of Florian (2007, "Correct equations for the dynamics of
 //!   the cart-pole system"): Coulomb friction of the cart on the track against the normal force
 //!   `N_c` (`cart_friction`, whose sign follows `sgn(N_c x_dot)`, found as Florian does by
-//!   assuming `N_c > 0` and solving again if it is not), viscous friction at the pole's pivot
+//!   assuming `N_c > 0` and solving again if it is not; where the second solution's `N_c`
+//!   contradicts its assumption too, no sign is consistent, which large friction at large
+//!   angles allows (Painleve's paradox), and that instant is solved without the Coulomb term),
+//!   viscous friction at the pole's pivot
 //!   (`pole_friction`), and the rig's viscous damping of the cart (`cart_damping`). The pole is a
 //!   body of any inertia about its centre of mass (`pole_inertia`), not only a uniform rod.
 //! - **A DC motor drives the cart** through a gearbox and a pinion: an action commands
@@ -202,6 +205,7 @@ impl Params {
         let mu = self.cart_friction;
         let (sin, cos) = theta.sin_cos();
         let mut normal_sign = 1.0;
+        // With N_c's sign assumed (0: no Coulomb friction).
         let solve = |normal_sign: f64| {
             let sg = mu * normal_sign * sign(x_dot);
             let p = force + m * l * theta_dot * theta_dot * (sin + sg * cos) - sg * weight * g;
@@ -216,6 +220,12 @@ impl Params {
         if mu != 0.0 && sign(r.2) != normal_sign && r.2 != 0.0 {
             normal_sign = sign(r.2);
             r = solve(normal_sign);
+            if sign(r.2) != normal_sign && r.2 != 0.0 {
+                // Neither sign of N_c is consistent: Coulomb friction this large at this angle
+                // has no solution (Painleve's paradox). The instant is taken without the
+                // cart's Coulomb friction, whose solution always exists.
+                r = solve(0.0);
+            }
         }
         r
     }

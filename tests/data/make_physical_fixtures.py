@@ -15,11 +15,22 @@ as in Gymnasium's CartPole:
     pole, rotation:    I theta_ddot = l sin V - l cos H - mu_p theta_dot
     cart, horizontal:  M_i x_ddot = F - H - mu_c sgn(N_c x_dot) N_c,  N_c = M_w g + V
 
-(M_i: the cart's inertia with the motor rotor's; M_w: the cart's mass). The step around them
-(motor force with back EMF, first-order voltage lag, one step of delay, substeps of
-semi-implicit Euler, encoder noise and counts, velocities from differences) is written again
-here from the docs of src/tasks/physical.rs. Random draws use NumPy's default_rng, which the
-project reproduces bit for bit.
+(M_i: the cart's inertia with the motor rotor's; M_w: the cart's mass).
+
+The friction's sign: assume N_c > 0 and solve; if N_c < 0, assume N_c < 0 and solve again. If
+that N_c is positive, neither sign is consistent (Coulomb friction this large at this angle has
+no solution: Painleve's paradox, not sticking), and the instant is solved without the Coulomb
+term. Each case records which of the three it was (`rule`: `assumed`, `resolved`, `painleve`).
+Half of the cases are of the rig's range, Coulomb friction up to 1 and the pole within 12
+degrees, where every case must be consistent.
+
+The episodes are stepped by code of this script's own, written from the docs of
+src/tasks/physical.rs and not from its step: the plant as a derivative of the state vector
+integrated by a generic semi-implicit Euler routine, the armature voltage as the closed-form
+response of a first-order lag from the control step's start, the delay as a queue and the
+encoders as a class of their own. tests/physical.rs compares it with the Rust step within a
+tolerance (1e-9, relative to 1 + |value|) that covers the two codes' different rounding.
+Random draws use NumPy's default_rng, which the project reproduces bit for bit.
 
     python3 -m venv /tmp/v && /tmp/v/bin/pip install numpy==2.4.6
     /tmp/v/bin/python tests/data/make_physical_fixtures.py
@@ -48,6 +59,7 @@ def sgn(v):
 
 
 def accelerations(p, s, force):
+    """(x_ddot, theta_ddot, N_c, rule) in state `s` with `force` on the cart."""
     x, x_dot, theta, theta_dot = s
     m, l, g, I = p["masspole"], p["length"], p["gravity"], p["pole_inertia"]
     Mi = p["masscart"] + p["gear_ratio"] ** 2 * p["motor_inertia"] / p["pinion_radius"] ** 2
@@ -71,60 +83,96 @@ def accelerations(p, s, force):
             force - k * Mw * g,
         ])
         x_acc, theta_acc, _, V = np.linalg.solve(A, b)
-        return x_acc, theta_acc, Mw * g + V
+        return [float(x_acc), float(theta_acc), float(Mw * g + V)]
 
     r = solve(1.0)
-    if mu != 0.0 and r[2] != 0.0 and sgn(r[2]) != 1:
-        r = solve(float(sgn(r[2])))
-    return [float(v) for v in r]
+    if mu == 0.0 or r[2] >= 0.0:
+        return r + ["assumed"]
+    r = solve(-1.0)
+    if r[2] <= 0.0:
+        return r + ["resolved"]
+    return solve(0.0) + ["painleve"]
 
 
-def measure(value, std, resolution, rng):
-    if std > 0:
-        value = value + std * rng.standard_normal()
-    if resolution > 0:
-        value = round(value / resolution) * resolution
-    return value
+class Motor:
+    """The armature voltage: a first-order lag towards the commanded voltage."""
+
+    def __init__(self, p):
+        self.lag, self.volts, self.voltage = p["actuator_lag"], p["voltage"], 0.0
+        self.start, self.target = 0.0, 0.0
+
+    def command(self, applied):
+        self.start = self.voltage
+        self.target = 0.0 if applied < 0 else (2 * applied - 1) * self.volts
+
+    def at(self, t):
+        """The voltage `t` seconds after the last command."""
+        if self.lag <= 0:
+            self.voltage = self.target
+        else:
+            self.voltage = self.target + (self.start - self.target) * math.exp(-t / self.lag)
+        return self.voltage
 
 
-def read(p, s, previous, rng):
-    x = measure(s[0], p["x_noise"], p["x_resolution"], rng)
-    th = measure(s[2], p["theta_noise"], p["theta_resolution"], rng)
-    if p["velocity_from_encoders"]:
-        v = (0.0, 0.0) if previous is None else ((x - previous[0]) / p["tau"], (th - previous[1]) / p["tau"])
-    else:
-        v = (s[1], s[3])
-    return [x, v[0], th, v[1]]
+class Encoders:
+    """Position and angle with noise and counts; velocities from differences over a step."""
+
+    def __init__(self, p, rng):
+        self.p, self.rng, self.last = p, rng, None
+
+    def count(self, value, std, resolution):
+        if std > 0:
+            value = value + std * self.rng.standard_normal()
+        return value if resolution <= 0 else math.floor(value / resolution + 0.5) * resolution
+
+    def read(self, state):
+        p = self.p
+        x = self.count(state[0], p["x_noise"], p["x_resolution"])
+        th = self.count(state[2], p["theta_noise"], p["theta_resolution"])
+        if not p["velocity_from_encoders"]:
+            v = (state[1], state[3])
+        elif self.last is None:
+            v = (0.0, 0.0)
+        else:
+            v = ((x - self.last[0]) / p["tau"], (th - self.last[1]) / p["tau"])
+        self.last = (x, th)
+        return [x, v[0], th, v[1]]
+
+
+def semi_implicit_euler(derivative, state, h):
+    """One step: velocities from the accelerations at the start, positions from the new ones."""
+    state = np.array(state, dtype=float)
+    acc = derivative(state)[[1, 3]]
+    state[[1, 3]] += h * acc
+    state[[0, 2]] += h * state[[1, 3]]
+    return state
 
 
 def episode(p, seed, actions):
     """Observations and true states of an episode of `actions` from reset(seed)."""
+    assert p["integrator"] == "semi-implicit-euler"
     rng = np.random.default_rng(seed)
-    s = [float(v) for v in rng.uniform(-0.05, 0.05, size=4)]
-    voltage, pending = 0.0, -1.0
-    obs = read(p, s, None, rng)
+    state = rng.uniform(-0.05, 0.05, size=4)
+    encoders, motor = Encoders(p, rng), Motor(p)
+    queue = [-1.0] * p["delay_steps"]
     gain = p["gear_ratio"] * p["torque_constant"] / (p["armature_resistance"] * p["pinion_radius"])
-    emf = p["gear_ratio"] ** 2 * p["torque_constant"] * p["back_emf_constant"] / (
-        p["armature_resistance"] * p["pinion_radius"] ** 2)
+    brake = p["gear_ratio"] ** 2 * p["torque_constant"] * p["back_emf_constant"] / (
+        p["armature_resistance"] * p["pinion_radius"] ** 2) + p["cart_damping"]
     h = p["tau"] / p["substeps"]
-    decay = math.exp(-h / p["actuator_lag"]) if p["actuator_lag"] > 0 else 0.0
-    out = [{"obs": obs, "state": s}]
+    out = [{"obs": encoders.read(state), "state": state.tolist()}]
     for a in actions:
-        applied, pending = (a, -1.0) if p["delay_steps"] == 0 else (pending, float(a))
-        command = 0.0 if applied < 0 else (2 * applied - 1) * p["voltage"]
-        for _ in range(p["substeps"]):
-            voltage = command + (voltage - command) * decay
-            force = gain * voltage - (emf + p["cart_damping"]) * s[1]
-            x_acc, th_acc, _ = accelerations(p, s, force)
-            x, x_dot, th, th_dot = s
-            if p["integrator"] == "euler":
-                s = [x + h * x_dot, x_dot + h * x_acc, th + h * th_dot, th_dot + h * th_acc]
-            else:
-                x_dot, th_dot = x_dot + h * x_acc, th_dot + h * th_acc
-                s = [x + h * x_dot, x_dot, th + h * th_dot, th_dot]
-        obs = read(p, s, (obs[0], obs[2]), rng)
-        out.append({"obs": obs, "state": s})
-        if abs(s[0]) > 2.4 or abs(s[2]) > 12 * 2 * math.pi / 360:
+        queue.append(float(a))
+        motor.command(queue.pop(0))
+        for j in range(p["substeps"]):
+            force = gain * motor.at((j + 1) * h) - brake * state[1]
+
+            def derivative(s):
+                x_acc, th_acc, _, _ = accelerations(p, s, force)
+                return np.array([s[1], x_acc, s[3], th_acc])
+
+            state = semi_implicit_euler(derivative, state, h)
+        out.append({"obs": encoders.read(state), "state": state.tolist()})
+        if abs(state[0]) > 2.4 or abs(state[2]) > math.radians(12):
             break
     return out
 
@@ -141,10 +189,25 @@ def main():
             p["masspole"] = float(rng.uniform(0.1, 2.0))
         s = [float(rng.uniform(-2, 2)), float(rng.uniform(-3, 3)), float(rng.uniform(-math.pi, math.pi)),
              float(rng.uniform(-20, 20))]
-        force = float(rng.uniform(-30, 30))
-        x_acc, th_acc, normal = accelerations(p, s, force)
-        cases.append({"params": {k: p[k] for k in ["cart_friction", "masspole"]}, "state": s, "force": force,
-                      "x_acc": x_acc, "theta_acc": th_acc, "normal": normal})
+        cases.append((p, s, float(rng.uniform(-30, 30)), "any"))
+    # The rig's range: Coulomb friction up to 1, the pole within 12 degrees of upright.
+    for i in range(300):
+        p = dict(IP02)
+        p["cart_friction"] = float(rng.uniform(0.0, 1.0))
+        p["masspole"] = float(rng.uniform(0.1, 2.0))
+        s = [float(rng.uniform(-2.4, 2.4)), float(rng.uniform(-3, 3)),
+             float(rng.uniform(-math.radians(12), math.radians(12))), float(rng.uniform(-20, 20))]
+        cases.append((p, s, float(rng.uniform(-30, 30)), "rig"))
+    out_cases = []
+    for p, s, force, kind in cases:
+        x_acc, th_acc, normal, rule = accelerations(p, s, force)
+        out_cases.append({"params": {k: p[k] for k in ["cart_friction", "masspole"]}, "state": s, "force": force,
+                          "range": kind, "x_acc": x_acc, "theta_acc": th_acc, "normal": normal, "rule": rule})
+    cases = out_cases
+    rules = {}
+    for c in cases:
+        rules[(c["range"], c["rule"])] = rules.get((c["range"], c["rule"]), 0) + 1
+    print(rules)
     episodes = []
     for seed, noisy in [(0, False), (1, False), (7, True), (42, True)]:
         p = dict(IP02)
