@@ -190,6 +190,13 @@ impl Settings {
     }
 }
 
+/// What a run from a page trains with.
+#[derive(Debug, Clone)]
+pub enum RunConfig {
+    Dqn(Box<DqnConfig>),
+    Q(Box<tabular::QConfig>),
+}
+
 /// Why a run did not start: the HTTP status and the message.
 #[derive(Debug)]
 pub struct Refused {
@@ -274,84 +281,10 @@ impl Runs {
         if self.stop.load(Ordering::Relaxed) {
             return Err(refused(503, "the server is stopping"));
         }
-        let task = Task::named(&request.task).map_err(|e| refused(400, e.to_string()))?;
-        let config_path = match &request.config {
-            Some(name) => {
-                let builtin = crate::config::builtin(Path::new(name))
-                    .filter(|(n, _)| n == name)
-                    .ok_or_else(|| {
-                        refused(
-                            400,
-                            format!(
-                                "no built-in config '{name}'; the configs are: {}",
-                                crate::config::builtin_names()
-                            ),
-                        )
-                    })?;
-                Some(PathBuf::from(format!("configs/{}.toml", builtin.0)))
-            }
-            None => None,
-        };
-        let source = ConfigSource::file(request.learner, config_path.as_deref(), Some(&task));
-        let settings = &request.settings;
-        enum Config {
-            Dqn(Box<DqnConfig>),
-            Q(Box<crate::learners::tabular::QConfig>),
-        }
-        let config = match request.learner {
-            Learner::Dqn => {
-                let mut c = source
-                    .dqn(Some(&task), "task")
-                    .map_err(|e| refused(400, e.to_string()))?;
-                c.total_timesteps = match settings.budget {
-                    Some(n) if n > self.max_budget => {
-                        return Err(refused(
-                            400,
-                            format!(
-                                "set.budget {n} is over this server's cap of {} environment steps for a DQN (serve --max-budget raises it)",
-                                self.max_budget
-                            ),
-                        ));
-                    }
-                    Some(n) => n,
-                    None => c.total_timesteps.min(self.max_budget),
-                };
-                if let Some(lr) = settings.learning_rate {
-                    c.learning_rate = lr;
-                }
-                if let Some(gamma) = settings.gamma {
-                    c.gamma = gamma;
-                }
-                source
-                    .validate_dqn(&c)
-                    .map_err(|e| refused(400, e.to_string()))?;
-                Config::Dqn(Box::new(c))
-            }
-            Learner::QLearning => {
-                let mut c = source
-                    .q(Some(&task), "task")
-                    .map_err(|e| refused(400, e.to_string()))?;
-                c.max_episodes = match settings.budget {
-                    Some(n) if n > MAX_Q_EPISODES => {
-                        return Err(refused(
-                            400,
-                            format!(
-                                "set.budget {n} is over the cap of {MAX_Q_EPISODES} episodes for Q-learning"
-                            ),
-                        ));
-                    }
-                    Some(n) => n,
-                    None => c.max_episodes.min(MAX_Q_EPISODES),
-                };
-                if let Some(lr) = settings.learning_rate {
-                    c.learning_rate = crate::learners::schedule::Schedule::Constant { value: lr };
-                }
-                if let Some(gamma) = settings.gamma {
-                    c.gamma = gamma;
-                }
-                c.validate().map_err(|e| refused(400, e.to_string()))?;
-                Config::Q(Box::new(c))
-            }
+        let config = self.plan(&request)?;
+        let task = match &config {
+            RunConfig::Dqn(c) => c.env,
+            RunConfig::Q(c) => c.env,
         };
         // Counted and claimed under the lock, so two requests cannot both take the last place.
         let mut live_runs = self.live.lock().expect("runs lock");
@@ -385,8 +318,8 @@ impl Runs {
             let outcome = match crate::store::output::lock(&dir, &mut |_| {}) {
                 Err(e) => Err(e.to_string()),
                 Ok(_lock) => match config {
-                    Config::Dqn(config) => train_dqn(&config, seed, &dir, &live),
-                    Config::Q(config) => train_q(&config, seed, &dir, &live),
+                    RunConfig::Dqn(config) => train_dqn(&config, seed, &dir, &live),
+                    RunConfig::Q(config) => train_q(&config, seed, &dir, &live),
                 },
             };
             let mut status = live.status.lock().expect("status lock");
@@ -398,6 +331,87 @@ impl Runs {
         });
         self.threads.lock().expect("threads lock").push(handle);
         Ok(id)
+    }
+
+    /// The config a request trains with: its task's shipped config or the built-in one it
+    /// names, its settings put over it, its budget within this server's caps. Nothing is
+    /// started or written.
+    pub fn plan(&self, request: &StartRequest) -> Result<RunConfig, Refused> {
+        let task = Task::named(&request.task).map_err(|e| refused(400, e.to_string()))?;
+        let config_path = match &request.config {
+            Some(name) => {
+                let builtin = crate::config::builtin(Path::new(name))
+                    .filter(|(n, _)| n == name)
+                    .ok_or_else(|| {
+                        refused(
+                            400,
+                            format!(
+                                "no built-in config '{name}'; the configs are: {}",
+                                crate::config::builtin_names()
+                            ),
+                        )
+                    })?;
+                Some(PathBuf::from(format!("configs/{}.toml", builtin.0)))
+            }
+            None => None,
+        };
+        let source = ConfigSource::file(request.learner, config_path.as_deref(), Some(&task));
+        let settings = &request.settings;
+        Ok(match request.learner {
+            Learner::Dqn => {
+                let mut c = source
+                    .dqn(Some(&task), "task")
+                    .map_err(|e| refused(400, e.to_string()))?;
+                c.total_timesteps = match settings.budget {
+                    Some(n) if n > self.max_budget => {
+                        return Err(refused(
+                            400,
+                            format!(
+                                "set.budget {n} is over this server's cap of {} environment steps for a DQN (serve --max-budget raises it)",
+                                self.max_budget
+                            ),
+                        ));
+                    }
+                    Some(n) => n,
+                    None => c.total_timesteps.min(self.max_budget),
+                };
+                if let Some(lr) = settings.learning_rate {
+                    c.learning_rate = lr;
+                }
+                if let Some(gamma) = settings.gamma {
+                    c.gamma = gamma;
+                }
+                source
+                    .validate_dqn(&c)
+                    .map_err(|e| refused(400, e.to_string()))?;
+                RunConfig::Dqn(Box::new(c))
+            }
+            Learner::QLearning => {
+                let mut c = source
+                    .q(Some(&task), "task")
+                    .map_err(|e| refused(400, e.to_string()))?;
+                c.max_episodes = match settings.budget {
+                    Some(n) if n > MAX_Q_EPISODES => {
+                        return Err(refused(
+                            400,
+                            format!(
+                                "set.budget {n} is over the cap of {MAX_Q_EPISODES} episodes for Q-learning"
+                            ),
+                        ));
+                    }
+                    Some(n) => n,
+                    None => c.max_episodes.min(MAX_Q_EPISODES),
+                };
+                if let Some(lr) = settings.learning_rate {
+                    c.learning_rate = crate::learners::schedule::Schedule::Constant { value: lr };
+                }
+                if let Some(gamma) = settings.gamma {
+                    c.gamma = gamma;
+                }
+                c.validate().map_err(|e| refused(400, e.to_string()))?;
+                RunConfig::Q(Box::new(c))
+            }
+        })
     }
 
     /// A new folder for a run of `task`: `TASK-LEARNER-N` with the first free N.
