@@ -1,9 +1,9 @@
 #![allow(dead_code)] // each fuzz target uses one of these functions
 //! What each fuzz target feeds its input to: the project's own readers, exactly as the commands
-//! call them. Shared by the cargo-fuzz targets (nightly, `fuzz/fuzz_targets/`) and by
-//! `tests/fuzz_corpus.rs`, which replays the committed corpus and every crash input through the
-//! same functions on the stable toolchain. A reader may refuse its input; it must never panic,
-//! and what it accepts must be usable.
+//! and the web app call them. Shared by the AFL++ targets (afl.rs on the stable toolchain,
+//! `fuzz/fuzz_targets/`, run by `scripts/fuzz.sh`) and by `tests/fuzz_corpus.rs`, which replays
+//! the committed corpus and every crash input through the same functions. A reader may refuse
+//! its input; it must never panic, and what it accepts must be usable and within its bounds.
 
 use std::path::Path;
 
@@ -109,4 +109,76 @@ pub fn socket_message(data: &[u8]) {
         serde_json::to_string(&message).expect("a message serialises");
         true
     });
+}
+
+/// A web app run request's body, read as `POST /api/runs` reads it; an accepted one is planned
+/// as the server plans it (its config built, nothing started), within the page's bounds.
+pub fn run_request(data: &[u8]) {
+    use cartpole_rl::learners::Learner;
+    use cartpole_rl::serve::runs::{self, RunConfig, Runs, StartRequest};
+    static RUNS: std::sync::OnceLock<Runs> = std::sync::OnceLock::new();
+    let Ok(request) = StartRequest::parse(data) else {
+        return;
+    };
+    assert!(request.seed <= u64::from(u32::MAX));
+    let (low, high) = runs::learning_rates(request.learner);
+    let s = &request.settings;
+    assert!(s.learning_rate.is_none_or(|x| (low..=high).contains(&x)));
+    assert!(
+        s.gamma
+            .is_none_or(|x| (runs::GAMMAS.0..=runs::GAMMAS.1).contains(&x))
+    );
+    assert!(s.budget.is_none_or(|n| n >= 1));
+    let runs = RUNS.get_or_init(|| {
+        Runs::new(
+            std::env::temp_dir().join("cartpole-rl-fuzz-no-runs"),
+            1,
+            150_000,
+        )
+    });
+    match runs.plan(&request) {
+        Ok(RunConfig::Dqn(c)) => {
+            assert_eq!(request.learner, Learner::Dqn);
+            assert!(c.total_timesteps <= 150_000);
+        }
+        Ok(RunConfig::Q(c)) => {
+            assert_eq!(request.learner, Learner::QLearning);
+            assert!(c.max_episodes <= runs::MAX_Q_EPISODES);
+        }
+        Err(refused) => assert!(refused.status == 400 && !refused.message.is_empty()),
+    }
+}
+
+/// A `Host` header (the input's first line) and an `Origin` (the rest), judged as the web app's
+/// guard judges them for a server on 127.0.0.1:8080: what it takes names this machine.
+pub fn request_host(data: &[u8]) {
+    use cartpole_rl::serve::guard::Guard;
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
+    let (host, origin) = text.split_once('\n').unwrap_or((text, ""));
+    let guard = Guard::new("127.0.0.1:8080".parse().unwrap());
+    // Independently of the guard: `localhost`, a loopback IPv4 address or a loopback IPv6
+    // address in brackets, with the port written as 8080.
+    let names_this_machine = |authority: &str| {
+        let Some(name) = authority.strip_suffix(":8080") else {
+            return false;
+        };
+        let v6 = name
+            .strip_prefix('[')
+            .and_then(|n| n.strip_suffix(']'))
+            .and_then(|n| n.parse::<std::net::Ipv6Addr>().ok());
+        name.eq_ignore_ascii_case("localhost")
+            || name
+                .parse::<std::net::Ipv4Addr>()
+                .is_ok_and(|ip| ip.is_loopback())
+            || v6.is_some_and(|ip| ip.is_loopback())
+    };
+    if guard.names_this_server(host, 80) {
+        assert!(names_this_machine(host), "took Host {host:?}");
+    }
+    if guard.is_own_origin(origin) {
+        let authority = origin.strip_prefix("http://").expect("an http origin");
+        assert!(names_this_machine(authority), "took Origin {origin:?}");
+    }
 }

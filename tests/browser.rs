@@ -260,4 +260,14 @@ fn the_page_draws_takes_a_push_and_trains_a_model_that_plays() {
         &format!("return shownCurve.episodes.length > {first}"),
         "more points while it trains",
     );
+    // Its stop button ends it, and it is listed as stopped.
+    browser.until(
+        "return !document.getElementById('stoprun').disabled",
+        "the stop button",
+    );
+    browser.click("#stoprun");
+    browser.until(
+        "return document.getElementById('runs').textContent.includes('acrobot-dqn-1: stopped')",
+        "the run to stop",
+    );
 }

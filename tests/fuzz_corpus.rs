@@ -1,6 +1,6 @@
 //! Replays the fuzz corpus and every input that once crashed a reader (`fuzz/corpus/TARGET/`,
-//! `fuzz/regressions/TARGET/`) through the same harness the cargo-fuzz targets use, so an
-//! ordinary `cargo test` on the stable toolchain keeps checking what fuzzing found.
+//! `fuzz/regressions/TARGET/`) through the same harness the AFL++ targets use, so an ordinary
+//! `cargo test` keeps checking what fuzzing found.
 
 #[path = "../fuzz/harness.rs"]
 mod harness;
@@ -56,4 +56,14 @@ fn the_sweep_reader_survives_its_corpus() {
 #[test]
 fn the_web_apps_socket_reader_survives_its_corpus() {
     replay("socket_message", harness::socket_message);
+}
+
+#[test]
+fn the_web_apps_run_request_reader_survives_its_corpus() {
+    replay("run_request", harness::run_request);
+}
+
+#[test]
+fn the_web_apps_host_and_origin_check_survives_its_corpus() {
+    replay("request_host", harness::request_host);
 }

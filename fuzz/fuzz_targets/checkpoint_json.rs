@@ -1,7 +1,8 @@
-//! cargo fuzz run checkpoint_json: see fuzz/harness.rs.
-#![no_main]
+//! `scripts/fuzz.sh checkpoint_json MINUTES`: AFL++ through afl.rs; see fuzz/harness.rs.
 
 #[path = "../harness.rs"]
 mod harness;
 
-libfuzzer_sys::fuzz_target!(|data: &[u8]| harness::checkpoint_json(data));
+fn main() {
+    afl::fuzz!(|data: &[u8]| harness::checkpoint_json(data));
+}

@@ -1,7 +1,8 @@
-//! cargo fuzz run q_table: see fuzz/harness.rs.
-#![no_main]
+//! `scripts/fuzz.sh q_table MINUTES`: AFL++ through afl.rs; see fuzz/harness.rs.
 
 #[path = "../harness.rs"]
 mod harness;
 
-libfuzzer_sys::fuzz_target!(|data: &[u8]| harness::q_table(data));
+fn main() {
+    afl::fuzz!(|data: &[u8]| harness::q_table(data));
+}

@@ -31,16 +31,17 @@ impl Guard {
     }
 
     /// Whether `authority` (`host[:port]`, as a `Host` header or an origin gives it) names this
-    /// server; `default_port` is the port a missing one means.
+    /// server; `default_port` is the port a missing one means. Only well-formed authorities
+    /// count: `localhost`, an IPv4 address, or an IPv6 address in one pair of brackets, and a
+    /// port in plain digits.
     pub fn names_this_server(&self, authority: &str, default_port: u16) -> bool {
-        let (host, port) = match split_authority(authority) {
-            Some(parts) => parts,
-            None => return false,
+        let Some((host, port)) = split_authority(authority) else {
+            return false;
         };
         let port = match port {
-            Some(p) => match p.parse::<u16>() {
-                Ok(p) => p,
-                Err(_) => return false,
+            Some(p) => match parse_port(p) {
+                Some(p) => p,
+                None => return false,
             },
             None => default_port,
         };
@@ -50,11 +51,11 @@ impl Guard {
         if host.eq_ignore_ascii_case("localhost") {
             return true;
         }
-        let Ok(ip) = host
-            .trim_start_matches('[')
-            .trim_end_matches(']')
-            .parse::<IpAddr>()
-        else {
+        let ip = match host.strip_prefix('[').and_then(|h| h.strip_suffix(']')) {
+            Some(inner) => inner.parse::<std::net::Ipv6Addr>().map(IpAddr::V6),
+            None => host.parse::<std::net::Ipv4Addr>().map(IpAddr::V4),
+        };
+        let Ok(ip) = ip else {
             return false;
         };
         ip.is_loopback() || ip == self.bound.ip() || self.bound.ip().is_unspecified()
@@ -66,6 +67,15 @@ impl Guard {
             .strip_prefix("http://")
             .is_some_and(|authority| self.names_this_server(authority, 80))
     }
+}
+
+/// A port as a URL writes it: 1 to 5 digits, no sign and no leading zero.
+fn parse_port(text: &str) -> Option<u16> {
+    let plain = !text.is_empty()
+        && text.len() <= 5
+        && text.bytes().all(|b| b.is_ascii_digit())
+        && (text == "0" || !text.starts_with('0'));
+    if plain { text.parse().ok() } else { None }
 }
 
 /// `host[:port]` as the host (an IPv6 address keeps its brackets) and the port, if any.
@@ -174,6 +184,12 @@ mod tests {
             "[::1]:80800",
             "",
             ":8080",
+            "127.0.0.1]]]]]:8080",
+            "[[[::1]:8080",
+            "localhost:08080",
+            "localhost:+8080",
+            "[127.0.0.1]:8080",
+            "::1:8080",
         ] {
             assert!(!g.names_this_server(bad, 80), "{bad}");
         }

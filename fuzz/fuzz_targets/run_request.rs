@@ -1,0 +1,8 @@
+//! `scripts/fuzz.sh run_request MINUTES`: AFL++ through afl.rs; see fuzz/harness.rs.
+
+#[path = "../harness.rs"]
+mod harness;
+
+fn main() {
+    afl::fuzz!(|data: &[u8]| harness::run_request(data));
+}
