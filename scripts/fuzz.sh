@@ -4,8 +4,8 @@
 #   - prints what the run did (executions, coverage, paths, crashes) from AFL++'s fuzzer_stats;
 #   - copies every crashing input into fuzz/regressions/TARGET/ (replayed by tests/fuzz_corpus.rs)
 #     and exits 1 if there was one;
-#   - replaces fuzz/corpus/TARGET/ with the minimised corpus (afl-cmin over the committed inputs
-#     and the new queue), each file named by the SHA-1 of its contents.
+#   - replaces fuzz/corpus/TARGET/ with the minimised corpus (afl-cmin.bash over the committed
+#     inputs and the new queue), each file named by the SHA-1 of its contents.
 # Not part of CI: run it by hand (each target 10 minutes or more), then commit the corpus.
 #
 #   scripts/fuzz.sh TARGET MINUTES        # e.g. scripts/fuzz.sh run_request 10
@@ -61,16 +61,24 @@ if [ "$crashes" -gt 0 ]; then
     exit 1
 fi
 
-# The minimised corpus: the committed inputs and the new queue, down to the ones that add edges.
-mkdir -p "$work/all" "$work/min"
+# The minimised corpus: the committed inputs and the new queue, down to the ones that add edges
+# (afl-cmin.bash: the Python afl-cmin of this AFL++ finds no edges in afl.rs's targets).
+cmin=$(ls "$HOME"/.local/share/afl.rs/rustc-"$(rustc -V | cut -d' ' -f2)"-*/afl.rs-*/afl/bin/afl-cmin.bash | tail -1)
+afl_bin=$(dirname "$cmin")
+mkdir -p "$work/all"
 cp "corpus/$target"/* "$work/all/"
 for f in "$work/out/default/queue"/id:*; do
     cp "$f" "$work/all/$(sha1sum "$f" | cut -c1-40)"
 done
-cargo afl cmin -t 2000 -i "$work/all" -o "$work/min" -- "$binary" > "$work/cmin.log" 2>&1
+PATH="$afl_bin:$PATH" "$cmin" -t 2000 -i "$work/all" -o "$work/min" -- "$binary" > "$work/cmin.log" 2>&1
+kept=$(find "$work/min" -type f | wc -l)
+if [ "$kept" -eq 0 ]; then
+    echo "afl-cmin kept nothing (see fuzz/$work/cmin.log); the corpus is left as it was" >&2
+    exit 1
+fi
 rm -rf "corpus/$target"
 mkdir -p "corpus/$target"
 for f in "$work/min"/*; do
     cp "$f" "corpus/$target/$(sha1sum "$f" | cut -c1-40)"
 done
-echo "target $target: corpus minimised to $(find "corpus/$target" -type f | wc -l) inputs in fuzz/corpus/$target/"
+echo "target $target: corpus minimised to $kept inputs in fuzz/corpus/$target/ (from $(find "$work/all" -type f | wc -l))"
