@@ -270,7 +270,40 @@ fn no_page_source_config_or_script_tells_the_story_of_past_work() {
             }
         }
     }
+    // The tuning files and the shipped models' notes are read for sessions, builds and dates
+    // too; their round numbers are still the names their files go by.
+    let dated = |p: &str| !p.contains("round") && !p.starts_with("issue ");
+    let mut stack: Vec<PathBuf> = vec![root().join("experiments"), root().join("models")];
+    let mut records = Vec::new();
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if ["md", "toml", "json"]
+                .iter()
+                .any(|e| path.extension().is_some_and(|x| x == *e))
+            {
+                records.push(path);
+            }
+        }
+    }
+    assert!(
+        records.len() >= 20,
+        "{} tuning and model files",
+        records.len()
+    );
     let mut found = Vec::new();
+    for file in records {
+        let text = std::fs::read_to_string(&file).unwrap().to_lowercase();
+        for (i, line) in text.lines().enumerate() {
+            for p in patterns.iter().filter(|p| dated(p)) {
+                if line.contains(p) {
+                    found.push(format!("{}:{}: '{p}'", file.display(), i + 1));
+                }
+            }
+        }
+    }
     for file in files {
         let text = std::fs::read_to_string(&file).unwrap().to_lowercase();
         // The results page is regenerated whole by scripts/results.py and opens with the date of
