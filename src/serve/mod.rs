@@ -25,10 +25,9 @@ use axum::response::{Html, IntoResponse, Response};
 use axum::routing::{get, post};
 use serde_json::json;
 
+use axum::extract::rejection::BytesRejection;
 use catalog::Catalog;
 use runs::{Runs, StartRequest};
-
-use axum::extract::rejection::BytesRejection;
 
 use crate::tasks::Task;
 
@@ -209,6 +208,28 @@ async fn socket(State(app): Shared, upgrade: WebSocketUpgrade) -> Response {
         })
 }
 
+/// The times of a page's last commands taken: one more within a second of the oldest of a full
+/// window is refused.
+#[derive(Debug, Default)]
+struct CommandRate {
+    taken: std::collections::VecDeque<std::time::Instant>,
+}
+
+impl CommandRate {
+    /// Whether a command arriving at `now` is taken (and counted).
+    fn admit(&mut self, now: std::time::Instant) -> bool {
+        if self.taken.len() == MAX_COMMANDS_PER_SECOND {
+            let oldest = self.taken[0];
+            if now.duration_since(oldest) < std::time::Duration::from_secs(1) {
+                return false;
+            }
+            self.taken.pop_front();
+        }
+        self.taken.push_back(now);
+        true
+    }
+}
+
 /// One open page: its commands go to its episode's thread, the thread's messages to the page.
 async fn page_socket(app: Arc<App>, mut ws: WebSocket) {
     let (commands, inbox) = std::sync::mpsc::channel::<play::Command>();
@@ -217,7 +238,7 @@ async fn page_socket(app: Arc<App>, mut ws: WebSocket) {
     // bounded.
     let (frames, mut outbox) = tokio::sync::mpsc::channel::<String>(64);
     let catalog_app = app.clone();
-    let mut recent = std::collections::VecDeque::with_capacity(MAX_COMMANDS_PER_SECOND);
+    let mut rate = CommandRate::default();
     let player = std::thread::spawn(move || {
         play::run(&catalog_app.catalog, inbox, &mut |message| {
             let text = serde_json::to_string(&message).expect("messages serialise");
@@ -233,34 +254,23 @@ async fn page_socket(app: Arc<App>, mut ws: WebSocket) {
                     WsMessage::Close(_) => break,
                     _ => continue,
                 };
-                // The times of the last commands taken: one more within a second of the
-                // oldest of a full window is refused.
-                let now = std::time::Instant::now();
-                if recent.len() == MAX_COMMANDS_PER_SECOND {
-                    if recent.front().is_some_and(|&t: &std::time::Instant| now.duration_since(t).as_secs_f64() < 1.0) {
-                        let reply = json!({
-                            "kind": "error",
-                            "message": format!("more than {MAX_COMMANDS_PER_SECOND} commands in a second: this one was refused"),
-                        });
-                        if ws.send(WsMessage::Text(reply.to_string().into())).await.is_err() {
-                            break;
+                let refused = if !rate.admit(std::time::Instant::now()) {
+                    Some(format!("more than {MAX_COMMANDS_PER_SECOND} commands in a second: this one was refused"))
+                } else {
+                    match play::parse(&text) {
+                        Ok(command) => {
+                            if commands.send(command).is_err() {
+                                break;
+                            }
+                            None
                         }
-                        continue;
+                        Err(message) => Some(message),
                     }
-                    recent.pop_front();
-                }
-                recent.push_back(now);
-                match play::parse(&text) {
-                    Ok(command) => {
-                        if commands.send(command).is_err() {
-                            break;
-                        }
-                    }
-                    Err(message) => {
-                        let reply = json!({ "kind": "error", "message": message });
-                        if ws.send(WsMessage::Text(reply.to_string().into())).await.is_err() {
-                            break;
-                        }
+                };
+                if let Some(message) = refused {
+                    let reply = json!({ "kind": "error", "message": message });
+                    if ws.send(WsMessage::Text(reply.to_string().into())).await.is_err() {
+                        break;
                     }
                 }
             }
@@ -337,4 +347,26 @@ pub fn serve(options: ServeOptions, ready: &mut dyn FnMut(SocketAddr)) -> anyhow
     runtime.shutdown_timeout(std::time::Duration::from_secs(2));
     runs.shutdown();
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::{Duration, Instant};
+
+    #[test]
+    fn a_page_gets_100_commands_in_any_second() {
+        let mut rate = CommandRate::default();
+        let t0 = Instant::now();
+        let at = |ms: u64| t0 + Duration::from_millis(ms);
+        for i in 0..MAX_COMMANDS_PER_SECOND as u64 {
+            assert!(rate.admit(at(i)), "command {i}");
+        }
+        assert!(!rate.admit(at(500)), "the 101st within the second");
+        assert!(!rate.admit(at(999)));
+        // A second after the first, one place is free; refused commands took none.
+        assert!(rate.admit(at(1000)));
+        assert!(!rate.admit(at(1000)));
+        assert!(rate.admit(at(1001)));
+    }
 }

@@ -105,16 +105,8 @@ impl StartRequest {
                 "a run request is a JSON object with {REQUEST_KEYS}, not {value}"
             ));
         };
-        let mut task = None;
-        let mut learner = None;
-        let mut request = StartRequest {
-            task: String::new(),
-            learner: Learner::Dqn,
-            config: None,
-            settings: Settings::default(),
-            seed: 0,
-        };
-        let mut settings = None;
+        let (mut task, mut learner, mut config, mut settings, mut seed) =
+            (None, None, None, None, 0);
         for (key, value) in &fields {
             match key.as_str() {
                 "task" => task = Some(string_at(value, key)?),
@@ -129,12 +121,9 @@ impl StartRequest {
                             })?,
                     );
                 }
-                "config" => {
-                    if !value.is_null() {
-                        request.config = Some(string_at(value, key)?);
-                    }
-                }
-                "seed" => request.seed = count_at(value, key, u64::from(u32::MAX))?,
+                "config" if !value.is_null() => config = Some(string_at(value, key)?),
+                "config" => {}
+                "seed" => seed = count_at(value, key, u64::from(u32::MAX))?,
                 "set" => settings = Some(value),
                 other => {
                     return Err(format!(
@@ -143,15 +132,22 @@ impl StartRequest {
                 }
             }
         }
-        request.task =
+        let task =
             task.ok_or_else(|| format!("task is missing: a run request has {REQUEST_KEYS}"))?;
-        request.learner = learner.ok_or_else(|| {
+        let learner = learner.ok_or_else(|| {
             format!("learner is missing (dqn or q-learning): a run request has {REQUEST_KEYS}")
         })?;
-        if let Some(value) = settings {
-            request.settings = Settings::parse(value, request.learner)?;
-        }
-        Ok(request)
+        let settings = match settings {
+            Some(value) => Settings::parse(value, learner)?,
+            None => Settings::default(),
+        };
+        Ok(StartRequest {
+            task,
+            learner,
+            config,
+            settings,
+            seed,
+        })
     }
 }
 
