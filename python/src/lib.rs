@@ -298,7 +298,7 @@ impl Env {
             self.env.steps() as usize,
             caption,
         )
-        .map_err(PyRuntimeError::new_err)?;
+        .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
         let image = Array3::from_shape_vec((h as usize, w as usize, 3), rgb)
             .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
         Ok(image.into_pyarray(py))

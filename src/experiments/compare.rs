@@ -367,6 +367,17 @@ pub fn run(
 
 /// Trains (or for a controller, loads) another learner at every seed and evaluates its models
 /// on the comparison's episodes in `task`.
+/// Why one seed of another learner has no model.
+#[derive(Debug, thiserror::Error)]
+enum SeedFailed {
+    #[error(transparent)]
+    Folder(#[from] crate::store::WriteError),
+    #[error(transparent)]
+    Evolution(#[from] crate::learners::evolution::train::EvolutionError),
+    #[error(transparent)]
+    Imitation(#[from] crate::learners::imitation::train::ImitationError),
+}
+
 fn train_other(
     spec: &CompareSpec,
     other: &Other,
@@ -377,8 +388,8 @@ fn train_other(
     let name = other.name();
     let dir = spec.out.join(&name);
     crate::store::create_dir_all(&dir)?;
-    let evaluate = |model: &std::path::Path| -> Result<EvalSummary, String> {
-        let mut m = load_model(model).map_err(|e| e.to_string())?;
+    let evaluate = |model: &std::path::Path| -> Result<EvalSummary, CheckpointError> {
+        let mut m = load_model(model)?;
         Ok(eval::evaluate(
             m.policy.as_mut(),
             task,
@@ -394,7 +405,7 @@ fn train_other(
                   wall: f64| {
         let (eval, error) = match evaluate(&model) {
             Ok(e) => (Some(e), None),
-            Err(e) => (None, Some(e)),
+            Err(e) => (None, Some(e.to_string())),
         };
         SeedResult {
             seed,
@@ -413,10 +424,15 @@ fn train_other(
         Other::Evolution(config) => parallel_map(seeds, spec.threads, |&seed| {
             let run = dir.join(format!("seed-{seed}"));
             let trained = crate::store::create_dir_all(&run)
-                .map_err(|e| e.to_string())
+                .map_err(SeedFailed::from)
                 .and_then(|()| {
-                    evolution::train(config, seed, Some(&run), None, &mut |_| {})
-                        .map_err(|e| e.to_string())
+                    Ok(evolution::train(
+                        config,
+                        seed,
+                        Some(&run),
+                        None,
+                        &mut |_| {},
+                    )?)
                 });
             on_done(&name, seed);
             match trained {
@@ -427,16 +443,20 @@ fn train_other(
                     config.total_timesteps,
                     r.wall_seconds,
                 ),
-                Err(e) => failed(seed, run, e),
+                Err(e) => failed(seed, run, e.to_string()),
             }
         }),
         Other::Imitation(config) => parallel_map(seeds, spec.threads, |&seed| {
             let run = dir.join(format!("seed-{seed}"));
             let trained = crate::store::create_dir_all(&run)
-                .map_err(|e| e.to_string())
+                .map_err(SeedFailed::from)
                 .and_then(|()| {
-                    imitation_train::train(config, seed, Some(&run), &mut |_| {})
-                        .map_err(|e| e.to_string())
+                    Ok(imitation_train::train(
+                        config,
+                        seed,
+                        Some(&run),
+                        &mut |_| {},
+                    )?)
                 });
             on_done(&name, seed);
             match trained {
@@ -447,7 +467,7 @@ fn train_other(
                     (config.labels_per_iteration * config.iterations) as u64,
                     r.wall_seconds,
                 ),
-                Err(e) => failed(seed, run, e),
+                Err(e) => failed(seed, run, e.to_string()),
             }
         }),
         Other::Controller { path, .. } => {

@@ -24,6 +24,15 @@ use crate::stats::{SeedRange, parallel_map};
 use crate::store::CheckpointError;
 use crate::tasks::Task;
 
+/// Why an arm lacks one seed's model: its training failed, or its file does not load.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum NoModel {
+    #[error("seed {seed}: {reason}")]
+    Training { seed: u64, reason: String },
+    #[error("'{}': {reason}", path.display())]
+    Unreadable { path: PathBuf, reason: String },
+}
+
 /// An experiment that could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum GapError {
@@ -148,7 +157,7 @@ impl GapSpec {
     }
 
     /// Every model of an arm evaluated on both systems.
-    fn evaluate(&self, arm: &str, what: &str, models: &[Result<PathBuf, String>]) -> Arm {
+    fn evaluate(&self, arm: &str, what: &str, models: &[Result<PathBuf, NoModel>]) -> Arm {
         let mut out = Arm {
             arm: arm.into(),
             what: what.into(),
@@ -166,9 +175,12 @@ impl GapSpec {
         let results = parallel_map(
             models,
             self.threads,
-            |m| -> Result<(EvalSummary, EvalSummary), String> {
+            |m| -> Result<(EvalSummary, EvalSummary), NoModel> {
                 let path = m.clone()?;
-                let mut model = load_model(&path).map_err(|e| e.to_string())?;
+                let mut model = load_model(&path).map_err(|e| NoModel::Unreadable {
+                    path: path.clone(),
+                    reason: e.to_string(),
+                })?;
                 let mut run = |task: &Task| {
                     eval::evaluate(
                         model.policy.as_mut(),
@@ -190,7 +202,7 @@ impl GapSpec {
                     out.physical.push(p.mean);
                     physical.push(p);
                 }
-                Err(e) => out.errors.push(e),
+                Err(e) => out.errors.push(e.to_string()),
             }
         }
         out.models = out.physical.len();
@@ -207,7 +219,7 @@ pub fn run(spec: &GapSpec, on_stage: &(dyn Fn(&str) + Sync)) -> Result<GapReport
     spec.check()?;
     let seeds: Vec<u64> = spec.seeds.seeds().collect();
     let trained =
-        |config: &DqnConfig, folder: &str| -> Result<Vec<Result<PathBuf, String>>, GapError> {
+        |config: &DqnConfig, folder: &str| -> Result<Vec<Result<PathBuf, NoModel>>, GapError> {
             let dir = spec.out.join(folder);
             let options = SeedsOptions {
                 threads: spec.threads,
@@ -221,7 +233,10 @@ pub fn run(spec: &GapSpec, on_stage: &(dyn Fn(&str) + Sync)) -> Result<GapReport
                 .rows
                 .into_iter()
                 .map(|r| match r.error {
-                    Some(e) => Err(format!("seed {}: {e}", r.seed)),
+                    Some(e) => Err(NoModel::Training {
+                        seed: r.seed,
+                        reason: e.to_string(),
+                    }),
                     None => Ok(dir.join(format!("seed-{}", r.seed)).join("best")),
                 })
                 .collect())
@@ -243,7 +258,16 @@ pub fn run(spec: &GapSpec, on_stage: &(dyn Fn(&str) + Sync)) -> Result<GapReport
             &mut |_| {},
         )
         .map(|r| (dir.join("best"), r))
-        .map_err(|e| format!("seed {seed}: {e}"))
+        .map_err(|e| NoModel::Training {
+            seed,
+            reason: e.to_string(),
+        })
+    };
+    let folder_for = |dir: &PathBuf, seed: u64| {
+        crate::store::create_dir_all(dir).map_err(|e| NoModel::Training {
+            seed,
+            reason: e.to_string(),
+        })
     };
     let finetuned = parallel_map(&seeds, spec.threads, |&seed| {
         let from = spec
@@ -252,7 +276,7 @@ pub fn run(spec: &GapSpec, on_stage: &(dyn Fn(&str) + Sync)) -> Result<GapReport
             .join(format!("seed-{seed}"))
             .join("best");
         let dir = spec.out.join("fine-tuned").join(format!("seed-{seed}"));
-        crate::store::create_dir_all(&dir).map_err(|e| e.to_string())?;
+        folder_for(&dir, seed)?;
         physical_run(spec.finetune_config(from), dir, seed)
     });
     let scratch_config = DqnConfig {
@@ -262,7 +286,7 @@ pub fn run(spec: &GapSpec, on_stage: &(dyn Fn(&str) + Sync)) -> Result<GapReport
     };
     let scratch = parallel_map(&seeds, spec.threads, |&seed| {
         let dir = spec.out.join("scratch").join(format!("seed-{seed}"));
-        crate::store::create_dir_all(&dir).map_err(|e| e.to_string())?;
+        folder_for(&dir, seed)?;
         physical_run(scratch_config.clone(), dir, seed)
     });
     on_stage("evaluating every model on both systems");
@@ -292,7 +316,7 @@ pub fn run(spec: &GapSpec, on_stage: &(dyn Fn(&str) + Sync)) -> Result<GapReport
             scratch,
         ),
     ] {
-        let models: Vec<Result<PathBuf, String>> = runs
+        let models: Vec<Result<PathBuf, NoModel>> = runs
             .iter()
             .map(|r| r.as_ref().map(|(p, _)| p.clone()).map_err(Clone::clone))
             .collect();

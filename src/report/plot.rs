@@ -31,6 +31,8 @@ pub enum PlotError {
     NotAFolder { path: PathBuf, folder: PathBuf },
     #[error("cannot draw the plot '{path}': {message}")]
     Draw { path: PathBuf, message: String },
+    #[error("cannot draw a frame of {task}: {message}")]
+    Frame { task: &'static str, message: String },
     #[error(transparent)]
     Write(#[from] WriteError),
     #[error("nothing to plot in '{path}': {reason}")]
@@ -1162,7 +1164,7 @@ pub fn frame_rgb(
     state: &[f64],
     step: usize,
     caption: &str,
-) -> Result<(u32, u32, Vec<u8>), String> {
+) -> Result<(u32, u32, Vec<u8>), PlotError> {
     register_fonts();
     let sketch = task.sketch(state);
     let size = animation_size(sketch.view);
@@ -1176,8 +1178,12 @@ pub fn frame_rgb(
     let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
     {
         let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
-        draw_frame(&root, size, &sketch, &frame).map_err(|e| e.to_string())?;
-        root.present().map_err(|e| e.to_string())?;
+        let drawing = |message: String| PlotError::Frame {
+            task: task.name(),
+            message,
+        };
+        draw_frame(&root, size, &sketch, &frame).map_err(|e| drawing(e.to_string()))?;
+        root.present().map_err(|e| drawing(e.to_string()))?;
     }
     Ok((size.0, size.1, rgb))
 }

@@ -10,6 +10,7 @@ use serde::Serialize;
 use super::runs::Runs;
 use crate::eval::Policy;
 use crate::learners::{self, Learner};
+use crate::store::CheckpointError;
 use crate::tasks::Task;
 
 /// One model a page can play.
@@ -19,7 +20,7 @@ pub struct ModelEntry {
     /// Where it comes from: `shipped`, `file` or `run`.
     pub source: &'static str,
     pub task: String,
-    /// `DQN` or `Q-table`.
+    /// The kind of model file: `DQN`, `Q-table` or a controller's (the loaded model's label).
     pub kind: &'static str,
     #[serde(skip)]
     pub path: PathBuf,
@@ -36,11 +37,27 @@ pub struct Catalog {
 #[error("--model '{path}': {reason}")]
 pub struct BadModel {
     pub path: PathBuf,
-    pub reason: String,
+    #[source]
+    pub reason: CheckpointError,
 }
 
-fn entry(id: String, source: &'static str, path: &Path) -> Result<ModelEntry, String> {
-    let model = learners::load_model(path).map_err(|e| e.to_string())?;
+/// Why a page's model cannot act.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelRefused {
+    #[error("no model '{0}'; GET /api/models lists them")]
+    Unknown(String),
+    #[error(transparent)]
+    Unreadable(#[from] CheckpointError),
+    #[error("model '{id}' was trained on {trained} and cannot act in {asked}")]
+    OtherTask {
+        id: String,
+        trained: String,
+        asked: String,
+    },
+}
+
+fn entry(id: String, source: &'static str, path: &Path) -> Result<ModelEntry, CheckpointError> {
+    let model = learners::load_model(path)?;
     Ok(ModelEntry {
         id,
         source,
@@ -94,7 +111,7 @@ impl Catalog {
     }
 
     /// The greedy policy of model `id`, checked to act in `task`.
-    pub fn policy(&self, id: &str, task: &Task) -> Result<Box<dyn Policy>, String> {
+    pub fn policy(&self, id: &str, task: &Task) -> Result<Box<dyn Policy>, ModelRefused> {
         let path = match self.fixed.iter().find(|m| m.id == id) {
             Some(m) => m.path.clone(),
             None => self
@@ -103,15 +120,15 @@ impl Catalog {
                 .into_iter()
                 .find(|(run, ..)| run == id)
                 .map(|(_, path, ..)| path)
-                .ok_or_else(|| format!("no model '{id}'; GET /api/models lists them"))?,
+                .ok_or_else(|| ModelRefused::Unknown(id.to_string()))?,
         };
-        let model = learners::load_model(&path).map_err(|e| e.to_string())?;
+        let model = learners::load_model(&path)?;
         if model.task.name() != task.name() {
-            return Err(format!(
-                "model '{id}' was trained on {} and cannot act in {}",
-                model.task.name(),
-                task.name()
-            ));
+            return Err(ModelRefused::OtherTask {
+                id: id.to_string(),
+                trained: model.task.name().to_string(),
+                asked: task.name().to_string(),
+            });
         }
         Ok(model.policy)
     }

@@ -141,7 +141,7 @@ async fn start_run(
     };
     let request = match StartRequest::parse(&body) {
         Ok(r) => r,
-        Err(message) => return error(StatusCode::BAD_REQUEST, message),
+        Err(refused) => return error(StatusCode::BAD_REQUEST, refused.to_string()),
     };
     let runs = app.runs.clone();
     match tokio::task::spawn_blocking(move || runs.start(request)).await {
@@ -255,7 +255,7 @@ async fn page_socket(app: Arc<App>, mut ws: WebSocket) {
                     _ => continue,
                 };
                 let refused = if !rate.admit(std::time::Instant::now()) {
-                    Some(format!("more than {MAX_COMMANDS_PER_SECOND} commands in a second: this one was refused"))
+                    Some(play::CommandError::TooFast(MAX_COMMANDS_PER_SECOND))
                 } else {
                     match play::parse(&text) {
                         Ok(command) => {
@@ -264,11 +264,11 @@ async fn page_socket(app: Arc<App>, mut ws: WebSocket) {
                             }
                             None
                         }
-                        Err(message) => Some(message),
+                        Err(refused) => Some(refused),
                     }
                 };
-                if let Some(message) = refused {
-                    let reply = json!({ "kind": "error", "message": message });
+                if let Some(refused) = refused {
+                    let reply = json!({ "kind": "error", "message": refused.to_string() });
                     if ws.send(WsMessage::Text(reply.to_string().into())).await.is_err() {
                         break;
                     }

@@ -8,10 +8,10 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use super::catalog::Catalog;
+use super::catalog::{Catalog, ModelRefused};
 use crate::eval::Policy;
 use crate::rng::{self, Rng};
-use crate::tasks::{Env, Status, Task};
+use crate::tasks::{Env, Status, Task, TaskError, UnknownTask};
 
 /// Steps a push lasts (a tenth of a second on CartPole).
 pub const PUSH_STEPS: u32 = 5;
@@ -77,9 +77,39 @@ pub enum Message {
     Error { message: String },
 }
 
+/// Why a page's command was not carried out (sent back to the page as an `error` message).
+#[derive(Debug, thiserror::Error)]
+pub enum CommandError {
+    #[error("not a command: {0}")]
+    NotACommand(#[from] serde_json::Error),
+    #[error(transparent)]
+    UnknownTask(#[from] UnknownTask),
+    #[error(transparent)]
+    Model(#[from] ModelRefused),
+    #[error(transparent)]
+    Parameter(#[from] TaskError),
+    #[error("speed {0} is outside {low} to {high}", low = SPEEDS.0, high = SPEEDS.1)]
+    Speed(f64),
+    #[error("no episode is playing; send {{\"cmd\": \"play\", \"task\": ...}} first")]
+    NoEpisode,
+    #[error("a push on {acts_on} is at most {max} {unit} either way, not {force}")]
+    Push {
+        acts_on: &'static str,
+        max: f64,
+        unit: &'static str,
+        force: f64,
+    },
+    #[error("noise scale {0} is outside 0 to 10")]
+    Noise(f64),
+    #[error("action {action} is not one of 0..{actions}")]
+    Action { action: usize, actions: usize },
+    #[error("more than {0} commands in a second: this one was refused")]
+    TooFast(usize),
+}
+
 /// Reads one WebSocket message as a command, or says why it is not one.
-pub fn parse(text: &str) -> Result<Command, String> {
-    serde_json::from_str(text).map_err(|e| format!("not a command: {e}"))
+pub fn parse(text: &str) -> Result<Command, CommandError> {
+    Ok(serde_json::from_str(text)?)
 }
 
 fn status_name(status: Status) -> &'static str {
@@ -193,8 +223,10 @@ pub fn run(catalog: &Catalog, commands: Receiver<Command>, send: &mut dyn FnMut(
         };
         match commands.recv_timeout(wait) {
             Ok(command) => {
-                if let Err(message) = apply(catalog, &mut episode, &mut speed, command, send)
-                    && !send(Message::Error { message })
+                if let Err(refused) = apply(catalog, &mut episode, &mut speed, command, send)
+                    && !send(Message::Error {
+                        message: refused.to_string(),
+                    })
                 {
                     return;
                 }
@@ -232,10 +264,10 @@ fn apply(
     speed: &mut f64,
     command: Command,
     send: &mut dyn FnMut(Message) -> bool,
-) -> Result<(), String> {
+) -> Result<(), CommandError> {
     match command {
         Command::Play { task, model, seed } => {
-            let task: Task = Task::named(&task).map_err(|e| e.to_string())?;
+            let task: Task = Task::named(&task)?;
             let policy = match &model {
                 Some(id) => Some(catalog.policy(id, &task)?),
                 None => None,
@@ -258,47 +290,40 @@ fn apply(
         }
         Command::Speed { value } => {
             if !(value.is_finite() && (SPEEDS.0..=SPEEDS.1).contains(&value)) {
-                return Err(format!(
-                    "speed {value} is outside {} to {}",
-                    SPEEDS.0, SPEEDS.1
-                ));
+                return Err(CommandError::Speed(value));
             }
             *speed = value;
         }
         other => {
-            let e = episode
-                .as_mut()
-                .ok_or("no episode is playing; send {\"cmd\": \"play\", \"task\": ...} first")?;
+            let e = episode.as_mut().ok_or(CommandError::NoEpisode)?;
             match other {
                 Command::Push { force } => {
                     let push = e.env.task().push();
                     if !(force.is_finite() && force.abs() <= push.max) {
-                        return Err(format!(
-                            "a push on {} is at most {} {} either way, not {force}",
-                            push.acts_on, push.max, push.unit
-                        ));
+                        return Err(CommandError::Push {
+                            acts_on: push.acts_on,
+                            max: push.max,
+                            unit: push.unit,
+                            force,
+                        });
                     }
                     e.push = (force, PUSH_STEPS);
                 }
                 Command::Set { param, value } => {
-                    let changed = e
-                        .env
-                        .task()
-                        .with_parameter(&param, value)
-                        .map_err(|err| err.to_string())?;
+                    let changed = e.env.task().with_parameter(&param, value)?;
                     let _ = e.env.set_task(&changed);
                     send(e.announce());
                 }
                 Command::Noise { scale } => {
                     if !(scale.is_finite() && (0.0..=10.0).contains(&scale)) {
-                        return Err(format!("noise scale {scale} is outside 0 to 10"));
+                        return Err(CommandError::Noise(scale));
                     }
                     e.noise = scale;
                 }
                 Command::Act { action } => {
                     let actions = e.env.task().actions();
                     if action >= actions {
-                        return Err(format!("action {action} is not one of 0..{actions}"));
+                        return Err(CommandError::Action { action, actions });
                     }
                     e.held = action;
                 }

@@ -66,29 +66,100 @@ const REQUEST_KEYS: &str = "task, learner, config, set and seed";
 /// The keys `set` may have.
 const SETTING_KEYS: &str = "learning_rate, gamma and budget";
 
-fn string_at(value: &serde_json::Value, key: &str) -> Result<String, String> {
+/// Why a run request was refused before anything was looked up (HTTP 400): the key at fault
+/// and what it must be.
+#[derive(Debug, thiserror::Error)]
+pub enum RequestError {
+    #[error("a run request is JSON with {REQUEST_KEYS}; this is not JSON: {0}")]
+    NotJson(#[from] serde_json::Error),
+    #[error("a run request is a JSON object with {REQUEST_KEYS}, not {0}")]
+    NotAnObject(serde_json::Value),
+    #[error("{key} must be a string (an id), not {value}")]
+    NotAnId {
+        key: String,
+        value: serde_json::Value,
+    },
+    #[error("{key} must be a number from {low} to {high}, not {value}")]
+    NotANumber {
+        key: String,
+        low: f64,
+        high: f64,
+        value: serde_json::Value,
+    },
+    #[error("{key} {x} is outside {low} to {high}")]
+    OutOfRange {
+        key: String,
+        x: f64,
+        low: f64,
+        high: f64,
+    },
+    #[error("{key} must be a whole number from 0 to {max}, not {value}")]
+    NotACount {
+        key: String,
+        max: u64,
+        value: serde_json::Value,
+    },
+    #[error("learner '{0}' is not one of dqn and q-learning")]
+    UnknownLearner(String),
+    #[error("unknown key '{0}': a run request has {REQUEST_KEYS}")]
+    UnknownKey(String),
+    #[error("task is missing: a run request has {REQUEST_KEYS}")]
+    NoTask,
+    #[error("learner is missing (dqn or q-learning): a run request has {REQUEST_KEYS}")]
+    NoLearner,
+    #[error("set must be an object with {SETTING_KEYS}, not {0}")]
+    SettingsNotAnObject(serde_json::Value),
+    #[error(
+        "{key} must be a whole number of at least 1 (environment steps for a DQN, episodes for Q-learning), not {value}"
+    )]
+    NotABudget {
+        key: String,
+        value: serde_json::Value,
+    },
+    #[error("unknown key 'set.{0}': a page may set only {SETTING_KEYS}")]
+    UnknownSetting(String),
+}
+
+fn string_at(value: &serde_json::Value, key: &str) -> Result<String, RequestError> {
     value
         .as_str()
         .map(String::from)
-        .ok_or_else(|| format!("{key} must be a string (an id), not {value}"))
+        .ok_or_else(|| RequestError::NotAnId {
+            key: key.to_string(),
+            value: value.clone(),
+        })
 }
 
-fn number_in(value: &serde_json::Value, key: &str, (low, high): (f64, f64)) -> Result<f64, String> {
-    let x = value
-        .as_f64()
-        .ok_or_else(|| format!("{key} must be a number from {low} to {high}, not {value}"))?;
+fn number_in(
+    value: &serde_json::Value,
+    key: &str,
+    (low, high): (f64, f64),
+) -> Result<f64, RequestError> {
+    let x = value.as_f64().ok_or_else(|| RequestError::NotANumber {
+        key: key.to_string(),
+        low,
+        high,
+        value: value.clone(),
+    })?;
     if !(x.is_finite() && (low..=high).contains(&x)) {
-        return Err(format!("{key} {x} is outside {low} to {high}"));
+        return Err(RequestError::OutOfRange {
+            key: key.to_string(),
+            x,
+            low,
+            high,
+        });
     }
     Ok(x)
 }
 
-fn count_at(value: &serde_json::Value, key: &str, max: u64) -> Result<u64, String> {
+fn count_at(value: &serde_json::Value, key: &str, max: u64) -> Result<u64, RequestError> {
     match value.as_u64() {
         Some(n) if n <= max => Ok(n),
-        _ => Err(format!(
-            "{key} must be a whole number from 0 to {max}, not {value}"
-        )),
+        _ => Err(RequestError::NotACount {
+            key: key.to_string(),
+            max,
+            value: value.clone(),
+        }),
     }
 }
 
@@ -96,14 +167,10 @@ impl StartRequest {
     /// Reads a request body, refusing any key it does not know and any value out of its range,
     /// by name. The budget's cap depends on the learner and the server: [`Runs::start`]
     /// checks it.
-    pub fn parse(body: &[u8]) -> Result<StartRequest, String> {
-        let value: serde_json::Value = serde_json::from_slice(body).map_err(|e| {
-            format!("a run request is JSON with {REQUEST_KEYS}; this is not JSON: {e}")
-        })?;
+    pub fn parse(body: &[u8]) -> Result<StartRequest, RequestError> {
+        let value: serde_json::Value = serde_json::from_slice(body)?;
         let serde_json::Value::Object(fields) = value else {
-            return Err(format!(
-                "a run request is a JSON object with {REQUEST_KEYS}, not {value}"
-            ));
+            return Err(RequestError::NotAnObject(value));
         };
         let (mut task, mut learner, mut config, mut settings, mut seed) =
             (None, None, None, None, 0);
@@ -116,27 +183,18 @@ impl StartRequest {
                         [Learner::Dqn, Learner::QLearning]
                             .into_iter()
                             .find(|l| l.name() == name)
-                            .ok_or_else(|| {
-                                format!("learner '{name}' is not one of dqn and q-learning")
-                            })?,
+                            .ok_or(RequestError::UnknownLearner(name))?,
                     );
                 }
                 "config" if !value.is_null() => config = Some(string_at(value, key)?),
                 "config" => {}
                 "seed" => seed = count_at(value, key, u64::from(u32::MAX))?,
                 "set" => settings = Some(value),
-                other => {
-                    return Err(format!(
-                        "unknown key '{other}': a run request has {REQUEST_KEYS}"
-                    ));
-                }
+                other => return Err(RequestError::UnknownKey(other.to_string())),
             }
         }
-        let task =
-            task.ok_or_else(|| format!("task is missing: a run request has {REQUEST_KEYS}"))?;
-        let learner = learner.ok_or_else(|| {
-            format!("learner is missing (dqn or q-learning): a run request has {REQUEST_KEYS}")
-        })?;
+        let task = task.ok_or(RequestError::NoTask)?;
+        let learner = learner.ok_or(RequestError::NoLearner)?;
         let settings = match settings {
             Some(value) => Settings::parse(value, learner)?,
             None => Settings::default(),
@@ -152,11 +210,9 @@ impl StartRequest {
 }
 
 impl Settings {
-    fn parse(value: &serde_json::Value, learner: Learner) -> Result<Settings, String> {
+    fn parse(value: &serde_json::Value, learner: Learner) -> Result<Settings, RequestError> {
         let serde_json::Value::Object(fields) = value else {
-            return Err(format!(
-                "set must be an object with {SETTING_KEYS}, not {value}"
-            ));
+            return Err(RequestError::SettingsNotAnObject(value.clone()));
         };
         let mut settings = Settings::default();
         for (key, value) in fields {
@@ -170,16 +226,13 @@ impl Settings {
                 "budget" => match value.as_u64() {
                     Some(n) if n > 0 => settings.budget = Some(n),
                     _ => {
-                        return Err(format!(
-                            "{name} must be a whole number of at least 1 (environment steps for a DQN, episodes for Q-learning), not {value}"
-                        ));
+                        return Err(RequestError::NotABudget {
+                            key: name,
+                            value: value.clone(),
+                        });
                     }
                 },
-                other => {
-                    return Err(format!(
-                        "unknown key 'set.{other}': a page may set only {SETTING_KEYS}"
-                    ));
-                }
+                other => return Err(RequestError::UnknownSetting(other.to_string())),
             }
         }
         Ok(settings)
@@ -312,7 +365,7 @@ impl Runs {
             // Locked as the command line locks its run folders: no other process trains into
             // it meanwhile, and other servers list it as training.
             let outcome = match crate::store::output::lock(&dir, &mut |_| {}) {
-                Err(e) => Err(e.to_string()),
+                Err(e) => Err(RunFailed::from(e)),
                 Ok(_lock) => match config {
                     RunConfig::Dqn(config) => train_dqn(&config, seed, &dir, &live),
                     RunConfig::Q(config) => train_q(&config, seed, &dir, &live),
@@ -322,7 +375,7 @@ impl Runs {
             *status = match outcome {
                 Ok(Ended::Stopped) => ("stopped".into(), Some(false), None),
                 Ok(Ended::Finished { solved }) => ("finished".into(), Some(solved), None),
-                Err(e) => ("failed".into(), None, Some(e)),
+                Err(e) => ("failed".into(), None, Some(e.to_string())),
             };
         });
         self.threads.lock().expect("threads lock").push(handle);
@@ -595,7 +648,20 @@ enum Ended {
     Stopped,
 }
 
-fn train_dqn(config: &DqnConfig, seed: u64, dir: &Path, live: &Live) -> Result<Ended, String> {
+/// Why a run trained here failed (the page shows it as the run's error).
+#[derive(Debug, thiserror::Error)]
+enum RunFailed {
+    #[error(transparent)]
+    Locked(#[from] crate::store::output::OutputError),
+    #[error(transparent)]
+    Dqn(#[from] crate::learners::dqn::error::TrainError),
+    #[error(transparent)]
+    QConfig(#[from] tabular::QConfigError),
+    #[error(transparent)]
+    QTable(#[from] crate::store::CheckpointError),
+}
+
+fn train_dqn(config: &DqnConfig, seed: u64, dir: &Path, live: &Live) -> Result<Ended, RunFailed> {
     let options = TrainOptions {
         out: Some(dir.to_path_buf()),
         stop: Some(&live.stop),
@@ -613,8 +679,7 @@ fn train_dqn(config: &DqnConfig, seed: u64, dir: &Path, live: &Live) -> Result<E
         {
             curve.evaluations.push((at, mean));
         }
-    })
-    .map_err(|e| e.to_string())?;
+    })?;
     // Evaluations after the last episode ended, and any two within one episode.
     live.curve.lock().expect("curve lock").evaluations = report
         .evaluations
@@ -630,7 +695,12 @@ fn train_dqn(config: &DqnConfig, seed: u64, dir: &Path, live: &Live) -> Result<E
     })
 }
 
-fn train_q(config: &tabular::QConfig, seed: u64, dir: &Path, live: &Live) -> Result<Ended, String> {
+fn train_q(
+    config: &tabular::QConfig,
+    seed: u64,
+    dir: &Path,
+    live: &Live,
+) -> Result<Ended, RunFailed> {
     let mut steps = 0u64;
     let (table, result) = tabular::train(config, seed, Some(&live.stop), |e| {
         steps += u64::from(e.length);
@@ -639,8 +709,7 @@ fn train_q(config: &tabular::QConfig, seed: u64, dir: &Path, live: &Live) -> Res
             e.episode_return,
             e.exploration,
         ));
-    })
-    .map_err(|e| e.to_string())?;
+    })?;
     let ended = if result.interrupted {
         Ended::Stopped
     } else {
@@ -648,8 +717,6 @@ fn train_q(config: &tabular::QConfig, seed: u64, dir: &Path, live: &Live) -> Res
             solved: result.solved,
         }
     };
-    QTableFile::new(seed, config.clone(), result, table)
-        .save(&dir.join(Q_TABLE_FILE))
-        .map_err(|e| e.to_string())?;
+    QTableFile::new(seed, config.clone(), result, table).save(&dir.join(Q_TABLE_FILE))?;
     Ok(ended)
 }

@@ -91,9 +91,22 @@ pub fn q_table_file(value: &mut Value) {
     }
 }
 
+/// Why a training state's `progress.json` cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ProgressError {
+    #[error("{0}")]
+    Json(serde_json::Error),
+    #[error("env: {0}")]
+    Env(serde_json::Error),
+    #[error("progress: {0}")]
+    Progress(serde_json::Error),
+    #[error("it must hold exactly one of `env` and `task_env`")]
+    EnvPlace,
+}
+
 /// A training state's `progress.json` (its bytes, since its generators' 128-bit states do not fit
 /// a [`Value`]); refuses one that keeps its environment in both places or in neither.
-pub fn progress(bytes: &[u8]) -> Result<Vec<u8>, String> {
+pub fn progress(bytes: &[u8]) -> Result<Vec<u8>, ProgressError> {
     use serde_json::value::RawValue;
     #[derive(serde::Deserialize)]
     struct Parts<'a> {
@@ -106,11 +119,11 @@ pub fn progress(bytes: &[u8]) -> Result<Vec<u8>, String> {
         #[serde(borrow)]
         rng: &'a RawValue,
     }
-    let parts: Parts = serde_json::from_slice(bytes).map_err(|e| e.to_string())?;
+    let parts: Parts = serde_json::from_slice(bytes).map_err(ProgressError::Json)?;
     let env = match (parts.env, parts.task_env) {
         (Some(env), None) => {
             let keys: std::collections::BTreeMap<String, serde::de::IgnoredAny> =
-                serde_json::from_str(env.get()).map_err(|e| format!("env: {e}"))?;
+                serde_json::from_str(env.get()).map_err(ProgressError::Env)?;
             if keys.contains_key("params") {
                 format!("{{\"{CARTPOLE}\":{}}}", env.get())
             } else {
@@ -118,10 +131,10 @@ pub fn progress(bytes: &[u8]) -> Result<Vec<u8>, String> {
             }
         }
         (None, Some(env)) => env.get().to_string(),
-        _ => return Err("it must hold exactly one of `env` and `task_env`".into()),
+        _ => return Err(ProgressError::EnvPlace),
     };
     let mut progress: Value =
-        serde_json::from_str(parts.progress.get()).map_err(|e| format!("progress: {e}"))?;
+        serde_json::from_str(parts.progress.get()).map_err(ProgressError::Progress)?;
     if let Some(progress) = progress.as_object_mut() {
         if let Some(Value::Array(evaluations)) = progress.get_mut("evaluations") {
             evaluations.iter_mut().for_each(eval_record);

@@ -279,21 +279,28 @@ pub struct Sketch {
     pub caption: String,
 }
 
+/// How a cart-pole picture is laid out: the track's height, the cart's `(half width, bottom,
+/// top)` and the view's height range.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct CartLayout {
+    pub ground: f64,
+    pub cart: (f64, f64, f64),
+    pub y: (f64, f64),
+}
+
 /// A cart on a track between its bounds, with a pole of length `pole` from the pivot on the
-/// cart's top, leaning `theta` from upright: CartPole's and the swing-up's picture. `ground` is the
-/// track's height, `cart` the cart's `(half width, bottom, top)`, `y` the view's height range.
-#[allow(clippy::too_many_arguments)]
+/// cart's top, leaning `theta` from upright: CartPole's and the swing-up's picture, laid out as
+/// `layout` says.
 pub(crate) fn cart_and_pole(
     x: f64,
     theta: f64,
     pole: f64,
     x_threshold: f64,
-    ground: f64,
-    cart: (f64, f64, f64),
-    y: (f64, f64),
+    layout: &CartLayout,
     caption: String,
 ) -> Sketch {
     let half = x_threshold * 1.15;
+    let CartLayout { ground, cart, y } = *layout;
     let (cart_half, bottom, top) = cart;
     let line = |points: Vec<(f64, f64)>, kind| Line { points, kind };
     Sketch {

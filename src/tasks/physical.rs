@@ -49,7 +49,7 @@ use serde::{Deserialize, Serialize};
 
 use super::cartpole::{Integrator, sample_start, sample_start_between};
 use super::{
-    Dynamics, ParamsError, Push, Sketch, Success, cart_and_pole, check_non_negative,
+    CartLayout, Dynamics, ParamsError, Push, Sketch, Success, cart_and_pole, check_non_negative,
     check_positive, check_time_step,
 };
 use crate::rng::{self, Rng};
@@ -454,9 +454,11 @@ impl Dynamics for Params {
             theta,
             pole,
             self.x_threshold,
-            0.0,
-            (0.25, 0.0, 0.3),
-            (-0.2, 0.4 + pole.max(1.0)),
+            &CartLayout {
+                ground: 0.0,
+                cart: (0.25, 0.0, 0.3),
+                y: (-0.2, 0.4 + pole.max(1.0)),
+            },
             caption,
         )
     }

@@ -51,7 +51,7 @@ use serde::{Deserialize, Serialize};
 use super::codegen::in_register;
 use super::pymath::{remainder, square};
 use super::{
-    Dynamics, ParamsError, Push, Sketch, Success, cart_and_pole, check_non_negative,
+    CartLayout, Dynamics, ParamsError, Push, Sketch, Success, cart_and_pole, check_non_negative,
     check_positive, check_time_step,
 };
 use crate::rng::{self, Rng};
@@ -272,9 +272,11 @@ impl Dynamics for Params {
             theta,
             l,
             self.x_threshold,
-            -0.12,
-            (0.25, -0.1, 0.0),
-            (-l - 0.3, l + 0.3),
+            &CartLayout {
+                ground: -0.12,
+                cart: (0.25, -0.1, 0.0),
+                y: (-l - 0.3, l + 0.3),
+            },
             caption,
         )
     }

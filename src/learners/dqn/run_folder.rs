@@ -370,6 +370,6 @@ pub(super) fn read_progress(state: &Path) -> Result<ProgressFile, ResumeError> {
         file: "progress.json",
         reason,
     };
-    let bytes = store::upgrade::progress(&bytes).map_err(damaged)?;
+    let bytes = store::upgrade::progress(&bytes).map_err(|e| damaged(e.to_string()))?;
     serde_json::from_slice(&bytes).map_err(|e| damaged(e.to_string()))
 }

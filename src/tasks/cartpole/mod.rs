@@ -46,8 +46,8 @@ use super::codegen::in_register;
 #[cfg(target_arch = "x86_64")]
 use super::sincos;
 use super::{
-    Dynamics, LaneResults, Lanes, ParamsError, Push, Sketch, Success, batch::step_lanes_one_by_one,
-    cart_and_pole, check_positive,
+    CartLayout, Dynamics, LaneResults, Lanes, ParamsError, Push, Sketch, Success,
+    batch::step_lanes_one_by_one, cart_and_pole, check_positive,
 };
 use crate::rng::{self, Rng};
 
@@ -391,9 +391,11 @@ impl Dynamics for Params {
             theta,
             pole,
             self.x_threshold,
-            0.0,
-            (0.25, 0.0, 0.3),
-            (-0.2, 0.4 + pole.max(1.0)),
+            &CartLayout {
+                ground: 0.0,
+                cart: (0.25, 0.0, 0.3),
+                y: (-0.2, 0.4 + pole.max(1.0)),
+            },
             caption,
         )
     }

@@ -109,7 +109,10 @@ pub(super) unsafe fn step_lanes(
         theta_dot: zeros,
     };
     let (mut old, mut new) = (empty, empty);
-    let (mut sin, mut cos) = (zeros, zeros);
+    let mut trig = Trig {
+        sin: zeros,
+        cos: zeros,
+    };
     let mut ends = [0u8; CHUNK / 4];
     let whole = n / 4 * 4;
     for start in (0..whole).step_by(CHUNK) {
@@ -134,11 +137,12 @@ pub(super) unsafe fn step_lanes(
                 _mm256_storeu_pd(old.theta_dot.as_mut_ptr().add(g), theta_dot);
             }
         }
-        sincos::sin_cos_many(&old.theta[..m], &mut sin[..m], &mut cos[..m]);
+        sincos::sin_cos_many(&old.theta[..m], &mut trig.sin[..m], &mut trig.cos[..m]);
         // Pass 2: the step.
         for g in (0..m).step_by(4) {
             let i = start + g;
-            ends[g / 4] = advance4(&c, &old, &sin, &cos, g, actions, pushes, i, &mut new);
+            let (actions, pushes) = (&actions[i..i + 4], pushes.map(|p| &p[i..i + 4]));
+            ends[g / 4] = advance4(&c, &old, &trig, g, actions, pushes, &mut new);
         }
         // Pass 3: the bookkeeping and the results.
         for g in (0..m).step_by(4) {
@@ -249,34 +253,37 @@ unsafe fn book_four(
     }
 }
 
-/// [`advance`] and [`is_terminal`] for the chunk's lanes `g..g + 4` (the batch's lanes
-/// `i..i + 4`), operation for operation, into `new`; returns a bit per lane that terminates.
+/// The sines and cosines of a chunk's pole angles.
+struct Trig {
+    sin: [f64; CHUNK],
+    cos: [f64; CHUNK],
+}
+
+/// [`advance`] and [`is_terminal`] for the chunk's lanes `g..g + 4`, with those lanes' four
+/// actions and pushes, operation for operation, into `new`; returns a bit per lane that
+/// terminates.
 #[target_feature(enable = "avx2,fma")]
 #[inline]
-#[allow(clippy::too_many_arguments)]
 fn advance4(
     c: &Splat,
     old: &Columns,
-    sin: &[f64; CHUNK],
-    cos: &[f64; CHUNK],
+    trig: &Trig,
     g: usize,
     actions: &[usize],
     pushes: Option<&[f64]>,
-    i: usize,
     new: &mut Columns,
 ) -> u8 {
-    let (actions, pushes) = (&actions[i..i + 4], pushes.map(|p| &p[i..i + 4]));
-    assert!(g + 4 <= CHUNK);
-    // SAFETY: lanes g..g + 4 of the columns (asserted), four actions (usize is u64 on
-    // x86-64) and four pushes (sliced).
+    assert!(g + 4 <= CHUNK && actions.len() == 4 && pushes.is_none_or(|p| p.len() == 4));
+    // SAFETY: lanes g..g + 4 of the columns, four actions (usize is u64 on x86-64) and four
+    // pushes (asserted).
     let (x, x_dot, theta, theta_dot, sin, cos, action, push) = unsafe {
         (
             _mm256_loadu_pd(old.x.as_ptr().add(g)),
             _mm256_loadu_pd(old.x_dot.as_ptr().add(g)),
             _mm256_loadu_pd(old.theta.as_ptr().add(g)),
             _mm256_loadu_pd(old.theta_dot.as_ptr().add(g)),
-            _mm256_loadu_pd(sin.as_ptr().add(g)),
-            _mm256_loadu_pd(cos.as_ptr().add(g)),
+            _mm256_loadu_pd(trig.sin.as_ptr().add(g)),
+            _mm256_loadu_pd(trig.cos.as_ptr().add(g)),
             _mm256_loadu_si256(actions.as_ptr() as *const __m256i),
             match pushes {
                 Some(pushes) => _mm256_loadu_pd(pushes.as_ptr()),
