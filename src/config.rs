@@ -17,6 +17,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("cmaes", include_str!("../configs/cmaes.toml")),
     ("dagger", include_str!("../configs/dagger.toml")),
     ("dqn", include_str!("../configs/dqn.toml")),
+    (
+        "dqn-64-64-huber",
+        include_str!("../configs/dqn-64-64-huber.toml"),
+    ),
     ("dqn-acrobot", include_str!("../configs/dqn-acrobot.toml")),
     (
         "dqn-cartpole-physical",

@@ -1,4 +1,6 @@
-//! The models under models/ load and still do what models/README.md says they do.
+//! The models under models/ load, still do what models/README.md says they do, and the CartPole
+//! DQN is made again byte for byte by the command its record gives (the other models are made
+//! again by `scripts/rebuild_models.py`).
 
 use assert_cmd::Command;
 
@@ -58,7 +60,7 @@ fn the_shipped_acrobot_dqn_reaches_the_goal_as_recorded() {
     let unseen = reproduces_its_recorded_evaluation("models/dqn-acrobot-v1", "acrobot");
     assert_eq!(
         unseen["mean"], -92.03,
-        "models/README.md records this figure"
+        "its mean over evaluate's default seeds"
     );
     assert_eq!(unseen["share_succeeded"], 1.0);
 }
@@ -67,8 +69,8 @@ fn the_shipped_acrobot_dqn_reaches_the_goal_as_recorded() {
 fn the_shipped_mountain_car_dqn_reaches_the_flag_as_recorded() {
     let unseen = reproduces_its_recorded_evaluation("models/dqn-mountain-car-v0", "mountain-car");
     assert_eq!(
-        unseen["mean"], -108.21,
-        "models/README.md records this figure"
+        unseen["mean"], -110.4,
+        "its mean over evaluate's default seeds (docs pages print it)"
     );
     assert_eq!(unseen["share_succeeded"], 1.0);
 }
@@ -80,8 +82,8 @@ fn the_shipped_swing_up_dqn_holds_the_pole_as_recorded() {
     let mean = unseen["mean"].as_f64().unwrap();
     assert_eq!(
         format!("{mean:.2}"),
-        "971.66",
-        "models/README.md records this figure"
+        "970.10",
+        "its mean over evaluate's default seeds"
     );
     assert_eq!(unseen["share_reaching_limit"], 1.0);
 }
@@ -89,7 +91,15 @@ fn the_shipped_swing_up_dqn_holds_the_pole_as_recorded() {
 #[test]
 fn the_shipped_q_table_evaluates_as_recorded() {
     let eval = evaluate(&["--model", "models/q-table.json"]);
-    assert_eq!(eval["mean"], 251.79, "models/README.md records this figure");
+    assert_eq!(
+        eval["mean"], 251.79,
+        "its mean over evaluate's default seeds"
+    );
+    // models/README.md gives the range of its episodes' lengths.
+    assert_eq!(
+        (eval["min"].as_f64(), eval["max"].as_f64()),
+        (Some(216.0), Some(290.0))
+    );
     assert_eq!(eval["share_reaching_limit"], 0.0);
 }
 
@@ -117,4 +127,87 @@ fn a_dqn_evaluates_the_same_whatever_the_chunk_size() {
     for chunk in [1, 6, 39] {
         assert_eq!(run(chunk), whole, "chunk {chunk}");
     }
+}
+
+/// The `cartpole` command in the ```sh block of `file`'s section for `model` (or of the whole
+/// file, for a model's own README), as words.
+fn recorded_command(file: &str, model: &str) -> Vec<String> {
+    let text = std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(file))
+        .unwrap();
+    let section = text
+        .split("\n## ")
+        .find(|s| s.starts_with(&format!("`{model}/`")) || s.starts_with(&format!("`{model}`")))
+        .unwrap_or(&text);
+    let block = section.split("```sh\n").nth(1).expect("a sh block");
+    let line = block
+        .lines()
+        .find(|l| l.starts_with("cartpole "))
+        .expect("a cartpole command");
+    line.split_whitespace().map(String::from).collect()
+}
+
+#[test]
+fn the_shipped_cartpole_dqn_is_made_again_byte_for_byte_by_its_recorded_command() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let command = recorded_command("models/README.md", "dqn-cartpole-v1");
+    assert_eq!(
+        command,
+        recorded_command("models/dqn-cartpole-v1/README.md", "dqn-cartpole-v1"),
+        "the model's own README and models/README.md give one command"
+    );
+    let files = std::fs::read_to_string(root.join("docs/files.md")).unwrap();
+    assert!(
+        files.contains(&command.join(" ")),
+        "docs/files.md gives the command: {}",
+        command.join(" ")
+    );
+    let work = tempfile::tempdir().unwrap();
+    let out = Command::cargo_bin("cartpole")
+        .unwrap()
+        .current_dir(work.path())
+        .args(&command[1..])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let at = command.iter().position(|w| w == "--out").unwrap();
+    let made = work.path().join(&command[at + 1]).join("best");
+    let shipped = root.join("models/dqn-cartpole-v1");
+    let weights = |dir: &std::path::Path| -> Vec<(String, Vec<u8>)> {
+        let mut found: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|x| x == "safetensors"))
+            .map(|p| {
+                let name = p.file_name().unwrap().to_string_lossy().into_owned();
+                (name, std::fs::read(&p).unwrap())
+            })
+            .collect();
+        found.sort();
+        found
+    };
+    let (made_weights, shipped_weights) = (weights(&made), weights(&shipped));
+    assert_eq!(shipped_weights.len(), 1);
+    assert!(
+        made_weights == shipped_weights,
+        "the rebuilt weights differ from models/dqn-cartpole-v1's: when the arithmetic changes on \
+         purpose, ship the rebuilt models (python3 scripts/rebuild_models.py --ship)"
+    );
+    let record = |dir: &std::path::Path| {
+        let mut v: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("checkpoint.json")).unwrap()).unwrap();
+        v["evaluation"]
+            .as_object_mut()
+            .unwrap()
+            .remove("wall_seconds");
+        v
+    };
+    assert_eq!(
+        record(&made),
+        record(&shipped),
+        "checkpoint.json, but its wall time"
+    );
 }

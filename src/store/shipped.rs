@@ -7,7 +7,7 @@
 use std::borrow::Cow;
 use std::path::{Component, Path};
 
-/// Every file under `models/` but its README, by its path from the project root; a test keeps
+/// Every file under `models/` but the READMEs, by its path from the project root; a test keeps
 /// them identical to the files.
 pub const FILES: &[(&str, &[u8])] = &[
     (
@@ -23,8 +23,8 @@ pub const FILES: &[(&str, &[u8])] = &[
         include_bytes!("../../models/dqn-cartpole-swingup-v0/checkpoint.json"),
     ),
     (
-        "models/dqn-cartpole-swingup-v0/weights-000035000.safetensors",
-        include_bytes!("../../models/dqn-cartpole-swingup-v0/weights-000035000.safetensors"),
+        "models/dqn-cartpole-swingup-v0/weights-000100000.safetensors",
+        include_bytes!("../../models/dqn-cartpole-swingup-v0/weights-000100000.safetensors"),
     ),
     (
         "models/dqn-cartpole-v1/checkpoint.json",
@@ -39,8 +39,8 @@ pub const FILES: &[(&str, &[u8])] = &[
         include_bytes!("../../models/dqn-mountain-car-v0/checkpoint.json"),
     ),
     (
-        "models/dqn-mountain-car-v0/weights-000086000.safetensors",
-        include_bytes!("../../models/dqn-mountain-car-v0/weights-000086000.safetensors"),
+        "models/dqn-mountain-car-v0/weights-000060000.safetensors",
+        include_bytes!("../../models/dqn-mountain-car-v0/weights-000060000.safetensors"),
     ),
     (
         "models/energy-swingup.json",
