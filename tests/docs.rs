@@ -243,10 +243,32 @@ fn no_page_source_config_or_script_tells_the_story_of_past_work() {
         "before populations",
         "until issue",
         "since issue",
+        "round 7",
+        "round 8",
+        "round 9",
         "issue 1",
         "issue 2",
         "2026-",
+        // What a change did, as a story: "took it from 46 M to 33 M", "went to the kernel",
+        // "written when CartPole was the only task", "once crashed", "shipped until".
+        "took it from",
+        "went to the",
+        " was the only",
+        "once crashed",
+        "shipped until",
+        "was the default",
+        "when the search began",
+        "the new default",
+        "used to be",
     ];
+    // "took 9%": a measurement of code that is no longer there.
+    let took_a_share = |line: &str| {
+        line.match_indices("took ").any(|(i, _)| {
+            let rest = &line[i + 5..];
+            let digits = rest.chars().take_while(|c| c.is_ascii_digit()).count();
+            digits > 0 && rest[digits..].starts_with('%')
+        })
+    };
     let mut files = vec![root().join("README.md")];
     let mut stack: Vec<PathBuf> = ["docs", "src", "configs", "python", "scripts"]
         .iter()
@@ -270,11 +292,11 @@ fn no_page_source_config_or_script_tells_the_story_of_past_work() {
             }
         }
     }
-    // The tuning files and the shipped models' notes are read for sessions, builds and dates
-    // too; their round numbers are still the names their files go by.
-    let dated = |p: &str| !p.contains("round") && !p.starts_with("issue ");
+    // The tuning files and the shipped models' notes are read for every pattern too, and the
+    // tuning files are named by what they search, not by when.
     let mut stack: Vec<PathBuf> = vec![root().join("experiments"), root().join("models")];
     let mut records = Vec::new();
+    let mut found = Vec::new();
     while let Some(dir) = stack.pop() {
         for entry in std::fs::read_dir(&dir).unwrap() {
             let path = entry.unwrap().path();
@@ -284,6 +306,13 @@ fn no_page_source_config_or_script_tells_the_story_of_past_work() {
                 .iter()
                 .any(|e| path.extension().is_some_and(|x| x == *e))
             {
+                let name = path.file_name().unwrap().to_string_lossy().to_lowercase();
+                if name.contains("round") {
+                    found.push(format!(
+                        "{}: name a tuning file by what it searches",
+                        path.display()
+                    ));
+                }
                 records.push(path);
             }
         }
@@ -293,18 +322,7 @@ fn no_page_source_config_or_script_tells_the_story_of_past_work() {
         "{} tuning and model files",
         records.len()
     );
-    let mut found = Vec::new();
-    for file in records {
-        let text = std::fs::read_to_string(&file).unwrap().to_lowercase();
-        for (i, line) in text.lines().enumerate() {
-            for p in patterns.iter().filter(|p| dated(p)) {
-                if line.contains(p) {
-                    found.push(format!("{}:{}: '{p}'", file.display(), i + 1));
-                }
-            }
-        }
-    }
-    for file in files {
+    for file in records.into_iter().chain(files) {
         let text = std::fs::read_to_string(&file).unwrap().to_lowercase();
         // The results page is regenerated whole by scripts/results.py and opens with the date of
         // its own measurements, as a results page must; no other page carries a date.
@@ -318,6 +336,20 @@ fn no_page_source_config_or_script_tells_the_story_of_past_work() {
                 if line.contains(p) {
                     found.push(format!("{}:{}: '{p}'", file.display(), i + 1));
                 }
+            }
+            // A machine's own paths say where a page was made, not what it shows.
+            let page = file.extension().is_some_and(|e| e == "md");
+            for machine in ["/root/", "/home/", ".pyenv/"] {
+                if page && line.contains(machine) {
+                    found.push(format!(
+                        "{}:{}: a machine path '{machine}'",
+                        file.display(),
+                        i + 1
+                    ));
+                }
+            }
+            if took_a_share(&line) {
+                found.push(format!("{}:{}: 'took N%'", file.display(), i + 1));
             }
         }
     }

@@ -561,24 +561,25 @@ fn the_shipped_configs_load_and_the_default_file_is_the_built_in_default() {
 }
 
 #[test]
-fn mountain_cars_configs_are_the_tuning_rounds_choices() {
+fn mountain_cars_configs_are_the_tuning_searches_choices() {
     use cartpole_rl::experiments::sweep::{Sweep, VariantConfig};
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let round6 =
-        Sweep::load(&root.join("experiments/tuning/sweep-dqn-mountain-car-round6.toml")).unwrap();
-    let variant = |i: usize| match &round6.variants[i].config {
+    let zoo_search =
+        Sweep::load(&root.join("experiments/tuning/sweep-dqn-mountain-car-zoo-256-256.toml"))
+            .unwrap();
+    let variant = |i: usize| match &zoo_search.variants[i].config {
         VariantConfig::Dqn(c) => c.clone(),
         VariantConfig::QLearning(_) => panic!("a DQN sweep"),
     };
     let load = |name: &str| -> DqnConfig {
         cartpole_rl::config::load_toml(&root.join("configs").join(name)).unwrap()
     };
-    // Round 6 chose its first variant, the RL Zoo's settings, over the 64-64 config.
+    // The first variant, the RL Zoo's settings, against the 64-64 config.
     assert_eq!(load("dqn-mountain-car-zoo.toml"), variant(0));
-    // Round 9 chose its first variant, 3-step returns on a 64-64 network, for the shipped one.
-    let round9 =
-        Sweep::load(&root.join("experiments/tuning/sweep-dqn-mountain-car-round9.toml")).unwrap();
-    match &round9.variants[0].config {
+    // The n-step search's first variant, 3-step returns on a 64-64 network, is the shipped one.
+    let n_step =
+        Sweep::load(&root.join("experiments/tuning/sweep-dqn-mountain-car-n-step.toml")).unwrap();
+    match &n_step.variants[0].config {
         VariantConfig::Dqn(c) => assert_eq!(&load("dqn-mountain-car.toml"), c),
         VariantConfig::QLearning(_) => panic!("a DQN sweep"),
     }
