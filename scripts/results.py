@@ -4,7 +4,7 @@ the page, with the date, CPU, core count and versions at its top and, beside eve
 command that printed it.
 
     cargo build --release
-    python3 scripts/results.py                     # the Rust figures (about half an hour on 2 cores, the benchmark most of it)
+    python3 scripts/results.py                     # the Rust figures (about 15 minutes on 2 cores, the benchmark most of it)
     python3 scripts/results.py --python target/ci-python/bin/python
         # also the reference environments' step rates and the Python package beside Gymnasium,
         # with an interpreter that has gymnasium, gymnasium-cartpole-swingup and cartpole_rl
@@ -24,6 +24,7 @@ import datetime
 import json
 import os
 import platform
+import shlex
 import shutil
 import statistics
 import subprocess
@@ -68,7 +69,9 @@ def shown(cmd: list[str]) -> str:
             w = w[len(str(ROOT)) + 1 :]
         elif w == PYTHON:
             w = "python"
-        words.append(w)
+        elif w == sys.executable:
+            w = "python3"
+        words.append(shlex.quote(w))
     return "`" + " ".join(words) + "`"
 
 
@@ -195,6 +198,23 @@ def learners(tmp: Path) -> list[str]:
         "",
         "The probability that a DQN model's return beats a Q-learning model's, with its 95% "
         f"interval (the same command): {interval(r['dqn_beats_q_learning'], 2)}.",
+        "",
+    ]
+    # "Solved" is each learner's own stopping rule; say how often it means a model that holds
+    # every unseen episode to the limit.
+    for l in r["learners"]:
+        seeds_of = l["seeds"]
+        solved = [x for x in seeds_of if x["solved"] and x.get("eval")]
+        full = sum(1 for x in solved if x["eval"]["share_reaching_limit"] == 1.0)
+        lines.append(
+            f"- {l['learner']}: {full} of its {len(solved)} solved models last every one of the "
+            "100 evaluation episodes to the step limit."
+        )
+    lines += [
+        "",
+        "Solved means the learner's own criterion: for tabular Q-learning the report's (100 "
+        "training episodes in a row of at least 150 steps), for the DQN a greedy evaluation "
+        "reaching 475 ([Glossary](glossary.md#solved)); neither promises every unseen episode.",
         "",
     ]
     return lines + other_learners(tmp) + reality_gap(tmp) + benchmark(tmp)

@@ -1,6 +1,8 @@
 //! cartpole-rl: the classic-control tasks (CartPole-v1, Acrobot-v1, MountainCar-v0 and the
-//! cart-pole swing-up), each exact to its reference implementation, with tabular Q-learning and a
-//! Deep Q-Network on Burn, checkpoints, evaluation, disturbances and experiments over seeds.
+//! cart-pole swing-up, each exact to its reference implementation, and a physical cart-pole),
+//! learned with tabular Q-learning, a Deep Q-Network on Burn, neuroevolution and imitation, with
+//! the classical controllers beside them; checkpoints, evaluation of any saved model (a Q-table,
+//! a network checkpoint or a controller file), disturbances and experiments over seeds.
 //!
 //! The layout is the architecture, and data flows one way, down this list (each module imports
 //! only those below it):
@@ -8,8 +10,9 @@
 //!   tables, plots, GIFs and the terminal animation. It sits on top, beside the binary.
 //! - [`experiments`]: sweeps and their shards, the learner comparison and robustness curves;
 //!   they train and evaluate, and return data.
-//! - [`learners`]: tabular Q-learning and the DQN (network, populations, replay, the training
-//!   loop by phase, run folders, resuming, many seeds), and loading a saved model of any kind.
+//! - [`learners`]: tabular Q-learning, the DQN (network, populations, replay, the training loop
+//!   by phase, run folders, resuming, many seeds), neuroevolution and imitation, and loading a
+//!   saved model of any kind.
 //! - [`control`]: the classical controllers (LQR, the energy-based swing-up) as policies that
 //!   load and play as saved models do; below the learners, which load them.
 //! - [`eval`]: greedy evaluation over many episodes in the batched task, with disturbances;

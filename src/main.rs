@@ -26,7 +26,7 @@ fn main() -> std::process::ExitCode {
 
 /// glibc's malloc hands a freed block above its mmap threshold back to the kernel and maps a
 /// new one on the next allocation; training frees and allocates tensor buffers of a few MB
-/// every step, so by default a sixth of MountainCar's DQN time went to the kernel mapping and
+/// every step, so by default much of MountainCar's DQN time would go to the kernel mapping and
 /// zeroing pages. Blocks up to 32 MiB (glibc's largest threshold) stay in the heap, and the
 /// heap is trimmed only when 256 MiB lie free at its top. Results are unchanged: only where
 /// memory comes from.

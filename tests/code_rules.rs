@@ -85,7 +85,10 @@ fn the_library_returns_typed_errors_outside_the_command_line() {
             continue;
         }
         for (i, line) in text.lines().enumerate() {
-            if error_types(line).iter().any(|e| e == "String" || e == "&str") {
+            if error_types(line)
+                .iter()
+                .any(|e| e == "String" || e == "&str")
+            {
                 found.push(format!("{}:{}: {}", path.display(), i + 1, line.trim()));
             }
         }

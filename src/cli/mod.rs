@@ -37,13 +37,15 @@ use train::{TrainDqnArgs, TrainQArgs};
 use train_ga::TrainGaArgs;
 use train_imitation::TrainImitationArgs;
 
-/// Learns the classic-control tasks with tabular Q-learning and a Deep Q-Network on Burn,
-/// checkpoints what it learned, and evaluates saved models.
+/// Learns the classic-control tasks with tabular Q-learning, a Deep Q-Network on Burn,
+/// neuroevolution (GA, CMA-ES) and imitation (BC, DAgger), checkpoints what it learned, and
+/// evaluates saved models (Q-tables, network checkpoints and classical controllers' files).
 ///
-/// The four tasks are bit for bit their references: cartpole (Gymnasium 1.4.0's CartPole-v1),
+/// Four tasks are bit for bit their references: cartpole (Gymnasium 1.4.0's CartPole-v1),
 /// acrobot (Acrobot-v1), mountain-car (MountainCar-v0) and cartpole-swingup
-/// (gymnasium-cartpole-swingup 0.1.8). Every config is built in (`cartpole config list`), so
-/// the tool works in any folder.
+/// (gymnasium-cartpole-swingup 0.1.8); cartpole-physical is a cart-pole on a laboratory rig's
+/// parameters. Every config is built in (`cartpole config list`), so the tool works in any
+/// folder.
 ///
 /// Start with `cartpole train-dqn` (CartPole, the default config, into runs/dqn), then
 /// `cartpole evaluate --model runs/dqn`.
@@ -107,7 +109,7 @@ const VERSION: &str = concat!(
 );
 
 /// The `--env` help, shared by every command that trains.
-const ENV_HELP: &str = "The task: cartpole, acrobot, mountain-car or cartpole-swingup [default: the config's, and without --config cartpole]";
+const ENV_HELP: &str = "The task: cartpole, acrobot, mountain-car, cartpole-swingup or cartpole-physical [default: the config's, and without --config cartpole]";
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {

@@ -1,5 +1,7 @@
-//! The two learners, tabular Q-learning ([`tabular`]) and the DQN ([`dqn`]), their schedules,
-//! reading their configs ([`configs`]), and loading a saved model of either kind as a policy.
+//! The learner families: tabular Q-learning ([`tabular`]), the DQN ([`dqn`]), neuroevolution
+//! ([`evolution`]: GA and CMA-ES) and imitation ([`imitation`]: BC and DAgger); their schedules,
+//! reading their configs ([`configs`]), and loading any of the three kinds of model file (a
+//! Q-table, a network checkpoint, a classical controller's file) as a policy.
 
 pub mod configs;
 pub mod dqn;
@@ -19,7 +21,7 @@ use crate::store::{CheckpointError, DQN_FORMAT, Q_TABLE_FORMAT, format_of, read_
 use crate::tasks::Task;
 use tabular::QTableFile;
 
-/// One of the two learners (a sweep file's `learner`).
+/// The learner of a sweep file (`learner`): tabular Q-learning or the DQN.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Learner {
@@ -67,8 +69,8 @@ pub enum ModelKind {
     Controller,
 }
 
-/// Tells what a model path holds: a Q-table file, or a DQN checkpoint (its folder or its
-/// metadata file).
+/// Tells what a model path holds: a Q-table file, a network checkpoint (its folder or its
+/// metadata file) or a controller file.
 pub fn detect(path: &Path) -> Result<ModelKind, CheckpointError> {
     if crate::store::shipped::is_dir(path) {
         return Ok(ModelKind::Dqn);
@@ -90,7 +92,7 @@ pub fn detect(path: &Path) -> Result<ModelKind, CheckpointError> {
         }),
     }
 }
-/// A saved model of either kind, ready to act.
+/// A saved model of any kind, ready to act.
 pub struct LoadedModel {
     pub kind: ModelKind,
     /// The task the model was trained on.

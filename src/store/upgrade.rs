@@ -1,16 +1,17 @@
 //! Older layouts of the files this tool reads, upgraded to today's before they are parsed. This
 //! is the one place that knows them; every reader parses today's layout only.
 //!
-//! Older layouts, all of format version 1, written when CartPole was the only task:
+//! The older layouts, all of format version 1, and how each reads:
 //! - an `env` table without a `task` key is CartPole's (configs, and the config inside a
 //!   checkpoint or a Q-table file);
-//! - a tabular config's `solved_return` was called `solved_length`;
-//! - a Q-table file's result had no `episode_returns` (for CartPole each equals the length);
-//! - an evaluation record had no `episodes` (recorded as 0) and no `share_succeeded` (null);
-//! - a training state's `progress.json` kept a CartPole environment as a bare episode under
-//!   `env`, and any other task's, tagged, under `task_env`;
-//! - a training state's `replay.bin` began `CPRLRPL1` and held CartPole's 4 observed values a
-//!   row, with no width recorded.
+//! - a tabular config's `solved_length` is its `solved_return`;
+//! - a Q-table file's result without `episode_returns` takes each episode's length as its return
+//!   (as CartPole pays);
+//! - an evaluation record without `episodes` records 0, without `share_succeeded` null;
+//! - a training state's `progress.json` with a bare episode under `env` holds a CartPole
+//!   environment, and one with `task_env` another task's, tagged;
+//! - a training state's `replay.bin` that begins `CPRLRPL1` holds CartPole's 4 observed values
+//!   a row, with no width recorded.
 
 use serde_json::Value;
 

@@ -125,8 +125,8 @@ impl<D: Dynamics> Episode<D> {
     /// truncation are [`Episode::step`]'s.
     ///
     /// `#[inline]`, not `#[inline(always)]`: forced inlining into `bench env`'s loop of single
-    /// CartPole steps took it from about 46 M to 33 M steps/s (six alternating runs each), with
-    /// fewer instructions: the dependency chain between steps got longer.
+    /// CartPole steps makes that loop slower though it runs fewer instructions, because the
+    /// dependency chain from one step to the next gets longer.
     #[inline]
     pub fn step_by(
         &mut self,

@@ -121,7 +121,8 @@ pub struct DqnConfig {
     pub double_dqn: bool,
     /// TD loss.
     pub loss: Loss,
-    /// Clip the global gradient norm to this; a config file without the key does not clip.
+    /// Clip each seed's gradient, parameter tensor by parameter tensor, to this L2 norm (as
+    /// Burn's clipping does; not the global norm over all tensors); without the key, no clipping.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_grad_norm: Option<f64>,
     /// Epsilon for epsilon-greedy exploration.

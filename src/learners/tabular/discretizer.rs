@@ -45,8 +45,9 @@ impl Cut {
 }
 
 /// `x.round_ties_even()`, bit for bit, without the call to libm's `rint` that baseline x86-64
-/// (no SSE4.1 `roundsd`) compiles it to, which took 9% of a tabular run's time (`perf record`
-/// of `cartpole sweep configs/sweep-q-learning-rate.toml --threads 1`). Below 2^52, adding and
+/// (no SSE4.1 `roundsd`) compiles it to, a call in the innermost loop of tabular training
+/// (`perf record` of `cartpole sweep configs/sweep-q-learning-rate.toml --threads 1` shows its
+/// share). Below 2^52, adding and
 /// subtracting 2^52 rounds to an integer under the default round-to-nearest-even mode; at or
 /// above it every float is an integer already (and NaN and the infinities pass through).
 #[inline]
