@@ -4,13 +4,12 @@
 
 use assert_cmd::Command;
 
-fn evaluate(args: &[&str]) -> serde_json::Value {
+/// Runs `cartpole ARGS` in `dir`, which must succeed, and returns what it printed.
+fn cartpole<S: AsRef<std::ffi::OsStr>>(dir: &std::path::Path, args: &[S]) -> Vec<u8> {
     let out = Command::cargo_bin("cartpole")
         .unwrap()
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .arg("evaluate")
+        .current_dir(dir)
         .args(args)
-        .arg("--json")
         .output()
         .unwrap();
     assert!(
@@ -18,7 +17,13 @@ fn evaluate(args: &[&str]) -> serde_json::Value {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    serde_json::from_slice(&out.stdout).unwrap()
+    out.stdout
+}
+
+fn evaluate(args: &[&str]) -> serde_json::Value {
+    let args = [&["evaluate"], args, &["--json"]].concat();
+    let out = cartpole(std::path::Path::new(env!("CARGO_MANIFEST_DIR")), &args);
+    serde_json::from_slice(&out).unwrap()
 }
 
 /// Evaluates a shipped DQN on the seeds of its recorded evaluation and checks it gives the same
@@ -162,17 +167,7 @@ fn the_shipped_cartpole_dqn_is_made_again_byte_for_byte_by_its_recorded_command(
         command.join(" ")
     );
     let work = tempfile::tempdir().unwrap();
-    let out = Command::cargo_bin("cartpole")
-        .unwrap()
-        .current_dir(work.path())
-        .args(&command[1..])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    cartpole(work.path(), &command[1..]);
     let at = command.iter().position(|w| w == "--out").unwrap();
     let made = work.path().join(&command[at + 1]).join("best");
     let shipped = root.join("models/dqn-cartpole-v1");
