@@ -17,7 +17,8 @@ use super::{print_json, progress_bar};
 
 #[derive(Debug, Args)]
 pub struct EvaluateArgs {
-    /// The model: a Q-table file, a network checkpoint (a training folder, a checkpoint folder or its checkpoint.json) or a controller file; the task is the one it was trained on.
+    /// The model: a Q-table file, a network checkpoint (a training folder, a checkpoint folder or
+    /// its checkpoint.json) or a controller file; the task is the one it was trained on.
     #[arg(long)]
     pub model: PathBuf,
     /// The task to evaluate on: the model's own (the default), or one of the same observations

@@ -210,7 +210,8 @@ pub(super) fn compare(args: CompareArgs) -> Result<()> {
 
 #[derive(Debug, Args)]
 pub struct RobustnessArgs {
-    /// A model: a Q-table file, a network checkpoint (a training folder, a checkpoint folder or its checkpoint.json) or a controller file; repeat for several models.
+    /// A model: a Q-table file, a network checkpoint (a training folder, a checkpoint folder or its
+    /// checkpoint.json) or a controller file; repeat for several models.
     #[arg(long, required = true)]
     pub model: Vec<PathBuf>,
     /// A name for each model, in order (default: the file or folder name).

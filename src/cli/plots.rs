@@ -13,7 +13,8 @@ use super::{check_plot_out, model_label};
 
 #[derive(Debug, Args)]
 pub struct PlotPolicyArgs {
-    /// The model: a Q-table file, a network checkpoint (a training folder, a checkpoint folder or its checkpoint.json) or a controller file.
+    /// The model: a Q-table file, a network checkpoint (a training folder, a checkpoint folder or
+    /// its checkpoint.json) or a controller file.
     #[arg(long)]
     pub model: PathBuf,
     /// The file to write, SVG or PNG by its extension.

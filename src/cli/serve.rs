@@ -14,7 +14,9 @@ pub struct ServeArgs {
     /// (a warning says so). Port 0 picks a free one.
     #[arg(long, default_value = "127.0.0.1:8080")]
     pub bind: SocketAddr,
-    /// A saved model to offer besides the shipped ones (a Q-table file, a network checkpoint (a training folder, a checkpoint folder or its checkpoint.json) or a controller file); repeatable.
+    /// A saved model to offer besides the shipped ones (a Q-table file, a network checkpoint (a
+    /// training folder, a checkpoint folder or its checkpoint.json) or a controller file);
+    /// repeatable.
     #[arg(long = "model", value_name = "PATH")]
     pub models: Vec<PathBuf>,
     /// Where runs started from the page go (each in a new folder, never written over); run
