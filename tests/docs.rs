@@ -381,4 +381,14 @@ fn help_and_version_describe_the_tool_as_it_is() {
         assert!(version.contains(task.name()), "{version}");
         assert!(help.contains(task.name()), "{help}");
     }
+    // The tasks beyond the references are named too, and every command that trains takes them.
+    let physical = cartpole_rl::tasks::Task::named("cartpole-physical").unwrap();
+    assert!(version.contains(physical.name()), "{version}");
+    assert!(help.contains(physical.name()), "{help}");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_cartpole"))
+        .args(["train-dqn", "--help"])
+        .output()
+        .unwrap();
+    let train_help = String::from_utf8(out.stdout).unwrap();
+    assert!(train_help.contains(physical.name()), "{train_help}");
 }

@@ -105,7 +105,7 @@ pub enum Command {
 /// `--version`: the crate's version with the Burn it runs on, its backends and its tasks.
 const VERSION: &str = concat!(
     env!("CARGO_PKG_VERSION"),
-    " (Burn 0.22.1 on the CPU: backends flex, the default, and ndarray; tasks cartpole, acrobot, mountain-car, cartpole-swingup)"
+    " (Burn 0.22.1 on the CPU: backends flex, the default, and ndarray; tasks cartpole, acrobot, mountain-car, cartpole-swingup, cartpole-physical)"
 );
 
 /// The `--env` help, shared by every command that trains.
