@@ -133,13 +133,13 @@ pub fn run_request(data: &[u8]) {
         Runs::new(
             std::env::temp_dir().join("cartpole-rl-fuzz-no-runs"),
             1,
-            150_000,
+            runs::DEFAULT_MAX_BUDGET,
         )
     });
     match runs.plan(&request) {
         Ok(RunConfig::Dqn(c)) => {
             assert_eq!(request.learner, Learner::Dqn);
-            assert!(c.total_timesteps <= 150_000);
+            assert!(c.total_timesteps <= runs::DEFAULT_MAX_BUDGET);
         }
         Ok(RunConfig::Q(c)) => {
             assert_eq!(request.learner, Learner::QLearning);

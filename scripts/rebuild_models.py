@@ -87,12 +87,14 @@ def main():
     args = parser.parse_args()
     if not Path(args.bin).is_file() and shutil.which(args.bin) is None:
         sys.exit(f"no binary '{args.bin}': build it (cargo build --release) or give --bin")
-    todo = commands()
+    recorded = commands()
+    names = [n for n, _ in recorded]
+    todo = recorded
     if args.only:
-        unknown = set(args.only) - {n for n, _ in todo}
+        unknown = set(args.only) - set(names)
         if unknown:
-            sys.exit(f"no model {sorted(unknown)} in models/README.md; it has {[n for n, _ in todo]}")
-        todo = [(n, c) for n, c in todo if n in args.only]
+            sys.exit(f"no model {sorted(unknown)} in models/README.md; it has {names}")
+        todo = [(n, c) for n, c in recorded if n in args.only]
     failed = 0
     for name, words in todo:
         if words[0] != "cartpole" or "--out" not in words:
@@ -128,7 +130,7 @@ def main():
             else:
                 print(f"{name}: matches ({' '.join(words)})")
     for controller in [] if args.only else sorted(MODELS.glob("*.json")):
-        if controller.name not in {n for n, _ in commands()}:
+        if controller.name not in names:
             print(f"{controller.name}: a classical controller, not trained; nothing to rebuild")
     sys.exit(1 if failed else 0)
 

@@ -1043,8 +1043,9 @@ fn a_run_stopped_from_the_page_stops_within_a_second_and_resumes_exactly() {
 #[ignore]
 fn the_costliest_run_a_page_can_start_ends_within_five_minutes() {
     let s = server(&[]);
+    let most = cartpole_rl::serve::runs::DEFAULT_MAX_BUDGET;
     let start = json!({"task": "mountain-car", "learner": "dqn", "config": "dqn-mountain-car-zoo",
-                       "set": {"learning_rate": 1e-5, "budget": 150_000}});
+                       "set": {"learning_rate": 1e-5, "budget": most}});
     let started = Instant::now();
     let (status, body) = http(s.addr, "POST", "/api/runs", Some(&start));
     assert_eq!(status, 201, "{body}");
@@ -1062,8 +1063,5 @@ fn the_costliest_run_a_page_can_start_ends_within_five_minutes() {
         .unwrap(),
     )
     .unwrap();
-    assert_eq!(
-        saved["counters"]["env_steps"], 150_000,
-        "the whole budget ran"
-    );
+    assert_eq!(saved["counters"]["env_steps"], most, "the whole budget ran");
 }

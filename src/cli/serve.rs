@@ -31,7 +31,7 @@ pub struct ServeArgs {
     pub max_runs: usize,
     /// A DQN run's environment steps at most (its config's budget is cut to it; a page may ask
     /// for up to this many).
-    #[arg(long, default_value_t = 150_000)]
+    #[arg(long, default_value_t = cartpole_rl::serve::runs::DEFAULT_MAX_BUDGET)]
     pub max_budget: u64,
 }
 

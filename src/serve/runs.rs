@@ -25,6 +25,20 @@ pub const Q_TABLE_FILE: &str = "q-table.json";
 /// Episodes a Q-learning run from a page may take at most.
 pub const MAX_Q_EPISODES: u64 = 5_000;
 
+/// Environment steps a DQN run from a page may take at most, unless `serve --max-budget` says
+/// otherwise.
+pub const DEFAULT_MAX_BUDGET: u64 = 150_000;
+
+/// A run's budget: the page's, refused above `cap` (`what` names the cap in the refusal), or
+/// the config's own cut to `cap`.
+fn budget_within(asked: Option<u64>, config: u64, cap: u64, what: &str) -> Result<u64, Refused> {
+    match asked {
+        Some(n) if n > cap => Err(refused(400, format!("set.budget {n} is over {what}"))),
+        Some(n) => Ok(n),
+        None => Ok(config.min(cap)),
+    }
+}
+
 /// The range a page's learning rate must be in: Adam's step size for a DQN, and for
 /// Q-learning the constant rate that replaces its config's schedule (the report's decays from
 /// 0.5 to 0.1).
@@ -411,19 +425,15 @@ impl Runs {
                 let mut c = source
                     .dqn(Some(&task), "task")
                     .map_err(|e| refused(400, e.to_string()))?;
-                c.total_timesteps = match settings.budget {
-                    Some(n) if n > self.max_budget => {
-                        return Err(refused(
-                            400,
-                            format!(
-                                "set.budget {n} is over this server's cap of {} environment steps for a DQN (serve --max-budget raises it)",
-                                self.max_budget
-                            ),
-                        ));
-                    }
-                    Some(n) => n,
-                    None => c.total_timesteps.min(self.max_budget),
-                };
+                c.total_timesteps = budget_within(
+                    settings.budget,
+                    c.total_timesteps,
+                    self.max_budget,
+                    &format!(
+                        "this server's cap of {} environment steps for a DQN (serve --max-budget raises it)",
+                        self.max_budget
+                    ),
+                )?;
                 if let Some(lr) = settings.learning_rate {
                     c.learning_rate = lr;
                 }
@@ -439,18 +449,12 @@ impl Runs {
                 let mut c = source
                     .q(Some(&task), "task")
                     .map_err(|e| refused(400, e.to_string()))?;
-                c.max_episodes = match settings.budget {
-                    Some(n) if n > MAX_Q_EPISODES => {
-                        return Err(refused(
-                            400,
-                            format!(
-                                "set.budget {n} is over the cap of {MAX_Q_EPISODES} episodes for Q-learning"
-                            ),
-                        ));
-                    }
-                    Some(n) => n,
-                    None => c.max_episodes.min(MAX_Q_EPISODES),
-                };
+                c.max_episodes = budget_within(
+                    settings.budget,
+                    c.max_episodes,
+                    MAX_Q_EPISODES,
+                    &format!("the cap of {MAX_Q_EPISODES} episodes for Q-learning"),
+                )?;
                 if let Some(lr) = settings.learning_rate {
                     c.learning_rate = crate::learners::schedule::Schedule::Constant { value: lr };
                 }

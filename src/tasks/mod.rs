@@ -288,6 +288,18 @@ pub(crate) struct CartLayout {
     pub y: (f64, f64),
 }
 
+impl CartLayout {
+    /// CartPole's picture (and the physical cart-pole's): the track at height 0, a cart 0.5 wide
+    /// and 0.3 tall, and room above for a pole of length `pole`.
+    pub(crate) fn on_the_ground(pole: f64) -> CartLayout {
+        CartLayout {
+            ground: 0.0,
+            cart: (0.25, 0.0, 0.3),
+            y: (-0.2, 0.4 + pole.max(1.0)),
+        }
+    }
+}
+
 /// A cart on a track between its bounds, with a pole of length `pole` from the pivot on the
 /// cart's top, leaning `theta` from upright: CartPole's and the swing-up's picture, laid out as
 /// `layout` says.

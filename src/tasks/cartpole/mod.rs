@@ -391,11 +391,7 @@ impl Dynamics for Params {
             theta,
             pole,
             self.x_threshold,
-            &CartLayout {
-                ground: 0.0,
-                cart: (0.25, 0.0, 0.3),
-                y: (-0.2, 0.4 + pole.max(1.0)),
-            },
+            &CartLayout::on_the_ground(pole),
             caption,
         )
     }
