@@ -47,10 +47,10 @@ fn disturbances_change_the_evaluation_repeatably_and_physics_comes_from_flags() 
         "--episodes",
         "30",
         "--obs-noise",
-        "0,0,0.05,0.2",
+        "0,0,0.1,0.5",
     ]);
     assert_ne!(noisy["lengths"], plain["lengths"]);
-    assert_eq!(noisy["disturbance"]["obs_noise_std"][3], 0.2);
+    assert_eq!(noisy["disturbance"]["obs_noise_std"][3], 0.5);
     let heavy = json_of(&[
         "evaluate",
         "--model",

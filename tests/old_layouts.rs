@@ -74,10 +74,19 @@ fn an_old_dqn_run_evaluates_and_resumes_exactly_as_the_same_run_written_today() 
     let old = dir.path().join("old");
     copy_dir(&fixture("run"), &old);
     let today = dir.path().join("today");
+    // The fixture's config: the default of its day, where it differs from today's.
+    let then = dir.path().join("then.toml");
+    std::fs::write(
+        &then,
+        "learning_rate = 5e-3\ngamma = 0.99\nn_step = 2\nnormalize_observations = true\n\
+         exploration = { kind = \"linear\", start = 1.0, end = 0.04, duration = 3000 }\n",
+    )
+    .unwrap();
     let steps = ["--total-timesteps", "1000"];
     json_of(
         &[
-            &["train-dqn", "--seed", "5", "--out", today.to_str().unwrap()],
+            &["train-dqn", "--seed", "5", "--out", today.to_str().unwrap()][..],
+            &["--config", then.to_str().unwrap()],
             &steps[..],
         ]
         .concat(),

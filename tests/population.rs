@@ -23,6 +23,7 @@ fn tiny() -> DqnConfig {
         gradient_steps: 4,
         eval_interval: 300,
         learning_rate: 5e-3,
+        gamma: 0.99,
         loss: Loss::Huber,
         n_step: 1,
         normalize_observations: false,
@@ -189,6 +190,62 @@ fn a_population_with_mse_clipping_soft_targets_and_n_step_equals_alone() {
         ..tiny()
     };
     population_equals_alone(&config, &[5, 6, 7]);
+}
+
+#[test]
+fn a_population_with_a_stable_check_training_on_at_its_own_rate_equals_alone() {
+    // The default's learning rules with a smaller check: seeds pass it at different
+    // evaluations, train on at the lower rate after it while the others keep theirs, and each
+    // ends where it ends alone.
+    let config = DqnConfig {
+        total_timesteps: 7000,
+        eval_episodes: 20,
+        stable: Some(cartpole_rl::learners::dqn::config::StableCheck {
+            episodes: 3,
+            max_episode_steps: 1000,
+        }),
+        stop_when_solved: false,
+        learning_rate_after_solved: Some(1e-4),
+        buffer_size: 10_000,
+        ..DqnConfig::default()
+    };
+    let reports = population_equals_alone(&config, &[0, 1, 2]);
+    let solved: Vec<u64> = reports
+        .iter()
+        .filter_map(|r| r.solved_at.as_ref().map(|e| e.env_steps))
+        .collect();
+    assert!(
+        solved.iter().any(|&s| s < config.total_timesteps),
+        "some seed must pass the check before the end: {solved:?}"
+    );
+    assert!(
+        solved.len() < reports.len() || solved.windows(2).any(|w| w[0] != w[1]),
+        "the seeds must pass at different steps: {solved:?}"
+    );
+    assert!(
+        reports
+            .iter()
+            .flat_map(|r| &r.evaluations)
+            .any(|e| e.stable_passed == Some(false)),
+        "some evaluation must reach the threshold and fail its check"
+    );
+    for r in &reports {
+        assert_eq!(r.counters.env_steps, config.total_timesteps, "all train on");
+        if let (Some(first), Some(at)) = (&r.first_passed, &r.solved_at) {
+            assert!(first.env_steps <= at.env_steps);
+            assert_eq!(at.stable_passed, Some(true));
+        }
+        // Evaluations that reached the threshold before solving failed their check.
+        for e in &r.evaluations {
+            let before = r
+                .solved_at
+                .as_ref()
+                .is_none_or(|s| e.env_steps < s.env_steps);
+            if before && e.mean >= 475.0 {
+                assert_eq!(e.stable_passed, Some(false), "{e:?}");
+            }
+        }
+    }
 }
 
 #[test]

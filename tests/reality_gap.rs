@@ -117,8 +117,12 @@ fn init_weights_that_cannot_start_the_run_are_refused_by_name() {
     let out = dir.path().join("run");
     for (body, message) in [
         (
+            "init_weights = \"models/dqn-cartpole-v1\"\nnormalize_observations = true\n[network]\nhidden = [64, 64]\n",
+            "its network has hidden layers [24, 24] (Relu) and this run's [64, 64] (Relu)",
+        ),
+        (
             "init_weights = \"models/dqn-cartpole-v1\"\n",
-            "its network has hidden layers [64, 64] (Relu) and this run's [24, 24] (Relu)",
+            "it was trained with normalize_observations = true; set the same here",
         ),
         (
             "init_weights = \"models/dqn-acrobot-v1\"\n",

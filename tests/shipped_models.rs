@@ -58,6 +58,14 @@ fn the_shipped_dqn_reproduces_its_recorded_evaluation() {
         unseen["mean"], 500.0,
         "models/README.md records this figure"
     );
+    // It keeps the pole up on 10,000-step episodes, with and without pushes, as its README says.
+    let long = ["--param", "max_episode_steps=10000"];
+    let pushes = ["--push-probability", "0.05", "--push-force", "20"];
+    for extra in [&[][..], &pushes[..]] {
+        let args = [&["--model", "models/dqn-cartpole-v1"], &long[..], extra].concat();
+        let eval = evaluate(&args);
+        assert_eq!(eval["share_reaching_limit"], 1.0, "{extra:?}");
+    }
 }
 
 #[test]

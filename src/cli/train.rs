@@ -84,6 +84,10 @@ pub struct TrainDqnArgs {
     /// saved run's new budget.
     #[arg(long)]
     pub total_timesteps: Option<u64>,
+    /// Overriding the config's stop_when_solved: false trains on to the budget after the run is
+    /// solved (the model it reports stays the solved one), to see whether learning stays solved.
+    #[arg(long, value_name = "BOOL")]
+    pub stop_when_solved: Option<bool>,
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
@@ -129,7 +133,13 @@ fn announce(
         .collect();
     let solved = config.solved_threshold().map_or(
         "the task has no threshold: the whole budget runs".to_string(),
-        |t| format!("solved at a mean of {t}"),
+        |t| match config.stable {
+            Some(s) => format!(
+                "solved at a mean of {t} and then all of {} greedy {}-step episodes succeeding",
+                s.episodes, s.max_episode_steps
+            ),
+            None => format!("solved at a mean of {t}"),
+        },
     );
     eprintln!(
         "train-dqn: {}, {who}, backend {}, into '{}'",
@@ -228,6 +238,9 @@ pub(super) fn load_dqn_config(args: &TrainDqnArgs) -> Result<DqnConfig> {
     if let Some(t) = args.total_timesteps {
         config.total_timesteps = t;
     }
+    if let Some(stop) = args.stop_when_solved {
+        config.stop_when_solved = stop;
+    }
     source.validate_dqn(&config)?;
     dqn_train::check_init_weights(&config)?;
     Ok(config)
@@ -268,8 +281,8 @@ pub(super) fn train_dqn(args: TrainDqnArgs) -> Result<()> {
     let (config, report) = match &args.resume {
         Some(dir) => {
             anyhow::ensure!(
-                args.backend.is_none() && !args.overwrite,
-                "--resume continues the saved run; drop --backend and --overwrite"
+                args.backend.is_none() && !args.overwrite && args.stop_when_solved.is_none(),
+                "--resume continues the saved run with its own config; drop --backend, --stop-when-solved and --overwrite"
             );
             resume::check(dir, args.total_timesteps)?;
             ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::Relaxed))
@@ -374,10 +387,29 @@ pub(super) fn print_train_report(config: &DqnConfig, r: &TrainReport) {
     let c = r.counters;
     let env = config.env.name();
     match (&r.solved_at, config.solved_threshold()) {
-        (Some(e), Some(threshold)) => println!(
-            "{env}: solved: evaluation mean {:.1} >= {threshold} after {} environment steps, {} gradient steps, {:.2} s",
-            e.mean, e.env_steps, e.gradient_steps, e.wall_seconds
-        ),
+        (Some(e), Some(threshold)) => {
+            let check = match config.stable {
+                Some(s) => format!(
+                    " and all of {} greedy {}-step episodes succeeding",
+                    s.episodes, s.max_episode_steps
+                ),
+                None => String::new(),
+            };
+            println!(
+                "{env}: solved: evaluation mean {:.1} >= {threshold}{check} after {} environment steps, {} gradient steps, {:.2} s",
+                e.mean, e.env_steps, e.gradient_steps, e.wall_seconds
+            );
+            if let Some(first) = r
+                .first_passed
+                .as_ref()
+                .filter(|f| f.env_steps < e.env_steps)
+            {
+                println!(
+                    "first evaluation at or above {threshold}: mean {:.1} after {} environment steps, {:.2} s",
+                    first.mean, first.env_steps, first.wall_seconds
+                );
+            }
+        }
         _ if r.interrupted => {
             println!("{env}: interrupted after {} environment steps", c.env_steps)
         }
@@ -386,6 +418,12 @@ pub(super) fn print_train_report(config: &DqnConfig, r: &TrainReport) {
             c.env_steps
         ),
         _ => println!("{env}: not solved within {} environment steps", c.env_steps),
+    }
+    if !config.stop_when_solved && r.solved_at.is_some() {
+        println!(
+            "trained on to {} environment steps (stop_when_solved = false); best/ holds the solved model",
+            c.env_steps
+        );
     }
     if let Some(b) = &r.best {
         println!(

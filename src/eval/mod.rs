@@ -276,19 +276,23 @@ pub fn evaluate_each(
         }
         let n = chunk.min(episodes - first);
         let start = seed.wrapping_add(first as u64);
-        let batch = run_episodes(policies, members, task, disturbance, n, start, None);
+        let batch = run_episodes(
+            policies,
+            members,
+            task,
+            disturbance,
+            n,
+            start,
+            Watch::Nothing,
+        );
         for (m, tally) in tallies.iter_mut().enumerate() {
             for i in m * n..(m + 1) * n {
                 let status = batch.status(i);
-                let succeeded = match success {
-                    Success::ReachingTheLimit => status == Status::Truncated,
-                    Success::ReachingTheGoal => status == Status::Terminated,
-                };
                 tally.add(
                     batch.episode_return(i),
                     batch.steps(i),
                     status == Status::Truncated,
-                    succeeded,
+                    succeeded(success, status),
                 );
             }
         }
@@ -298,6 +302,39 @@ pub fn evaluate_each(
         }
     }
     tallies.into_iter().map(Tally::summary).collect()
+}
+
+/// Whether each of `members` policies succeeds in every one of `episodes` greedy episodes on
+/// `task`, episode `i` seeded with `seed + i`: a member's episodes stop at its first failure, so
+/// a policy that fails costs little more than its shortest failing episode.
+pub fn succeeds_in_all(
+    policies: &mut dyn Policies,
+    members: usize,
+    task: &Task,
+    episodes: usize,
+    seed: u64,
+) -> Vec<bool> {
+    let success = task.success();
+    let batch = run_episodes(
+        policies,
+        members,
+        task,
+        &Disturbance::NONE,
+        episodes,
+        seed,
+        Watch::StopAtFailure,
+    );
+    (0..members)
+        .map(|m| (m * episodes..(m + 1) * episodes).all(|i| succeeded(success, batch.status(i))))
+        .collect()
+}
+
+/// Whether an episode that ended with `status` succeeded by the task's measure.
+fn succeeded(success: Success, status: Status) -> bool {
+    match success {
+        Success::ReachingTheLimit => status == Status::Truncated,
+        Success::ReachingTheGoal => status == Status::Terminated,
+    }
 }
 
 /// One greedy episode, step by step: what an animation draws.
@@ -340,11 +377,20 @@ pub fn rollout(
         disturbance,
         1,
         seed,
-        Some(&mut trajectory),
+        Watch::Record(&mut trajectory),
     );
     trajectory.states.push(batch.state(0));
     trajectory.status = batch.status(0);
     trajectory
+}
+
+/// What [`run_episodes`] does besides stepping.
+enum Watch<'a> {
+    Nothing,
+    /// Records the first episode of the first member.
+    Record(&'a mut Trajectory),
+    /// Ends all of a member's episodes at the first that fails.
+    StopAtFailure,
 }
 
 /// Steps every episode of every member to its end, member `m`'s episode `i` in lane
@@ -359,8 +405,14 @@ fn run_episodes(
     disturbance: &Disturbance,
     episodes: usize,
     seed: u64,
-    mut record: Option<&mut Trajectory>,
+    watch: Watch,
 ) -> VecEnv {
+    let (mut record, stop_at_failure) = match watch {
+        Watch::Nothing => (None, false),
+        Watch::Record(trajectory) => (Some(trajectory), false),
+        Watch::StopAtFailure => (None, true),
+    };
+    let success = task.success();
     let width = task.obs_dim();
     let lanes = members * episodes;
     let seed_of = |lane: usize| seed.wrapping_add((lane % episodes.max(1)) as u64);
@@ -421,6 +473,14 @@ fn run_episodes(
             t.rewards.push(batch.last_reward(0));
         }
         for lanes in &mut running {
+            if stop_at_failure
+                && lanes.iter().any(|&lane| {
+                    let status = batch.status(lane);
+                    status != Status::Running && !succeeded(success, status)
+                })
+            {
+                lanes.clear();
+            }
             lanes.retain(|&lane| batch.status(lane) == Status::Running);
         }
     }
@@ -526,6 +586,50 @@ mod tests {
             assert_eq!(together, alone);
             // The members' episodes end at different steps, so rows were padded.
             assert_ne!(alone[0].mean_length, alone[1].mean_length);
+        }
+    }
+
+    #[test]
+    fn succeeding_in_all_agrees_with_a_full_evaluation_and_a_failing_member_stops_early() {
+        let long = cartpole()
+            .with_parameter("max_episode_steps", 3000.0)
+            .unwrap();
+        for (task, episodes) in [(cartpole(), 30), (long, 12)] {
+            let verdicts = succeeds_in_all(&mut Three, 3, &task, episodes, 7);
+            let full = [
+                evaluate(&mut Balance, &task, &Disturbance::NONE, episodes, 7),
+                evaluate(&mut AlwaysRight, &task, &Disturbance::NONE, episodes, 7),
+                evaluate(&mut Biased, &task, &Disturbance::NONE, episodes, 7),
+            ];
+            let expected: Vec<bool> = full.iter().map(|s| s.share_succeeded == 1.0).collect();
+            assert_eq!(verdicts, expected);
+            assert_eq!(verdicts[..2], [true, false]);
+        }
+        // A member that fails one episode among many that would last is stopped with it: the
+        // batch steps no further than the failing episode's end.
+        struct FailsFirst;
+        impl Policies for FailsFirst {
+            fn act_members(&mut self, obs: &[f32], rows: usize, actions: &mut [usize]) {
+                Balance.act_batch(&obs[..rows * 4], &mut actions[..rows]);
+                if rows == 4 {
+                    // Row 0 is episode 0 while it runs: push it over.
+                    actions[0] = 1;
+                }
+            }
+        }
+        let batch = run_episodes(
+            &mut FailsFirst,
+            1,
+            &cartpole(),
+            &Disturbance::NONE,
+            4,
+            0,
+            Watch::StopAtFailure,
+        );
+        assert_eq!(batch.status(0), Status::Terminated);
+        for lane in 1..4 {
+            assert_eq!(batch.status(lane), Status::Running, "lane {lane}");
+            assert_eq!(batch.steps(lane), batch.steps(0), "lane {lane}");
         }
     }
 

@@ -67,6 +67,23 @@ pub fn seeds(s: &SeedsSummary) -> String {
         iqr(s.best_eval, 1),
         Interval::show(s.best_eval_iqm, 1),
     ));
+    if s.passed > 0 {
+        out.push_str(&format!(
+            "{} of {} seeds reached the threshold; median [IQR] at their first evaluation that did: env steps {}, wall s {}; share of their later evaluations still at or above it {}",
+            s.passed,
+            s.rows.len(),
+            iqr(s.first_pass_env_steps, 0),
+            iqr(s.first_pass_wall_seconds, 2),
+            iqr(s.share_at_threshold, 2),
+        ));
+        if !s.stop_when_solved {
+            out.push_str(&format!(
+                "; at or above it at each of their last 10 evaluations: {} of {}",
+                s.last_ten, s.passed,
+            ));
+        }
+        out.push('\n');
+    }
     out.push_str(&format!(
         "replay {:.1} MB per seed; peak memory {}\n",
         s.replay_bytes_per_seed as f64 / 1e6,

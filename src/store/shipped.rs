@@ -31,8 +31,8 @@ pub const FILES: &[(&str, &[u8])] = &[
         include_bytes!("../../models/dqn-cartpole-v1/checkpoint.json"),
     ),
     (
-        "models/dqn-cartpole-v1/weights-000012000.safetensors",
-        include_bytes!("../../models/dqn-cartpole-v1/weights-000012000.safetensors"),
+        "models/dqn-cartpole-v1/weights-000004000.safetensors",
+        include_bytes!("../../models/dqn-cartpole-v1/weights-000004000.safetensors"),
     ),
     (
         "models/dqn-mountain-car-v0/checkpoint.json",

@@ -93,6 +93,8 @@ pub fn tiny_dqn() -> cartpole_rl::learners::dqn::config::DqnConfig {
             hidden: vec![24, 24],
             ..Default::default()
         },
+        // Solved at the first evaluation reaching the threshold, as the tests' fates need.
+        stable: None,
         ..DqnConfig::default()
     }
 }

@@ -67,9 +67,21 @@ impl PopulationAdam {
 
     /// One step with learning rate `lr` of every parameter of `population` that has a gradient
     /// in `grads` (which it takes out).
+    #[cfg(test)]
     pub fn step(
         &mut self,
         lr: f64,
+        population: Population,
+        grads: &mut GradientsParams,
+    ) -> Population {
+        let rates = vec![lr; population.len()];
+        self.step_each(&rates, population, grads)
+    }
+
+    /// [`PopulationAdam::step`] with seed `i`'s learning rate `rates[i]`.
+    pub fn step_each(
+        &mut self,
+        rates: &[f64],
         population: Population,
         grads: &mut GradientsParams,
     ) -> Population {
@@ -82,8 +94,8 @@ impl PopulationAdam {
             .into_iter()
             .enumerate()
             .map(|(k, layer)| StackedLinear {
-                weight: self.step_param(2 * k, lr, layer.weight, grads),
-                bias: self.step_param(2 * k + 1, lr, layer.bias, grads),
+                weight: self.step_param(2 * k, rates, layer.weight, grads),
+                bias: self.step_param(2 * k + 1, rates, layer.bias, grads),
             })
             .collect();
         Population {
@@ -97,7 +109,7 @@ impl PopulationAdam {
     fn step_param(
         &mut self,
         p: usize,
-        lr: f64,
+        rates: &[f64],
         param: Param<Tensor<3>>,
         grads: &mut GradientsParams,
     ) -> Param<Tensor<3>> {
@@ -126,13 +138,22 @@ impl PopulationAdam {
         let bias_correction2_sqrt = (1.0 - beta_2.powi(time)).sqrt();
         let combined = bias_correction2_sqrt / (1.0 - beta_1.powi(time));
         let eps = self.epsilon * bias_correction2_sqrt;
-        let lr = lr as f32;
         let tensor = param.val();
         let (shape, device) = (tensor.dims(), tensor.device());
         let mut values = floats(tensor);
-        for ((v, &m1), &m2) in values.iter_mut().zip(&moments.first).zip(&moments.second) {
-            let delta = ((m1 * combined) / (m2.sqrt() + eps)) * lr;
-            *v -= delta;
+        // Each seed's values are one contiguous block of the stacked tensor.
+        let per_seed = values.len() / rates.len().max(1);
+        for (seed, &lr) in rates.iter().enumerate() {
+            let lr = lr as f32;
+            let block = seed * per_seed..(seed + 1) * per_seed;
+            for ((v, &m1), &m2) in values[block.clone()]
+                .iter_mut()
+                .zip(&moments.first[block.clone()])
+                .zip(&moments.second[block])
+            {
+                let delta = ((m1 * combined) / (m2.sqrt() + eps)) * lr;
+                *v -= delta;
+            }
         }
         self.moments[p] = Some(moments);
         param.map(|_| {

@@ -89,6 +89,10 @@ pub struct EvalRecord {
     pub share_reaching_limit: f64,
     /// Share of episodes that succeeded by the task's measure.
     pub share_succeeded: Option<f64>,
+    /// Whether the policy succeeded in every long episode of the stable check, where the
+    /// evaluation reached the threshold and the config has the check.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stable_passed: Option<bool>,
 }
 
 impl EvalRecord {
@@ -105,6 +109,7 @@ impl EvalRecord {
             max: s.max,
             share_reaching_limit: s.share_reaching_limit,
             share_succeeded: Some(s.share_succeeded),
+            stable_passed: None,
         }
     }
 }

@@ -93,6 +93,10 @@ pub struct DqnConfig {
     pub total_timesteps: u64,
     /// Adam's learning rate.
     pub learning_rate: f64,
+    /// Adam's learning rate once the run is solved (with `stop_when_solved = false`); absent:
+    /// `learning_rate` throughout.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub learning_rate_after_solved: Option<f64>,
     /// Adam's epsilon (Keras 1e-7, PyTorch 1e-8).
     pub adam_epsilon: f64,
     /// Replay capacity in transitions.
@@ -138,6 +142,15 @@ pub struct DqnConfig {
     /// runs use their whole budget).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub eval_threshold: Option<f64>,
+    /// A stricter test of an evaluation that reaches the threshold before the run counts as
+    /// solved: every one of a few longer greedy episodes must succeed (CartPole: last all their
+    /// steps). Absent: the first evaluation reaching the threshold solves the run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stable: Option<StableCheck>,
+    /// End the run once it is solved (the model it reports is the solved one either way); false
+    /// trains on to the budget, for measuring whether learning stays solved.
+    #[serde(default = "yes", skip_serializing_if = "is_true")]
+    pub stop_when_solved: bool,
     /// Evaluation episode i starts as Gymnasium's reset(seed = eval_seed + i), apart from training.
     pub eval_seed: u64,
     /// Save the last checkpoint every this many environment steps (0: only at the end).
@@ -167,10 +180,11 @@ impl Default for DqnConfig {
             network: QNetworkConfig::default(),
             backend: Backend::Flex,
             total_timesteps: 50_000,
-            learning_rate: 5e-3,
+            learning_rate: 2e-2,
+            learning_rate_after_solved: Some(1e-3),
             adam_epsilon: 1e-8,
             buffer_size: 100_000,
-            gamma: 0.99,
+            gamma: 0.999,
             n_step: 2,
             batch_size: 64,
             learning_starts: 500,
@@ -183,13 +197,18 @@ impl Default for DqnConfig {
             max_grad_norm: None,
             exploration: Schedule::Linear {
                 start: 1.0,
-                end: 0.04,
+                end: 0.2,
                 duration: 3_000,
             },
             exploration_unit: ScheduleUnit::Step,
             eval_interval: 500,
             eval_episodes: 100,
             eval_threshold: None,
+            stable: Some(StableCheck {
+                episodes: 20,
+                max_episode_steps: 10_000,
+            }),
+            stop_when_solved: true,
             eval_seed: 1_000_000_000,
             checkpoint_interval: 10_000,
             normalize_observations: true,
@@ -197,6 +216,30 @@ impl Default for DqnConfig {
             randomize: Default::default(),
         }
     }
+}
+
+/// The long evaluation that an evaluation reaching the threshold must also pass.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StableCheck {
+    /// Greedy episodes, on seeds apart from the evaluation's ...
+    pub episodes: usize,
+    /// ... each of at most this many steps (the task's `max_episode_steps` for this test).
+    pub max_episode_steps: u32,
+}
+
+impl StableCheck {
+    /// Evaluation episode i of the check starts as reset(seed = eval_seed + SEED_OFFSET
+    /// + i): apart from the ordinary evaluation's episodes.
+    pub const SEED_OFFSET: u64 = 1 << 32;
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 fn one() -> usize {
@@ -237,6 +280,14 @@ pub enum DqnConfigError {
     MaxGradNorm(f64),
     #[error("eval_threshold must be a finite number")]
     EvalThreshold,
+    #[error(
+        "stable.{field} is 0; it must be at least 1 (or leave out `stable` to count the first passing evaluation as solved)"
+    )]
+    StableZero { field: &'static str },
+    #[error(
+        "stable is set but the task has no solved threshold; give eval_threshold, or leave out `stable`"
+    )]
+    StableWithoutThreshold,
     #[error(
         "batch_size ({batch_size}) is larger than buffer_size ({buffer_size}): a minibatch would repeat transitions however long the run; make buffer_size at least batch_size"
     )]
@@ -327,6 +378,11 @@ impl DqnConfig {
         }
         for (field, value) in [
             ("learning_rate", self.learning_rate),
+            (
+                "learning_rate_after_solved",
+                self.learning_rate_after_solved
+                    .unwrap_or(self.learning_rate),
+            ),
             ("adam_epsilon", self.adam_epsilon),
         ] {
             if !(value.is_finite() && value > 0.0) {
@@ -355,7 +411,38 @@ impl DqnConfig {
         {
             return Err(DqnConfigError::EvalThreshold);
         }
+        if let Some(stable) = self.stable {
+            if stable.episodes == 0 {
+                return Err(DqnConfigError::StableZero { field: "episodes" });
+            }
+            if stable.max_episode_steps == 0 {
+                return Err(DqnConfigError::StableZero {
+                    field: "max_episode_steps",
+                });
+            }
+            if self.solved_threshold().is_none() {
+                return Err(DqnConfigError::StableWithoutThreshold);
+            }
+        }
         self.check_together()
+    }
+
+    /// Adam's learning rate in a run that is `solved` or not yet.
+    pub fn learning_rate_at(&self, solved: bool) -> f64 {
+        match self.learning_rate_after_solved {
+            Some(rate) if solved => rate,
+            _ => self.learning_rate,
+        }
+    }
+
+    /// The task of the stable check's episodes: `env` with their step limit.
+    pub fn stable_task(&self) -> Option<Task> {
+        let stable = self.stable?;
+        Some(
+            self.env
+                .with_parameter("max_episode_steps", f64::from(stable.max_episode_steps))
+                .expect("every task has a step limit of at least 1"),
+        )
     }
 
     /// Settings that are each allowed but cannot work together.
@@ -471,5 +558,63 @@ mod tests {
                 "{err}"
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod stable_tests {
+    use super::*;
+
+    #[test]
+    fn a_stable_check_needs_episodes_steps_and_a_threshold_and_absent_means_none() {
+        let check = |episodes, max_episode_steps| DqnConfig {
+            stable: Some(StableCheck {
+                episodes,
+                max_episode_steps,
+            }),
+            ..DqnConfig::default()
+        };
+        assert!(check(20, 10_000).validate().is_ok());
+        assert_eq!(
+            check(0, 10_000).validate(),
+            Err(DqnConfigError::StableZero { field: "episodes" })
+        );
+        assert_eq!(
+            check(20, 0).validate(),
+            Err(DqnConfigError::StableZero {
+                field: "max_episode_steps"
+            })
+        );
+        let swingup = DqnConfig {
+            env: Task::CartPoleSwingUp(Default::default()),
+            ..check(20, 10_000)
+        };
+        assert_eq!(
+            swingup.validate(),
+            Err(DqnConfigError::StableWithoutThreshold)
+        );
+        assert_eq!(
+            check(3, 700).stable_task().unwrap().max_episode_steps(),
+            Some(700)
+        );
+        // A file that leaves the key out has no check, and stops when solved.
+        let read: DqnConfig = toml::from_str("total_timesteps = 1000").unwrap();
+        assert_eq!((read.stable, read.stop_when_solved), (None, true));
+        assert_eq!(read.learning_rate_after_solved, None);
+        let plain = DqnConfig {
+            learning_rate_after_solved: None,
+            ..DqnConfig::default()
+        };
+        assert_eq!(plain.learning_rate_at(true), plain.learning_rate);
+        let bad = DqnConfig {
+            learning_rate_after_solved: Some(0.0),
+            ..DqnConfig::default()
+        };
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("learning_rate_after_solved")
+        );
     }
 }

@@ -60,6 +60,9 @@ pub(super) struct RunState {
     pub recent_returns: Vec<f64>,
     pub evaluations: Vec<EvalRecord>,
     pub best: Option<EvalRecord>,
+    /// The first evaluation reaching the threshold.
+    #[serde(default)]
+    pub first_passed: Option<EvalRecord>,
     pub solved_at: Option<EvalRecord>,
     /// Wall seconds spent before this process (for resumed runs).
     pub wall_seconds_before: f64,
@@ -80,6 +83,7 @@ impl RunState {
             recent_returns: Vec::new(),
             evaluations: Vec::new(),
             best: None,
+            first_passed: None,
             solved_at: None,
             wall_seconds_before: 0.0,
         }

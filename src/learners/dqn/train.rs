@@ -26,7 +26,7 @@ use rand::RngExt as _;
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::{Counters, EvalRecord, Role};
-use super::config::{DqnConfig, ScheduleUnit};
+use super::config::{DqnConfig, ScheduleUnit, StableCheck};
 use super::error::TrainError;
 use super::model::QNetwork;
 use super::population::Population;
@@ -56,8 +56,11 @@ pub struct TrainReport {
     pub seed: u64,
     /// An evaluation reached the threshold.
     pub solved: bool,
-    /// The evaluation that reached it.
+    /// The evaluation that solved it (reached the threshold, and passed the stable check where
+    /// the config has one).
     pub solved_at: Option<EvalRecord>,
+    /// The first evaluation that reached the threshold.
+    pub first_passed: Option<EvalRecord>,
     /// The best evaluation.
     pub best: Option<EvalRecord>,
     pub evaluations: Vec<EvalRecord>,
@@ -73,6 +76,26 @@ pub struct TrainReport {
 
 /// A seed's result as it leaves the population.
 pub type Outcome = Result<TrainReport, TrainError>;
+
+/// The stable check of `members` policies at once: whether each succeeds in every one of its
+/// episodes on `task` (the config's with the check's step limit).
+fn stable_check(
+    config: &DqnConfig,
+    task: &crate::tasks::Task,
+    policies: &mut GreedyPopulation,
+    members: usize,
+) -> Vec<bool> {
+    let stable = config
+        .stable
+        .expect("a stable task comes from a stable check");
+    eval::succeeds_in_all(
+        policies,
+        members,
+        task,
+        stable.episodes,
+        config.eval_seed.wrapping_add(StableCheck::SEED_OFFSET),
+    )
+}
 
 /// Episodes in the progress display's recent mean return.
 const RECENT: usize = 20;
@@ -529,7 +552,7 @@ impl<'c> Trainer<'c> {
             .evaluations
             .last()
             .is_some_and(|e| e.env_steps == c.env_steps);
-        if !interrupted && !evaluated_last_step && lane.state.solved_at.is_none() {
+        if !interrupted && !evaluated_last_step {
             let seconds = lane.wall_seconds(started);
             lane.evaluate(config, threshold, networks.online.clone(), plain, seconds)?;
         }
@@ -654,8 +677,13 @@ impl<'c> Trainer<'c> {
             );
         }
         self.seconds.sample += since(start);
+        let rates: Vec<f64> = self
+            .lanes
+            .iter()
+            .map(|l| config.learning_rate_at(l.state.solved_at.is_some()))
+            .collect();
         self.networks
-            .gradient_step(config, &mut self.batch, &mut self.seconds.update)
+            .gradient_step(config, &rates, &mut self.batch, &mut self.seconds.update)
     }
 
     /// The target networks move towards the online ones.
@@ -735,7 +763,8 @@ impl<'c> Trainer<'c> {
     }
 
     /// 5. Evaluate every seed greedily, all seeds' episodes stepped together, keep its best
-    ///    checkpoint, and mark it solved when it reaches the threshold.
+    ///    checkpoint, and mark it solved when it reaches the threshold (and, with a stable
+    ///    check, when the seeds that reach it also pass the check, stepped together too).
     fn evaluate(&mut self) {
         let start = Instant::now();
         let (config, threshold) = (self.config, self.threshold);
@@ -752,13 +781,36 @@ impl<'c> Trainer<'c> {
             config.eval_seed,
             eval::EvalOptions::default(),
         );
+        let candidates: Vec<usize> = (0..self.lanes.len())
+            .filter(|&i| {
+                let lane = &self.lanes[i];
+                lane.failed.is_none() && lane.candidate(config, threshold, &summaries[i])
+            })
+            .collect();
+        let mut stable_passes = vec![None; self.lanes.len()];
+        if let Some(task) = config.stable_task()
+            && !candidates.is_empty()
+        {
+            let population = self.policy.select(&candidates, &self.plain);
+            let mut policies = GreedyPopulation {
+                population: &population,
+                device: self.plain.clone(),
+            };
+            let checks = stable_check(config, &task, &mut policies, candidates.len());
+            for (&i, share) in candidates.iter().zip(checks) {
+                stable_passes[i] = Some(share);
+            }
+        }
         for (i, (lane, summary)) in self.lanes.iter_mut().zip(&summaries).enumerate() {
             if lane.failed.is_some() {
                 continue;
             }
             let seconds = lane.wall_seconds(self.started);
             let network = || self.policy.network(i);
-            if let Err(e) = lane.record(config, threshold, summary, &network, seconds) {
+            let stable_passed = stable_passes[i];
+            if let Err(e) =
+                lane.record(config, threshold, summary, stable_passed, &network, seconds)
+            {
                 lane.failed = Some(e);
             }
         }
@@ -794,9 +846,10 @@ impl<'c> Trainer<'c> {
 }
 
 impl Lane {
-    /// Whether the lane trains on: budget left and not solved.
+    /// Whether the lane trains on: budget left, and not solved where solving ends the run.
     fn running(&self, config: &DqnConfig) -> bool {
-        self.state.counters.env_steps < config.total_timesteps && self.state.solved_at.is_none()
+        self.state.counters.env_steps < config.total_timesteps
+            && (self.state.solved_at.is_none() || !config.stop_when_solved)
     }
 
     /// The run's wall seconds: those of earlier processes and this one's since `started`.
@@ -804,7 +857,16 @@ impl Lane {
         self.state.wall_seconds_before + started.elapsed().as_secs_f64()
     }
 
-    /// A greedy evaluation of `network` alone, recorded as [`Lane::record`] records it.
+    /// Whether an evaluation's `summary` would solve the run, not solved yet, but for the
+    /// stable check.
+    fn candidate(&self, config: &DqnConfig, threshold: Option<f64>, summary: &EvalSummary) -> bool {
+        config.stable.is_some()
+            && self.state.solved_at.is_none()
+            && threshold.is_some_and(|t| summary.mean >= t)
+    }
+
+    /// A greedy evaluation of `network` alone (with its stable check where it is a candidate),
+    /// recorded as [`Lane::record`] records it.
     fn evaluate(
         &mut self,
         config: &DqnConfig,
@@ -825,39 +887,63 @@ impl Lane {
             config.eval_seed,
         );
         let network = policy.network;
+        let stable_passed = match config.stable_task() {
+            Some(task) if self.candidate(config, threshold, &summary) => {
+                let population = Population::stack(std::slice::from_ref(&network), plain);
+                let mut policies = GreedyPopulation {
+                    population: &population,
+                    device: plain.clone(),
+                };
+                stable_check(config, &task, &mut policies, 1).pop()
+            }
+            _ => None,
+        };
         self.record(
             config,
             threshold,
             &summary,
+            stable_passed,
             &|| network.clone(),
             wall_seconds,
         )
     }
 
-    /// An evaluation's `summary`: recorded, the checkpoint of its `network` kept when it is the
-    /// best so far, and the run solved when it reaches `threshold`.
+    /// An evaluation's `summary` (with whether it passed its stable check, where it had one)
+    /// recorded. The run is solved by the first that reaches `threshold` and
+    /// passes the check; `best/` keeps the solved model from then on, and before, the highest
+    /// evaluation.
     fn record(
         &mut self,
         config: &DqnConfig,
         threshold: Option<f64>,
         summary: &EvalSummary,
+        stable_passed: Option<bool>,
         network: &dyn Fn() -> QNetwork,
         wall_seconds: f64,
     ) -> Result<(), TrainError> {
-        let record = EvalRecord::new(self.state.counters, wall_seconds, summary);
+        let mut record = EvalRecord::new(self.state.counters, wall_seconds, summary);
+        record.stable_passed = stable_passed;
         if let Some(logs) = self.logs.as_mut() {
             logs.evaluation(record.env_steps, record.mean)?;
         }
         let s = &mut self.state;
         s.evaluations.push(record.clone());
-        if s.best.as_ref().is_none_or(|b| record.mean > b.mean) {
+        if s.solved_at.is_some() {
+            return Ok(());
+        }
+        let passes = threshold.is_some_and(|t| record.mean >= t);
+        if passes && s.first_passed.is_none() {
+            s.first_passed = Some(record.clone());
+        }
+        let solves = passes && (config.stable.is_none() || stable_passed == Some(true));
+        if solves || s.best.as_ref().is_none_or(|b| record.mean > b.mean) {
             s.best = Some(record.clone());
             if let Some(out) = &self.out {
                 let dir = out.join(Role::Best.folder());
                 run_folder::save_checkpoint(&dir, Role::Best, config, &network(), s, None)?;
             }
         }
-        if threshold.is_some_and(|t| record.mean >= t) {
+        if solves {
             s.solved_at = Some(record);
         }
         Ok(())
@@ -883,6 +969,7 @@ impl Lane {
             seed: s.seed,
             solved: s.solved_at.is_some(),
             solved_at: s.solved_at.clone(),
+            first_passed: s.first_passed.clone(),
             best: s.best.clone(),
             evaluations: s.evaluations.clone(),
             counters: s.counters,

@@ -104,6 +104,7 @@ impl Networks {
     pub fn gradient_step(
         &mut self,
         config: &DqnConfig,
+        rates: &[f64],
         batch: &mut Batch,
         seconds: &mut UpdateSeconds,
     ) -> Vec<f32> {
@@ -164,9 +165,7 @@ impl Networks {
         let backward = std::time::Instant::now();
         seconds.backward += (backward - forward).as_secs_f64();
         let online = std::mem::replace(&mut self.online, self.target.clone());
-        self.online = self
-            .optimizer
-            .step(config.learning_rate, online, &mut grads);
+        self.online = self.optimizer.step_each(rates, online, &mut grads);
         seconds.adam += backward.elapsed().as_secs_f64();
         values
     }
