@@ -46,6 +46,10 @@ BENCHMARK_SEEDS = "20000..20020"
 OTHERS_SEEDS = "3000..3100"
 # The reality gap's seeds (its arms' configs were not tuned on any).
 GAP_SEEDS = "0..100"
+# Every learner's models on 10,000-step episodes: seeds no learner's config was chosen on.
+LONG_SEEDS = "3000..3020"
+# The other tasks' DQNs trained on to their budgets (their configs were chosen on 100..120).
+OTHER_TASK_SEEDS = "1000..1010"
 
 
 def run(cmd: list[str], cwd: Path, timeout: float = 7200) -> tuple[str, float]:
@@ -217,7 +221,109 @@ def learners(tmp: Path) -> list[str]:
         "reaching 475 ([Glossary](glossary.md#solved)); neither promises every unseen episode.",
         "",
     ]
-    return lines + other_learners(tmp) + reality_gap(tmp) + benchmark(tmp)
+    return (lines + other_learners(tmp) + stays_solved(tmp) + keeps_the_pole_up(tmp)
+            + reality_gap(tmp) + benchmark(tmp))
+
+
+def stays_solved(tmp: Path) -> list[str]:
+    """The DQN's solved criterion: steps and wall time to the first passing evaluation and to
+    the stable model, and whether training stays solved when it goes on to its budget."""
+    seeds = CARTPOLE_SEEDS
+    solo = [str(CARTPOLE), "train-dqn", "--seeds", seeds, "--population", "1", "--out", "solo", "--json"]
+    on = [str(CARTPOLE), "train-dqn", "--seeds", seeds, "--stop-when-solved", "false", "--out", "on", "--json"]
+    r = json.loads(run(solo, tmp)[0])
+    f = json.loads(run(on, tmp)[0])
+    lines = [
+        "## Training that stays solved",
+        "",
+        "A DQN run is solved by an evaluation whose mean reaches 475 only if the policy then "
+        "lasts every one of 20 greedy 10,000-step episodes (`stable` in `configs/dqn.toml`); "
+        f"the default config over seeds {seeds}, one training per seed so that each seed's "
+        "wall time is its own. Medians with the interquartile range.",
+        "",
+        "| | solved | env steps | gradient steps | wall s per seed | command |",
+        "|---|---:|---:|---:|---:|---|",
+        f"| first evaluation at or above 475 | {r['passed']}/{len(r['rows'])} | "
+        f"{iqr(r['first_pass_env_steps'])} | - | {iqr(r['first_pass_wall_seconds'], 2)} | {shown(solo)} |",
+        f"| the stable model (solved) | {r['solved']}/{len(r['rows'])} | {iqr(r['env_steps'])} | "
+        f"{iqr(r['gradient_steps'])} | {iqr(r['wall_seconds'], 2)} | {shown(solo)} |",
+        "",
+        f"Trained on to the budget of {f['budget']:,} steps after solving (Adam's rate then "
+        "`learning_rate_after_solved`): after its first evaluation at or above 475, a median "
+        f"{iqr(f['share_at_threshold'], 2)} of a seed's later evaluations stay at or above it, "
+        f"and {f['last_ten']} of {f['passed']} seeds are at or above it at each of their last "
+        f"10 evaluations ({shown(on)}).",
+        "",
+    ]
+    HEADLINE.append([
+        f"DQN, seeds {seeds}, trained on to the budget after solving",
+        f"{f['last_ten']}/{f['passed']} seeds at or above 475 at each of their last 10 evaluations",
+        shown(on),
+    ])
+    lines += [
+        "The other tasks' DQNs trained on to their budgets (their thresholds: Acrobot -100, "
+        f"MountainCar -110), seeds {OTHER_TASK_SEEDS}:",
+        "",
+        "| task | reached the threshold | first at or above it, env steps | later evaluations at or above it | last 10 all at or above it | command |",
+        "|---|---:|---:|---:|---:|---|",
+    ]
+    for task in ["acrobot", "mountain-car"]:
+        cmd = [str(CARTPOLE), "train-dqn", "--env", task, "--seeds", OTHER_TASK_SEEDS,
+               "--stop-when-solved", "false", "--out", f"on-{task}", "--json"]
+        t = json.loads(run(cmd, tmp)[0])
+        lines.append(
+            f"| {task} | {t['passed']}/{len(t['rows'])} | {iqr(t['first_pass_env_steps'])} | "
+            f"{iqr(t['share_at_threshold'], 2)} | {t['last_ten']}/{t['passed']} | {shown(cmd)} |"
+        )
+    return lines + [""]
+
+
+def keeps_the_pole_up(tmp: Path) -> list[str]:
+    """Every learner's held-out models on 10,000-step episodes, with and without pushes."""
+    seeds = LONG_SEEDS
+    lines = [
+        "## Does it keep the pole up?",
+        "",
+        "The report's claim: the DQN, once trained, \"can maintain the pendulum in the upright "
+        "position for a large amount of time\", where Q-learning keeps it up only briefly. Every "
+        f"learner's models on seeds {seeds} (none of their configs was chosen on them), each "
+        "evaluated over 100 greedy episodes of up to 10,000 steps from seed 1,000,000 "
+        "(`--param max_episode_steps=10000`), without and with random pushes (each step with "
+        "probability 0.05, 20 N either way). A model holds an episode when it lasts all 10,000 "
+        "steps; medians over the models with the interquartile range, IQMs with their 95% "
+        "interval.",
+        "",
+        "| pushes | learner | models holding every episode | share of episodes held | mean length | return IQM | P(DQN beats it) | command |",
+        "|---|---|---:|---:|---:|---:|---:|---|",
+    ]
+    for name, extra in [("none", []), ("0.05, 20 N", ["--push-probability", "0.05", "--push-force", "20"])]:
+        cmd = [str(CARTPOLE), "compare", "--env", "cartpole", "--seeds", seeds, "--with",
+               "cma-es,ga,bc,dagger,lqr", "--param", "max_episode_steps=10000", "--episodes", "100",
+               *extra, "--out", "long", "--overwrite", "--json"]
+        r = json.loads(run(cmd, tmp)[0])
+        beats = dict(r["dqn_beats_others"])
+        beats["tabular Q-learning"] = r["dqn_beats_q_learning"]
+        for l in r["learners"]:
+            evals = [x["eval"] for x in l["seeds"] if x.get("eval")]
+            held = [e["share_reaching_limit"] for e in evals]
+            lengths = [e["mean_length"] for e in evals]
+            whole = sum(1 for h in held if h == 1.0)
+            p = "-" if l["learner"] == "DQN" else interval(beats.get(l["learner"]), 2)
+            lines.append(
+                f"| {name} | {l['learner']} | {whole}/{len(held)} | "
+                f"{statistics.median(held):.2f} | {statistics.median(lengths):,.0f} | "
+                f"{interval(l['model_means_iqm'], 0)} | {p} | {shown(cmd)} |"
+            )
+        if name == "none":
+            dqn = next(l for l in r["learners"] if l["learner"] == "DQN")
+            HEADLINE.append([
+                f"CartPole, seeds {seeds}: DQN models on 10,000-step episodes",
+                f"{sum(1 for x in dqn['seeds'] if x.get('eval') and x['eval']['share_reaching_limit'] == 1.0)}"
+                f"/{len(dqn['seeds'])} hold every one of 100; P(DQN beats Q-learning) "
+                f"{interval(r['dqn_beats_q_learning'], 2)}",
+                shown(cmd),
+            ])
+    return lines + [""]
 
 
 def other_learners(tmp: Path) -> list[str]:
@@ -581,6 +687,7 @@ def sb3(tmp: Path) -> list[str]:
 
 def main() -> None:
     global CARTPOLE, PYTHON, QUICK, CARTPOLE_SEEDS, POPULATION_SEEDS, OTHERS_SEEDS, GAP_SEEDS
+    global LONG_SEEDS, OTHER_TASK_SEEDS
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--python", help="an interpreter with gymnasium (and cartpole_rl, stable-baselines3)")
     p.add_argument("--sb3", action="store_true", help="also train Stable-Baselines3's DQN (hours)")
@@ -594,6 +701,8 @@ def main() -> None:
         POPULATION_SEEDS = "1000..1004"
         OTHERS_SEEDS = "3000..3003"
         GAP_SEEDS = "0..3"
+        LONG_SEEDS = "3000..3003"
+        OTHER_TASK_SEEDS = "1000..1002"
     CARTPOLE = Path(os.environ.get("CARTPOLE", ROOT / "target/release/cartpole")).resolve()
     if not CARTPOLE.is_file():
         sys.exit(f"no binary at {CARTPOLE}: run `cargo build --release` or set CARTPOLE")
