@@ -218,7 +218,8 @@ def learners(tmp: Path) -> list[str]:
         "",
         "Solved means the learner's own criterion: for tabular Q-learning the report's (100 "
         "training episodes in a row of at least 150 steps), for the DQN a greedy evaluation "
-        "reaching 475 ([Glossary](glossary.md#solved)); neither promises every unseen episode.",
+        "reaching 475 and then 20 greedy 10,000-step episodes held ([Glossary](glossary.md#solved)); "
+        "neither promises every unseen episode.",
         "",
     ]
     return (lines + other_learners(tmp) + stays_solved(tmp) + keeps_the_pole_up(tmp)

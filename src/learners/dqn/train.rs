@@ -9,7 +9,9 @@
 //! Stable-Baselines3, both counted in environment steps); episodes cut by the time limit
 //! bootstrap from their next state, only termination stops bootstrapping. Every
 //! `eval_interval` steps: a greedy evaluation on seeds kept apart from training, the best
-//! checkpoint kept, and a stop once the mean reaches the threshold; every
+//! checkpoint kept, and the run solved once the mean reaches the threshold and (with a `stable`
+//! check) the policy then succeeds in every one of the check's longer episodes, which ends the
+//! run unless it trains on (`stop_when_solved = false`, at `learning_rate_after_solved`); every
 //! `checkpoint_interval` steps the resumable `last/` checkpoint.
 //!
 //! Seeds leave the population in one place, at the top of a pass: solved, out of budget,
@@ -54,7 +56,7 @@ pub struct TrainOptions<'a> {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TrainReport {
     pub seed: u64,
-    /// An evaluation reached the threshold.
+    /// The run is solved (see `solved_at`).
     pub solved: bool,
     /// The evaluation that solved it (reached the threshold, and passed the stable check where
     /// the config has one).
@@ -797,8 +799,8 @@ impl<'c> Trainer<'c> {
                 device: self.plain.clone(),
             };
             let checks = stable_check(config, &task, &mut policies, candidates.len());
-            for (&i, share) in candidates.iter().zip(checks) {
-                stable_passes[i] = Some(share);
+            for (&i, passed) in candidates.iter().zip(checks) {
+                stable_passes[i] = Some(passed);
             }
         }
         for (i, (lane, summary)) in self.lanes.iter_mut().zip(&summaries).enumerate() {
