@@ -62,11 +62,14 @@ def test_each_row_carries_its_folder_curve_and_evaluations(tmp_path):
         assert set(evals) == set(cartpole_rl.train.EVALUATION_FIELDS)
         assert evals["mean"].dtype == np.float64 and evals["env_steps"].dtype == np.int64
         assert len(evals["mean"]) >= 1 and np.all(np.diff(evals["env_steps"]) > 0)
-        assert row["best_mean"] == evals["mean"].max()
+        # best/ holds the highest evaluation until the run is solved, then the solving one (the
+        # last, as the run stops there).
+        best = len(evals["mean"]) - 1 if row["solved"] else int(np.argmax(evals["mean"]))
+        assert row["best_mean"] == evals["mean"][best]
         if row["solved"]:
             assert evals["env_steps"][-1] == row["env_steps"]
         # The last and best evaluations are the ones the run folder's checkpoints hold.
-        for kept, index in (("last", -1), ("best", int(np.argmax(evals["mean"])))):
+        for kept, index in (("last", -1), ("best", best)):
             saved = json.loads((folder / kept / "checkpoint.json").read_text())["evaluation"]
             assert saved["mean"] == evals["mean"][index] and saved["env_steps"] == evals["env_steps"][index]
         assert isinstance(row["episode_returns"], np.ndarray) and len(row["episode_returns"]) > 0

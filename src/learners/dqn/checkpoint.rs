@@ -118,7 +118,7 @@ impl EvalRecord {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Role {
-    /// The highest evaluation so far (`best/`).
+    /// The highest evaluation so far, or once the run is solved its solving one (`best/`).
     Best,
     /// The end of the run so far, with what resuming needs (`last/`).
     Last,
