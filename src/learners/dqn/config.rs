@@ -232,6 +232,8 @@ impl StableCheck {
     /// Evaluation episode i of the check starts as reset(seed = eval_seed + SEED_OFFSET
     /// + i): apart from the ordinary evaluation's episodes.
     pub const SEED_OFFSET: u64 = 1 << 32;
+    /// The most environment steps one check may take (episodes times their step limit).
+    pub const MAX_STEPS: u64 = 10_000_000;
 }
 
 fn yes() -> bool {
@@ -288,6 +290,14 @@ pub enum DqnConfigError {
         "stable is set but the task has no solved threshold; give eval_threshold, or leave out `stable`"
     )]
     StableWithoutThreshold,
+    #[error(
+        "stable asks for {episodes} episodes of up to {max_episode_steps} steps each time an evaluation reaches the threshold; at most {} steps in all are allowed (fewer episodes or shorter ones)",
+        StableCheck::MAX_STEPS
+    )]
+    StableTooLong {
+        episodes: usize,
+        max_episode_steps: u32,
+    },
     #[error(
         "batch_size ({batch_size}) is larger than buffer_size ({buffer_size}): a minibatch would repeat transitions however long the run; make buffer_size at least batch_size"
     )]
@@ -422,6 +432,13 @@ impl DqnConfig {
             }
             if self.solved_threshold().is_none() {
                 return Err(DqnConfigError::StableWithoutThreshold);
+            }
+            if stable.episodes as u64 * u64::from(stable.max_episode_steps) > StableCheck::MAX_STEPS
+            {
+                return Err(DqnConfigError::StableTooLong {
+                    episodes: stable.episodes,
+                    max_episode_steps: stable.max_episode_steps,
+                });
             }
         }
         self.check_together()
@@ -575,6 +592,14 @@ mod stable_tests {
             ..DqnConfig::default()
         };
         assert!(check(20, 10_000).validate().is_ok());
+        assert!(check(1_000, 10_000).validate().is_ok());
+        assert_eq!(
+            check(1_001, 10_000).validate(),
+            Err(DqnConfigError::StableTooLong {
+                episodes: 1_001,
+                max_episode_steps: 10_000
+            })
+        );
         assert_eq!(
             check(0, 10_000).validate(),
             Err(DqnConfigError::StableZero { field: "episodes" })

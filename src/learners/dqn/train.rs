@@ -355,6 +355,8 @@ pub(super) struct Trainer<'c> {
     /// Buffers of the greedy forward pass.
     observations: Vec<f32>,
     greedy: Vec<usize>,
+    /// Each seed's learning rate for the gradient step (a buffer reused every step).
+    rates: Vec<f64>,
     started: Instant,
     interrupted: bool,
     results: Vec<Option<Outcome>>,
@@ -417,6 +419,7 @@ impl<'c> Trainer<'c> {
             batch: Batch::default(),
             observations: Vec::new(),
             greedy: Vec::new(),
+            rates: Vec::new(),
             started: Instant::now(),
             interrupted: false,
             seconds: PhaseSeconds::default(),
@@ -679,13 +682,18 @@ impl<'c> Trainer<'c> {
             );
         }
         self.seconds.sample += since(start);
-        let rates: Vec<f64> = self
-            .lanes
-            .iter()
-            .map(|l| config.learning_rate_at(l.state.solved_at.is_some()))
-            .collect();
-        self.networks
-            .gradient_step(config, &rates, &mut self.batch, &mut self.seconds.update)
+        self.rates.clear();
+        self.rates.extend(
+            self.lanes
+                .iter()
+                .map(|l| config.learning_rate_at(l.state.solved_at.is_some())),
+        );
+        self.networks.gradient_step(
+            config,
+            &self.rates,
+            &mut self.batch,
+            &mut self.seconds.update,
+        )
     }
 
     /// The target networks move towards the online ones.
