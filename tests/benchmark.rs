@@ -213,3 +213,124 @@ fn another_learners_scores_sit_beside_ours() {
     write(&runs[..2]);
     refused(&args, "it has 0 runs of cartpole at seed 2");
 }
+
+#[test]
+fn param_scores_the_same_models_on_the_changed_task() {
+    let plain = untimed(json_of(&[
+        "benchmark",
+        "--tasks",
+        "cartpole",
+        "--seeds",
+        "1..3",
+    ]));
+    let args = [
+        "benchmark",
+        "--tasks",
+        "cartpole",
+        "--seeds",
+        "1..3",
+        "--param",
+        "max_episode_steps=2000",
+    ];
+    let long = untimed(json_of(&args));
+    assert_eq!(long["score_on"], json!({"max_episode_steps": 2000.0}));
+    // The changed score is each model evaluated as `evaluate --param` evaluates it: the DQN's
+    // best/ model, the tabular run's final table, on the 100 episodes from seed 1,000,000,000.
+    let dir = tempfile::tempdir().unwrap();
+    let run = dir.path().join("dqn");
+    cartpole()
+        .args(["train-dqn", "--seed", "1", "--out", run.to_str().unwrap()])
+        .assert()
+        .success();
+    let table = dir.path().join("q.json");
+    cartpole()
+        .args(["train-q", "--seed", "2", "--out", table.to_str().unwrap()])
+        .assert()
+        .success();
+    let evaluated = |model: &std::path::Path| {
+        json_of(&[
+            "evaluate",
+            "--model",
+            model.to_str().unwrap(),
+            "--param",
+            "max_episode_steps=2000",
+            "--episodes",
+            "100",
+            "--seed",
+            "1000000000",
+        ])
+    };
+    let dqn = evaluated(&run.join("best"));
+    let dqn_run = &long["cells"][1]["outcomes"][0];
+    assert_eq!(dqn_run["seed"], 1);
+    assert_eq!(dqn_run["changed_score"]["mean"], dqn["mean"], "{dqn}");
+    assert_eq!(
+        dqn_run["changed_score"]["share_succeeded"],
+        dqn["share_succeeded"]
+    );
+    let q = evaluated(&table);
+    let q_run = &long["cells"][0]["outcomes"][1];
+    assert_eq!(q_run["seed"], 2);
+    assert_eq!(q_run["changed_score"]["mean"], q["mean"], "{q}");
+    // Its own table; every other figure is the plain benchmark's.
+    let changed = &long["cells"][1]["changed"];
+    assert_eq!(changed["runs"], 2);
+    let all = long["cells"][1]["outcomes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|o| o["changed_score"]["share_succeeded"] == 1.0)
+        .count();
+    assert_eq!(changed["all_succeeded"], all);
+    let p = &long["changed_improvements"][0];
+    assert_eq!(
+        (&p["y"], &p["per_task"][0][0]),
+        (&json!("tabular Q-learning"), &json!("cartpole"))
+    );
+    let mut stripped = long.clone();
+    for key in ["score_on", "changed_improvements"] {
+        stripped.as_object_mut().unwrap().remove(key);
+    }
+    for cell in stripped["cells"].as_array_mut().unwrap() {
+        cell.as_object_mut().unwrap().remove("changed");
+        for run in cell["outcomes"].as_array_mut().unwrap() {
+            run.as_object_mut().unwrap().remove("changed_score");
+        }
+    }
+    assert_eq!(stripped, plain);
+    let text = cartpole().args(args).output().unwrap();
+    let text = String::from_utf8(text.stdout).unwrap();
+    assert!(
+        text.contains("The same models on the same episodes with max_episode_steps 2000"),
+        "{text}"
+    );
+    // A results folder remembers what its runs were scored on.
+    let results = dir.path().join("results");
+    let results = results.to_str().unwrap();
+    let mut recorded = args.to_vec();
+    recorded.extend(["--results", results]);
+    assert_eq!(untimed(json_of(&recorded)), long);
+    refused(
+        &[
+            "benchmark",
+            "--tasks",
+            "cartpole",
+            "--seeds",
+            "1..3",
+            "--results",
+            results,
+        ],
+        "belongs to another sweep",
+    );
+    // A parameter one of the tasks lacks is named before anything trains.
+    refused(
+        &[
+            "benchmark",
+            "--tasks",
+            "cartpole,acrobot",
+            "--param",
+            "masspole=0.2",
+        ],
+        "--param: acrobot",
+    );
+}

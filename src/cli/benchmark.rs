@@ -5,6 +5,7 @@ use clap::Args;
 
 use std::path::PathBuf;
 
+use cartpole_rl::eval::disturb::PhysicsChange;
 use cartpole_rl::experiments::benchmark::{self, DEFAULT_SEEDS};
 use cartpole_rl::experiments::shard::Shard;
 use cartpole_rl::report::{plot, tables};
@@ -46,6 +47,11 @@ pub struct BenchmarkArgs {
     /// for Stable-Baselines3's DQN.
     #[arg(long, value_name = "FILE")]
     pub scores: Vec<PathBuf>,
+    /// Also score every run's model on its task with this parameter changed, NAME=VALUE
+    /// (repeatable), on the same episodes: max_episode_steps=10000 asks whether the models keep
+    /// the pole up on 10,000-step episodes. A table of its own; the other scores are unchanged.
+    #[arg(long = "param", value_name = "NAME=VALUE", value_parser = super::evaluate::parse_param)]
+    pub params: Vec<(String, f64)>,
     /// Print one JSON object instead of markdown tables.
     #[arg(long)]
     pub json: bool,
@@ -74,7 +80,8 @@ pub(super) fn benchmark(args: BenchmarkArgs) -> Result<()> {
     for path in &plots {
         check_plot_out(path, args.overwrite)?;
     }
-    let cells = benchmark::cells(args.seeds, &tasks)?;
+    let score_on = PhysicsChange(args.params.clone());
+    let cells = benchmark::cells(args.seeds, &tasks, &score_on)?;
     let imported = args
         .scores
         .iter()
@@ -129,7 +136,13 @@ pub(super) fn benchmark(args: BenchmarkArgs) -> Result<()> {
         .map(|(c, outcomes)| benchmark::Row::of(c, outcomes))
         .collect();
     rows.extend(imported.into_iter().flatten());
-    let report = benchmark::summarize(rows, args.seeds, threads, start.elapsed().as_secs_f64());
+    let report = benchmark::summarize(
+        rows,
+        args.seeds,
+        score_on,
+        threads,
+        start.elapsed().as_secs_f64(),
+    );
     if let Some(dir) = &args.plots {
         let title = format!(
             "{} tasks, {} seeds each: normalised scores",

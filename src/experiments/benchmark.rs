@@ -12,10 +12,13 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::config::ConfigError;
-use crate::eval::{self, Policy, disturb::Disturbance};
+use crate::eval::disturb::{Disturbance, PhysicsChange};
+use crate::eval::{self, Policy};
 use crate::experiments::compare::AggregateViews;
 use crate::experiments::shard::{self, Shard, ShardError};
-use crate::experiments::sweep::{self, RunOutcome, SCORE_SEED, Sweep, Variant, VariantConfig};
+use crate::experiments::sweep::{
+    self, ChangedScore, RunOutcome, SCORE_SEED, Sweep, Variant, VariantConfig,
+};
 use crate::learners::Learner;
 use crate::learners::configs::ConfigSource;
 use crate::learners::logs::Logs;
@@ -45,6 +48,8 @@ pub enum BenchmarkError {
     Results(#[from] ShardError),
     #[error("cannot use the scores file '{path}': {reason}")]
     Scores { path: PathBuf, reason: String },
+    #[error("--param: {0} (every --param applies to every task of --tasks)")]
+    ScoreOn(String),
 }
 
 /// One task and learner: the sweep of its shipped config over the seeds.
@@ -64,10 +69,19 @@ impl Cell {
     }
 }
 
-/// Every task (or those named) with both learners' shipped configs, over `seeds`.
-pub fn cells(seeds: SeedRange, tasks: &[Task]) -> Result<Vec<Cell>, ConfigError> {
+/// Every task (or those named) with both learners' shipped configs, over `seeds`, every run's
+/// model also scored on its task with the `score_on` changes where there are any (checked
+/// against every task).
+pub fn cells(
+    seeds: SeedRange,
+    tasks: &[Task],
+    score_on: &PhysicsChange,
+) -> Result<Vec<Cell>, BenchmarkError> {
     let mut cells = Vec::new();
     for task in tasks {
+        score_on
+            .apply(task)
+            .map_err(|e| BenchmarkError::ScoreOn(format!("{}: {e}", task.name())))?;
         for learner in LEARNERS {
             let source = ConfigSource::file(learner, None, Some(task));
             let config = match learner {
@@ -93,6 +107,7 @@ pub fn cells(seeds: SeedRange, tasks: &[Task]) -> Result<Vec<Cell>, ConfigError>
                         report_episodes: None,
                         config,
                     }],
+                    score_on: score_on.clone(),
                 },
             });
         }
@@ -258,6 +273,7 @@ impl ScoresFile {
                     env_steps: r.env_steps,
                     score: r.score,
                     evaluations: r.evaluations.clone(),
+                    changed_score: None,
                 })
             })
             .collect()
@@ -317,7 +333,42 @@ pub struct CellSummary {
     /// budget).
     pub env_steps: Option<Quartiles>,
     pub env_steps_iqm: Option<Interval>,
+    /// The runs' models on the changed task, where the benchmark has `score_on` changes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub changed: Option<ChangedSummary>,
     pub outcomes: Vec<RunOutcome>,
+}
+
+/// One task and learner's models scored on the changed task.
+#[derive(Debug, Clone, Serialize)]
+pub struct ChangedSummary {
+    /// Runs with a model so scored.
+    pub runs: usize,
+    /// Their mean returns: the IQM with its 95% interval.
+    pub score_iqm: Option<Interval>,
+    /// Their shares of episodes that succeeded: quartiles.
+    pub share_succeeded: Option<Quartiles>,
+    /// Runs whose model succeeded in every episode.
+    pub all_succeeded: usize,
+}
+
+impl ChangedSummary {
+    fn of(outcomes: &[RunOutcome], bootstrap: &Bootstrap) -> Option<ChangedSummary> {
+        let scored: Vec<ChangedScore> = outcomes.iter().filter_map(|o| o.changed_score).collect();
+        if scored.is_empty() {
+            return None;
+        }
+        let means: Vec<f64> = scored.iter().map(|c| c.mean).collect();
+        let shares: Vec<f64> = scored.iter().map(|c| c.share_succeeded).collect();
+        Some(ChangedSummary {
+            runs: scored.len(),
+            score_iqm: Scores::single_task(&means)
+                .ok()
+                .map(|s| bootstrap.aggregates(&s, &[Aggregate::Iqm])[0]),
+            share_succeeded: Quartiles::of(&shares),
+            all_succeeded: shares.iter().filter(|&&s| s >= 1.0).count(),
+        })
+    }
 }
 
 /// A sample-efficiency curve: the IQM of one learner's runs' normalised evaluation return on a
@@ -345,6 +396,9 @@ pub struct Improvement {
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchmarkReport {
     pub seeds: SeedRange,
+    /// The task changes every run's model was also scored on (the cells' `changed`).
+    #[serde(skip_serializing_if = "PhysicsChange::is_empty")]
+    pub score_on: PhysicsChange,
     pub threads: usize,
     /// Wall seconds of this command (training only what a results folder did not record).
     pub wall_seconds: f64,
@@ -356,6 +410,10 @@ pub struct BenchmarkReport {
     pub aggregates: Vec<(String, Vec<(Aggregate, Interval)>)>,
     /// The DQN against Q-learning, then against each imported learner.
     pub improvements: Vec<Improvement>,
+    /// The same on the changed task's scores, per task (where the benchmark has `score_on`
+    /// changes and both learners' models were so scored).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub changed_improvements: Vec<Improvement>,
     /// The normalised scores the performance profiles are taken at.
     pub thresholds: Vec<f64>,
     /// Per learner, the share of runs (over all tasks) above each threshold, with its band.
@@ -417,6 +475,7 @@ pub fn train(
 pub fn summarize(
     rows: Vec<Row>,
     seeds: SeedRange,
+    score_on: PhysicsChange,
     threads: usize,
     wall_seconds: f64,
 ) -> BenchmarkReport {
@@ -470,6 +529,7 @@ pub fn summarize(
                 normalised_iqm: iqm(&normalised),
                 env_steps: Quartiles::of(&steps),
                 env_steps_iqm: iqm(&steps),
+                changed: ChangedSummary::of(&r.outcomes, &bootstrap),
                 outcomes: r.outcomes,
             }
         })
@@ -547,6 +607,34 @@ pub fn summarize(
             },
         })
         .collect();
+    let changed_of = |learner: &str, task: &Task| -> Vec<f64> {
+        row(learner, task)
+            .map(|s| {
+                s.outcomes
+                    .iter()
+                    .filter_map(|o| o.changed_score.map(|c| c.mean))
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    let changed_improvements = learners
+        .iter()
+        .filter(|l| l.as_str() != dqn)
+        .map(|other| Improvement {
+            x: dqn.to_string(),
+            y: other.clone(),
+            per_task: tasks
+                .iter()
+                .filter_map(|t| {
+                    let x = single(&changed_of(dqn, t))?;
+                    let y = single(&changed_of(other, t))?;
+                    Some((t.name().to_string(), bootstrap.improvement(&x, &y)))
+                })
+                .collect(),
+            overall: None,
+        })
+        .filter(|i| !i.per_task.is_empty())
+        .collect();
     let (lo, hi) = matrices
         .iter()
         .flat_map(|(_, m)| m.values().iter().copied())
@@ -560,12 +648,14 @@ pub fn summarize(
         .collect();
     BenchmarkReport {
         seeds,
+        score_on,
         threads,
         wall_seconds,
         normalisation,
         cells: summaries,
         aggregates,
         improvements,
+        changed_improvements,
         thresholds,
         profiles,
         curves,

@@ -368,6 +368,7 @@ pub fn run_shard(
             &sweep.variants[variant].config,
             seeds,
             logs.as_ref(),
+            &sweep.score_on,
             &|outcome: &RunOutcome| {
                 let record = Record {
                     format: RUN_FORMAT.to_string(),

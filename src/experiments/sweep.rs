@@ -10,8 +10,12 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{self, ConfigError};
-use crate::eval::{self, disturb::Disturbance};
+use crate::eval::{
+    self, Policy,
+    disturb::{Disturbance, PhysicsChange},
+};
 use crate::learners::Learner;
+use crate::learners::dqn::GreedyPolicy;
 use crate::learners::dqn::config::{DqnConfig, DqnConfigError};
 use crate::learners::dqn::error::TrainError;
 use crate::learners::dqn::train::{self as dqn_train, TrainReport};
@@ -68,6 +72,9 @@ pub struct Sweep {
     pub task: Task,
     pub seeds: SeedRange,
     pub variants: Vec<Variant>,
+    /// Changes to the task that every run's model is also scored on
+    /// ([`RunOutcome::changed_score`]), for example a longer step limit; none by default.
+    pub score_on: PhysicsChange,
 }
 
 /// One configuration of a sweep.
@@ -224,6 +231,7 @@ impl Sweep {
             task,
             seeds,
             variants,
+            score_on: PhysicsChange::default(),
         })
     }
 }
@@ -257,6 +265,32 @@ pub struct RunOutcome {
     /// A DQN's evaluations as `(environment steps, mean return)`.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub evaluations: Vec<(u64, f64)>,
+    /// The same model scored on the same episodes of the task with the sweep's `score_on`
+    /// changes, where it has any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub changed_score: Option<ChangedScore>,
+}
+
+/// A model's greedy evaluation on a changed task.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChangedScore {
+    /// The mean return.
+    pub mean: f64,
+    /// The share of episodes that succeeded by the task's measure (CartPole: lasting to the
+    /// step limit).
+    pub share_succeeded: f64,
+}
+
+impl ChangedScore {
+    /// `policy` scored on [`SCORE_EPISODES`] episodes of `task` from [`SCORE_SEED`].
+    pub fn of(policy: &mut dyn Policy, task: &Task) -> ChangedScore {
+        let e = eval::evaluate(policy, task, &Disturbance::NONE, SCORE_EPISODES, SCORE_SEED);
+        ChangedScore {
+            mean: e.mean,
+            share_succeeded: e.share_succeeded,
+        }
+    }
 }
 
 /// Greedy episodes a tabular run's final table is scored on, from [`SCORE_SEED`]: those of
@@ -305,8 +339,15 @@ pub(crate) fn train_group(
     config: &VariantConfig,
     seeds: &[u64],
     logs: Option<&SweepLogs>,
+    score_on: &PhysicsChange,
     on_run: &(dyn Fn(&RunOutcome) + Sync),
 ) -> Vec<RunOutcome> {
+    // Validated where the sweep was made.
+    let changed_task = (!score_on.is_empty()).then(|| {
+        score_on
+            .apply(&config.task())
+            .expect("a sweep's score_on changes are checked against its task")
+    });
     let failed = |seed: u64, error: String| RunOutcome {
         variant,
         seed,
@@ -319,6 +360,7 @@ pub(crate) fn train_group(
         env_steps: None,
         score: None,
         evaluations: Vec::new(),
+        changed_score: None,
     };
     match config {
         VariantConfig::QLearning(config) => seeds
@@ -350,6 +392,9 @@ pub(crate) fn train_group(
                     env_steps: Some(r.steps_to_solve().unwrap_or(r.steps)),
                     score: Some(score.mean),
                     evaluations: Vec::new(),
+                    changed_score: changed_task
+                        .as_ref()
+                        .map(|task| ChangedScore::of(&mut table, task)),
                 };
                 on_run(&outcome);
                 outcome
@@ -380,6 +425,14 @@ pub(crate) fn train_group(
                         .iter()
                         .map(|e| (e.env_steps, e.mean))
                         .collect(),
+                    changed_score: changed_task.as_ref().and_then(|task| {
+                        let network = r.best_network.clone()?;
+                        let mut policy = GreedyPolicy {
+                            network,
+                            device: config.backend.device(),
+                        };
+                        Some(ChangedScore::of(&mut policy, task))
+                    }),
                 },
                 Err(e) => failed(seed, e.to_string()),
             };
@@ -497,6 +550,9 @@ pub struct SweepHead {
     pub env: String,
     pub seeds: SeedRange,
     pub variants: Vec<RowHead>,
+    /// The task changes its runs' models are also scored on, if any.
+    #[serde(default, skip_serializing_if = "PhysicsChange::is_empty")]
+    pub score_on: PhysicsChange,
 }
 
 /// A row's name and the report's figure for it.
@@ -530,6 +586,7 @@ impl Sweep {
                     report_episodes: v.report_episodes,
                 })
                 .collect(),
+            score_on: self.score_on.clone(),
         }
     }
 }
@@ -558,6 +615,7 @@ pub fn run(sweep: &Sweep, threads: usize, on_run: impl Fn(&RunOutcome) + Sync) -
             &sweep.variants[variant].config,
             seeds,
             None,
+            &sweep.score_on,
             &on_run,
         )
     })

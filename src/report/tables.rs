@@ -508,6 +508,42 @@ pub fn benchmark(r: &BenchmarkReport) -> String {
             Interval::show(i.overall, 2)
         ));
     }
+    if !r.score_on.is_empty() {
+        out.push_str(&format!(
+            "\nThe same models on the same episodes with {}:\n\n| task | learner | runs | models succeeding in every episode | share of episodes succeeded, median [IQR] | return, IQM [95% CI] |\n|---|---|---:|---:|---:|---:|\n",
+            r.score_on.describe()
+        ));
+        for c in &r.cells {
+            let Some(ch) = &c.changed else {
+                out.push_str(&format!("| {} | {} | 0 | - | - | - |\n", c.task, c.learner));
+                continue;
+            };
+            out.push_str(&format!(
+                "| {} | {} | {} | {}/{} | {} | {} |\n",
+                c.task,
+                c.learner,
+                ch.runs,
+                ch.all_succeeded,
+                ch.runs,
+                iqr(ch.share_succeeded, 2),
+                Interval::show(ch.score_iqm, 1),
+            ));
+        }
+        out.push('\n');
+        for i in &r.changed_improvements {
+            let per_task: Vec<String> = i
+                .per_task
+                .iter()
+                .map(|(t, p)| format!("{t} {}", Interval::show(Some(*p), 2)))
+                .collect();
+            out.push_str(&format!(
+                "probability that a {} run's model beats a {} run's on these episodes [95% CI]: {}\n",
+                i.x,
+                i.y,
+                per_task.join(", ")
+            ));
+        }
+    }
     for c in &r.cells {
         for o in c.outcomes.iter().filter(|o| o.error.is_some()) {
             out.push_str(&format!(

@@ -74,6 +74,10 @@ pub struct TrainReport {
     pub interrupted: bool,
     /// The checkpoint folder, if one was written.
     pub out: Option<PathBuf>,
+    /// The network of `best` (without autodiff), when this process made that evaluation (a
+    /// resumed run's earlier best is in its `best/` checkpoint only).
+    #[serde(skip)]
+    pub best_network: Option<QNetwork>,
 }
 
 /// A seed's result as it leaves the population.
@@ -293,6 +297,8 @@ struct Lane {
     /// Why the seed stops, if a phase of this pass failed it; it takes no part in later phases
     /// and leaves at the top of the next pass.
     failed: Option<TrainError>,
+    /// The network of its best evaluation in this process.
+    best_network: Option<QNetwork>,
 }
 
 /// Wall seconds a population's training spent in each phase of its loop.
@@ -405,6 +411,7 @@ impl<'c> Trainer<'c> {
                 action: None,
                 episode_done: false,
                 failed: None,
+                best_network: None,
             });
         }
         let networks = Networks::stack(config, online, starts, &plain, &device)?;
@@ -948,10 +955,12 @@ impl Lane {
         let solves = passes && (config.stable.is_none() || stable_passed == Some(true));
         if solves || s.best.as_ref().is_none_or(|b| record.mean > b.mean) {
             s.best = Some(record.clone());
+            let network = network();
             if let Some(out) = &self.out {
                 let dir = out.join(Role::Best.folder());
-                run_folder::save_checkpoint(&dir, Role::Best, config, &network(), s, None)?;
+                run_folder::save_checkpoint(&dir, Role::Best, config, &network, s, None)?;
             }
+            self.best_network = Some(network);
         }
         if solves {
             s.solved_at = Some(record);
@@ -988,6 +997,7 @@ impl Lane {
                 / started.elapsed().as_secs_f64().max(1e-9),
             interrupted,
             out: self.out.clone(),
+            best_network: self.best_network.clone(),
         }
     }
 }
