@@ -250,7 +250,8 @@ def stays_solved(tmp: Path) -> list[str]:
         f"{iqr(r['gradient_steps'])} | {iqr(r['wall_seconds'], 2)} | {shown(solo)} |",
         "",
         f"Trained on to the budget of {f['budget']:,} steps after solving (Adam's rate then "
-        "`learning_rate_after_solved`): after its first evaluation at or above 475, a median "
+        "`learning_rate_after_solved`, and acting greedily, `exploration_after_solved`): after "
+        "its first evaluation at or above 475, a median "
         f"{iqr(f['share_at_threshold'], 2)} of a seed's later evaluations stay at or above it, "
         f"and {f['last_ten']} of {f['passed']} seeds are at or above it at each of their last "
         f"10 evaluations ({shown(on)}).",
@@ -416,7 +417,8 @@ def reality_gap(tmp: Path) -> list[str]:
 def benchmark(tmp: Path) -> list[str]:
     """`cartpole benchmark`: both learners, every task, its default seeds; its plots."""
     (tmp / "benchmark-figures").mkdir()
-    cmd = [str(CARTPOLE), "benchmark", "--results", "benchmark", "--plots", "benchmark-figures"]
+    cmd = [str(CARTPOLE), "benchmark", "--results", "benchmark", "--plots", "benchmark-figures",
+           "--param", "max_episode_steps=10000"]
     if QUICK:
         cmd += ["--tasks", "cartpole,acrobot", "--seeds", "20000..20003"]
     out, wall = run(cmd, tmp)

@@ -423,3 +423,69 @@ fn ctrl_c_stops_every_seed_of_a_seeds_run_where_it_resumes() {
         assert_eq!(resumed["counters"]["env_steps"], saved + 300);
     }
 }
+
+#[test]
+fn once_solved_a_run_that_trains_on_explores_at_its_rate_after_solving() {
+    let config = DqnConfig {
+        total_timesteps: 7000,
+        eval_episodes: 20,
+        stable: Some(cartpole_rl::learners::dqn::config::StableCheck {
+            episodes: 3,
+            max_episode_steps: 1000,
+        }),
+        stop_when_solved: false,
+        exploration_after_solved: Some(0.0),
+        buffer_size: 10_000,
+        ..DqnConfig::default()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    // The epsilon of every episode of a run (as it ends) and the step it was solved at.
+    let run = |config: &DqnConfig, name: &str| {
+        let out = dir.path().join(name);
+        let options = TrainOptions {
+            out: Some(out.clone()),
+            ..Default::default()
+        };
+        let r = train::train(config, 0, &options, &mut |_| {}).unwrap();
+        let epsilons: Vec<(u64, f64)> = std::fs::read_to_string(out.join("metrics.jsonl"))
+            .unwrap()
+            .lines()
+            .map(|l| {
+                let v: serde_json::Value = serde_json::from_str(l).unwrap();
+                (
+                    v["env_steps"].as_u64().unwrap(),
+                    v["epsilon"].as_f64().unwrap(),
+                )
+            })
+            .collect();
+        (r, epsilons)
+    };
+    let (greedy, after) = run(&config, "greedy");
+    let solved = greedy.solved_at.as_ref().expect("seed 0 solves").env_steps;
+    assert!(solved < config.total_timesteps);
+    let schedule = DqnConfig {
+        exploration_after_solved: None,
+        ..config.clone()
+    };
+    let (exploring, on_schedule) = run(&schedule, "schedule");
+    // Both runs are the same up to the solving evaluation; from then on one acts greedily.
+    let at = |r: &TrainReport| r.solved_at.as_ref().map(|e| (e.env_steps, e.mean));
+    assert_eq!(at(&exploring), at(&greedy));
+    let (before, later): (Vec<(u64, f64)>, Vec<(u64, f64)>) =
+        after.iter().copied().partition(|e| e.0 <= solved);
+    assert!(!later.is_empty());
+    assert!(later.iter().all(|e| e.1 == 0.0), "{later:?}");
+    assert!(before.iter().all(|e| e.1 > 0.0));
+    assert_eq!(&on_schedule[..before.len()], &before[..]);
+    assert!(
+        on_schedule
+            .iter()
+            .filter(|e| e.0 > solved)
+            .all(|e| e.1 == 0.2)
+    );
+    assert_ne!(
+        means(&exploring),
+        means(&greedy),
+        "acting greedily after solving changes what the run learns"
+    );
+}

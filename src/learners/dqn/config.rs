@@ -97,6 +97,10 @@ pub struct DqnConfig {
     /// `learning_rate` throughout.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub learning_rate_after_solved: Option<f64>,
+    /// The exploration rate once the run is solved (with `stop_when_solved = false`), 0 to 1;
+    /// absent: the `exploration` schedule throughout.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exploration_after_solved: Option<f64>,
     /// Adam's epsilon (Keras 1e-7, PyTorch 1e-8).
     pub adam_epsilon: f64,
     /// Replay capacity in transitions.
@@ -182,6 +186,7 @@ impl Default for DqnConfig {
             total_timesteps: 50_000,
             learning_rate: 2e-2,
             learning_rate_after_solved: Some(1e-3),
+            exploration_after_solved: Some(0.0),
             adam_epsilon: 1e-8,
             buffer_size: 100_000,
             gamma: 0.999,
@@ -278,6 +283,8 @@ pub enum DqnConfigError {
     Gamma(f64),
     #[error("tau is {0}; it must be in (0, 1]")]
     Tau(f64),
+    #[error("exploration_after_solved is {0}; it must be a probability in [0, 1] (or absent)")]
+    ExplorationAfterSolved(f64),
     #[error("max_grad_norm is {0}; it must be a number greater than 0 (or absent)")]
     MaxGradNorm(f64),
     #[error("eval_threshold must be a finite number")]
@@ -410,6 +417,11 @@ impl DqnConfig {
         if !(self.tau > 0.0 && self.tau <= 1.0) {
             return Err(DqnConfigError::Tau(self.tau));
         }
+        if let Some(e) = self.exploration_after_solved
+            && !(0.0..=1.0).contains(&e)
+        {
+            return Err(DqnConfigError::ExplorationAfterSolved(e));
+        }
         if let Some(n) = self.max_grad_norm
             && !(n.is_finite() && n > 0.0)
         {
@@ -442,6 +454,15 @@ impl DqnConfig {
             }
         }
         self.check_together()
+    }
+
+    /// The exploration rate at `step` (of the config's unit) in a run that is `solved` or not
+    /// yet.
+    pub fn epsilon_at(&self, step: u64, solved: bool) -> f64 {
+        match self.exploration_after_solved {
+            Some(rate) if solved => rate,
+            _ => self.exploration.value(step),
+        }
     }
 
     /// Adam's learning rate in a run that is `solved` or not yet.
@@ -640,6 +661,21 @@ mod stable_tests {
                 .unwrap_err()
                 .to_string()
                 .contains("learning_rate_after_solved")
+        );
+        // The exploration rate once solved replaces the schedule then, not before.
+        let after = DqnConfig::default();
+        assert_eq!(after.epsilon_at(100_000, false), 0.2);
+        assert_eq!(after.epsilon_at(100_000, true), 0.0);
+        let read: DqnConfig = toml::from_str("total_timesteps = 1000").unwrap();
+        assert_eq!(read.exploration_after_solved, None);
+        assert_eq!(read.epsilon_at(100_000, true), 0.2);
+        let bad = DqnConfig {
+            exploration_after_solved: Some(1.5),
+            ..DqnConfig::default()
+        };
+        assert_eq!(
+            bad.validate(),
+            Err(DqnConfigError::ExplorationAfterSolved(1.5))
         );
     }
 }

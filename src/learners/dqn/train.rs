@@ -584,10 +584,13 @@ impl<'c> Trainer<'c> {
         let mut any_greedy = false;
         for lane in &mut self.lanes {
             let c = lane.state.counters;
-            lane.epsilon = config.exploration.value(match config.exploration_unit {
-                ScheduleUnit::Step => c.env_steps,
-                ScheduleUnit::Episode => c.episodes,
-            });
+            lane.epsilon = config.epsilon_at(
+                match config.exploration_unit {
+                    ScheduleUnit::Step => c.env_steps,
+                    ScheduleUnit::Episode => c.episodes,
+                },
+                lane.state.solved_at.is_some(),
+            );
             lane.action = if lane.rng.random::<f64>() < lane.epsilon {
                 Some(rng::below(&mut lane.rng, actions))
             } else {
