@@ -106,6 +106,9 @@ pub trait Dynamics:
     const REFERENCE_OBS: &'static [f64];
     /// The two observed values a policy map draws by default (x axis, y axis).
     const PLOT_AXES: (usize, usize);
+    /// The reference's name of the step limit's parameter; every task's limit also answers to
+    /// `max_episode_steps` ([`Task::with_parameter`]).
+    const STEP_LIMIT: &'static str = "max_episode_steps";
 
     /// Checks that every parameter is meaningful.
     fn validate(&self) -> Result<(), ParamsError>;
@@ -586,6 +589,10 @@ impl Task {
         value: Option<f64>,
     ) -> Result<Task, TaskError> {
         let task = self.name();
+        let name = match name {
+            "max_episode_steps" => with_task!(self, _p: D => D::STEP_LIMIT),
+            other => other,
+        };
         let mut map = match serde_json::to_value(self) {
             Ok(serde_json::Value::Object(m)) => m,
             _ => unreachable!("a task serialises as a table"),
@@ -1091,5 +1098,14 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("cannot be absent"), "{err}");
+        // Its limit answers to the name every other task's does.
+        let longer = swingup
+            .with_parameter("max_episode_steps", 10_000.0)
+            .unwrap();
+        assert_eq!(longer.max_episode_steps(), Some(10_000));
+        assert_eq!(
+            longer,
+            swingup.with_parameter("time_limit", 10_000.0).unwrap()
+        );
     }
 }

@@ -165,6 +165,7 @@ impl Dynamics for Params {
     const OBS_NAMES: &'static [&'static str] = &["x", "x_dot", "theta", "theta_dot"];
     const ACTION_NAMES: &'static [&'static str] = &["push left", "no push", "push right"];
     const REWARD_THRESHOLD: Option<f64> = None;
+    const STEP_LIMIT: &'static str = "time_limit";
     /// The track's half-width, 1 m/s, pi/2 rad and 2 pi rad/s.
     const OBS_NOISE_REFERENCE: &'static [f64] = &[2.4, 1.0, PI / 2.0, 2.0 * PI];
     /// Twice the action's largest force, up to ten times it.
