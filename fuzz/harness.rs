@@ -41,7 +41,8 @@ pub fn safetensors(data: &[u8]) {
     meta.weights.bytes = data.len() as u64;
     let device = cartpole_rl::learners::dqn::config::Backend::Flex.device();
     if let Ok(network) = checkpoint::network_from_safetensors(&meta, data.to_vec(), &device) {
-        let mut policy = cartpole_rl::learners::dqn::GreedyPolicy { network, device };
+        let mut policy =
+            cartpole_rl::learners::population::greedy::GreedyPolicy { network, device };
         let mut actions = [0usize; 2];
         policy.act_batch(
             &[0.0, 0.1, -0.2, 0.3, 1e30, -1e30, f32::NAN, 0.0],

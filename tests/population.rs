@@ -471,10 +471,9 @@ fn once_solved_a_run_that_trains_on_explores_at_its_rate_after_solving() {
     // Both runs are the same up to the solving evaluation; from then on one acts greedily.
     let at = |r: &TrainReport| r.solved_at.as_ref().map(|e| (e.env_steps, e.mean));
     assert_eq!(at(&exploring), at(&greedy));
-    let (before, later): (Vec<(u64, f64)>, Vec<(u64, f64)>) =
-        after.iter().copied().partition(|e| e.0 <= solved);
+    let (before, later): (Vec<_>, Vec<_>) = after.iter().copied().partition(|e| e.0 <= solved);
     assert!(!later.is_empty());
-    assert!(later.iter().all(|e| e.1 == 0.0), "{later:?}");
+    assert!(later.iter().all(|e: &(u64, f64)| e.1 == 0.0), "{later:?}");
     assert!(before.iter().all(|e| e.1 > 0.0));
     assert_eq!(&on_schedule[..before.len()], &before[..]);
     assert!(

@@ -15,11 +15,11 @@ use crate::eval::{
     disturb::{Disturbance, PhysicsChange},
 };
 use crate::learners::Learner;
-use crate::learners::dqn::GreedyPolicy;
 use crate::learners::dqn::config::{DqnConfig, DqnConfigError};
 use crate::learners::dqn::error::TrainError;
 use crate::learners::dqn::train::{self as dqn_train, TrainReport};
 use crate::learners::logs::Logs;
+use crate::learners::population::greedy::GreedyPolicy;
 use crate::learners::tabular::{self, QConfig};
 use crate::stats::aggregate::{Interval, improvement_interval, iqm_interval};
 use crate::stats::{Quartiles, SeedRange, parallel_map};

@@ -1,5 +1,6 @@
 //! The learner families: tabular Q-learning ([`tabular`]), the DQN ([`dqn`]), neuroevolution
-//! ([`evolution`]: GA and CMA-ES) and imitation ([`imitation`]: BC and DAgger); their schedules,
+//! ([`evolution`]: GA and CMA-ES) and imitation ([`imitation`]: BC and DAgger); the networks and
+//! the populations of them that train many seeds as one ([`population`]); their schedules,
 //! reading their configs ([`configs`]), and loading any of the three kinds of model file (a
 //! Q-table, a network checkpoint, a classical controller's file) as a policy.
 
@@ -8,6 +9,7 @@ pub mod dqn;
 pub mod evolution;
 pub mod imitation;
 pub mod logs;
+pub mod population;
 pub mod schedule;
 pub mod tabular;
 
@@ -137,7 +139,7 @@ pub fn load_model(path: &Path) -> Result<LoadedModel, CheckpointError> {
                 kind: ModelKind::Dqn,
                 task: *loaded.metadata.config.task(),
                 label: loaded.metadata.config.label(),
-                policy: Box::new(dqn::GreedyPolicy {
+                policy: Box::new(population::greedy::GreedyPolicy {
                     network: loaded.network,
                     device,
                 }),

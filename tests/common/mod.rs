@@ -89,7 +89,7 @@ pub fn tiny_dqn() -> cartpole_rl::learners::dqn::config::DqnConfig {
             end: 0.05,
             duration: 600,
         },
-        network: cartpole_rl::learners::dqn::model::QNetworkConfig {
+        network: cartpole_rl::learners::population::network::QNetworkConfig {
             hidden: vec![24, 24],
             ..Default::default()
         },

@@ -22,10 +22,10 @@ use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
 use super::config::DqnConfig;
-use super::model::{QNetwork, QNetworkConfig};
 use crate::eval::EvalSummary;
 use crate::learners::evolution::EvolutionConfig;
 use crate::learners::imitation::ImitationConfig;
+use crate::learners::population::network::{QNetwork, QNetworkConfig};
 use crate::rng;
 use crate::store::{
     CheckpointError, DQN_FORMAT, check_format, fnv1a64, parse_model_json, shipped, write_atomic,

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::model::QNetworkConfig;
+use crate::learners::population::network::QNetworkConfig;
 use crate::learners::schedule::Schedule;
 use crate::tasks::Task;
 
@@ -266,7 +266,7 @@ pub enum DqnConfigError {
     #[error("env: {0}")]
     Env(#[from] crate::tasks::TaskError),
     #[error(transparent)]
-    Network(#[from] super::model::NetworkError),
+    Network(#[from] crate::learners::population::network::NetworkError),
     #[error(transparent)]
     Schedule(#[from] crate::learners::schedule::ScheduleError),
     #[error("{field} is 0; it must be at least 1")]
@@ -545,7 +545,7 @@ impl DqnConfig {
         &self,
         rng: &mut crate::rng::Rng,
         device: &burn::tensor::Device,
-    ) -> super::model::QNetwork {
+    ) -> crate::learners::population::network::QNetwork {
         self.network
             .init_for(&self.env, self.normalize_observations, rng, device)
     }

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use super::config::DqnConfigError;
-use super::population::OptimizerStateError;
+use crate::learners::population::OptimizerStateError;
 use crate::store::{CheckpointError, WriteError};
 
 /// A run that could not go on.

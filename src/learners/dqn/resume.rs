@@ -11,11 +11,11 @@ use burn::tensor::Bytes;
 use super::checkpoint::{self, DqnMetadata, EvalRecord, Role, TrainingConfig};
 use super::config::DqnConfig;
 use super::error::{ResumeError, TrainError};
-use super::population::{Population, stack_optimizer};
 use super::replay::ReplayBuffer;
 use super::run_folder::{self, METRICS_FILE, Progress};
 use super::train::{Seed, TrainOptions, TrainReport, Trainer};
 use super::update::Start;
+use crate::learners::population::{Population, stack_optimizer};
 use crate::rng;
 use crate::store::CheckpointError;
 

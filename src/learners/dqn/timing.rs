@@ -8,9 +8,9 @@ use serde::Serialize;
 
 use super::config::DqnConfig;
 use super::error::TrainError;
-use super::greedy_population_actions;
 use super::replay::Transition;
 use super::train::{PhaseSeconds, Seed, Trainer};
+use crate::learners::population::greedy::greedy_population_actions;
 use crate::rng;
 
 /// Per-seed costs of a population's hot operations.

@@ -30,14 +30,16 @@ use serde::{Deserialize, Serialize};
 use super::checkpoint::{Counters, EvalRecord, Role};
 use super::config::{DqnConfig, ScheduleUnit, StableCheck};
 use super::error::TrainError;
-use super::model::QNetwork;
-use super::population::Population;
 use super::replay::{Batch, ReplayBuffer, Transition};
 use super::run_folder::{self, LastCheckpoint, MetricsLog, Progress, RunState};
 use super::update::{Networks, SeedNetworks, Start, UpdateSeconds};
-use super::{GreedyPolicy, GreedyPopulation, greedy_population_actions};
 use crate::eval::{self, EvalSummary, disturb::Disturbance};
 use crate::learners::logs::{self, Logs, RunLogs};
+use crate::learners::population::Population;
+use crate::learners::population::greedy::{
+    GreedyPolicy, GreedyPopulation, greedy_population_actions,
+};
+use crate::learners::population::network::QNetwork;
 use crate::rng::{self, Rng};
 use crate::tasks::{Env, Obs};
 

@@ -8,11 +8,13 @@ use burn::nn::loss::{HuberLossConfig, MseLoss};
 use burn::optim::GradientsParams;
 use burn::tensor::{Bytes, Device, Int, Tensor, TensorData};
 
-use super::adam::PopulationAdam;
 use super::config::{DqnConfig, Loss};
-use super::model::QNetwork;
-use super::population::{OptimizerStateError, Population, split_optimizer, stack_optimizer};
 use super::replay::Batch;
+use crate::learners::population::adam::PopulationAdam;
+use crate::learners::population::network::QNetwork;
+use crate::learners::population::{
+    OptimizerStateError, Population, split_optimizer, stack_optimizer,
+};
 
 /// A population's networks, seed axis first, in the order of the trainer's lanes.
 pub(super) struct Networks {

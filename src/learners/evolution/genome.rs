@@ -9,7 +9,7 @@ use burn::module::Param;
 use burn::nn::Linear;
 use burn::tensor::{Device, TensorData};
 
-use crate::learners::dqn::model::{Activation, InputScale, QNetwork, QNetworkConfig};
+use crate::learners::population::network::{Activation, InputScale, QNetwork, QNetworkConfig};
 use crate::tasks::{Status, Task, VecEnv};
 
 /// The shape every genome of a run has.
@@ -178,7 +178,7 @@ pub fn fitness(
 mod tests {
     use super::*;
     use crate::eval::disturb::Disturbance;
-    use crate::learners::dqn::GreedyPolicy;
+    use crate::learners::population::greedy::GreedyPolicy;
     use crate::rng;
 
     /// A genome's fitness is what `evaluate` measures of the network it encodes on the same

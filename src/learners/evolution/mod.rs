@@ -19,7 +19,7 @@ pub mod train;
 
 use serde::{Deserialize, Serialize};
 
-use crate::learners::dqn::model::{NetworkError, QNetworkConfig};
+use crate::learners::population::network::{NetworkError, QNetworkConfig};
 use crate::tasks::{Task, TaskError};
 
 /// How the weights are searched for.

@@ -14,12 +14,12 @@ use super::ga::{Breeding, Ga};
 use super::genome::{self, Shape};
 use super::{EvolutionConfig, EvolutionConfigError, Method};
 use crate::eval::disturb::Disturbance;
-use crate::learners::dqn::GreedyPolicy;
 use crate::learners::dqn::checkpoint::{
     self, CheckpointInfo, Counters, EvalRecord, Role, TrainingConfig,
 };
-use crate::learners::dqn::model::QNetwork;
 use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE};
+use crate::learners::population::greedy::GreedyPolicy;
+use crate::learners::population::network::QNetwork;
 use crate::rng::{self, Rng};
 use crate::stats::aggregate::{Interval, iqm_interval};
 use crate::stats::{Quartiles, SeedRange, parallel_map};

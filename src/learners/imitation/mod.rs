@@ -25,7 +25,7 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
-use crate::learners::dqn::model::{NetworkError, QNetworkConfig};
+use crate::learners::population::network::{NetworkError, QNetworkConfig};
 use crate::tasks::{Task, TaskError};
 
 /// Who drives the episodes whose states are labelled.

@@ -16,12 +16,12 @@ use serde::Serialize;
 use super::{ImitationConfig, ImitationConfigError, ImitationMethod};
 use crate::eval::Policy;
 use crate::eval::disturb::Disturbance;
-use crate::learners::dqn::GreedyPolicy;
 use crate::learners::dqn::checkpoint::{
     self, CheckpointInfo, Counters, EvalRecord, Role, TrainingConfig,
 };
-use crate::learners::dqn::model::QNetwork;
 use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE};
+use crate::learners::population::greedy::GreedyPolicy;
+use crate::learners::population::network::QNetwork;
 use crate::rng;
 use crate::store::{self, CheckpointError, WriteError, write_atomic};
 use crate::tasks::Env;

@@ -10,7 +10,7 @@ use burn::optim::GradientsParams;
 use burn::store::burn_pack::Scalar;
 use burn::tensor::{Bytes, DType, Tensor, TensorData};
 
-use super::population::{
+use super::{
     ByPath, OptimizerStateError, ParamState, Population, StackedLinear, floats, read_by_path,
     write_by_path,
 };
@@ -30,7 +30,7 @@ struct Moments {
 
 /// Adam over the parameters of a [`Population`]: the weight and bias of each layer in turn.
 #[derive(Debug, Clone)]
-pub(super) struct PopulationAdam {
+pub(crate) struct PopulationAdam {
     beta_1: f32,
     beta_2: f32,
     epsilon: f32,
@@ -271,8 +271,8 @@ fn le_bytes(values: &[f32]) -> Vec<u8> {
 mod tests {
     use super::*;
     use crate::learners::dqn::config::Backend;
-    use crate::learners::dqn::model::{QNetwork, QNetworkConfig};
-    use crate::learners::dqn::population::split_optimizer;
+    use crate::learners::population::network::{QNetwork, QNetworkConfig};
+    use crate::learners::population::split_optimizer;
     use crate::rng;
     use burn::module::Module as _;
     use burn::optim::AdamConfig;

@@ -1,14 +1,21 @@
-//! A population of Q-networks of one shape, one per seed, trained as one Burn module: every
-//! layer's weights stacked along a leading seed axis, so that a forward pass, its backward pass
-//! and an Adam step of the whole population are one batched matrix product and one set of
-//! elementwise operations each, and seed `i`'s slice computes exactly what seed `i`'s network
-//! alone would (the training loop's population test compares the bits).
+//! Networks of one shape, one per seed, trained as one Burn module: the shared mechanism of
+//! every learner that trains many seeds at once. The network itself ([`network`]: a multilayer
+//! perceptron from a task's observations to one output per action), every layer's weights
+//! stacked along a leading seed axis ([`Population`]), so that a forward pass, its backward pass
+//! and an Adam step of the whole population ([`adam`]) are one batched matrix product and one set
+//! of elementwise operations each, and seed `i`'s slice computes exactly what seed `i`'s network
+//! alone would (the DQN's population test compares the bits); and acting greedily ([`greedy`]).
 //!
 //! Checkpoints stay per seed and in the single network's format: [`Population::network`] cuts
-//! a seed's [`QNetwork`] out, [`Population::stack`] puts networks back together, and
-//! [`split_optimizer`] / [`stack_optimizer`] do the same to the Adam state (Burn's optimizer
-//! record, keyed by parameter id, translated through the parameters' paths, which the two
-//! modules share: `layers.K.weight`, `layers.K.bias`).
+//! a seed's [`QNetwork`] out, [`Population::select`] keeps the seeds that stay when others
+//! leave, [`Population::stack`] puts networks back together, and [`split_optimizer`] /
+//! [`stack_optimizer`] do the same to the Adam state (Burn's optimizer record, keyed by
+//! parameter id, translated through the parameters' paths, which the two modules share:
+//! `layers.K.weight`, `layers.K.bias`).
+
+pub(crate) mod adam;
+pub mod greedy;
+pub mod network;
 
 use std::collections::BTreeMap;
 
@@ -16,8 +23,8 @@ use burn::module::{Module, Param, ParamId};
 use burn::store::burn_pack::{self, Reader, Scalar, Writer};
 use burn::tensor::{Bytes, DType, Device, Tensor, TensorData};
 
-use super::model::{Activation, InputScale, QNetwork, blend};
 use burn::nn::Linear;
+use network::{Activation, InputScale, QNetwork, blend};
 
 /// One layer of every seed: `x W_i + b_i` for each seed `i`.
 #[derive(Module, Debug)]
@@ -474,7 +481,7 @@ pub fn stack_optimizer(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::learners::dqn::model::QNetworkConfig;
+    use crate::learners::population::network::QNetworkConfig;
     use crate::rng;
 
     #[test]
