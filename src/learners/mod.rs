@@ -1,6 +1,7 @@
 //! The learner families: tabular Q-learning ([`tabular`]), the DQN ([`dqn`]), neuroevolution
 //! ([`evolution`]: GA and CMA-ES) and imitation ([`imitation`]: BC and DAgger); the networks and
-//! the populations of them that train many seeds as one ([`population`]); their schedules,
+//! the populations of them that train many seeds as one ([`population`]); policy-gradient
+//! advantage estimation ([`policy_gradient`]); their schedules,
 //! reading their configs ([`configs`]), and loading any of the three kinds of model file (a
 //! Q-table, a network checkpoint, a classical controller's file) as a policy.
 
@@ -9,6 +10,7 @@ pub mod dqn;
 pub mod evolution;
 pub mod imitation;
 pub mod logs;
+pub mod policy_gradient;
 pub mod population;
 pub mod schedule;
 pub mod tabular;
