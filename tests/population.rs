@@ -192,12 +192,9 @@ fn a_population_with_mse_clipping_soft_targets_and_n_step_equals_alone() {
     population_equals_alone(&config, &[5, 6, 7]);
 }
 
-#[test]
-fn a_population_with_a_stable_check_training_on_at_its_own_rate_equals_alone() {
-    // The default's learning rules with a smaller check: seeds pass it at different
-    // evaluations, train on at the lower rate after it while the others keep theirs, and each
-    // ends where it ends alone.
-    let config = DqnConfig {
+/// The default's learning rules with a smaller stable check, training on after solving.
+fn training_on() -> DqnConfig {
+    DqnConfig {
         total_timesteps: 7000,
         eval_episodes: 20,
         stable: Some(cartpole_rl::learners::dqn::config::StableCheck {
@@ -205,9 +202,19 @@ fn a_population_with_a_stable_check_training_on_at_its_own_rate_equals_alone() {
             max_episode_steps: 1000,
         }),
         stop_when_solved: false,
-        learning_rate_after_solved: Some(1e-4),
         buffer_size: 10_000,
         ..DqnConfig::default()
+    }
+}
+
+#[test]
+fn a_population_with_a_stable_check_training_on_at_its_own_rate_equals_alone() {
+    // The default's learning rules with a smaller check: seeds pass it at different
+    // evaluations, train on at the lower rate after it while the others keep theirs, and each
+    // ends where it ends alone.
+    let config = DqnConfig {
+        learning_rate_after_solved: Some(1e-4),
+        ..training_on()
     };
     let reports = population_equals_alone(&config, &[0, 1, 2]);
     let solved: Vec<u64> = reports
@@ -427,16 +434,8 @@ fn ctrl_c_stops_every_seed_of_a_seeds_run_where_it_resumes() {
 #[test]
 fn once_solved_a_run_that_trains_on_explores_at_its_rate_after_solving() {
     let config = DqnConfig {
-        total_timesteps: 7000,
-        eval_episodes: 20,
-        stable: Some(cartpole_rl::learners::dqn::config::StableCheck {
-            episodes: 3,
-            max_episode_steps: 1000,
-        }),
-        stop_when_solved: false,
         exploration_after_solved: Some(0.0),
-        buffer_size: 10_000,
-        ..DqnConfig::default()
+        ..training_on()
     };
     let dir = tempfile::tempdir().unwrap();
     // The epsilon of every episode of a run (as it ends) and the step it was solved at.

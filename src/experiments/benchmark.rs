@@ -578,26 +578,27 @@ pub fn summarize(
             (l.clone(), all.iter().copied().zip(intervals).collect())
         })
         .collect();
-    let scores_of = |learner: &str, task: &Task| -> Vec<f64> {
-        row(learner, task)
-            .map(|s| s.outcomes.iter().filter_map(|o| o.score).collect())
-            .unwrap_or_default()
-    };
+    // The DQN against every other learner, per task on what `score` takes of each run.
     let dqn = Learner::Dqn.label();
-    let improvements = learners
-        .iter()
-        .filter(|l| l.as_str() != dqn)
+    let per_task = |other: &str, score: &dyn Fn(&RunOutcome) -> Option<f64>| {
+        let scores = |learner: &str, task: &Task| -> Option<Scores> {
+            let s = row(learner, task)?;
+            single(&s.outcomes.iter().filter_map(score).collect::<Vec<_>>())
+        };
+        tasks
+            .iter()
+            .filter_map(|t| {
+                let (x, y) = (scores(dqn, t)?, scores(other, t)?);
+                Some((t.name().to_string(), bootstrap.improvement(&x, &y)))
+            })
+            .collect::<Vec<_>>()
+    };
+    let others = || learners.iter().filter(|l| l.as_str() != dqn);
+    let improvements = others()
         .map(|other| Improvement {
             x: dqn.to_string(),
             y: other.clone(),
-            per_task: tasks
-                .iter()
-                .filter_map(|t| {
-                    let x = single(&scores_of(dqn, t))?;
-                    let y = single(&scores_of(other, t))?;
-                    Some((t.name().to_string(), bootstrap.improvement(&x, &y)))
-                })
-                .collect(),
+            per_task: per_task(other, &|o| o.score),
             overall: {
                 let find = |l: &str| matrices.iter().find(|(m, _)| m == l).map(|(_, s)| s);
                 match (find(dqn), find(other)) {
@@ -607,30 +608,11 @@ pub fn summarize(
             },
         })
         .collect();
-    let changed_of = |learner: &str, task: &Task| -> Vec<f64> {
-        row(learner, task)
-            .map(|s| {
-                s.outcomes
-                    .iter()
-                    .filter_map(|o| o.changed_score.map(|c| c.mean))
-                    .collect()
-            })
-            .unwrap_or_default()
-    };
-    let changed_improvements = learners
-        .iter()
-        .filter(|l| l.as_str() != dqn)
+    let changed_improvements = others()
         .map(|other| Improvement {
             x: dqn.to_string(),
             y: other.clone(),
-            per_task: tasks
-                .iter()
-                .filter_map(|t| {
-                    let x = single(&changed_of(dqn, t))?;
-                    let y = single(&changed_of(other, t))?;
-                    Some((t.name().to_string(), bootstrap.improvement(&x, &y)))
-                })
-                .collect(),
+            per_task: per_task(other, &|o| o.changed_score.map(|c| c.mean)),
             overall: None,
         })
         .filter(|i| !i.per_task.is_empty())

@@ -2,7 +2,7 @@
 //! return; the command line prints them.
 
 use crate::eval::disturb::{Disturbance, PhysicsChange};
-use crate::experiments::benchmark::BenchmarkReport;
+use crate::experiments::benchmark::{BenchmarkReport, Improvement};
 use crate::experiments::compare::{CompareReport, LearnerSummary};
 use crate::experiments::reality_gap::GapReport;
 use crate::experiments::robustness::Report;
@@ -494,17 +494,20 @@ pub fn benchmark(r: &BenchmarkReport) -> String {
         }
     }
     out.push('\n');
-    for i in &r.improvements {
-        let per_task: Vec<String> = i
-            .per_task
+    // An improvement's per-task probabilities, "task P [low-high], ...".
+    let per_task = |i: &Improvement| {
+        i.per_task
             .iter()
             .map(|(t, p)| format!("{t} {}", Interval::show(Some(*p), 2)))
-            .collect();
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    for i in &r.improvements {
         out.push_str(&format!(
             "probability that a {} run's score beats a {} run's [95% CI]: {}; over all tasks {}\n",
             i.x,
             i.y,
-            per_task.join(", "),
+            per_task(i),
             Interval::show(i.overall, 2)
         ));
     }
@@ -531,16 +534,11 @@ pub fn benchmark(r: &BenchmarkReport) -> String {
         }
         out.push('\n');
         for i in &r.changed_improvements {
-            let per_task: Vec<String> = i
-                .per_task
-                .iter()
-                .map(|(t, p)| format!("{t} {}", Interval::show(Some(*p), 2)))
-                .collect();
             out.push_str(&format!(
                 "probability that a {} run's model beats a {} run's on these episodes [95% CI]: {}\n",
                 i.x,
                 i.y,
-                per_task.join(", ")
+                per_task(i)
             ));
         }
     }
