@@ -5,11 +5,11 @@
 //! then its bias `[outputs]`: the order of the checkpoint's `layers.{i}.weight` and
 //! `layers.{i}.bias` tensors.
 
-use burn::module::Param;
-use burn::nn::Linear;
-use burn::tensor::{Device, TensorData};
+use burn::tensor::Device;
 
-use crate::learners::population::network::{Activation, InputScale, QNetwork, QNetworkConfig};
+use crate::learners::population::network::{
+    Activation, InputScale, QNetwork, QNetworkConfig, linear,
+};
 use crate::tasks::{Status, Task, VecEnv};
 
 /// The shape every genome of a run has.
@@ -64,10 +64,7 @@ impl Shape {
             .map(|&(fan_in, fan_out)| {
                 let weight = take(fan_in * fan_out);
                 let bias = take(fan_out);
-                Linear {
-                    weight: Param::from_data(TensorData::new(weight, [fan_in, fan_out]), device),
-                    bias: Some(Param::from_data(TensorData::new(bias, [fan_out]), device)),
-                }
+                linear(weight, bias, fan_in, fan_out, device)
             })
             .collect();
         QNetwork {

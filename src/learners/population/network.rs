@@ -8,6 +8,21 @@ use serde::{Deserialize, Serialize};
 
 use crate::rng::{self, Rng};
 
+/// A layer of `fan_in` inputs and `fan_out` outputs from its weights (row-major
+/// `[fan_in, fan_out]`) and biases, on `device`.
+pub(crate) fn linear(
+    weight: Vec<f32>,
+    bias: Vec<f32>,
+    fan_in: usize,
+    fan_out: usize,
+    device: &Device,
+) -> Linear {
+    Linear {
+        weight: Param::from_data(TensorData::new(weight, [fan_in, fan_out]), device),
+        bias: Some(Param::from_data(TensorData::new(bias, [fan_out]), device)),
+    }
+}
+
 /// The hidden layers' nonlinearity.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
@@ -107,10 +122,7 @@ impl QNetworkConfig {
                 };
                 let weight = draw(fan_in * fan_out, w_bound);
                 let bias = draw(fan_out, b_bound);
-                Linear {
-                    weight: Param::from_data(TensorData::new(weight, [fan_in, fan_out]), device),
-                    bias: Some(Param::from_data(TensorData::new(bias, [fan_out]), device)),
-                }
+                linear(weight, bias, fan_in, fan_out, device)
             })
             .collect();
         QNetwork {
