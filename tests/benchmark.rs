@@ -333,4 +333,15 @@ fn param_scores_the_same_models_on_the_changed_task() {
         ],
         "--param: acrobot",
     );
+    // So is a step limit that would make scoring a model unbounded work.
+    refused(
+        &[
+            "benchmark",
+            "--tasks",
+            "cartpole",
+            "--param",
+            "max_episode_steps=200000",
+        ],
+        "give a step limit of at most 100000",
+    );
 }

@@ -49,7 +49,7 @@ pub enum BenchmarkError {
     #[error("cannot use the scores file '{path}': {reason}")]
     Scores { path: PathBuf, reason: String },
     #[error("--param: {0} (every --param applies to every task of --tasks)")]
-    ScoreOn(String),
+    ScoreOn(#[from] crate::experiments::sweep::ScoreOnError),
 }
 
 /// One task and learner: the sweep of its shipped config over the seeds.
@@ -79,9 +79,7 @@ pub fn cells(
 ) -> Result<Vec<Cell>, BenchmarkError> {
     let mut cells = Vec::new();
     for task in tasks {
-        score_on
-            .apply(task)
-            .map_err(|e| BenchmarkError::ScoreOn(format!("{}: {e}", task.name())))?;
+        ChangedScore::task(score_on, task)?;
         for learner in LEARNERS {
             let source = ConfigSource::file(learner, None, Some(task));
             let config = match learner {

@@ -282,7 +282,46 @@ pub struct ChangedScore {
     pub share_succeeded: f64,
 }
 
+/// `score_on` changes that a task cannot be scored with.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ScoreOnError {
+    #[error("{task}: {source}")]
+    Param {
+        task: &'static str,
+        source: crate::eval::disturb::DisturbanceError,
+    },
+    #[error(
+        "{task}: scoring a model on {SCORE_EPISODES} episodes of up to {steps} steps would take more than {} steps; give a step limit of at most {}",
+        ChangedScore::MAX_STEPS,
+        ChangedScore::MAX_STEPS / SCORE_EPISODES as u64
+    )]
+    TooLong { task: &'static str, steps: u64 },
+}
+
 impl ChangedScore {
+    /// The most environment steps scoring one model on a changed task may take.
+    pub const MAX_STEPS: u64 = 10_000_000;
+
+    /// `task` with the `score_on` changes, checked (`None` without changes): parameters it has,
+    /// and a step limit that keeps scoring a model within [`ChangedScore::MAX_STEPS`].
+    pub fn task(score_on: &PhysicsChange, task: &Task) -> Result<Option<Task>, ScoreOnError> {
+        if score_on.is_empty() {
+            return Ok(None);
+        }
+        let changed = score_on.apply(task).map_err(|source| ScoreOnError::Param {
+            task: task.name(),
+            source,
+        })?;
+        let steps = changed.max_episode_steps().map_or(u64::MAX, u64::from);
+        if steps.saturating_mul(SCORE_EPISODES as u64) > ChangedScore::MAX_STEPS {
+            return Err(ScoreOnError::TooLong {
+                task: task.name(),
+                steps,
+            });
+        }
+        Ok(Some(changed))
+    }
+
     /// `policy` scored on [`SCORE_EPISODES`] episodes of `task` from [`SCORE_SEED`].
     pub fn of(policy: &mut dyn Policy, task: &Task) -> ChangedScore {
         let e = eval::evaluate(policy, task, &Disturbance::NONE, SCORE_EPISODES, SCORE_SEED);
@@ -342,12 +381,6 @@ pub(crate) fn train_group(
     score_on: &PhysicsChange,
     on_run: &(dyn Fn(&RunOutcome) + Sync),
 ) -> Vec<RunOutcome> {
-    // Validated where the sweep was made.
-    let changed_task = (!score_on.is_empty()).then(|| {
-        score_on
-            .apply(&config.task())
-            .expect("a sweep's score_on changes are checked against its task")
-    });
     let failed = |seed: u64, error: String| RunOutcome {
         variant,
         seed,
@@ -361,6 +394,19 @@ pub(crate) fn train_group(
         score: None,
         evaluations: Vec::new(),
         changed_score: None,
+    };
+    let changed_task = match ChangedScore::task(score_on, &config.task()) {
+        Ok(task) => task,
+        Err(e) => {
+            return seeds
+                .iter()
+                .map(|&seed| {
+                    let o = failed(seed, e.to_string());
+                    on_run(&o);
+                    o
+                })
+                .collect();
+        }
     };
     match config {
         VariantConfig::QLearning(config) => seeds

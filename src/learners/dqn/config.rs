@@ -643,6 +643,16 @@ mod stable_tests {
             check(3, 700).stable_task().unwrap().max_episode_steps(),
             Some(700)
         );
+        // Given a threshold, the swing-up takes the check too, its step limit being its own.
+        let swingup_check = DqnConfig {
+            eval_threshold: Some(900.0),
+            ..swingup
+        };
+        assert_eq!(swingup_check.validate(), Ok(()));
+        assert_eq!(
+            swingup_check.stable_task().unwrap().max_episode_steps(),
+            Some(10_000)
+        );
         // A file that leaves the key out has no check, and stops when solved.
         let read: DqnConfig = toml::from_str("total_timesteps = 1000").unwrap();
         assert_eq!((read.stable, read.stop_when_solved), (None, true));

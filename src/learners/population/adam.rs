@@ -143,6 +143,7 @@ impl PopulationAdam {
         let mut values = floats(tensor);
         // Each seed's values are one contiguous block of the stacked tensor.
         let per_seed = values.len() / rates.len().max(1);
+        debug_assert_eq!(per_seed * rates.len(), values.len(), "a rate per seed");
         for (seed, &lr) in rates.iter().enumerate() {
             let lr = lr as f32;
             let block = seed * per_seed..(seed + 1) * per_seed;
