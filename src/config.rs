@@ -13,6 +13,7 @@ use serde::de::DeserializeOwned;
 /// The configs shipped under `configs/`, by name (the file stem), compiled into the binary; a
 /// test keeps them identical to the files.
 pub const BUILTIN: &[(&str, &str)] = &[
+    ("a2c", include_str!("../configs/a2c.toml")),
     ("bc", include_str!("../configs/bc.toml")),
     ("cmaes", include_str!("../configs/cmaes.toml")),
     ("dagger", include_str!("../configs/dagger.toml")),
@@ -44,6 +45,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ),
     ("dqn-report", include_str!("../configs/dqn-report.toml")),
     ("ga", include_str!("../configs/ga.toml")),
+    ("ppo", include_str!("../configs/ppo.toml")),
     ("qlearning", include_str!("../configs/qlearning.toml")),
     (
         "qlearning-acrobot",
@@ -61,6 +63,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
         "qlearning-mountain-car",
         include_str!("../configs/qlearning-mountain-car.toml"),
     ),
+    ("reinforce", include_str!("../configs/reinforce.toml")),
     (
         "sweep-dqn-activation",
         include_str!("../configs/sweep-dqn-activation.toml"),

@@ -24,6 +24,7 @@ mod serve;
 mod train;
 mod train_ga;
 mod train_imitation;
+mod train_pg;
 
 use bench::BenchCommand;
 use benchmark::BenchmarkArgs;
@@ -36,6 +37,7 @@ use serve::ServeArgs;
 use train::{TrainDqnArgs, TrainQArgs};
 use train_ga::TrainGaArgs;
 use train_imitation::TrainImitationArgs;
+use train_pg::TrainPgArgs;
 
 /// Learns the classic-control tasks with tabular Q-learning, a Deep Q-Network on Burn,
 /// neuroevolution (GA, CMA-ES) and imitation (BC, DAgger), checkpoints what it learned, and
@@ -65,6 +67,9 @@ pub enum Command {
     /// Train a policy network by neuroevolution: a plain genetic algorithm or CMA-ES; its
     /// checkpoints are DQN checkpoints, so every model command reads them.
     TrainGa(TrainGaArgs),
+    /// Train a policy by policy gradients: PPO, A2C or REINFORCE with a learned baseline, many
+    /// seeds as populations; its checkpoints are read by every model command.
+    TrainPg(TrainPgArgs),
     /// Train a network to act as an expert does (any saved model or controller): behaviour
     /// cloning or DAgger, counting the expert's labels.
     TrainImitation(TrainImitationArgs),
@@ -116,6 +121,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::TrainQ(args) => train::train_q(args),
         Command::TrainDqn(args) => train::train_dqn(args),
         Command::TrainGa(args) => train_ga::train_ga(args),
+        Command::TrainPg(args) => train_pg::train_pg(args),
         Command::TrainImitation(args) => train_imitation::train_imitation(args),
         Command::Evaluate(args) => evaluate::evaluate(args),
         Command::Sweep(args) => experiments::sweep(args),

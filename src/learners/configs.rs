@@ -11,6 +11,7 @@ use super::Learner;
 use super::dqn::config::DqnConfig;
 use super::evolution::EvolutionConfig;
 use super::imitation::ImitationConfig;
+use super::policy_gradient::PgConfig;
 use super::tabular::QConfig;
 use crate::config::{self, ConfigError};
 use crate::tasks::Task;
@@ -116,6 +117,27 @@ impl ConfigSource {
 
     /// Checks a neuroevolution config read from this source, the error naming it.
     pub fn validate_evolution(&self, config: &EvolutionConfig) -> Result<(), ConfigError> {
+        config.validate().map_err(|e| self.invalid(e))
+    }
+
+    /// A policy-gradient config, of `task` when one is named (by `option`). Not yet validated:
+    /// callers override keys first, then call [`ConfigSource::validate_pg`].
+    pub fn pg(&self, task: Option<&Task>, option: &str) -> Result<PgConfig, ConfigError> {
+        let config: PgConfig = self.read()?;
+        match task {
+            Some(task) if task.name() != config.env.name() => Err(self.invalid(format_args!(
+                "it trains on {} but {option} says {}; drop {option}, or give a config whose [env] has task = \"{}\" (start one from `cartpole config show {}`)",
+                config.env.name(),
+                task.name(),
+                task.name(),
+                self.path.display()
+            ))),
+            _ => Ok(config),
+        }
+    }
+
+    /// Checks a policy-gradient config read from this source, the error naming it.
+    pub fn validate_pg(&self, config: &PgConfig) -> Result<(), ConfigError> {
         config.validate().map_err(|e| self.invalid(e))
     }
 

@@ -11,6 +11,7 @@ use crate::learners::Learner;
 use crate::learners::dqn::seeds::SeedsSummary;
 use crate::learners::evolution::train::EvolutionSeeds;
 use crate::learners::imitation::train::ImitationSeeds;
+use crate::learners::policy_gradient::train::PgSeeds;
 use crate::stats::Quartiles;
 use crate::stats::aggregate::Interval;
 use crate::tasks::Task;
@@ -101,17 +102,112 @@ pub fn seeds(s: &SeedsSummary) -> String {
 
 /// `train-ga --seeds`: per-seed rows, then the share solved with medians, IQRs and IQMs.
 pub fn evolution_seeds(s: &EvolutionSeeds) -> String {
-    let mut out = String::from(
-        "| seed | solved | env steps | generations | wall s | best eval mean |\n|---:|---|---:|---:|---:|---:|\n",
+    let rows: Vec<SeedLine> = s
+        .rows
+        .iter()
+        .map(|r| SeedLine {
+            seed: r.seed,
+            solved: r.solved,
+            error: r.error.as_deref(),
+            env_steps: r.env_steps,
+            count: r.generations,
+            wall_seconds: r.wall_seconds,
+            best_mean: r.best_mean,
+        })
+        .collect();
+    learner_seeds(
+        "generations",
+        &rows,
+        &SeedTotals {
+            method: s.method,
+            solved: s.solved,
+            env_steps: s.env_steps,
+            wall_seconds: s.wall_seconds,
+            threads: s.threads,
+            total_wall_seconds: s.total_wall_seconds,
+            budget: s.budget,
+            env_steps_all: s.env_steps_all,
+            env_steps_iqm: s.env_steps_iqm,
+            best_eval: s.best_eval,
+            best_eval_iqm: s.best_eval_iqm,
+        },
+    )
+}
+
+/// `train-pg --seeds`: per-seed rows, then the share solved and the steps it took.
+pub fn pg_seeds(s: &PgSeeds) -> String {
+    let rows: Vec<SeedLine> = s
+        .rows
+        .iter()
+        .map(|r| SeedLine {
+            seed: r.seed,
+            solved: r.solved,
+            error: r.error.as_deref(),
+            env_steps: r.env_steps,
+            count: r.updates,
+            wall_seconds: r.wall_seconds,
+            best_mean: r.best_mean,
+        })
+        .collect();
+    learner_seeds(
+        "updates",
+        &rows,
+        &SeedTotals {
+            method: s.method,
+            solved: s.solved,
+            env_steps: s.env_steps,
+            wall_seconds: s.wall_seconds,
+            threads: s.threads,
+            total_wall_seconds: s.total_wall_seconds,
+            budget: s.budget,
+            env_steps_all: s.env_steps_all,
+            env_steps_iqm: s.env_steps_iqm,
+            best_eval: s.best_eval,
+            best_eval_iqm: s.best_eval_iqm,
+        },
+    )
+}
+
+/// One seed's row of a network learner's multi-seed table.
+struct SeedLine<'a> {
+    seed: u64,
+    solved: bool,
+    error: Option<&'a str>,
+    env_steps: Option<u64>,
+    /// Generations or updates to solve.
+    count: Option<u64>,
+    wall_seconds: Option<f64>,
+    best_mean: Option<f64>,
+}
+
+/// The summary lines under a network learner's multi-seed table.
+struct SeedTotals {
+    method: &'static str,
+    solved: usize,
+    env_steps: Option<Quartiles>,
+    wall_seconds: Option<Quartiles>,
+    threads: usize,
+    total_wall_seconds: f64,
+    budget: u64,
+    env_steps_all: Option<Quartiles>,
+    env_steps_iqm: Option<Interval>,
+    best_eval: Option<Quartiles>,
+    best_eval_iqm: Option<Interval>,
+}
+
+/// A network learner's multi-seed table, its count column named `count`.
+fn learner_seeds(count: &str, rows: &[SeedLine], s: &SeedTotals) -> String {
+    let mut out = format!(
+        "| seed | solved | env steps | {count} | wall s | best eval mean |\n|---:|---|---:|---:|---:|---:|\n",
     );
     let opt = |v: Option<String>| v.unwrap_or_else(|| "-".into());
-    for r in &s.rows {
+    for r in rows {
         out.push_str(&format!(
             "| {} | {} | {} | {} | {} | {} |\n",
             r.seed,
-            outcome(r.solved, r.error.as_deref()),
+            outcome(r.solved, r.error),
             opt(r.env_steps.map(|v| v.to_string())),
-            opt(r.generations.map(|v| v.to_string())),
+            opt(r.count.map(|v| v.to_string())),
             opt(r.wall_seconds.map(|v| format!("{v:.2}"))),
             opt(r.best_mean.map(|v| format!("{v:.1}"))),
         ));
@@ -121,7 +217,7 @@ pub fn evolution_seeds(s: &EvolutionSeeds) -> String {
         "\n{}: solved {}/{} seeds; median [IQR] over solved seeds: env steps {}, wall s {}; {} threads, {:.1} s in all\n",
         s.method,
         s.solved,
-        s.rows.len(),
+        rows.len(),
         iqr(s.env_steps, 0),
         iqr(s.wall_seconds, 2),
         s.threads,
@@ -135,9 +231,7 @@ pub fn evolution_seeds(s: &EvolutionSeeds) -> String {
         iqr(s.best_eval, 1),
         Interval::show(s.best_eval_iqm, 1),
     ));
-    out.push_str(&failures(
-        s.rows.iter().map(|r| (r.seed, r.error.as_deref())),
-    ));
+    out.push_str(&failures(rows.iter().map(|r| (r.seed, r.error))));
     out
 }
 

@@ -25,6 +25,7 @@ use super::config::DqnConfig;
 use crate::eval::EvalSummary;
 use crate::learners::evolution::EvolutionConfig;
 use crate::learners::imitation::ImitationConfig;
+use crate::learners::policy_gradient::PgConfig;
 use crate::learners::population::network::{QNetwork, QNetworkConfig};
 use crate::rng;
 use crate::store::{
@@ -179,22 +180,26 @@ pub struct DqnMetadata {
     pub train_state: Option<String>,
 }
 
-/// The configuration a checkpoint's network was trained with: a DQN's, a neuroevolution run's
-/// or an imitation run's, told apart by their keys (only imitation has an `expert`; of the
-/// others, only neuroevolution has a `method`).
+/// The configuration a checkpoint's network was trained with: a DQN's, a neuroevolution run's,
+/// an imitation run's or a policy-gradient run's (whose network is its policy), told apart by
+/// their keys (only a policy-gradient run has a `policy_network`, only imitation an `expert`;
+/// of the others, only neuroevolution has a `method`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum TrainingConfig {
     Dqn(DqnConfig),
     Evolution(EvolutionConfig),
     Imitation(ImitationConfig),
+    PolicyGradient(PgConfig),
 }
 
 impl<'de> Deserialize<'de> for TrainingConfig {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         use serde::de::Error as _;
         let value = serde_json::Value::deserialize(d)?;
-        if value.get("expert").is_some() {
+        if value.get("policy_network").is_some() {
+            PgConfig::deserialize(value).map(TrainingConfig::PolicyGradient)
+        } else if value.get("expert").is_some() {
             ImitationConfig::deserialize(value).map(TrainingConfig::Imitation)
         } else if value.get("method").is_some() {
             EvolutionConfig::deserialize(value).map(TrainingConfig::Evolution)
@@ -212,6 +217,7 @@ impl TrainingConfig {
             TrainingConfig::Dqn(c) => &c.network,
             TrainingConfig::Evolution(c) => &c.network,
             TrainingConfig::Imitation(c) => &c.network,
+            TrainingConfig::PolicyGradient(c) => &c.policy_network,
         }
     }
 
@@ -221,24 +227,29 @@ impl TrainingConfig {
             TrainingConfig::Dqn(c) => &c.env,
             TrainingConfig::Evolution(c) => &c.env,
             TrainingConfig::Imitation(c) => &c.env,
+            TrainingConfig::PolicyGradient(c) => &c.env,
         }
     }
 
-    /// What trained the network: `dqn`, `cma-es`, `ga`, `bc` or `dagger`.
+    /// What trained the network: `dqn`, `cma-es`, `ga`, `bc`, `dagger`, `ppo`, `a2c` or
+    /// `reinforce`.
     pub fn learner(&self) -> &'static str {
         match self {
             TrainingConfig::Dqn(_) => "dqn",
             TrainingConfig::Evolution(c) => c.method.name(),
             TrainingConfig::Imitation(c) => c.method.name(),
+            TrainingConfig::PolicyGradient(c) => c.method.name(),
         }
     }
 
-    /// What trained the network, as output names it: `DQN`, `CMA-ES`, `GA`, `BC` or `DAgger`.
+    /// What trained the network, as output names it: `DQN`, `CMA-ES`, `GA`, `BC`, `DAgger`,
+    /// `PPO`, `A2C` or `REINFORCE`.
     pub fn label(&self) -> &'static str {
         match self {
             TrainingConfig::Dqn(_) => "DQN",
             TrainingConfig::Evolution(c) => c.method.label(),
             TrainingConfig::Imitation(c) => c.method.label(),
+            TrainingConfig::PolicyGradient(c) => c.method.label(),
         }
     }
 
@@ -248,6 +259,7 @@ impl TrainingConfig {
             TrainingConfig::Dqn(c) => c.normalize_observations,
             TrainingConfig::Evolution(c) => c.normalize_observations,
             TrainingConfig::Imitation(c) => c.normalize_observations,
+            TrainingConfig::PolicyGradient(c) => c.normalize_observations,
         }
     }
 

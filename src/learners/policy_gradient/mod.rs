@@ -1,4 +1,9 @@
-//! Policy-gradient learning: what a rollout of several lanes teaches, as Stable-Baselines3's
-//! PPO and A2C compute it ([`rollout`]).
+//! Policy-gradient learning: REINFORCE with a learned baseline, A2C and PPO for discrete actions
+//! ([`config`]), many seeds trained as one population ([`train`]), on advantages computed as
+//! Stable-Baselines3's PPO and A2C compute them ([`rollout`]).
 
+pub mod config;
 pub mod rollout;
+pub mod train;
+
+pub use config::{Anneal, Method, PgConfig, PgConfigError};

@@ -20,6 +20,7 @@ pub mod network;
 use std::collections::BTreeMap;
 
 use burn::module::{Module, Param, ParamId};
+use burn::optim::GradientsParams;
 use burn::store::burn_pack::{self, Reader, Scalar, Writer};
 use burn::tensor::{Bytes, DType, Device, Tensor, TensorData};
 
@@ -222,6 +223,46 @@ impl Population {
             ids.insert(format!("layers.{k}.bias"), layer.bias.id);
         }
         ids
+    }
+}
+
+/// Scales each seed's gradient of several populations together (a policy and a value network)
+/// to at most the L2 norm `max_norm`, as `torch.nn.utils.clip_grad_norm_` does to one network's
+/// parameters: the norm over every parameter tensor of the seed, each gradient multiplied by
+/// `min(1, max_norm / (norm + 1e-6))`.
+pub fn clip_global_norm_per_seed(parts: &mut [(&mut GradientsParams, &Population)], max_norm: f32) {
+    let ids = |population: &Population| -> Vec<ParamId> {
+        population
+            .layers
+            .iter()
+            .flat_map(|layer| [layer.weight.id, layer.bias.id])
+            .collect()
+    };
+    let mut squares: Option<Tensor<3>> = None;
+    for (grads, population) in parts.iter() {
+        for id in ids(population) {
+            if let Some(g) = grads.get::<3>(id) {
+                let s = g.square().sum_dim(2).sum_dim(1);
+                squares = Some(match squares.take() {
+                    None => s,
+                    Some(t) => t.add(s),
+                });
+            }
+        }
+    }
+    let Some(squares) = squares else { return };
+    let coef = squares
+        .sqrt()
+        .add_scalar(1e-6)
+        .recip()
+        .mul_scalar(max_norm)
+        .clamp_max(1.0);
+    for (grads, population) in parts.iter_mut() {
+        for id in ids(population) {
+            if let Some(g) = grads.remove::<3>(id) {
+                grads.register(id, g.mul(coef.clone()));
+            }
+        }
     }
 }
 

@@ -1,0 +1,188 @@
+//! `train-pg`: policy gradients (PPO, A2C, REINFORCE with a baseline), one seed or many as
+//! populations.
+
+use anyhow::{Context, Result};
+use clap::{Args, ValueEnum};
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use cartpole_rl::learners::configs::ConfigSource;
+use cartpole_rl::learners::policy_gradient::PgConfig;
+use cartpole_rl::learners::policy_gradient::train::{self, PgReport};
+use cartpole_rl::report::tables;
+use cartpole_rl::stats::SeedRange;
+use cartpole_rl::tasks::Task;
+
+use super::{ENV_HELP, available_threads, claim_run_folder, print_json, progress_bar};
+
+/// The method a shipped config runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum MethodName {
+    /// Proximal policy optimisation: configs/ppo.toml.
+    Ppo,
+    /// Advantage actor-critic: configs/a2c.toml.
+    A2c,
+    /// REINFORCE with a learned baseline: configs/reinforce.toml.
+    Reinforce,
+}
+
+#[derive(Debug, Args)]
+pub struct TrainPgArgs {
+    /// TOML config; its [method] table says which method runs [default: configs/ppo.toml, or
+    /// configs/a2c.toml or configs/reinforce.toml with --method].
+    #[arg(long, conflicts_with = "method")]
+    pub config: Option<PathBuf>,
+    /// The shipped config to run: ppo, a2c or reinforce.
+    #[arg(long, value_enum)]
+    pub method: Option<MethodName>,
+    #[arg(long, help = ENV_HELP)]
+    pub env: Option<Task>,
+    /// Seed for the networks, the lanes' episodes, the sampled actions and the minibatches.
+    #[arg(long, default_value_t = 0, conflicts_with = "seeds")]
+    pub seed: u64,
+    /// Train every seed of START..END, in populations, and summarise them.
+    #[arg(long)]
+    pub seeds: Option<SeedRange>,
+    /// Seeds per population with --seeds: each population trains its seeds as one stacked
+    /// network on one thread [default: the seeds split evenly over the threads]. 1 trains every
+    /// seed alone; a seed's results are the same either way.
+    #[arg(long, requires = "seeds")]
+    pub population: Option<usize>,
+    /// Output folder: best/, last/ (checkpoints evaluate and every model command read),
+    /// metrics.jsonl (one line per update) and config.toml; with --seeds, one seed-N/ each.
+    #[arg(long, default_value = "runs/pg")]
+    pub out: PathBuf,
+    /// Threads for --seeds (default: all available cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Environment-step budget, overriding the config's total_timesteps.
+    #[arg(long)]
+    pub total_timesteps: Option<u64>,
+    /// Print one JSON object instead of a summary.
+    #[arg(long)]
+    pub json: bool,
+    /// Replace an earlier result at the output path (by default an existing result is refused).
+    #[arg(long)]
+    pub overwrite: bool,
+}
+
+fn load_config(args: &TrainPgArgs) -> Result<PgConfig> {
+    let path = args.config.clone().unwrap_or_else(|| {
+        PathBuf::from(match args.method {
+            Some(MethodName::A2c) => "configs/a2c.toml",
+            Some(MethodName::Reinforce) => "configs/reinforce.toml",
+            _ => "configs/ppo.toml",
+        })
+    });
+    let source = ConfigSource {
+        path,
+        table: None,
+        overrides: None,
+    };
+    let mut config = source.pg(args.env.as_ref(), "--env")?;
+    if let Some(t) = args.total_timesteps {
+        config.total_timesteps = t;
+    }
+    source.validate_pg(&config)?;
+    Ok(config)
+}
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+pub(super) fn train_pg(args: TrainPgArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.population != Some(0),
+        "--population must be at least 1"
+    );
+    let config = load_config(&args)?;
+    let _lock = claim_run_folder(&args.out, args.overwrite)?;
+    ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed))
+        .context("installing the Ctrl-C handler")?;
+    let method = config.method.label();
+    if let Some(seeds) = args.seeds {
+        let threads = args.threads.unwrap_or_else(available_threads);
+        anyhow::ensure!(threads > 0, "--threads must be at least 1");
+        eprintln!(
+            "{method} on {}: seeds {}..{} on {threads} threads, {} lanes each, into '{}'",
+            config.env.name(),
+            seeds.start,
+            seeds.end,
+            config.n_envs,
+            args.out.display()
+        );
+        let bar = progress_bar(seeds.len() as u64, "{bar:30} seed {pos}/{len} {msg}");
+        let solved = AtomicUsize::new(0);
+        let summary = train::train_seeds(
+            &config,
+            seeds,
+            threads,
+            args.population,
+            &args.out,
+            Some(&STOP),
+            &|r| {
+                let solved = solved.fetch_add(usize::from(r.solved), Ordering::Relaxed)
+                    + usize::from(r.solved);
+                bar.inc(1);
+                bar.set_message(format!("solved {solved}"));
+            },
+        )?;
+        bar.finish_and_clear();
+        if args.json {
+            return print_json(&summary);
+        }
+        print!("{}", tables::pg_seeds(&summary));
+        return Ok(());
+    }
+    eprintln!(
+        "{method} on {}: seed {}, {} lanes, into '{}'",
+        config.env.name(),
+        args.seed,
+        config.n_envs,
+        args.out.display()
+    );
+    let report = train::train(&config, args.seed, Some(&args.out), Some(&STOP))?;
+    if args.json {
+        return print_json(&report);
+    }
+    print_report(&config, &report, &args.out);
+    Ok(())
+}
+
+fn print_report(config: &PgConfig, r: &PgReport, out: &std::path::Path) {
+    let env = config.env.name();
+    let c = r.counters;
+    let method = config.method.label();
+    match (&r.solved_at, config.threshold()) {
+        (Some(e), Some(threshold)) => println!(
+            "{env}: solved by {method}: evaluation mean {:.1} >= {threshold} after {} environment steps ({} updates to then), {:.2} s",
+            e.mean, e.env_steps, e.gradient_steps, e.wall_seconds
+        ),
+        _ if r.interrupted => println!(
+            "{env}: interrupted after {} updates, {} environment steps",
+            r.updates, c.env_steps
+        ),
+        (_, None) => println!(
+            "{env}: {method} ran {} updates, {} environment steps (the task has no reward threshold, so the whole budget is used)",
+            r.updates, c.env_steps
+        ),
+        _ => println!(
+            "{env}: {method} did not solve it within {} environment steps ({} updates)",
+            c.env_steps, r.updates
+        ),
+    }
+    if let Some(b) = &r.best {
+        println!(
+            "best evaluation: mean {:.1} std {:.1} min {} max {} at step {}",
+            b.mean, b.std, b.min, b.max, b.env_steps
+        );
+    }
+    println!(
+        "{} episodes, {} gradient steps, {:.2} s; checkpoints in '{}' (best/, last/): cartpole evaluate --model {}",
+        c.episodes,
+        c.gradient_steps,
+        r.wall_seconds,
+        out.display(),
+        out.display()
+    );
+}

@@ -1,0 +1,403 @@
+//! A policy-gradient run's config: the task, the method (`[method]` with `kind = "ppo"`, `"a2c"`
+//! or `"reinforce"` and the keys only it has), and the keys every method shares, named as
+//! Stable-Baselines3 names them where it has them.
+
+use serde::{Deserialize, Serialize};
+
+use crate::learners::population::network::{Activation, NetworkError, QNetworkConfig};
+use crate::tasks::{Task, TaskError};
+
+/// How a learning rate or clip range moves over the run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Anneal {
+    /// The value throughout.
+    #[default]
+    Constant,
+    /// From the value down to 0 as the budget is spent: SB3's `progress_remaining` (1 minus
+    /// the steps taken over `total_timesteps`, read before each update) times the value, as the
+    /// RL Zoo's `lin_` values are.
+    Linear,
+}
+
+impl Anneal {
+    /// The value after `steps` of `total` environment steps.
+    pub fn value(self, initial: f64, steps: u64, total: u64) -> f64 {
+        match self {
+            Anneal::Constant => initial,
+            Anneal::Linear => initial * (1.0 - steps as f64 / total as f64),
+        }
+    }
+}
+
+/// The policy-gradient method and the keys only it has.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Method {
+    /// Proximal policy optimisation (Schulman et al. 2017): rollouts of `n_steps` per lane,
+    /// GAE, then `n_epochs` passes over the rollout in shuffled minibatches of `batch_size`
+    /// rows, the probability ratio clipped to 1 ± `clip_range`.
+    Ppo {
+        n_steps: usize,
+        n_epochs: usize,
+        batch_size: usize,
+        clip_range: f64,
+        #[serde(default)]
+        clip_range_schedule: Anneal,
+        gae_lambda: f64,
+        /// Each minibatch's advantages shifted to mean 0 and scaled to standard deviation 1.
+        normalize_advantage: bool,
+    },
+    /// Advantage actor-critic (Mnih et al. 2016, synchronous): rollouts of `n_steps` per lane,
+    /// GAE, one gradient step on the whole rollout.
+    A2c {
+        n_steps: usize,
+        gae_lambda: f64,
+        normalize_advantage: bool,
+    },
+    /// REINFORCE (Williams 1992) with a learned baseline: every lane plays one whole episode,
+    /// each step's advantage is its discounted return from there on less the value network's
+    /// estimate, one gradient step on all of the episodes.
+    Reinforce { normalize_advantage: bool },
+}
+
+impl Method {
+    /// Its name in output and on the command line: `ppo`, `a2c`, `reinforce`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Method::Ppo { .. } => "ppo",
+            Method::A2c { .. } => "a2c",
+            Method::Reinforce { .. } => "reinforce",
+        }
+    }
+
+    /// Its name in tables: `PPO`, `A2C`, `REINFORCE`.
+    pub fn label(&self) -> &'static str {
+        match self {
+            Method::Ppo { .. } => "PPO",
+            Method::A2c { .. } => "A2C",
+            Method::Reinforce { .. } => "REINFORCE",
+        }
+    }
+}
+
+/// Everything that defines a policy-gradient run except the seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PgConfig {
+    /// The task, as every config's `[env]` table.
+    #[serde(with = "crate::tasks::serde_task")]
+    pub env: Task,
+    pub method: Method,
+    /// Environments (lanes) each seed steps side by side.
+    pub n_envs: usize,
+    /// The environment-step budget, every lane's steps counted.
+    pub total_timesteps: u64,
+    pub gamma: f64,
+    /// Adam's learning rate (shared by the policy and value networks).
+    pub learning_rate: f64,
+    #[serde(default)]
+    pub learning_rate_schedule: Anneal,
+    /// Adam's epsilon (SB3's PPO and A2C with Adam: 1e-5).
+    pub adam_epsilon: f64,
+    /// Weight of the entropy bonus.
+    pub ent_coef: f64,
+    /// Weight of the value loss.
+    pub vf_coef: f64,
+    /// Each seed's gradient (both networks' together) is scaled to at most this L2 norm, as
+    /// `torch.nn.utils.clip_grad_norm_` does; absent, no clipping.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_grad_norm: Option<f64>,
+    /// The policy network: observations to one logit per action.
+    pub policy_network: QNetworkConfig,
+    /// The value network: observations to one value.
+    pub value_network: QNetworkConfig,
+    /// Map each observed value from the task's plausible range onto [-1, 1] first.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub normalize_observations: bool,
+    /// Environment steps between greedy evaluations (at the first update at or past each
+    /// multiple), and at the end.
+    pub eval_interval: u64,
+    /// Greedy episodes per evaluation.
+    pub eval_episodes: usize,
+    /// Evaluation episode i starts as the reference's reset(seed = eval_seed + i).
+    pub eval_seed: u64,
+    /// The mean return an evaluation must reach to count as solved; absent: the task's reward
+    /// threshold.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eval_threshold: Option<f64>,
+    /// Stop a seed at its first evaluation at or above the threshold (otherwise it spends its
+    /// whole budget).
+    pub stop_when_solved: bool,
+}
+
+impl Default for PgConfig {
+    /// The RL Zoo's PPO for CartPole-v1 (its `hyperparams/ppo.yml`), with SB3's default networks
+    /// (separate policy and value networks of two tanh layers of 64).
+    fn default() -> Self {
+        let network = QNetworkConfig {
+            hidden: vec![64, 64],
+            activation: Activation::Tanh,
+            ..QNetworkConfig::default()
+        };
+        PgConfig {
+            env: Task::default(),
+            method: Method::Ppo {
+                n_steps: 32,
+                n_epochs: 20,
+                batch_size: 256,
+                clip_range: 0.2,
+                clip_range_schedule: Anneal::Linear,
+                gae_lambda: 0.8,
+                normalize_advantage: true,
+            },
+            n_envs: 8,
+            total_timesteps: 100_000,
+            gamma: 0.98,
+            learning_rate: 1e-3,
+            learning_rate_schedule: Anneal::Linear,
+            adam_epsilon: 1e-5,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: Some(0.5),
+            policy_network: network.clone(),
+            value_network: network,
+            normalize_observations: false,
+            eval_interval: 2560,
+            eval_episodes: 100,
+            eval_seed: 1_000_000_000,
+            eval_threshold: None,
+            stop_when_solved: true,
+        }
+    }
+}
+
+/// A policy-gradient config that cannot run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PgConfigError {
+    #[error(transparent)]
+    Task(#[from] TaskError),
+    #[error("{which}: {error}")]
+    Network {
+        which: &'static str,
+        error: NetworkError,
+    },
+    #[error("{field} is 0; it must be at least 1")]
+    Zero { field: &'static str },
+    #[error("{field} is {value}; it must be {allowed}")]
+    Range {
+        field: &'static str,
+        value: f64,
+        allowed: &'static str,
+    },
+    #[error(
+        "method.batch_size is {batch}, more than a rollout's {rows} rows (n_envs x method.n_steps); lower it or lengthen the rollout"
+    )]
+    BatchTooLarge { batch: usize, rows: usize },
+    #[error(
+        "a rollout is {0} rows (n_envs x method.n_steps, or n_envs whole episodes); at most 1,000,000 are allowed"
+    )]
+    RolloutTooLarge(u64),
+    #[error(
+        "REINFORCE plays whole episodes, and {0} has no step limit; give the task max_episode_steps"
+    )]
+    Unbounded(&'static str),
+}
+
+impl PgConfig {
+    /// Checks every field, naming the first bad one and what is allowed.
+    pub fn validate(&self) -> Result<(), PgConfigError> {
+        self.env.validate()?;
+        for (which, network) in [
+            ("policy_network", &self.policy_network),
+            ("value_network", &self.value_network),
+        ] {
+            network
+                .validate()
+                .map_err(|error| PgConfigError::Network { which, error })?;
+        }
+        let mut counts = vec![
+            ("n_envs", self.n_envs as u64),
+            ("total_timesteps", self.total_timesteps),
+            ("eval_interval", self.eval_interval),
+            ("eval_episodes", self.eval_episodes as u64),
+        ];
+        match self.method {
+            Method::Ppo {
+                n_steps,
+                n_epochs,
+                batch_size,
+                ..
+            } => counts.extend([
+                ("method.n_steps", n_steps as u64),
+                ("method.n_epochs", n_epochs as u64),
+                ("method.batch_size", batch_size as u64),
+            ]),
+            Method::A2c { n_steps, .. } => counts.push(("method.n_steps", n_steps as u64)),
+            Method::Reinforce { .. } => {}
+        }
+        if let Some(&(field, _)) = counts.iter().find(|(_, v)| *v == 0) {
+            return Err(PgConfigError::Zero { field });
+        }
+        let positive = "a number greater than 0";
+        let unit = "a number from 0 to 1";
+        let mut ranges = vec![
+            ("gamma", self.gamma, unit, (0.0..=1.0).contains(&self.gamma)),
+            (
+                "learning_rate",
+                self.learning_rate,
+                positive,
+                self.learning_rate > 0.0,
+            ),
+            (
+                "adam_epsilon",
+                self.adam_epsilon,
+                positive,
+                self.adam_epsilon > 0.0,
+            ),
+            (
+                "ent_coef",
+                self.ent_coef,
+                "a number 0 or greater",
+                self.ent_coef >= 0.0,
+            ),
+            (
+                "vf_coef",
+                self.vf_coef,
+                "a number 0 or greater",
+                self.vf_coef >= 0.0,
+            ),
+        ];
+        if let Some(n) = self.max_grad_norm {
+            ranges.push((
+                "max_grad_norm",
+                n,
+                "a number greater than 0 (or absent)",
+                n > 0.0,
+            ));
+        }
+        match self.method {
+            Method::Ppo {
+                clip_range,
+                gae_lambda,
+                ..
+            } => ranges.extend([
+                ("method.clip_range", clip_range, positive, clip_range > 0.0),
+                (
+                    "method.gae_lambda",
+                    gae_lambda,
+                    unit,
+                    (0.0..=1.0).contains(&gae_lambda),
+                ),
+            ]),
+            Method::A2c { gae_lambda, .. } => ranges.push((
+                "method.gae_lambda",
+                gae_lambda,
+                unit,
+                (0.0..=1.0).contains(&gae_lambda),
+            )),
+            Method::Reinforce { .. } => {}
+        }
+        if let Some(&(field, value, allowed, _)) =
+            ranges.iter().find(|(_, v, _, ok)| !(v.is_finite() && *ok))
+        {
+            return Err(PgConfigError::Range {
+                field,
+                value,
+                allowed,
+            });
+        }
+        let rows = self.rollout_rows();
+        if rows > 1_000_000 {
+            return Err(PgConfigError::RolloutTooLarge(rows));
+        }
+        if let Method::Ppo { batch_size, .. } = self.method
+            && batch_size as u64 > rows
+        {
+            return Err(PgConfigError::BatchTooLarge {
+                batch: batch_size,
+                rows: rows as usize,
+            });
+        }
+        if matches!(self.method, Method::Reinforce { .. }) && self.env.max_episode_steps().is_none()
+        {
+            return Err(PgConfigError::Unbounded(self.env.name()));
+        }
+        Ok(())
+    }
+
+    /// The most rows a rollout of one seed holds: `n_envs` lanes of `n_steps`, or for REINFORCE
+    /// `n_envs` whole episodes of at most the task's step limit.
+    pub fn rollout_rows(&self) -> u64 {
+        let steps = match self.method {
+            Method::Ppo { n_steps, .. } | Method::A2c { n_steps, .. } => n_steps as u64,
+            Method::Reinforce { .. } => u64::from(self.env.max_episode_steps().unwrap_or(0)),
+        };
+        steps.saturating_mul(self.n_envs as u64)
+    }
+
+    /// The mean return an evaluation must reach to count as solved, if any.
+    pub fn threshold(&self) -> Option<f64> {
+        self.eval_threshold.or(self.env.reward_threshold())
+    }
+
+    /// The config as TOML that trains the run again.
+    pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
+        toml::to_string(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped(name: &str) -> PgConfig {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("configs")
+            .join(name);
+        crate::config::load_toml(&path).unwrap()
+    }
+
+    #[test]
+    fn ppo_toml_is_the_built_in_default_and_every_shipped_config_is_valid() {
+        assert_eq!(shipped("ppo.toml"), PgConfig::default());
+        for name in ["ppo.toml", "a2c.toml", "reinforce.toml"] {
+            shipped(name).validate().unwrap();
+        }
+    }
+
+    #[test]
+    fn bad_values_are_named() {
+        let bad = |f: &dyn Fn(&mut PgConfig)| {
+            let mut c = PgConfig::default();
+            f(&mut c);
+            c.validate().unwrap_err().to_string()
+        };
+        assert_eq!(bad(&|c| c.n_envs = 0), "n_envs is 0; it must be at least 1");
+        assert_eq!(
+            bad(&|c| c.gamma = 1.5),
+            "gamma is 1.5; it must be a number from 0 to 1"
+        );
+        assert!(
+            bad(&|c| {
+                if let Method::Ppo { batch_size, .. } = &mut c.method {
+                    *batch_size = 257;
+                }
+            })
+            .starts_with("method.batch_size is 257, more than a rollout's 256 rows")
+        );
+        assert_eq!(
+            bad(&|c| c.max_grad_norm = Some(f64::NAN)),
+            "max_grad_norm is NaN; it must be a number greater than 0 (or absent)"
+        );
+    }
+
+    #[test]
+    fn linear_annealing_is_sb3s_progress_remaining() {
+        assert_eq!(
+            Anneal::Linear.value(1e-3, 256, 100_000),
+            1e-3 * (1.0 - 0.00256)
+        );
+        assert_eq!(Anneal::Constant.value(0.2, 99_999, 100_000), 0.2);
+    }
+}

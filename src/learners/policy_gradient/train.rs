@@ -1,0 +1,1259 @@
+//! A policy-gradient run: many seeds as one population (every seed's policy and value networks
+//! stacked, one batched forward pass to act, one batched gradient step to learn), each seed what
+//! it would be alone, bit for bit. Each seed steps `n_envs` lanes of its task, collects a rollout,
+//! learns from it as its method says, and is evaluated greedily every `eval_interval`
+//! environment steps; it leaves the population once solved (with `stop_when_solved`) or out of
+//! budget, its checkpoints written as every network learner's are (`best/`, `last/`), read by
+//! every model command.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use burn::module::Module as _;
+use burn::optim::GradientsParams;
+use burn::tensor::activation::log_softmax;
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use rand::Rng as _;
+use serde::Serialize;
+
+use super::config::{Method, PgConfig, PgConfigError};
+use super::rollout::{Rollout, RolloutError, advantages};
+use crate::eval::disturb::Disturbance;
+use crate::learners::dqn::checkpoint::{
+    self, CheckpointInfo, Counters, EvalRecord, Role, TrainingConfig,
+};
+use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE};
+use crate::learners::population::adam::PopulationAdam;
+use crate::learners::population::greedy::GreedyPolicy;
+use crate::learners::population::{Population, clip_global_norm_per_seed};
+use crate::rng::{self, Rng};
+use crate::stats::aggregate::{Interval, iqm_interval};
+use crate::stats::{Quartiles, SeedRange, parallel_map};
+use crate::store::{self, CheckpointError, WriteError, write_atomic};
+use crate::tasks::{Status, VecEnv};
+
+/// Why a run could not go on.
+#[derive(Debug, thiserror::Error)]
+pub enum PgError {
+    #[error("invalid policy-gradient config: {0}")]
+    Config(#[from] PgConfigError),
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    #[error(transparent)]
+    Rollout(#[from] RolloutError),
+    #[error(
+        "seed {seed}'s losses became NaN or infinite at environment step {env_steps}; training stopped and its checkpoints were left as they were. Lower learning_rate or set max_grad_norm"
+    )]
+    Diverged { seed: u64, env_steps: u64 },
+}
+
+/// One line of `metrics.jsonl`: an update as it ended, the training scalars named as SB3 logs
+/// them (without their `train/` and `rollout/` prefixes), each the mean over the update's
+/// minibatches.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Update {
+    /// Updates finished, this one included.
+    pub update: u64,
+    pub env_steps: u64,
+    pub total_timesteps: u64,
+    pub episodes: u64,
+    /// Mean return and length of the last 100 training episodes (none before the first ends).
+    pub ep_rew_mean: Option<f64>,
+    pub ep_len_mean: Option<f64>,
+    pub policy_gradient_loss: f64,
+    pub value_loss: f64,
+    /// Minus the mean entropy of the policy.
+    pub entropy_loss: f64,
+    /// PPO's estimate of the KL divergence from the rollout's policy, `mean((r - 1) - log r)`.
+    pub approx_kl: f64,
+    /// Share of rows whose probability ratio was clipped.
+    pub clip_fraction: f64,
+    /// `1 - Var(returns - values) / Var(returns)` over the rollout.
+    pub explained_variance: f64,
+    pub learning_rate: f64,
+    /// PPO's clip range at this update.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clip_range: Option<f64>,
+    /// The greedy evaluation's mean return, on updates that evaluate.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub eval_mean: Option<f64>,
+    pub wall_seconds: f64,
+}
+
+/// What one seed's run did.
+#[derive(Debug, Clone, Serialize)]
+pub struct PgReport {
+    pub seed: u64,
+    pub method: &'static str,
+    pub updates: u64,
+    pub counters: Counters,
+    pub wall_seconds: f64,
+    pub solved: bool,
+    /// The first evaluation that reached the threshold.
+    pub solved_at: Option<EvalRecord>,
+    /// The highest evaluation (the `best/` checkpoint's).
+    pub best: Option<EvalRecord>,
+    /// Every evaluation, in order.
+    pub evaluations: Vec<EvalRecord>,
+    /// Stopped by the stop flag before solving or spending its budget.
+    pub interrupted: bool,
+}
+
+/// One seed of the population: its lanes, generator, counters and what it reports.
+struct Seed {
+    rng: Rng,
+    env: VecEnv,
+    /// The lanes' current observations, `[lanes, obs]`.
+    obs: Vec<f32>,
+    /// Whether each lane's current observation starts an episode.
+    starts: Vec<bool>,
+    counters: Counters,
+    next_eval: u64,
+    /// The last 100 training episodes' returns and lengths.
+    recent: VecDeque<(f64, u32)>,
+    report: PgReport,
+    dir: Option<PathBuf>,
+    metrics: String,
+    start: Instant,
+}
+
+/// One seed's rollout, rows in the order the update reads them.
+#[derive(Default)]
+struct SeedRows {
+    obs: Vec<f32>,
+    actions: Vec<i64>,
+    log_probs: Vec<f32>,
+    advantages: Vec<f32>,
+    returns: Vec<f32>,
+    values: Vec<f32>,
+}
+
+impl SeedRows {
+    fn len(&self) -> usize {
+        self.actions.len()
+    }
+}
+
+/// The stacked networks that learn, with their Adam states.
+struct Networks {
+    policy: Population,
+    value: Population,
+    policy_adam: PopulationAdam,
+    value_adam: PopulationAdam,
+    plain: Device,
+    device: Device,
+}
+
+/// One minibatch of every seed, `rows` each (seed after seed), rows past a seed's own weighing 0.
+struct Minibatch {
+    rows: usize,
+    obs: Vec<f32>,
+    actions: Vec<i64>,
+    log_probs: Vec<f32>,
+    advantages: Vec<f32>,
+    returns: Vec<f32>,
+    weights: Vec<f32>,
+}
+
+impl Minibatch {
+    /// The minibatch as chunks of `rows` rows each (seed after seed in each), the last padded
+    /// with rows weighing 0. Summing the chunks' losses gives a seed the gradient it has alone
+    /// whatever the population pads it to: a seed's rows fill the same chunks either way, and a
+    /// chunk of rows weighing 0 adds an exact 0; one long batch would not, as the matrix
+    /// products' sums over rows are grouped by how many rows there are.
+    fn chunks(self, rows: usize) -> Vec<Minibatch> {
+        let seeds = self.actions.len() / self.rows.max(1);
+        let width = self.obs.len() / self.actions.len().max(1);
+        let count = self.rows.div_ceil(rows).max(1);
+        (0..count)
+            .map(|c| {
+                let mut part = Minibatch {
+                    rows,
+                    obs: vec![0.0; seeds * rows * width],
+                    actions: vec![0; seeds * rows],
+                    log_probs: vec![0.0; seeds * rows],
+                    advantages: vec![0.0; seeds * rows],
+                    returns: vec![0.0; seeds * rows],
+                    weights: vec![0.0; seeds * rows],
+                };
+                let from = c * rows;
+                let taken = rows.min(self.rows - from);
+                for s in 0..seeds {
+                    let (src, dst) = (s * self.rows + from, s * rows);
+                    let span = src..src + taken;
+                    part.obs[dst * width..(dst + taken) * width]
+                        .copy_from_slice(&self.obs[span.start * width..span.end * width]);
+                    part.actions[dst..dst + taken].copy_from_slice(&self.actions[span.clone()]);
+                    part.log_probs[dst..dst + taken].copy_from_slice(&self.log_probs[span.clone()]);
+                    part.advantages[dst..dst + taken]
+                        .copy_from_slice(&self.advantages[span.clone()]);
+                    part.returns[dst..dst + taken].copy_from_slice(&self.returns[span.clone()]);
+                    part.weights[dst..dst + taken].copy_from_slice(&self.weights[span]);
+                }
+                part
+            })
+            .collect()
+    }
+}
+
+/// Rows per chunk of a REINFORCE update, whose seeds' rollouts differ in length.
+const CHUNK_ROWS: usize = 256;
+
+/// The number of scalars a gradient step reports per seed: the policy-gradient, value and entropy
+/// losses, the approximate KL and the clip fraction.
+const STATS: usize = 5;
+
+impl Networks {
+    /// Every seed's policy's log-probabilities `[seeds, rows, actions]` and values
+    /// `[seeds, rows]` for its own rows of `obs`, without autodiff.
+    fn act(&self, obs: &[f32], rows: usize) -> (Vec<f32>, Vec<f32>) {
+        let policy = self.policy.valid();
+        let value = self.value.valid();
+        let logits = policy.forward(policy.input(obs.to_vec(), rows, &self.plain));
+        let log_probs = floats(log_softmax(logits, 2));
+        let values = floats(value.forward(value.input(obs.to_vec(), rows, &self.plain)));
+        (log_probs, values)
+    }
+
+    /// Every seed's value estimates for its own rows of `obs`.
+    fn values(&self, obs: &[f32], rows: usize) -> Vec<f32> {
+        let value = self.value.valid();
+        floats(value.forward(value.input(obs.to_vec(), rows, &self.plain)))
+    }
+
+    /// Every seed's loss on its own rows of `batch` (`[seeds, 1, 1]`, with autodiff) and its
+    /// [`STATS`] scalars (`[seeds, 1, STATS]`, without).
+    fn loss(
+        &self,
+        config: &PgConfig,
+        clip: Option<f64>,
+        batch: Minibatch,
+    ) -> (Tensor<3>, Tensor<3>) {
+        let seeds = self.policy.len();
+        let device = &self.device;
+        let rows = batch.rows;
+        let column = |values: Vec<f32>| {
+            Tensor::<3>::from_data(TensorData::new(values, [seeds, rows, 1]), device)
+        };
+        let obs = self.policy.input(batch.obs.clone(), rows, device);
+        let value_obs = self.value.input(batch.obs, rows, device);
+        let actions =
+            Tensor::<3, Int>::from_data(TensorData::new(batch.actions, [seeds, rows, 1]), device);
+        let old = column(batch.log_probs);
+        let adv = column(batch.advantages);
+        let returns = column(batch.returns);
+        let weights = column(batch.weights);
+
+        let all = log_softmax(self.policy.forward(obs), 2);
+        let log_prob = all.clone().gather(2, actions);
+        let entropy = all.clone().exp().mul(all).sum_dim(2).neg();
+        let log_ratio = log_prob.clone().sub(old);
+        let ratio = log_ratio.clone().exp();
+        let pg_term = match clip {
+            Some(c) => {
+                let clipped = ratio.clone().clamp(1.0 - c, 1.0 + c);
+                adv.clone()
+                    .mul(ratio.clone())
+                    .min_pair(adv.mul(clipped))
+                    .neg()
+            }
+            None => adv.mul(log_prob).neg(),
+        };
+        let weighted = |t: Tensor<3>| t.mul(weights.clone()).sum_dim(1);
+        let pg_loss = weighted(pg_term);
+        let value = self.value.forward(value_obs);
+        let value_loss = weighted(returns.sub(value).powi_scalar(2));
+        let entropy_loss = weighted(entropy).neg();
+        let loss = pg_loss
+            .clone()
+            .add(entropy_loss.clone().mul_scalar(config.ent_coef))
+            .add(value_loss.clone().mul_scalar(config.vf_coef));
+        let ratio = ratio.detach();
+        let approx_kl = weighted(ratio.clone().sub_scalar(1.0).sub(log_ratio.detach()));
+        let clipped = ratio
+            .sub_scalar(1.0)
+            .abs()
+            .greater_elem(clip.unwrap_or(f64::INFINITY))
+            .float();
+        let stats = Tensor::cat(
+            vec![
+                pg_loss.detach(),
+                value_loss.detach(),
+                entropy_loss.detach(),
+                approx_kl,
+                weighted(clipped),
+            ],
+            2,
+        );
+        (loss, stats.inner())
+    }
+
+    /// One gradient step of every seed on its own rows of `parts` (a minibatch, or the chunks of
+    /// one, summed); the loss minimised is the sum of the seeds' losses, so each seed's gradient
+    /// is the one it would have alone. Returns each seed's [`STATS`] scalars, as a tensor to sum
+    /// over the update's steps.
+    fn gradient_step(
+        &mut self,
+        config: &PgConfig,
+        clip: Option<f64>,
+        rates: &[f64],
+        parts: Vec<Minibatch>,
+    ) -> Tensor<3> {
+        let mut total: Option<(Tensor<3>, Tensor<3>)> = None;
+        for part in parts {
+            let (loss, stats) = self.loss(config, clip, part);
+            total = Some(match total.take() {
+                None => (loss, stats),
+                Some((l, s)) => (l.add(loss), s.add(stats)),
+            });
+        }
+        let (loss, stats) = total.expect("a gradient step has rows");
+        let mut grads = loss.sum().backward();
+        let mut policy_grads = GradientsParams::from_module(&mut grads, &self.policy);
+        let mut value_grads = GradientsParams::from_module(&mut grads, &self.value);
+        if let Some(max) = config.max_grad_norm {
+            clip_global_norm_per_seed(
+                &mut [
+                    (&mut policy_grads, &self.policy),
+                    (&mut value_grads, &self.value),
+                ],
+                max as f32,
+            );
+        }
+        let policy = std::mem::replace(&mut self.policy, self.value.valid());
+        self.policy = self.policy_adam.step_each(rates, policy, &mut policy_grads);
+        let value = std::mem::replace(&mut self.value, self.policy.valid());
+        self.value = self.value_adam.step_each(rates, value, &mut value_grads);
+        stats
+    }
+
+    /// Keeps the seeds at `keep` (in that order), networks and Adam states; the others leave.
+    fn keep(&mut self, keep: &[usize]) {
+        let all = self.policy.len();
+        self.policy_adam = self.policy_adam.select(keep, all);
+        self.value_adam = self.value_adam.select(keep, all);
+        self.policy = self.policy.select(keep, &self.device);
+        self.value = self.value.select(keep, &self.device);
+    }
+}
+
+fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .try_into_vec::<f32>()
+        .expect("the networks compute in f32")
+}
+
+/// Trains every seed of `seeds` as one population, seed `seeds[i]` writing its run folder to
+/// `dirs[i]` where given (which must exist and be the run's own). `on_done` sees each seed's
+/// report as it leaves. A seed's run depends on its seed alone, not on the population it trains
+/// in.
+///
+/// # Panics
+/// If `dirs` is not one entry per seed.
+pub fn train_population(
+    config: &PgConfig,
+    seeds: &[u64],
+    dirs: &[Option<PathBuf>],
+    stop: Option<&AtomicBool>,
+    on_done: &mut dyn FnMut(Result<PgReport, (u64, PgError)>),
+) -> Result<(), PgError> {
+    config.validate()?;
+    assert_eq!(seeds.len(), dirs.len(), "a folder (or none) per seed");
+    if seeds.is_empty() {
+        return Ok(());
+    }
+    let task = &config.env;
+    let plain = crate::learners::dqn::config::Backend::Flex.device();
+    let device = plain.clone().autodiff();
+    let lanes = config.n_envs;
+    let width = task.obs_dim();
+    let mut members = Vec::new();
+    let (mut policies, mut values) = (Vec::new(), Vec::new());
+    for (&seed, dir) in seeds.iter().zip(dirs) {
+        let mut rng = rng::seeded(seed);
+        policies.push(config.policy_network.init_for(
+            task,
+            config.normalize_observations,
+            &mut rng,
+            &device,
+        ));
+        let mut value = config
+            .value_network
+            .init(task.obs_dim(), 1, &mut rng, &device);
+        value.input = policies[policies.len() - 1].input.clone();
+        values.push(value);
+        // Lane seeds below 2^32, as Gymnasium's reset takes any of them.
+        let env = VecEnv::new(task, (0..lanes).map(|_| rng.next_u64() >> 32));
+        let mut obs = vec![0.0; lanes * width];
+        for l in 0..lanes {
+            env.observe(l, &mut obs[l * width..(l + 1) * width]);
+        }
+        if let Some(dir) = dir {
+            let text = config.to_toml().expect("a valid config serialises");
+            write_atomic(&dir.join(CONFIG_FILE), text.as_bytes())?;
+            write_atomic(&dir.join(METRICS_FILE), b"")?;
+        }
+        let counters = Counters {
+            env_steps: 0,
+            gradient_steps: 0,
+            episodes: 0,
+        };
+        members.push(Seed {
+            rng,
+            env,
+            obs,
+            starts: vec![true; lanes],
+            counters,
+            next_eval: config.eval_interval,
+            recent: VecDeque::new(),
+            report: PgReport {
+                seed,
+                method: config.method.name(),
+                updates: 0,
+                counters,
+                wall_seconds: 0.0,
+                solved: false,
+                solved_at: None,
+                best: None,
+                evaluations: Vec::new(),
+                interrupted: false,
+            },
+            dir: dir.clone(),
+            metrics: String::new(),
+            start: Instant::now(),
+        });
+    }
+    let policy = Population::stack(&policies, &device);
+    let value = Population::stack(&values, &device);
+    let epsilon = config.adam_epsilon as f32;
+    let mut nets = Networks {
+        policy_adam: PopulationAdam::new(epsilon, &policy),
+        value_adam: PopulationAdam::new(epsilon, &value),
+        policy,
+        value,
+        plain,
+        device,
+    };
+    while !members.is_empty() {
+        let rows = match config.method {
+            Method::Reinforce { .. } => collect_episodes(config, &nets, &mut members),
+            Method::Ppo {
+                n_steps,
+                gae_lambda,
+                ..
+            }
+            | Method::A2c {
+                n_steps,
+                gae_lambda,
+                ..
+            } => collect_rollout(config, &nets, &mut members, n_steps, gae_lambda)?,
+        };
+        let stats = learn(config, &mut nets, &mut members, &rows);
+        let stopped = stop.is_some_and(|s| s.load(Ordering::Relaxed));
+        let mut keep = Vec::new();
+        let mut left = Vec::new();
+        for (i, (member, (stats, rows))) in
+            members.iter_mut().zip(stats.iter().zip(&rows)).enumerate()
+        {
+            let done = end_update(config, &nets, i, member, stats, rows, stopped);
+            match done {
+                Ok(false) => keep.push(i),
+                Ok(true) => left.push(Ok(i)),
+                Err(e) => left.push(Err((i, e))),
+            }
+        }
+        if left.is_empty() {
+            continue;
+        }
+        // Seeds leave in their order in the population, each with its last checkpoint written.
+        let mut taken: Vec<Option<Seed>> = members.drain(..).map(Some).collect();
+        for outcome in left {
+            match outcome {
+                Ok(i) => {
+                    let member = taken[i].take().expect("a seed leaves once");
+                    on_done(finish(config, &nets, i, member));
+                }
+                Err((i, e)) => {
+                    let member = taken[i].take().expect("a seed leaves once");
+                    on_done(Err((member.report.seed, e)));
+                }
+            }
+        }
+        members = taken.into_iter().flatten().collect();
+        nets.keep(&keep);
+    }
+    Ok(())
+}
+
+/// Samples an action from log-probabilities with one uniform draw (inverse CDF, in f64).
+fn sample(log_probs: &[f32], rng: &mut Rng) -> usize {
+    let u = rng::next_double(rng);
+    let mut cumulative = 0.0;
+    for (a, &lp) in log_probs.iter().enumerate() {
+        cumulative += f64::from(lp).exp();
+        if u < cumulative {
+            return a;
+        }
+    }
+    log_probs.len() - 1
+}
+
+/// Counts the episode lane `l` of `member` just ended, its return and length among the recent.
+fn end_episode(member: &mut Seed, l: usize) {
+    let ret = member.env.episode_return(l);
+    let len = member.env.steps(l);
+    if member.recent.len() == 100 {
+        member.recent.pop_front();
+    }
+    member.recent.push_back((ret, len));
+    member.counters.episodes += 1;
+}
+
+/// One step of every lane of every seed, per seed and lane (`[seeds, lanes]`): the action, its
+/// log-probability, the observation's value, the reward (as f32) and the lane's status after the
+/// step.
+struct StepOut {
+    actions: Vec<usize>,
+    log_probs: Vec<f32>,
+    values: Vec<f32>,
+    rewards: Vec<f32>,
+    status: Vec<Status>,
+}
+
+/// Steps every running lane (all, or those marked in `running`) of every seed with an action
+/// sampled from its seed's policy; a lane cut off by the step limit leaves the observation it
+/// was cut off at in `terminal` (`[seeds, lanes, obs]`).
+fn step_all(
+    nets: &Networks,
+    members: &mut [Seed],
+    actions_count: usize,
+    running: Option<&[bool]>,
+    terminal: &mut [f32],
+) -> StepOut {
+    let lanes = members[0].starts.len();
+    let width = members[0].obs.len() / lanes;
+    let obs: Vec<f32> = members.iter().flat_map(|m| m.obs.iter().copied()).collect();
+    let (log_probs, values) = nets.act(&obs, lanes);
+    let n = members.len() * lanes;
+    let mut out = StepOut {
+        actions: vec![0; n],
+        log_probs: vec![0.0; n],
+        values,
+        rewards: vec![0.0; n],
+        status: vec![Status::Running; n],
+    };
+    for (s, member) in members.iter_mut().enumerate() {
+        let mut actions = vec![0; lanes];
+        for (l, action) in actions.iter_mut().enumerate() {
+            let i = s * lanes + l;
+            if running.is_some_and(|r| !r[i]) {
+                continue;
+            }
+            let row = &log_probs[i * actions_count..(i + 1) * actions_count];
+            *action = sample(row, &mut member.rng);
+            out.actions[i] = *action;
+            out.log_probs[i] = row[*action];
+        }
+        member.env.step(&actions);
+        for l in 0..lanes {
+            let i = s * lanes + l;
+            if running.is_some_and(|r| !r[i]) {
+                out.status[i] = Status::Terminated;
+                continue;
+            }
+            member.counters.env_steps += 1;
+            out.rewards[i] = member.env.last_reward(l) as f32;
+            out.status[i] = member.env.status(l);
+            member
+                .env
+                .observe(l, &mut member.obs[l * width..(l + 1) * width]);
+            if out.status[i] == Status::Truncated {
+                terminal[i * width..(i + 1) * width]
+                    .copy_from_slice(&member.obs[l * width..(l + 1) * width]);
+            }
+        }
+    }
+    out
+}
+
+/// Adds `gamma` times the value of the observation a truncated lane was cut off at to its
+/// reward, as SB3 does (`rewards[idx] += gamma * terminal_value`, in float32).
+fn bootstrap_truncated(
+    config: &PgConfig,
+    nets: &Networks,
+    lanes: usize,
+    step: &mut StepOut,
+    terminal: &[f32],
+) {
+    if step.status.contains(&Status::Truncated) {
+        let values = nets.values(terminal, lanes);
+        let gamma = config.gamma as f32;
+        for (i, status) in step.status.iter().enumerate() {
+            if *status == Status::Truncated {
+                step.rewards[i] += gamma * values[i];
+            }
+        }
+    }
+}
+
+/// PPO's and A2C's rollout: `n_steps` steps of every lane, episodes reset as they end, then
+/// each seed's GAE advantages; rows step-major (step `t` of lane `l` at `t * lanes + l`).
+fn collect_rollout(
+    config: &PgConfig,
+    nets: &Networks,
+    members: &mut [Seed],
+    n_steps: usize,
+    gae_lambda: f64,
+) -> Result<Vec<SeedRows>, PgError> {
+    let lanes = config.n_envs;
+    let width = config.env.obs_dim();
+    let seeds = members.len();
+    let per_seed = n_steps * lanes;
+    let mut rows: Vec<SeedRows> = (0..seeds).map(|_| SeedRows::default()).collect();
+    let mut rewards = vec![Vec::with_capacity(per_seed); seeds];
+    let mut starts = vec![Vec::with_capacity(per_seed); seeds];
+    let mut terminal = vec![0.0; seeds * lanes * width];
+    for _ in 0..n_steps {
+        for (s, member) in members.iter().enumerate() {
+            rows[s].obs.extend_from_slice(&member.obs);
+            starts[s].extend_from_slice(&member.starts);
+        }
+        let mut step = step_all(nets, members, config.env.actions(), None, &mut terminal);
+        bootstrap_truncated(config, nets, lanes, &mut step, &terminal);
+        for (s, member) in members.iter_mut().enumerate() {
+            for l in 0..lanes {
+                let i = s * lanes + l;
+                let r = &mut rows[s];
+                r.actions.push(step.actions[i] as i64);
+                r.log_probs.push(step.log_probs[i]);
+                r.values.push(step.values[i]);
+                rewards[s].push(step.rewards[i]);
+                let done = step.status[i] != Status::Running;
+                member.starts[l] = done;
+                if done {
+                    end_episode(member, l);
+                    member.env.reset_lane(l);
+                    member
+                        .env
+                        .observe(l, &mut member.obs[l * width..(l + 1) * width]);
+                }
+            }
+        }
+    }
+    let obs: Vec<f32> = members.iter().flat_map(|m| m.obs.iter().copied()).collect();
+    let last_values = nets.values(&obs, lanes);
+    for s in 0..seeds {
+        let a = advantages(
+            &Rollout {
+                lanes,
+                rewards: &rewards[s],
+                values: &rows[s].values,
+                episode_starts: &starts[s],
+                last_values: &last_values[s * lanes..(s + 1) * lanes],
+                // Each lane's last step ended its episode if its next observation starts one.
+                dones: &members[s].starts,
+            },
+            config.gamma,
+            gae_lambda,
+        )?;
+        rows[s].advantages = a.advantages;
+        rows[s].returns = a.returns;
+    }
+    Ok(rows)
+}
+
+/// REINFORCE's rollout: every lane plays one whole episode; each seed's rows are its lanes'
+/// episodes one after another, with Monte Carlo returns (GAE with lambda 1 cut at each
+/// episode's end, a truncated one bootstrapped by its reward).
+fn collect_episodes(config: &PgConfig, nets: &Networks, members: &mut [Seed]) -> Vec<SeedRows> {
+    let lanes = config.n_envs;
+    let width = config.env.obs_dim();
+    let seeds = members.len();
+    let n = seeds * lanes;
+    // Per seed and lane: observations, actions, log-probabilities, values, rewards.
+    let mut episodes: Vec<SeedRows> = (0..n).map(|_| SeedRows::default()).collect();
+    let mut rewards: Vec<Vec<f32>> = vec![Vec::new(); n];
+    let mut running = vec![true; n];
+    let mut terminal = vec![0.0; n * width];
+    while running.contains(&true) {
+        for (s, member) in members.iter().enumerate() {
+            for l in 0..lanes {
+                if running[s * lanes + l] {
+                    episodes[s * lanes + l]
+                        .obs
+                        .extend_from_slice(&member.obs[l * width..(l + 1) * width]);
+                }
+            }
+        }
+        let mut step = step_all(
+            nets,
+            members,
+            config.env.actions(),
+            Some(&running),
+            &mut terminal,
+        );
+        bootstrap_truncated(config, nets, lanes, &mut step, &terminal);
+        for (s, member) in members.iter_mut().enumerate() {
+            for l in 0..lanes {
+                let i = s * lanes + l;
+                if !running[i] {
+                    continue;
+                }
+                let e = &mut episodes[i];
+                e.actions.push(step.actions[i] as i64);
+                e.log_probs.push(step.log_probs[i]);
+                e.values.push(step.values[i]);
+                rewards[i].push(step.rewards[i]);
+                if step.status[i] != Status::Running {
+                    running[i] = false;
+                    end_episode(member, l);
+                }
+            }
+        }
+    }
+    let mut rows: Vec<SeedRows> = (0..seeds).map(|_| SeedRows::default()).collect();
+    for (i, mut e) in episodes.into_iter().enumerate() {
+        let steps = e.len();
+        let mut starts = vec![false; steps];
+        starts[0] = true;
+        let a = advantages(
+            &Rollout {
+                lanes: 1,
+                rewards: &rewards[i],
+                values: &e.values,
+                episode_starts: &starts,
+                last_values: &[0.0],
+                dones: &[true],
+            },
+            config.gamma,
+            1.0,
+        )
+        .expect("an episode's arrays have one entry per step");
+        let r = &mut rows[i / lanes];
+        r.obs.append(&mut e.obs);
+        r.actions.append(&mut e.actions);
+        r.log_probs.append(&mut e.log_probs);
+        r.values.append(&mut e.values);
+        r.advantages.extend(a.advantages);
+        r.returns.extend(a.returns);
+    }
+    for (member, r) in members.iter_mut().zip(&rows) {
+        debug_assert_eq!(r.obs.len(), r.len() * width);
+        // The next rollout starts every lane afresh.
+        member.env.reset_done();
+        for l in 0..lanes {
+            member
+                .env
+                .observe(l, &mut member.obs[l * width..(l + 1) * width]);
+        }
+        member.starts = vec![true; lanes];
+    }
+    rows
+}
+
+/// SB3's advantage normalisation: `(a - mean) / (std + 1e-8)`, `std` with Bessel's correction
+/// (torch's default), over the rows given; left alone for a single row.
+fn normalise(advantages: &mut [f32]) {
+    let n = advantages.len();
+    if n < 2 {
+        return;
+    }
+    let mean = advantages.iter().map(|&a| f64::from(a)).sum::<f64>() / n as f64;
+    let var = advantages
+        .iter()
+        .map(|&a| (f64::from(a) - mean).powi(2))
+        .sum::<f64>()
+        / (n - 1) as f64;
+    let (mean, std) = (mean as f32, var.sqrt() as f32);
+    for a in advantages {
+        *a = (*a - mean) / (std + 1e-8);
+    }
+}
+
+/// The update's gradient steps for every seed; returns each seed's mean [`STATS`] over them.
+fn learn(
+    config: &PgConfig,
+    nets: &mut Networks,
+    members: &mut [Seed],
+    rows: &[SeedRows],
+) -> Vec<[f64; STATS]> {
+    let width = config.env.obs_dim();
+    let rates: Vec<f64> = members
+        .iter()
+        .map(|m| {
+            config.learning_rate_schedule.value(
+                config.learning_rate,
+                m.counters.env_steps,
+                config.total_timesteps,
+            )
+        })
+        .collect();
+    // Rows `order[s]` of every seed, each weighing 1/n over its own; a seed with fewer rows
+    // than the longest is padded with rows weighing 0.
+    let minibatch = |orders: &[Vec<usize>], normalize: bool| -> Minibatch {
+        let rows_max = orders.iter().map(Vec::len).max().unwrap_or(0);
+        let seeds = orders.len();
+        let mut b = Minibatch {
+            rows: rows_max,
+            obs: vec![0.0; seeds * rows_max * width],
+            actions: vec![0; seeds * rows_max],
+            log_probs: vec![0.0; seeds * rows_max],
+            advantages: vec![0.0; seeds * rows_max],
+            returns: vec![0.0; seeds * rows_max],
+            weights: vec![0.0; seeds * rows_max],
+        };
+        for (s, order) in orders.iter().enumerate() {
+            let r = &rows[s];
+            let base = s * rows_max;
+            let mut adv: Vec<f32> = order.iter().map(|&k| r.advantages[k]).collect();
+            if normalize {
+                normalise(&mut adv);
+            }
+            let w = 1.0 / order.len() as f32;
+            for (j, &k) in order.iter().enumerate() {
+                let at = base + j;
+                b.obs[at * width..(at + 1) * width]
+                    .copy_from_slice(&r.obs[k * width..(k + 1) * width]);
+                b.actions[at] = r.actions[k];
+                b.log_probs[at] = r.log_probs[k];
+                b.advantages[at] = adv[j];
+                b.returns[at] = r.returns[k];
+                b.weights[at] = w;
+            }
+        }
+        b
+    };
+    let seeds = members.len();
+    let mut sum: Option<Tensor<3>> = None;
+    let mut steps = 0u64;
+    let mut add = |t: Tensor<3>| {
+        sum = Some(match sum.take() {
+            None => t,
+            Some(s) => s.add(t),
+        });
+    };
+    match config.method {
+        Method::Ppo {
+            n_epochs,
+            batch_size,
+            clip_range,
+            clip_range_schedule,
+            normalize_advantage,
+            ..
+        } => {
+            let clip = clip_range_schedule.value(
+                clip_range,
+                members[0].counters.env_steps,
+                config.total_timesteps,
+            );
+            let n = rows[0].len();
+            for _ in 0..n_epochs {
+                let perms: Vec<Vec<usize>> = members
+                    .iter_mut()
+                    .map(|m| permutation(n, &mut m.rng))
+                    .collect();
+                for start in (0..n).step_by(batch_size) {
+                    let end = (start + batch_size).min(n);
+                    let orders: Vec<Vec<usize>> =
+                        perms.iter().map(|p| p[start..end].to_vec()).collect();
+                    let b = minibatch(&orders, normalize_advantage);
+                    add(nets.gradient_step(config, Some(clip), &rates, vec![b]));
+                    steps += 1;
+                }
+            }
+        }
+        Method::A2c {
+            normalize_advantage,
+            ..
+        }
+        | Method::Reinforce {
+            normalize_advantage,
+        } => {
+            let orders: Vec<Vec<usize>> = rows.iter().map(|r| (0..r.len()).collect()).collect();
+            let b = minibatch(&orders, normalize_advantage);
+            // A2C's seeds' rollouts are all of one length; REINFORCE's differ.
+            let parts = if matches!(config.method, Method::Reinforce { .. }) {
+                b.chunks(CHUNK_ROWS)
+            } else {
+                vec![b]
+            };
+            add(nets.gradient_step(config, None, &rates, parts));
+            steps = 1;
+        }
+    }
+    for m in members.iter_mut() {
+        m.counters.gradient_steps += steps;
+    }
+    let totals = floats(sum.expect("an update takes at least one gradient step"));
+    (0..seeds)
+        .map(|s| std::array::from_fn(|k| f64::from(totals[s * STATS + k]) / steps as f64))
+        .collect()
+}
+
+/// A uniform random permutation of `0..n` (Fisher-Yates, from the top).
+fn permutation(n: usize, rng: &mut Rng) -> Vec<usize> {
+    let mut p: Vec<usize> = (0..n).collect();
+    for i in (1..n).rev() {
+        let j = rng::below(rng, i + 1);
+        p.swap(i, j);
+    }
+    p
+}
+
+/// `1 - Var(returns - values) / Var(returns)` (population variances), NaN when the returns do
+/// not vary, as SB3's `explained_variance` gives.
+fn explained_variance(values: &[f32], returns: &[f32]) -> f64 {
+    let var = |v: &mut dyn Iterator<Item = f64>| {
+        let v: Vec<f64> = v.collect();
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64
+    };
+    let of_returns = var(&mut returns.iter().map(|&r| f64::from(r)));
+    if of_returns == 0.0 {
+        return f64::NAN;
+    }
+    let residual = var(&mut returns
+        .iter()
+        .zip(values)
+        .map(|(&r, &v)| f64::from(r) - f64::from(v)));
+    1.0 - residual / of_returns
+}
+
+/// After seed `i`'s update: its metrics line, its evaluation when due (and `best/`), and whether
+/// it leaves (solved, out of budget or stopped).
+fn end_update(
+    config: &PgConfig,
+    nets: &Networks,
+    i: usize,
+    member: &mut Seed,
+    stats: &[f64; STATS],
+    rows: &SeedRows,
+    stopped: bool,
+) -> Result<bool, PgError> {
+    member.report.updates += 1;
+    let c = member.counters;
+    if stats.iter().any(|v| !v.is_finite()) {
+        return Err(PgError::Diverged {
+            seed: member.report.seed,
+            env_steps: c.env_steps,
+        });
+    }
+    let spent = c.env_steps >= config.total_timesteps;
+    let mut eval_mean = None;
+    if c.env_steps >= member.next_eval || spent || stopped {
+        while member.next_eval <= c.env_steps {
+            member.next_eval += config.eval_interval;
+        }
+        let record = evaluate(config, nets, i, c, member.start.elapsed().as_secs_f64());
+        eval_mean = Some(record.mean);
+        if member
+            .report
+            .best
+            .as_ref()
+            .is_none_or(|b| record.mean > b.mean)
+        {
+            member.report.best = Some(record.clone());
+            if let Some(dir) = &member.dir {
+                save(
+                    dir,
+                    Role::Best,
+                    config,
+                    member.report.seed,
+                    nets,
+                    i,
+                    &record,
+                )?;
+            }
+        }
+        if !member.report.solved && config.threshold().is_some_and(|t| record.mean >= t) {
+            member.report.solved = true;
+            member.report.solved_at = Some(record.clone());
+        }
+        member.report.evaluations.push(record);
+    }
+    let n = member.recent.len();
+    let line = Update {
+        update: member.report.updates,
+        env_steps: c.env_steps,
+        total_timesteps: config.total_timesteps,
+        episodes: c.episodes,
+        ep_rew_mean: (n > 0).then(|| member.recent.iter().map(|e| e.0).sum::<f64>() / n as f64),
+        ep_len_mean: (n > 0)
+            .then(|| member.recent.iter().map(|e| f64::from(e.1)).sum::<f64>() / n as f64),
+        policy_gradient_loss: stats[0],
+        value_loss: stats[1],
+        entropy_loss: stats[2],
+        approx_kl: stats[3],
+        clip_fraction: stats[4],
+        explained_variance: explained_variance(&rows.values, &rows.returns),
+        learning_rate: config.learning_rate_schedule.value(
+            config.learning_rate,
+            c.env_steps,
+            config.total_timesteps,
+        ),
+        clip_range: match config.method {
+            Method::Ppo {
+                clip_range,
+                clip_range_schedule,
+                ..
+            } => Some(clip_range_schedule.value(clip_range, c.env_steps, config.total_timesteps)),
+            _ => None,
+        },
+        eval_mean,
+        wall_seconds: member.start.elapsed().as_secs_f64(),
+    };
+    if let Some(dir) = &member.dir {
+        member
+            .metrics
+            .push_str(&serde_json::to_string(&line).expect("an update serialises"));
+        member.metrics.push('\n');
+        write_atomic(&dir.join(METRICS_FILE), member.metrics.as_bytes())?;
+    }
+    let solved = member.report.solved && config.stop_when_solved;
+    member.report.interrupted = stopped && !solved && !spent;
+    Ok(solved || spent || stopped)
+}
+
+/// A leaving seed's `last/` checkpoint and final report.
+fn finish(
+    config: &PgConfig,
+    nets: &Networks,
+    i: usize,
+    member: Seed,
+) -> Result<PgReport, (u64, PgError)> {
+    let mut report = member.report;
+    report.counters = member.counters;
+    report.wall_seconds = member.start.elapsed().as_secs_f64();
+    if let Some(dir) = &member.dir {
+        let last = report
+            .evaluations
+            .last()
+            .expect("a leaving seed has just been evaluated");
+        save(dir, Role::Last, config, report.seed, nets, i, last).map_err(|e| (report.seed, e))?;
+    }
+    Ok(report)
+}
+
+/// Seed `i`'s greedy policy evaluated as `evaluate` evaluates its checkpoint.
+fn evaluate(
+    config: &PgConfig,
+    nets: &Networks,
+    i: usize,
+    counters: Counters,
+    wall_seconds: f64,
+) -> EvalRecord {
+    let mut policy = GreedyPolicy {
+        network: nets.policy.valid().network(i),
+        device: nets.plain.clone(),
+    };
+    let summary = crate::eval::evaluate(
+        &mut policy,
+        &config.env,
+        &Disturbance::NONE,
+        config.eval_episodes,
+        config.eval_seed,
+    );
+    EvalRecord::new(counters, wall_seconds, &summary)
+}
+
+/// Writes `dir/best/` or `dir/last/` with seed `i`'s policy network.
+fn save(
+    dir: &Path,
+    role: Role,
+    config: &PgConfig,
+    seed: u64,
+    nets: &Networks,
+    i: usize,
+    record: &EvalRecord,
+) -> Result<(), PgError> {
+    let info = CheckpointInfo::evaluated(
+        role,
+        TrainingConfig::PolicyGradient(config.clone()),
+        seed,
+        record,
+    );
+    checkpoint::save(
+        &dir.join(role.folder()),
+        &nets.policy.valid().network(i),
+        info,
+    )?;
+    Ok(())
+}
+
+/// Trains one seed alone, writing its run folder to `out` where given.
+pub fn train(
+    config: &PgConfig,
+    seed: u64,
+    out: Option<&Path>,
+    stop: Option<&AtomicBool>,
+) -> Result<PgReport, PgError> {
+    let mut result = None;
+    train_population(
+        config,
+        &[seed],
+        &[out.map(Path::to_path_buf)],
+        stop,
+        &mut |r| result = Some(r),
+    )?;
+    result
+        .expect("the seed leaves before the population ends")
+        .map_err(|(_, e)| e)
+}
+
+/// One seed of a multi-seed run.
+#[derive(Debug, Clone, Serialize)]
+pub struct PgRow {
+    pub seed: u64,
+    pub solved: bool,
+    /// Environment steps, updates and wall seconds at the solving evaluation.
+    pub env_steps: Option<u64>,
+    pub wall_seconds: Option<f64>,
+    pub updates: Option<u64>,
+    pub best_mean: Option<f64>,
+    /// Why the run failed, if it did.
+    pub error: Option<String>,
+}
+
+impl PgRow {
+    fn of(seed: u64, result: Result<&PgReport, &PgError>) -> PgRow {
+        match result {
+            Ok(r) => PgRow {
+                seed,
+                solved: r.solved,
+                env_steps: r.solved_at.as_ref().map(|e| e.env_steps),
+                wall_seconds: r.solved_at.as_ref().map(|e| e.wall_seconds),
+                updates: r.solved.then_some(r.updates),
+                best_mean: r.best.as_ref().map(|e| e.mean),
+                error: None,
+            },
+            Err(e) => PgRow {
+                seed,
+                solved: false,
+                env_steps: None,
+                wall_seconds: None,
+                updates: None,
+                best_mean: None,
+                error: Some(e.to_string()),
+            },
+        }
+    }
+}
+
+/// Many seeds of one config.
+#[derive(Debug, Clone, Serialize)]
+pub struct PgSeeds {
+    pub method: &'static str,
+    pub seeds: SeedRange,
+    pub threads: usize,
+    pub rows: Vec<PgRow>,
+    pub solved: usize,
+    pub total_wall_seconds: f64,
+    /// The environment-step budget, at which seeds that did not solve are counted.
+    pub budget: u64,
+    /// Over the solved seeds.
+    pub env_steps: Option<Quartiles>,
+    pub wall_seconds: Option<Quartiles>,
+    /// Over every seed that ran, unsolved ones at the budget: quartiles and IQM [95% CI].
+    pub env_steps_all: Option<Quartiles>,
+    pub env_steps_iqm: Option<Interval>,
+    /// Every seed's best evaluation mean: quartiles and IQM [95% CI].
+    pub best_eval: Option<Quartiles>,
+    pub best_eval_iqm: Option<Interval>,
+}
+
+/// Trains every seed, seed `N` writing `out/seed-N/` (made here), in populations of consecutive
+/// seeds on `threads` threads: populations of `population` seeds, or by default one per thread.
+/// A seed's results do not depend on its population. `on_done` sees every seed's row as it
+/// leaves (called from the training threads).
+pub fn train_seeds(
+    config: &PgConfig,
+    seeds: SeedRange,
+    threads: usize,
+    population: Option<usize>,
+    out: &Path,
+    stop: Option<&AtomicBool>,
+    on_done: &(dyn Fn(&PgRow) + Sync),
+) -> Result<PgSeeds, PgError> {
+    config.validate()?;
+    let start = Instant::now();
+    let list: Vec<u64> = seeds.seeds().collect();
+    let threads = threads.clamp(1, list.len().max(1));
+    let parts = population
+        .map_or(threads, |size| list.len().div_ceil(size.max(1)))
+        .max(1);
+    let chunks: Vec<&[u64]> = (0..parts)
+        .map(|k| &list[k * list.len() / parts..(k + 1) * list.len() / parts])
+        .collect();
+    let rows = parallel_map(&chunks, threads, |chunk| {
+        let mut rows: Vec<Option<PgRow>> = vec![None; chunk.len()];
+        let made: Result<Vec<Option<PathBuf>>, PgError> = chunk
+            .iter()
+            .map(|seed| {
+                let dir = out.join(format!("seed-{seed}"));
+                store::create_dir_all(&dir)?;
+                Ok(Some(dir))
+            })
+            .collect();
+        let result = made.and_then(|dirs| {
+            train_population(config, chunk, &dirs, stop, &mut |r| {
+                let (seed, row) = match &r {
+                    Ok(report) => (report.seed, PgRow::of(report.seed, Ok(report))),
+                    Err((seed, e)) => (*seed, PgRow::of(*seed, Err(e))),
+                };
+                on_done(&row);
+                let i = chunk
+                    .iter()
+                    .position(|&s| s == seed)
+                    .expect("a seed of the chunk");
+                rows[i] = Some(row);
+            })
+        });
+        match result {
+            Ok(()) => rows
+                .into_iter()
+                .map(|r| r.expect("every seed reports"))
+                .collect(),
+            Err(e) => chunk
+                .iter()
+                .map(|&seed| {
+                    let row = PgRow::of(seed, Err(&e));
+                    on_done(&row);
+                    row
+                })
+                .collect::<Vec<_>>(),
+        }
+    })
+    .into_iter()
+    .flatten()
+    .collect::<Vec<PgRow>>();
+    let solved: Vec<&PgRow> = rows.iter().filter(|r| r.solved).collect();
+    let q = |f: &dyn Fn(&PgRow) -> Option<f64>| {
+        Quartiles::of(&solved.iter().filter_map(|r| f(r)).collect::<Vec<_>>())
+    };
+    let (env_steps_all, env_steps_iqm) = crate::stats::to_solve(
+        rows.iter()
+            .filter(|r| r.error.is_none())
+            .map(|r| r.env_steps),
+        config.total_timesteps,
+    );
+    let best: Vec<f64> = rows.iter().filter_map(|r| r.best_mean).collect();
+    Ok(PgSeeds {
+        method: config.method.name(),
+        seeds,
+        threads,
+        solved: solved.len(),
+        total_wall_seconds: start.elapsed().as_secs_f64(),
+        budget: config.total_timesteps,
+        env_steps: q(&|r| r.env_steps.map(|v| v as f64)),
+        wall_seconds: q(&|r| r.wall_seconds),
+        env_steps_iqm,
+        env_steps_all,
+        best_eval_iqm: iqm_interval(&best),
+        best_eval: Quartiles::of(&best),
+        rows,
+    })
+}
