@@ -1,8 +1,17 @@
-//! Policy-gradient learning against Stable-Baselines3: the advantages and returns of rollouts
-//! bit for bit SB3's own (tests/data/sb3_gae_fixtures.json, made by
-//! tests/data/make_sb3_gae_fixtures.py with SB3's `RolloutBuffer`).
+//! Policy-gradient learning (`train-pg`): the advantages and returns of rollouts bit for bit
+//! Stable-Baselines3's own (tests/data/sb3_gae_fixtures.json, made by
+//! tests/data/make_sb3_gae_fixtures.py with SB3's `RolloutBuffer`); PPO, A2C and REINFORCE solve
+//! CartPole on a few seeds and their checkpoints are read by the model commands; a seed in a
+//! population is bit for bit the seed alone; bad configs are refused by name.
+
+mod common;
+
+use std::path::Path;
 
 use cartpole_rl::learners::policy_gradient::rollout::{Rollout, advantages};
+use cartpole_rl::learners::policy_gradient::train::{PgReport, train_population};
+use cartpole_rl::learners::policy_gradient::{Method, PgConfig};
+use common::{json_of, refused, weights_of};
 use serde_json::Value;
 
 fn floats(v: &Value) -> Vec<f32> {
@@ -67,4 +76,217 @@ fn advantages_and_returns_are_sb3s_bit_for_bit() {
             "case {k}: returns"
         );
     }
+}
+
+fn train(method: &str, seed: &str, out: &Path) -> Value {
+    json_of(&[
+        "train-pg",
+        "--method",
+        method,
+        "--seed",
+        seed,
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
+#[test]
+fn each_method_solves_cartpole_and_its_checkpoints_are_read_by_the_model_commands() {
+    let dir = tempfile::tempdir().unwrap();
+    for (method, label, seeds) in [
+        ("ppo", "PPO", &["0", "1", "2"][..]),
+        ("a2c", "A2C", &["0", "1"][..]),
+        ("reinforce", "REINFORCE", &["1"][..]),
+    ] {
+        for seed in seeds {
+            let out = dir.path().join(format!("{method}-{seed}"));
+            let report = train(method, seed, &out);
+            assert_eq!(report["solved"], true, "{method} seed {seed}: {report}");
+            assert_eq!(report["method"], method);
+            let best = &report["best"];
+            assert!(best["mean"].as_f64().unwrap() >= 475.0, "{report}");
+            // The checkpoint's config names the method, and `evaluate` on the run's episodes
+            // measures what the run recorded.
+            let meta = common::json_file(&out.join("best/checkpoint.json"));
+            assert_eq!(meta["config"]["method"]["kind"], method);
+            let evaluated = json_of(&[
+                "evaluate",
+                "--model",
+                out.to_str().unwrap(),
+                "--episodes",
+                "100",
+                "--seed",
+                "1000000000",
+            ]);
+            assert_eq!(evaluated["mean"], best["mean"], "{method} seed {seed}");
+            assert_eq!(evaluated["kind"], label);
+            // Every update has its metrics line with SB3's names; the last one evaluated.
+            let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
+            assert_eq!(
+                metrics.lines().count() as u64,
+                report["updates"].as_u64().unwrap()
+            );
+            let last: Value = serde_json::from_str(metrics.lines().last().unwrap()).unwrap();
+            assert_eq!(last["eval_mean"], report["solved_at"]["mean"]);
+            for key in [
+                "policy_gradient_loss",
+                "value_loss",
+                "entropy_loss",
+                "approx_kl",
+                "clip_fraction",
+                "explained_variance",
+                "ep_rew_mean",
+            ] {
+                assert!(last[key].is_number(), "{method}: {key} in {last}");
+            }
+        }
+    }
+    // The other model commands read the checkpoints too.
+    let model = dir.path().join("ppo-0");
+    let model = model.to_str().unwrap();
+    let robust = json_of(&[
+        "robustness",
+        "--model",
+        model,
+        "--vary",
+        "push-force",
+        "--levels",
+        "0,5",
+        "--episodes",
+        "10",
+    ]);
+    let points = robust["curves"][0]["points"].as_array().unwrap();
+    assert_eq!(points.len(), 2, "{robust}");
+    assert!(points[0]["mean"].as_f64().unwrap() > 400.0, "{robust}");
+    let svg = dir.path().join("policy.svg");
+    common::cartpole()
+        .args([
+            "plot-policy",
+            "--model",
+            model,
+            "--out",
+            svg.to_str().unwrap(),
+        ])
+        .assert()
+        .success();
+    assert!(std::fs::read_to_string(&svg).unwrap().starts_with("<svg"));
+}
+
+/// A short run that spends its budget (no stop at solving), so every seed takes every update.
+fn short(method: Method) -> PgConfig {
+    PgConfig {
+        method,
+        total_timesteps: 6_000,
+        eval_interval: 2_000,
+        eval_episodes: 5,
+        stop_when_solved: false,
+        ..PgConfig::default()
+    }
+}
+
+fn run(config: &PgConfig, seeds: &[u64], root: &Path) -> Vec<PgReport> {
+    let dirs: Vec<Option<std::path::PathBuf>> = seeds
+        .iter()
+        .map(|s| {
+            let d = root.join(format!("seed-{s}"));
+            std::fs::create_dir_all(&d).unwrap();
+            Some(d)
+        })
+        .collect();
+    let mut reports = Vec::new();
+    train_population(config, seeds, &dirs, None, &mut |r| {
+        reports.push(r.map_err(|(_, e)| e).unwrap())
+    })
+    .unwrap();
+    reports.sort_by_key(|r| r.seed);
+    reports
+}
+
+#[test]
+fn a_seed_in_a_population_is_the_seed_alone_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let methods = [
+        PgConfig::default().method,
+        Method::A2c {
+            n_steps: 5,
+            gae_lambda: 1.0,
+            normalize_advantage: false,
+        },
+        // Its seeds' rollouts differ in length, so the population pads them.
+        Method::Reinforce {
+            normalize_advantage: true,
+        },
+    ];
+    for method in methods {
+        let config = short(method);
+        let name = method.name();
+        let together = run(&config, &[3, 4, 5], &dir.path().join(format!("{name}-pop")));
+        for (i, seed) in [3u64, 5].into_iter().enumerate() {
+            let alone = run(&config, &[seed], &dir.path().join(format!("{name}-{seed}")));
+            let pop = &together[if i == 0 { 0 } else { 2 }];
+            assert_eq!(pop.counters, alone[0].counters, "{name} seed {seed}");
+            let means = |r: &PgReport| -> Vec<(u64, f64, f64)> {
+                r.evaluations
+                    .iter()
+                    .map(|e| (e.env_steps, e.mean, e.std))
+                    .collect()
+            };
+            assert_eq!(means(pop), means(&alone[0]), "{name} seed {seed}");
+            for role in ["best", "last"] {
+                assert_eq!(
+                    weights_of(&dir.path().join(format!("{name}-pop/seed-{seed}/{role}"))),
+                    weights_of(&dir.path().join(format!("{name}-{seed}/seed-{seed}/{role}"))),
+                    "{name} seed {seed} {role}"
+                );
+            }
+            let lines = |p: &Path| -> Vec<Value> {
+                std::fs::read_to_string(p.join("metrics.jsonl"))
+                    .unwrap()
+                    .lines()
+                    .map(|l| {
+                        let mut v: Value = serde_json::from_str(l).unwrap();
+                        v.as_object_mut().unwrap().remove("wall_seconds");
+                        v
+                    })
+                    .collect()
+            };
+            assert_eq!(
+                lines(&dir.path().join(format!("{name}-pop/seed-{seed}"))),
+                lines(&dir.path().join(format!("{name}-{seed}/seed-{seed}"))),
+                "{name} seed {seed}"
+            );
+        }
+    }
+}
+
+#[test]
+fn bad_configs_are_refused_by_name_before_anything_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("ppo.toml");
+    let mut text = cartpole_rl::config::builtin(Path::new("ppo"))
+        .unwrap()
+        .1
+        .to_string();
+    text = text.replace("batch_size = 256", "batch_size = 512");
+    std::fs::write(&config, &text).unwrap();
+    let out = dir.path().join("run");
+    refused(
+        &[
+            "train-pg",
+            "--config",
+            config.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        "method.batch_size is 512, more than a rollout's 256 rows (n_envs x method.n_steps)",
+    );
+    assert!(!out.exists(), "a refused run leaves no folder");
+    refused(
+        &["train-pg", "--method", "ppo", "--env", "acrobot"],
+        "it trains on cartpole but --env says acrobot",
+    );
+    refused(
+        &["train-pg", "--method", "sarsa"],
+        "invalid value 'sarsa' for '--method <METHOD>'",
+    );
 }
