@@ -46,6 +46,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("dqn-report", include_str!("../configs/dqn-report.toml")),
     ("ga", include_str!("../configs/ga.toml")),
     ("ppo", include_str!("../configs/ppo.toml")),
+    ("ppo-acrobot", include_str!("../configs/ppo-acrobot.toml")),
     ("qlearning", include_str!("../configs/qlearning.toml")),
     (
         "qlearning-acrobot",

@@ -17,7 +17,7 @@ fn every_learner_and_the_controller_sit_in_one_table() {
         "--episodes",
         "20",
         "--with",
-        "cma-es,dagger,lqr",
+        "cma-es,dagger,ppo,lqr",
         "--out",
         out.to_str().unwrap(),
     ]);
@@ -33,10 +33,11 @@ fn every_learner_and_the_controller_sit_in_one_table() {
             "DQN",
             "CMA-ES",
             "DAgger",
+            "PPO",
             "LQR (controller)"
         ]
     );
-    for l in &learners[2..4] {
+    for l in &learners[2..5] {
         assert_eq!(l["runs"], 3, "{l}");
         for run in l["seeds"].as_array().unwrap() {
             // Each model is saved, and `evaluate` on the same episodes agrees with the table.
@@ -54,7 +55,7 @@ fn every_learner_and_the_controller_sit_in_one_table() {
         }
     }
     // The controller is designed, not trained: one model, no steps, and it holds the pole.
-    let lqr = &learners[4];
+    let lqr = &learners[5];
     assert_eq!(lqr["runs"], 1);
     assert_eq!(lqr["seeds"][0]["env_steps"], 0);
     assert_eq!(lqr["eval_mean"], 500.0);
@@ -64,7 +65,7 @@ fn every_learner_and_the_controller_sit_in_one_table() {
         .iter()
         .map(|p| p[0].as_str().unwrap())
         .collect();
-    assert_eq!(beats, ["CMA-ES", "DAgger", "LQR (controller)"]);
+    assert_eq!(beats, ["CMA-ES", "DAgger", "PPO", "LQR (controller)"]);
 }
 
 #[test]

@@ -569,7 +569,7 @@ fn mountain_cars_configs_are_the_tuning_searches_choices() {
             .unwrap();
     let variant = |i: usize| match &zoo_search.variants[i].config {
         VariantConfig::Dqn(c) => c.clone(),
-        VariantConfig::QLearning(_) => panic!("a DQN sweep"),
+        _ => panic!("a DQN sweep"),
     };
     let load = |name: &str| -> DqnConfig {
         cartpole_rl::config::load_toml(&root.join("configs").join(name)).unwrap()
@@ -581,7 +581,7 @@ fn mountain_cars_configs_are_the_tuning_searches_choices() {
         Sweep::load(&root.join("experiments/tuning/sweep-dqn-mountain-car-n-step.toml")).unwrap();
     match &n_step.variants[0].config {
         VariantConfig::Dqn(c) => assert_eq!(&load("dqn-mountain-car.toml"), c),
-        VariantConfig::QLearning(_) => panic!("a DQN sweep"),
+        _ => panic!("a DQN sweep"),
     }
     let tuned: DqnConfig = cartpole_rl::config::load_toml(
         &root.join("experiments/tuning/dqn-mountain-car-64-64.toml"),

@@ -282,11 +282,45 @@ fn bad_configs_are_refused_by_name_before_anything_is_written() {
     );
     assert!(!out.exists(), "a refused run leaves no folder");
     refused(
-        &["train-pg", "--method", "ppo", "--env", "acrobot"],
+        &["train-pg", "--config", "ppo", "--env", "acrobot"],
         "it trains on cartpole but --env says acrobot",
     );
     refused(
         &["train-pg", "--method", "sarsa"],
         "invalid value 'sarsa' for '--method <METHOD>'",
+    );
+}
+
+#[test]
+fn sweeps_take_the_policy_gradient_learners_and_a_seed_runs_as_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = dir.path().join("sweep.toml");
+    let base = cartpole_rl::config::builtin(Path::new("ppo")).unwrap().1;
+    std::fs::write(dir.path().join("ppo.toml"), base).unwrap();
+    let text = "title = \"PPO epochs\"\nlearner = \"ppo\"\nseeds = \"0..2\"\nbase = \"ppo.toml\"\n\n[[variant]]\nlabel = \"20\"\nset = { method.n_epochs = 20 }\n\n[[variant]]\nlabel = \"10\"\nset = { method.n_epochs = 10 }\n";
+    std::fs::write(&sweep, text).unwrap();
+    let report = json_of(&["sweep", sweep.to_str().unwrap()]);
+    let variants = report["variants"].as_array().unwrap();
+    assert_eq!(variants.len(), 2, "{report}");
+    for v in variants {
+        assert_eq!(v["runs"], 2, "{v}");
+        assert_eq!(v["solved"], 2, "{v}");
+    }
+    // The same seed trained by train-pg solves at the same step as the sweep's first variant.
+    let alone = train("ppo", "0", &dir.path().join("ppo-0"));
+    let runs = report["runs"].as_array().unwrap();
+    let first = runs
+        .iter()
+        .find(|r| r["variant"] == 0 && r["seed"] == 0)
+        .unwrap();
+    assert_eq!(first["env_steps_to_solve"], alone["solved_at"]["env_steps"]);
+    std::fs::write(
+        &sweep,
+        text.replace("learner = \"ppo\"", "learner = \"a2c\""),
+    )
+    .unwrap();
+    refused(
+        &["sweep", sweep.to_str().unwrap()],
+        "the sweep's learner is a2c but its config's [method] is ppo",
     );
 }

@@ -69,7 +69,8 @@ pub struct CompareArgs {
     pub log: learners::logs::Logs,
     /// Others beside the two, comma-separated, each with its shipped file, in OUT/NAME/: ga
     /// (configs/ga.toml), cma-es (configs/cmaes.toml), bc (configs/bc.toml), dagger
-    /// (configs/dagger.toml), lqr (models/lqr-cartpole.json), energy-swingup
+    /// (configs/dagger.toml), ppo (configs/ppo.toml), a2c (configs/a2c.toml), reinforce
+    /// (configs/reinforce.toml), lqr (models/lqr-cartpole.json), energy-swingup
     /// (models/energy-swingup.json).
     #[arg(long, value_enum, value_delimiter = ',')]
     pub with: Vec<OtherName>,
@@ -82,6 +83,9 @@ pub enum OtherName {
     CmaEs,
     Bc,
     Dagger,
+    Ppo,
+    A2c,
+    Reinforce,
     Lqr,
     EnergySwingup,
 }
@@ -105,7 +109,16 @@ impl OtherName {
             source.validate_imitation(&config)?;
             Ok(comparison::Other::Imitation(config))
         };
+        let pg = |path: &str| -> Result<comparison::Other> {
+            let source = source(path);
+            let config = source.pg(None, "--with")?;
+            source.validate_pg(&config)?;
+            Ok(comparison::Other::PolicyGradient(config))
+        };
         match self {
+            OtherName::Ppo => pg("configs/ppo.toml"),
+            OtherName::A2c => pg("configs/a2c.toml"),
+            OtherName::Reinforce => pg("configs/reinforce.toml"),
             OtherName::Ga => evolution("configs/ga.toml"),
             OtherName::CmaEs => evolution("configs/cmaes.toml"),
             OtherName::Bc => imitation("configs/bc.toml"),

@@ -39,9 +39,10 @@ use train_ga::TrainGaArgs;
 use train_imitation::TrainImitationArgs;
 use train_pg::TrainPgArgs;
 
-/// Learns the classic-control tasks with tabular Q-learning, a Deep Q-Network on Burn,
-/// neuroevolution (GA, CMA-ES) and imitation (BC, DAgger), checkpoints what it learned, and
-/// evaluates saved models (Q-tables, network checkpoints and classical controllers' files).
+/// Learns the classic-control tasks with tabular Q-learning, a Deep Q-Network on Burn, policy
+/// gradients (PPO, A2C, REINFORCE), neuroevolution (GA, CMA-ES) and imitation (BC, DAgger),
+/// checkpoints what it learned, and evaluates saved models (Q-tables, network checkpoints and
+/// classical controllers' files).
 ///
 /// Four tasks are bit for bit their references: cartpole (Gymnasium 1.4.0's CartPole-v1),
 /// acrobot (Acrobot-v1), mountain-car (MountainCar-v0) and cartpole-swingup

@@ -30,7 +30,8 @@ pub enum MethodName {
 #[derive(Debug, Args)]
 pub struct TrainPgArgs {
     /// TOML config; its [method] table says which method runs [default: configs/ppo.toml, or
-    /// configs/a2c.toml or configs/reinforce.toml with --method].
+    /// configs/a2c.toml or configs/reinforce.toml with --method; with --env NAME other than
+    /// cartpole, configs/METHOD-NAME.toml].
     #[arg(long, conflicts_with = "method")]
     pub config: Option<PathBuf>,
     /// The shipped config to run: ppo, a2c or reinforce.
@@ -69,11 +70,15 @@ pub struct TrainPgArgs {
 
 fn load_config(args: &TrainPgArgs) -> Result<PgConfig> {
     let path = args.config.clone().unwrap_or_else(|| {
-        PathBuf::from(match args.method {
-            Some(MethodName::A2c) => "configs/a2c.toml",
-            Some(MethodName::Reinforce) => "configs/reinforce.toml",
-            _ => "configs/ppo.toml",
-        })
+        let stem = match args.method {
+            Some(MethodName::A2c) => "a2c",
+            Some(MethodName::Reinforce) => "reinforce",
+            _ => "ppo",
+        };
+        match args.env.as_ref().map(Task::name) {
+            None | Some("cartpole") => PathBuf::from(format!("configs/{stem}.toml")),
+            Some(name) => PathBuf::from(format!("configs/{stem}-{name}.toml")),
+        }
     });
     let source = ConfigSource {
         path,
@@ -155,7 +160,7 @@ fn print_report(config: &PgConfig, r: &PgReport, out: &std::path::Path) {
     let method = config.method.label();
     match (&r.solved_at, config.threshold()) {
         (Some(e), Some(threshold)) => println!(
-            "{env}: solved by {method}: evaluation mean {:.1} >= {threshold} after {} environment steps ({} updates to then), {:.2} s",
+            "{env}: solved by {method}: evaluation mean {:.1} >= {threshold} after {} environment steps and {} gradient steps, {:.2} s",
             e.mean, e.env_steps, e.gradient_steps, e.wall_seconds
         ),
         _ if r.interrupted => println!(

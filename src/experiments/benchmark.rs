@@ -89,6 +89,11 @@ pub fn cells(
                     source.validate_dqn(&c)?;
                     VariantConfig::Dqn(c)
                 }
+                Learner::Ppo | Learner::A2c | Learner::Reinforce => {
+                    let c = source.pg(Some(task), "--tasks")?;
+                    source.validate_pg(&c)?;
+                    VariantConfig::PolicyGradient(c)
+                }
             };
             let label = source.path.display().to_string();
             cells.push(Cell {

@@ -16,6 +16,8 @@ use crate::learners::evolution::train as evolution;
 use crate::learners::imitation::ImitationConfig;
 use crate::learners::imitation::train as imitation_train;
 use crate::learners::logs::Logs;
+use crate::learners::policy_gradient::PgConfig;
+use crate::learners::policy_gradient::train::{self as pg_train, PgError};
 use crate::learners::tabular::{self, QConfig, QTableFile};
 use crate::learners::{Learner, load_model};
 use crate::stats::aggregate::{
@@ -52,6 +54,8 @@ pub enum CompareError {
     Evolution(#[from] crate::learners::evolution::train::EvolutionError),
     #[error(transparent)]
     Imitation(#[from] crate::learners::imitation::train::ImitationError),
+    #[error(transparent)]
+    PolicyGradient(#[from] PgError),
 }
 
 /// A learner or controller compared beside the two learners of the report.
@@ -61,6 +65,8 @@ pub enum Other {
     Evolution(EvolutionConfig),
     /// Imitation (BC or DAgger), trained at every seed.
     Imitation(ImitationConfig),
+    /// Policy gradients (PPO, A2C or REINFORCE), trained at every seed.
+    PolicyGradient(PgConfig),
     /// A classical controller's file and its name: designed, not trained, so one model for
     /// every seed.
     Controller { path: PathBuf, label: String },
@@ -72,6 +78,7 @@ impl Other {
         match self {
             Other::Evolution(c) => c.method.name().to_string(),
             Other::Imitation(c) => c.method.name().to_string(),
+            Other::PolicyGradient(c) => c.method.name().to_string(),
             Other::Controller { path, .. } => path
                 .file_stem()
                 .map_or("controller".into(), |s| s.to_string_lossy().into_owned()),
@@ -83,6 +90,7 @@ impl Other {
         match self {
             Other::Evolution(c) => c.method.label().into(),
             Other::Imitation(c) => c.method.label().into(),
+            Other::PolicyGradient(c) => c.method.label().into(),
             Other::Controller { label, .. } => format!("{label} (controller)"),
         }
     }
@@ -211,6 +219,10 @@ impl CompareSpec {
                     c.validate()
                         .map_err(imitation_train::ImitationError::from)?;
                     imitation_train::load_expert(c)?;
+                    c.env.name()
+                }
+                Other::PolicyGradient(c) => {
+                    c.validate().map_err(PgError::from)?;
                     c.env.name()
                 }
                 Other::Controller { path, .. } => load_model(path)?.task.name(),
@@ -376,6 +388,8 @@ enum SeedFailed {
     Evolution(#[from] crate::learners::evolution::train::EvolutionError),
     #[error(transparent)]
     Imitation(#[from] crate::learners::imitation::train::ImitationError),
+    #[error(transparent)]
+    PolicyGradient(#[from] PgError),
 }
 
 fn train_other(
@@ -465,6 +479,23 @@ fn train_other(
                     run.join("best"),
                     r.solved_at.as_ref(),
                     (config.labels_per_iteration * config.iterations) as u64,
+                    r.wall_seconds,
+                ),
+                Err(e) => failed(seed, run, e.to_string()),
+            }
+        }),
+        Other::PolicyGradient(config) => parallel_map(seeds, spec.threads, |&seed| {
+            let run = dir.join(format!("seed-{seed}"));
+            let trained = crate::store::create_dir_all(&run)
+                .map_err(SeedFailed::from)
+                .and_then(|()| Ok(pg_train::train(config, seed, Some(&run), None)?));
+            on_done(&name, seed);
+            match trained {
+                Ok(r) => result(
+                    seed,
+                    run.join("best"),
+                    r.solved_at.as_ref(),
+                    config.total_timesteps,
                     r.wall_seconds,
                 ),
                 Err(e) => failed(seed, run, e.to_string()),

@@ -19,6 +19,8 @@ use crate::learners::dqn::config::{DqnConfig, DqnConfigError};
 use crate::learners::dqn::error::TrainError;
 use crate::learners::dqn::train::{self as dqn_train, TrainReport};
 use crate::learners::logs::Logs;
+use crate::learners::policy_gradient::train::{self as pg_train, PgError, PgReport};
+use crate::learners::policy_gradient::{PgConfig, PgConfigError};
 use crate::learners::population::greedy::GreedyPolicy;
 use crate::learners::tabular::{self, QConfig};
 use crate::stats::aggregate::{Interval, improvement_interval, iqm_interval};
@@ -90,6 +92,7 @@ pub struct Variant {
 pub enum VariantConfig {
     QLearning(QConfig),
     Dqn(DqnConfig),
+    PolicyGradient(PgConfig),
 }
 
 impl VariantConfig {
@@ -98,6 +101,7 @@ impl VariantConfig {
         match self {
             VariantConfig::QLearning(c) => c.env,
             VariantConfig::Dqn(c) => c.env,
+            VariantConfig::PolicyGradient(c) => c.env,
         }
     }
 
@@ -106,6 +110,7 @@ impl VariantConfig {
         let value = match self {
             VariantConfig::QLearning(c) => serde_json::to_value(c),
             VariantConfig::Dqn(c) => serde_json::to_value(c),
+            VariantConfig::PolicyGradient(c) => serde_json::to_value(c),
         };
         value.expect("a config is plain data")
     }
@@ -122,6 +127,15 @@ enum VariantError {
     QLearning(#[from] tabular::QConfigError),
     #[error(transparent)]
     Dqn(#[from] DqnConfigError),
+    #[error(transparent)]
+    PolicyGradient(#[from] PgConfigError),
+    #[error(
+        "the sweep's learner is {learner} but its config's [method] is {method}; set learner = \"{method}\" or give a config whose [method] has kind = \"{learner}\""
+    )]
+    Method {
+        learner: &'static str,
+        method: &'static str,
+    },
 }
 
 fn build(learner: Learner, table: toml::Table, path: &Path) -> Result<VariantConfig, VariantError> {
@@ -140,6 +154,17 @@ fn build(learner: Learner, table: toml::Table, path: &Path) -> Result<VariantCon
             c.validate()?;
             VariantConfig::Dqn(c)
         }
+        Learner::Ppo | Learner::A2c | Learner::Reinforce => {
+            let c = config::from_table::<PgConfig>(table, path).map_err(parsed)?;
+            if Learner::of_method(&c.method) != learner {
+                return Err(VariantError::Method {
+                    learner: learner.name(),
+                    method: c.method.name(),
+                });
+            }
+            c.validate()?;
+            VariantConfig::PolicyGradient(c)
+        }
     })
 }
 
@@ -148,6 +173,9 @@ fn check_base(learner: Learner, path: &Path) -> Result<(), ConfigError> {
     match learner {
         Learner::QLearning => config::load_toml::<QConfig>(path).map(drop),
         Learner::Dqn => config::load_toml::<DqnConfig>(path).map(drop),
+        Learner::Ppo | Learner::A2c | Learner::Reinforce => {
+            config::load_toml::<PgConfig>(path).map(drop)
+        }
     }
 }
 
@@ -446,6 +474,77 @@ pub(crate) fn train_group(
                 outcome
             })
             .collect(),
+        VariantConfig::PolicyGradient(config) => {
+            let outcome = |seed: u64, r: Result<&PgReport, &PgError>| match r {
+                Ok(r) => RunOutcome {
+                    variant,
+                    seed,
+                    solved: r.solved,
+                    episodes_to_solve: r.solved_at.as_ref().map(|e| e.episodes),
+                    env_steps_to_solve: r.solved_at.as_ref().map(|e| e.env_steps),
+                    best_score: r.best.as_ref().map_or(f64::NAN, |e| e.mean),
+                    wall_seconds: r
+                        .solved_at
+                        .as_ref()
+                        .map_or(r.wall_seconds, |e| e.wall_seconds),
+                    error: None,
+                    env_steps: Some(
+                        r.solved_at
+                            .as_ref()
+                            .map_or(r.counters.env_steps, |e| e.env_steps),
+                    ),
+                    score: r.best.as_ref().map(|e| e.mean),
+                    evaluations: r
+                        .evaluations
+                        .iter()
+                        .map(|e| (e.env_steps, e.mean))
+                        .collect(),
+                    changed_score: changed_task.as_ref().and_then(|task| {
+                        let mut policy = GreedyPolicy {
+                            network: r.best_network.clone()?,
+                            device: crate::learners::dqn::config::Backend::Flex.device(),
+                        };
+                        Some(ChangedScore::of(&mut policy, task))
+                    }),
+                },
+                Err(e) => failed(seed, e.to_string()),
+            };
+            let mut outcomes: Vec<Option<RunOutcome>> = vec![None; seeds.len()];
+            // With logs, each run writes its run folder (metrics.jsonl, checkpoints) there.
+            let dirs: Vec<Option<std::path::PathBuf>> = seeds
+                .iter()
+                .map(|&seed| {
+                    let dir = logs.map(|l| l.of(variant, seed))?;
+                    crate::store::create_dir_all(&dir).ok().map(|()| dir)
+                })
+                .collect();
+            let result = pg_train::train_population(config, seeds, &dirs, None, &mut |r| {
+                let (seed, o) = match &r {
+                    Ok(report) => (report.seed, outcome(report.seed, Ok(report))),
+                    Err((seed, e)) => (*seed, outcome(*seed, Err(e))),
+                };
+                on_run(&o);
+                let i = seeds
+                    .iter()
+                    .position(|&s| s == seed)
+                    .expect("a seed of the group");
+                outcomes[i] = Some(o);
+            });
+            match result {
+                Ok(()) => outcomes
+                    .into_iter()
+                    .map(|o| o.expect("every seed reports"))
+                    .collect(),
+                Err(e) => seeds
+                    .iter()
+                    .map(|&seed| {
+                        let o = failed(seed, e.to_string());
+                        on_run(&o);
+                        o
+                    })
+                    .collect(),
+            }
+        }
         VariantConfig::Dqn(config) => {
             let outcome = |seed: u64, r: &Result<TrainReport, TrainError>| match r {
                 Ok(r) => RunOutcome {

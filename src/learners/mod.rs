@@ -25,37 +25,61 @@ use crate::store::{CheckpointError, DQN_FORMAT, Q_TABLE_FORMAT, format_of, read_
 use crate::tasks::Task;
 use tabular::QTableFile;
 
-/// The learner of a sweep file (`learner`): tabular Q-learning or the DQN.
+/// The learner of a sweep file (`learner`): tabular Q-learning, the DQN, or a policy-gradient
+/// method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Learner {
     QLearning,
     Dqn,
+    Ppo,
+    A2c,
+    Reinforce,
 }
 
 impl Learner {
-    /// Its name in sweep files, run folders and JSON: `q-learning`, `dqn`.
+    /// Its name in sweep files, run folders and JSON: `q-learning`, `dqn`, `ppo`, `a2c`,
+    /// `reinforce`.
     pub fn name(self) -> &'static str {
         match self {
             Learner::QLearning => "q-learning",
             Learner::Dqn => "dqn",
+            Learner::Ppo => "ppo",
+            Learner::A2c => "a2c",
+            Learner::Reinforce => "reinforce",
         }
     }
 
-    /// Its name in tables and plots: `tabular Q-learning`, `DQN`.
+    /// Its name in tables and plots: `tabular Q-learning`, `DQN`, `PPO`, `A2C`, `REINFORCE`.
     pub fn label(self) -> &'static str {
         match self {
             Learner::QLearning => "tabular Q-learning",
             Learner::Dqn => "DQN",
+            Learner::Ppo => "PPO",
+            Learner::A2c => "A2C",
+            Learner::Reinforce => "REINFORCE",
         }
     }
 
-    /// The shipped config of this learner for `task`: `configs/qlearning.toml` and
-    /// `configs/dqn.toml` for CartPole, `configs/{qlearning,dqn}-NAME.toml` for the others.
+    /// The policy-gradient learner of a method, as its config's `[method]` names it.
+    pub fn of_method(method: &policy_gradient::Method) -> Learner {
+        match method {
+            policy_gradient::Method::Ppo { .. } => Learner::Ppo,
+            policy_gradient::Method::A2c { .. } => Learner::A2c,
+            policy_gradient::Method::Reinforce { .. } => Learner::Reinforce,
+        }
+    }
+
+    /// The shipped config of this learner for `task`: `configs/STEM.toml` for CartPole,
+    /// `configs/STEM-NAME.toml` for the others, the stem `qlearning`, `dqn`, `ppo`, `a2c` or
+    /// `reinforce`.
     pub fn default_config(self, task: Option<&Task>) -> PathBuf {
         let stem = match self {
             Learner::QLearning => "qlearning",
             Learner::Dqn => "dqn",
+            Learner::Ppo => "ppo",
+            Learner::A2c => "a2c",
+            Learner::Reinforce => "reinforce",
         };
         match task.map(Task::name) {
             None | Some("cartpole") => PathBuf::from(format!("configs/{stem}.toml")),

@@ -101,8 +101,8 @@ impl Catalog {
                 source: "run",
                 task,
                 kind: match learner {
-                    Learner::Dqn => "DQN",
                     Learner::QLearning => "Q-table",
+                    other => other.label(),
                 },
                 path,
             });

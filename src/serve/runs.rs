@@ -44,7 +44,7 @@ fn budget_within(asked: Option<u64>, config: u64, cap: u64, what: &str) -> Resul
 /// 0.5 to 0.1).
 pub fn learning_rates(learner: Learner) -> (f64, f64) {
     match learner {
-        Learner::Dqn => (1e-5, 0.1),
+        Learner::Dqn | Learner::Ppo | Learner::A2c | Learner::Reinforce => (1e-5, 0.1),
         Learner::QLearning => (1e-3, 1.0),
     }
 }
@@ -464,6 +464,16 @@ impl Runs {
                 c.validate().map_err(|e| refused(400, e.to_string()))?;
                 RunConfig::Q(Box::new(c))
             }
+            Learner::Ppo | Learner::A2c | Learner::Reinforce => {
+                return Err(refused(
+                    400,
+                    format!(
+                        "this server trains q-learning and dqn; train {} with `cartpole train-pg --method {}` and play its checkpoint with `cartpole serve --model FOLDER`",
+                        request.learner.name(),
+                        request.learner.name()
+                    ),
+                ));
+            }
         })
     }
 
@@ -534,6 +544,8 @@ impl Runs {
             let training = dir.join(crate::store::output::LOCK_FILE).exists();
             // The task from the run's config.toml (a small file, read on every listing).
             let task = match learner {
+                // The server trains no policy-gradient run, so none is found on disk.
+                Learner::Ppo | Learner::A2c | Learner::Reinforce => None,
                 Learner::Dqn => {
                     crate::config::load_toml::<DqnConfig>(&dir.join(run_folder::CONFIG_FILE))
                         .ok()
@@ -582,6 +594,7 @@ impl Runs {
         }
         let (_, dir, learner) = self.on_disk().into_iter().find(|(n, _, _)| n == id)?;
         Some(match learner {
+            Learner::Ppo | Learner::A2c | Learner::Reinforce => return None,
             Learner::Dqn => {
                 let h = history::read(&dir).ok()?;
                 Curve {

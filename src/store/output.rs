@@ -89,7 +89,12 @@ pub fn check_folder(dir: &Path, overwrite: bool) -> Result<(), OutputError> {
         return Ok(());
     }
     names.sort();
-    let resume = if dir.join("last").join("checkpoint.json").is_file() {
+    // Only a run whose last checkpoint keeps its training state (a DQN's) can be resumed.
+    let resumable = std::fs::read(dir.join("last").join("checkpoint.json"))
+        .ok()
+        .and_then(|bytes| serde_json::from_slice::<serde_json::Value>(&bytes).ok())
+        .is_some_and(|meta| meta["train_state"].is_string());
+    let resume = if resumable {
         format!(", continue it with --resume {}", dir.display())
     } else {
         String::new()

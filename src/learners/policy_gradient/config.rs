@@ -37,28 +37,74 @@ pub enum Method {
     /// Proximal policy optimisation (Schulman et al. 2017): rollouts of `n_steps` per lane,
     /// GAE, then `n_epochs` passes over the rollout in shuffled minibatches of `batch_size`
     /// rows, the probability ratio clipped to 1 ± `clip_range`.
+    /// Missing keys: the RL Zoo's CartPole values (`configs/ppo.toml`'s).
     Ppo {
+        #[serde(default = "defaults::ppo_n_steps")]
         n_steps: usize,
+        #[serde(default = "defaults::ppo_n_epochs")]
         n_epochs: usize,
+        #[serde(default = "defaults::ppo_batch_size")]
         batch_size: usize,
+        #[serde(default = "defaults::clip_range")]
         clip_range: f64,
-        #[serde(default)]
+        #[serde(default = "defaults::linear")]
         clip_range_schedule: Anneal,
+        #[serde(default = "defaults::ppo_gae_lambda")]
         gae_lambda: f64,
         /// Each minibatch's advantages shifted to mean 0 and scaled to standard deviation 1.
+        #[serde(default = "defaults::yes")]
         normalize_advantage: bool,
     },
     /// Advantage actor-critic (Mnih et al. 2016, synchronous): rollouts of `n_steps` per lane,
-    /// GAE, one gradient step on the whole rollout.
+    /// GAE, one gradient step on the whole rollout. Missing keys: SB3's A2C defaults.
     A2c {
+        #[serde(default = "defaults::a2c_n_steps")]
         n_steps: usize,
+        #[serde(default = "defaults::a2c_gae_lambda")]
         gae_lambda: f64,
+        #[serde(default)]
         normalize_advantage: bool,
     },
     /// REINFORCE (Williams 1992) with a learned baseline: every lane plays one whole episode,
     /// each step's advantage is its discounted return from there on less the value network's
-    /// estimate, one gradient step on all of the episodes.
-    Reinforce { normalize_advantage: bool },
+    /// estimate, one gradient step on all of the episodes. Missing key: normalised advantages.
+    Reinforce {
+        #[serde(default = "defaults::yes")]
+        normalize_advantage: bool,
+    },
+}
+
+/// The defaults of a `[method]` table's missing keys.
+mod defaults {
+    use super::Anneal;
+
+    pub fn ppo_n_steps() -> usize {
+        32
+    }
+    pub fn ppo_n_epochs() -> usize {
+        20
+    }
+    pub fn ppo_batch_size() -> usize {
+        256
+    }
+    pub fn clip_range() -> f64 {
+        0.2
+    }
+    pub fn linear() -> Anneal {
+        Anneal::Linear
+    }
+    pub fn ppo_gae_lambda() -> f64 {
+        0.8
+    }
+    pub fn yes() -> bool {
+        true
+    }
+    pub fn a2c_n_steps() -> usize {
+        5
+    }
+    pub fn a2c_gae_lambda() -> f64 {
+        1.0
+    }
 }
 
 impl Method {
@@ -81,9 +127,12 @@ impl Method {
     }
 }
 
-/// Everything that defines a policy-gradient run except the seed.
+/// Everything that defines a policy-gradient run except the seed. Every key is optional in a
+/// file: a missing one takes `configs/ppo.toml`'s value, but for `max_grad_norm` (absent: no
+/// clipping) and `eval_threshold` (absent: the task's reward threshold); a `[method]` table's
+/// missing keys take that method's defaults ([`Method`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct PgConfig {
     /// The task, as every config's `[env]` table.
     #[serde(with = "crate::tasks::serde_task")]
@@ -143,12 +192,12 @@ impl Default for PgConfig {
         PgConfig {
             env: Task::default(),
             method: Method::Ppo {
-                n_steps: 32,
-                n_epochs: 20,
-                batch_size: 256,
-                clip_range: 0.2,
-                clip_range_schedule: Anneal::Linear,
-                gae_lambda: 0.8,
+                n_steps: defaults::ppo_n_steps(),
+                n_epochs: defaults::ppo_n_epochs(),
+                batch_size: defaults::ppo_batch_size(),
+                clip_range: defaults::clip_range(),
+                clip_range_schedule: defaults::linear(),
+                gae_lambda: defaults::ppo_gae_lambda(),
                 normalize_advantage: true,
             },
             n_envs: 8,
@@ -364,6 +413,28 @@ mod tests {
         for name in ["ppo.toml", "a2c.toml", "reinforce.toml"] {
             shipped(name).validate().unwrap();
         }
+    }
+
+    #[test]
+    fn missing_keys_take_their_defaults() {
+        let read = |text: &str| -> PgConfig {
+            crate::config::from_toml_str(text, std::path::Path::new("x")).unwrap()
+        };
+        assert_eq!(
+            read("max_grad_norm = 0.5\n"),
+            PgConfig::default(),
+            "an almost empty file is ppo.toml"
+        );
+        let a2c = read("[method]\nkind = \"a2c\"\n");
+        assert_eq!(
+            a2c.method,
+            Method::A2c {
+                n_steps: 5,
+                gae_lambda: 1.0,
+                normalize_advantage: false
+            }
+        );
+        assert_eq!(a2c.max_grad_norm, None);
     }
 
     #[test]

@@ -27,6 +27,7 @@ use crate::learners::dqn::checkpoint::{
 use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE};
 use crate::learners::population::adam::PopulationAdam;
 use crate::learners::population::greedy::GreedyPolicy;
+use crate::learners::population::network::QNetwork;
 use crate::learners::population::{Population, clip_global_norm_per_seed};
 use crate::rng::{self, Rng};
 use crate::stats::aggregate::{Interval, iqm_interval};
@@ -101,6 +102,10 @@ pub struct PgReport {
     pub evaluations: Vec<EvalRecord>,
     /// Stopped by the stop flag before solving or spending its budget.
     pub interrupted: bool,
+    /// The policy network of the best evaluation, kept in memory for callers that score it
+    /// further (a sweep's `score_on`).
+    #[serde(skip)]
+    pub best_network: Option<QNetwork>,
 }
 
 /// One seed of the population: its lanes, generator, counters and what it reports.
@@ -421,6 +426,7 @@ pub fn train_population(
                 best: None,
                 evaluations: Vec::new(),
                 interrupted: false,
+                best_network: None,
             },
             dir: dir.clone(),
             metrics: String::new(),
@@ -957,6 +963,7 @@ fn end_update(
             .is_none_or(|b| record.mean > b.mean)
         {
             member.report.best = Some(record.clone());
+            member.report.best_network = Some(nets.policy.valid().network(i));
             if let Some(dir) = &member.dir {
                 save(
                     dir,
