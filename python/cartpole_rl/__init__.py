@@ -24,7 +24,7 @@ from gymnasium.envs.registration import register, registry
 from . import _core
 from .envs import TASKS, CartPoleRLEnv, CartPoleRLVectorEnv, TaskSpec
 from .policy import Policy, load_policy
-from .train import train_dqn, train_q
+from .train import train_a2c, train_dqn, train_ppo, train_q, train_reinforce
 
 __all__ = [
     "TASKS",
@@ -35,8 +35,11 @@ __all__ = [
     "load_policy",
     "models",
     "tasks",
+    "train_a2c",
     "train_dqn",
+    "train_ppo",
     "train_q",
+    "train_reinforce",
 ]
 
 __version__ = "0.1.0"

@@ -29,6 +29,10 @@ class Policy:
         self.task: str = core.task
         #: ``"Q-table"``, ``"DQN"`` or ``"controller"``.
         self.kind: str = core.kind
+        #: What made it: ``"Q-table"``, ``"controller"``, or a network checkpoint's learner
+        #: (``"DQN"``, ``"CMA-ES"``, ``"GA"``, ``"BC"``, ``"DAgger"``, ``"PPO"``, ``"A2C"``,
+        #: ``"REINFORCE"``).
+        self.learner: str = core.learner
         self.obs_dim: int = core.obs_dim
         self.actions: int = core.actions
         #: The task's parameters the model was trained with.

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import _core
 
-__all__ = ["train_dqn", "train_q"]
+__all__ = ["train_a2c", "train_dqn", "train_ppo", "train_q", "train_reinforce"]
 
 Seeds = Union[int, range, Sequence[int]]
 Config = Union[None, str, "os.PathLike[str]", Mapping[str, Any]]
@@ -176,6 +176,93 @@ def train_q(
     return summary
 
 
+def train_ppo(
+    task: Optional[str] = None,
+    config: Config = None,
+    seeds: Seeds = 0,
+    out: Union[str, "os.PathLike[str]"] = "runs/ppo",
+    *,
+    overrides: Optional[Mapping[str, Any]] = None,
+    total_timesteps: Optional[int] = None,
+    threads: Optional[int] = None,
+    population: Optional[int] = None,
+    overwrite: bool = False,
+    callback: Optional[Callable[[dict], Any]] = None,
+    progress: Optional[bool] = None,
+    progress_interval: float = 0.25,
+) -> dict:
+    """Trains PPO at every seed in populations, as ``cartpole train-pg --method ppo --seeds``
+    does, and returns its summary.
+
+    The arguments are :func:`train_dqn`'s (the configs are ``ppo``, ``ppo-acrobot``, ...;
+    there are no ``log`` formats, as a run writes ``metrics.jsonl`` only).
+
+    Returns:
+        The command line's ``--json`` summary as a dict (``solved``, quartiles, the IQM of the
+        steps to solve with its 95% interval, ...), with ``env``, ``config`` (every key) and
+        ``out``; its ``rows`` hold one dict per seed (``seed``, ``solved``, ``env_steps`` to
+        solve, ``updates``, ``best_mean``, ``error``) with its run folder ``out``.
+    """
+    return _train_pg("ppo", task, config, seeds, out, overrides, total_timesteps, threads,
+                     population, overwrite, callback, progress, progress_interval)
+
+
+def train_a2c(
+    task: Optional[str] = None,
+    config: Config = None,
+    seeds: Seeds = 0,
+    out: Union[str, "os.PathLike[str]"] = "runs/a2c",
+    *,
+    overrides: Optional[Mapping[str, Any]] = None,
+    total_timesteps: Optional[int] = None,
+    threads: Optional[int] = None,
+    population: Optional[int] = None,
+    overwrite: bool = False,
+    callback: Optional[Callable[[dict], Any]] = None,
+    progress: Optional[bool] = None,
+    progress_interval: float = 0.25,
+) -> dict:
+    """Trains A2C at every seed, as ``cartpole train-pg --method a2c --seeds`` does; the
+    arguments and the result are :func:`train_ppo`'s (the config ``a2c`` by default)."""
+    return _train_pg("a2c", task, config, seeds, out, overrides, total_timesteps, threads,
+                     population, overwrite, callback, progress, progress_interval)
+
+
+def train_reinforce(
+    task: Optional[str] = None,
+    config: Config = None,
+    seeds: Seeds = 0,
+    out: Union[str, "os.PathLike[str]"] = "runs/reinforce",
+    *,
+    overrides: Optional[Mapping[str, Any]] = None,
+    total_timesteps: Optional[int] = None,
+    threads: Optional[int] = None,
+    population: Optional[int] = None,
+    overwrite: bool = False,
+    callback: Optional[Callable[[dict], Any]] = None,
+    progress: Optional[bool] = None,
+    progress_interval: float = 0.25,
+) -> dict:
+    """Trains REINFORCE with a learned baseline at every seed, as ``cartpole train-pg --method
+    reinforce --seeds`` does; the arguments and the result are :func:`train_ppo`'s (the config
+    ``reinforce`` by default)."""
+    return _train_pg("reinforce", task, config, seeds, out, overrides, total_timesteps, threads,
+                     population, overwrite, callback, progress, progress_interval)
+
+
+def _train_pg(method, task, config, seeds, out, overrides, total_timesteps, threads, population,
+              overwrite, callback, progress, progress_interval) -> dict:
+    overrides = dict(overrides or {})
+    if total_timesteps is not None:
+        overrides["total_timesteps"] = total_timesteps
+
+    def run(request: str, callback=None) -> str:
+        return _core.train_pg(method, request, callback)
+
+    return _train(run, task, config, seeds, out, overrides, threads, population, overwrite,
+                  None, callback, progress, progress_interval)
+
+
 def _train(
     run: Callable[..., str],
     task: Optional[str],
@@ -230,7 +317,8 @@ def _train(
             bar.close()
     summary = json.loads(text)
     for row in summary["rows"]:
-        row["episode_returns"] = np.asarray(row["episode_returns"], dtype=np.float64)
+        if "episode_returns" in row:
+            row["episode_returns"] = np.asarray(row["episode_returns"], dtype=np.float64)
     return summary
 
 

@@ -788,6 +788,13 @@ impl Policy {
         self.model.kind.name()
     }
 
+    /// What made the model: `"Q-table"`, `"controller"`, or a network checkpoint's learner
+    /// (`"DQN"`, `"CMA-ES"`, `"GA"`, `"BC"`, `"DAgger"`, `"PPO"`, `"A2C"`, `"REINFORCE"`).
+    #[getter]
+    fn learner(&self) -> &'static str {
+        self.model.label
+    }
+
     /// Observation width.
     #[getter]
     fn obs_dim(&self) -> usize {
@@ -838,5 +845,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(restore_vec_env, m)?)?;
     m.add_function(wrap_pyfunction!(train::train_dqn, m)?)?;
     m.add_function(wrap_pyfunction!(train::train_q, m)?)?;
+    m.add_function(wrap_pyfunction!(train::train_pg, m)?)?;
     Ok(())
 }

@@ -18,6 +18,7 @@ use cartpole_rl::learners::Learner;
 use cartpole_rl::learners::configs::ConfigSource;
 use cartpole_rl::learners::dqn::seeds::{self, SeedsOptions};
 use cartpole_rl::learners::logs::Logs;
+use cartpole_rl::learners::policy_gradient::train as pg_train;
 use cartpole_rl::learners::tabular::seeds as q_seeds;
 use cartpole_rl::stats::SeedRange;
 use cartpole_rl::store::output::{self, OutputError};
@@ -372,5 +373,80 @@ pub fn train_q(
                 serde_json::to_value(&row.episode_lengths)?,
             ),
         ])
+    })
+}
+
+/// `train_pg`: many seeds of a policy-gradient config (`learner` names the method: `ppo`, `a2c`
+/// or `reinforce`) in populations, as `train-pg --seeds` trains them.
+#[pyfunction]
+#[pyo3(signature = (learner, request, callback=None))]
+pub fn train_pg(
+    py: Python<'_>,
+    learner: &str,
+    request: &str,
+    callback: Option<Bound<'_, PyAny>>,
+) -> PyResult<String> {
+    let learner = match learner {
+        "ppo" => Learner::Ppo,
+        "a2c" => Learner::A2c,
+        "reinforce" => Learner::Reinforce,
+        other => {
+            return Err(value_error(format!(
+                "method '{other}' is not one of ppo, a2c and reinforce"
+            )));
+        }
+    };
+    let request = Request::parse(request)?;
+    if request.log.is_some() {
+        return Err(value_error(
+            "log is a DQN and Q-learning setting (a policy-gradient run writes metrics.jsonl only); drop it",
+        ));
+    }
+    let task = request.task()?;
+    let source = request.source(learner, task.as_ref());
+    let config = source.pg(task.as_ref(), "task").map_err(value_error)?;
+    source.validate_pg(&config).map_err(value_error)?;
+    if Learner::of_method(&config.method) != learner {
+        return Err(value_error(format!(
+            "the config's [method] is {}, not {}; call train_{} or give a {} config",
+            config.method.name(),
+            learner.name(),
+            config.method.name(),
+            learner.name()
+        )));
+    }
+    let seeds = request.seeds()?;
+    let _lock = request.lock_out()?;
+    let shared = Shared::default();
+    let on_done = |row: &pg_train::PgRow| {
+        shared
+            .env_steps
+            .fetch_max(row.env_steps.unwrap_or(0), Ordering::Relaxed);
+        shared.finish_seed(serde_json::to_value(row).expect("a row serialises"));
+    };
+    let summary = supervise(
+        py,
+        &shared,
+        callback.as_ref(),
+        request.interval,
+        seeds.len(),
+        || {
+            pg_train::train_seeds(
+                &config,
+                seeds,
+                request.threads(),
+                request.population,
+                &request.out,
+                Some(&shared.stop),
+                &on_done,
+            )
+        },
+    )?
+    .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    result_json(&summary, &config.env, &config, &request.out, |i| {
+        Ok(vec![(
+            "out",
+            seed_folder(&request.out, summary.rows[i].seed).into(),
+        )])
     })
 }

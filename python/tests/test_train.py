@@ -271,3 +271,27 @@ def test_a_progress_bar_is_shown_when_asked_for(tmp_path, capsys, monkeypatch):
     assert "\rsteps " in capsys.readouterr().err
     cartpole_rl.train_dqn(seeds=range(2), out=tmp_path / "quiet", total_timesteps=1500, progress=False)
     assert capsys.readouterr().err == ""
+
+
+def test_train_ppo_a2c_and_reinforce_give_the_command_lines_per_seed_results(cartpole_bin, tmp_path):
+    fields = ("seed", "solved", "env_steps", "updates", "best_mean", "error")
+    for method, train, budget in [
+        ("ppo", cartpole_rl.train_ppo, 5120),
+        ("a2c", cartpole_rl.train_a2c, 5120),
+        ("reinforce", cartpole_rl.train_reinforce, 3000),
+    ]:
+        cli = cli_json(
+            cartpole_bin, "train-pg", "--method", method, "--seeds", "0..2", "--total-timesteps", str(budget),
+            "--out", f"cli-{method}", cwd=tmp_path,
+        )
+        py = train(seeds=range(2), out=tmp_path / method, total_timesteps=budget, population=1)
+        assert [{k: r[k] for k in fields} for r in py["rows"]] == [{k: r[k] for k in fields} for r in cli["rows"]]
+        assert py["config"]["method"]["kind"] == method and py["config"]["total_timesteps"] == budget
+        # Each seed's folder holds a checkpoint that is a policy.
+        policy = cartpole_rl.load_policy(py["rows"][0]["out"])
+        assert policy.kind == "DQN"  # a network checkpoint
+        assert policy.learner == {"ppo": "PPO", "a2c": "A2C", "reinforce": "REINFORCE"}[method]
+    with pytest.raises(ValueError, match="the config's \\[method\\] is a2c, not ppo"):
+        cartpole_rl.train_ppo(config="a2c", out=tmp_path / "x")
+    with pytest.raises(ValueError, match="gamma is 2"):
+        cartpole_rl.train_ppo(config={"gamma": 2.0}, out=tmp_path / "x")
