@@ -8,6 +8,7 @@ mod common;
 
 use std::path::Path;
 
+use cartpole_rl::learners::logs::Logs;
 use cartpole_rl::learners::policy_gradient::rollout::{Rollout, advantages};
 use cartpole_rl::learners::policy_gradient::train::{PgReport, train_population};
 use cartpole_rl::learners::policy_gradient::{Method, PgConfig};
@@ -194,7 +195,7 @@ fn run(config: &PgConfig, seeds: &[u64], root: &Path) -> Vec<PgReport> {
         })
         .collect();
     let mut reports = Vec::new();
-    train_population(config, seeds, &dirs, None, &mut |r| {
+    train_population(config, seeds, &dirs, Logs::NONE, None, &mut |r| {
         reports.push(r.map_err(|(_, e)| e).unwrap())
     })
     .unwrap();

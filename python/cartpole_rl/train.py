@@ -187,6 +187,7 @@ def train_ppo(
     threads: Optional[int] = None,
     population: Optional[int] = None,
     overwrite: bool = False,
+    log: Union[None, str, Sequence[str]] = None,
     callback: Optional[Callable[[dict], Any]] = None,
     progress: Optional[bool] = None,
     progress_interval: float = 0.25,
@@ -194,8 +195,8 @@ def train_ppo(
     """Trains PPO at every seed in populations, as ``cartpole train-pg --method ppo --seeds``
     does, and returns its summary.
 
-    The arguments are :func:`train_dqn`'s (the configs are ``ppo``, ``ppo-acrobot``, ...;
-    there are no ``log`` formats, as a run writes ``metrics.jsonl`` only).
+    The arguments are :func:`train_dqn`'s (the configs are ``ppo``, ``ppo-acrobot``, ...; the
+    ``log`` formats write SB3's PPO and A2C scalar names).
 
     Returns:
         The command line's ``--json`` summary as a dict (``solved``, quartiles, the IQM of the
@@ -204,7 +205,7 @@ def train_ppo(
         solve, ``updates``, ``best_mean``, ``error``) with its run folder ``out``.
     """
     return _train_pg("ppo", task, config, seeds, out, overrides, total_timesteps, threads,
-                     population, overwrite, callback, progress, progress_interval)
+                     population, overwrite, log, callback, progress, progress_interval)
 
 
 def train_a2c(
@@ -218,6 +219,7 @@ def train_a2c(
     threads: Optional[int] = None,
     population: Optional[int] = None,
     overwrite: bool = False,
+    log: Union[None, str, Sequence[str]] = None,
     callback: Optional[Callable[[dict], Any]] = None,
     progress: Optional[bool] = None,
     progress_interval: float = 0.25,
@@ -225,7 +227,7 @@ def train_a2c(
     """Trains A2C at every seed, as ``cartpole train-pg --method a2c --seeds`` does; the
     arguments and the result are :func:`train_ppo`'s (the config ``a2c`` by default)."""
     return _train_pg("a2c", task, config, seeds, out, overrides, total_timesteps, threads,
-                     population, overwrite, callback, progress, progress_interval)
+                     population, overwrite, log, callback, progress, progress_interval)
 
 
 def train_reinforce(
@@ -239,6 +241,7 @@ def train_reinforce(
     threads: Optional[int] = None,
     population: Optional[int] = None,
     overwrite: bool = False,
+    log: Union[None, str, Sequence[str]] = None,
     callback: Optional[Callable[[dict], Any]] = None,
     progress: Optional[bool] = None,
     progress_interval: float = 0.25,
@@ -247,11 +250,11 @@ def train_reinforce(
     reinforce --seeds`` does; the arguments and the result are :func:`train_ppo`'s (the config
     ``reinforce`` by default)."""
     return _train_pg("reinforce", task, config, seeds, out, overrides, total_timesteps, threads,
-                     population, overwrite, callback, progress, progress_interval)
+                     population, overwrite, log, callback, progress, progress_interval)
 
 
 def _train_pg(method, task, config, seeds, out, overrides, total_timesteps, threads, population,
-              overwrite, callback, progress, progress_interval) -> dict:
+              overwrite, log, callback, progress, progress_interval) -> dict:
     overrides = dict(overrides or {})
     if total_timesteps is not None:
         overrides["total_timesteps"] = total_timesteps
@@ -260,7 +263,7 @@ def _train_pg(method, task, config, seeds, out, overrides, total_timesteps, thre
         return _core.train_pg(method, request, callback)
 
     return _train(run, task, config, seeds, out, overrides, threads, population, overwrite,
-                  None, callback, progress, progress_interval)
+                  log, callback, progress, progress_interval)
 
 
 def _train(

@@ -397,11 +397,6 @@ pub fn train_pg(
         }
     };
     let request = Request::parse(request)?;
-    if request.log.is_some() {
-        return Err(value_error(
-            "log is a DQN and Q-learning setting (a policy-gradient run writes metrics.jsonl only); drop it",
-        ));
-    }
     let task = request.task()?;
     let source = request.source(learner, task.as_ref());
     let config = source.pg(task.as_ref(), "task").map_err(value_error)?;
@@ -416,6 +411,7 @@ pub fn train_pg(
         )));
     }
     let seeds = request.seeds()?;
+    let logs = request.logs()?;
     let _lock = request.lock_out()?;
     let shared = Shared::default();
     let on_done = |row: &pg_train::PgRow| {
@@ -431,15 +427,14 @@ pub fn train_pg(
         request.interval,
         seeds.len(),
         || {
-            pg_train::train_seeds(
-                &config,
-                seeds,
-                request.threads(),
-                request.population,
-                &request.out,
-                Some(&shared.stop),
-                &on_done,
-            )
+            let options = SeedsOptions {
+                threads: request.threads(),
+                population: request.population,
+                out: &request.out,
+                logs,
+                stop: Some(&shared.stop),
+            };
+            pg_train::train_seeds(&config, seeds, &options, &on_done)
         },
     )?
     .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;

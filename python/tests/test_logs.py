@@ -163,3 +163,43 @@ def test_an_unknown_log_format_is_refused_by_name(cartpole_bin, tmp_path):
         [str(cartpole_bin), "train-dqn", "--log", "tensorbord", "--out", "x"], cwd=tmp_path, capture_output=True, text=True
     )
     assert cli.returncode != 0 and "unknown log format 'tensorbord'" in cli.stderr
+
+
+PG_NAMES = {
+    "rollout/ep_rew_mean",
+    "rollout/ep_len_mean",
+    "train/policy_gradient_loss",
+    "train/value_loss",
+    "train/entropy_loss",
+    "train/approx_kl",
+    "train/clip_fraction",
+    "train/clip_range",
+    "train/explained_variance",
+    "train/learning_rate",
+    "train/n_updates",
+    "time/fps",
+    "time/episodes",
+    "eval/mean_reward",
+}
+
+
+def test_a_ppo_runs_logs_read_back_with_sb3s_names_and_its_metrics_values(tmp_path):
+    result = cartpole_rl.train_ppo(seeds=range(1), out=tmp_path / "ppo", total_timesteps=5120,
+                                   overrides=UNSOLVED, log="tensorboard,csv")
+    run = pathlib.Path(result["rows"][0]["out"])
+    series = scalars(run)
+    assert set(series) == PG_NAMES
+    lines = [json.loads(l) for l in (run / "metrics.jsonl").read_text().splitlines()]
+    assert len(lines) == 20  # 5,120 steps of 8 lanes x 32
+    for name in ["policy_gradient_loss", "value_loss", "entropy_loss", "approx_kl", "clip_fraction",
+                 "explained_variance", "learning_rate", "clip_range"]:
+        steps, values = zip(*series[f"train/{name}"])
+        assert list(steps) == [l["env_steps"] for l in lines], name
+        # TensorBoard keeps float32.
+        assert np.allclose(values, [l[name] for l in lines], rtol=1e-6), name
+    assert [v for _, v in series["train/n_updates"]] == [20.0 * (i + 1) for i in range(20)]
+    evals = [(l["env_steps"], l["eval_mean"]) for l in lines if "eval_mean" in l]
+    assert [s for s, _ in series["eval/mean_reward"]] == [s for s, _ in evals]
+    csv = pd.read_csv(run / "progress.csv")
+    assert list(csv["time/total_timesteps"]) == [l["env_steps"] for l in lines]
+    assert set(csv.columns) - {"time/total_timesteps"} == PG_NAMES

@@ -60,6 +60,11 @@ pub struct TrainPgArgs {
     /// Environment-step budget, overriding the config's total_timesteps.
     #[arg(long)]
     pub total_timesteps: Option<u64>,
+    /// Logs besides metrics.jsonl, comma-separated: tensorboard (an event file), csv
+    /// (progress.csv), with Stable-Baselines3's PPO and A2C scalar names; with --seeds, in each
+    /// seed-N/.
+    #[arg(long, value_name = "FORMATS", default_value = "jsonl")]
+    pub log: cartpole_rl::learners::logs::Logs,
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
@@ -118,20 +123,19 @@ pub(super) fn train_pg(args: TrainPgArgs) -> Result<()> {
         );
         let bar = progress_bar(seeds.len() as u64, "{bar:30} seed {pos}/{len} {msg}");
         let solved = AtomicUsize::new(0);
-        let summary = train::train_seeds(
-            &config,
-            seeds,
+        let options = cartpole_rl::learners::dqn::seeds::SeedsOptions {
             threads,
-            args.population,
-            &args.out,
-            Some(&STOP),
-            &|r| {
-                let solved = solved.fetch_add(usize::from(r.solved), Ordering::Relaxed)
-                    + usize::from(r.solved);
-                bar.inc(1);
-                bar.set_message(format!("solved {solved}"));
-            },
-        )?;
+            population: args.population,
+            out: &args.out,
+            logs: args.log,
+            stop: Some(&STOP),
+        };
+        let summary = train::train_seeds(&config, seeds, &options, &|r| {
+            let solved =
+                solved.fetch_add(usize::from(r.solved), Ordering::Relaxed) + usize::from(r.solved);
+            bar.inc(1);
+            bar.set_message(format!("solved {solved}"));
+        })?;
         bar.finish_and_clear();
         if args.json {
             return print_json(&summary);
@@ -146,7 +150,7 @@ pub(super) fn train_pg(args: TrainPgArgs) -> Result<()> {
         config.n_envs,
         args.out.display()
     );
-    let report = train::train(&config, args.seed, Some(&args.out), Some(&STOP))?;
+    let report = train::train(&config, args.seed, Some(&args.out), args.log, Some(&STOP))?;
     if args.json {
         return print_json(&report);
     }

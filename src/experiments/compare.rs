@@ -488,7 +488,7 @@ fn train_other(
             let run = dir.join(format!("seed-{seed}"));
             let trained = crate::store::create_dir_all(&run)
                 .map_err(SeedFailed::from)
-                .and_then(|()| Ok(pg_train::train(config, seed, Some(&run), None)?));
+                .and_then(|()| Ok(pg_train::train(config, seed, Some(&run), Logs::NONE, None)?));
             on_done(&name, seed);
             match trained {
                 Ok(r) => result(

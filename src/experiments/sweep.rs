@@ -518,18 +518,20 @@ pub(crate) fn train_group(
                     crate::store::create_dir_all(&dir).ok().map(|()| dir)
                 })
                 .collect();
-            let result = pg_train::train_population(config, seeds, &dirs, None, &mut |r| {
-                let (seed, o) = match &r {
-                    Ok(report) => (report.seed, outcome(report.seed, Ok(report))),
-                    Err((seed, e)) => (*seed, outcome(*seed, Err(e))),
-                };
-                on_run(&o);
-                let i = seeds
-                    .iter()
-                    .position(|&s| s == seed)
-                    .expect("a seed of the group");
-                outcomes[i] = Some(o);
-            });
+            let run_logs = logs.map_or(Logs::NONE, |l| l.logs);
+            let result =
+                pg_train::train_population(config, seeds, &dirs, run_logs, None, &mut |r| {
+                    let (seed, o) = match &r {
+                        Ok(report) => (report.seed, outcome(report.seed, Ok(report))),
+                        Err((seed, e)) => (*seed, outcome(*seed, Err(e))),
+                    };
+                    on_run(&o);
+                    let i = seeds
+                        .iter()
+                        .position(|&s| s == seed)
+                        .expect("a seed of the group");
+                    outcomes[i] = Some(o);
+                });
             match result {
                 Ok(()) => outcomes
                     .into_iter()

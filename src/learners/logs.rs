@@ -23,8 +23,8 @@ pub const CSV_FILE: &str = "progress.csv";
 /// Episodes in the rollout means (SB3's `stats_window_size`).
 pub const WINDOW: usize = 100;
 
-/// The CSV's columns, in order.
-const COLUMNS: [&str; 9] = [
+/// The CSV's columns of a value-based run (the DQN's, tabular Q-learning's), in order.
+const COLUMNS: &[&str] = &[
     "time/total_timesteps",
     "time/episodes",
     "time/fps",
@@ -33,6 +33,25 @@ const COLUMNS: [&str; 9] = [
     "rollout/exploration_rate",
     "train/loss",
     "train/learning_rate",
+    "eval/mean_reward",
+];
+
+/// The CSV's columns of a policy-gradient run, in order: SB3's PPO and A2C scalars.
+pub const PG_COLUMNS: &[&str] = &[
+    "time/total_timesteps",
+    "time/episodes",
+    "time/fps",
+    "rollout/ep_rew_mean",
+    "rollout/ep_len_mean",
+    "train/policy_gradient_loss",
+    "train/value_loss",
+    "train/entropy_loss",
+    "train/approx_kl",
+    "train/clip_fraction",
+    "train/clip_range",
+    "train/explained_variance",
+    "train/learning_rate",
+    "train/n_updates",
     "eval/mean_reward",
 ];
 
@@ -129,14 +148,19 @@ pub struct Episode {
 struct Csv {
     path: PathBuf,
     file: std::io::BufWriter<std::fs::File>,
+    columns: &'static [&'static str],
 }
 
 impl Csv {
     /// Opens `dir/progress.csv`: a new file with its header, or the one there with the rows
     /// after `keep_to` (the step a resumed run goes on from) and any cut-off last line removed.
-    fn open(dir: &Path, keep_to: Option<u64>) -> Result<Csv, WriteError> {
+    fn open(
+        dir: &Path,
+        keep_to: Option<u64>,
+        columns: &'static [&'static str],
+    ) -> Result<Csv, WriteError> {
         let path = dir.join(CSV_FILE);
-        let header = COLUMNS.join(",");
+        let header = columns.join(",");
         let kept = match std::fs::read_to_string(&path) {
             Ok(text) if text.lines().next() == Some(header.as_str()) => {
                 let complete = &text[..text.rfind('\n').map_or(0, |i| i + 1)];
@@ -160,12 +184,13 @@ impl Csv {
         Ok(Csv {
             path,
             file: std::io::BufWriter::new(file),
+            columns,
         })
     }
 
     fn row(&mut self, step: u64, values: &[(&str, f64)]) -> Result<(), WriteError> {
         let mut line = step.to_string();
-        for column in &COLUMNS[1..] {
+        for column in &self.columns[1..] {
             line.push(',');
             if let Some((_, v)) = values.iter().find(|(name, _)| name == column) {
                 line.push_str(&format!("{v}"));
@@ -194,6 +219,17 @@ impl RunLogs {
         logs: Logs,
         resumed: Option<(u64, &[(u64, f64)])>,
     ) -> Result<RunLogs, WriteError> {
+        RunLogs::open_with(dir, logs, resumed, COLUMNS)
+    }
+
+    /// [`RunLogs::open`] with the CSV's `columns` (the first the step's): [`PG_COLUMNS`] for a
+    /// policy-gradient run, which records with [`RunLogs::record`].
+    pub fn open_with(
+        dir: &Path,
+        logs: Logs,
+        resumed: Option<(u64, &[(u64, f64)])>,
+        columns: &'static [&'static str],
+    ) -> Result<RunLogs, WriteError> {
         let at = resumed.map(|(step, _)| step);
         let mut run = RunLogs {
             tensorboard: if logs.tensorboard {
@@ -202,7 +238,7 @@ impl RunLogs {
                 None
             },
             csv: if logs.csv {
-                Some(Csv::open(dir, at)?)
+                Some(Csv::open(dir, at, columns)?)
             } else {
                 None
             },
@@ -262,7 +298,8 @@ impl RunLogs {
         self.record(env_steps, &[("eval/mean_reward", mean_reward)])
     }
 
-    fn record(&mut self, step: u64, values: &[(&str, f64)]) -> Result<(), WriteError> {
+    /// Records scalars by their names at `step`, in every log that is open.
+    pub fn record(&mut self, step: u64, values: &[(&str, f64)]) -> Result<(), WriteError> {
         if let Some(tb) = &mut self.tensorboard {
             tb.scalars(step, values)?;
         }

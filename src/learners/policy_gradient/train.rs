@@ -25,6 +25,8 @@ use crate::learners::dqn::checkpoint::{
     self, CheckpointInfo, Counters, EvalRecord, Role, TrainingConfig,
 };
 use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE};
+use crate::learners::dqn::seeds::SeedsOptions;
+use crate::learners::logs::{Logs, PG_COLUMNS, RunLogs};
 use crate::learners::population::adam::PopulationAdam;
 use crate::learners::population::greedy::GreedyPolicy;
 use crate::learners::population::network::QNetwork;
@@ -122,6 +124,8 @@ struct Seed {
     recent: VecDeque<(f64, u32)>,
     report: PgReport,
     dir: Option<PathBuf>,
+    /// TensorBoard and CSV logs, where asked for.
+    logs: Option<RunLogs>,
     metrics: String,
     start: Instant,
 }
@@ -353,7 +357,8 @@ fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 }
 
 /// Trains every seed of `seeds` as one population, seed `seeds[i]` writing its run folder to
-/// `dirs[i]` where given (which must exist and be the run's own). `on_done` sees each seed's
+/// `dirs[i]` where given (which must exist and be the run's own), with the `logs` besides
+/// `metrics.jsonl` (TensorBoard, `progress.csv`, SB3's PPO and A2C names). `on_done` sees each seed's
 /// report as it leaves. A seed's run depends on its seed alone, not on the population it trains
 /// in.
 ///
@@ -363,6 +368,7 @@ pub fn train_population(
     config: &PgConfig,
     seeds: &[u64],
     dirs: &[Option<PathBuf>],
+    logs: Logs,
     stop: Option<&AtomicBool>,
     on_done: &mut dyn FnMut(Result<PgReport, (u64, PgError)>),
 ) -> Result<(), PgError> {
@@ -397,10 +403,15 @@ pub fn train_population(
         for l in 0..lanes {
             env.observe(l, &mut obs[l * width..(l + 1) * width]);
         }
+        let mut run_logs = None;
         if let Some(dir) = dir {
             let text = config.to_toml().expect("a valid config serialises");
             write_atomic(&dir.join(CONFIG_FILE), text.as_bytes())?;
             write_atomic(&dir.join(METRICS_FILE), b"")?;
+            if logs != Logs::NONE {
+                crate::learners::logs::remove_from(dir)?;
+                run_logs = Some(RunLogs::open_with(dir, logs, None, PG_COLUMNS)?);
+            }
         }
         let counters = Counters {
             env_steps: 0,
@@ -429,6 +440,7 @@ pub fn train_population(
                 best_network: None,
             },
             dir: dir.clone(),
+            logs: run_logs,
             metrics: String::new(),
             start: Instant::now(),
         });
@@ -1013,6 +1025,34 @@ fn end_update(
         eval_mean,
         wall_seconds: member.start.elapsed().as_secs_f64(),
     };
+    if let Some(logs) = &mut member.logs {
+        let n_updates = match config.method {
+            Method::Ppo { n_epochs, .. } => line.update * n_epochs as u64,
+            _ => line.update,
+        };
+        let mut values = vec![
+            ("time/episodes", c.episodes as f64),
+            (
+                "time/fps",
+                (c.env_steps as f64 / line.wall_seconds.max(1e-9)).floor(),
+            ),
+            ("train/policy_gradient_loss", line.policy_gradient_loss),
+            ("train/value_loss", line.value_loss),
+            ("train/entropy_loss", line.entropy_loss),
+            ("train/approx_kl", line.approx_kl),
+            ("train/clip_fraction", line.clip_fraction),
+            ("train/explained_variance", line.explained_variance),
+            ("train/learning_rate", line.learning_rate),
+            ("train/n_updates", n_updates as f64),
+        ];
+        values.extend(line.ep_rew_mean.map(|v| ("rollout/ep_rew_mean", v)));
+        values.extend(line.ep_len_mean.map(|v| ("rollout/ep_len_mean", v)));
+        values.extend(line.clip_range.map(|v| ("train/clip_range", v)));
+        values.extend(line.eval_mean.map(|v| ("eval/mean_reward", v)));
+        values.retain(|(_, v)| v.is_finite());
+        // One record (one CSV row) per update.
+        logs.record(c.env_steps, &values)?;
+    }
     if let Some(dir) = &member.dir {
         member
             .metrics
@@ -1091,11 +1131,12 @@ fn save(
     Ok(())
 }
 
-/// Trains one seed alone, writing its run folder to `out` where given.
+/// Trains one seed alone, writing its run folder (with `logs`) to `out` where given.
 pub fn train(
     config: &PgConfig,
     seed: u64,
     out: Option<&Path>,
+    logs: Logs,
     stop: Option<&AtomicBool>,
 ) -> Result<PgReport, PgError> {
     let mut result = None;
@@ -1103,6 +1144,7 @@ pub fn train(
         config,
         &[seed],
         &[out.map(Path::to_path_buf)],
+        logs,
         stop,
         &mut |r| result = Some(r),
     )?;
@@ -1172,19 +1214,24 @@ pub struct PgSeeds {
     pub best_eval_iqm: Option<Interval>,
 }
 
-/// Trains every seed, seed `N` writing `out/seed-N/` (made here), in populations of consecutive
-/// seeds on `threads` threads: populations of `population` seeds, or by default one per thread.
+/// Trains every seed, seed `N` writing `out/seed-N/` (made here) with its `logs`, in populations
+/// of consecutive seeds on `threads` threads: populations of `population` seeds, or by default
+/// one per thread (the options are the DQN's).
 /// A seed's results do not depend on its population. `on_done` sees every seed's row as it
 /// leaves (called from the training threads).
 pub fn train_seeds(
     config: &PgConfig,
     seeds: SeedRange,
-    threads: usize,
-    population: Option<usize>,
-    out: &Path,
-    stop: Option<&AtomicBool>,
+    options: &SeedsOptions,
     on_done: &(dyn Fn(&PgRow) + Sync),
 ) -> Result<PgSeeds, PgError> {
+    let SeedsOptions {
+        threads,
+        population,
+        out,
+        logs,
+        stop,
+    } = *options;
     config.validate()?;
     let start = Instant::now();
     let list: Vec<u64> = seeds.seeds().collect();
@@ -1206,7 +1253,7 @@ pub fn train_seeds(
             })
             .collect();
         let result = made.and_then(|dirs| {
-            train_population(config, chunk, &dirs, stop, &mut |r| {
+            train_population(config, chunk, &dirs, logs, stop, &mut |r| {
                 let (seed, row) = match &r {
                     Ok(report) => (report.seed, PgRow::of(report.seed, Ok(report))),
                     Err((seed, e)) => (*seed, PgRow::of(*seed, Err(e))),
