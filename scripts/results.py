@@ -44,6 +44,7 @@ BENCHMARK_SEEDS = "20000..20020"
 # Seeds no learner's config was chosen on (the neuroevolution and imitation configs were set by
 # hand looking at seeds 0..10 and 1000..1010): every learner and LQR side by side.
 OTHERS_SEEDS = "3000..3100"
+PG_FEW_SEEDS = "1000..1010"
 # The reality gap's seeds (its arms' configs were not tuned on any).
 GAP_SEEDS = "0..100"
 # Every learner's models on 10,000-step episodes: seeds no learner's config was chosen on.
@@ -222,8 +223,58 @@ def learners(tmp: Path) -> list[str]:
         "neither promises every unseen episode.",
         "",
     ]
-    return (lines + other_learners(tmp) + stays_solved(tmp) + keeps_the_pole_up(tmp)
-            + reality_gap(tmp) + benchmark(tmp))
+    return (lines + other_learners(tmp) + policy_gradients(tmp) + stays_solved(tmp)
+            + keeps_the_pole_up(tmp) + reality_gap(tmp) + benchmark(tmp))
+
+
+def policy_gradients(tmp: Path) -> list[str]:
+    """PPO, A2C and REINFORCE with their shipped configs, each seed's first greedy evaluation
+    reaching the task's threshold, on seeds none of the configs was chosen on."""
+    few = PG_FEW_SEEDS
+    runs = [
+        ("PPO", "cartpole", "configs/ppo.toml", ["--method", "ppo", "--seeds", CARTPOLE_SEEDS]),
+        ("A2C", "cartpole", "configs/a2c.toml", ["--method", "a2c", "--seeds", few]),
+        ("REINFORCE", "cartpole", "configs/reinforce.toml", ["--method", "reinforce", "--seeds", few]),
+        ("PPO", "acrobot", "configs/ppo-acrobot.toml", ["--env", "acrobot", "--seeds", few]),
+    ]
+    lines = [
+        "## Policy gradients: PPO, A2C and REINFORCE",
+        "",
+        "`cartpole train-pg` with its shipped configs: PPO and A2C with the RL Zoo's "
+        "hyperparameters (CartPole-v1; Acrobot-v1 with observations scaled from their ranges and "
+        "half the Zoo's budget), REINFORCE with a learned baseline as "
+        "`experiments/tuning/sweep-reinforce.toml` chose it on seeds 5000..5010. Every seed stops "
+        "at its first greedy 100-episode evaluation reaching the task's threshold (475, -100) "
+        "or at its budget; a seed's environment steps count all its lanes. The seeds of each "
+        "command train as populations on this machine's threads, so the wall time is the "
+        "whole command's.",
+        "",
+        "| learner | task | seeds | solved within the budget | env steps to solve | env steps, IQM (unsolved at the budget) | best evaluation, IQM | command |",
+        "|---|---|---|---:|---:|---:|---:|---|",
+    ]
+    for label, task, config, args in runs:
+        cmd = [str(CARTPOLE), "train-pg", *args, "--out", f"pg-{label.lower()}-{task}", "--json"]
+        out, wall = run(cmd, tmp)
+        r = json.loads(out)
+        seeds = args[-1]
+        lines.append(
+            f"| {label} | {task} | {seeds} | {r['solved']}/{len(r['rows'])} (budget {r['budget']:,}) | "
+            f"{iqr(r['env_steps'])} | {interval(r['env_steps_iqm'])} | {interval(r['best_eval_iqm'], 1)} | "
+            f"{shown(cmd)} ({wall:.0f} s on {r['threads']} threads) |"
+        )
+        if label == "PPO" and task == "cartpole":
+            HEADLINE.append([
+                f"PPO (the RL Zoo's settings), cartpole, seeds {seeds}",
+                f"{r['solved']}/{len(r['rows'])} reach 475 within {r['budget']:,} steps, median "
+                f"{iqr(r['env_steps'])} steps; all {len(r['rows'])} seeds in {wall:.0f} s",
+                shown(cmd),
+            ])
+    lines += [
+        "",
+        "Stable-Baselines3's PPO is not yet measured here on the same seeds and evaluation.",
+        "",
+    ]
+    return lines
 
 
 def stays_solved(tmp: Path) -> list[str]:
@@ -689,7 +740,7 @@ def sb3(tmp: Path) -> list[str]:
 
 
 def main() -> None:
-    global CARTPOLE, PYTHON, QUICK, CARTPOLE_SEEDS, POPULATION_SEEDS, OTHERS_SEEDS, GAP_SEEDS
+    global CARTPOLE, PYTHON, QUICK, CARTPOLE_SEEDS, POPULATION_SEEDS, OTHERS_SEEDS, GAP_SEEDS, PG_FEW_SEEDS
     global LONG_SEEDS, OTHER_TASK_SEEDS
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--python", help="an interpreter with gymnasium (and cartpole_rl, stable-baselines3)")
@@ -703,6 +754,7 @@ def main() -> None:
         CARTPOLE_SEEDS = "1000..1003"
         POPULATION_SEEDS = "1000..1004"
         OTHERS_SEEDS = "3000..3003"
+        PG_FEW_SEEDS = "1000..1002"
         GAP_SEEDS = "0..3"
         LONG_SEEDS = "3000..3003"
         OTHER_TASK_SEEDS = "1000..1002"
