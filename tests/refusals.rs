@@ -495,6 +495,41 @@ const CASES: &[(&[&str], &str)] = &[
     ),
     (&["train-ga", "--out", "run"], "holds an earlier result"),
     (&["train-ga", "--out", UNWRITABLE], "cannot use"),
+    // train-pg
+    (
+        &["train-pg", "--method", "sarsa"],
+        "invalid value 'sarsa' for '--method",
+    ),
+    (
+        &[
+            "train-pg",
+            "--config",
+            "dqn.toml",
+            "--out",
+            "../elsewhere/pg",
+        ],
+        "unknown field",
+    ),
+    (
+        &[
+            "train-pg",
+            "--env",
+            "mountain-car",
+            "--out",
+            "../elsewhere/pg",
+        ],
+        "cannot read config 'configs/ppo-mountain-car.toml'",
+    ),
+    (
+        &["train-pg", "--seeds", "0..2", "--population", "0"],
+        "--population must be at least 1",
+    ),
+    (&["train-pg", "--population", "2"], "--seeds"),
+    (&["train-pg", "--out", "run"], "holds an earlier result"),
+    (
+        &["train-pg", "--log", "xml", "--out", "../elsewhere/pg"],
+        "unknown log format 'xml'",
+    ),
     // train-imitation
     (
         &["train-imitation", "--expert", "missing.json"],

@@ -145,7 +145,6 @@ pub struct PgConfig {
     pub gamma: f64,
     /// Adam's learning rate (shared by the policy and value networks).
     pub learning_rate: f64,
-    #[serde(default)]
     pub learning_rate_schedule: Anneal,
     /// Adam's epsilon (SB3's PPO and A2C with Adam: 1e-5).
     pub adam_epsilon: f64,
@@ -410,7 +409,7 @@ mod tests {
     #[test]
     fn ppo_toml_is_the_built_in_default_and_every_shipped_config_is_valid() {
         assert_eq!(shipped("ppo.toml"), PgConfig::default());
-        for name in ["ppo.toml", "a2c.toml", "reinforce.toml"] {
+        for name in ["ppo.toml", "a2c.toml", "reinforce.toml", "ppo-acrobot.toml"] {
             shipped(name).validate().unwrap();
         }
     }
