@@ -236,15 +236,18 @@ def policy_gradients(tmp: Path) -> list[str]:
         ("A2C", "cartpole", "configs/a2c.toml", ["--method", "a2c", "--seeds", few]),
         ("REINFORCE", "cartpole", "configs/reinforce.toml", ["--method", "reinforce", "--seeds", few]),
         ("PPO", "acrobot", "configs/ppo-acrobot.toml", ["--env", "acrobot", "--seeds", few]),
+        ("PPO", "mountain-car", "configs/ppo-mountain-car.toml", ["--env", "mountain-car", "--seeds", few]),
     ]
     lines = [
         "## Policy gradients: PPO, A2C and REINFORCE",
         "",
         "`cartpole train-pg` with its shipped configs: PPO and A2C with the RL Zoo's "
         "hyperparameters (CartPole-v1; Acrobot-v1 with observations scaled from their ranges and "
-        "half the Zoo's budget), REINFORCE with a learned baseline as "
+        "half the Zoo's budget; MountainCar-v0 the same, with an entropy bonus and a higher "
+        "learning rate as `experiments/tuning/sweep-ppo-mountain-car.toml` chose them on seeds "
+        "5000..5004), REINFORCE with a learned baseline as "
         "`experiments/tuning/sweep-reinforce.toml` chose it on seeds 5000..5010. Every seed stops "
-        "at its first greedy 100-episode evaluation reaching the task's threshold (475, -100) "
+        "at its first greedy 100-episode evaluation reaching the task's threshold (475, -100, -110) "
         "or at its budget; a seed's environment steps count all its lanes. The seeds of each "
         "command train as populations on this machine's threads, so the wall time is the "
         "whole command's.",

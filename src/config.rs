@@ -47,6 +47,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("ga", include_str!("../configs/ga.toml")),
     ("ppo", include_str!("../configs/ppo.toml")),
     ("ppo-acrobot", include_str!("../configs/ppo-acrobot.toml")),
+    (
+        "ppo-mountain-car",
+        include_str!("../configs/ppo-mountain-car.toml"),
+    ),
     ("qlearning", include_str!("../configs/qlearning.toml")),
     (
         "qlearning-acrobot",

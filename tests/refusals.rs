@@ -514,11 +514,11 @@ const CASES: &[(&[&str], &str)] = &[
         &[
             "train-pg",
             "--env",
-            "mountain-car",
+            "cartpole-swingup",
             "--out",
             "../elsewhere/pg",
         ],
-        "cannot read config 'configs/ppo-mountain-car.toml'",
+        "cannot read config 'configs/ppo-cartpole-swingup.toml'",
     ),
     (
         &["train-pg", "--seeds", "0..2", "--population", "0"],

@@ -409,7 +409,13 @@ mod tests {
     #[test]
     fn ppo_toml_is_the_built_in_default_and_every_shipped_config_is_valid() {
         assert_eq!(shipped("ppo.toml"), PgConfig::default());
-        for name in ["ppo.toml", "a2c.toml", "reinforce.toml", "ppo-acrobot.toml"] {
+        for name in [
+            "ppo.toml",
+            "a2c.toml",
+            "reinforce.toml",
+            "ppo-acrobot.toml",
+            "ppo-mountain-car.toml",
+        ] {
             shipped(name).validate().unwrap();
         }
     }
