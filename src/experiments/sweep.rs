@@ -15,6 +15,7 @@ use crate::eval::{
     disturb::{Disturbance, PhysicsChange},
 };
 use crate::learners::Learner;
+use crate::learners::dqn::checkpoint::EvalRecord;
 use crate::learners::dqn::config::{DqnConfig, DqnConfigError};
 use crate::learners::dqn::error::TrainError;
 use crate::learners::dqn::train::{self as dqn_train, TrainReport};
@@ -22,6 +23,7 @@ use crate::learners::logs::Logs;
 use crate::learners::policy_gradient::train::{self as pg_train, PgError, PgReport};
 use crate::learners::policy_gradient::{PgConfig, PgConfigError};
 use crate::learners::population::greedy::GreedyPolicy;
+use crate::learners::population::network::QNetwork;
 use crate::learners::tabular::{self, QConfig};
 use crate::stats::aggregate::{Interval, improvement_interval, iqm_interval};
 use crate::stats::{Quartiles, SeedRange, parallel_map};
@@ -476,37 +478,17 @@ pub(crate) fn train_group(
             .collect(),
         VariantConfig::PolicyGradient(config) => {
             let outcome = |seed: u64, r: Result<&PgReport, &PgError>| match r {
-                Ok(r) => RunOutcome {
-                    variant,
-                    seed,
+                Ok(r) => NetworkRun {
                     solved: r.solved,
-                    episodes_to_solve: r.solved_at.as_ref().map(|e| e.episodes),
-                    env_steps_to_solve: r.solved_at.as_ref().map(|e| e.env_steps),
-                    best_score: r.best.as_ref().map_or(f64::NAN, |e| e.mean),
-                    wall_seconds: r
-                        .solved_at
-                        .as_ref()
-                        .map_or(r.wall_seconds, |e| e.wall_seconds),
-                    error: None,
-                    env_steps: Some(
-                        r.solved_at
-                            .as_ref()
-                            .map_or(r.counters.env_steps, |e| e.env_steps),
-                    ),
-                    score: r.best.as_ref().map(|e| e.mean),
-                    evaluations: r
-                        .evaluations
-                        .iter()
-                        .map(|e| (e.env_steps, e.mean))
-                        .collect(),
-                    changed_score: changed_task.as_ref().and_then(|task| {
-                        let mut policy = GreedyPolicy {
-                            network: r.best_network.clone()?,
-                            device: crate::learners::dqn::config::Backend::Flex.device(),
-                        };
-                        Some(ChangedScore::of(&mut policy, task))
-                    }),
-                },
+                    solved_at: r.solved_at.as_ref(),
+                    best: r.best.as_ref(),
+                    evaluations: &r.evaluations,
+                    wall_seconds: r.wall_seconds,
+                    env_steps: r.counters.env_steps,
+                    best_network: r.best_network.as_ref(),
+                    device: crate::learners::dqn::config::Backend::Flex.device(),
+                }
+                .outcome(variant, seed, changed_task.as_ref()),
                 Err(e) => failed(seed, e.to_string()),
             };
             let mut outcomes: Vec<Option<RunOutcome>> = vec![None; seeds.len()];
@@ -549,38 +531,17 @@ pub(crate) fn train_group(
         }
         VariantConfig::Dqn(config) => {
             let outcome = |seed: u64, r: &Result<TrainReport, TrainError>| match r {
-                Ok(r) => RunOutcome {
-                    variant,
-                    seed,
+                Ok(r) => NetworkRun {
                     solved: r.solved,
-                    episodes_to_solve: r.solved_at.as_ref().map(|e| e.episodes),
-                    env_steps_to_solve: r.solved_at.as_ref().map(|e| e.env_steps),
-                    best_score: r.best.as_ref().map_or(f64::NAN, |e| e.mean),
-                    wall_seconds: r
-                        .solved_at
-                        .as_ref()
-                        .map_or(r.wall_seconds, |e| e.wall_seconds),
-                    error: None,
-                    env_steps: Some(
-                        r.solved_at
-                            .as_ref()
-                            .map_or(r.counters.env_steps, |e| e.env_steps),
-                    ),
-                    score: r.best.as_ref().map(|e| e.mean),
-                    evaluations: r
-                        .evaluations
-                        .iter()
-                        .map(|e| (e.env_steps, e.mean))
-                        .collect(),
-                    changed_score: changed_task.as_ref().and_then(|task| {
-                        let network = r.best_network.clone()?;
-                        let mut policy = GreedyPolicy {
-                            network,
-                            device: config.backend.device(),
-                        };
-                        Some(ChangedScore::of(&mut policy, task))
-                    }),
-                },
+                    solved_at: r.solved_at.as_ref(),
+                    best: r.best.as_ref(),
+                    evaluations: &r.evaluations,
+                    wall_seconds: r.wall_seconds,
+                    env_steps: r.counters.env_steps,
+                    best_network: r.best_network.as_ref(),
+                    device: config.backend.device(),
+                }
+                .outcome(variant, seed, changed_task.as_ref()),
                 Err(e) => failed(seed, e.to_string()),
             };
             let on_done =
@@ -618,6 +579,50 @@ pub(crate) fn train_group(
                     })
                     .collect(),
             }
+        }
+    }
+}
+
+/// What a network learner's run (a DQN's, a policy-gradient one's) reports, as a sweep reads it.
+struct NetworkRun<'a> {
+    solved: bool,
+    solved_at: Option<&'a EvalRecord>,
+    best: Option<&'a EvalRecord>,
+    evaluations: &'a [EvalRecord],
+    wall_seconds: f64,
+    env_steps: u64,
+    best_network: Option<&'a QNetwork>,
+    /// Where the best network is scored on a changed task.
+    device: burn::tensor::Device,
+}
+
+impl NetworkRun<'_> {
+    /// The run's outcome: to its first solving evaluation, its best evaluation as its score,
+    /// and the best network scored on `changed` where given.
+    fn outcome(self, variant: usize, seed: u64, changed: Option<&Task>) -> RunOutcome {
+        RunOutcome {
+            variant,
+            seed,
+            solved: self.solved,
+            episodes_to_solve: self.solved_at.map(|e| e.episodes),
+            env_steps_to_solve: self.solved_at.map(|e| e.env_steps),
+            best_score: self.best.map_or(f64::NAN, |e| e.mean),
+            wall_seconds: self.solved_at.map_or(self.wall_seconds, |e| e.wall_seconds),
+            error: None,
+            env_steps: Some(self.solved_at.map_or(self.env_steps, |e| e.env_steps)),
+            score: self.best.map(|e| e.mean),
+            evaluations: self
+                .evaluations
+                .iter()
+                .map(|e| (e.env_steps, e.mean))
+                .collect(),
+            changed_score: changed.and_then(|task| {
+                let mut policy = GreedyPolicy {
+                    network: self.best_network?.clone(),
+                    device: self.device,
+                };
+                Some(ChangedScore::of(&mut policy, task))
+            }),
         }
     }
 }
