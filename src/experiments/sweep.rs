@@ -492,16 +492,21 @@ pub(crate) fn train_group(
                 Err(e) => failed(seed, e.to_string()),
             };
             let mut outcomes: Vec<Option<RunOutcome>> = vec![None; seeds.len()];
-            // With logs, each run writes its run folder (metrics.jsonl, checkpoints) there.
-            let dirs: Vec<Option<std::path::PathBuf>> = seeds
+            // With logs, each run writes its run folder (metrics.jsonl, checkpoints) there; a
+            // folder that cannot be made fails the group, as a DQN's logs do.
+            let dirs = seeds
                 .iter()
-                .map(|&seed| {
-                    let dir = logs.map(|l| l.of(variant, seed))?;
-                    crate::store::create_dir_all(&dir).ok().map(|()| dir)
+                .map(|&seed| match logs {
+                    None => Ok(None),
+                    Some(l) => {
+                        let dir = l.of(variant, seed);
+                        crate::store::create_dir_all(&dir).map(|()| Some(dir))
+                    }
                 })
-                .collect();
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(PgError::from);
             let run_logs = logs.map_or(Logs::NONE, |l| l.logs);
-            let result =
+            let result = dirs.and_then(|dirs| {
                 pg_train::train_population(config, seeds, &dirs, run_logs, None, &mut |r| {
                     let (seed, o) = match &r {
                         Ok(report) => (report.seed, outcome(report.seed, Ok(report))),
@@ -513,7 +518,8 @@ pub(crate) fn train_group(
                         .position(|&s| s == seed)
                         .expect("a seed of the group");
                     outcomes[i] = Some(o);
-                });
+                })
+            });
             match result {
                 Ok(()) => outcomes
                     .into_iter()

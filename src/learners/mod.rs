@@ -1,8 +1,7 @@
 //! The learner families: tabular Q-learning ([`tabular`]), the DQN ([`dqn`]), neuroevolution
 //! ([`evolution`]: GA and CMA-ES) and imitation ([`imitation`]: BC and DAgger); the networks and
-//! the populations of them that train many seeds as one ([`population`]); policy-gradient
-//! advantage estimation ([`policy_gradient`]); their schedules,
-//! reading their configs ([`configs`]), and loading any of the three kinds of model file (a
+//! the populations of them that train many seeds as one ([`population`]); policy gradients
+//! ([`policy_gradient`]: PPO, A2C and REINFORCE); their schedules, reading their configs ([`configs`]), and loading any of the three kinds of model file (a
 //! Q-table, a network checkpoint, a classical controller's file) as a policy.
 
 pub mod configs;
@@ -128,7 +127,7 @@ pub struct LoadedModel {
     /// Its greedy policy.
     pub policy: Box<dyn Policy>,
     /// What made it, as output names it: `Q-table`, `controller`, or for a network checkpoint
-    /// its learner (`DQN`, `CMA-ES`, `GA`, `BC`, `DAgger`).
+    /// its learner (`DQN`, `CMA-ES`, `GA`, `BC`, `DAgger`, `PPO`, `A2C`, `REINFORCE`).
     pub label: &'static str,
 }
 

@@ -157,14 +157,7 @@ pub fn train_seeds(
     let start = Instant::now();
     let list: Vec<u64> = seeds.seeds().collect();
     let threads = threads.clamp(1, list.len().max(1));
-    let parts = match population {
-        Some(size) => list.len().div_ceil(size.max(1)),
-        None => threads,
-    }
-    .max(1);
-    let chunks: Vec<&[u64]> = (0..parts)
-        .map(|k| &list[k * list.len() / parts..(k + 1) * list.len() / parts])
-        .collect();
+    let chunks = crate::learners::population::split_seeds(&list, threads, population);
     let rows = parallel_map(&chunks, threads, |chunk| {
         let returns = std::cell::RefCell::new(vec![Vec::new(); chunk.len()]);
         let mut rows: Vec<Option<SeedRow>> = vec![None; chunk.len()];

@@ -216,22 +216,42 @@ const CHUNK_ROWS: usize = 256;
 /// losses, the approximate KL and the clip fraction.
 const STATS: usize = 5;
 
-impl Networks {
+/// The networks as they act during one rollout: without autodiff, taken once per rollout (the
+/// weights do not change until it ends).
+struct Acting {
+    policy: Population,
+    value: Population,
+    device: Device,
+}
+
+impl Acting {
     /// Every seed's policy's log-probabilities `[seeds, rows, actions]` and values
-    /// `[seeds, rows]` for its own rows of `obs`, without autodiff.
-    fn act(&self, obs: &[f32], rows: usize) -> (Vec<f32>, Vec<f32>) {
-        let policy = self.policy.valid();
-        let value = self.value.valid();
-        let logits = policy.forward(policy.input(obs.to_vec(), rows, &self.plain));
-        let log_probs = floats(log_softmax(logits, 2));
-        let values = floats(value.forward(value.input(obs.to_vec(), rows, &self.plain)));
-        (log_probs, values)
+    /// `[seeds, rows]` for its own rows of `obs`.
+    fn act(&self, obs: Vec<f32>, rows: usize) -> (Vec<f32>, Vec<f32>) {
+        let values = self.values(obs.clone(), rows);
+        let logits = self
+            .policy
+            .forward(self.policy.input(obs, rows, &self.device));
+        (floats(log_softmax(logits, 2)), values)
     }
 
     /// Every seed's value estimates for its own rows of `obs`.
-    fn values(&self, obs: &[f32], rows: usize) -> Vec<f32> {
-        let value = self.value.valid();
-        floats(value.forward(value.input(obs.to_vec(), rows, &self.plain)))
+    fn values(&self, obs: Vec<f32>, rows: usize) -> Vec<f32> {
+        floats(
+            self.value
+                .forward(self.value.input(obs, rows, &self.device)),
+        )
+    }
+}
+
+impl Networks {
+    /// The networks for acting in the next rollout.
+    fn acting(&self) -> Acting {
+        Acting {
+            policy: self.policy.valid(),
+            value: self.value.valid(),
+            device: self.plain.clone(),
+        }
     }
 
     /// Every seed's loss on its own rows of `batch` (`[seeds, 1, 1]`, with autodiff) and its
@@ -333,9 +353,16 @@ impl Networks {
                 max as f32,
             );
         }
-        let policy = std::mem::replace(&mut self.policy, self.value.valid());
+        // Adam takes each population by value; an empty one stands in meanwhile.
+        let activation = self.policy.activation;
+        let empty = || Population {
+            layers: Vec::new(),
+            activation,
+            input: None,
+        };
+        let policy = std::mem::replace(&mut self.policy, empty());
         self.policy = self.policy_adam.step_each(rates, policy, &mut policy_grads);
-        let value = std::mem::replace(&mut self.value, self.policy.valid());
+        let value = std::mem::replace(&mut self.value, empty());
         self.value = self.value_adam.step_each(rates, value, &mut value_grads);
         stats
     }
@@ -458,7 +485,7 @@ pub fn train_population(
     };
     while !members.is_empty() {
         let rows = match config.method {
-            Method::Reinforce { .. } => collect_episodes(config, &nets, &mut members),
+            Method::Reinforce { .. } => collect_episodes(config, &nets.acting(), &mut members),
             Method::Ppo {
                 n_steps,
                 gae_lambda,
@@ -468,7 +495,7 @@ pub fn train_population(
                 n_steps,
                 gae_lambda,
                 ..
-            } => collect_rollout(config, &nets, &mut members, n_steps, gae_lambda)?,
+            } => collect_rollout(config, &nets.acting(), &mut members, n_steps, gae_lambda)?,
         };
         let stats = learn(config, &mut nets, &mut members, &rows);
         let stopped = stop.is_some_and(|s| s.load(Ordering::Relaxed));
@@ -546,7 +573,7 @@ struct StepOut {
 /// sampled from its seed's policy; a lane cut off by the step limit leaves the observation it
 /// was cut off at in `terminal` (`[seeds, lanes, obs]`).
 fn step_all(
-    nets: &Networks,
+    nets: &Acting,
     members: &mut [Seed],
     actions_count: usize,
     running: Option<&[bool]>,
@@ -555,7 +582,7 @@ fn step_all(
     let lanes = members[0].starts.len();
     let width = members[0].obs.len() / lanes;
     let obs: Vec<f32> = members.iter().flat_map(|m| m.obs.iter().copied()).collect();
-    let (log_probs, values) = nets.act(&obs, lanes);
+    let (log_probs, values) = nets.act(obs, lanes);
     let n = members.len() * lanes;
     let mut out = StepOut {
         actions: vec![0; n],
@@ -602,13 +629,13 @@ fn step_all(
 /// reward, as SB3 does (`rewards[idx] += gamma * terminal_value`, in float32).
 fn bootstrap_truncated(
     config: &PgConfig,
-    nets: &Networks,
+    nets: &Acting,
     lanes: usize,
     step: &mut StepOut,
     terminal: &[f32],
 ) {
     if step.status.contains(&Status::Truncated) {
-        let values = nets.values(terminal, lanes);
+        let values = nets.values(terminal.to_vec(), lanes);
         let gamma = config.gamma as f32;
         for (i, status) in step.status.iter().enumerate() {
             if *status == Status::Truncated {
@@ -622,7 +649,7 @@ fn bootstrap_truncated(
 /// each seed's GAE advantages; rows step-major (step `t` of lane `l` at `t * lanes + l`).
 fn collect_rollout(
     config: &PgConfig,
-    nets: &Networks,
+    nets: &Acting,
     members: &mut [Seed],
     n_steps: usize,
     gae_lambda: f64,
@@ -663,7 +690,7 @@ fn collect_rollout(
         }
     }
     let obs: Vec<f32> = members.iter().flat_map(|m| m.obs.iter().copied()).collect();
-    let last_values = nets.values(&obs, lanes);
+    let last_values = nets.values(obs, lanes);
     for s in 0..seeds {
         let a = advantages(
             &Rollout {
@@ -687,7 +714,7 @@ fn collect_rollout(
 /// REINFORCE's rollout: every lane plays one whole episode; each seed's rows are its lanes'
 /// episodes one after another, with Monte Carlo returns (GAE with lambda 1 cut at each
 /// episode's end, a truncated one bootstrapped by its reward).
-fn collect_episodes(config: &PgConfig, nets: &Networks, members: &mut [Seed]) -> Vec<SeedRows> {
+fn collect_episodes(config: &PgConfig, nets: &Acting, members: &mut [Seed]) -> Vec<SeedRows> {
     let lanes = config.n_envs;
     let width = config.env.obs_dim();
     let seeds = members.len();
@@ -1236,12 +1263,7 @@ pub fn train_seeds(
     let start = Instant::now();
     let list: Vec<u64> = seeds.seeds().collect();
     let threads = threads.clamp(1, list.len().max(1));
-    let parts = population
-        .map_or(threads, |size| list.len().div_ceil(size.max(1)))
-        .max(1);
-    let chunks: Vec<&[u64]> = (0..parts)
-        .map(|k| &list[k * list.len() / parts..(k + 1) * list.len() / parts])
-        .collect();
+    let chunks = crate::learners::population::split_seeds(&list, threads, population);
     let rows = parallel_map(&chunks, threads, |chunk| {
         let mut rows: Vec<Option<PgRow>> = vec![None; chunk.len()];
         let made: Result<Vec<Option<PathBuf>>, PgError> = chunk

@@ -226,6 +226,18 @@ impl Population {
     }
 }
 
+/// The seeds of a multi-seed run split into populations of consecutive seeds: of `size` seeds
+/// each, or by default one per thread (`threads`, at least 1). Every learner that trains seeds
+/// together splits them so.
+pub fn split_seeds(list: &[u64], threads: usize, size: Option<usize>) -> Vec<&[u64]> {
+    let parts = size
+        .map_or(threads, |size| list.len().div_ceil(size.max(1)))
+        .max(1);
+    (0..parts)
+        .map(|k| &list[k * list.len() / parts..(k + 1) * list.len() / parts])
+        .collect()
+}
+
 /// Scales each seed's gradient of several populations together (a policy and a value network)
 /// to at most the L2 norm `max_norm`, as `torch.nn.utils.clip_grad_norm_` does to one network's
 /// parameters: the norm over every parameter tensor of the seed, each gradient multiplied by
