@@ -325,3 +325,78 @@ fn sweeps_take_the_policy_gradient_learners_and_a_seed_runs_as_alone() {
         "the sweep's learner is a2c but its config's [method] is ppo",
     );
 }
+
+/// Metrics lines without their wall-clock seconds.
+fn metrics_of(dir: &Path) -> Vec<Value> {
+    std::fs::read_to_string(dir.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: Value = serde_json::from_str(l).unwrap();
+            v.as_object_mut().unwrap().remove("wall_seconds");
+            v
+        })
+        .collect()
+}
+
+#[test]
+fn a_stopped_run_resumes_to_exactly_where_a_straight_one_ends() {
+    use cartpole_rl::learners::policy_gradient::resume::resume;
+    use cartpole_rl::learners::policy_gradient::train::train;
+    use std::sync::atomic::AtomicBool;
+    let dir = tempfile::tempdir().unwrap();
+    // PPO's lanes are mid-episode between updates; REINFORCE's start afresh each update.
+    for method in [
+        PgConfig::default().method,
+        Method::Reinforce {
+            normalize_advantage: true,
+        },
+    ] {
+        let config = short(method);
+        let name = method.name();
+        let straight = dir.path().join(format!("{name}-straight"));
+        let parted = dir.path().join(format!("{name}-parted"));
+        for d in [&straight, &parted] {
+            std::fs::create_dir_all(d).unwrap();
+        }
+        let full = train(&config, 9, Some(&straight), Logs::NONE, None).unwrap();
+        assert!(!full.interrupted);
+
+        // A stop before the run starts ends it after its first update.
+        let stop = AtomicBool::new(true);
+        let first = train(&config, 9, Some(&parted), Logs::NONE, Some(&stop)).unwrap();
+        assert!(first.interrupted && first.updates == 1, "{name}");
+        // Stopped twice more, each time one update on; then a line the checkpoint did not see,
+        // as a run killed after writing its metrics leaves, which the resumed run drops.
+        for _ in 0..2 {
+            let (_, again) = resume(&parted, None, Logs::NONE, Some(&stop)).unwrap();
+            assert!(again.interrupted, "{name}");
+        }
+        let metrics = parted.join("metrics.jsonl");
+        let mut text = std::fs::read_to_string(&metrics).unwrap();
+        text.push_str("{\"update\":99}\n");
+        std::fs::write(&metrics, text).unwrap();
+        let (_, rest) = resume(&parted, None, Logs::NONE, None).unwrap();
+        assert!(!rest.interrupted);
+        assert_eq!(rest.counters, full.counters, "{name}");
+        assert_eq!(rest.updates, full.updates, "{name}");
+        let means = |r: &PgReport| -> Vec<(u64, f64)> {
+            r.evaluations
+                .iter()
+                .map(|e| (e.env_steps, e.mean))
+                .collect()
+        };
+        assert_eq!(means(&rest), means(&full), "{name}");
+        for role in ["best", "last"] {
+            assert_eq!(
+                weights_of(&parted.join(role)),
+                weights_of(&straight.join(role)),
+                "{name} {role}"
+            );
+        }
+        assert_eq!(metrics_of(&parted), metrics_of(&straight), "{name}");
+        // A finished run has nothing left to resume without a larger budget.
+        let err = resume(&parted, None, Logs::NONE, None).unwrap_err();
+        assert!(err.to_string().contains("budget spent"), "{err}");
+    }
+}

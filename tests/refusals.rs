@@ -513,12 +513,14 @@ const CASES: &[(&[&str], &str)] = &[
     (
         &[
             "train-pg",
+            "--method",
+            "a2c",
             "--env",
-            "cartpole-swingup",
+            "acrobot",
             "--out",
             "../elsewhere/pg",
         ],
-        "cannot read config 'configs/ppo-cartpole-swingup.toml'",
+        "cannot read config 'configs/a2c-acrobot.toml'",
     ),
     (
         &["train-pg", "--seeds", "0..2", "--population", "0"],
@@ -526,6 +528,19 @@ const CASES: &[(&[&str], &str)] = &[
     ),
     (&["train-pg", "--population", "2"], "--seeds"),
     (&["train-pg", "--out", "run"], "holds an earlier result"),
+    (&["train-pg", "--resume", "empty"], "holds no training run"),
+    (
+        &["train-pg", "--resume", "run"],
+        "last/ is written at every evaluation",
+    ),
+    (
+        &["train-pg", "--resume", "dqn"],
+        "not by a policy-gradient run",
+    ),
+    (
+        &["train-pg", "--resume", "run", "--method", "a2c"],
+        "cannot be used with",
+    ),
     (
         &["train-pg", "--log", "xml", "--out", "../elsewhere/pg"],
         "unknown log format 'xml'",

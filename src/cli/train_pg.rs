@@ -54,15 +54,21 @@ pub struct TrainPgArgs {
     /// metrics.jsonl (one line per update) and config.toml; with --seeds, one seed-N/ each.
     #[arg(long, default_value = "runs/pg")]
     pub out: PathBuf,
+    /// Continue the run saved in this folder (a train-pg --out folder, or one seed-N/ of a
+    /// --seeds run) from its last/ checkpoint, with its own config and seed, exactly as it
+    /// would have gone on.
+    #[arg(long, conflicts_with_all = ["config", "method", "env", "seeds", "overwrite"])]
+    pub resume: Option<PathBuf>,
     /// Threads for --seeds (default: all available cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Environment-step budget, overriding the config's total_timesteps.
+    /// Environment-step budget, overriding the config's total_timesteps; with --resume, the
+    /// run's new budget (more than the steps done).
     #[arg(long)]
     pub total_timesteps: Option<u64>,
     /// Logs besides metrics.jsonl, comma-separated: tensorboard (an event file), csv
     /// (progress.csv), with Stable-Baselines3's PPO and A2C scalar names; with --seeds, in each
-    /// seed-N/.
+    /// seed-N/. A resumed run goes on with the logs it has.
     #[arg(long, value_name = "FORMATS", default_value = "jsonl")]
     pub log: cartpole_rl::learners::logs::Logs,
     /// Print one JSON object instead of a summary.
@@ -105,6 +111,9 @@ pub(super) fn train_pg(args: TrainPgArgs) -> Result<()> {
         args.population != Some(0),
         "--population must be at least 1"
     );
+    if let Some(dir) = &args.resume {
+        return resume(&args, dir);
+    }
     let config = load_config(&args)?;
     let _lock = claim_run_folder(&args.out, args.overwrite)?;
     ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed))
@@ -141,6 +150,13 @@ pub(super) fn train_pg(args: TrainPgArgs) -> Result<()> {
             return print_json(&summary);
         }
         print!("{}", tables::pg_seeds(&summary));
+        let interrupted = summary.rows.iter().filter(|r| r.interrupted).count();
+        if interrupted > 0 {
+            println!(
+                "interrupted: {interrupted} seeds stopped early; each resumes with --resume {}",
+                args.out.join("seed-N").display()
+            );
+        }
         return Ok(());
     }
     eprintln!(
@@ -155,6 +171,26 @@ pub(super) fn train_pg(args: TrainPgArgs) -> Result<()> {
         return print_json(&report);
     }
     print_report(&config, &report, &args.out);
+    Ok(())
+}
+
+/// `--resume DIR`: the saved run goes on in its own folder.
+fn resume(args: &TrainPgArgs, dir: &std::path::Path) -> Result<()> {
+    cartpole_rl::learners::policy_gradient::resume::check(dir, args.total_timesteps)?;
+    ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed))
+        .context("installing the Ctrl-C handler")?;
+    let _lock = super::lock_run_folder(dir)?;
+    eprintln!("resuming the run in '{}'", dir.display());
+    let (config, report) = cartpole_rl::learners::policy_gradient::resume::resume(
+        dir,
+        args.total_timesteps,
+        args.log,
+        Some(&STOP),
+    )?;
+    if args.json {
+        return print_json(&report);
+    }
+    print_report(&config, &report, dir);
     Ok(())
 }
 
@@ -194,4 +230,7 @@ fn print_report(config: &PgConfig, r: &PgReport, out: &std::path::Path) {
         out.display(),
         out.display()
     );
+    if r.interrupted {
+        println!("resume with: cartpole train-pg --resume {}", out.display());
+    }
 }

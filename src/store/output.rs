@@ -89,7 +89,8 @@ pub fn check_folder(dir: &Path, overwrite: bool) -> Result<(), OutputError> {
         return Ok(());
     }
     names.sort();
-    // Only a run whose last checkpoint keeps its training state (a DQN's) can be resumed.
+    // Only a run whose last checkpoint keeps its training state (a DQN's, a policy-gradient
+    // run's) can be resumed.
     let resumable = std::fs::read(dir.join("last").join("checkpoint.json"))
         .ok()
         .and_then(|bytes| serde_json::from_slice::<serde_json::Value>(&bytes).ok())

@@ -333,7 +333,8 @@ pub struct CheckpointInfo {
     pub seed: u64,
     pub counters: Counters,
     pub evaluation: Option<EvalRecord>,
-    /// The folder with what resuming needs, for a DQN's `last` checkpoints.
+    /// The folder with what resuming needs, for a DQN's and a policy-gradient run's `last`
+    /// checkpoints.
     pub train_state: Option<String>,
 }
 

@@ -1,4 +1,4 @@
-//! Why a DQN run could not start, go on or resume. Every message says what to do about it.
+//! Why a DQN run could not start, go on or resume (and why any learner's run cannot resume). Every message says what to do about it.
 
 use std::path::PathBuf;
 
@@ -36,32 +36,44 @@ pub enum TrainError {
     Resume { path: PathBuf, reason: ResumeError },
 }
 
-/// Why a saved run cannot be resumed.
+/// Why a saved run (a DQN's or a policy-gradient run's) cannot be resumed.
 #[derive(Debug, thiserror::Error)]
 pub enum ResumeError {
     #[error(
-        "it holds no training run (no last/checkpoint.json); give the --out folder of a train-dqn run"
+        "it holds no training run (no last/checkpoint.json); give the --out folder of a {command} run"
     )]
-    NoRun,
+    NoRun { command: &'static str },
     #[error(
-        "the run there stopped before its first resumable checkpoint: last/ is written {}, on Ctrl-C and at the end of a run; \
-         train it again from the start with the same config and seed (the same run results): cartpole train-dqn --out {} --overwrite",
-        interval.map_or("every checkpoint_interval environment steps".to_string(), |n| format!("every {n} environment steps")),
+        "the run there stopped before its first resumable checkpoint: last/ is written {written}, on Ctrl-C and at the end of a run; \
+         train it again from the start with the same config and seed (the same run results): cartpole {command} --out {} --overwrite",
         dir.display()
     )]
     NotYetResumable {
-        /// The run's checkpoint interval, where its best checkpoint tells it.
-        interval: Option<u64>,
+        /// When the learner writes `last/`, as a phrase ("every 10000 environment steps").
+        written: String,
+        command: &'static str,
         dir: PathBuf,
     },
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
     #[error("this checkpoint holds no training state")]
     NoTrainState,
-    #[error("its network was trained by {0}, not by a DQN; train-dqn resumes only its own runs")]
-    NotDqn(&'static str),
+    #[error(
+        "its network was trained by {learner}, not by {expected}; {command} resumes only its own runs"
+    )]
+    WrongLearner {
+        learner: &'static str,
+        expected: &'static str,
+        command: &'static str,
+    },
     #[error(
         "--total-timesteps {budget} is not more than the {done} environment steps done already; give a larger budget"
     )]
     BudgetNotLarger { budget: u64, done: u64 },
+    #[error(
+        "the run ended at environment step {0}, its budget spent; give --total-timesteps larger than that to train it further"
+    )]
+    Finished(u64),
     #[error(
         "the run solved at environment step {0} and a run stops when it solves; there is no budget to extend"
     )]

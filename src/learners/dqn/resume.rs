@@ -53,13 +53,13 @@ pub fn check(dir: &Path, total_timesteps: Option<u64>) -> Result<(), TrainError>
 
 /// The saved run in `dir` with its config (and new budget), read and checked, writing nowhere.
 fn saved_run(dir: &Path, total_timesteps: Option<u64>) -> Result<(DqnConfig, Seed), TrainError> {
-    let (last, meta, state) = last_state(dir)?;
+    let (last, meta, state) = dqn_last_state(dir)?;
     let refuse = |reason: ResumeError| TrainError::Resume {
         path: last.clone(),
         reason,
     };
     let TrainingConfig::Dqn(mut config) = meta.config.clone() else {
-        return Err(refuse(ResumeError::NotDqn(meta.config.learner())));
+        unreachable!("dqn_last_state reads only a DQN's checkpoints")
     };
     if let Some(budget) = total_timesteps {
         let done = meta.counters.env_steps;
@@ -92,7 +92,7 @@ fn saved_run(dir: &Path, total_timesteps: Option<u64>) -> Result<(DqnConfig, See
 
 /// Every evaluation of the run in `dir` so far, from its `last` checkpoint's training state.
 pub fn evaluations_of(dir: &Path) -> Result<Vec<EvalRecord>, TrainError> {
-    let (_, _, state) = last_state(dir)?;
+    let (_, _, state) = dqn_last_state(dir)?;
     let file = run_folder::read_progress(&state).map_err(|e| CheckpointError::Corrupt {
         path: state.clone(),
         reason: e.to_string(),
@@ -164,9 +164,35 @@ fn read_seed(
     })
 }
 
+/// How one learner's runs resume: the command that trains them, and how their checkpoints are
+/// told from other learners' and say when `last/` is written.
+pub(crate) struct Resumable {
+    /// The command that trains and resumes them (`train-dqn`).
+    pub command: &'static str,
+    /// The learner, as a refusal names it ("a DQN").
+    pub learner: &'static str,
+    pub is_own: fn(&TrainingConfig) -> bool,
+    /// When `last/` is written, as a phrase, from the run's config where its best checkpoint
+    /// gives it.
+    pub written: fn(Option<&TrainingConfig>) -> String,
+}
+
+/// A DQN's runs.
+const DQN: Resumable = Resumable {
+    command: "train-dqn",
+    learner: "a DQN",
+    is_own: |c| matches!(c, TrainingConfig::Dqn(_)),
+    written: |c| match c {
+        Some(TrainingConfig::Dqn(c)) => {
+            format!("every {} environment steps", c.checkpoint_interval)
+        }
+        _ => "every checkpoint_interval environment steps".to_string(),
+    },
+};
+
 /// The `last` checkpoint folder of the run in `dir` (a training output folder or its `last/`),
 /// or why there is none yet and what to do instead.
-fn last_checkpoint(dir: &Path) -> Result<PathBuf, TrainError> {
+fn last_checkpoint(dir: &Path, how: &Resumable) -> Result<PathBuf, ResumeError> {
     let last_dir = dir.join(Role::Last.folder());
     let last = if last_dir.is_dir() || !dir.join(checkpoint::METADATA_FILE).exists() {
         last_dir
@@ -178,42 +204,48 @@ fn last_checkpoint(dir: &Path) -> Result<PathBuf, TrainError> {
     }
     let best = dir.join(Role::Best.folder());
     let started = dir.join(METRICS_FILE).is_file() || best.is_dir();
-    let reason = if started {
-        // The best checkpoint, if any, knows the run's config and so its checkpoint interval.
-        let interval = checkpoint::read_metadata(&best.join(checkpoint::METADATA_FILE))
+    Err(if started {
+        // The best checkpoint, if any, knows the run's config and so when last/ is written.
+        let config = checkpoint::read_metadata(&best.join(checkpoint::METADATA_FILE))
             .ok()
-            .and_then(|m| match m.config {
-                TrainingConfig::Dqn(c) => Some(c.checkpoint_interval),
-                _ => None,
-            });
+            .map(|m| m.config);
         ResumeError::NotYetResumable {
-            interval,
+            written: (how.written)(config.as_ref()),
+            command: how.command,
             dir: dir.to_path_buf(),
         }
     } else {
-        ResumeError::NoRun
-    };
-    Err(TrainError::Resume {
-        path: dir.to_path_buf(),
-        reason,
+        ResumeError::NoRun {
+            command: how.command,
+        }
     })
 }
 
-/// The `last` checkpoint of the run in `dir`: its folder, its metadata and its training-state
-/// folder.
-fn last_state(dir: &Path) -> Result<(PathBuf, DqnMetadata, PathBuf), TrainError> {
-    let last = last_checkpoint(dir)?;
-    let meta = checkpoint::read_metadata(&last.join(checkpoint::METADATA_FILE))?;
-    if !matches!(meta.config, TrainingConfig::Dqn(_)) {
-        return Err(TrainError::Resume {
-            path: last,
-            reason: ResumeError::NotDqn(meta.config.learner()),
-        });
+/// The `last` checkpoint of the run in `dir`, of the learner `how` says: its folder, its
+/// metadata and its training-state folder; or the path refused and why.
+pub(crate) fn last_state(
+    dir: &Path,
+    how: &Resumable,
+) -> Result<(PathBuf, DqnMetadata, PathBuf), (PathBuf, ResumeError)> {
+    let last = last_checkpoint(dir, how).map_err(|e| (dir.to_path_buf(), e))?;
+    let meta = checkpoint::read_metadata(&last.join(checkpoint::METADATA_FILE))
+        .map_err(|e| (last.clone(), ResumeError::Checkpoint(e)))?;
+    if !(how.is_own)(&meta.config) {
+        let reason = ResumeError::WrongLearner {
+            learner: meta.config.learner(),
+            expected: how.learner,
+            command: how.command,
+        };
+        return Err((last, reason));
     }
-    let state = meta.train_state.clone().ok_or_else(|| TrainError::Resume {
-        path: last.clone(),
-        reason: ResumeError::NoTrainState,
-    })?;
+    let Some(state) = meta.train_state.clone() else {
+        return Err((last, ResumeError::NoTrainState));
+    };
     let state = last.join(state);
     Ok((last, meta, state))
+}
+
+/// [`last_state`] of a DQN's run.
+fn dqn_last_state(dir: &Path) -> Result<(PathBuf, DqnMetadata, PathBuf), TrainError> {
+    last_state(dir, &DQN).map_err(|(path, reason)| TrainError::Resume { path, reason })
 }

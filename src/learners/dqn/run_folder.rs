@@ -306,45 +306,65 @@ pub(super) struct LastCheckpoint<'a> {
 }
 
 /// Writes `out/last/`: the training state into a new `state-<step>/` folder, then the weights and
-/// `checkpoint.json`. On a failing disk the previous checkpoint stays as it was, and what was
-/// written of this one goes, so it takes no space.
+/// `checkpoint.json`.
 pub(super) fn save_last(
     out: &Path,
     config: &DqnConfig,
     last: &LastCheckpoint,
     wall_seconds: f64,
 ) -> Result<(), TrainError> {
+    save_last_with(
+        out,
+        last.state.counters.env_steps,
+        |state| write_state(state, last, wall_seconds),
+        |dir, state_name| {
+            save_checkpoint(
+                dir,
+                Role::Last,
+                config,
+                last.online,
+                last.state,
+                Some(state_name),
+            )
+        },
+    )
+}
+
+/// Writes `out/last/` of any learner's run at `env_steps`: `write_state` fills a new
+/// `state-<step>/` folder with what resuming needs, then `commit` writes the checkpoint into
+/// `last/` naming that folder. On a failing disk the previous checkpoint stays as it was, and
+/// what was written of this one goes, so it takes no space.
+pub fn save_last_with<E: From<WriteError>>(
+    out: &Path,
+    env_steps: u64,
+    write_state: impl FnOnce(&Path) -> Result<(), E>,
+    commit: impl FnOnce(&Path, String) -> Result<(), E>,
+) -> Result<(), E> {
     let dir = out.join(Role::Last.folder());
-    let state_name = format!("state-{:09}", last.state.counters.env_steps);
+    let state_name = format!("state-{env_steps:09}");
     let state = dir.join(&state_name);
     let fresh = !state.exists();
     store::create_dir_all(&state)?;
-    let saved = write_state(&state, last, wall_seconds).and_then(|()| {
-        save_checkpoint(
-            &dir,
-            Role::Last,
-            config,
-            last.online,
-            last.state,
-            Some(state_name),
-        )
-    });
+    let saved = write_state(&state).and_then(|()| commit(&dir, state_name));
     if saved.is_err() && fresh {
         let _ = std::fs::remove_dir_all(&state);
     }
     saved
 }
 
+/// A network's Burn record, as a training state keeps it.
+pub fn network_record(net: &QNetwork) -> Vec<u8> {
+    net.clone()
+        .into_record()
+        .into_bytes()
+        .expect("an in-memory burnpack always encodes")
+        .to_vec()
+}
+
 /// The files of a training-state folder.
 fn write_state(state: &Path, last: &LastCheckpoint, wall_seconds: f64) -> Result<(), TrainError> {
-    let record = |net: &QNetwork| {
-        net.clone()
-            .into_record()
-            .into_bytes()
-            .expect("an in-memory burnpack always encodes")
-    };
-    write_atomic(&state.join("online.bpk"), &record(last.online))?;
-    write_atomic(&state.join("target.bpk"), &record(last.target))?;
+    write_atomic(&state.join("online.bpk"), &network_record(last.online))?;
+    write_atomic(&state.join("target.bpk"), &network_record(last.target))?;
     write_atomic(&state.join("optimizer.bpk"), last.optimizer)?;
     let replay = &last.replay;
     let mut bytes = Vec::with_capacity(replay.len() * (8 * replay.width() + 7) + 40);

@@ -12,9 +12,7 @@ use super::config::{DqnConfig, Loss};
 use super::replay::Batch;
 use crate::learners::population::adam::PopulationAdam;
 use crate::learners::population::network::QNetwork;
-use crate::learners::population::{
-    OptimizerStateError, Population, split_optimizer, stack_optimizer,
-};
+use crate::learners::population::{OptimizerStateError, Population};
 
 /// A population's networks, seed axis first, in the order of the trainer's lanes.
 pub(super) struct Networks {
@@ -81,8 +79,7 @@ impl Networks {
                 online.len(),
                 "every seed fresh or every seed saved"
             );
-            let state = stack_optimizer(records, &stacked)?;
-            let optimizer = PopulationAdam::from_record(epsilon, state, &stacked)?;
+            let optimizer = PopulationAdam::from_seed_records(epsilon, records, &stacked)?;
             (Population::stack(&targets, plain), optimizer)
         };
         Ok(Networks {
@@ -190,11 +187,7 @@ impl Networks {
             .iter()
             .map(|&i| {
                 let online = policy.network(i);
-                let alone = Population::stack(std::slice::from_ref(&online), &self.plain);
-                let record = self.optimizer.select(&[i], all).to_record(&alone)?;
-                let optimizer = split_optimizer(record, &alone, std::slice::from_ref(&online))?
-                    .pop()
-                    .expect("one seed, one record");
+                let optimizer = self.optimizer.seed_record(i, all, &online, &self.plain)?;
                 Ok(SeedNetworks {
                     online,
                     target: self.target.network(i),

@@ -1,8 +1,10 @@
 //! Policy-gradient learning: REINFORCE with a learned baseline, A2C and PPO for discrete actions
-//! ([`config`]), many seeds trained as one population ([`train`]), on advantages computed as
-//! Stable-Baselines3's PPO and A2C compute them ([`rollout`]).
+//! ([`config`]), many seeds trained as one population ([`train`]) and resumed exactly
+//! ([`resume`]), on advantages computed as Stable-Baselines3's PPO and A2C compute them
+//! ([`rollout`]).
 
 pub mod config;
+pub mod resume;
 pub mod rollout;
 pub mod train;
 

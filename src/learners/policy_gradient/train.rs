@@ -24,13 +24,14 @@ use crate::eval::disturb::Disturbance;
 use crate::learners::dqn::checkpoint::{
     self, CheckpointInfo, Counters, EvalRecord, Role, TrainingConfig,
 };
+use crate::learners::dqn::error::ResumeError;
 use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE};
 use crate::learners::dqn::seeds::SeedsOptions;
 use crate::learners::logs::{Logs, PG_COLUMNS, RunLogs};
 use crate::learners::population::adam::PopulationAdam;
 use crate::learners::population::greedy::GreedyPolicy;
 use crate::learners::population::network::QNetwork;
-use crate::learners::population::{Population, clip_global_norm_per_seed};
+use crate::learners::population::{OptimizerStateError, Population, clip_global_norm_per_seed};
 use crate::rng::{self, Rng};
 use crate::stats::aggregate::{Interval, iqm_interval};
 use crate::stats::{Quartiles, SeedRange, parallel_map};
@@ -48,6 +49,12 @@ pub enum PgError {
     Write(#[from] WriteError),
     #[error(transparent)]
     Rollout(#[from] RolloutError),
+    /// A population's stacked optimizer state could not be cut per seed or put back together
+    /// (never expected).
+    #[error("{0}")]
+    Population(#[from] OptimizerStateError),
+    #[error("cannot resume from '{path}': {reason}")]
+    Resume { path: PathBuf, reason: ResumeError },
     #[error(
         "seed {seed}'s losses became NaN or infinite at environment step {env_steps}; training stopped and its checkpoints were left as they were. Lower learning_rate or set max_grad_norm"
     )]
@@ -105,29 +112,39 @@ pub struct PgReport {
     /// Stopped by the stop flag before solving or spending its budget.
     pub interrupted: bool,
     /// The policy network of the best evaluation, kept in memory for callers that score it
-    /// further (a sweep's `score_on`).
+    /// further (a sweep's `score_on`); none for a resumed run that has not bettered its
+    /// earlier best (which is in its `best/` checkpoint).
     #[serde(skip)]
     pub best_network: Option<QNetwork>,
 }
 
 /// One seed of the population: its lanes, generator, counters and what it reports.
-struct Seed {
-    rng: Rng,
-    env: VecEnv,
+pub(super) struct Seed {
+    pub(super) rng: Rng,
+    pub(super) env: VecEnv,
     /// The lanes' current observations, `[lanes, obs]`.
-    obs: Vec<f32>,
+    pub(super) obs: Vec<f32>,
     /// Whether each lane's current observation starts an episode.
-    starts: Vec<bool>,
-    counters: Counters,
-    next_eval: u64,
+    pub(super) starts: Vec<bool>,
+    pub(super) counters: Counters,
+    pub(super) next_eval: u64,
     /// The last 100 training episodes' returns and lengths.
-    recent: VecDeque<(f64, u32)>,
-    report: PgReport,
-    dir: Option<PathBuf>,
+    pub(super) recent: VecDeque<(f64, u32)>,
+    pub(super) report: PgReport,
+    pub(super) dir: Option<PathBuf>,
     /// TensorBoard and CSV logs, where asked for.
-    logs: Option<RunLogs>,
-    metrics: String,
-    start: Instant,
+    pub(super) logs: Option<RunLogs>,
+    pub(super) metrics: String,
+    pub(super) start: Instant,
+    /// Wall seconds spent before this process (a resumed run's).
+    pub(super) wall_before: f64,
+}
+
+impl Seed {
+    /// Wall seconds of training so far, a resumed run's earlier ones included.
+    pub(super) fn wall(&self) -> f64 {
+        self.wall_before + self.start.elapsed().as_secs_f64()
+    }
 }
 
 /// One seed's rollout, rows in the order the update reads them.
@@ -148,13 +165,13 @@ impl SeedRows {
 }
 
 /// The stacked networks that learn, with their Adam states.
-struct Networks {
-    policy: Population,
-    value: Population,
-    policy_adam: PopulationAdam,
-    value_adam: PopulationAdam,
-    plain: Device,
-    device: Device,
+pub(super) struct Networks {
+    pub(super) policy: Population,
+    pub(super) value: Population,
+    pub(super) policy_adam: PopulationAdam,
+    pub(super) value_adam: PopulationAdam,
+    pub(super) plain: Device,
+    pub(super) device: Device,
 }
 
 /// One minibatch of every seed, `rows` each (seed after seed), rows past a seed's own weighing 0.
@@ -404,32 +421,20 @@ pub fn train_population(
     if seeds.is_empty() {
         return Ok(());
     }
-    let task = &config.env;
     let plain = crate::learners::dqn::config::Backend::Flex.device();
     let device = plain.clone().autodiff();
-    let lanes = config.n_envs;
-    let width = task.obs_dim();
     let mut members = Vec::new();
     let (mut policies, mut values) = (Vec::new(), Vec::new());
     for (&seed, dir) in seeds.iter().zip(dirs) {
         let mut rng = rng::seeded(seed);
-        policies.push(config.policy_network.init_for(
-            task,
-            config.normalize_observations,
-            &mut rng,
-            &device,
-        ));
-        let mut value = config
-            .value_network
-            .init(task.obs_dim(), 1, &mut rng, &device);
-        value.input = policies[policies.len() - 1].input.clone();
+        let (policy, value) = init_networks(config, &mut rng, &device);
+        policies.push(policy);
         values.push(value);
         // Lane seeds below 2^32, as Gymnasium's reset takes any of them.
-        let env = VecEnv::new(task, (0..lanes).map(|_| rng.next_u64() >> 32));
-        let mut obs = vec![0.0; lanes * width];
-        for l in 0..lanes {
-            env.observe(l, &mut obs[l * width..(l + 1) * width]);
-        }
+        let env = VecEnv::new(
+            &config.env,
+            (0..config.n_envs).map(|_| rng.next_u64() >> 32),
+        );
         let mut run_logs = None;
         if let Some(dir) = dir {
             let text = config.to_toml().expect("a valid config serialises");
@@ -445,37 +450,29 @@ pub fn train_population(
             gradient_steps: 0,
             episodes: 0,
         };
-        members.push(Seed {
-            rng,
-            env,
-            obs,
-            starts: vec![true; lanes],
+        let report = PgReport {
+            seed,
+            method: config.method.name(),
+            updates: 0,
             counters,
-            next_eval: config.eval_interval,
-            recent: VecDeque::new(),
-            report: PgReport {
-                seed,
-                method: config.method.name(),
-                updates: 0,
-                counters,
-                wall_seconds: 0.0,
-                solved: false,
-                solved_at: None,
-                best: None,
-                evaluations: Vec::new(),
-                interrupted: false,
-                best_network: None,
-            },
-            dir: dir.clone(),
-            logs: run_logs,
-            metrics: String::new(),
-            start: Instant::now(),
-        });
+            wall_seconds: 0.0,
+            solved: false,
+            solved_at: None,
+            best: None,
+            evaluations: Vec::new(),
+            interrupted: false,
+            best_network: None,
+        };
+        let starts = vec![true; config.n_envs];
+        let mut member = Seed::new(config, rng, env, starts, report, dir.clone(), 0.0);
+        member.next_eval = config.eval_interval;
+        member.logs = run_logs;
+        members.push(member);
     }
     let policy = Population::stack(&policies, &device);
     let value = Population::stack(&values, &device);
     let epsilon = config.adam_epsilon as f32;
-    let mut nets = Networks {
+    let nets = Networks {
         policy_adam: PopulationAdam::new(epsilon, &policy),
         value_adam: PopulationAdam::new(epsilon, &value),
         policy,
@@ -483,6 +480,69 @@ pub fn train_population(
         plain,
         device,
     };
+    run(config, members, nets, stop, on_done)
+}
+
+/// A seed's policy and value networks as they start, drawn from `rng` (the policy's first), the
+/// value network with the policy's observation scaling.
+pub(super) fn init_networks(
+    config: &PgConfig,
+    rng: &mut Rng,
+    device: &Device,
+) -> (QNetwork, QNetwork) {
+    let task = &config.env;
+    let policy = config
+        .policy_network
+        .init_for(task, config.normalize_observations, rng, device);
+    let mut value = config.value_network.init(task.obs_dim(), 1, rng, device);
+    value.input = policy.input.clone();
+    (policy, value)
+}
+
+impl Seed {
+    /// A seed whose lanes are in `env`, their observations read from it, its counters those of
+    /// `report`.
+    pub(super) fn new(
+        config: &PgConfig,
+        rng: Rng,
+        env: VecEnv,
+        starts: Vec<bool>,
+        report: PgReport,
+        dir: Option<PathBuf>,
+        wall_before: f64,
+    ) -> Seed {
+        let (lanes, width) = (config.n_envs, config.env.obs_dim());
+        let mut obs = vec![0.0; lanes * width];
+        for l in 0..lanes {
+            env.observe(l, &mut obs[l * width..(l + 1) * width]);
+        }
+        Seed {
+            rng,
+            env,
+            obs,
+            starts,
+            counters: report.counters,
+            next_eval: 0,
+            recent: VecDeque::new(),
+            report,
+            dir,
+            logs: None,
+            metrics: String::new(),
+            start: Instant::now(),
+            wall_before,
+        }
+    }
+}
+
+/// Trains `members` (whose networks and Adam states are `nets`, seed for seed) until every seed
+/// has left.
+pub(super) fn run(
+    config: &PgConfig,
+    mut members: Vec<Seed>,
+    mut nets: Networks,
+    stop: Option<&AtomicBool>,
+    on_done: &mut dyn FnMut(Result<PgReport, (u64, PgError)>),
+) -> Result<(), PgError> {
     while !members.is_empty() {
         let rows = match config.method {
             Method::Reinforce { .. } => collect_episodes(config, &nets.acting(), &mut members),
@@ -520,7 +580,7 @@ pub fn train_population(
             match outcome {
                 Ok(i) => {
                     let member = taken[i].take().expect("a seed leaves once");
-                    on_done(finish(config, &nets, i, member));
+                    on_done(Ok(finish(member)));
                 }
                 Err((i, e)) => {
                     let member = taken[i].take().expect("a seed leaves once");
@@ -989,11 +1049,13 @@ fn end_update(
     }
     let spent = c.env_steps >= config.total_timesteps;
     let mut eval_mean = None;
-    if c.env_steps >= member.next_eval || spent || stopped {
+    // A stopped seed is not evaluated (its last/ resumes it where an unstopped run goes on).
+    let due = c.env_steps >= member.next_eval || spent;
+    if due {
         while member.next_eval <= c.env_steps {
             member.next_eval += config.eval_interval;
         }
-        let record = evaluate(config, nets, i, c, member.start.elapsed().as_secs_f64());
+        let record = evaluate(config, nets, i, c, member.wall());
         eval_mean = Some(record.mean);
         if member
             .report
@@ -1050,7 +1112,7 @@ fn end_update(
             _ => None,
         },
         eval_mean,
-        wall_seconds: member.start.elapsed().as_secs_f64(),
+        wall_seconds: member.wall(),
     };
     if let Some(logs) = &mut member.logs {
         let n_updates = match config.method {
@@ -1086,30 +1148,22 @@ fn end_update(
             .push_str(&serde_json::to_string(&line).expect("an update serialises"));
         member.metrics.push('\n');
         write_atomic(&dir.join(METRICS_FILE), member.metrics.as_bytes())?;
+        if due || stopped {
+            super::resume::save_last(dir, config, nets, i, member, due)?;
+        }
     }
     let solved = member.report.solved && config.stop_when_solved;
     member.report.interrupted = stopped && !solved && !spent;
     Ok(solved || spent || stopped)
 }
 
-/// A leaving seed's `last/` checkpoint and final report.
-fn finish(
-    config: &PgConfig,
-    nets: &Networks,
-    i: usize,
-    member: Seed,
-) -> Result<PgReport, (u64, PgError)> {
+/// A leaving seed's final report (its `last/` checkpoint was written by its last update).
+fn finish(member: Seed) -> PgReport {
+    let wall_seconds = member.wall();
     let mut report = member.report;
     report.counters = member.counters;
-    report.wall_seconds = member.start.elapsed().as_secs_f64();
-    if let Some(dir) = &member.dir {
-        let last = report
-            .evaluations
-            .last()
-            .expect("a leaving seed has just been evaluated");
-        save(dir, Role::Last, config, report.seed, nets, i, last).map_err(|e| (report.seed, e))?;
-    }
-    Ok(report)
+    report.wall_seconds = wall_seconds;
+    report
 }
 
 /// Seed `i`'s greedy policy evaluated as `evaluate` evaluates its checkpoint.
@@ -1190,6 +1244,8 @@ pub struct PgRow {
     pub wall_seconds: Option<f64>,
     pub updates: Option<u64>,
     pub best_mean: Option<f64>,
+    /// Stopped (by Ctrl-C) before solving or spending its budget; its `last/` resumes it.
+    pub interrupted: bool,
     /// Why the run failed, if it did.
     pub error: Option<String>,
 }
@@ -1204,6 +1260,7 @@ impl PgRow {
                 wall_seconds: r.solved_at.as_ref().map(|e| e.wall_seconds),
                 updates: r.solved.then_some(r.updates),
                 best_mean: r.best.as_ref().map(|e| e.mean),
+                interrupted: r.interrupted,
                 error: None,
             },
             Err(e) => PgRow {
@@ -1213,6 +1270,7 @@ impl PgRow {
                 wall_seconds: None,
                 updates: None,
                 best_mean: None,
+                interrupted: false,
                 error: Some(e.to_string()),
             },
         }

@@ -8,11 +8,12 @@
 use burn::module::Param;
 use burn::optim::GradientsParams;
 use burn::store::burn_pack::Scalar;
-use burn::tensor::{Bytes, DType, Tensor, TensorData};
+use burn::tensor::{Bytes, DType, Device, Tensor, TensorData};
 
+use super::network::QNetwork;
 use super::{
     ByPath, OptimizerStateError, ParamState, Population, StackedLinear, floats, read_by_path,
-    write_by_path,
+    split_optimizer, stack_optimizer, write_by_path,
 };
 
 /// The fields of Burn's Adam state in its record.
@@ -261,6 +262,35 @@ impl PopulationAdam {
         }
         Ok(adam)
     }
+
+    /// Seed `i`'s state (of a population of `seeds`) as a single network's optimizer writes it,
+    /// for `network`, that seed's network cut out of the population.
+    pub fn seed_record(
+        &self,
+        i: usize,
+        seeds: usize,
+        network: &QNetwork,
+        device: &Device,
+    ) -> Result<Bytes, OptimizerStateError> {
+        let alone = Population::stack(std::slice::from_ref(network), device);
+        let record = self.select(&[i], seeds).to_record(&alone)?;
+        Ok(
+            split_optimizer(record, &alone, std::slice::from_ref(network))?
+                .pop()
+                .expect("one seed, one record"),
+        )
+    }
+
+    /// The optimizer of `population` whose seeds' states are `records` (each as
+    /// [`PopulationAdam::seed_record`] writes it, one per seed).
+    pub fn from_seed_records(
+        epsilon: f32,
+        records: Vec<Bytes>,
+        population: &Population,
+    ) -> Result<PopulationAdam, OptimizerStateError> {
+        let state = stack_optimizer(records, population)?;
+        PopulationAdam::from_record(epsilon, state, population)
+    }
 }
 
 /// Little-endian bytes of `values`, as a record stores them.
@@ -272,12 +302,10 @@ fn le_bytes(values: &[f32]) -> Vec<u8> {
 mod tests {
     use super::*;
     use crate::learners::dqn::config::Backend;
-    use crate::learners::population::network::{QNetwork, QNetworkConfig};
-    use crate::learners::population::split_optimizer;
+    use crate::learners::population::network::QNetworkConfig;
     use crate::rng;
     use burn::module::Module as _;
     use burn::optim::AdamConfig;
-    use burn::tensor::Device;
 
     fn population(device: &Device, seeds: u64) -> (Population, Vec<QNetwork>) {
         let config = QNetworkConfig::default();

@@ -1,0 +1,295 @@
+//! Resuming a policy-gradient run from its `last/` checkpoint, which every evaluation writes:
+//! both networks, both Adam states, the lanes, the generator and the counters read back and
+//! trained on as a population of one, exactly as the run would have gone on.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+use burn::module::Module as _;
+use burn::store::ModuleRecord;
+use burn::tensor::Bytes;
+use serde::{Deserialize, Serialize};
+
+use super::config::PgConfig;
+use super::train::{Networks, PgError, PgReport, Seed, init_networks, run};
+use crate::learners::dqn::checkpoint::{
+    self, CheckpointInfo, Counters, EvalRecord, Role, TrainingConfig,
+};
+use crate::learners::dqn::error::ResumeError;
+use crate::learners::dqn::resume::{Resumable, last_state};
+use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE, network_record, save_last_with};
+use crate::learners::logs::{Logs, PG_COLUMNS, RunLogs};
+use crate::learners::population::Population;
+use crate::learners::population::adam::PopulationAdam;
+use crate::learners::population::network::QNetwork;
+use crate::rng::{self, Rng};
+use crate::store::write_atomic;
+use crate::tasks::VecEnv;
+
+/// What `last/state-<step>/progress.json` holds: a seed between two updates, but for its
+/// networks and Adam states (files of their own beside it) and its lanes' observations (which
+/// its environment gives again).
+#[derive(Serialize, Deserialize)]
+struct SavedSeed {
+    seed: u64,
+    counters: Counters,
+    updates: u64,
+    next_eval: u64,
+    recent: Vec<(f64, u32)>,
+    evaluations: Vec<EvalRecord>,
+    best: Option<EvalRecord>,
+    solved_at: Option<EvalRecord>,
+    wall_seconds: f64,
+    starts: Vec<bool>,
+    env: VecEnv,
+    rng: Rng,
+}
+
+/// The files of a training-state folder.
+const POLICY_FILE: &str = "policy.bpk";
+const VALUE_FILE: &str = "value.bpk";
+const POLICY_ADAM_FILE: &str = "policy-optimizer.bpk";
+const VALUE_ADAM_FILE: &str = "value-optimizer.bpk";
+const PROGRESS_FILE: &str = "progress.json";
+
+/// A policy-gradient run's checkpoints.
+const PG: Resumable = Resumable {
+    command: "train-pg",
+    learner: "a policy-gradient run",
+    is_own: |c| matches!(c, TrainingConfig::PolicyGradient(_)),
+    written: |c| match c {
+        Some(TrainingConfig::PolicyGradient(c)) => format!(
+            "at every evaluation (every {} environment steps)",
+            c.eval_interval
+        ),
+        _ => "at every evaluation (every eval_interval environment steps)".to_string(),
+    },
+};
+
+/// Writes `dir/last/` of seed `i` of the population after an update: its policy network as
+/// the checkpoint's (with the update's evaluation, if `evaluated`), and in `state-<step>/`
+/// everything its run needs to go on.
+pub(super) fn save_last(
+    dir: &Path,
+    config: &PgConfig,
+    nets: &Networks,
+    i: usize,
+    member: &Seed,
+    evaluated: bool,
+) -> Result<(), PgError> {
+    let all = nets.policy.len();
+    let policy = nets.policy.valid().network(i);
+    let value = nets.value.valid().network(i);
+    let policy_adam = nets.policy_adam.seed_record(i, all, &policy, &nets.plain)?;
+    let value_adam = nets.value_adam.seed_record(i, all, &value, &nets.plain)?;
+    let report = &member.report;
+    let saved = SavedSeed {
+        seed: report.seed,
+        counters: member.counters,
+        updates: report.updates,
+        next_eval: member.next_eval,
+        recent: member.recent.iter().copied().collect(),
+        evaluations: report.evaluations.clone(),
+        best: report.best.clone(),
+        solved_at: report.solved_at.clone(),
+        wall_seconds: member.wall(),
+        starts: member.starts.clone(),
+        env: member.env.clone(),
+        rng: member.rng.clone(),
+    };
+    save_last_with(
+        dir,
+        member.counters.env_steps,
+        |state| -> Result<(), PgError> {
+            write_atomic(&state.join(POLICY_FILE), &network_record(&policy))?;
+            write_atomic(&state.join(VALUE_FILE), &network_record(&value))?;
+            write_atomic(&state.join(POLICY_ADAM_FILE), &policy_adam)?;
+            write_atomic(&state.join(VALUE_ADAM_FILE), &value_adam)?;
+            let progress = serde_json::to_vec(&saved).expect("progress always serialises");
+            write_atomic(&state.join(PROGRESS_FILE), &progress)?;
+            Ok(())
+        },
+        |last, state_name| {
+            let info = CheckpointInfo {
+                role: Role::Last,
+                config: TrainingConfig::PolicyGradient(config.clone()),
+                seed: report.seed,
+                counters: member.counters,
+                evaluation: report.evaluations.last().filter(|_| evaluated).cloned(),
+                train_state: Some(state_name),
+            };
+            checkpoint::save(last, &policy, info)?;
+            Ok(())
+        },
+    )
+}
+
+/// A saved run read back: its config (with the new budget), its seed and networks, and its
+/// run folder.
+struct SavedRun {
+    config: PgConfig,
+    member: Seed,
+    nets: Networks,
+    dir: PathBuf,
+}
+
+/// Checks, reading only, that the run in `dir` can be resumed with `total_timesteps`: what
+/// [`resume`] would refuse, it refuses here before anything is written.
+pub fn check(dir: &Path, total_timesteps: Option<u64>) -> Result<(), PgError> {
+    saved_run(dir, total_timesteps).map(drop)
+}
+
+/// Resumes the run in `dir` (a `train-pg` output folder or its `last/`) from its `last/`
+/// checkpoint, the run's folder going on with its metrics and the logs it has (and `logs`).
+/// `total_timesteps`, if given, is the run's new environment-step budget, which must exceed the
+/// steps done; everything else continues as saved, so a run stopped and resumed ends exactly
+/// where it would have ended unstopped.
+pub fn resume(
+    dir: &Path,
+    total_timesteps: Option<u64>,
+    logs: Logs,
+    stop: Option<&AtomicBool>,
+) -> Result<(PgConfig, PgReport), PgError> {
+    let SavedRun {
+        config,
+        mut member,
+        nets,
+        dir,
+    } = saved_run(dir, total_timesteps)?;
+    let text = config.to_toml().expect("a valid config serialises");
+    write_atomic(&dir.join(CONFIG_FILE), text.as_bytes())?;
+    // The metrics of the updates the checkpoint had seen; later lines are trained again.
+    let metrics = std::fs::read_to_string(dir.join(METRICS_FILE)).unwrap_or_default();
+    member.metrics = metrics
+        .lines()
+        .take(member.report.updates as usize)
+        .map(|l| format!("{l}\n"))
+        .collect();
+    write_atomic(&dir.join(METRICS_FILE), member.metrics.as_bytes())?;
+    let logs = logs.with_those_in(&dir);
+    if logs != Logs::NONE {
+        let at = member.counters.env_steps;
+        member.logs = Some(RunLogs::open_with(&dir, logs, Some((at, &[])), PG_COLUMNS)?);
+    }
+    member.dir = Some(dir);
+    let mut result = None;
+    run(&config, vec![member], nets, stop, &mut |r| result = Some(r))?;
+    let report = result
+        .expect("the seed leaves before the population ends")
+        .map_err(|(_, e)| e)?;
+    Ok((config, report))
+}
+
+/// The saved run in `dir`, read and checked, writing nowhere.
+fn saved_run(dir: &Path, total_timesteps: Option<u64>) -> Result<SavedRun, PgError> {
+    let (last, meta, state) =
+        last_state(dir, &PG).map_err(|(path, reason)| PgError::Resume { path, reason })?;
+    let refuse = |reason: ResumeError| PgError::Resume {
+        path: last.clone(),
+        reason,
+    };
+    let TrainingConfig::PolicyGradient(mut config) = meta.config.clone() else {
+        unreachable!("last_state reads only a policy-gradient run's checkpoints")
+    };
+    let done = meta.counters.env_steps;
+    match total_timesteps {
+        Some(budget) if budget <= done => {
+            return Err(refuse(ResumeError::BudgetNotLarger { budget, done }));
+        }
+        Some(budget) => config.total_timesteps = budget,
+        None if done >= config.total_timesteps => {
+            return Err(refuse(ResumeError::Finished(done)));
+        }
+        None => {}
+    }
+    config.validate()?;
+    let read = |file: &'static str| {
+        std::fs::read(state.join(file)).map_err(|source| refuse(ResumeError::Read { file, source }))
+    };
+    let damaged = |file: &'static str| {
+        let refuse = &refuse;
+        move |e: String| refuse(ResumeError::Damaged { file, reason: e })
+    };
+    let saved: SavedSeed = serde_json::from_slice(&read(PROGRESS_FILE)?)
+        .map_err(|e| damaged(PROGRESS_FILE)(e.to_string()))?;
+    if saved.counters != meta.counters {
+        return Err(refuse(ResumeError::CountersDisagree));
+    }
+    if saved.env.task() != config.env {
+        return Err(refuse(ResumeError::TaskMismatch));
+    }
+    if saved.env.len() != config.n_envs || saved.starts.len() != config.n_envs {
+        return Err(damaged(PROGRESS_FILE)(format!(
+            "it holds {} lanes where the config has n_envs = {}",
+            saved.env.len(),
+            config.n_envs
+        )));
+    }
+    if let Some(solved) = saved.solved_at.as_ref().filter(|_| config.stop_when_solved) {
+        return Err(refuse(ResumeError::AlreadySolved(solved.env_steps)));
+    }
+    let plain = crate::learners::dqn::config::Backend::Flex.device();
+    let device = plain.clone().autodiff();
+    let (policy, value) = init_networks(&config, &mut rng::seeded(0), &device);
+    let load = |skeleton: QNetwork, file: &'static str| -> Result<QNetwork, PgError> {
+        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(read(file)?))
+            .map_err(|e| damaged(file)(e.to_string()))?;
+        skeleton
+            .try_load_record(record)
+            .map_err(|e| damaged(file)(e.to_string()))
+    };
+    let policy = Population::stack(&[load(policy, POLICY_FILE)?], &device);
+    let value = Population::stack(&[load(value, VALUE_FILE)?], &device);
+    let epsilon = config.adam_epsilon as f32;
+    let adam = |file: &'static str, population: &Population| -> Result<PopulationAdam, PgError> {
+        let record = Bytes::from_bytes_vec(read(file)?);
+        PopulationAdam::from_seed_records(epsilon, vec![record], population)
+            .map_err(|e| damaged(file)(e.to_string()))
+    };
+    let nets = Networks {
+        policy_adam: adam(POLICY_ADAM_FILE, &policy)?,
+        value_adam: adam(VALUE_ADAM_FILE, &value)?,
+        policy,
+        value,
+        plain,
+        device,
+    };
+    let report = PgReport {
+        seed: saved.seed,
+        method: config.method.name(),
+        updates: saved.updates,
+        counters: saved.counters,
+        wall_seconds: saved.wall_seconds,
+        solved: saved.solved_at.is_some(),
+        solved_at: saved.solved_at,
+        best: saved.best,
+        evaluations: saved.evaluations,
+        interrupted: false,
+        best_network: None,
+    };
+    let mut member = Seed::new(
+        &config,
+        saved.rng,
+        saved.env,
+        saved.starts,
+        report,
+        None,
+        saved.wall_seconds,
+    );
+    member.next_eval = saved.next_eval;
+    member.recent = VecDeque::from(saved.recent);
+    // The run's folder: `dir`, or the folder `dir` is the `last/` of.
+    let dir = if last == dir.join(Role::Last.folder()) {
+        dir.to_path_buf()
+    } else {
+        last.parent()
+            .map_or_else(|| dir.to_path_buf(), Path::to_path_buf)
+    };
+    Ok(SavedRun {
+        config,
+        member,
+        nets,
+        dir,
+    })
+}
