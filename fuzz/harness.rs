@@ -146,6 +146,11 @@ pub fn run_request(data: &[u8]) {
             assert_eq!(request.learner, Learner::QLearning);
             assert!(c.max_episodes <= runs::MAX_Q_EPISODES);
         }
+        Ok(RunConfig::PolicyGradient(c)) => {
+            assert!(request.learner.is_policy_gradient());
+            assert_eq!(Learner::of_method(&c.method), request.learner);
+            assert!(c.total_timesteps <= runs::DEFAULT_MAX_BUDGET);
+        }
         Err(refused) => assert!(refused.status == 400 && !refused.message.is_empty()),
     }
 }

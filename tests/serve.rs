@@ -388,6 +388,75 @@ fn a_run_trained_from_the_page_solves_and_its_model_plays() {
 }
 
 #[test]
+fn a_policy_gradient_run_trained_from_the_page_solves_and_is_listed_as_its_method() {
+    let s = server(&[]);
+    let (status, body) = http(
+        s.addr,
+        "POST",
+        "/api/runs",
+        Some(&json!({"task": "cartpole", "learner": "ppo", "seed": 0})),
+    );
+    assert_eq!(status, 201, "{body}");
+    let id = serde_json::from_str::<Value>(&body).unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert_eq!(id, "cartpole-ppo-1");
+    let run = until_not_training(s.addr, &id, Duration::from_secs(300));
+    assert_eq!(run["run"]["status"], "finished", "{run}");
+    assert_eq!(run["run"]["solved"], true, "{run}");
+    assert_eq!(run["run"]["learner"], "ppo", "{run}");
+    // One point per update after the first episode ends, with the policy's entropy in 0..1.
+    let folder = s._dir.path().join("serve-runs").join(&id);
+    let updates = std::fs::read_to_string(folder.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .count();
+    let points = run["curve"]["episodes"].as_array().unwrap();
+    assert!(!points.is_empty() && points.len() <= updates, "{run}");
+    assert!(
+        points
+            .iter()
+            .all(|p| (0.0..=1.0).contains(&p[2].as_f64().unwrap()))
+    );
+    let evals = run["curve"]["evaluations"].as_array().unwrap();
+    assert!(evals.last().unwrap()[1].as_f64().unwrap() >= 475.0, "{run}");
+    // The same run as `train-pg --seed 0` makes.
+    let out = s._dir.path().join("cli-ppo");
+    let ok = Command::new(env!("CARGO_BIN_EXE_cartpole"))
+        .args(["train-pg", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(ok.status.success());
+    assert_eq!(
+        common::weights_of(&folder.join("best")),
+        common::weights_of(&out.join("best"))
+    );
+    let model = run["run"]["model"].as_str().unwrap().to_string();
+    let frames = runtime().block_on(episode(
+        s.addr,
+        json!({"cmd": "play", "task": "cartpole", "model": model, "seed": 0}),
+        0,
+        &[],
+    ));
+    assert!(
+        frames.len() >= 100,
+        "its model balances: {} steps",
+        frames.len()
+    );
+    // A config of another method is refused by name.
+    let (got, body) = http(
+        s.addr,
+        "POST",
+        "/api/runs",
+        Some(&json!({"task": "cartpole", "learner": "a2c", "config": "ppo"})),
+    );
+    assert_eq!(got, 400, "{body}");
+    assert!(body.contains("config 'ppo' trains ppo, not a2c"), "{body}");
+}
+
+#[test]
 fn runs_other_processes_write_are_shown_and_a_non_loopback_bind_is_warned_about() {
     let s = server(&[]);
     let folder = s._dir.path().join("serve-runs/elsewhere");

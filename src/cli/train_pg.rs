@@ -7,6 +7,7 @@ use clap::{Args, ValueEnum};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
+use cartpole_rl::learners::Learner;
 use cartpole_rl::learners::configs::ConfigSource;
 use cartpole_rl::learners::policy_gradient::PgConfig;
 use cartpole_rl::learners::policy_gradient::train::{self, PgReport};
@@ -80,17 +81,15 @@ pub struct TrainPgArgs {
 }
 
 fn load_config(args: &TrainPgArgs) -> Result<PgConfig> {
-    let path = args.config.clone().unwrap_or_else(|| {
-        let stem = match args.method {
-            Some(MethodName::A2c) => "a2c",
-            Some(MethodName::Reinforce) => "reinforce",
-            _ => "ppo",
-        };
-        match args.env.as_ref().map(Task::name) {
-            None | Some("cartpole") => PathBuf::from(format!("configs/{stem}.toml")),
-            Some(name) => PathBuf::from(format!("configs/{stem}-{name}.toml")),
-        }
-    });
+    let learner = match args.method {
+        Some(MethodName::A2c) => Learner::A2c,
+        Some(MethodName::Reinforce) => Learner::Reinforce,
+        _ => Learner::Ppo,
+    };
+    let path = args
+        .config
+        .clone()
+        .unwrap_or_else(|| learner.default_config(args.env.as_ref()));
     let source = ConfigSource {
         path,
         table: None,

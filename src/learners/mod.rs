@@ -60,6 +60,11 @@ impl Learner {
         }
     }
 
+    /// Whether it is a policy-gradient method (PPO, A2C, REINFORCE).
+    pub fn is_policy_gradient(self) -> bool {
+        matches!(self, Learner::Ppo | Learner::A2c | Learner::Reinforce)
+    }
+
     /// The policy-gradient learner of a method, as its config's `[method]` names it.
     pub fn of_method(method: &policy_gradient::Method) -> Learner {
         match method {

@@ -16,6 +16,9 @@ use crate::learners::configs::ConfigSource;
 use crate::learners::dqn::config::DqnConfig;
 use crate::learners::dqn::train::{self as dqn_train, TrainOptions};
 use crate::learners::dqn::{history, run_folder};
+use crate::learners::logs::Logs;
+use crate::learners::policy_gradient::PgConfig;
+use crate::learners::policy_gradient::train as pg_train;
 use crate::learners::tabular::{self, QTableFile};
 use crate::tasks::Task;
 
@@ -25,8 +28,8 @@ pub const Q_TABLE_FILE: &str = "q-table.json";
 /// Episodes a Q-learning run from a page may take at most.
 pub const MAX_Q_EPISODES: u64 = 5_000;
 
-/// Environment steps a DQN run from a page may take at most, unless `serve --max-budget` says
-/// otherwise.
+/// Environment steps a DQN or policy-gradient run from a page may take at most, unless `serve
+/// --max-budget` says otherwise.
 pub const DEFAULT_MAX_BUDGET: u64 = 150_000;
 
 /// A run's budget: the page's, refused above `cap` (`what` names the cap in the refusal), or
@@ -39,7 +42,8 @@ fn budget_within(asked: Option<u64>, config: u64, cap: u64, what: &str) -> Resul
     }
 }
 
-/// The range a page's learning rate must be in: Adam's step size for a DQN, and for
+/// The range a page's learning rate must be in: Adam's step size for a DQN and the policy
+/// gradients, and for
 /// Q-learning the constant rate that replaces its config's schedule (the report's decays from
 /// 0.5 to 0.1).
 pub fn learning_rates(learner: Learner) -> (f64, f64) {
@@ -70,12 +74,24 @@ pub struct StartRequest {
 pub struct Settings {
     pub learning_rate: Option<f64>,
     pub gamma: Option<f64>,
-    /// Environment steps for a DQN, episodes for Q-learning.
+    /// Environment steps for a DQN or a policy-gradient run, episodes for Q-learning.
     pub budget: Option<u64>,
 }
 
 /// The keys a run request has.
 const REQUEST_KEYS: &str = "task, learner, config, set and seed";
+
+/// The learners a page may train.
+const TRAINED: [Learner; 5] = [
+    Learner::Dqn,
+    Learner::QLearning,
+    Learner::Ppo,
+    Learner::A2c,
+    Learner::Reinforce,
+];
+
+/// [`TRAINED`] as a refusal names them.
+const LEARNERS: &str = "dqn, q-learning, ppo, a2c and reinforce";
 
 /// The keys `set` may have.
 const SETTING_KEYS: &str = "learning_rate, gamma and budget";
@@ -113,18 +129,18 @@ pub enum RequestError {
         max: u64,
         value: serde_json::Value,
     },
-    #[error("learner '{0}' is not one of dqn and q-learning")]
+    #[error("learner '{0}' is not one of {LEARNERS}")]
     UnknownLearner(String),
     #[error("unknown key '{0}': a run request has {REQUEST_KEYS}")]
     UnknownKey(String),
     #[error("task is missing: a run request has {REQUEST_KEYS}")]
     NoTask,
-    #[error("learner is missing (dqn or q-learning): a run request has {REQUEST_KEYS}")]
+    #[error("learner is missing ({LEARNERS}): a run request has {REQUEST_KEYS}")]
     NoLearner,
     #[error("set must be an object with {SETTING_KEYS}, not {0}")]
     SettingsNotAnObject(serde_json::Value),
     #[error(
-        "{key} must be a whole number of at least 1 (environment steps for a DQN, episodes for Q-learning), not {value}"
+        "{key} must be a whole number of at least 1 (environment steps for a DQN or a policy-gradient run, episodes for Q-learning), not {value}"
     )]
     NotABudget {
         key: String,
@@ -194,7 +210,7 @@ impl StartRequest {
                 "learner" => {
                     let name = string_at(value, key)?;
                     learner = Some(
-                        [Learner::Dqn, Learner::QLearning]
+                        TRAINED
                             .into_iter()
                             .find(|l| l.name() == name)
                             .ok_or(RequestError::UnknownLearner(name))?,
@@ -258,6 +274,7 @@ impl Settings {
 pub enum RunConfig {
     Dqn(Box<DqnConfig>),
     Q(Box<tabular::QConfig>),
+    PolicyGradient(Box<PgConfig>),
 }
 
 /// Why a run did not start: the HTTP status and the message.
@@ -277,7 +294,10 @@ fn refused(status: u16, message: impl Into<String>) -> Refused {
 /// A run's points as the page draws them.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct Curve {
-    /// `(environment steps, return, epsilon)` at each training episode's end.
+    /// `(environment steps, return, exploration)` at each training episode's end: the
+    /// exploration is epsilon for a value learner; for a policy-gradient run, one point per
+    /// update with the mean return of its last 100 episodes and the policy's mean entropy over
+    /// the most it can have (ln of the number of actions).
     pub episodes: Vec<(u64, f64, f64)>,
     /// `(environment steps, mean return)` of each greedy evaluation.
     pub evaluations: Vec<(u64, f64)>,
@@ -348,6 +368,7 @@ impl Runs {
         let task = match &config {
             RunConfig::Dqn(c) => c.env,
             RunConfig::Q(c) => c.env,
+            RunConfig::PolicyGradient(c) => c.env,
         };
         // Counted and claimed under the lock, so two requests cannot both take the last place.
         let mut live_runs = self.live.lock().expect("runs lock");
@@ -383,6 +404,7 @@ impl Runs {
                 Ok(_lock) => match config {
                     RunConfig::Dqn(config) => train_dqn(&config, seed, &dir, &live),
                     RunConfig::Q(config) => train_q(&config, seed, &dir, &live),
+                    RunConfig::PolicyGradient(config) => train_pg(&config, seed, &dir, &live),
                 },
             };
             let mut status = live.status.lock().expect("status lock");
@@ -465,14 +487,40 @@ impl Runs {
                 RunConfig::Q(Box::new(c))
             }
             Learner::Ppo | Learner::A2c | Learner::Reinforce => {
-                return Err(refused(
-                    400,
-                    format!(
-                        "this server trains q-learning and dqn; train {} with `cartpole train-pg --method {}` and play its checkpoint with `cartpole serve --model FOLDER`",
-                        request.learner.name(),
-                        request.learner.name()
+                let mut c = source
+                    .pg(Some(&task), "task")
+                    .map_err(|e| refused(400, e.to_string()))?;
+                if c.method.name() != request.learner.name() {
+                    return Err(refused(
+                        400,
+                        format!(
+                            "config '{}' trains {}, not {}; name a {} config (`cartpole config list`)",
+                            request.config.as_deref().unwrap_or_default(),
+                            c.method.name(),
+                            request.learner.name(),
+                            request.learner.name()
+                        ),
+                    ));
+                }
+                c.total_timesteps = budget_within(
+                    settings.budget,
+                    c.total_timesteps,
+                    self.max_budget,
+                    &format!(
+                        "this server's cap of {} environment steps for a policy-gradient run (serve --max-budget raises it)",
+                        self.max_budget
                     ),
-                ));
+                )?;
+                if let Some(lr) = settings.learning_rate {
+                    c.learning_rate = lr;
+                }
+                if let Some(gamma) = settings.gamma {
+                    c.gamma = gamma;
+                }
+                source
+                    .validate_pg(&c)
+                    .map_err(|e| refused(400, e.to_string()))?;
+                RunConfig::PolicyGradient(Box::new(c))
             }
         })
     }
@@ -498,8 +546,8 @@ impl Runs {
         unreachable!("some number is free")
     }
 
-    /// Stops run `id`, trained here: it saves what it has (a DQN its resumable `last/`, a
-    /// Q-learning run its table as it stands) within a second, is listed as `stopped` and
+    /// Stops run `id`, trained here: it saves what it has (a DQN or a policy-gradient run its
+    /// resumable `last/`, a Q-learning run its table as it stands) within a second, is listed as `stopped` and
     /// frees its place.
     pub fn stop_run(&self, id: &str) -> Result<(), Refused> {
         let live = self.live.lock().expect("runs lock");
@@ -544,8 +592,9 @@ impl Runs {
             let training = dir.join(crate::store::output::LOCK_FILE).exists();
             // The task from the run's config.toml (a small file, read on every listing).
             let task = match learner {
-                // The server trains no policy-gradient run, so none is found on disk.
-                Learner::Ppo | Learner::A2c | Learner::Reinforce => None,
+                Learner::Ppo | Learner::A2c | Learner::Reinforce => {
+                    pg_config(&dir).ok().map(|c| c.env.name().to_string())
+                }
                 Learner::Dqn => {
                     crate::config::load_toml::<DqnConfig>(&dir.join(run_folder::CONFIG_FILE))
                         .ok()
@@ -578,7 +627,12 @@ impl Runs {
                 continue;
             };
             if dir.join(run_folder::METRICS_FILE).is_file() {
-                found.push((name, dir, Learner::Dqn));
+                // A policy-gradient run's config has a policy network; a DQN's has not.
+                let learner = match pg_config(&dir) {
+                    Ok(c) => Learner::of_method(&c.method),
+                    Err(_) => Learner::Dqn,
+                };
+                found.push((name, dir, learner));
             } else if dir.join(Q_TABLE_FILE).is_file() {
                 found.push((name, dir, Learner::QLearning));
             }
@@ -589,12 +643,15 @@ impl Runs {
 
     /// The points of run `id`, if there is one.
     pub fn curve(&self, id: &str) -> Option<Curve> {
-        if let Some(run) = self.live.lock().expect("runs lock").get(id) {
+        // A policy-gradient run's curve is read from its metrics, which it writes every update.
+        if let Some(run) = self.live.lock().expect("runs lock").get(id)
+            && !run.learner.is_policy_gradient()
+        {
             return Some(run.curve.lock().expect("curve lock").clone());
         }
         let (_, dir, learner) = self.on_disk().into_iter().find(|(n, _, _)| n == id)?;
         Some(match learner {
-            Learner::Ppo | Learner::A2c | Learner::Reinforce => return None,
+            Learner::Ppo | Learner::A2c | Learner::Reinforce => pg_curve(&dir)?,
             Learner::Dqn => {
                 let h = history::read(&dir).ok()?;
                 Curve {
@@ -676,6 +733,49 @@ enum RunFailed {
     QConfig(#[from] tabular::QConfigError),
     #[error(transparent)]
     QTable(#[from] crate::store::CheckpointError),
+    #[error(transparent)]
+    PolicyGradient(#[from] pg_train::PgError),
+}
+
+/// The config of the policy-gradient run in `dir`, if it is one.
+fn pg_config(dir: &Path) -> Result<PgConfig, crate::config::ConfigError> {
+    crate::config::load_toml::<PgConfig>(&dir.join(run_folder::CONFIG_FILE))
+}
+
+/// A policy-gradient run's curve from its `metrics.jsonl`: a point per update once an episode
+/// has ended, and its evaluations.
+fn pg_curve(dir: &Path) -> Option<Curve> {
+    let config = pg_config(dir).ok()?;
+    let most = (config.env.actions() as f64).ln();
+    let text = std::fs::read_to_string(dir.join(run_folder::METRICS_FILE)).ok()?;
+    let mut curve = Curve::default();
+    for line in text.lines() {
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+            continue;
+        };
+        let Some(steps) = v["env_steps"].as_u64() else {
+            continue;
+        };
+        if let (Some(mean), Some(entropy)) = (v["ep_rew_mean"].as_f64(), v["entropy_loss"].as_f64())
+        {
+            curve.episodes.push((steps, mean, -entropy / most));
+        }
+        if let Some(mean) = v["eval_mean"].as_f64() {
+            curve.evaluations.push((steps, mean));
+        }
+    }
+    Some(curve)
+}
+
+fn train_pg(config: &PgConfig, seed: u64, dir: &Path, live: &Live) -> Result<Ended, RunFailed> {
+    let report = pg_train::train(config, seed, Some(dir), Logs::NONE, Some(&live.stop))?;
+    Ok(if report.interrupted {
+        Ended::Stopped
+    } else {
+        Ended::Finished {
+            solved: report.solved,
+        }
+    })
 }
 
 fn train_dqn(config: &DqnConfig, seed: u64, dir: &Path, live: &Live) -> Result<Ended, RunFailed> {
