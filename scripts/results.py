@@ -237,6 +237,8 @@ def policy_gradients(tmp: Path) -> list[str]:
         ("REINFORCE", "cartpole", "configs/reinforce.toml", ["--method", "reinforce", "--seeds", few]),
         ("PPO", "acrobot", "configs/ppo-acrobot.toml", ["--env", "acrobot", "--seeds", few]),
         ("PPO", "mountain-car", "configs/ppo-mountain-car.toml", ["--env", "mountain-car", "--seeds", few]),
+        ("PPO", "cartpole-physical", "configs/ppo-cartpole-physical.toml",
+         ["--env", "cartpole-physical", "--seeds", few]),
     ]
     lines = [
         "## Policy gradients: PPO, A2C and REINFORCE",
@@ -245,9 +247,11 @@ def policy_gradients(tmp: Path) -> list[str]:
         "hyperparameters (CartPole-v1; Acrobot-v1 with observations scaled from their ranges and "
         "half the Zoo's budget; MountainCar-v0 the same, with an entropy bonus and a higher "
         "learning rate as `experiments/tuning/sweep-ppo-mountain-car.toml` chose them on seeds "
-        "5000..5004), REINFORCE with a learned baseline as "
+        "5000..5004; the physical cart-pole with the default PPO, untuned), REINFORCE with a "
+        "learned baseline as "
         "`experiments/tuning/sweep-reinforce.toml` chose it on seeds 5000..5010. Every seed stops "
-        "at its first greedy 100-episode evaluation reaching the task's threshold (475, -100, -110) "
+        "at its first greedy 100-episode evaluation reaching the task's threshold (475, -100, -110, "
+        "and 475 on the physical cart-pole) "
         "or at its budget; a seed's environment steps count all its lanes. The seeds of each "
         "command train as populations on this machine's threads, so the wall time is the "
         "whole command's.",
@@ -272,7 +276,32 @@ def policy_gradients(tmp: Path) -> list[str]:
                 f"{iqr(r['env_steps'])} steps; all {len(r['rows'])} seeds in {wall:.0f} s",
                 shown(cmd),
             ])
+    # The swing-up has no threshold: every seed trains its whole budget, and its final model
+    # (last/) is scored on 100 episodes no evaluation during training saw.
+    cmd = [str(CARTPOLE), "train-pg", "--env", "cartpole-swingup", "--seeds", few,
+           "--out", "pg-ppo-swingup", "--json"]
+    out, wall = run(cmd, tmp)
+    r = json.loads(out)
+    finals = []
+    for row in r["rows"]:
+        ev = [str(CARTPOLE), "evaluate", "--model", f"pg-ppo-swingup/seed-{row['seed']}/last",
+              "--episodes", "100", "--json"]
+        finals.append(json.loads(run(ev, tmp)[0])["mean"])
+    good = sum(f >= 900 for f in finals)
+    finals_q = {"median": statistics.median(finals), "q1": statistics.quantiles(finals, n=4)[0],
+                "q3": statistics.quantiles(finals, n=4)[2]}
     lines += [
+        "",
+        "The swing-up has no reward threshold, so each seed trains its whole budget; its final "
+        "model (`last/`) is then scored on 100 greedy episodes from seed 1,000,000, which no "
+        "evaluation during training plays (`configs/ppo-cartpole-swingup.toml`, chosen on seeds "
+        "5000..5010 by `experiments/tuning/sweep-ppo-cartpole-swingup.toml`).",
+        "",
+        "| learner | task | seeds | final models scoring 900 or more | final model's mean return [IQR] | best evaluation, IQM | commands |",
+        "|---|---|---|---:|---:|---:|---|",
+        f"| PPO | cartpole-swingup | {few} | {good}/{len(finals)} | {iqr(finals_q, 1)} | "
+        f"{interval(r['best_eval_iqm'], 1)} | {shown(cmd)} ({wall:.0f} s on {r['threads']} threads), then "
+        f"`cartpole evaluate --model pg-ppo-swingup/seed-N/last --episodes 100` |",
         "",
         "Stable-Baselines3's PPO is not yet measured here on the same seeds and evaluation.",
         "",

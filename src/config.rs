@@ -48,6 +48,14 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("ppo", include_str!("../configs/ppo.toml")),
     ("ppo-acrobot", include_str!("../configs/ppo-acrobot.toml")),
     (
+        "ppo-cartpole-physical",
+        include_str!("../configs/ppo-cartpole-physical.toml"),
+    ),
+    (
+        "ppo-cartpole-swingup",
+        include_str!("../configs/ppo-cartpole-swingup.toml"),
+    ),
+    (
         "ppo-mountain-car",
         include_str!("../configs/ppo-mountain-car.toml"),
     ),

@@ -447,21 +447,9 @@ impl Runs {
                 let mut c = source
                     .dqn(Some(&task), "task")
                     .map_err(|e| refused(400, e.to_string()))?;
-                c.total_timesteps = budget_within(
-                    settings.budget,
-                    c.total_timesteps,
-                    self.max_budget,
-                    &format!(
-                        "this server's cap of {} environment steps for a DQN (serve --max-budget raises it)",
-                        self.max_budget
-                    ),
-                )?;
-                if let Some(lr) = settings.learning_rate {
-                    c.learning_rate = lr;
-                }
-                if let Some(gamma) = settings.gamma {
-                    c.gamma = gamma;
-                }
+                let (budget, lr, gamma) =
+                    (&mut c.total_timesteps, &mut c.learning_rate, &mut c.gamma);
+                self.settle(settings, "a DQN", budget, lr, gamma)?;
                 source
                     .validate_dqn(&c)
                     .map_err(|e| refused(400, e.to_string()))?;
@@ -502,27 +490,43 @@ impl Runs {
                         ),
                     ));
                 }
-                c.total_timesteps = budget_within(
-                    settings.budget,
-                    c.total_timesteps,
-                    self.max_budget,
-                    &format!(
-                        "this server's cap of {} environment steps for a policy-gradient run (serve --max-budget raises it)",
-                        self.max_budget
-                    ),
-                )?;
-                if let Some(lr) = settings.learning_rate {
-                    c.learning_rate = lr;
-                }
-                if let Some(gamma) = settings.gamma {
-                    c.gamma = gamma;
-                }
+                let (budget, lr, gamma) =
+                    (&mut c.total_timesteps, &mut c.learning_rate, &mut c.gamma);
+                self.settle(settings, "a policy-gradient run", budget, lr, gamma)?;
                 source
                     .validate_pg(&c)
                     .map_err(|e| refused(400, e.to_string()))?;
                 RunConfig::PolicyGradient(Box::new(c))
             }
         })
+    }
+
+    /// A network learner's (`what`) budget within this server's cap, and the page's learning
+    /// rate and gamma put over the config's.
+    fn settle(
+        &self,
+        settings: &Settings,
+        what: &str,
+        total_timesteps: &mut u64,
+        learning_rate: &mut f64,
+        gamma: &mut f64,
+    ) -> Result<(), Refused> {
+        *total_timesteps = budget_within(
+            settings.budget,
+            *total_timesteps,
+            self.max_budget,
+            &format!(
+                "this server's cap of {} environment steps for {what} (serve --max-budget raises it)",
+                self.max_budget
+            ),
+        )?;
+        if let Some(lr) = settings.learning_rate {
+            *learning_rate = lr;
+        }
+        if let Some(g) = settings.gamma {
+            *gamma = g;
+        }
+        Ok(())
     }
 
     /// A new folder for a run of `task`: `TASK-LEARNER-N` with the first free N.

@@ -415,6 +415,8 @@ mod tests {
             "reinforce.toml",
             "ppo-acrobot.toml",
             "ppo-mountain-car.toml",
+            "ppo-cartpole-swingup.toml",
+            "ppo-cartpole-physical.toml",
         ] {
             shipped(name).validate().unwrap();
         }

@@ -1,6 +1,7 @@
-//! Resuming a policy-gradient run from its `last/` checkpoint, which every evaluation writes:
-//! both networks, both Adam states, the lanes, the generator and the counters read back and
-//! trained on as a population of one, exactly as the run would have gone on.
+//! Resuming a policy-gradient run from its `last/` checkpoint, which every evaluation and a stop
+//! write ([`super::train`]): both networks, both Adam states, the lanes, the generators and the
+//! counters read back and trained on as a population of one, exactly as the run would have gone
+//! on.
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -9,49 +10,22 @@ use std::sync::atomic::AtomicBool;
 use burn::module::Module as _;
 use burn::store::ModuleRecord;
 use burn::tensor::Bytes;
-use serde::{Deserialize, Serialize};
 
 use super::config::PgConfig;
-use super::train::{Networks, PgError, PgReport, Seed, init_networks, run};
-use crate::learners::dqn::checkpoint::{
-    self, CheckpointInfo, Counters, EvalRecord, Role, TrainingConfig,
+use super::train::{
+    Networks, POLICY_ADAM_FILE, POLICY_FILE, PROGRESS_FILE, PgError, PgReport, SavedSeed, Seed,
+    VALUE_ADAM_FILE, VALUE_FILE, init_networks, run,
 };
+use crate::learners::dqn::checkpoint::{Role, TrainingConfig};
 use crate::learners::dqn::error::ResumeError;
 use crate::learners::dqn::resume::{Resumable, last_state};
-use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE, network_record, save_last_with};
+use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE};
 use crate::learners::logs::{Logs, PG_COLUMNS, RunLogs};
 use crate::learners::population::Population;
 use crate::learners::population::adam::PopulationAdam;
 use crate::learners::population::network::QNetwork;
-use crate::rng::{self, Rng};
+use crate::rng;
 use crate::store::write_atomic;
-use crate::tasks::VecEnv;
-
-/// What `last/state-<step>/progress.json` holds: a seed between two updates, but for its
-/// networks and Adam states (files of their own beside it) and its lanes' observations (which
-/// its environment gives again).
-#[derive(Serialize, Deserialize)]
-struct SavedSeed {
-    seed: u64,
-    counters: Counters,
-    updates: u64,
-    next_eval: u64,
-    recent: Vec<(f64, u32)>,
-    evaluations: Vec<EvalRecord>,
-    best: Option<EvalRecord>,
-    solved_at: Option<EvalRecord>,
-    wall_seconds: f64,
-    starts: Vec<bool>,
-    env: VecEnv,
-    rng: Rng,
-}
-
-/// The files of a training-state folder.
-const POLICY_FILE: &str = "policy.bpk";
-const VALUE_FILE: &str = "value.bpk";
-const POLICY_ADAM_FILE: &str = "policy-optimizer.bpk";
-const VALUE_ADAM_FILE: &str = "value-optimizer.bpk";
-const PROGRESS_FILE: &str = "progress.json";
 
 /// A policy-gradient run's checkpoints.
 const PG: Resumable = Resumable {
@@ -66,64 +40,6 @@ const PG: Resumable = Resumable {
         _ => "at every evaluation (every eval_interval environment steps)".to_string(),
     },
 };
-
-/// Writes `dir/last/` of seed `i` of the population after an update: its policy network as
-/// the checkpoint's (with the update's evaluation, if `evaluated`), and in `state-<step>/`
-/// everything its run needs to go on.
-pub(super) fn save_last(
-    dir: &Path,
-    config: &PgConfig,
-    nets: &Networks,
-    i: usize,
-    member: &Seed,
-    evaluated: bool,
-) -> Result<(), PgError> {
-    let all = nets.policy.len();
-    let policy = nets.policy.valid().network(i);
-    let value = nets.value.valid().network(i);
-    let policy_adam = nets.policy_adam.seed_record(i, all, &policy, &nets.plain)?;
-    let value_adam = nets.value_adam.seed_record(i, all, &value, &nets.plain)?;
-    let report = &member.report;
-    let saved = SavedSeed {
-        seed: report.seed,
-        counters: member.counters,
-        updates: report.updates,
-        next_eval: member.next_eval,
-        recent: member.recent.iter().copied().collect(),
-        evaluations: report.evaluations.clone(),
-        best: report.best.clone(),
-        solved_at: report.solved_at.clone(),
-        wall_seconds: member.wall(),
-        starts: member.starts.clone(),
-        env: member.env.clone(),
-        rng: member.rng.clone(),
-    };
-    save_last_with(
-        dir,
-        member.counters.env_steps,
-        |state| -> Result<(), PgError> {
-            write_atomic(&state.join(POLICY_FILE), &network_record(&policy))?;
-            write_atomic(&state.join(VALUE_FILE), &network_record(&value))?;
-            write_atomic(&state.join(POLICY_ADAM_FILE), &policy_adam)?;
-            write_atomic(&state.join(VALUE_ADAM_FILE), &value_adam)?;
-            let progress = serde_json::to_vec(&saved).expect("progress always serialises");
-            write_atomic(&state.join(PROGRESS_FILE), &progress)?;
-            Ok(())
-        },
-        |last, state_name| {
-            let info = CheckpointInfo {
-                role: Role::Last,
-                config: TrainingConfig::PolicyGradient(config.clone()),
-                seed: report.seed,
-                counters: member.counters,
-                evaluation: report.evaluations.last().filter(|_| evaluated).cloned(),
-                train_state: Some(state_name),
-            };
-            checkpoint::save(last, &policy, info)?;
-            Ok(())
-        },
-    )
-}
 
 /// A saved run read back: its config (with the new budget), its seed and networks, and its
 /// run folder.

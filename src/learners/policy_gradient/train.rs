@@ -2,9 +2,10 @@
 //! stacked, one batched forward pass to act, one batched gradient step to learn), each seed what
 //! it would be alone, bit for bit. Each seed steps `n_envs` lanes of its task, collects a rollout,
 //! learns from it as its method says, and is evaluated greedily every `eval_interval`
-//! environment steps; it leaves the population once solved (with `stop_when_solved`) or out of
-//! budget, its checkpoints written as every network learner's are (`best/`, `last/`), read by
-//! every model command.
+//! environment steps; it leaves the population once solved (with `stop_when_solved`), out of
+//! budget or stopped, its checkpoints written as every network learner's are (`best/`, `last/`),
+//! read by every model command. `last/` is written at every evaluation and on a stop, with what
+//! [`super::resume`] needs to go on in `last/state-<step>/`.
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -16,7 +17,7 @@ use burn::optim::GradientsParams;
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::Rng as _;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::config::{Method, PgConfig, PgConfigError};
 use super::rollout::{Rollout, RolloutError, advantages};
@@ -25,7 +26,7 @@ use crate::learners::dqn::checkpoint::{
     self, CheckpointInfo, Counters, EvalRecord, Role, TrainingConfig,
 };
 use crate::learners::dqn::error::ResumeError;
-use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE};
+use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE, network_record, save_last_with};
 use crate::learners::dqn::seeds::SeedsOptions;
 use crate::learners::logs::{Logs, PG_COLUMNS, RunLogs};
 use crate::learners::population::adam::PopulationAdam;
@@ -1149,7 +1150,7 @@ fn end_update(
         member.metrics.push('\n');
         write_atomic(&dir.join(METRICS_FILE), member.metrics.as_bytes())?;
         if due || stopped {
-            super::resume::save_last(dir, config, nets, i, member, due)?;
+            save_last(dir, config, nets, i, member, due)?;
         }
     }
     let solved = member.report.solved && config.stop_when_solved;
@@ -1210,6 +1211,90 @@ fn save(
         info,
     )?;
     Ok(())
+}
+
+/// What `last/state-<step>/progress.json` holds: a seed between two updates, but for its
+/// networks and Adam states (files of their own beside it) and its lanes' observations (which
+/// its environment gives again).
+#[derive(Serialize, Deserialize)]
+pub(super) struct SavedSeed {
+    pub(super) seed: u64,
+    pub(super) counters: Counters,
+    pub(super) updates: u64,
+    pub(super) next_eval: u64,
+    pub(super) recent: Vec<(f64, u32)>,
+    pub(super) evaluations: Vec<EvalRecord>,
+    pub(super) best: Option<EvalRecord>,
+    pub(super) solved_at: Option<EvalRecord>,
+    pub(super) wall_seconds: f64,
+    pub(super) starts: Vec<bool>,
+    pub(super) env: VecEnv,
+    pub(super) rng: Rng,
+}
+
+/// The files of a training-state folder.
+pub(super) const POLICY_FILE: &str = "policy.bpk";
+pub(super) const VALUE_FILE: &str = "value.bpk";
+pub(super) const POLICY_ADAM_FILE: &str = "policy-optimizer.bpk";
+pub(super) const VALUE_ADAM_FILE: &str = "value-optimizer.bpk";
+pub(super) const PROGRESS_FILE: &str = "progress.json";
+
+/// Writes `dir/last/` of seed `i` of the population after an update: its policy network as
+/// the checkpoint's (with the update's evaluation, if `evaluated`), and in `state-<step>/`
+/// everything its run needs to go on.
+fn save_last(
+    dir: &Path,
+    config: &PgConfig,
+    nets: &Networks,
+    i: usize,
+    member: &Seed,
+    evaluated: bool,
+) -> Result<(), PgError> {
+    let all = nets.policy.len();
+    let policy = nets.policy.valid().network(i);
+    let value = nets.value.valid().network(i);
+    let policy_adam = nets.policy_adam.seed_record(i, all, &policy, &nets.plain)?;
+    let value_adam = nets.value_adam.seed_record(i, all, &value, &nets.plain)?;
+    let report = &member.report;
+    let saved = SavedSeed {
+        seed: report.seed,
+        counters: member.counters,
+        updates: report.updates,
+        next_eval: member.next_eval,
+        recent: member.recent.iter().copied().collect(),
+        evaluations: report.evaluations.clone(),
+        best: report.best.clone(),
+        solved_at: report.solved_at.clone(),
+        wall_seconds: member.wall(),
+        starts: member.starts.clone(),
+        env: member.env.clone(),
+        rng: member.rng.clone(),
+    };
+    save_last_with(
+        dir,
+        member.counters.env_steps,
+        |state| -> Result<(), PgError> {
+            write_atomic(&state.join(POLICY_FILE), &network_record(&policy))?;
+            write_atomic(&state.join(VALUE_FILE), &network_record(&value))?;
+            write_atomic(&state.join(POLICY_ADAM_FILE), &policy_adam)?;
+            write_atomic(&state.join(VALUE_ADAM_FILE), &value_adam)?;
+            let progress = serde_json::to_vec(&saved).expect("progress always serialises");
+            write_atomic(&state.join(PROGRESS_FILE), &progress)?;
+            Ok(())
+        },
+        |last, state_name| {
+            let info = CheckpointInfo {
+                role: Role::Last,
+                config: TrainingConfig::PolicyGradient(config.clone()),
+                seed: report.seed,
+                counters: member.counters,
+                evaluation: report.evaluations.last().filter(|_| evaluated).cloned(),
+                train_state: Some(state_name),
+            };
+            checkpoint::save(last, &policy, info)?;
+            Ok(())
+        },
+    )
 }
 
 /// Trains one seed alone, writing its run folder (with `logs`) to `out` where given.
