@@ -240,20 +240,9 @@ fn a_seed_in_a_population_is_the_seed_alone_bit_for_bit() {
                     "{name} seed {seed} {role}"
                 );
             }
-            let lines = |p: &Path| -> Vec<Value> {
-                std::fs::read_to_string(p.join("metrics.jsonl"))
-                    .unwrap()
-                    .lines()
-                    .map(|l| {
-                        let mut v: Value = serde_json::from_str(l).unwrap();
-                        v.as_object_mut().unwrap().remove("wall_seconds");
-                        v
-                    })
-                    .collect()
-            };
             assert_eq!(
-                lines(&dir.path().join(format!("{name}-pop/seed-{seed}"))),
-                lines(&dir.path().join(format!("{name}-{seed}/seed-{seed}"))),
+                metrics_of(&dir.path().join(format!("{name}-pop/seed-{seed}"))),
+                metrics_of(&dir.path().join(format!("{name}-{seed}/seed-{seed}"))),
                 "{name} seed {seed}"
             );
         }

@@ -5,7 +5,7 @@
 //! environment steps; it leaves the population once solved (with `stop_when_solved`), out of
 //! budget or stopped, its checkpoints written as every network learner's are (`best/`, `last/`),
 //! read by every model command. `last/` is written at every evaluation and on a stop, with what
-//! [`super::resume`] needs to go on in `last/state-<step>/`.
+//! resuming needs to go on in `last/state-<step>/`.
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
