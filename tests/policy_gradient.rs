@@ -12,7 +12,7 @@ use cartpole_rl::learners::logs::Logs;
 use cartpole_rl::learners::policy_gradient::rollout::{Rollout, advantages};
 use cartpole_rl::learners::policy_gradient::train::{PgReport, train_population};
 use cartpole_rl::learners::policy_gradient::{Method, PgConfig};
-use common::{json_of, refused, weights_of};
+use common::{json_of, metrics_of, refused, weights_of};
 use serde_json::Value;
 
 fn floats(v: &Value) -> Vec<f32> {
@@ -313,19 +313,6 @@ fn sweeps_take_the_policy_gradient_learners_and_a_seed_runs_as_alone() {
         &["sweep", sweep.to_str().unwrap()],
         "the sweep's learner is a2c but its config's [method] is ppo",
     );
-}
-
-/// Metrics lines without their wall-clock seconds.
-fn metrics_of(dir: &Path) -> Vec<Value> {
-    std::fs::read_to_string(dir.join("metrics.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| {
-            let mut v: Value = serde_json::from_str(l).unwrap();
-            v.as_object_mut().unwrap().remove("wall_seconds");
-            v
-        })
-        .collect()
 }
 
 #[test]

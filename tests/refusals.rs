@@ -590,6 +590,22 @@ const CASES: &[(&[&str], &str)] = &[
         ],
         "--threads must be at least 1",
     ),
+    (
+        &[
+            "train-imitation",
+            "--expert",
+            "q.json",
+            "--seeds",
+            "0..2",
+            "--population",
+            "0",
+        ],
+        "--population must be at least 1",
+    ),
+    (
+        &["train-imitation", "--expert", "q.json", "--population", "2"],
+        "--seeds",
+    ),
     // benchmark
     (
         &["benchmark", "--seeds", "5..2"],

@@ -39,7 +39,7 @@ pub struct TrainImitationArgs {
     /// Seed for the start network, the episodes and the minibatches.
     #[arg(long, default_value_t = 0, conflicts_with = "seeds")]
     pub seed: u64,
-    /// Train every seed of START..END in parallel and summarise them.
+    /// Train every seed of START..END, in populations, and summarise them.
     #[arg(long)]
     pub seeds: Option<SeedRange>,
     /// Output folder: best/, last/ (checkpoints every model command reads), metrics.jsonl (one
@@ -49,6 +49,11 @@ pub struct TrainImitationArgs {
     /// Threads for --seeds (default: all available cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Seeds per population with --seeds: each population trains its seeds as one stacked
+    /// network on one thread [default: the seeds split evenly over the threads]. 1 trains every
+    /// seed alone; a seed's results are the same either way.
+    #[arg(long, requires = "seeds")]
+    pub population: Option<usize>,
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
@@ -86,6 +91,10 @@ pub(super) fn train_imitation(args: TrainImitationArgs) -> Result<()> {
     if let Some(seeds) = args.seeds {
         let threads = args.threads.unwrap_or_else(available_threads);
         anyhow::ensure!(threads > 0, "--threads must be at least 1");
+        anyhow::ensure!(
+            args.population != Some(0),
+            "--population must be at least 1"
+        );
         eprintln!(
             "{method} on {} from '{}': seeds {}..{} on {threads} threads, up to {budget} expert labels each, into '{}'",
             config.env.name(),
@@ -96,12 +105,13 @@ pub(super) fn train_imitation(args: TrainImitationArgs) -> Result<()> {
         );
         let bar = progress_bar(seeds.len() as u64, "{bar:30} seed {pos}/{len} {msg}");
         let solved = AtomicUsize::new(0);
-        let summary = imitation::train_seeds(&config, seeds, threads, &args.out, &|r| {
-            let solved =
-                solved.fetch_add(usize::from(r.solved), Ordering::Relaxed) + usize::from(r.solved);
-            bar.inc(1);
-            bar.set_message(format!("solved {solved}"));
-        })?;
+        let summary =
+            imitation::train_seeds(&config, seeds, threads, args.population, &args.out, &|r| {
+                let solved = solved.fetch_add(usize::from(r.solved), Ordering::Relaxed)
+                    + usize::from(r.solved);
+                bar.inc(1);
+                bar.set_message(format!("solved {solved}"));
+            })?;
         bar.finish_and_clear();
         if args.json {
             return print_json(&summary);

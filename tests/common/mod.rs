@@ -104,6 +104,19 @@ pub fn json_file(path: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
+/// The lines of `dir/metrics.jsonl` without their wall-clock seconds.
+pub fn metrics_of(dir: &std::path::Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(dir.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v.as_object_mut().unwrap().remove("wall_seconds");
+            v
+        })
+        .collect()
+}
+
 /// The weights file of the checkpoint in `dir`, as its `checkpoint.json` names it.
 pub fn weights_of(dir: &std::path::Path) -> Vec<u8> {
     let meta = json_file(&dir.join("checkpoint.json"));

@@ -16,7 +16,7 @@ use super::run_folder::Progress;
 use super::train::{TrainReport, train_population};
 use crate::learners::logs::Logs;
 use crate::stats::aggregate::{Interval, iqm_interval};
-use crate::stats::{Quartiles, SeedRange, parallel_map};
+use crate::stats::{Quartiles, SeedRange};
 
 /// One seed of a multi-seed run.
 #[derive(Debug, Clone, Serialize)]
@@ -157,45 +157,32 @@ pub fn train_seeds(
     let start = Instant::now();
     let list: Vec<u64> = seeds.seeds().collect();
     let threads = threads.clamp(1, list.len().max(1));
-    let chunks = crate::learners::population::split_seeds(&list, threads, population);
-    let rows = parallel_map(&chunks, threads, |chunk| {
-        let returns = std::cell::RefCell::new(vec![Vec::new(); chunk.len()]);
-        let mut rows: Vec<Option<SeedRow>> = vec![None; chunk.len()];
-        let result = train_population(
-            config,
-            chunk,
-            &|seed| Some(out.join(format!("seed-{seed}"))),
-            options.logs,
-            options.stop,
-            &mut |i, p| {
-                returns.borrow_mut()[i].push(p.episode_return);
-                on_episode(chunk[i], p);
-            },
-            &mut |i, r| {
-                let returns = std::mem::take(&mut returns.borrow_mut()[i]);
-                let row = seed_row(config, chunk[i], r.as_ref(), returns);
-                on_done(&row);
-                rows[i] = Some(row);
-            },
-        );
-        match result {
-            Ok(_) => rows
-                .into_iter()
-                .map(|r| r.expect("every seed reports"))
-                .collect(),
-            Err(e) => chunk
-                .iter()
-                .map(|&seed| {
-                    let row = seed_row(config, seed, Err(&e), Vec::new());
-                    on_done(&row);
-                    row
-                })
-                .collect::<Vec<_>>(),
-        }
-    })
-    .into_iter()
-    .flatten()
-    .collect::<Vec<SeedRow>>();
+    let rows = crate::learners::population::train_in_populations(
+        &list,
+        threads,
+        population,
+        |chunk, leave| {
+            let returns = std::cell::RefCell::new(vec![Vec::new(); chunk.len()]);
+            train_population(
+                config,
+                chunk,
+                &|seed| Some(out.join(format!("seed-{seed}"))),
+                options.logs,
+                options.stop,
+                &mut |i, p| {
+                    returns.borrow_mut()[i].push(p.episode_return);
+                    on_episode(chunk[i], p);
+                },
+                &mut |i, r| {
+                    let returns = std::mem::take(&mut returns.borrow_mut()[i]);
+                    leave(i, seed_row(config, chunk[i], r.as_ref(), returns));
+                },
+            )
+            .map(|_| ())
+        },
+        |seed, e| seed_row(config, seed, Err(e), Vec::new()),
+        on_done,
+    );
     let solved: Vec<&SeedRow> = rows.iter().filter(|r| r.solved).collect();
     let (env_steps_all, env_steps_iqm) = crate::stats::to_solve(
         rows.iter()

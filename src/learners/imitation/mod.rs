@@ -17,7 +17,8 @@
 //!   after, the paper's simplest schedule), so the dataset gathers the states the learner
 //!   itself reaches, labelled with what the expert would have done there.
 //!
-//! The config is here; the run is in [`train`].
+//! Many seeds train as one population (their networks stacked, one Adam), every seed bit for
+//! bit what it gets alone. The config is here; the run is in [`train`].
 
 pub mod train;
 

@@ -1,14 +1,14 @@
 //! An imitation run: iterations of labelling, aggregating and training until an evaluation
 //! reaches the threshold, written to a run folder as a DQN run is (`config.toml`,
-//! `metrics.jsonl` with one line per iteration, `best/` and `last/`), and many seeds over the
-//! threads.
+//! `metrics.jsonl` with one line per iteration, `best/` and `last/`), and many seeds as
+//! populations over the threads.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use burn::module::Module as _;
-use burn::nn::loss::CrossEntropyLossConfig;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::GradientsParams;
+use burn::tensor::activation::log_softmax;
 use burn::tensor::{Int, Tensor, TensorData};
 use rand::Rng as _;
 use serde::Serialize;
@@ -20,6 +20,8 @@ use crate::learners::dqn::checkpoint::{
     self, CheckpointInfo, Counters, EvalRecord, Role, TrainingConfig,
 };
 use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE};
+use crate::learners::population::Population;
+use crate::learners::population::adam::PopulationAdam;
 use crate::learners::population::greedy::GreedyPolicy;
 use crate::learners::population::network::QNetwork;
 use crate::rng;
@@ -86,28 +88,69 @@ pub fn load_expert(
     Ok(expert)
 }
 
-/// Trains one seed; with `out`, writes its run folder there (which must exist and be the
-/// run's own). `on_iteration` sees every iteration's line.
+/// Trains one seed alone (a population of one); with `out`, writes its run folder there (which
+/// must exist and be the run's own). `on_iteration` sees every iteration's line.
 pub fn train(
     config: &ImitationConfig,
     seed: u64,
     out: Option<&Path>,
     on_iteration: &mut dyn FnMut(&Iteration),
 ) -> Result<ImitationReport, ImitationError> {
+    let mut result = None;
+    train_population(
+        config,
+        &[seed],
+        &[out.map(Path::to_path_buf)],
+        &mut |_, line| on_iteration(line),
+        &mut |r| result = Some(r),
+    )?;
+    result
+        .expect("the seed leaves before the population ends")
+        .map_err(|(_, e)| e)
+}
+
+/// One seed of a population as it trains.
+struct Member {
+    rng: crate::rng::Rng,
+    dir: Option<PathBuf>,
+    /// Every label so far: the states (row-major) and the expert's actions.
+    observations: Vec<f32>,
+    labels: Vec<i64>,
+    report: ImitationReport,
+    metrics: String,
+    gradient_steps: u64,
+    episodes: u64,
+    /// This iteration's: episodes its states came from, the last epoch's loss sum.
+    these_episodes: u64,
+    loss_sum: f64,
+}
+
+/// Trains every seed of `seeds` as one population (their networks stacked, one Adam), seed
+/// `seeds[i]` writing its run folder to `dirs[i]` where given (which must exist and be the run's
+/// own). Every seed's dataset grows by the same number of labels per iteration, so their
+/// minibatches line up; a seed's run depends on its seed alone, not on the population it trains
+/// in. `on_iteration` sees each seed's iteration lines, `on_done` each seed's report as it
+/// leaves (solved, or at the last iteration).
+///
+/// # Panics
+/// If `dirs` is not one entry per seed.
+pub fn train_population(
+    config: &ImitationConfig,
+    seeds: &[u64],
+    dirs: &[Option<PathBuf>],
+    on_iteration: &mut dyn FnMut(u64, &Iteration),
+    on_done: &mut dyn FnMut(Result<ImitationReport, (u64, ImitationError)>),
+) -> Result<(), ImitationError> {
     config.validate()?;
+    assert_eq!(seeds.len(), dirs.len(), "a folder (or none) per seed");
+    if seeds.is_empty() {
+        return Ok(());
+    }
     let start = Instant::now();
     let task = &config.env;
     let mut expert = load_expert(config)?;
     let plain = crate::learners::dqn::config::Backend::Flex.device();
     let device = plain.clone().autodiff();
-    let mut rng = rng::seeded(seed);
-    let mut network =
-        config
-            .network
-            .init_for(task, config.normalize_observations, &mut rng, &device);
-    let mut adam = AdamConfig::new().init();
-    let loss_fn = CrossEntropyLossConfig::new().init(&device);
-    let width = task.obs_dim();
     let expert_eval = crate::eval::evaluate(
         expert.policy.as_mut(),
         task,
@@ -115,149 +158,273 @@ pub fn train(
         config.eval_episodes,
         config.eval_seed,
     );
-    if let Some(out) = out {
-        let text = config.to_toml().expect("a valid config serialises");
-        write_atomic(&out.join(CONFIG_FILE), text.as_bytes())?;
-        write_atomic(&out.join(METRICS_FILE), b"")?;
+    let mut members = Vec::with_capacity(seeds.len());
+    let mut networks = Vec::with_capacity(seeds.len());
+    for (&seed, dir) in seeds.iter().zip(dirs) {
+        let mut rng = rng::seeded(seed);
+        networks.push(config.network.init_for(
+            task,
+            config.normalize_observations,
+            &mut rng,
+            &device,
+        ));
+        if let Some(dir) = dir {
+            let text = config.to_toml().expect("a valid config serialises");
+            write_atomic(&dir.join(CONFIG_FILE), text.as_bytes())?;
+            write_atomic(&dir.join(METRICS_FILE), b"")?;
+        }
+        members.push(Member {
+            rng,
+            dir: dir.clone(),
+            observations: Vec::new(),
+            labels: Vec::new(),
+            report: ImitationReport {
+                seed,
+                method: config.method.name(),
+                expert: config.expert.clone(),
+                expert_eval_mean: expert_eval.mean,
+                iterations: Vec::new(),
+                solved: false,
+                labels_to_solve: None,
+                solved_at: None,
+                best: None,
+                wall_seconds: 0.0,
+            },
+            metrics: String::new(),
+            gradient_steps: 0,
+            episodes: 0,
+            these_episodes: 0,
+            loss_sum: 0.0,
+        });
     }
-    let mut observations: Vec<f32> = Vec::new();
-    let mut labels: Vec<i64> = Vec::new();
-    let mut report = ImitationReport {
-        seed,
-        method: config.method.name(),
-        expert: config.expert.clone(),
-        expert_eval_mean: expert_eval.mean,
-        iterations: Vec::new(),
-        solved: false,
-        labels_to_solve: None,
-        solved_at: None,
-        best: None,
-        wall_seconds: 0.0,
-    };
-    let mut metrics = String::new();
-    let mut gradient_steps = 0u64;
-    let mut episodes = 0u64;
+    let mut population = Population::stack(&networks, &device);
+    let mut adam = PopulationAdam::new(ADAM_EPSILON, &population);
+    let width = task.obs_dim();
     let threshold = config.threshold();
     for iteration in 0..config.iterations {
         let expert_drives = iteration == 0 || config.method == ImitationMethod::Bc;
-        let mut learner = GreedyPolicy {
-            network: network.valid(),
-            device: plain.clone(),
-        };
-        let mut env = Env::new(task, rng.next_u64() >> 32);
-        let mut these_episodes = 1u64;
-        for _ in 0..config.labels_per_iteration {
-            let obs = env.observation();
-            let mut action = [0usize];
-            expert.policy.act_batch(&obs, &mut action);
-            observations.extend_from_slice(&obs);
-            labels.push(action[0] as i64);
-            if !expert_drives {
-                learner.act_batch(&obs, &mut action);
+        let acting = population.valid();
+        for (i, m) in members.iter_mut().enumerate() {
+            let mut learner = GreedyPolicy {
+                network: acting.network(i),
+                device: plain.clone(),
+            };
+            let mut env = Env::new(task, m.rng.next_u64() >> 32);
+            m.these_episodes = 1;
+            for _ in 0..config.labels_per_iteration {
+                let obs = env.observation();
+                let mut action = [0usize];
+                expert.policy.act_batch(&obs, &mut action);
+                m.observations.extend_from_slice(&obs);
+                m.labels.push(action[0] as i64);
+                if !expert_drives {
+                    learner.act_batch(&obs, &mut action);
+                }
+                let step = env.step(action[0]).expect("the episode is running");
+                if step.done() {
+                    env.reset();
+                    m.these_episodes += 1;
+                }
             }
-            let step = env.step(action[0]).expect("the episode is running");
-            if step.done() {
-                env.reset();
-                these_episodes += 1;
-            }
+            m.episodes += m.these_episodes;
+            m.loss_sum = 0.0;
         }
-        episodes += these_episodes;
-        // Training: `epochs` shuffled passes over every label so far.
-        let n = labels.len();
-        let mut order: Vec<usize> = (0..n).collect();
-        let mut loss_sum = 0.0;
+        // Training: `epochs` passes over every label so far, each seed's in its own shuffled
+        // order, the seeds' minibatches side by side.
+        let n = members[0].labels.len();
+        let seeds_now = members.len();
+        let rates = vec![config.learning_rate; seeds_now];
         let mut batches = 0usize;
+        let mut orders: Vec<Vec<usize>> = vec![(0..n).collect(); seeds_now];
         for epoch in 0..config.epochs {
-            for i in (1..n).rev() {
-                order.swap(i, rng::below(&mut rng, i + 1));
+            // Each epoch shuffles the last epoch's order again.
+            for (m, order) in members.iter_mut().zip(&mut orders) {
+                for i in (1..n).rev() {
+                    order.swap(i, rng::below(&mut m.rng, i + 1));
+                }
             }
-            for chunk in order.chunks(config.batch_size) {
-                let rows: Vec<f32> = chunk
-                    .iter()
-                    .flat_map(|&i| observations[i * width..(i + 1) * width].iter().copied())
-                    .collect();
-                let targets: Vec<i64> = chunk.iter().map(|&i| labels[i]).collect();
-                let input = network.input(rows, chunk.len(), &device);
-                let targets =
-                    Tensor::<1, Int>::from_data(TensorData::new(targets, [chunk.len()]), &device);
-                let loss = loss_fn.forward(network.forward(input), targets);
+            for start_row in (0..n).step_by(config.batch_size) {
+                let rows = config.batch_size.min(n - start_row);
+                let mut inputs = Vec::with_capacity(seeds_now * rows * width);
+                let mut targets = Vec::with_capacity(seeds_now * rows);
+                for (m, order) in members.iter().zip(&orders) {
+                    for &r in &order[start_row..start_row + rows] {
+                        inputs.extend_from_slice(&m.observations[r * width..(r + 1) * width]);
+                        targets.push(m.labels[r]);
+                    }
+                }
+                let input = population.input(inputs, rows, &device);
+                let targets = Tensor::<3, Int>::from_data(
+                    TensorData::new(targets, [seeds_now, rows, 1]),
+                    &device,
+                );
+                // Each seed's mean cross-entropy of its logits against the expert's actions;
+                // their sum's gradient is every seed's own.
+                let per_seed = log_softmax(population.forward(input), 2)
+                    .gather(2, targets)
+                    .reshape([seeds_now, rows])
+                    .mean_dim(1)
+                    .neg();
                 if epoch + 1 == config.epochs {
-                    loss_sum += f64::from(loss.clone().into_scalar::<f32>());
+                    let losses = floats(per_seed.clone().detach());
+                    for (m, loss) in members.iter_mut().zip(losses) {
+                        m.loss_sum += f64::from(loss);
+                    }
                     batches += 1;
                 }
-                let grads = GradientsParams::from_grads(loss.backward(), &network);
-                network = adam.step(config.learning_rate, network, grads);
-                gradient_steps += 1;
+                let mut grads = GradientsParams::from_grads(per_seed.sum().backward(), &population);
+                population = adam.step_each(&rates, population, &mut grads);
+                for m in &mut members {
+                    m.gradient_steps += 1;
+                }
             }
         }
-        let valid = network.valid();
-        let mut greedy = GreedyPolicy {
-            network: valid.clone(),
-            device: plain.clone(),
-        };
-        let mut chosen = vec![0usize; n];
-        greedy.act_batch(&observations, &mut chosen);
-        let agreement = chosen
-            .iter()
-            .zip(&labels)
-            .filter(|(a, l)| **a as i64 == **l)
-            .count() as f64
-            / n as f64;
-        let summary = crate::eval::evaluate(
-            &mut greedy,
-            task,
-            &Disturbance::NONE,
-            config.eval_episodes,
-            config.eval_seed,
-        );
-        let counters = Counters {
-            env_steps: n as u64,
-            gradient_steps,
-            episodes,
-        };
-        let record = EvalRecord::new(counters, start.elapsed().as_secs_f64(), &summary);
-        if report.best.as_ref().is_none_or(|b| record.mean > b.mean) {
-            report.best = Some(record.clone());
-            if let Some(out) = out {
-                save(out, Role::Best, config, seed, &valid, &record)?;
-            }
-        }
-        let solved_now = threshold.is_some_and(|t| record.mean >= t);
-        if solved_now && !report.solved {
-            report.solved = true;
-            report.labels_to_solve = Some(n as u64);
-            report.solved_at = Some(record.clone());
-        }
-        let line = Iteration {
-            iteration: iteration + 1,
-            labels: n as u64,
-            expert_drove: expert_drives,
-            episodes: these_episodes,
-            loss: loss_sum / batches.max(1) as f64,
-            agreement,
-            eval_mean: record.mean,
-            gradient_steps,
-            wall_seconds: start.elapsed().as_secs_f64(),
-        };
-        on_iteration(&line);
-        if let Some(out) = out {
-            metrics.push_str(&serde_json::to_string(&line).expect("an iteration serialises"));
-            metrics.push('\n');
-            write_atomic(&out.join(METRICS_FILE), metrics.as_bytes())?;
-        }
-        report.iterations.push(line);
+        let valid = population.valid();
         let last = iteration + 1 == config.iterations;
-        if (report.solved || last)
-            && let Some(out) = out
-        {
-            save(out, Role::Last, config, seed, &valid, &record)?;
+        let mut keep = Vec::new();
+        let mut left = Vec::new();
+        for (i, m) in members.iter_mut().enumerate() {
+            let network = valid.network(i);
+            let line = end_iteration(
+                config,
+                &plain,
+                start,
+                threshold,
+                m,
+                network,
+                IterationEnd {
+                    iteration,
+                    expert_drives,
+                    batches,
+                    last,
+                },
+            );
+            match line {
+                Ok(line) => {
+                    on_iteration(m.report.seed, &line);
+                    m.report.iterations.push(line);
+                    if m.report.solved || last {
+                        left.push(Ok(i));
+                    } else {
+                        keep.push(i);
+                    }
+                }
+                Err(e) => left.push(Err((i, e))),
+            }
         }
-        if report.solved {
+        if left.is_empty() {
+            continue;
+        }
+        let mut taken: Vec<Option<Member>> = members.drain(..).map(Some).collect();
+        for outcome in left {
+            let (i, result) = match outcome {
+                Ok(i) => (i, Ok(())),
+                Err((i, e)) => (i, Err(e)),
+            };
+            let mut m = taken[i].take().expect("a seed leaves once");
+            m.report.wall_seconds = start.elapsed().as_secs_f64();
+            let seed = m.report.seed;
+            on_done(result.map(|()| m.report).map_err(|e| (seed, e)));
+        }
+        members = taken.into_iter().flatten().collect();
+        if members.is_empty() {
             break;
         }
+        adam = adam.select(&keep, population.len());
+        population = population.select(&keep, &device);
     }
-    report.wall_seconds = start.elapsed().as_secs_f64();
-    Ok(report)
+    Ok(())
+}
+
+/// Burn's default Adam epsilon, the optimizer imitation has always used.
+const ADAM_EPSILON: f32 = 1e-5;
+
+fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .try_into_vec::<f32>()
+        .expect("the network computes in f32")
+}
+
+/// Where an iteration stands as a seed's part of it ends.
+#[derive(Debug, Clone, Copy)]
+struct IterationEnd {
+    iteration: usize,
+    expert_drives: bool,
+    /// Minibatches in the last epoch.
+    batches: usize,
+    last: bool,
+}
+
+/// A seed's end of an iteration: its agreement with the expert, its evaluation, `best/` when it
+/// improves, `metrics.jsonl`, `last/` when it leaves; its iteration's line.
+fn end_iteration(
+    config: &ImitationConfig,
+    plain: &burn::tensor::Device,
+    start: Instant,
+    threshold: Option<f64>,
+    m: &mut Member,
+    network: QNetwork,
+    at: IterationEnd,
+) -> Result<Iteration, ImitationError> {
+    let n = m.labels.len();
+    let mut greedy = GreedyPolicy {
+        network,
+        device: plain.clone(),
+    };
+    let mut chosen = vec![0usize; n];
+    greedy.act_batch(&m.observations, &mut chosen);
+    let agreement = chosen
+        .iter()
+        .zip(&m.labels)
+        .filter(|(a, l)| **a as i64 == **l)
+        .count() as f64
+        / n as f64;
+    let summary = crate::eval::evaluate(
+        &mut greedy,
+        &config.env,
+        &Disturbance::NONE,
+        config.eval_episodes,
+        config.eval_seed,
+    );
+    let counters = Counters {
+        env_steps: n as u64,
+        gradient_steps: m.gradient_steps,
+        episodes: m.episodes,
+    };
+    let record = EvalRecord::new(counters, start.elapsed().as_secs_f64(), &summary);
+    let seed = m.report.seed;
+    if m.report.best.as_ref().is_none_or(|b| record.mean > b.mean) {
+        m.report.best = Some(record.clone());
+        if let Some(out) = &m.dir {
+            save(out, Role::Best, config, seed, &greedy.network, &record)?;
+        }
+    }
+    if threshold.is_some_and(|t| record.mean >= t) && !m.report.solved {
+        m.report.solved = true;
+        m.report.labels_to_solve = Some(n as u64);
+        m.report.solved_at = Some(record.clone());
+    }
+    let line = Iteration {
+        iteration: at.iteration + 1,
+        labels: n as u64,
+        expert_drove: at.expert_drives,
+        episodes: m.these_episodes,
+        loss: m.loss_sum / at.batches.max(1) as f64,
+        agreement,
+        eval_mean: record.mean,
+        gradient_steps: m.gradient_steps,
+        wall_seconds: start.elapsed().as_secs_f64(),
+    };
+    if let Some(out) = &m.dir {
+        m.metrics
+            .push_str(&serde_json::to_string(&line).expect("an iteration serialises"));
+        m.metrics.push('\n');
+        write_atomic(&out.join(METRICS_FILE), m.metrics.as_bytes())?;
+        if m.report.solved || at.last {
+            save(out, Role::Last, config, seed, &greedy.network, &record)?;
+        }
+    }
+    Ok(line)
 }
 
 /// Writes `out/best/` or `out/last/`: a DQN-format checkpoint whose config is the run's.
@@ -291,6 +458,29 @@ pub struct ImitationRow {
     pub error: Option<String>,
 }
 
+impl ImitationRow {
+    fn of(seed: u64, result: Result<&ImitationReport, &ImitationError>) -> ImitationRow {
+        match result {
+            Ok(r) => ImitationRow {
+                seed,
+                solved: r.solved,
+                labels_to_solve: r.labels_to_solve,
+                best_mean: r.best.as_ref().map(|e| e.mean),
+                wall_seconds: Some(r.wall_seconds),
+                error: None,
+            },
+            Err(e) => ImitationRow {
+                seed,
+                solved: false,
+                labels_to_solve: None,
+                best_mean: None,
+                wall_seconds: None,
+                error: Some(e.to_string()),
+            },
+        }
+    }
+}
+
 /// Many seeds of one config.
 #[derive(Debug, Clone, Serialize)]
 pub struct ImitationSeeds {
@@ -312,47 +502,60 @@ pub struct ImitationSeeds {
     pub total_wall_seconds: f64,
 }
 
-/// Trains every seed on `threads` threads, seed `N` writing `out/seed-N/` (made here).
+/// Trains every seed, seed `N` writing `out/seed-N/` (made here), in populations of consecutive
+/// seeds on `threads` threads: populations of `population` seeds, or by default one per thread
+/// (the options are the DQN's). A seed's results do not depend on its population. `on_done` sees
+/// every seed's row as it leaves (called from the training threads).
 pub fn train_seeds(
     config: &ImitationConfig,
     seeds: crate::stats::SeedRange,
     threads: usize,
+    population: Option<usize>,
     out: &Path,
     on_done: &(dyn Fn(&ImitationRow) + Sync),
 ) -> Result<ImitationSeeds, ImitationError> {
     config.validate()?;
-    load_expert(config)?;
+    let mut expert = load_expert(config)?;
+    // The expert's own score on the seeds' evaluation episodes.
+    let expert_eval_mean = crate::eval::evaluate(
+        expert.policy.as_mut(),
+        &config.env,
+        &Disturbance::NONE,
+        config.eval_episodes,
+        config.eval_seed,
+    )
+    .mean;
     let start = Instant::now();
     let list: Vec<u64> = seeds.seeds().collect();
     let threads = threads.clamp(1, list.len().max(1));
-    let results = crate::stats::parallel_map(&list, threads, |&seed| {
-        let dir = out.join(format!("seed-{seed}"));
-        let result = store::create_dir_all(&dir)
-            .map_err(ImitationError::from)
-            .and_then(|()| train(config, seed, Some(&dir), &mut |_| {}));
-        let row = match &result {
-            Ok(r) => ImitationRow {
-                seed,
-                solved: r.solved,
-                labels_to_solve: r.labels_to_solve,
-                best_mean: r.best.as_ref().map(|e| e.mean),
-                wall_seconds: Some(r.wall_seconds),
-                error: None,
-            },
-            Err(e) => ImitationRow {
-                seed,
-                solved: false,
-                labels_to_solve: None,
-                best_mean: None,
-                wall_seconds: None,
-                error: Some(e.to_string()),
-            },
-        };
-        on_done(&row);
-        (row, result.ok().map(|r| r.expert_eval_mean))
-    });
-    let expert_eval_mean = results.iter().find_map(|(_, m)| *m);
-    let rows: Vec<ImitationRow> = results.into_iter().map(|(r, _)| r).collect();
+    let rows = crate::learners::population::train_in_populations(
+        &list,
+        threads,
+        population,
+        |chunk, leave| {
+            let dirs = chunk
+                .iter()
+                .map(|seed| {
+                    let dir = out.join(format!("seed-{seed}"));
+                    store::create_dir_all(&dir)?;
+                    Ok(Some(dir))
+                })
+                .collect::<Result<Vec<Option<PathBuf>>, ImitationError>>()?;
+            train_population(config, chunk, &dirs, &mut |_, _| {}, &mut |r| {
+                let (seed, row) = match &r {
+                    Ok(report) => (report.seed, ImitationRow::of(report.seed, Ok(report))),
+                    Err((seed, e)) => (*seed, ImitationRow::of(*seed, Err(e))),
+                };
+                let i = chunk
+                    .iter()
+                    .position(|&s| s == seed)
+                    .expect("a seed of the chunk");
+                leave(i, row);
+            })
+        },
+        |seed, e| ImitationRow::of(seed, Err(e)),
+        on_done,
+    );
     let budget = (config.labels_per_iteration * config.iterations) as u64;
     let solved: Vec<f64> = rows
         .iter()
@@ -367,7 +570,7 @@ pub fn train_seeds(
     Ok(ImitationSeeds {
         method: config.method.name(),
         expert: config.expert.clone(),
-        expert_eval_mean,
+        expert_eval_mean: Some(expert_eval_mean),
         seeds,
         threads,
         solved: solved.len(),

@@ -35,7 +35,7 @@ use crate::learners::population::network::QNetwork;
 use crate::learners::population::{OptimizerStateError, Population, clip_global_norm_per_seed};
 use crate::rng::{self, Rng};
 use crate::stats::aggregate::{Interval, iqm_interval};
-use crate::stats::{Quartiles, SeedRange, parallel_map};
+use crate::stats::{Quartiles, SeedRange};
 use crate::store::{self, CheckpointError, WriteError, write_atomic};
 use crate::tasks::{Status, VecEnv};
 
@@ -1406,49 +1406,34 @@ pub fn train_seeds(
     let start = Instant::now();
     let list: Vec<u64> = seeds.seeds().collect();
     let threads = threads.clamp(1, list.len().max(1));
-    let chunks = crate::learners::population::split_seeds(&list, threads, population);
-    let rows = parallel_map(&chunks, threads, |chunk| {
-        let mut rows: Vec<Option<PgRow>> = vec![None; chunk.len()];
-        let made: Result<Vec<Option<PathBuf>>, PgError> = chunk
-            .iter()
-            .map(|seed| {
-                let dir = out.join(format!("seed-{seed}"));
-                store::create_dir_all(&dir)?;
-                Ok(Some(dir))
-            })
-            .collect();
-        let result = made.and_then(|dirs| {
+    let rows = crate::learners::population::train_in_populations(
+        &list,
+        threads,
+        population,
+        |chunk, leave| {
+            let dirs = chunk
+                .iter()
+                .map(|seed| {
+                    let dir = out.join(format!("seed-{seed}"));
+                    store::create_dir_all(&dir)?;
+                    Ok(Some(dir))
+                })
+                .collect::<Result<Vec<Option<PathBuf>>, PgError>>()?;
             train_population(config, chunk, &dirs, logs, stop, &mut |r| {
                 let (seed, row) = match &r {
                     Ok(report) => (report.seed, PgRow::of(report.seed, Ok(report))),
                     Err((seed, e)) => (*seed, PgRow::of(*seed, Err(e))),
                 };
-                on_done(&row);
                 let i = chunk
                     .iter()
                     .position(|&s| s == seed)
                     .expect("a seed of the chunk");
-                rows[i] = Some(row);
+                leave(i, row);
             })
-        });
-        match result {
-            Ok(()) => rows
-                .into_iter()
-                .map(|r| r.expect("every seed reports"))
-                .collect(),
-            Err(e) => chunk
-                .iter()
-                .map(|&seed| {
-                    let row = PgRow::of(seed, Err(&e));
-                    on_done(&row);
-                    row
-                })
-                .collect::<Vec<_>>(),
-        }
-    })
-    .into_iter()
-    .flatten()
-    .collect::<Vec<PgRow>>();
+        },
+        |seed, e| PgRow::of(seed, Err(e)),
+        on_done,
+    );
     let solved: Vec<&PgRow> = rows.iter().filter(|r| r.solved).collect();
     let q = |f: &dyn Fn(&PgRow) -> Option<f64>| {
         Quartiles::of(&solved.iter().filter_map(|r| f(r)).collect::<Vec<_>>())

@@ -238,6 +238,48 @@ pub fn split_seeds(list: &[u64], threads: usize, size: Option<usize>) -> Vec<&[u
         .collect()
 }
 
+/// Every seed of `list` trained in populations of consecutive seeds ([`split_seeds`]) on
+/// `threads` threads, one row per seed back in the seeds' order: the one mechanism by which
+/// every learner that trains seeds together runs many of them. `train(chunk, leave)` trains one
+/// population, calling `leave(i, row)` as seed `chunk[i]` leaves; if it fails as a whole,
+/// `failed(seed, &error)` is the row of every seed of it that had left without one. `on_done`
+/// sees every row as it comes (from the training threads).
+pub fn train_in_populations<R: Send, E>(
+    list: &[u64],
+    threads: usize,
+    size: Option<usize>,
+    train: impl Fn(&[u64], &mut dyn FnMut(usize, R)) -> Result<(), E> + Sync,
+    failed: impl Fn(u64, &E) -> R + Sync,
+    on_done: &(dyn Fn(&R) + Sync),
+) -> Vec<R> {
+    let chunks = split_seeds(list, threads, size);
+    crate::stats::parallel_map(&chunks, threads, |chunk| {
+        let mut rows: Vec<Option<R>> = (0..chunk.len()).map(|_| None).collect();
+        let error = train(chunk, &mut |i, row| {
+            on_done(&row);
+            rows[i] = Some(row);
+        })
+        .err();
+        chunk
+            .iter()
+            .zip(rows)
+            .map(|(&seed, row)| {
+                row.unwrap_or_else(|| {
+                    let e = error
+                        .as_ref()
+                        .expect("a population that trains to its end reports every seed");
+                    let row = failed(seed, e);
+                    on_done(&row);
+                    row
+                })
+            })
+            .collect::<Vec<R>>()
+    })
+    .into_iter()
+    .flatten()
+    .collect()
+}
+
 /// Scales each seed's gradient of several populations together (a policy and a value network)
 /// to at most the L2 norm `max_norm`, as `torch.nn.utils.clip_grad_norm_` does to one network's
 /// parameters: the norm over every parameter tensor of the seed, each gradient multiplied by
