@@ -9,7 +9,7 @@ command that printed it.
         # also the reference environments' step rates and the Python package beside Gymnasium,
         # with an interpreter that has gymnasium, gymnasium-cartpole-swingup and cartpole_rl
     python3 scripts/results.py --python PY --sb3   # also Stable-Baselines3's DQN on the same
-        # seeds (scripts/sb3_dqn.py; hours on a CPU)
+        # seeds (scripts/sb3_peers.py; hours on a CPU)
 
 It runs the release binary (target/release/cartpole, or $CARTPOLE) in a temporary folder, so
 nothing it trains is left behind, and writes docs/results.md only when every part succeeded
@@ -45,6 +45,8 @@ BENCHMARK_SEEDS = "20000..20020"
 # hand looking at seeds 0..10 and 1000..1010): every learner and LQR side by side.
 OTHERS_SEEDS = "3000..3100"
 PG_FEW_SEEDS = "1000..1010"
+# PPO and Stable-Baselines3's PPO side by side: the first of the PPO config's held-out seeds.
+PG_SB3_SEEDS = "1000..1005"
 # The reality gap's seeds (its arms' configs were not tuned on any).
 GAP_SEEDS = "0..100"
 # Every learner's models on 10,000-step episodes: seeds no learner's config was chosen on.
@@ -270,6 +272,7 @@ def policy_gradients(tmp: Path) -> list[str]:
             f"{shown(cmd)} ({wall:.0f} s on {r['threads']} threads) |"
         )
         if label == "PPO" and task == "cartpole":
+            hundred = (r, wall, cmd)
             HEADLINE.append([
                 f"PPO (the RL Zoo's settings), cartpole, seeds {seeds}",
                 f"{r['solved']}/{len(r['rows'])} reach 475 within {r['budget']:,} steps, median "
@@ -303,7 +306,65 @@ def policy_gradients(tmp: Path) -> list[str]:
         f"{interval(r['best_eval_iqm'], 1)} | {shown(cmd)} ({wall:.0f} s on {r['threads']} threads), then "
         f"`cartpole evaluate --model pg-ppo-swingup/seed-N/last --episodes 100` |",
         "",
-        "Stable-Baselines3's PPO is not yet measured here on the same seeds and evaluation.",
+    ]
+    return lines + ppo_beside_sb3(tmp, *hundred)
+
+
+def ppo_beside_sb3(tmp: Path, hundred: dict, hundred_wall: float, hundred_cmd: list[str]) -> list[str]:
+    """Our PPO and Stable-Baselines3's with the same (the RL Zoo's) CartPole-v1 settings on the
+    same seeds, one thread each, judged by the same greedy evaluation (SB3's 100 episodes stepped
+    as one vector env), one after the other on this machine."""
+    lines = ["### PPO beside Stable-Baselines3's PPO", ""]
+    if not (PYTHON and has_modules(PYTHON, ["stable_baselines3", "gymnasium_cartpole_swingup"])):
+        return lines + [
+            "Not measured in this run (`--python PY` with stable-baselines3 and "
+            "gymnasium-cartpole-swingup installed measures it).",
+            "",
+        ]
+    seeds = PG_SB3_SEEDS
+    ours_cmd = [str(CARTPOLE), "train-pg", "--method", "ppo", "--seeds", seeds, "--population", "1",
+                "--threads", "1", "--out", "pg-ppo-alone", "--json"]
+    ours = json.loads(run(ours_cmd, tmp)[0])
+    sb3_cmd = [PYTHON, str(ROOT / "scripts/sb3_peers.py"), "--algo", "ppo", "--env", "cartpole",
+               "--seeds", seeds, "--json"]
+    peer = json.loads(run(sb3_cmd, tmp, timeout=4 * 3600)[0])
+    ratios = [p["wall_seconds"] / o["wall_seconds"] for o, p in zip(ours["rows"], peer["rows"])
+              if o["solved"] and p["solved"]]
+    def quartiles(rows, key):
+        values = [x[key] for x in rows if x["solved"]]
+        if len(values) < 2:
+            return {"median": values[0], "q1": values[0], "q3": values[0]}
+        q = statistics.quantiles(values, n=4)
+        return {"median": statistics.median(values), "q1": q[0], "q3": q[2]}
+
+    ours_wall = quartiles(ours["rows"], "wall_seconds")["median"]
+    sb3_wall = quartiles(peer["rows"], "wall_seconds")["median"]
+    v = peer["versions"]
+    lines += [
+        f"Stable-Baselines3 {v['stable_baselines3']} (torch {v['torch']}, CPU, one thread) and "
+        "`train-pg` (one seed at a time, one thread) with the RL Zoo's CartPole-v1 PPO settings "
+        "(8 lanes of 32 steps, 20 epochs of minibatches of 256, gamma 0.98, GAE 0.8, learning "
+        "rate and clip range linear from 1e-3 and 0.2), each seed stopping at its first greedy "
+        "100-episode evaluation (every 2,560 steps, episodes from seed 1,000,000,000) reaching "
+        "475; SB3's evaluations step their 100 episodes as one vector env (Gymnasium's "
+        "numpy-vectorised CartPole, each episode from its seeded start). Wall time is from the "
+        "start of training to the passing evaluation, evaluations included.",
+        "",
+        "| learner | seeds | solved | env steps to solve | wall s to solve, median | of which SB3's evaluations | command |",
+        "|---|---|---:|---:|---:|---:|---|",
+        f"| PPO (ours) | {seeds} | {ours['solved']}/{len(ours['rows'])} | "
+        f"{iqr(quartiles(ours['rows'], 'env_steps'))} | "
+        f"{ours_wall:.2f} | - | {shown(ours_cmd)} |",
+        f"| Stable-Baselines3 PPO | {seeds} | {peer['solved']}/{peer['runs']} | "
+        f"{iqr(quartiles(peer['rows'], 'env_steps'))} | {sb3_wall:.1f} | "
+        f"{quartiles(peer['rows'], 'eval_seconds')['median']:.1f} | "
+        f"{shown(sb3_cmd)} |",
+        "",
+        f"Per seed solved by both, SB3's wall time over ours: median {statistics.median(ratios):.1f}x "
+        f"(from {min(ratios):.1f}x to {max(ratios):.1f}x over {len(ratios)} seeds). All "
+        f"{len(hundred['rows'])} seeds of {shown(hundred_cmd)} above, as populations on "
+        f"{hundred['threads']} threads, took {hundred_wall:.0f} s: "
+        f"{hundred_wall / sb3_wall:.1f} times SB3's median wall time for one seed.",
         "",
     ]
     return lines
@@ -756,7 +817,7 @@ def sb3(tmp: Path) -> list[str]:
     ]
     for task in ["acrobot", "mountain-car", "cartpole-swingup"]:
         seeds = BENCHMARK_SEEDS
-        cmd = [PYTHON, str(ROOT / "scripts/sb3_dqn.py"), "--env", task, "--seeds", seeds, "--json"]
+        cmd = [PYTHON, str(ROOT / "scripts/sb3_peers.py"), "--env", task, "--seeds", seeds, "--json"]
         out, _ = run(cmd, tmp, timeout=6 * 3600)
         r = json.loads(out)
         rows = r["rows"]
@@ -773,6 +834,7 @@ def sb3(tmp: Path) -> list[str]:
 
 def main() -> None:
     global CARTPOLE, PYTHON, QUICK, CARTPOLE_SEEDS, POPULATION_SEEDS, OTHERS_SEEDS, GAP_SEEDS, PG_FEW_SEEDS
+    global PG_SB3_SEEDS
     global LONG_SEEDS, OTHER_TASK_SEEDS
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--python", help="an interpreter with gymnasium (and cartpole_rl, stable-baselines3)")
@@ -787,6 +849,7 @@ def main() -> None:
         POPULATION_SEEDS = "1000..1004"
         OTHERS_SEEDS = "3000..3003"
         PG_FEW_SEEDS = "1000..1002"
+        PG_SB3_SEEDS = "1000..1002"
         GAP_SEEDS = "0..3"
         LONG_SEEDS = "3000..3003"
         OTHER_TASK_SEEDS = "1000..1002"

@@ -43,8 +43,8 @@ pub struct BenchmarkArgs {
     #[arg(long)]
     pub overwrite: bool,
     /// Another learner's runs on the same tasks and seeds, put beside ours in every table and
-    /// plot (repeatable): a scores file, as `scripts/sb3_dqn.py --benchmark-scores FILE` writes
-    /// for Stable-Baselines3's DQN.
+    /// plot (repeatable): a scores file, as `scripts/sb3_peers.py --benchmark-scores FILE` writes
+    /// for Stable-Baselines3's DQN, PPO or A2C.
     #[arg(long, value_name = "FILE")]
     pub scores: Vec<PathBuf>,
     /// Also score every run's model on its task with this parameter changed, NAME=VALUE

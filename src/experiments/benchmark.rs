@@ -183,8 +183,8 @@ impl Normalisation {
 }
 
 /// Runs of another learner on the benchmark's tasks and seeds, written by another tool
-/// (`scripts/sb3_dqn.py --benchmark-scores FILE` for Stable-Baselines3's DQN), so the benchmark
-/// puts it beside ours in the same tables and plots.
+/// (`scripts/sb3_peers.py --benchmark-scores FILE` for Stable-Baselines3's DQN, PPO or A2C), so
+/// the benchmark puts it beside ours in the same tables and plots.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScoresFile {
