@@ -31,7 +31,7 @@ use crate::learners::dqn::seeds::SeedsOptions;
 use crate::learners::logs::{Logs, PG_COLUMNS, RunLogs};
 use crate::learners::population::adam::PopulationAdam;
 use crate::learners::population::greedy::GreedyPolicy;
-use crate::learners::population::network::QNetwork;
+use crate::learners::population::network::{Outputs, QNetwork};
 use crate::learners::population::{OptimizerStateError, Population, clip_global_norm_per_seed};
 use crate::rng::{self, Rng};
 use crate::stats::aggregate::{Interval, iqm_interval};
@@ -492,9 +492,13 @@ pub(super) fn init_networks(
     device: &Device,
 ) -> (QNetwork, QNetwork) {
     let task = &config.env;
-    let policy = config
-        .policy_network
-        .init_for(task, config.normalize_observations, rng, device);
+    let policy = config.policy_network.init_outputs_for(
+        task,
+        config.normalize_observations,
+        Outputs::Logits,
+        rng,
+        device,
+    );
     let mut value = config.value_network.init(task.obs_dim(), 1, rng, device);
     value.input = policy.input.clone();
     (policy, value)

@@ -43,10 +43,24 @@ pub enum Init {
     TorchDefault,
     /// Keras' `Dense` default, as in the report: Glorot-uniform weights, zero biases.
     GlorotUniform,
+    /// Stable-Baselines3's actor-critic default (`ortho_init`): every weight matrix orthogonal
+    /// (as `torch.nn.init.orthogonal_` makes it, from standard normal draws), scaled by sqrt(2)
+    /// in the hidden layers and in the output layer by 0.01 for a policy's logits and by 1
+    /// otherwise (a value or Q-network); zero biases.
+    Orthogonal,
+}
+
+/// What a network's outputs are, which SB3's orthogonal initialisation scales differently.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outputs {
+    /// Q-values or a state value.
+    Values,
+    /// A policy's action logits.
+    Logits,
 }
 
 /// The network's shape.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct QNetworkConfig {
     /// Widths of the hidden layers (the report's 24, 24).
@@ -104,24 +118,47 @@ impl QNetworkConfig {
     /// `rng`, on `device`. Drawing the weights from the crate's own generator makes
     /// initialisation identical on every backend and every run with a seed.
     pub fn init(&self, inputs: usize, outputs: usize, rng: &mut Rng, device: &Device) -> QNetwork {
-        let layers = self
-            .layer_sizes(inputs, outputs)
+        self.init_outputs(inputs, outputs, Outputs::Values, rng, device)
+    }
+
+    /// [`QNetworkConfig::init`] for a network whose outputs are `kind`.
+    pub fn init_outputs(
+        &self,
+        inputs: usize,
+        outputs: usize,
+        kind: Outputs,
+        rng: &mut Rng,
+        device: &Device,
+    ) -> QNetwork {
+        let sizes = self.layer_sizes(inputs, outputs);
+        let last = sizes.len() - 1;
+        let layers = sizes
             .into_iter()
-            .map(|(fan_in, fan_out)| {
-                let (w_bound, b_bound) = match self.init {
-                    Init::TorchDefault => {
-                        let k = 1.0 / (fan_in as f64).sqrt();
-                        (k, k)
-                    }
-                    Init::GlorotUniform => ((6.0 / (fan_in + fan_out) as f64).sqrt(), 0.0),
-                };
+            .enumerate()
+            .map(|(k, (fan_in, fan_out))| {
                 let mut draw = |n: usize, bound: f64| -> Vec<f32> {
                     (0..n)
                         .map(|_| rng::uniform(rng, -bound, bound) as f32)
                         .collect()
                 };
-                let weight = draw(fan_in * fan_out, w_bound);
-                let bias = draw(fan_out, b_bound);
+                let (weight, bias) = match self.init {
+                    Init::TorchDefault => {
+                        let k = 1.0 / (fan_in as f64).sqrt();
+                        (draw(fan_in * fan_out, k), draw(fan_out, k))
+                    }
+                    Init::GlorotUniform => {
+                        let bound = (6.0 / (fan_in + fan_out) as f64).sqrt();
+                        (draw(fan_in * fan_out, bound), draw(fan_out, 0.0))
+                    }
+                    Init::Orthogonal => {
+                        let gain = match (k == last, kind) {
+                            (false, _) => std::f64::consts::SQRT_2,
+                            (true, Outputs::Logits) => 0.01,
+                            (true, Outputs::Values) => 1.0,
+                        };
+                        (orthogonal(fan_in, fan_out, gain, rng), vec![0.0; fan_out])
+                    }
+                };
                 linear(weight, bias, fan_in, fan_out, device)
             })
             .collect();
@@ -144,12 +181,73 @@ impl QNetworkConfig {
         rng: &mut Rng,
         device: &Device,
     ) -> QNetwork {
-        let mut net = self.init(task.obs_dim(), task.actions(), rng, device);
+        self.init_outputs_for(task, normalize, Outputs::Values, rng, device)
+    }
+
+    /// [`QNetworkConfig::init_for`] for a network whose outputs are `kind`.
+    pub fn init_outputs_for(
+        &self,
+        task: &crate::tasks::Task,
+        normalize: bool,
+        kind: Outputs,
+        rng: &mut Rng,
+        device: &Device,
+    ) -> QNetwork {
+        let mut net = self.init_outputs(task.obs_dim(), task.actions(), kind, rng, device);
         if normalize {
             net.input = Some(InputScale::onto_unit(task.obs_ranges()));
         }
         net
     }
+}
+
+/// A `[fan_in, fan_out]` weight (row-major) whose `fan_out x fan_in` matrix, as PyTorch holds a
+/// layer's weight, is what `torch.nn.init.orthogonal_(w, gain)` makes of standard normal draws
+/// (these from `rng`, row by row): the draws as a tall matrix (transposed if wide), its QR
+/// factor Q with R's diagonal made positive (modified Gram-Schmidt, each column orthogonalised
+/// twice, in f64), transposed back if wide, times `gain`.
+fn orthogonal(fan_in: usize, fan_out: usize, gain: f64, rng: &mut Rng) -> Vec<f32> {
+    let (rows, cols) = (fan_out, fan_in);
+    let draws: Vec<f64> = (0..rows * cols)
+        .map(|_| rng::standard_normal(rng))
+        .collect();
+    // The tall matrix, column by column: n entries per column, k columns, n >= k.
+    let wide = rows < cols;
+    let (n, k) = if wide { (cols, rows) } else { (rows, cols) };
+    let at = |i: usize, j: usize| -> f64 {
+        // Entry (i, j) of the tall matrix.
+        if wide {
+            draws[j * cols + i]
+        } else {
+            draws[i * cols + j]
+        }
+    };
+    let mut q: Vec<Vec<f64>> = Vec::with_capacity(k);
+    for j in 0..k {
+        let mut v: Vec<f64> = (0..n).map(|i| at(i, j)).collect();
+        for _ in 0..2 {
+            for u in &q {
+                let dot: f64 = u.iter().zip(&v).map(|(a, b)| a * b).sum();
+                for (x, a) in v.iter_mut().zip(u) {
+                    *x -= dot * a;
+                }
+            }
+        }
+        let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        for x in &mut v {
+            *x /= norm;
+        }
+        q.push(v);
+    }
+    // Torch's (row, col) entry of the result, then our layout: weight[in][out] = torch[out][in].
+    let torch = |r: usize, c: usize| -> f64 { if wide { q[r][c] } else { q[c][r] } };
+    let mut weight = vec![0.0f32; fan_in * fan_out];
+    for i in 0..fan_in {
+        for o in 0..fan_out {
+            weight[i * fan_out + o] = (gain * torch(o, i)) as f32;
+        }
+    }
+    weight
 }
 
 /// A fixed affine map of the observation before the first layer: `(x - offset) * scale`.
@@ -273,6 +371,66 @@ impl QNetwork {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn orthogonal_init_gives_orthogonal_weights_scaled_by_their_gains_and_zero_biases() {
+        let device = Device::flex();
+        let config = QNetworkConfig {
+            hidden: vec![64, 3],
+            activation: Activation::Tanh,
+            init: Init::Orthogonal,
+        };
+        // Layers whose weight, as torch holds it, is tall (64 x 4), wide (3 x 64) and square.
+        let net = config.init_outputs(4, 3, Outputs::Logits, &mut rng::seeded(7), &device);
+        let gains = [std::f64::consts::SQRT_2, std::f64::consts::SQRT_2, 0.01];
+        let value = config.init(4, 3, &mut rng::seeded(7), &device);
+        let layers = net.layers.iter().zip(gains);
+        for (layer, gain) in layers.chain([(&value.layers[2], 1.0)]) {
+            let [fan_in, fan_out] = layer.weight.dims();
+            let w: Vec<f64> = layer
+                .weight
+                .val()
+                .into_data()
+                .to_vec::<f32>()
+                .unwrap()
+                .into_iter()
+                .map(f64::from)
+                .collect();
+            // Orthonormal rows or columns, whichever are fewer, once the gain is divided out.
+            let (count, len) = (fan_in.min(fan_out), fan_in.max(fan_out));
+            let vector = |a: usize, t: usize| -> f64 {
+                let (i, o) = if fan_in <= fan_out { (a, t) } else { (t, a) };
+                w[i * fan_out + o] / gain
+            };
+            for a in 0..count {
+                for b in 0..count {
+                    let dot: f64 = (0..len).map(|t| vector(a, t) * vector(b, t)).sum();
+                    let want = if a == b { 1.0 } else { 0.0 };
+                    assert!(
+                        (dot - want).abs() < 1e-5,
+                        "{fan_in}x{fan_out}: {a}.{b} = {dot}"
+                    );
+                }
+            }
+            let bias = layer.bias.as_ref().unwrap().val().into_data();
+            assert!(bias.to_vec::<f32>().unwrap().iter().all(|&b| b == 0.0));
+        }
+        // The same seed draws the same network; another seed another.
+        let again = config.init_outputs(4, 3, Outputs::Logits, &mut rng::seeded(7), &device);
+        let other = config.init_outputs(4, 3, Outputs::Logits, &mut rng::seeded(8), &device);
+        let weights = |n: &QNetwork| {
+            n.layers[0]
+                .weight
+                .val()
+                .into_data()
+                .to_vec::<f32>()
+                .unwrap()
+        };
+        assert_eq!(weights(&net), weights(&again));
+        assert_ne!(weights(&net), weights(&other));
+        // The output layer's gain is the only difference between the two kinds.
+        assert_eq!(weights(&net), weights(&value));
+    }
 
     #[test]
     fn input_scaling_maps_each_range_onto_minus_one_to_one_and_survives_valid() {
