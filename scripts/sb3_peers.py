@@ -124,7 +124,7 @@ ZOO = {
         total=500_000, eval_interval=49_152, n_envs=8, normalize=True, norm_reward=False,
         hp=dict(
             n_steps=256, batch_size=256, gae_lambda=0.95, gamma=0.995, n_epochs=10,
-            ent_coef=0.0, learning_rate=lin(2e-3), clip_range=0.2,
+            ent_coef=0.01, learning_rate=lin(2e-3), clip_range=0.2,
         ),
     ),
     ("a2c", "cartpole"): dict(
