@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::learners::population::network::{Activation, Init, NetworkError, QNetworkConfig};
+use crate::learners::population::network::{Activation, NetworkError, QNetworkConfig};
 use crate::tasks::{Task, TaskError};
 
 /// How a learning rate or clip range moves over the run.
@@ -181,12 +181,12 @@ pub struct PgConfig {
 
 impl Default for PgConfig {
     /// The RL Zoo's PPO for CartPole-v1 (its `hyperparams/ppo.yml`), with SB3's default networks
-    /// (separate policy and value networks of two tanh layers of 64, orthogonally initialised).
+    /// (separate policy and value networks of two tanh layers of 64).
     fn default() -> Self {
         let network = QNetworkConfig {
             hidden: vec![64, 64],
             activation: Activation::Tanh,
-            init: Init::Orthogonal,
+            ..QNetworkConfig::default()
         };
         PgConfig {
             env: Task::default(),
