@@ -391,7 +391,7 @@ mod tests {
                 .weight
                 .val()
                 .into_data()
-                .to_vec::<f32>()
+                .try_to_vec::<f32>()
                 .unwrap()
                 .into_iter()
                 .map(f64::from)
@@ -413,7 +413,7 @@ mod tests {
                 }
             }
             let bias = layer.bias.as_ref().unwrap().val().into_data();
-            assert!(bias.to_vec::<f32>().unwrap().iter().all(|&b| b == 0.0));
+            assert!(bias.try_to_vec::<f32>().unwrap().iter().all(|&b| b == 0.0));
         }
         // The same seed draws the same network; another seed another.
         let again = config.init_outputs(4, 3, Outputs::Logits, &mut rng::seeded(7), &device);
@@ -423,7 +423,7 @@ mod tests {
                 .weight
                 .val()
                 .into_data()
-                .to_vec::<f32>()
+                .try_to_vec::<f32>()
                 .unwrap()
         };
         assert_eq!(weights(&net), weights(&again));
