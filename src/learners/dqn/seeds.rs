@@ -175,7 +175,7 @@ pub fn train_seeds(
                 },
                 &mut |i, r| {
                     let returns = std::mem::take(&mut returns.borrow_mut()[i]);
-                    leave(i, seed_row(config, chunk[i], r.as_ref(), returns));
+                    leave(chunk[i], seed_row(config, chunk[i], r.as_ref(), returns));
                 },
             )
             .map(|_| ())

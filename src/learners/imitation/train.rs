@@ -25,7 +25,7 @@ use crate::learners::population::adam::PopulationAdam;
 use crate::learners::population::greedy::GreedyPolicy;
 use crate::learners::population::network::QNetwork;
 use crate::rng;
-use crate::store::{self, CheckpointError, WriteError, write_atomic};
+use crate::store::{CheckpointError, WriteError, write_atomic};
 use crate::tasks::Env;
 
 /// Why a run could not go on.
@@ -515,42 +515,24 @@ pub fn train_seeds(
     on_done: &(dyn Fn(&ImitationRow) + Sync),
 ) -> Result<ImitationSeeds, ImitationError> {
     config.validate()?;
-    let mut expert = load_expert(config)?;
-    // The expert's own score on the seeds' evaluation episodes.
-    let expert_eval_mean = crate::eval::evaluate(
-        expert.policy.as_mut(),
-        &config.env,
-        &Disturbance::NONE,
-        config.eval_episodes,
-        config.eval_seed,
-    )
-    .mean;
+    load_expert(config)?;
     let start = Instant::now();
     let list: Vec<u64> = seeds.seeds().collect();
     let threads = threads.clamp(1, list.len().max(1));
+    let expert_eval_mean = std::sync::OnceLock::new();
     let rows = crate::learners::population::train_in_populations(
         &list,
         threads,
         population,
         |chunk, leave| {
-            let dirs = chunk
-                .iter()
-                .map(|seed| {
-                    let dir = out.join(format!("seed-{seed}"));
-                    store::create_dir_all(&dir)?;
-                    Ok(Some(dir))
-                })
-                .collect::<Result<Vec<Option<PathBuf>>, ImitationError>>()?;
-            train_population(config, chunk, &dirs, &mut |_, _| {}, &mut |r| {
-                let (seed, row) = match &r {
-                    Ok(report) => (report.seed, ImitationRow::of(report.seed, Ok(report))),
-                    Err((seed, e)) => (*seed, ImitationRow::of(*seed, Err(e))),
-                };
-                let i = chunk
-                    .iter()
-                    .position(|&s| s == seed)
-                    .expect("a seed of the chunk");
-                leave(i, row);
+            let dirs = crate::learners::population::seed_dirs(out, chunk)?;
+            train_population(config, chunk, &dirs, &mut |_, _| {}, &mut |r| match &r {
+                Ok(report) => {
+                    // Every seed's run measures the expert on the same episodes.
+                    expert_eval_mean.get_or_init(|| report.expert_eval_mean);
+                    leave(report.seed, ImitationRow::of(report.seed, Ok(report)));
+                }
+                Err((seed, e)) => leave(*seed, ImitationRow::of(*seed, Err(e))),
             })
         },
         |seed, e| ImitationRow::of(seed, Err(e)),
@@ -570,7 +552,7 @@ pub fn train_seeds(
     Ok(ImitationSeeds {
         method: config.method.name(),
         expert: config.expert.clone(),
-        expert_eval_mean: Some(expert_eval_mean),
+        expert_eval_mean: expert_eval_mean.get().copied(),
         seeds,
         threads,
         solved: solved.len(),

@@ -36,7 +36,7 @@ use crate::learners::population::{OptimizerStateError, Population, clip_global_n
 use crate::rng::{self, Rng};
 use crate::stats::aggregate::{Interval, iqm_interval};
 use crate::stats::{Quartiles, SeedRange};
-use crate::store::{self, CheckpointError, WriteError, write_atomic};
+use crate::store::{CheckpointError, WriteError, write_atomic};
 use crate::tasks::{Status, VecEnv};
 
 /// Why a run could not go on.
@@ -1415,24 +1415,10 @@ pub fn train_seeds(
         threads,
         population,
         |chunk, leave| {
-            let dirs = chunk
-                .iter()
-                .map(|seed| {
-                    let dir = out.join(format!("seed-{seed}"));
-                    store::create_dir_all(&dir)?;
-                    Ok(Some(dir))
-                })
-                .collect::<Result<Vec<Option<PathBuf>>, PgError>>()?;
-            train_population(config, chunk, &dirs, logs, stop, &mut |r| {
-                let (seed, row) = match &r {
-                    Ok(report) => (report.seed, PgRow::of(report.seed, Ok(report))),
-                    Err((seed, e)) => (*seed, PgRow::of(*seed, Err(e))),
-                };
-                let i = chunk
-                    .iter()
-                    .position(|&s| s == seed)
-                    .expect("a seed of the chunk");
-                leave(i, row);
+            let dirs = crate::learners::population::seed_dirs(out, chunk)?;
+            train_population(config, chunk, &dirs, logs, stop, &mut |r| match &r {
+                Ok(report) => leave(report.seed, PgRow::of(report.seed, Ok(report))),
+                Err((seed, e)) => leave(*seed, PgRow::of(*seed, Err(e))),
             })
         },
         |seed, e| PgRow::of(seed, Err(e)),

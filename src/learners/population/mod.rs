@@ -241,22 +241,26 @@ pub fn split_seeds(list: &[u64], threads: usize, size: Option<usize>) -> Vec<&[u
 /// Every seed of `list` trained in populations of consecutive seeds ([`split_seeds`]) on
 /// `threads` threads, one row per seed back in the seeds' order: the one mechanism by which
 /// every learner that trains seeds together runs many of them. `train(chunk, leave)` trains one
-/// population, calling `leave(i, row)` as seed `chunk[i]` leaves; if it fails as a whole,
+/// population, calling `leave(seed, row)` as each seed of `chunk` leaves; if it fails as a whole,
 /// `failed(seed, &error)` is the row of every seed of it that had left without one. `on_done`
 /// sees every row as it comes (from the training threads).
 pub fn train_in_populations<R: Send, E>(
     list: &[u64],
     threads: usize,
     size: Option<usize>,
-    train: impl Fn(&[u64], &mut dyn FnMut(usize, R)) -> Result<(), E> + Sync,
+    train: impl Fn(&[u64], &mut dyn FnMut(u64, R)) -> Result<(), E> + Sync,
     failed: impl Fn(u64, &E) -> R + Sync,
     on_done: &(dyn Fn(&R) + Sync),
 ) -> Vec<R> {
     let chunks = split_seeds(list, threads, size);
     crate::stats::parallel_map(&chunks, threads, |chunk| {
         let mut rows: Vec<Option<R>> = (0..chunk.len()).map(|_| None).collect();
-        let error = train(chunk, &mut |i, row| {
+        let error = train(chunk, &mut |seed, row| {
             on_done(&row);
+            let i = chunk
+                .iter()
+                .position(|&s| s == seed)
+                .expect("a seed of the population leaves");
             rows[i] = Some(row);
         })
         .err();
@@ -278,6 +282,21 @@ pub fn train_in_populations<R: Send, E>(
     .into_iter()
     .flatten()
     .collect()
+}
+
+/// The run folders `out/seed-N/` of a population's seeds, made here.
+pub fn seed_dirs(
+    out: &std::path::Path,
+    seeds: &[u64],
+) -> Result<Vec<Option<std::path::PathBuf>>, crate::store::WriteError> {
+    seeds
+        .iter()
+        .map(|seed| {
+            let dir = out.join(format!("seed-{seed}"));
+            crate::store::create_dir_all(&dir)?;
+            Ok(Some(dir))
+        })
+        .collect()
 }
 
 /// Scales each seed's gradient of several populations together (a policy and a value network)
