@@ -559,7 +559,7 @@ def reality_gap(tmp: Path) -> list[str]:
 
 
 def benchmark(tmp: Path) -> list[str]:
-    """`cartpole benchmark`: both learners, every task, its default seeds; its plots."""
+    """`cartpole benchmark`: every learner, every task, its default seeds; its plots."""
     (tmp / "benchmark-figures").mkdir()
     cmd = [str(CARTPOLE), "benchmark", "--results", "benchmark", "--plots", "benchmark-figures",
            "--param", "max_episode_steps=10000"]
@@ -574,23 +574,23 @@ def benchmark(tmp: Path) -> list[str]:
     n = r["seeds"]["end"] - r["seeds"]["start"]
     by = {l: dict((x["name"], i) for x, i in agg) for l, agg in r["aggregates"]}
     cells = [f"{l}: IQM {interval(a['iqm'], 2)}" for l, a in by.items()]
-    versus = r["improvements"][0]
+    versus = [f"P({i['x']} > {i['y']}) {interval(i['overall'], 2)}" for i in r["improvements"]]
     HEADLINE.append([
-        f"the benchmark: both learners, {len(r['normalisation'])} tasks, {n} seeds each, normalised scores",
-        "; ".join(cells) + f"; P({versus['x']} > {versus['y']}) {interval(versus['overall'], 2)}; {wall:.0f} s",
+        f"the benchmark: {', '.join(by)}; {len(r['normalisation'])} tasks, {n} seeds each, normalised scores",
+        "; ".join(cells + versus) + f"; {wall:.0f} s",
         shown(cmd),
     ])
     body = out.split("\n", 2)[2] if out.startswith("###") else out
     return [
         "## The benchmark",
         "",
-        f"{shown(cmd)} ({wall:.0f} s; [what it measures](experiments.md#benchmark-both-learners-over-the-task-family)):",
+        f"{shown(cmd)} ({wall:.0f} s; [what it measures](experiments.md#benchmark-every-learner-over-the-task-family)):",
         "",
         body.rstrip("\n"),
         "",
         "![the benchmark's interval estimates and performance profiles](figures/benchmark-aggregates.svg)",
         "",
-        "![the DQN's sample-efficiency curves](figures/benchmark-sample-efficiency.svg)",
+        "![the DQN's and PPO's sample-efficiency curves](figures/benchmark-sample-efficiency.svg)",
         "",
         "The same plots as PNG: [aggregates](figures/benchmark-aggregates.png), "
         "[sample efficiency](figures/benchmark-sample-efficiency.png).",

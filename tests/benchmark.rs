@@ -1,6 +1,7 @@
 //! `cartpole benchmark`: its scores are the ones the learners' own commands give at the same
-//! seeds, its normalisation is measured, its aggregates are rliable's of those scores, and a
-//! results folder records, resumes and shards it to the same report.
+//! seeds, its normalisation is measured, its aggregates are rliable's of those scores, every
+//! learner is compared with every other, and a results folder records, resumes and shards it to
+//! the same report.
 
 mod common;
 
@@ -8,6 +9,16 @@ use common::{cartpole, json_of, refused};
 use serde_json::{Value, json};
 
 const ONE_TASK: [&str; 5] = ["benchmark", "--tasks", "cartpole", "--seeds", "0..3"];
+
+/// The improvement of `x` over `y` in a report's `key` list.
+fn improvement<'a>(report: &'a Value, key: &str, x: &str, y: &str) -> &'a Value {
+    report[key]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["x"] == x && p["y"] == y)
+        .unwrap_or_else(|| panic!("no {x} against {y} in {}", report[key]))
+}
 
 /// The report without what depends on the clock.
 fn untimed(mut report: Value) -> Value {
@@ -25,9 +36,12 @@ fn untimed(mut report: Value) -> Value {
 fn scores_are_the_learners_own_and_aggregate_as_rliable_does() {
     let report = json_of(&ONE_TASK);
     let cells = report["cells"].as_array().unwrap();
-    assert_eq!(cells.len(), 2);
-    assert_eq!(cells[0]["learner"], "tabular Q-learning");
-    assert_eq!(cells[1]["learner"], "DQN");
+    let learners: Vec<&Value> = cells.iter().map(|c| &c["learner"]).collect();
+    assert_eq!(
+        learners,
+        [&json!("tabular Q-learning"), &json!("DQN"), &json!("PPO")]
+    );
+    assert_eq!(cells[2]["config"], "configs/ppo.toml");
     // A uniformly random policy lasts about 22 steps on CartPole; the reference is its
     // reward threshold.
     let norm = &report["normalisation"][0];
@@ -43,6 +57,17 @@ fn scores_are_the_learners_own_and_aggregate_as_rliable_does() {
     assert_eq!(dqn_run["seed"], 1);
     assert_eq!(dqn_run["score"], alone["best"]["mean"], "{alone}");
     assert_eq!(dqn_run["solved"], alone["solved"]);
+    // PPO's at seed 0 is the best evaluation `train-pg --seed 0` reaches, trained as a
+    // population of the benchmark's seeds.
+    let run = dir.path().join("ppo");
+    let alone = json_of(&["train-pg", "--seed", "0", "--out", run.to_str().unwrap()]);
+    let ppo_run = &cells[2]["outcomes"][0];
+    assert_eq!(ppo_run["seed"], 0);
+    assert_eq!(ppo_run["score"], alone["best"]["mean"], "{alone}");
+    assert_eq!(
+        ppo_run["env_steps_to_solve"],
+        alone["solved_at"]["env_steps"]
+    );
 
     // Q-learning's at seed 2 is its final table's greedy return over the 100 episodes from
     // seed 1,000,000,000.
@@ -88,15 +113,47 @@ fn scores_are_the_learners_own_and_aggregate_as_rliable_does() {
     let low = iqm[1]["low"].as_f64().unwrap();
     let high = iqm[1]["high"].as_f64().unwrap();
     assert!(low <= mean && mean <= high, "{iqm}");
-    // The DQN against Q-learning, per task; a curve per DQN task.
+    // Each learner against each before it, per task; a curve per evaluated learner and task.
+    let pairs: Vec<(&Value, &Value)> = report["improvements"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| (&p["x"], &p["y"]))
+        .collect();
+    let (q, dqn, ppo) = (json!("tabular Q-learning"), json!("DQN"), json!("PPO"));
+    assert_eq!(pairs, [(&dqn, &q), (&ppo, &q), (&ppo, &dqn)]);
     let p = &report["improvements"][0];
-    assert_eq!(
-        (&p["x"], &p["y"]),
-        (&json!("DQN"), &json!("tabular Q-learning"))
-    );
     assert_eq!(p["per_task"][0][0], "cartpole");
-    assert_eq!(report["curves"][0]["task"], "cartpole");
-    assert_eq!(report["curves"][0]["learner"], "DQN");
+    // P(PPO > DQN) is the share of pairs of runs where PPO's score is the higher, ties half.
+    let scores = |cell: usize| -> Vec<f64> {
+        cells[cell]["outcomes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|o| o["score"].as_f64().unwrap())
+            .collect()
+    };
+    let (a, b) = (scores(2), scores(1));
+    let wins: f64 = a
+        .iter()
+        .flat_map(|x| {
+            b.iter().map(move |y| match x.partial_cmp(y).unwrap() {
+                std::cmp::Ordering::Greater => 1.0,
+                std::cmp::Ordering::Equal => 0.5,
+                std::cmp::Ordering::Less => 0.0,
+            })
+        })
+        .sum();
+    let p = improvement(&report, "improvements", "PPO", "DQN");
+    assert_eq!(p["per_task"][0][1]["estimate"], wins / 9.0, "{p}");
+    let curves: Vec<(&Value, &Value)> = report["curves"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| (&c["task"], &c["learner"]))
+        .collect();
+    let cartpole = json!("cartpole");
+    assert_eq!(curves, [(&cartpole, &dqn), (&cartpole, &ppo)]);
     let steps = report["curves"][0]["steps"].as_array().unwrap();
     assert!(!steps.is_empty());
     // The same command gives the same report.
@@ -116,13 +173,12 @@ fn a_results_folder_resumes_and_shards_to_the_same_report() {
         json_of(&args)
     };
     let first = with(&["--shard", "1/2"]);
-    assert_eq!(first["total"], 6, "{first}");
-    assert!(first["recorded"].as_u64().unwrap() < 6, "{first}");
-    assert!(
-        std::path::Path::new(results)
-            .join("cartpole-dqn/sweep.json")
-            .is_file()
-    );
+    assert_eq!(first["total"], 9, "{first}");
+    assert!(first["recorded"].as_u64().unwrap() < 9, "{first}");
+    for learner in ["q-learning", "dqn", "ppo"] {
+        let sweep = std::path::Path::new(results).join(format!("cartpole-{learner}/sweep.json"));
+        assert!(sweep.is_file(), "{}", sweep.display());
+    }
     with(&["--shard", "2/2"]);
     let report = untimed(with(&[]));
     assert_eq!(report, whole);
@@ -146,8 +202,16 @@ fn plots_are_written_in_both_formats_and_bad_input_is_named() {
     let dir = tempfile::tempdir().unwrap();
     let plots = dir.path().to_str().unwrap();
     let mut args = ONE_TASK.to_vec();
-    args.extend(["--plots", plots]);
-    cartpole().args(&args).assert().success();
+    // Learners named run in the tables' order.
+    args.extend(["--learners", "ppo,q-learning", "--plots", plots]);
+    let out = cartpole().args(&args).output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.starts_with("### Benchmark: tabular Q-learning, PPO; shipped configs"),
+        "{text}"
+    );
+    assert!(!text.contains("| DQN |"), "{text}");
     for name in [
         "aggregates.svg",
         "aggregates.png",
@@ -200,15 +264,26 @@ fn another_learners_scores_sit_beside_ours() {
     args.extend(["--scores", path]);
     let both = json_of(&args);
     let cells = both["cells"].as_array().unwrap();
-    assert_eq!(cells.len(), 3);
-    assert_eq!(cells[2]["learner"], "a copy");
-    assert_eq!(cells[2]["score_iqm"], cells[1]["score_iqm"]);
-    assert_eq!(both["aggregates"][2][1], both["aggregates"][1][1]);
-    let copy = &both["improvements"][1];
-    assert_eq!(copy["y"], "a copy");
+    assert_eq!(cells.len(), 4);
+    assert_eq!(cells[3]["learner"], "a copy");
+    assert_eq!(cells[3]["score_iqm"], cells[1]["score_iqm"]);
+    assert_eq!(both["aggregates"][3][1], both["aggregates"][1][1]);
+    // Every one of ours against it, after ours against each other.
+    let ys: Vec<&Value> = both["improvements"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| &p["y"])
+        .collect();
+    assert_eq!(ys[3..], [&json!("a copy"); 3]);
+    let copy = improvement(&both, "improvements", "DQN", "a copy");
     assert_eq!(copy["per_task"][0][1]["estimate"], 0.5);
-    assert_eq!(both["curves"][1]["learner"], "a copy");
-    assert_eq!(both["curves"][1]["iqm"], both["curves"][0]["iqm"]);
+    assert_eq!(
+        improvement(&both, "improvements", "PPO", "a copy")["per_task"],
+        improvement(&both, "improvements", "PPO", "DQN")["per_task"]
+    );
+    assert_eq!(both["curves"][2]["learner"], "a copy");
+    assert_eq!(both["curves"][2]["iqm"], both["curves"][0]["iqm"]);
     // A file without every seed is refused before anything trains.
     write(&runs[..2]);
     refused(&args, "it has 0 runs of cartpole at seed 2");
@@ -272,6 +347,16 @@ fn param_scores_the_same_models_on_the_changed_task() {
     let q_run = &long["cells"][0]["outcomes"][1];
     assert_eq!(q_run["seed"], 2);
     assert_eq!(q_run["changed_score"]["mean"], q["mean"], "{q}");
+    // PPO's, its best/ model.
+    let run = dir.path().join("ppo");
+    cartpole()
+        .args(["train-pg", "--seed", "2", "--out", run.to_str().unwrap()])
+        .assert()
+        .success();
+    let ppo = evaluated(&run.join("best"));
+    let ppo_run = &long["cells"][2]["outcomes"][1];
+    assert_eq!(ppo_run["seed"], 2);
+    assert_eq!(ppo_run["changed_score"]["mean"], ppo["mean"], "{ppo}");
     // Its own table; every other figure is the plain benchmark's.
     let changed = &long["cells"][1]["changed"];
     assert_eq!(changed["runs"], 2);

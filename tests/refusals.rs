@@ -612,6 +612,10 @@ const CASES: &[(&[&str], &str)] = &[
         "seed range '5..2' is empty",
     ),
     (&["benchmark", "--tasks", "pong"], "unknown task 'pong'"),
+    (
+        &["benchmark", "--learners", "dqn,a2c"],
+        "unknown learner 'a2c': the benchmark's learners are q-learning, dqn, ppo",
+    ),
     (&["benchmark", "--shard", "1/2"], "--results <DIR>"),
     (
         &[

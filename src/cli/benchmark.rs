@@ -1,4 +1,4 @@
-//! `benchmark`: both learners over the task family, with rliable's statistics.
+//! `benchmark`: every learner over the task family, with rliable's statistics.
 
 use anyhow::Result;
 use clap::Args;
@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use cartpole_rl::eval::disturb::PhysicsChange;
 use cartpole_rl::experiments::benchmark::{self, DEFAULT_SEEDS};
 use cartpole_rl::experiments::shard::Shard;
+use cartpole_rl::learners::Learner;
 use cartpole_rl::report::{plot, tables};
 use cartpole_rl::stats::SeedRange;
 use cartpole_rl::tasks::Task;
@@ -23,6 +24,10 @@ pub struct BenchmarkArgs {
     /// Tasks, comma-separated [default: cartpole, acrobot, mountain-car, cartpole-swingup].
     #[arg(long, value_delimiter = ',', value_name = "TASK,...")]
     pub tasks: Vec<Task>,
+    /// Learners, comma-separated, each with its shipped config per task [default: q-learning,
+    /// dqn, ppo].
+    #[arg(long, value_delimiter = ',', value_name = "LEARNER,...", value_parser = parse_learner)]
+    pub learners: Vec<Learner>,
     /// Threads (default: all available cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -57,6 +62,21 @@ pub struct BenchmarkArgs {
     pub json: bool,
 }
 
+/// The learner of the benchmark's with this name (`q-learning`, `dqn`, `ppo`), or an error that
+/// names them.
+fn parse_learner(name: &str) -> Result<Learner, String> {
+    benchmark::LEARNERS
+        .into_iter()
+        .find(|l| l.name() == name)
+        .ok_or_else(|| {
+            let names: Vec<&str> = benchmark::LEARNERS.iter().map(|l| l.name()).collect();
+            format!(
+                "unknown learner '{name}': the benchmark's learners are {} (those with a shipped config for every task)",
+                names.join(", ")
+            )
+        })
+}
+
 /// The plots' file names, without extension.
 const PLOTS: [&str; 2] = ["aggregates", "sample-efficiency"];
 
@@ -81,7 +101,12 @@ pub(super) fn benchmark(args: BenchmarkArgs) -> Result<()> {
         check_plot_out(path, args.overwrite)?;
     }
     let score_on = PhysicsChange(args.params.clone());
-    let cells = benchmark::cells(args.seeds, &tasks, &score_on)?;
+    let learners = if args.learners.is_empty() {
+        benchmark::LEARNERS.to_vec()
+    } else {
+        args.learners.clone()
+    };
+    let cells = benchmark::cells(args.seeds, &tasks, &learners, &score_on)?;
     let imported = args
         .scores
         .iter()

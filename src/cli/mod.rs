@@ -83,8 +83,9 @@ pub enum Command {
     SweepReport(SweepReportArgs),
     /// Train both learners over the same seeds and print the report's comparison, measured.
     Compare(CompareArgs),
-    /// Both learners on every task with their shipped configs over seeds no config was tuned
-    /// on: per-task tables and rliable's aggregates across tasks, with intervals and plots.
+    /// Tabular Q-learning, the DQN and PPO on every task with their shipped configs over seeds
+    /// no config was tuned on: per-task tables and rliable's aggregates across tasks, with
+    /// intervals and plots.
     Benchmark(BenchmarkArgs),
     /// Success rate of saved models as one disturbance grows.
     Robustness(RobustnessArgs),

@@ -1,4 +1,4 @@
-//! `cartpole benchmark`: both learners on every task, each with its shipped config, over seeds
+//! `cartpole benchmark`: every learner on every task, each with its shipped config, over seeds
 //! no shipped config was tuned on, reported as Agarwal et al. (2021) ask: per task, and pooled
 //! across tasks on scores normalised per task, with stratified bootstrap intervals, the
 //! probability of improvement, performance profiles and sample-efficiency curves.
@@ -32,8 +32,8 @@ use crate::tasks::Task;
 /// 1000..1100).
 pub const DEFAULT_SEEDS: &str = "20000..20020";
 
-/// The learners, in the order of every table.
-pub const LEARNERS: [Learner; 2] = [Learner::QLearning, Learner::Dqn];
+/// The learners, in the order of every table: those with a shipped config for every task.
+pub const LEARNERS: [Learner; 3] = [Learner::QLearning, Learner::Dqn, Learner::Ppo];
 
 /// Episodes of a uniformly random policy that measure a task's random score, from
 /// [`SCORE_SEED`].
@@ -69,18 +69,19 @@ impl Cell {
     }
 }
 
-/// Every task (or those named) with both learners' shipped configs, over `seeds`, every run's
-/// model also scored on its task with the `score_on` changes where there are any (checked
-/// against every task).
+/// Every task (or those named) with each of `learners`' shipped configs (in the order of
+/// [`LEARNERS`]), over `seeds`, every run's model also scored on its task with the `score_on`
+/// changes where there are any (checked against every task).
 pub fn cells(
     seeds: SeedRange,
     tasks: &[Task],
+    learners: &[Learner],
     score_on: &PhysicsChange,
 ) -> Result<Vec<Cell>, BenchmarkError> {
     let mut cells = Vec::new();
     for task in tasks {
         ChangedScore::task(score_on, task)?;
-        for learner in LEARNERS {
+        for learner in LEARNERS.into_iter().filter(|l| learners.contains(l)) {
             let source = ConfigSource::file(learner, None, Some(task));
             let config = match learner {
                 Learner::QLearning => VariantConfig::QLearning(source.q(Some(task), "--tasks")?),
@@ -291,6 +292,8 @@ pub struct Row {
     pub learner: String,
     /// Its config, or the scores file it came from.
     pub config: String,
+    /// Whether it came from a scores file (another tool's learner) rather than our training.
+    pub imported: bool,
     pub outcomes: Vec<RunOutcome>,
 }
 
@@ -301,6 +304,7 @@ impl Row {
             task: cell.task,
             learner: cell.learner.label().to_string(),
             config: cell.config.display().to_string(),
+            imported: false,
             outcomes,
         }
     }
@@ -313,6 +317,7 @@ impl Row {
                 task: *t,
                 learner: file.learner.clone(),
                 config: path.display().to_string(),
+                imported: true,
                 outcomes: file.outcomes(t, seeds),
             })
             .collect()
@@ -411,7 +416,9 @@ pub struct BenchmarkReport {
     /// optimality gap at 1), with their 95% intervals; runs without a score on every task are
     /// left out.
     pub aggregates: Vec<(String, Vec<(Aggregate, Interval)>)>,
-    /// The DQN against Q-learning, then against each imported learner.
+    /// Each of our learners against each of ours before it in the tables (the DQN against
+    /// Q-learning, PPO against Q-learning, PPO against the DQN), then each of ours against each
+    /// imported learner.
     pub improvements: Vec<Improvement>,
     /// The same on the changed task's scores, per task (where the benchmark has `score_on`
     /// changes and both learners' models were so scored).
@@ -484,12 +491,19 @@ pub fn summarize(
 ) -> BenchmarkReport {
     let mut tasks: Vec<Task> = Vec::new();
     let mut learners: Vec<String> = Vec::new();
+    // Our learners, then the imported ones, each in the order of the rows.
+    let (mut ours, mut imported): (Vec<String>, Vec<String>) = (Vec::new(), Vec::new());
     for r in &rows {
         if !tasks.iter().any(|t| t.name() == r.task.name()) {
             tasks.push(r.task);
         }
         if !learners.contains(&r.learner) {
             learners.push(r.learner.clone());
+            if r.imported {
+                imported.push(r.learner.clone());
+            } else {
+                ours.push(r.learner.clone());
+            }
         }
     }
     let normalisation: Vec<Normalisation> = tasks.iter().map(Normalisation::of).collect();
@@ -581,9 +595,20 @@ pub fn summarize(
             (l.clone(), all.iter().copied().zip(intervals).collect())
         })
         .collect();
-    // The DQN against every other learner, per task on what `score` takes of each run.
-    let dqn = Learner::Dqn.label();
-    let per_task = |other: &str, score: &dyn Fn(&RunOutcome) -> Option<f64>| {
+    // Each pair compared: each of ours against each of ours before it, then against each
+    // imported learner.
+    let pairs: Vec<(&String, &String)> = ours
+        .iter()
+        .enumerate()
+        .flat_map(|(j, x)| ours[..j].iter().map(move |y| (x, y)))
+        .chain(
+            imported
+                .iter()
+                .flat_map(|y| ours.iter().map(move |x| (x, y))),
+        )
+        .collect();
+    // `x` against `y`, per task on what `score` takes of each run.
+    let per_task = |x: &str, y: &str, score: &dyn Fn(&RunOutcome) -> Option<f64>| {
         let scores = |learner: &str, task: &Task| -> Option<Scores> {
             let s = row(learner, task)?;
             single(&s.outcomes.iter().filter_map(score).collect::<Vec<_>>())
@@ -591,31 +616,30 @@ pub fn summarize(
         tasks
             .iter()
             .filter_map(|t| {
-                let (x, y) = (scores(dqn, t)?, scores(other, t)?);
+                let (x, y) = (scores(x, t)?, scores(y, t)?);
                 Some((t.name().to_string(), bootstrap.improvement(&x, &y)))
             })
             .collect::<Vec<_>>()
     };
-    let others = || learners.iter().filter(|l| l.as_str() != dqn);
-    let improvements = others()
-        .map(|other| Improvement {
-            x: dqn.to_string(),
-            y: other.clone(),
-            per_task: per_task(other, &|o| o.score),
-            overall: {
-                let find = |l: &str| matrices.iter().find(|(m, _)| m == l).map(|(_, s)| s);
-                match (find(dqn), find(other)) {
-                    (Some(x), Some(y)) => Some(bootstrap.improvement(x, y)),
-                    _ => None,
-                }
+    let find = |l: &str| matrices.iter().find(|(m, _)| m == l).map(|(_, s)| s);
+    let improvements = pairs
+        .iter()
+        .map(|&(x, y)| Improvement {
+            x: x.clone(),
+            y: y.clone(),
+            per_task: per_task(x, y, &|o| o.score),
+            overall: match (find(x), find(y)) {
+                (Some(x), Some(y)) => Some(bootstrap.improvement(x, y)),
+                _ => None,
             },
         })
         .collect();
-    let changed_improvements = others()
-        .map(|other| Improvement {
-            x: dqn.to_string(),
-            y: other.clone(),
-            per_task: per_task(other, &|o| o.changed_score.map(|c| c.mean)),
+    let changed_improvements = pairs
+        .iter()
+        .map(|&(x, y)| Improvement {
+            x: x.clone(),
+            y: y.clone(),
+            per_task: per_task(x, y, &|o| o.changed_score.map(|c| c.mean)),
             overall: None,
         })
         .filter(|i| !i.per_task.is_empty())

@@ -1,5 +1,5 @@
 //! Experiments over seeds: sweeps of configurations, the report's learner comparison, the
-//! benchmark of both learners over the task family, the reality gap between CartPole and the
+//! benchmark of every learner over the task family, the reality gap between CartPole and the
 //! physical cart-pole, and robustness curves of saved models. Each
 //! trains and evaluates through the layers below.
 

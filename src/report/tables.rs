@@ -541,11 +541,18 @@ pub fn sweep(s: &SweepReport) -> String {
 }
 
 /// `benchmark`: the normalisation, a row per task and learner, the aggregates across tasks and
-/// the probability that the DQN beats Q-learning.
+/// the probabilities that one learner beats another.
 pub fn benchmark(r: &BenchmarkReport) -> String {
     let iqr = Quartiles::iqr;
+    let mut learners: Vec<&str> = Vec::new();
+    for c in &r.cells {
+        if !learners.contains(&c.learner.as_str()) {
+            learners.push(&c.learner);
+        }
+    }
     let mut out = format!(
-        "### Benchmark: both learners, shipped configs, seeds {}..{} ({} per task and learner)\n\n{} threads, {:.1} s in all\n\n",
+        "### Benchmark: {}; shipped configs, seeds {}..{} ({} per task and learner)\n\n{} threads, {:.1} s in all\n\n",
+        learners.join(", "),
         r.seeds.start,
         r.seeds.end,
         r.seeds.len(),
