@@ -444,7 +444,7 @@ def keeps_the_pole_up(tmp: Path) -> list[str]:
     ]
     for name, extra in [("none", []), ("0.05, 20 N", ["--push-probability", "0.05", "--push-force", "20"])]:
         cmd = [str(CARTPOLE), "compare", "--env", "cartpole", "--seeds", seeds, "--with",
-               "cma-es,ga,bc,dagger,lqr", "--param", "max_episode_steps=10000", "--episodes", "100",
+               "cma-es,ga,bc,dagger,ppo,lqr", "--param", "max_episode_steps=10000", "--episodes", "100",
                *extra, "--out", "long", "--overwrite", "--json"]
         r = json.loads(run(cmd, tmp)[0])
         beats = dict(r["dqn_beats_others"])
@@ -475,7 +475,7 @@ def keeps_the_pole_up(tmp: Path) -> list[str]:
 def other_learners(tmp: Path) -> list[str]:
     """Every learner and the LQR controller on CartPole, on seeds none of their configs saw."""
     task, seeds = "cartpole", OTHERS_SEEDS
-    cmd = [str(CARTPOLE), "compare", "--env", task, "--seeds", seeds, "--with", "cma-es,ga,bc,dagger,lqr",
+    cmd = [str(CARTPOLE), "compare", "--env", task, "--seeds", seeds, "--with", "cma-es,ga,bc,dagger,ppo,lqr",
            "--out", "compare-all", "--json"]
     out, wall = run(cmd, tmp)
     r = json.loads(out)
@@ -484,7 +484,8 @@ def other_learners(tmp: Path) -> list[str]:
         "",
         "The report's future work: a genetic algorithm (`configs/ga.toml`), CMA-ES "
         "(`configs/cmaes.toml`), behaviour cloning and DAgger from the shipped LQR controller "
-        "(`configs/bc.toml`, `configs/dagger.toml`), beside both learners and the controller, "
+        "(`configs/bc.toml`, `configs/dagger.toml`) and PPO (`configs/ppo.toml`), beside the "
+        "report's two learners and the controller, "
         f"on seeds {seeds}, which none of their configs was chosen on. For BC and DAgger the "
         "environment steps are the expert's labels. A model's return is its mean over 100 greedy "
         "episodes from seed 1,000,000.",

@@ -1,6 +1,7 @@
 //! `compare --with`: the other learners and a controller beside the report's two, on the same
-//! seeds and episodes, each model where the table says and evaluating as the table says, and a
-//! learner of another task refused before anything trains.
+//! seeds and episodes, each model where the table says and evaluating as the table says, a
+//! population's seed what it is alone, and a learner of another task refused before anything
+//! trains.
 
 mod common;
 
@@ -54,6 +55,15 @@ fn every_learner_and_the_controller_sit_in_one_table() {
             assert_eq!(evaluated["mean"], run["eval"]["mean"], "{model}");
         }
     }
+    // PPO's seeds train as one population, each what `train-pg --seed` gives alone.
+    let alone = dir.path().join("ppo-alone");
+    let alone = json_of(&["train-pg", "--seed", "1", "--out", alone.to_str().unwrap()]);
+    let ppo = &learners[4]["seeds"][1];
+    assert_eq!(ppo["seed"], 1);
+    assert_eq!(
+        ppo["env_steps_to_solve"], alone["solved_at"]["env_steps"],
+        "{alone}"
+    );
     // The controller is designed, not trained: one model, no steps, and it holds the pole.
     let lqr = &learners[5];
     assert_eq!(lqr["runs"], 1);

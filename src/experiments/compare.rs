@@ -18,6 +18,7 @@ use crate::learners::imitation::train as imitation_train;
 use crate::learners::logs::Logs;
 use crate::learners::policy_gradient::PgConfig;
 use crate::learners::policy_gradient::train::{self as pg_train, PgError};
+use crate::learners::population::{seed_dirs, train_in_populations};
 use crate::learners::tabular::{self, QConfig, QTableFile};
 use crate::learners::{Learner, load_model};
 use crate::stats::aggregate::{
@@ -434,6 +435,7 @@ fn train_other(
             episode_returns: Vec::new(),
         }
     };
+    let seed_dir = |seed: u64| dir.join(format!("seed-{seed}"));
     let runs = match other {
         Other::Evolution(config) => parallel_map(seeds, spec.threads, |&seed| {
             let run = dir.join(format!("seed-{seed}"));
@@ -460,47 +462,60 @@ fn train_other(
                 Err(e) => failed(seed, run, e.to_string()),
             }
         }),
-        Other::Imitation(config) => parallel_map(seeds, spec.threads, |&seed| {
-            let run = dir.join(format!("seed-{seed}"));
-            let trained = crate::store::create_dir_all(&run)
-                .map_err(SeedFailed::from)
-                .and_then(|()| {
-                    Ok(imitation_train::train(
-                        config,
-                        seed,
-                        Some(&run),
-                        &mut |_| {},
-                    )?)
-                });
-            on_done(&name, seed);
-            match trained {
-                Ok(r) => result(
-                    seed,
-                    run.join("best"),
-                    r.solved_at.as_ref(),
-                    (config.labels_per_iteration * config.iterations) as u64,
-                    r.wall_seconds,
-                ),
-                Err(e) => failed(seed, run, e.to_string()),
-            }
-        }),
-        Other::PolicyGradient(config) => parallel_map(seeds, spec.threads, |&seed| {
-            let run = dir.join(format!("seed-{seed}"));
-            let trained = crate::store::create_dir_all(&run)
-                .map_err(SeedFailed::from)
-                .and_then(|()| Ok(pg_train::train(config, seed, Some(&run), Logs::NONE, None)?));
-            on_done(&name, seed);
-            match trained {
-                Ok(r) => result(
-                    seed,
-                    run.join("best"),
-                    r.solved_at.as_ref(),
-                    config.total_timesteps,
-                    r.wall_seconds,
-                ),
-                Err(e) => failed(seed, run, e.to_string()),
-            }
-        }),
+        // Imitation and the policy gradients train their seeds as populations (each seed bit
+        // for bit what it gets alone), their models evaluated as each seed leaves.
+        Other::Imitation(config) => train_in_populations(
+            seeds,
+            spec.threads,
+            None,
+            |chunk, leave| {
+                let dirs = seed_dirs(&dir, chunk)?;
+                imitation_train::train_population(config, chunk, &dirs, &mut |_, _| {}, &mut |r| {
+                    let (seed, row) = match r {
+                        Ok(r) => (
+                            r.seed,
+                            result(
+                                r.seed,
+                                seed_dir(r.seed).join("best"),
+                                r.solved_at.as_ref(),
+                                (config.labels_per_iteration * config.iterations) as u64,
+                                r.wall_seconds,
+                            ),
+                        ),
+                        Err((seed, e)) => (seed, failed(seed, seed_dir(seed), e.to_string())),
+                    };
+                    leave(seed, row);
+                })
+            },
+            |seed, e: &imitation_train::ImitationError| failed(seed, seed_dir(seed), e.to_string()),
+            &|r: &SeedResult| on_done(&name, r.seed),
+        ),
+        Other::PolicyGradient(config) => train_in_populations(
+            seeds,
+            spec.threads,
+            None,
+            |chunk, leave| {
+                let dirs = seed_dirs(&dir, chunk)?;
+                pg_train::train_population(config, chunk, &dirs, Logs::NONE, None, &mut |r| {
+                    let (seed, row) = match r {
+                        Ok(r) => (
+                            r.seed,
+                            result(
+                                r.seed,
+                                seed_dir(r.seed).join("best"),
+                                r.solved_at.as_ref(),
+                                config.total_timesteps,
+                                r.wall_seconds,
+                            ),
+                        ),
+                        Err((seed, e)) => (seed, failed(seed, seed_dir(seed), e.to_string())),
+                    };
+                    leave(seed, row);
+                })
+            },
+            |seed, e: &PgError| failed(seed, seed_dir(seed), e.to_string()),
+            &|r: &SeedResult| on_done(&name, r.seed),
+        ),
         Other::Controller { path, .. } => {
             let mut r = result(seeds[0], path.clone(), None, 0, 0.0);
             // Designed, not trained: it needs no environment steps, and it "solves" the task
