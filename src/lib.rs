@@ -10,6 +10,8 @@
 //!   tables, plots, GIFs and the terminal animation. It sits on top, beside the binary.
 //! - [`experiments`]: sweeps and their shards, the learner comparison and robustness curves;
 //!   they train and evaluate, and return data.
+//! - [`export`]: a saved network model as source for another program (C99 without heap),
+//!   reading the learners' checkpoints.
 //! - [`learners`]: tabular Q-learning, the DQN (network, populations, replay, the training loop
 //!   by phase, run folders, resuming, many seeds), neuroevolution and imitation, and loading a
 //!   saved model of any kind.
@@ -30,6 +32,7 @@ pub mod config;
 pub mod control;
 pub mod eval;
 pub mod experiments;
+pub mod export;
 pub mod learners;
 pub mod report;
 pub mod rng;

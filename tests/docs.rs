@@ -328,7 +328,11 @@ fn no_page_source_config_or_script_tells_the_story_of_past_work() {
         // its own measurements, as a results page must; no other page carries a date.
         let generated = file.ends_with("docs/results.md");
         for (i, line) in text.lines().enumerate() {
-            let line = line.replace("scope=\"session\"", "");
+            // pytest's fixture scope and ONNX Runtime's class are names, not history.
+            let line = line
+                .replace("scope=\"session\"", "")
+                .replace("inferencesession", "")
+                .replace("sessionoptions", "");
             for p in patterns {
                 if generated && p == "2026-" {
                     continue;

@@ -671,6 +671,53 @@ const CASES: &[(&[&str], &str)] = &[
     (&["reality-gap", "--plot", "taken.svg"], "exists already"),
     (&["reality-gap", "--plot", "x.txt"], ".svg or .png"),
     (&["reality-gap", "--out", "run"], "holds an earlier result"),
+    // export
+    (
+        &["export", "--model", "q.json", "--format", "c", "--out", "c"],
+        "is a Q-table, not a network model",
+    ),
+    (
+        &[
+            "export",
+            "--model",
+            "truncated.json",
+            "--format",
+            "c",
+            "--out",
+            "c",
+        ],
+        "truncated.json",
+    ),
+    (
+        &["export", "--model", "dqn", "--format", "pdf", "--out", "c"],
+        "invalid value 'pdf' for '--format <FORMAT>'",
+    ),
+    (
+        &[
+            "export",
+            "--model",
+            "dqn",
+            "--format",
+            "c",
+            "--out",
+            "c",
+            "--name",
+            "my-policy",
+        ],
+        "--name 'my-policy' is not a C identifier",
+    ),
+    (
+        &[
+            "export",
+            "--model",
+            "dqn",
+            "--format",
+            "c",
+            "--out",
+            "/proc/cartpole-rl-refusals/out",
+        ],
+        "/proc/cartpole-rl-refusals/out",
+    ),
     // serve
     (
         &["serve", "--bind", "nothing"],

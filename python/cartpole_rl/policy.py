@@ -48,6 +48,20 @@ class Policy:
             )
         return self._core.act(obs)
 
+    def outputs(self, observations) -> np.ndarray:
+        """A network model's outputs (its action values, or a policy's action scores) for one
+        observation (shape ``(actions,)``) or a batch (shape ``(n, actions)``), float32, as the
+        Rust network computes them; the greedy action is the largest. A Q-table or a controller
+        has none: ``ValueError``."""
+        obs = np.ascontiguousarray(observations, dtype=np.float32)
+        if obs.ndim == 1:
+            return self._core.outputs(obs.reshape(1, -1))[0]
+        if obs.ndim != 2:
+            raise ValueError(
+                f"observations have shape (obs_dim,) or (n, obs_dim) with obs_dim {self.obs_dim}, not {obs.shape}"
+            )
+        return self._core.outputs(obs)
+
     def __repr__(self) -> str:
         return f"Policy({self.kind} on {self.task}, from {self.path!r})"
 

@@ -13,14 +13,17 @@ mod train;
 use std::hash::{BuildHasher, Hasher};
 use std::path::PathBuf;
 
-use cartpole_rl::learners::{LoadedModel, load_model};
+use cartpole_rl::learners::dqn::checkpoint;
+use cartpole_rl::learners::dqn::config::Backend;
+use cartpole_rl::learners::population::greedy::GreedyPolicy;
+use cartpole_rl::learners::{LoadedModel, ModelKind, load_model};
 use cartpole_rl::report::{plot, render};
 use cartpole_rl::rng;
 use cartpole_rl::tasks::{self, Task};
 use numpy::ndarray::Array3;
 use numpy::{
-    IntoPyArray, PyArray1, PyArray3, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1,
-    PyReadwriteArray2, PyUntypedArrayMethods,
+    IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2,
+    PyReadwriteArray1, PyReadwriteArray2, PyUntypedArrayMethods,
 };
 use pyo3::exceptions::{PyFileNotFoundError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -68,8 +71,8 @@ fn task_json(task: &Task) -> PyResult<String> {
     serde_json::to_string(task).map_err(|e| PyRuntimeError::new_err(e.to_string()))
 }
 
-/// The tasks: one dict each with its name, reference, observation width and names, actions,
-/// reward threshold, step limit and seconds per step.
+/// The tasks: one dict each with its name, reference, observation width, names and plausible
+/// ranges, actions, reward threshold, step limit and seconds per step.
 #[pyfunction]
 #[pyo3(name = "tasks")]
 fn task_list(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
@@ -81,6 +84,7 @@ fn task_list(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
             d.set_item("reference", t.reference())?;
             d.set_item("obs_dim", t.obs_dim())?;
             d.set_item("obs_names", t.obs_names().to_vec())?;
+            d.set_item("obs_ranges", t.obs_ranges().to_vec())?;
             d.set_item("actions", t.actions())?;
             d.set_item("action_names", t.action_names().to_vec())?;
             d.set_item("reward_threshold", t.reward_threshold())?;
@@ -733,19 +737,17 @@ impl VecEnv {
 #[pyclass(module = "cartpole_rl._core", unsendable)]
 struct Policy {
     model: LoadedModel,
+    /// A network model's network, for its outputs.
+    network: Option<GreedyPolicy>,
     actions: Vec<usize>,
 }
 
-#[pymethods]
 impl Policy {
-    /// The greedy actions of a batch of observations (`[n, obs_dim]`, float32).
-    fn act<'py>(
-        &mut self,
-        py: Python<'py>,
-        observations: PyReadonlyArray2<'_, f32>,
-    ) -> PyResult<Bound<'py, PyArray1<i64>>> {
+    /// A batch of observations (`[n, obs_dim]`, float32) checked to be of the task's width and
+    /// finite.
+    fn observations<'a>(&self, observations: &'a PyReadonlyArray2<'_, f32>) -> PyResult<&'a [f32]> {
         let width = self.model.task.obs_dim();
-        let [n, w] = observations.shape() else {
+        let [_, w] = observations.shape() else {
             unreachable!("a two-dimensional array has two lengths")
         };
         if *w != width {
@@ -762,12 +764,60 @@ impl Policy {
                 obs[bad]
             )));
         }
-        self.actions.resize(*n, 0);
+        Ok(obs)
+    }
+}
+
+#[pymethods]
+impl Policy {
+    /// The greedy actions of a batch of observations (`[n, obs_dim]`, float32).
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        observations: PyReadonlyArray2<'_, f32>,
+    ) -> PyResult<Bound<'py, PyArray1<i64>>> {
+        let obs = self.observations(&observations)?;
+        self.actions
+            .resize(obs.len() / self.model.task.obs_dim(), 0);
         self.model.policy.act_batch(obs, &mut self.actions);
         Ok(PyArray1::from_iter(
             py,
             self.actions.iter().map(|&a| a as i64),
         ))
+    }
+
+    /// A network model's outputs for a batch of observations (`[n, obs_dim]`, float32), as
+    /// float32 `[n, actions]`: its action values or scores, the greedy action the largest.
+    fn outputs<'py>(
+        &self,
+        py: Python<'py>,
+        observations: PyReadonlyArray2<'_, f32>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let Some(net) = &self.network else {
+            return Err(PyValueError::new_err(format!(
+                "a {} has no outputs: outputs() is a network model's (its action values or scores)",
+                self.model.kind.name()
+            )));
+        };
+        let obs = self.observations(&observations)?;
+        let (width, actions) = (self.model.task.obs_dim(), self.model.task.actions());
+        let mut values = Vec::with_capacity(obs.len() / width * actions);
+        // In batches, so that a million observations do not hold every layer's activations at
+        // once; each row's outputs are the same in any batch.
+        for chunk in obs.chunks(10_000 * width) {
+            let input = net
+                .network
+                .input(chunk.to_vec(), chunk.len() / width, &net.device);
+            let out = net.network.forward(input).into_data();
+            values.extend(
+                out.try_to_vec::<f32>()
+                    .map_err(|e| PyRuntimeError::new_err(format!("{e:?}")))?,
+            );
+        }
+        let rows = values.len() / actions;
+        numpy::ndarray::Array2::from_shape_vec((rows, actions), values)
+            .map(|a| a.into_pyarray(py))
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))
     }
 
     /// The task the model was trained on (its `--env` name).
@@ -827,8 +877,21 @@ fn load_policy(path: PathBuf) -> PyResult<Policy> {
         )));
     }
     let model = load_model(&path).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let network = match model.kind {
+        ModelKind::Dqn => {
+            let device = Backend::Flex.device();
+            let loaded = checkpoint::load(&path, &device)
+                .map_err(|e| PyValueError::new_err(e.to_string()))?;
+            Some(GreedyPolicy {
+                network: loaded.network,
+                device,
+            })
+        }
+        ModelKind::QTable | ModelKind::Controller => None,
+    };
     Ok(Policy {
         model,
+        network,
         actions: Vec::new(),
     })
 }

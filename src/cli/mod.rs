@@ -18,6 +18,7 @@ mod benchmark;
 mod config;
 mod evaluate;
 mod experiments;
+mod export;
 mod plots;
 mod reality_gap;
 mod serve;
@@ -31,6 +32,7 @@ use benchmark::BenchmarkArgs;
 use config::ConfigCommand;
 use evaluate::EvaluateArgs;
 use experiments::{CompareArgs, RobustnessArgs, SweepArgs, SweepReportArgs};
+use export::ExportArgs;
 use plots::{PlotPolicyArgs, PlotRunArgs};
 use reality_gap::RealityGapArgs;
 use serve::ServeArgs;
@@ -100,6 +102,9 @@ pub enum Command {
     /// A local web app: watch a model play any task at its real rate, push it, change its
     /// physics, and train a new policy from the page.
     Serve(ServeArgs),
+    /// Write a network model as source for another program: C99 without heap, the weights as
+    /// exact constants, acting as the model does here.
+    Export(ExportArgs),
     /// Measure throughput.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -133,6 +138,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Robustness(args) => experiments::robustness(args),
         Command::RealityGap(args) => reality_gap::reality_gap(args),
         Command::PlotPolicy(args) => plots::plot_policy(args),
+        Command::Export(args) => export::export(args),
         Command::PlotRun(args) => plots::plot_run(args),
         Command::Serve(args) => serve::serve(args),
         Command::Bench(command) => bench::run(command),
