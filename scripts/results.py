@@ -4,7 +4,7 @@ the page, with the date, CPU, core count and versions at its top and, beside eve
 command that printed it.
 
     cargo build --release
-    python3 scripts/results.py                     # the Rust figures (about 15 minutes on 2 cores, the benchmark most of it)
+    python3 scripts/results.py                     # the Rust figures (about 70 minutes on 2 cores, the benchmark the longest part)
     python3 scripts/results.py --python target/ci-python/bin/python
         # also the reference environments' step rates and the Python package beside Gymnasium,
         # with an interpreter that has gymnasium, gymnasium-cartpole-swingup and cartpole_rl
