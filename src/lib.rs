@@ -10,6 +10,9 @@
 //!   tables, plots, GIFs and the terminal animation. It sits on top, beside the binary.
 //! - [`experiments`]: sweeps and their shards, the learner comparison and robustness curves;
 //!   they train and evaluate, and return data.
+//! - [`rig`]: a real rig: its log format, the physical model identified from logs, the line
+//!   protocol, a rig emulated in real time, and the control loop running a saved policy against
+//!   a rig inside a safety envelope.
 //! - [`export`]: a saved network model as source for another program (C99 without heap),
 //!   reading the learners' checkpoints.
 //! - [`learners`]: tabular Q-learning, the DQN (network, populations, replay, the training loop
@@ -35,6 +38,7 @@ pub mod experiments;
 pub mod export;
 pub mod learners;
 pub mod report;
+pub mod rig;
 pub mod rng;
 pub mod serve;
 pub mod stats;

@@ -718,6 +718,128 @@ const CASES: &[(&[&str], &str)] = &[
         ],
         "/proc/cartpole-rl-refusals/out",
     ),
+    // identify
+    (
+        &[
+            "identify",
+            "--log",
+            "missing.csv",
+            "--out",
+            "../elsewhere/fit.toml",
+        ],
+        "cannot read the log 'missing.csv'",
+    ),
+    (
+        &["identify", "--log", "q.json", "--out", "fit.toml"],
+        "'q.json' is not a rig log",
+    ),
+    (
+        &["identify", "--log", "q.json", "--out", "taken.svg"],
+        "exists already",
+    ),
+    (
+        &["identify", "--simulate", "-1", "--out", "log.csv"],
+        "--simulate must be between 0 and 86400 seconds",
+    ),
+    (
+        &[
+            "identify",
+            "--env",
+            "acrobot",
+            "--simulate",
+            "5",
+            "--out",
+            "log.csv",
+        ],
+        "--env must be the physical cart-pole",
+    ),
+    (
+        &[
+            "identify",
+            "--env",
+            "foreign.json",
+            "--simulate",
+            "5",
+            "--out",
+            "log.csv",
+        ],
+        "cannot read the task file 'foreign.json'",
+    ),
+    (
+        &[
+            "identify",
+            "--simulate",
+            "5",
+            "--out",
+            "/proc/cartpole-rl-refusals/out",
+        ],
+        "/proc/cartpole-rl-refusals/out",
+    ),
+    // rig
+    (
+        &[
+            "rig",
+            "--device",
+            "udp://127.0.0.1:9",
+            "--model",
+            "missing.json",
+        ],
+        "--model 'missing.json'",
+    ),
+    (
+        &[
+            "rig",
+            "--device",
+            "udp://127.0.0.1:9",
+            "--model",
+            "dqn",
+            "--x-limit",
+            "0",
+        ],
+        "--x-limit must be a positive number of metres",
+    ),
+    (
+        &[
+            "rig",
+            "--device",
+            "udp://127.0.0.1:9",
+            "--model",
+            "dqn",
+            "--steps",
+            "0",
+        ],
+        "--steps must be at least 1",
+    ),
+    (
+        &[
+            "rig",
+            "--device",
+            "udp://127.0.0.1:9",
+            "--model",
+            "dqn",
+            "--log",
+            "taken.svg",
+        ],
+        "exists already",
+    ),
+    (
+        &["rig", "--device", "udp://no-port", "--model", "dqn"],
+        "cannot reach the rig at 'udp://no-port'",
+    ),
+    // rig-emulator
+    (
+        &["rig-emulator", "--env", "cartpole"],
+        "--env must be the physical cart-pole",
+    ),
+    (
+        &["rig-emulator", "--listen", "nothing"],
+        "invalid socket address syntax",
+    ),
+    (
+        &["rig-emulator", "--idle", "0"],
+        "--idle must be a positive",
+    ),
+    (&["rig-emulator", "--log", "taken.svg"], "exists already"),
     // serve
     (
         &["serve", "--bind", "nothing"],

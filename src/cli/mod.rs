@@ -21,6 +21,7 @@ mod experiments;
 mod export;
 mod plots;
 mod reality_gap;
+mod rig;
 mod serve;
 mod train;
 mod train_ga;
@@ -35,6 +36,7 @@ use experiments::{CompareArgs, RobustnessArgs, SweepArgs, SweepReportArgs};
 use export::ExportArgs;
 use plots::{PlotPolicyArgs, PlotRunArgs};
 use reality_gap::RealityGapArgs;
+use rig::{IdentifyArgs, RigArgs, RigEmulatorArgs};
 use serve::ServeArgs;
 use train::{TrainDqnArgs, TrainQArgs};
 use train_ga::TrainGaArgs;
@@ -105,6 +107,15 @@ pub enum Command {
     /// Write a network model as source for another program: C99 without heap, the weights as
     /// exact constants, acting as the model does here.
     Export(ExportArgs),
+    /// Fit the physical cart-pole's identifiable parameters to a rig's logs (or make such logs
+    /// by simulation), writing a task file that --env takes.
+    Identify(IdentifyArgs),
+    /// Run a saved cart-pole policy against a rig (or its emulator) at the rig's rate, inside a
+    /// safety envelope, logging every step.
+    Rig(RigArgs),
+    /// Serve the physical cart-pole in real time as a rig over UDP, watchdog and all, so that
+    /// `cartpole rig` runs without hardware.
+    RigEmulator(RigEmulatorArgs),
     /// Measure throughput.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -121,7 +132,7 @@ const VERSION: &str = concat!(
 );
 
 /// The `--env` help, shared by every command that trains.
-const ENV_HELP: &str = "The task: cartpole, acrobot, mountain-car, cartpole-swingup or cartpole-physical [default: the config's, and without --config cartpole]";
+const ENV_HELP: &str = "The task: cartpole, acrobot, mountain-car, cartpole-swingup or cartpole-physical, or a task file (an [env] table, as `cartpole identify` writes; its parameters replace the config's) [default: the config's, and without --config cartpole]";
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
@@ -139,6 +150,9 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::RealityGap(args) => reality_gap::reality_gap(args),
         Command::PlotPolicy(args) => plots::plot_policy(args),
         Command::Export(args) => export::export(args),
+        Command::Identify(args) => rig::identify(args),
+        Command::Rig(args) => rig::rig(args),
+        Command::RigEmulator(args) => rig::rig_emulator(args),
         Command::PlotRun(args) => plots::plot_run(args),
         Command::Serve(args) => serve::serve(args),
         Command::Bench(command) => bench::run(command),

@@ -29,6 +29,10 @@ pub struct RealityGapArgs {
     /// The same with domain randomisation (a `randomize` table).
     #[arg(long, default_value = "configs/dqn-randomized.toml")]
     pub randomized_config: PathBuf,
+    /// The physical model crossed to: cartpole-physical (Quanser's IP02) or a task file of it,
+    /// such as `cartpole identify` fits to a rig's logs.
+    #[arg(long, default_value = "cartpole-physical")]
+    pub env: Task,
     /// Environment steps of fine-tuning on the physical model (and of training there from
     /// scratch).
     #[arg(long, default_value_t = 5000)]
@@ -74,6 +78,11 @@ pub(super) fn reality_gap(args: RealityGapArgs) -> Result<()> {
         (0.0..=1.0).contains(&args.finetune_epsilon),
         "--finetune-epsilon is a probability: give a number from 0 to 1"
     );
+    anyhow::ensure!(
+        matches!(args.env, Task::CartPolePhysical(_)),
+        "--env must be the physical cart-pole (cartpole-physical or a task file of it), not {}",
+        args.env.name()
+    );
     let threads = args.threads.unwrap_or_else(available_threads);
     anyhow::ensure!(threads > 0, "--threads must be at least 1");
     let dqn =
@@ -86,7 +95,7 @@ pub(super) fn reality_gap(args: RealityGapArgs) -> Result<()> {
     let spec = GapSpec {
         dqn,
         randomized,
-        physical: Task::named("cartpole-physical").expect("the physical cart-pole is a task"),
+        physical: args.env,
         seeds: args.seeds,
         threads,
         finetune_steps: args.finetune_steps,

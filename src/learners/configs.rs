@@ -62,31 +62,49 @@ impl ConfigSource {
     }
 
     /// Refuses a config of `learner` whose task is not `task`, the one the caller named with
-    /// `option` (`--env` on the command line).
-    fn check_task(
+    /// `option` (`--env` on the command line), the hint naming `learner`'s config for it where
+    /// it has one per task; a task given with parameters of its own (a task
+    /// file, `--env FILE`) replaces the config's `[env]`, a task given by name keeps it.
+    fn take_task(
         &self,
-        learner: Learner,
-        config_task: &Task,
+        learner: Option<Learner>,
+        config_task: &mut Task,
         task: Option<&Task>,
         option: &str,
     ) -> Result<(), ConfigError> {
-        match task {
-            Some(task) if task.name() != config_task.name() => Err(self.invalid(format_args!(
-                "it trains on {} but {option} says {}; drop {option}, or use a config of {} (such as {})",
+        let Some(task) = task else {
+            return Ok(());
+        };
+        if task.name() != config_task.name() {
+            let hint = match learner {
+                Some(learner) => format!(
+                    "use a config of {} (such as {})",
+                    task.name(),
+                    learner.default_config(Some(task)).display()
+                ),
+                None => format!(
+                    "give a config whose [env] has task = \"{}\" (start one from `cartpole config show {}`)",
+                    task.name(),
+                    self.path.display()
+                ),
+            };
+            return Err(self.invalid(format_args!(
+                "it trains on {} but {option} says {}; drop {option}, or {hint}",
                 config_task.name(),
                 task.name(),
-                task.name(),
-                learner.default_config(Some(task)).display()
-            ))),
-            _ => Ok(()),
+            )));
         }
+        if Task::named(task.name()).as_ref() != Ok(task) {
+            *config_task = *task;
+        }
+        Ok(())
     }
 
     /// A DQN config, of `task` when one is named (by `option`). Not yet validated: callers
     /// override keys first, then call [`ConfigSource::validate_dqn`].
     pub fn dqn(&self, task: Option<&Task>, option: &str) -> Result<DqnConfig, ConfigError> {
-        let config: DqnConfig = self.read()?;
-        self.check_task(Learner::Dqn, &config.env, task, option)?;
+        let mut config: DqnConfig = self.read()?;
+        self.take_task(Some(Learner::Dqn), &mut config.env, task, option)?;
         Ok(config)
     }
 
@@ -102,17 +120,9 @@ impl ConfigSource {
         task: Option<&Task>,
         option: &str,
     ) -> Result<EvolutionConfig, ConfigError> {
-        let config: EvolutionConfig = self.read()?;
-        match task {
-            Some(task) if task.name() != config.env.name() => Err(self.invalid(format_args!(
-                "it trains on {} but {option} says {}; drop {option}, or give a config whose [env] has task = \"{}\" (start one from `cartpole config show {}`)",
-                config.env.name(),
-                task.name(),
-                task.name(),
-                self.path.display()
-            ))),
-            _ => Ok(config),
-        }
+        let mut config: EvolutionConfig = self.read()?;
+        self.take_task(None, &mut config.env, task, option)?;
+        Ok(config)
     }
 
     /// Checks a neuroevolution config read from this source, the error naming it.
@@ -123,17 +133,9 @@ impl ConfigSource {
     /// A policy-gradient config, of `task` when one is named (by `option`). Not yet validated:
     /// callers override keys first, then call [`ConfigSource::validate_pg`].
     pub fn pg(&self, task: Option<&Task>, option: &str) -> Result<PgConfig, ConfigError> {
-        let config: PgConfig = self.read()?;
-        match task {
-            Some(task) if task.name() != config.env.name() => Err(self.invalid(format_args!(
-                "it trains on {} but {option} says {}; drop {option}, or give a config whose [env] has task = \"{}\" (start one from `cartpole config show {}`)",
-                config.env.name(),
-                task.name(),
-                task.name(),
-                self.path.display()
-            ))),
-            _ => Ok(config),
-        }
+        let mut config: PgConfig = self.read()?;
+        self.take_task(None, &mut config.env, task, option)?;
+        Ok(config)
     }
 
     /// Checks a policy-gradient config read from this source, the error naming it.
@@ -148,8 +150,8 @@ impl ConfigSource {
 
     /// A tabular Q-learning config, of `task` when one is named (by `option`), validated.
     pub fn q(&self, task: Option<&Task>, option: &str) -> Result<QConfig, ConfigError> {
-        let config: QConfig = self.read()?;
-        self.check_task(Learner::QLearning, &config.env, task, option)?;
+        let mut config: QConfig = self.read()?;
+        self.take_task(Some(Learner::QLearning), &mut config.env, task, option)?;
         config.validate().map_err(|e| self.invalid(e))?;
         Ok(config)
     }

@@ -653,10 +653,54 @@ fn map_keys(v: &serde_json::Value) -> String {
         .unwrap_or_default()
 }
 
+/// An `--env` that names no task and no readable task file.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TaskArgError {
+    #[error(transparent)]
+    Unknown(#[from] UnknownTask),
+    #[error(
+        "cannot read the task file '{path}': {reason}; a task file holds an [env] table as a config's does (task = \"cartpole-physical\" and its parameters), as `cartpole identify` writes one"
+    )]
+    File { path: String, reason: String },
+}
+
+impl Task {
+    /// The task of a task file: a TOML file whose `[env]` table (or, without one, whose top
+    /// level) names a task and its parameters, as a config's `[env]` does.
+    pub fn from_file(path: &std::path::Path) -> Result<Task, TaskArgError> {
+        let fail = |reason: String| TaskArgError::File {
+            path: path.display().to_string(),
+            reason,
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| fail(e.to_string()))?;
+        let mut table: toml::Table = toml::from_str(&text).map_err(|e| fail(e.to_string()))?;
+        let env = match table.remove("env") {
+            Some(toml::Value::Table(t)) => t,
+            Some(_) => return Err(fail("`env` is not a table".to_string())),
+            None => table,
+        };
+        let value = serde_json::to_value(env).map_err(|e| fail(e.to_string()))?;
+        let task = serde_task::deserialize(value).map_err(|e| fail(e.to_string()))?;
+        task.validate().map_err(|e| fail(e.to_string()))?;
+        Ok(task)
+    }
+}
+
+/// A task name, or the path of a task file ([`Task::from_file`]).
 impl std::str::FromStr for Task {
-    type Err = UnknownTask;
-    fn from_str(s: &str) -> Result<Task, UnknownTask> {
-        Task::named(s)
+    type Err = TaskArgError;
+    fn from_str(s: &str) -> Result<Task, TaskArgError> {
+        match Task::named(s) {
+            Ok(task) => Ok(task),
+            Err(unknown) => {
+                let path = std::path::Path::new(s);
+                if path.extension().is_some_and(|e| e == "toml") || path.is_file() {
+                    Task::from_file(path)
+                } else {
+                    Err(unknown.into())
+                }
+            }
+        }
     }
 }
 

@@ -241,7 +241,7 @@ impl Params {
 
     /// A measured position: `value` plus noise of `std` drawn from `rng` (none when 0), rounded
     /// to counts of `resolution` (exact when 0).
-    fn measure(value: f64, std: f64, resolution: f64, rng: &mut Rng) -> f64 {
+    pub fn measure(value: f64, std: f64, resolution: f64, rng: &mut Rng) -> f64 {
         let noisy = if std > 0.0 {
             value + std * rng::standard_normal(rng)
         } else {
@@ -277,19 +277,34 @@ impl Params {
         } else {
             (state[5], action as f64)
         };
-        let command = self.command(applied);
+        let (s, voltage) = self.integrate(
+            [state[0], state[1], state[2], state[3]],
+            state[4],
+            self.command(applied),
+            push,
+        );
+        let next = [s[0], s[1], s[2], s[3], voltage, pending, 0.0, 0.0, 0.0, 0.0];
+        self.read_sensors(next, Some((state[6], state[8])), rng)
+    }
+
+    /// The plant over one control step, without delay or sensors: `substeps` integration steps
+    /// from `[x, x_dot, theta, theta_dot]` with the armature voltage starting at `voltage` and
+    /// following `command` (V) through the actuator's lag, and `push` N on the cart. Returns the
+    /// new state and armature voltage. Every simulation of the rig (the task, the emulator,
+    /// identification) steps through this.
+    pub fn integrate(
+        &self,
+        mut s: [f64; 4],
+        mut voltage: f64,
+        command: f64,
+        push: f64,
+    ) -> ([f64; 4], f64) {
         let h = self.tau / f64::from(self.substeps);
-        let decay = if self.actuator_lag > 0.0 {
-            (-h / self.actuator_lag).exp()
-        } else {
-            0.0
-        };
+        let decay = self.lag_decay();
         let (gain, damping) = (
             self.force_per_volt(),
             self.back_emf_damping() + self.cart_damping,
         );
-        let mut s = [state[0], state[1], state[2], state[3]];
-        let mut voltage = state[4];
         for _ in 0..self.substeps {
             voltage = command + (voltage - command) * decay;
             let force = gain * voltage - damping * s[1] + push;
@@ -309,8 +324,17 @@ impl Params {
                 }
             };
         }
-        let next = [s[0], s[1], s[2], s[3], voltage, pending, 0.0, 0.0, 0.0, 0.0];
-        self.read_sensors(next, Some((state[6], state[8])), rng)
+        (s, voltage)
+    }
+
+    /// The factor by which the armature voltage's distance from its command shrinks over one
+    /// substep (0 without lag).
+    pub fn lag_decay(&self) -> f64 {
+        if self.actuator_lag > 0.0 {
+            (-self.tau / f64::from(self.substeps) / self.actuator_lag).exp()
+        } else {
+            0.0
+        }
     }
 
     fn started(&self, start: [f64; 4], rng: &mut Rng) -> State {
