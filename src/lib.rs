@@ -24,9 +24,9 @@
 //!   below the learners, since training evaluates as it goes.
 //! - [`tasks`]: the environments, one shape for all; they know nothing of learners. [`bench`]
 //!   measures their throughput.
-//! - [`config`], [`stats`], [`store`], [`rng`]: small shared pieces at the bottom: TOML reading,
-//!   quartiles, seed ranges and the parallel runner, atomic writes, locks, file formats and the
-//!   upgrade of older layouts, NumPy's generator.
+//! - [`config`], [`stats`], [`store`], [`rng`], [`linalg`]: small shared pieces at the bottom:
+//!   TOML reading, quartiles, seed ranges and the parallel runner, atomic writes, locks, file
+//!   formats and the upgrade of older layouts, NumPy's generator, small dense linear algebra.
 //!
 //! The `cartpole` binary (`src/cli/`, one file per command family) uses only this public API.
 
@@ -37,6 +37,7 @@ pub mod eval;
 pub mod experiments;
 pub mod export;
 pub mod learners;
+pub mod linalg;
 pub mod report;
 pub mod rig;
 pub mod rng;

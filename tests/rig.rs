@@ -16,7 +16,7 @@ fn bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_cartpole"))
 }
 
-/// A running emulator and the address it serves on.
+/// A running emulator and the address it serves on (its `--device` for `rig`).
 struct Emulator {
     child: Child,
     address: String,
@@ -32,7 +32,7 @@ impl Drop for Emulator {
 fn emulator(dir: &Path, args: &[&str]) -> Emulator {
     let mut child = Command::new(bin())
         .current_dir(dir)
-        .args(["rig-emulator", "--listen", "127.0.0.1:0", "--json"])
+        .args(["rig-emulator", "--json"])
         .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -42,11 +42,12 @@ fn emulator(dir: &Path, args: &[&str]) -> Emulator {
     BufReader::new(child.stderr.take().unwrap())
         .read_line(&mut first)
         .unwrap();
+    // "rig emulator at ADDRESS (...)": udp://HOST:PORT or the pseudo-terminal's path.
     let address = first
         .split_whitespace()
-        .find_map(|w| w.strip_prefix("udp://"))
+        .skip_while(|w| *w != "at")
+        .nth(1)
         .unwrap_or_else(|| panic!("no address in {first:?}"))
-        .trim_end_matches(':')
         .to_string();
     Emulator { child, address }
 }
@@ -103,12 +104,21 @@ fn a_policy_trained_on_the_physical_model_balances_the_emulated_rig_as_it_does_t
     let model = trained_policy();
     let mut emu = emulator(
         dir.path(),
-        &["--connections", "1", "--seed", "7", "--log", "emu.csv"],
+        &[
+            "--listen",
+            "127.0.0.1:0",
+            "--connections",
+            "1",
+            "--seed",
+            "7",
+            "--log",
+            "emu.csv",
+        ],
     );
     let out = Command::new(bin())
         .current_dir(dir.path())
         .args(["rig", "--device"])
-        .arg(format!("udp://{}", emu.address))
+        .arg(&emu.address)
         .arg("--model")
         .arg(&model)
         .args(["--steps", "500", "--json", "--log", "rig.csv"])
@@ -171,12 +181,21 @@ fn the_watchdog_switches_the_motor_off_within_two_periods_of_the_controller_dyin
     let dir = tempfile::tempdir().unwrap();
     let mut emu = emulator(
         dir.path(),
-        &["--connections", "1", "--idle", "0.5", "--log", "emu.csv"],
+        &[
+            "--listen",
+            "127.0.0.1:0",
+            "--connections",
+            "1",
+            "--idle",
+            "0.5",
+            "--log",
+            "emu.csv",
+        ],
     );
     let mut controller = Command::new(bin())
         .current_dir(dir.path())
         .args(["rig", "--device"])
-        .arg(format!("udp://{}", emu.address))
+        .arg(&emu.address)
         .arg("--model")
         .arg(trained_policy())
         .args(["--steps", "1000000"])
@@ -220,6 +239,42 @@ fn the_watchdog_switches_the_motor_off_within_two_periods_of_the_controller_dyin
 }
 
 #[test]
+fn the_loop_runs_over_a_pseudo_terminal_as_over_a_rigs_serial_port() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut emu = emulator(dir.path(), &["--pty", "--connections", "1", "--seed", "7"]);
+    assert!(emu.address.starts_with("/dev/"), "{}", emu.address);
+    let out = Command::new(bin())
+        .current_dir(dir.path())
+        .args(["rig", "--device"])
+        .arg(&emu.address)
+        .arg("--model")
+        .arg(trained_policy())
+        .args(["--steps", "200", "--json", "--log", "rig.csv"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["ended"], "steps", "{report}");
+    assert_eq!(
+        report["rig_errors"].as_array().unwrap().len(),
+        0,
+        "{report}"
+    );
+    let connection = &reports(&mut emu)[0];
+    assert_eq!(connection["ended"], "stop", "{connection}");
+    assert_eq!(connection["refused"], 0, "{connection}");
+    assert_eq!(connection["peer"], "the pseudo-terminal");
+    assert_eq!(
+        Log::load(&dir.path().join("rig.csv")).unwrap().rows.len(),
+        200
+    );
+}
+
+#[test]
 fn the_rig_loop_refuses_what_it_cannot_run() {
     let dir = tempfile::tempdir().unwrap();
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -249,11 +304,14 @@ fn the_rig_loop_refuses_what_it_cannot_run() {
         "models/dqn-acrobot-v1",
     ]);
     assert!(e.contains("the rig loop runs cart-pole models"), "{e}");
-    let mut emu = emulator(dir.path(), &["--connections", "1"]);
+    let mut emu = emulator(
+        dir.path(),
+        &["--listen", "127.0.0.1:0", "--connections", "1"],
+    );
     let e = run(&[
         "rig",
         "--device",
-        &format!("udp://{}", emu.address),
+        &emu.address,
         "--model",
         "models/dqn-cartpole-v1",
         "--voltage",
@@ -274,14 +332,14 @@ fn the_rig_loop_refuses_what_it_cannot_run() {
 fn sixty_seconds_at_50_hz_without_a_missed_deadline() {
     let dir = tempfile::tempdir().unwrap();
     let model = trained_policy();
-    let mut emu = emulator(dir.path(), &["--seed", "11"]);
+    let mut emu = emulator(dir.path(), &["--listen", "127.0.0.1:0", "--seed", "11"]);
     let (mut samples, mut runs, mut missed, mut lost) = (0u64, 0, 0u64, 0u64);
     let mut p99 = 0.0f64;
     while samples < 3000 {
         let out = Command::new(bin())
             .current_dir(dir.path())
             .args(["rig", "--device"])
-            .arg(format!("udp://{}", emu.address))
+            .arg(&emu.address)
             .arg("--model")
             .arg(&model)
             .args(["--steps", &(3000 - samples).to_string(), "--json"])

@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use cartpole_rl::learners;
 use cartpole_rl::rig::control_loop::{self, LoopOptions};
-use cartpole_rl::rig::emulator::{self, EmulatorOptions};
+use cartpole_rl::rig::emulator::{self, EmulatorOptions, Port, Pty};
 use cartpole_rl::rig::identify::{self, FitOptions};
 use cartpole_rl::rig::log::Log;
 use cartpole_rl::rig::protocol::{Address, Link};
@@ -386,6 +386,10 @@ pub struct RigEmulatorArgs {
     /// The UDP address to serve on (port 0: any free port, printed at start).
     #[arg(long, default_value = "127.0.0.1:5005")]
     pub listen: SocketAddr,
+    /// Serve on a new pseudo-terminal instead, as a rig's serial port (its path, printed at
+    /// start, is the controller's --device).
+    #[arg(long, conflicts_with = "listen")]
+    pub pty: bool,
     /// The rig emulated: cartpole-physical (Quanser's IP02) or a task file of it, such as
     /// `cartpole identify` writes. Its delay is the protocol's, one period.
     #[arg(long, default_value = "cartpole-physical")]
@@ -439,13 +443,20 @@ pub(super) fn rig_emulator(args: RigEmulatorArgs) -> Result<()> {
     if let Some(log) = &args.log {
         output::check_file(log, args.overwrite)?;
     }
-    let socket = std::net::UdpSocket::bind(args.listen)
-        .with_context(|| format!("cannot serve on --listen {}", args.listen))?;
-    let local = socket.local_addr().context("reading the bound address")?;
+    let (mut port, at) = if args.pty {
+        let pty = Pty::open().context("cannot open a pseudo-terminal")?;
+        let at = pty.path.display().to_string();
+        (Port::Pty(pty), at)
+    } else {
+        let socket = std::net::UdpSocket::bind(args.listen)
+            .with_context(|| format!("cannot serve on --listen {}", args.listen))?;
+        let local = socket.local_addr().context("reading the bound address")?;
+        (Port::Udp(socket), format!("udp://{local}"))
+    };
     ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed))
         .context("installing the Ctrl-C handler")?;
     eprintln!(
-        "rig emulator on udp://{local}: {} at {:.0} Hz, protocol version {}; Ctrl-C to stop",
+        "rig emulator at {at} ({}, {:.0} Hz, protocol version {}); Ctrl-C to stop",
         args.env.name(),
         1.0 / params.tau,
         cartpole_rl::rig::protocol::VERSION
@@ -458,7 +469,7 @@ pub(super) fn rig_emulator(args: RigEmulatorArgs) -> Result<()> {
         connections: args.connections,
     };
     let mut failure = None;
-    emulator::serve(&socket, &options, &STOP, &mut |report| {
+    emulator::serve(&mut port, &options, &STOP, &mut |report| {
         if let Some(path) = &args.log {
             let path = connection_log(path, report.connection);
             if let Err(e) = make_parent(&path).and_then(|()| Ok(report.log.save(&path)?)) {

@@ -1,5 +1,6 @@
-//! A rig in software: the physical cart-pole served in real time over the line protocol, as a
-//! rig's firmware would serve its hardware, watchdog and all.
+//! A rig in software: the physical cart-pole served in real time over the line protocol (on a
+//! UDP socket or a pseudo-terminal), as a rig's firmware would serve its hardware, watchdog and
+//! all.
 //!
 //! Each connection (begun by a controller's `HELLO`) starts the plant where the task's episodes
 //! start (or hanging, for identification), then every period: integrates the last period with
@@ -10,7 +11,9 @@
 //! `delay_steps = 1` has it.
 
 use std::net::{SocketAddr, UdpSocket};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use serde::Serialize;
@@ -69,8 +72,161 @@ pub struct ConnectionReport {
 
 #[derive(Debug, thiserror::Error)]
 pub enum EmulatorError {
-    #[error("the emulator's socket failed: {0}")]
+    #[error("the emulator's port failed: {0}")]
     Io(#[from] std::io::Error),
+}
+
+/// Where the emulator serves: a UDP socket (a controller at any address, one at a time) or a
+/// pseudo-terminal (the controller at its other end, as at a rig's serial port).
+pub enum Port {
+    Udp(UdpSocket),
+    Pty(Pty),
+}
+
+/// Who a line came from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Peer {
+    Udp(SocketAddr),
+    Pty,
+}
+
+impl std::fmt::Display for Peer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Peer::Udp(a) => write!(f, "udp://{a}"),
+            Peer::Pty => write!(f, "the pseudo-terminal"),
+        }
+    }
+}
+
+/// A pseudo-terminal in raw mode: the emulator at its master side, the controller opening
+/// [`Pty::path`] as it would a rig's serial device.
+pub struct Pty {
+    /// The terminal's path (`/dev/pts/N`), for the controller.
+    pub path: PathBuf,
+    master: std::fs::File,
+    lines: mpsc::Receiver<std::io::Result<String>>,
+    /// The terminal's own end, held open so that the master reads no hang-up between
+    /// controllers.
+    _slave: std::fs::File,
+}
+
+impl Pty {
+    /// A new pseudo-terminal, raw (no echo, no line editing, no newline translation).
+    pub fn open() -> std::io::Result<Pty> {
+        use std::os::fd::FromRawFd;
+        let check = |r: libc::c_int| {
+            if r < 0 {
+                Err(std::io::Error::last_os_error())
+            } else {
+                Ok(r)
+            }
+        };
+        // SAFETY: posix_openpt returns a new descriptor or -1; grantpt, unlockpt and ptsname_r
+        // take that descriptor and a buffer of the length given.
+        let (master, path) = unsafe {
+            let fd = check(libc::posix_openpt(libc::O_RDWR | libc::O_NOCTTY))?;
+            let master = std::fs::File::from_raw_fd(fd);
+            check(libc::grantpt(fd))?;
+            check(libc::unlockpt(fd))?;
+            let mut name = [0 as libc::c_char; 128];
+            let r = libc::ptsname_r(fd, name.as_mut_ptr(), name.len());
+            if r != 0 {
+                return Err(std::io::Error::from_raw_os_error(r));
+            }
+            let path = std::ffi::CStr::from_ptr(name.as_ptr())
+                .to_string_lossy()
+                .into_owned();
+            (master, PathBuf::from(path))
+        };
+        let slave = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&path)?;
+        {
+            use std::os::fd::AsRawFd;
+            let fd = slave.as_raw_fd();
+            // SAFETY: termios is plain data filled by tcgetattr on a descriptor we own.
+            unsafe {
+                let mut t: libc::termios = std::mem::zeroed();
+                check(libc::tcgetattr(fd, &mut t))?;
+                libc::cfmakeraw(&mut t);
+                check(libc::tcsetattr(fd, libc::TCSANOW, &t))?;
+            }
+        }
+        let reader = master.try_clone()?;
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            use std::io::BufRead;
+            let mut reader = std::io::BufReader::new(reader);
+            loop {
+                let mut line = String::new();
+                match reader.read_line(&mut line) {
+                    Ok(0) => break,
+                    Ok(_) => {
+                        if tx.send(Ok(line)).is_err() {
+                            break;
+                        }
+                    }
+                    Err(e) => {
+                        let _ = tx.send(Err(e));
+                        break;
+                    }
+                }
+            }
+        });
+        Ok(Pty {
+            path,
+            master,
+            lines: rx,
+            _slave: slave,
+        })
+    }
+}
+
+impl Port {
+    /// The next line and who sent it, or `None` when none arrives within `timeout`.
+    fn receive(&mut self, timeout: Duration) -> std::io::Result<Option<(String, Peer)>> {
+        let timeout = timeout.max(Duration::from_micros(1));
+        match self {
+            Port::Udp(socket) => {
+                socket.set_read_timeout(Some(timeout))?;
+                let mut buf = [0u8; 512];
+                match socket.recv_from(&mut buf) {
+                    Ok((n, from)) => Ok(Some((
+                        String::from_utf8_lossy(&buf[..n]).into_owned(),
+                        Peer::Udp(from),
+                    ))),
+                    Err(e) if is_timeout(&e) => Ok(None),
+                    Err(e) => Err(e),
+                }
+            }
+            Port::Pty(pty) => match pty.lines.recv_timeout(timeout) {
+                Ok(Ok(line)) => Ok(Some((line, Peer::Pty))),
+                Ok(Err(e)) => Err(e),
+                Err(mpsc::RecvTimeoutError::Timeout) => Ok(None),
+                Err(mpsc::RecvTimeoutError::Disconnected) => Err(std::io::Error::new(
+                    std::io::ErrorKind::UnexpectedEof,
+                    "the pseudo-terminal closed",
+                )),
+            },
+        }
+    }
+
+    fn send(&mut self, message: &Message, to: Peer) -> std::io::Result<()> {
+        let line = message.to_line();
+        match (self, to) {
+            (Port::Udp(socket), Peer::Udp(addr)) => {
+                socket.send_to(line.as_bytes(), addr).map(|_| ())
+            }
+            (Port::Pty(pty), _) => {
+                use std::io::Write;
+                pty.master.write_all(line.as_bytes())?;
+                pty.master.flush()
+            }
+            (Port::Udp(_), Peer::Pty) => Ok(()),
+        }
+    }
 }
 
 fn unix_us(t: SystemTime) -> u64 {
@@ -89,17 +245,16 @@ pub fn quantiles_ms(values: &mut [f64]) -> [f64; 3] {
     [at(0.5), at(0.99), values[values.len() - 1]]
 }
 
-/// Serves connections on `socket` until `stop` is set or the options' connections are done; each
+/// Serves connections on `port` until `stop` is set or the options' connections are done; each
 /// ended connection is handed to `on_connection`.
 pub fn serve(
-    socket: &UdpSocket,
+    port: &mut Port,
     options: &EmulatorOptions,
     stop: &AtomicBool,
     on_connection: &mut dyn FnMut(&ConnectionReport),
 ) -> Result<(), EmulatorError> {
     let mut connection = 0;
-    let mut waiting: Option<SocketAddr> = None;
-    let mut buf = [0u8; 512];
+    let mut waiting: Option<Peer> = None;
     while options.connections.is_none_or(|n| connection < n) {
         if stop.load(Ordering::Relaxed) {
             return Ok(());
@@ -107,33 +262,30 @@ pub fn serve(
         let peer = match waiting.take() {
             Some(peer) => peer,
             None => {
-                socket.set_read_timeout(Some(Duration::from_millis(100)))?;
-                let (n, peer) = match socket.recv_from(&mut buf) {
-                    Ok(r) => r,
-                    Err(e) if is_timeout(&e) => continue,
-                    Err(e) => return Err(e.into()),
+                let Some((line, peer)) = port.receive(Duration::from_millis(100))? else {
+                    continue;
                 };
-                match Message::parse(&String::from_utf8_lossy(&buf[..n])) {
+                match Message::parse(&line) {
                     Ok(Message::Hello { version: VERSION }) => peer,
                     Ok(Message::Hello { version }) => {
                         let text =
                             format!("this rig speaks protocol version {VERSION}, not {version}");
-                        socket.send_to(Message::Err(text).to_line().as_bytes(), peer)?;
+                        port.send(&Message::Err(text), peer)?;
                         continue;
                     }
                     Ok(_) => {
                         let text = "no connection: send HELLO 1 first".to_string();
-                        socket.send_to(Message::Err(text).to_line().as_bytes(), peer)?;
+                        port.send(&Message::Err(text), peer)?;
                         continue;
                     }
                     Err(e) => {
-                        socket.send_to(Message::Err(e.to_string()).to_line().as_bytes(), peer)?;
+                        port.send(&Message::Err(e.to_string()), peer)?;
                         continue;
                     }
                 }
             }
         };
-        let report = run_connection(socket, options, connection, peer, stop, &mut waiting)?;
+        let report = run_connection(port, options, connection, peer, stop, &mut waiting)?;
         on_connection(&report);
         connection += 1;
     }
@@ -173,12 +325,12 @@ fn integrate_with_cut(
 }
 
 fn run_connection(
-    socket: &UdpSocket,
+    port: &mut Port,
     options: &EmulatorOptions,
     connection: usize,
-    peer: SocketAddr,
+    peer: Peer,
     stop: &AtomicBool,
-    next_hello: &mut Option<SocketAddr>,
+    next_hello: &mut Option<Peer>,
 ) -> Result<ConnectionReport, EmulatorError> {
     let p = &options.params;
     let period = Duration::from_secs_f64(p.tau);
@@ -190,14 +342,16 @@ fn run_connection(
         s = [0.0, 0.0, std::f64::consts::PI + start[2], 0.0];
     }
     let mut v = 0.0;
-    let send = |m: &Message| socket.send_to(m.to_line().as_bytes(), peer);
-    send(&Message::Rig {
-        version: VERSION,
-        period_us,
-        x_resolution: p.x_resolution,
-        theta_resolution: p.theta_resolution,
-        max_volts: p.voltage,
-    })?;
+    port.send(
+        &Message::Rig {
+            version: VERSION,
+            period_us,
+            x_resolution: p.x_resolution,
+            theta_resolution: p.theta_resolution,
+            max_volts: p.voltage,
+        },
+        peer,
+    )?;
     let mut report = ConnectionReport {
         connection,
         peer: peer.to_string(),
@@ -219,7 +373,6 @@ fn run_connection(
     let mut command = 0.0;
     let mut pending: Option<f64> = None;
     let mut round_trips = Vec::new();
-    let mut buf = [0u8; 512];
     let mut k: u64 = 0;
     let wall = |i: Instant| unix_us(wall0 + (i - t0));
     'connection: loop {
@@ -288,7 +441,7 @@ fn run_connection(
             flags,
         };
         let sent = Instant::now();
-        send(&sample)?;
+        port.send(&sample, peer)?;
         report.samples += 1;
         report.log.rows.push(Row {
             t: k as f64 * p.tau,
@@ -302,19 +455,16 @@ fn run_connection(
             if now >= next {
                 break;
             }
-            socket.set_read_timeout(Some(next - now))?;
-            let (n, from) = match socket.recv_from(&mut buf) {
-                Ok(r) => r,
-                Err(e) if is_timeout(&e) => break,
-                Err(e) => return Err(e.into()),
+            let Some((line, from)) = port.receive(next - now)? else {
+                break;
             };
             let arrived = Instant::now();
             if from != peer {
                 let text = "another controller has this rig".to_string();
-                socket.send_to(Message::Err(text).to_line().as_bytes(), from)?;
+                port.send(&Message::Err(text), from)?;
                 continue;
             }
-            match Message::parse(&String::from_utf8_lossy(&buf[..n])) {
+            match Message::parse(&line) {
                 Ok(Message::Command { seq, volts }) if seq == k && volts.abs() <= p.voltage => {
                     if pending.is_none() {
                         round_trips.push((arrived - sent).as_secs_f64() * 1e3);
@@ -329,10 +479,10 @@ fn run_connection(
                     } else {
                         format!("{volts} V is beyond the rig's {} V", p.voltage)
                     };
-                    send(&Message::Err(text))?;
+                    port.send(&Message::Err(text), peer)?;
                 }
                 Ok(Message::Stop) => {
-                    send(&Message::Bye)?;
+                    port.send(&Message::Bye, peer)?;
                     report.ended = "stop";
                     break 'connection;
                 }
@@ -343,14 +493,15 @@ fn run_connection(
                 }
                 Ok(other) => {
                     report.refused += 1;
-                    send(&Message::Err(format!(
+                    let text = format!(
                         "a rig takes C, STOP and HELLO, not {}",
                         other.to_line().trim_end()
-                    )))?;
+                    );
+                    port.send(&Message::Err(text), peer)?;
                 }
                 Err(e) => {
                     report.refused += 1;
-                    send(&Message::Err(e.to_string()))?;
+                    port.send(&Message::Err(e.to_string()), peer)?;
                 }
             }
         }

@@ -34,6 +34,7 @@
 use serde::Serialize;
 
 use super::log::Log;
+use crate::linalg::{invert_spd, solve_spd, symmetric_eigen};
 use crate::rng;
 use crate::tasks::physical::Params;
 
@@ -940,61 +941,6 @@ fn fit_state(problem: &Problem, model: &Params, volts: &[Vec<f64>], mut u: [f64;
     u
 }
 
-/// Solves `m x = b` for a symmetric positive-definite `m` (`n` by `n`, row-major) by Cholesky;
-/// `None` when `m` is not positive definite.
-fn solve_spd(m: &[f64], b: &[f64], n: usize) -> Option<Vec<f64>> {
-    let l = cholesky(m, n)?;
-    let mut y = b.to_vec();
-    for i in 0..n {
-        for k in 0..i {
-            y[i] -= l[i * n + k] * y[k];
-        }
-        y[i] /= l[i * n + i];
-    }
-    for i in (0..n).rev() {
-        for k in i + 1..n {
-            y[i] -= l[k * n + i] * y[k];
-        }
-        y[i] /= l[i * n + i];
-    }
-    Some(y)
-}
-
-fn cholesky(m: &[f64], n: usize) -> Option<Vec<f64>> {
-    let mut l = vec![0.0; n * n];
-    for i in 0..n {
-        for j in 0..=i {
-            let mut s = m[i * n + j];
-            for k in 0..j {
-                s -= l[i * n + k] * l[j * n + k];
-            }
-            if i == j {
-                if s.is_nan() || s <= 0.0 {
-                    return None;
-                }
-                l[i * n + i] = s.sqrt();
-            } else {
-                l[i * n + j] = s / l[j * n + j];
-            }
-        }
-    }
-    Some(l)
-}
-
-/// The inverse of a symmetric positive-definite matrix, column by column.
-fn invert_spd(m: &[f64], n: usize) -> Option<Vec<f64>> {
-    let mut inv = vec![0.0; n * n];
-    for j in 0..n {
-        let mut e = vec![0.0; n];
-        e[j] = 1.0;
-        let x = solve_spd(m, &e, n)?;
-        for i in 0..n {
-            inv[i * n + j] = x[i];
-        }
-    }
-    Some(inv)
-}
-
 /// `m` scaled to a unit diagonal: `D^-1/2 m D^-1/2` (zero columns left zero).
 fn normalised(m: &[f64], n: usize) -> Vec<f64> {
     let d: Vec<f64> = (0..n)
@@ -1010,55 +956,6 @@ fn normalised(m: &[f64], n: usize) -> Vec<f64> {
         }
     }
     out
-}
-
-/// The eigenvalues of a symmetric matrix and its eigenvectors (columns), by cyclic Jacobi
-/// rotations.
-fn symmetric_eigen(m: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
-    let mut a = m.to_vec();
-    let mut v = vec![0.0; n * n];
-    for i in 0..n {
-        v[i * n + i] = 1.0;
-    }
-    for _ in 0..100 {
-        let off: f64 = (0..n)
-            .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
-            .map(|(i, j)| a[i * n + j] * a[i * n + j])
-            .sum();
-        let diag: f64 = (0..n).map(|i| a[i * n + i] * a[i * n + i]).sum();
-        if off <= 1e-30 * diag.max(f64::MIN_POSITIVE) {
-            break;
-        }
-        for p in 0..n {
-            for q in p + 1..n {
-                let apq = a[p * n + q];
-                if apq == 0.0 {
-                    continue;
-                }
-                let theta = (a[q * n + q] - a[p * n + p]) / (2.0 * apq);
-                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                let t = if theta == 0.0 { 1.0 } else { t };
-                let c = 1.0 / (t * t + 1.0).sqrt();
-                let s = t * c;
-                for k in 0..n {
-                    let (akp, akq) = (a[k * n + p], a[k * n + q]);
-                    a[k * n + p] = c * akp - s * akq;
-                    a[k * n + q] = s * akp + c * akq;
-                }
-                for k in 0..n {
-                    let (apk, aqk) = (a[p * n + k], a[q * n + k]);
-                    a[p * n + k] = c * apk - s * aqk;
-                    a[q * n + k] = s * apk + c * aqk;
-                }
-                for k in 0..n {
-                    let (vkp, vkq) = (v[k * n + p], v[k * n + q]);
-                    v[k * n + p] = c * vkp - s * vkq;
-                    v[k * n + q] = s * vkp + c * vkq;
-                }
-            }
-        }
-    }
-    ((0..n).map(|i| a[i * n + i]).collect(), v)
 }
 
 /// The condition number of the column-normalised Jacobian whose normal matrix is `a`: the
@@ -1150,20 +1047,6 @@ mod tests {
         for (x, y) in a.rows.iter().zip(&b.rows) {
             assert!((x.x_counts - y.x_counts).abs() <= 1, "{x:?} {y:?}");
             assert!((x.theta_counts - y.theta_counts).abs() <= 1, "{x:?} {y:?}");
-        }
-    }
-
-    #[test]
-    fn the_symmetric_eigenvalues_are_those_of_a_known_matrix() {
-        let m = [2.0, 1.0, 0.0, 1.0, 2.0, 0.0, 0.0, 0.0, 5.0];
-        let (mut v, _) = symmetric_eigen(&m, 3);
-        v.sort_by(f64::total_cmp);
-        for (a, b) in v.iter().zip([1.0, 3.0, 5.0]) {
-            assert!((a - b).abs() < 1e-12, "{v:?}");
-        }
-        let x = solve_spd(&m, &[3.0, 3.0, 5.0], 3).unwrap();
-        for (a, b) in x.iter().zip([1.0, 1.0, 1.0]) {
-            assert!((a - b).abs() < 1e-12, "{x:?}");
         }
     }
 }
