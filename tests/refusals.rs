@@ -671,6 +671,10 @@ const CASES: &[(&[&str], &str)] = &[
     (&["reality-gap", "--plot", "taken.svg"], "exists already"),
     (&["reality-gap", "--plot", "x.txt"], ".svg or .png"),
     (&["reality-gap", "--out", "run"], "holds an earlier result"),
+    (
+        &["reality-gap", "--env", "acrobot", "--out", "../elsewhere/gap"],
+        "--env must be the physical cart-pole",
+    ),
     // export
     (
         &["export", "--model", "q.json", "--format", "c", "--out", "c"],
