@@ -672,7 +672,13 @@ const CASES: &[(&[&str], &str)] = &[
     (&["reality-gap", "--plot", "x.txt"], ".svg or .png"),
     (&["reality-gap", "--out", "run"], "holds an earlier result"),
     (
-        &["reality-gap", "--env", "acrobot", "--out", "../elsewhere/gap"],
+        &[
+            "reality-gap",
+            "--env",
+            "acrobot",
+            "--out",
+            "../elsewhere/gap",
+        ],
         "--env must be the physical cart-pole",
     ),
     // export

@@ -147,6 +147,31 @@ fn a_policy_trained_on_the_physical_model_balances_the_emulated_rig_as_it_does_t
             (b.t, b.x_counts, b.theta_counts)
         );
     }
+    // The emulator's log (what the rig applied) identifies the rig it emulated: the IP02's
+    // groups, from 10 s of balancing, with windows short enough for the upright plant.
+    let fit = Command::new(bin())
+        .current_dir(dir.path())
+        .args([
+            "identify", "--log", "emu.csv", "--window", "1", "--out", "fit.toml", "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        fit.status.success(),
+        "{}",
+        String::from_utf8_lossy(&fit.stderr)
+    );
+    let fit: serde_json::Value = serde_json::from_slice(&fit.stdout).unwrap();
+    let Task::CartPolePhysical(ip02) = Task::named("cartpole-physical").unwrap() else {
+        unreachable!()
+    };
+    let truth = cartpole_rl::rig::identify::groups(&ip02);
+    for (g, want) in fit["fit"]["groups"].as_array().unwrap().iter().zip(truth) {
+        let value = g["value"].as_f64().unwrap();
+        if g["name"] != "lag" {
+            assert!((value - want).abs() <= 0.05 * want.abs() + 1e-4, "{g}");
+        }
+    }
     // With every command in time, the emulated rig is the task itself: the same readings and
     // the same actions as the policy's own episode on cartpole-physical from the same seed.
     if report["missed_deadlines"] == 0 && report["lost_samples"] == 0 {

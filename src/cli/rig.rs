@@ -193,6 +193,13 @@ pub(super) fn identify(args: IdentifyArgs) -> Result<()> {
             g.name, g.unit, g.start, g.value, g.std,
         );
     }
+    if fit.rms_counts.iter().any(|&c| c > 5.0) {
+        println!();
+        println!(
+            "the fit leaves residuals of {:.1} and {:.1} counts, far above the encoders' resolution: it may have found a wrong minimum; for logs of a balancing (upright) pole try shorter windows (--window 1)",
+            fit.rms_counts[0], fit.rms_counts[1]
+        );
+    }
     if let Some(p) = prediction {
         println!();
         println!(

@@ -520,13 +520,15 @@ impl Problem<'_> {
                 }
                 let mut v: Vec<f64> = u.iter().zip(&delta).map(|(x, d)| x - d).collect();
                 Self::project(&mut v);
+                // A step is taken where the residuals fall and the Jacobian there is finite (a
+                // wild trial can reach parameters whose simulation blows up).
                 if let Some(rv) = self.residuals(&v) {
                     let c: f64 = rv.iter().map(|x| x * x).sum();
-                    if c < cost {
+                    if c < cost
+                        && let Some((na, nb)) = self.normal_equations(&v, &rv)
+                    {
                         let gain = (cost - c) / cost.max(f64::MIN_POSITIVE);
-                        u = v;
-                        r = rv;
-                        cost = c;
+                        (u, r, cost, a, b) = (v, rv, c, na, nb);
                         lambda = (lambda / 3.0).max(1e-12);
                         improved = gain > 1e-9;
                         break;
@@ -534,9 +536,6 @@ impl Problem<'_> {
                 }
                 lambda *= 4.0;
             }
-            (a, b) = self
-                .normal_equations(&u, &r)
-                .ok_or(IdentifyError::Diverged)?;
             if !improved {
                 break;
             }
