@@ -276,6 +276,7 @@ struct Window {
 }
 
 /// The logs, with the parameters that do not change in the fit.
+#[derive(Clone)]
 struct Problem<'a> {
     logs: &'a [Log],
     windows: Vec<Window>,
@@ -836,19 +837,23 @@ pub fn predict(model: &Params, log: &Log, estimate: usize, predict: usize) -> Pr
     let volts = problem.voltages(model);
     let (mut sq_theta, mut sq_x, mut count, mut worst) = (0.0, 0.0, 0usize, 0.0f64);
     for w in &windows {
-        // The first state from the estimate samples alone, the groups fixed.
+        // The first state from the estimate samples alone, every group held.
         let est = Problem {
             windows: vec![Window {
                 len: estimate,
                 ..*w
             }],
-            ..problem_clone(&problem)
+            ..problem.clone()
         };
-        let u0 = guess_state(log, w.start, estimate);
-        let state = fit_state(&est, model, &volts, u0);
+        let mut u = groups(model).to_vec();
+        u.extend(guess_state(log, w.start, estimate));
+        let state: [f64; 4] = match est.minimise(u.clone(), 100) {
+            Ok(fit) => fit.u[G..].try_into().unwrap(),
+            Err(_) => u[G..].try_into().unwrap(),
+        };
         let whole = Problem {
             windows: vec![*w],
-            ..problem_clone(&problem)
+            ..problem.clone()
         };
         let mut r = vec![0.0; 2 * w.len];
         whole.window_residuals(model, &volts, 0, state, &mut r);
@@ -870,74 +875,6 @@ pub fn predict(model: &Params, log: &Log, estimate: usize, predict: usize) -> Pr
         rms_x: (sq_x / n).sqrt(),
         worst_block_rms_theta: worst,
     }
-}
-
-fn problem_clone<'a>(p: &Problem<'a>) -> Problem<'a> {
-    Problem {
-        logs: p.logs,
-        windows: p.windows.clone(),
-        base: p.base,
-        delay: p.delay,
-        scale: p.scale,
-        fixed: p.fixed,
-    }
-}
-
-/// Gauss-Newton with damping on one window's first state, the model fixed.
-fn fit_state(problem: &Problem, model: &Params, volts: &[Vec<f64>], mut u: [f64; 4]) -> [f64; 4] {
-    let len = 2 * problem.windows[0].len;
-    let residuals = |u: [f64; 4]| {
-        let mut r = vec![0.0; len];
-        problem.window_residuals(model, volts, 0, u, &mut r);
-        r
-    };
-    let mut r = residuals(u);
-    let mut cost: f64 = r.iter().map(|v| v * v).sum();
-    let mut lambda = 1e-3;
-    for _ in 0..100 {
-        let mut cols = [const { Vec::new() }; 4];
-        for (k, col) in cols.iter_mut().enumerate() {
-            let h = 1e-6 * u[k].abs().max(STATE_FLOORS[k]);
-            let mut v = u;
-            v[k] += h;
-            *col = residuals(v)
-                .iter()
-                .zip(&r)
-                .map(|(a, b)| (a - b) / h)
-                .collect::<Vec<f64>>();
-        }
-        let mut a = vec![0.0; 16];
-        let mut b = vec![0.0; 4];
-        for k in 0..4 {
-            for m in 0..4 {
-                a[k * 4 + m] = cols[k].iter().zip(&cols[m]).map(|(x, y)| x * y).sum();
-            }
-            b[k] = cols[k].iter().zip(&r).map(|(x, y)| x * y).sum();
-        }
-        let mut improved = false;
-        for _ in 0..20 {
-            let mut m = a.clone();
-            for i in 0..4 {
-                m[i * 4 + i] += lambda * a[i * 4 + i] + 1e-300;
-            }
-            if let Some(d) = solve_spd(&m, &b, 4) {
-                let v = [u[0] - d[0], u[1] - d[1], u[2] - d[2], u[3] - d[3]];
-                let rv = residuals(v);
-                let c: f64 = rv.iter().map(|x| x * x).sum();
-                if c.is_finite() && c < cost {
-                    improved = (cost - c) > 1e-12 * cost;
-                    (u, r, cost) = (v, rv, c);
-                    lambda /= 3.0;
-                    break;
-                }
-            }
-            lambda *= 4.0;
-        }
-        if !improved {
-            break;
-        }
-    }
-    u
 }
 
 /// `m` scaled to a unit diagonal: `D^-1/2 m D^-1/2` (zero columns left zero).
