@@ -212,3 +212,16 @@ fn a_group_the_logs_cannot_see_is_held_at_the_base_and_said_so() {
     }
     assert_eq!(fit.params.actuator_lag, p.actuator_lag);
 }
+
+#[test]
+fn a_model_with_exact_encoders_logs_in_micro_units_that_read_back() {
+    let p = Params {
+        x_resolution: 0.0,
+        theta_resolution: 0.0,
+        ..Params::default()
+    };
+    let log = identify::simulate(&p, 1.0, 0);
+    let back = Log::parse(&log.to_text(), Path::new("exact.csv")).unwrap();
+    assert_eq!((back.x_resolution, back.theta_resolution), (1e-6, 1e-6));
+    assert!((back.theta(0) - std::f64::consts::PI).abs() < 0.25);
+}

@@ -52,6 +52,27 @@ fn emulator(dir: &Path, args: &[&str]) -> Emulator {
     Emulator { child, address }
 }
 
+/// `cartpole rig --device DEVICE --model MODEL ARGS...` in `dir`, ready to run or spawn.
+fn controller(dir: &Path, device: &str, model: &Path, args: &[&str]) -> Command {
+    let mut c = Command::new(bin());
+    c.current_dir(dir)
+        .args(["rig", "--device", device, "--model"])
+        .arg(model)
+        .args(args);
+    c
+}
+
+/// A controller's JSON report after it has run to its end.
+fn run_controller(dir: &Path, device: &str, model: &Path, args: &[&str]) -> serde_json::Value {
+    let out = controller(dir, device, model, args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 /// The emulator's connection reports, after it has exited.
 fn reports(emulator: &mut Emulator) -> Vec<serde_json::Value> {
     let status = emulator.child.wait().unwrap();
@@ -115,21 +136,12 @@ fn a_policy_trained_on_the_physical_model_balances_the_emulated_rig_as_it_does_t
             "emu.csv",
         ],
     );
-    let out = Command::new(bin())
-        .current_dir(dir.path())
-        .args(["rig", "--device"])
-        .arg(&emu.address)
-        .arg("--model")
-        .arg(&model)
-        .args(["--steps", "500", "--json", "--log", "rig.csv"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let report = run_controller(
+        dir.path(),
+        &emu.address,
+        &model,
+        &["--steps", "500", "--json", "--log", "rig.csv"],
     );
-    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(report["ended"], "steps", "{report}");
     assert_eq!(report["steps"], 500);
     assert!(report["max_abs_theta"].as_f64().unwrap() < 12f64.to_radians());
@@ -217,17 +229,16 @@ fn the_watchdog_switches_the_motor_off_within_two_periods_of_the_controller_dyin
             "emu.csv",
         ],
     );
-    let mut controller = Command::new(bin())
-        .current_dir(dir.path())
-        .args(["rig", "--device"])
-        .arg(&emu.address)
-        .arg("--model")
-        .arg(trained_policy())
-        .args(["--steps", "1000000"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut controller = controller(
+        dir.path(),
+        &emu.address,
+        &trained_policy(),
+        &["--steps", "1000000"],
+    )
+    .stdout(Stdio::null())
+    .stderr(Stdio::null())
+    .spawn()
+    .unwrap();
     std::thread::sleep(Duration::from_millis(1500));
     controller.kill().unwrap();
     let killed = SystemTime::now()
@@ -268,21 +279,12 @@ fn the_loop_runs_over_a_pseudo_terminal_as_over_a_rigs_serial_port() {
     let dir = tempfile::tempdir().unwrap();
     let mut emu = emulator(dir.path(), &["--pty", "--connections", "1", "--seed", "7"]);
     assert!(emu.address.starts_with("/dev/"), "{}", emu.address);
-    let out = Command::new(bin())
-        .current_dir(dir.path())
-        .args(["rig", "--device"])
-        .arg(&emu.address)
-        .arg("--model")
-        .arg(trained_policy())
-        .args(["--steps", "200", "--json", "--log", "rig.csv"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let report = run_controller(
+        dir.path(),
+        &emu.address,
+        &trained_policy(),
+        &["--steps", "200", "--json", "--log", "rig.csv"],
     );
-    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(report["ended"], "steps", "{report}");
     assert_eq!(
         report["rig_errors"].as_array().unwrap().len(),
@@ -361,21 +363,13 @@ fn sixty_seconds_at_50_hz_without_a_missed_deadline() {
     let (mut samples, mut runs, mut missed, mut lost) = (0u64, 0, 0u64, 0u64);
     let mut p99 = 0.0f64;
     while samples < 3000 {
-        let out = Command::new(bin())
-            .current_dir(dir.path())
-            .args(["rig", "--device"])
-            .arg(&emu.address)
-            .arg("--model")
-            .arg(&model)
-            .args(["--steps", &(3000 - samples).to_string(), "--json"])
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        let steps = (3000 - samples).to_string();
+        let report = run_controller(
+            dir.path(),
+            &emu.address,
+            &model,
+            &["--steps", &steps, "--json"],
         );
-        let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         assert!(
             ["steps", "envelope"].contains(&report["ended"].as_str().unwrap()),
             "{report}"

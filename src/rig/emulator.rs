@@ -18,8 +18,8 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use serde::Serialize;
 
-use super::log::{Log, Row};
-use super::protocol::{FLAG_LATE, FLAG_WATCHDOG, Message, VERSION};
+use super::log::{Log, Row, counts, resolution_of};
+use super::protocol::{FLAG_LATE, FLAG_WATCHDOG, Message, VERSION, spawn_line_reader};
 use crate::rng::{self, Rng};
 use crate::tasks::Dynamics;
 use crate::tasks::physical::Params;
@@ -154,31 +154,11 @@ impl Pty {
                 check(libc::tcsetattr(fd, libc::TCSANOW, &t))?;
             }
         }
-        let reader = master.try_clone()?;
-        let (tx, rx) = mpsc::channel();
-        std::thread::spawn(move || {
-            use std::io::BufRead;
-            let mut reader = std::io::BufReader::new(reader);
-            loop {
-                let mut line = String::new();
-                match reader.read_line(&mut line) {
-                    Ok(0) => break,
-                    Ok(_) => {
-                        if tx.send(Ok(line)).is_err() {
-                            break;
-                        }
-                    }
-                    Err(e) => {
-                        let _ = tx.send(Err(e));
-                        break;
-                    }
-                }
-            }
-        });
+        let lines = spawn_line_reader(master.try_clone()?);
         Ok(Pty {
             path,
             master,
-            lines: rx,
+            lines,
             _slave: slave,
         })
     }
@@ -346,8 +326,8 @@ fn run_connection(
         &Message::Rig {
             version: VERSION,
             period_us,
-            x_resolution: p.x_resolution,
-            theta_resolution: p.theta_resolution,
+            x_resolution: resolution_of(p.x_resolution),
+            theta_resolution: resolution_of(p.theta_resolution),
             max_volts: p.voltage,
         },
         peer,
@@ -364,7 +344,11 @@ fn run_connection(
         overruns: 0,
         round_trip_ms: [0.0; 3],
         ended: "interrupted",
-        log: Log::new(p.tau, p.x_resolution, p.theta_resolution),
+        log: Log::new(
+            p.tau,
+            resolution_of(p.x_resolution),
+            resolution_of(p.theta_resolution),
+        ),
     };
     let (t0, wall0) = (Instant::now(), SystemTime::now());
     // The connection's start counts as a valid command of 0 V for the watchdog.
@@ -407,13 +391,8 @@ fn run_connection(
         }
         let x = Params::measure(s[0], p.x_noise, p.x_resolution, &mut rng);
         let theta = Params::measure(s[2], p.theta_noise, p.theta_resolution, &mut rng);
-        let counts = |value: f64, res: f64| {
-            if res > 0.0 {
-                (value / res).round() as i64
-            } else {
-                (value * 1e6).round() as i64
-            }
-        };
+        let (x_counts, theta_counts) =
+            (counts(x, p.x_resolution), counts(theta, p.theta_resolution));
         let mut flags = 0;
         if watchdog_off {
             flags |= FLAG_WATCHDOG;
@@ -436,8 +415,8 @@ fn run_connection(
         let sample = Message::Sample {
             seq: k,
             t_us: k * period_us,
-            x_counts: counts(x, p.x_resolution),
-            theta_counts: counts(theta, p.theta_resolution),
+            x_counts,
+            theta_counts,
             flags,
         };
         let sent = Instant::now();
@@ -446,8 +425,8 @@ fn run_connection(
         report.log.rows.push(Row {
             t: k as f64 * p.tau,
             command: 0.0,
-            x_counts: counts(x, p.x_resolution),
-            theta_counts: counts(theta, p.theta_resolution),
+            x_counts,
+            theta_counts,
         });
         let next = tick + period;
         loop {

@@ -33,7 +33,7 @@
 
 use serde::Serialize;
 
-use super::log::Log;
+use super::log::{Log, counts, resolution_of};
 use crate::linalg::{invert_spd, solve_spd, symmetric_eigen};
 use crate::rng;
 use crate::tasks::physical::Params;
@@ -167,7 +167,11 @@ pub fn with_groups(base: &Params, g: &[f64; G]) -> Result<Params, IdentifyError>
 pub fn simulate(p: &Params, seconds: f64, seed: u64) -> Log {
     let mut rng = rng::seeded(seed);
     let steps = (seconds / p.tau).round().max(1.0) as usize;
-    let mut log = Log::new(p.tau, p.x_resolution, p.theta_resolution);
+    let mut log = Log::new(
+        p.tau,
+        resolution_of(p.x_resolution),
+        resolution_of(p.theta_resolution),
+    );
     let mut s = [
         0.0,
         0.0,
@@ -198,15 +202,6 @@ pub fn simulate(p: &Params, seconds: f64, seed: u64) -> Log {
         previous = command;
     }
     log
-}
-
-/// A measured value in counts of `resolution` (exact values, resolution 0, as micro-units).
-fn counts(value: f64, resolution: f64) -> i64 {
-    if resolution > 0.0 {
-        (value / resolution).round() as i64
-    } else {
-        (value * 1e6).round() as i64
-    }
 }
 
 /// One fitted group.
@@ -677,14 +672,14 @@ pub fn identify(
             let fit = problem.minimise(start.clone(), SCREEN_ITERATIONS)?;
             fits.push((problem, fit));
         }
-        let counts = |p: &Problem, f: &Fit| {
+        let in_counts = |p: &Problem, f: &Fit| {
             let rms = channel_rms(&f.r);
             [
                 rms[0] * p.scale[0] / base.x_resolution.max(1e-6),
                 rms[1] * p.scale[1] / base.theta_resolution.max(1e-6),
             ]
         };
-        let c: Vec<[f64; 2]> = fits.iter().map(|(p, f)| counts(p, f)).collect();
+        let c: Vec<[f64; 2]> = fits.iter().map(|(p, f)| in_counts(p, f)).collect();
         let better = if total(&c[0]) <= total(&c[1]) { 0 } else { 1 };
         let other = c[1 - better];
         let (mut problem, screened) = fits.swap_remove(better);
@@ -696,7 +691,7 @@ pub fn identify(
             iterations: screened.iterations + first_fit.iterations + again.iterations,
             ..again
         };
-        let rms_counts = counts(&problem, &fit);
+        let rms_counts = in_counts(&problem, &fit);
         let (delay, fitted_base) = (problem.delay, problem.base);
         let n = unknowns;
         // Groups the logs do not see: a change of their own size moves the predicted readings

@@ -28,6 +28,17 @@ use std::path::{Path, PathBuf};
 /// The first line of every log.
 pub const MAGIC: &str = "# cartpole-rl rig log, version 1";
 
+/// A model's encoder resolution as a log records it: exact readings (resolution 0) are logged
+/// in counts of a micrometre or a microradian.
+pub fn resolution_of(resolution: f64) -> f64 {
+    if resolution > 0.0 { resolution } else { 1e-6 }
+}
+
+/// A reading in counts of `resolution` ([`resolution_of`]).
+pub fn counts(value: f64, resolution: f64) -> i64 {
+    (value / resolution_of(resolution)).round() as i64
+}
+
 /// One sample and its command.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Row {

@@ -212,6 +212,31 @@ impl std::fmt::Display for Address {
     }
 }
 
+/// A thread reading `reader` line by line into the returned channel (an error or the end of the
+/// file ends it), so that a device or terminal can be read with a timeout.
+pub(crate) fn spawn_line_reader(reader: std::fs::File) -> mpsc::Receiver<std::io::Result<String>> {
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let mut reader = std::io::BufReader::new(reader);
+        loop {
+            let mut line = String::new();
+            match reader.read_line(&mut line) {
+                Ok(0) => break,
+                Ok(_) => {
+                    if tx.send(Ok(line)).is_err() {
+                        break;
+                    }
+                }
+                Err(e) => {
+                    let _ = tx.send(Err(e));
+                    break;
+                }
+            }
+        }
+    });
+    rx
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {
     #[error("cannot reach the rig at '{address}': {reason}")]
@@ -270,28 +295,9 @@ impl Link {
                     .open(path)
                     .map_err(|e| open_err(e.to_string()))?;
                 let reader = file.try_clone().map_err(|e| open_err(e.to_string()))?;
-                let (tx, rx) = mpsc::channel();
-                std::thread::spawn(move || {
-                    let mut reader = std::io::BufReader::new(reader);
-                    loop {
-                        let mut line = String::new();
-                        match reader.read_line(&mut line) {
-                            Ok(0) => break,
-                            Ok(_) => {
-                                if tx.send(Ok(line)).is_err() {
-                                    break;
-                                }
-                            }
-                            Err(e) => {
-                                let _ = tx.send(Err(e));
-                                break;
-                            }
-                        }
-                    }
-                });
                 LinkKind::Device {
                     writer: file,
-                    lines: rx,
+                    lines: spawn_line_reader(reader),
                 }
             }
         };
