@@ -21,15 +21,20 @@ TASKS = {
     "acrobot": ("Acrobot-v1", 3),
     "mountain-car": ("MountainCar-v0", 3),
     "cartpole-swingup": ("CartPoleSwingUp-v0", 3),
+    "pendulum": ("Pendulum-v1", 3),
+    "mountain-car-continuous": ("MountainCarContinuous-v0", 3),
 }
+#: The tasks stepped with their continuous action: the discrete actions' values, as float32.
+CONTINUOUS = {"CartPoleSwingUp-v0": 1.0, "Pendulum-v1": 2.0, "MountainCarContinuous-v0": 1.0}
 
 
 def rate(gym_id, actions, steps):
     env = gym.make(gym_id)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    if gym_id == "CartPoleSwingUp-v0":
-        drawn = [np.array([a - 1.0], dtype=np.float32) for a in rng.integers(actions, size=steps)]
+    if gym_id in CONTINUOUS:
+        high = CONTINUOUS[gym_id]
+        drawn = [np.array([(a - 1.0) * high], dtype=np.float32) for a in rng.integers(actions, size=steps)]
     else:
         drawn = [int(a) for a in rng.integers(actions, size=steps)]
     start = time.perf_counter()

@@ -163,6 +163,14 @@ pub enum ConfigError {
         "cannot read config '{path}': there is no such file, and it names none of the built-in configs ({builtin}); `cartpole config list` shows them (the searches that chose them are files in the source tree, under experiments/tuning/)"
     )]
     Missing { path: PathBuf, builtin: String },
+    #[error(
+        "there is no shipped {learner} config for {task} (no built-in '{path}'); pass --config FILE, a config whose [env] has task = \"{task}\" (start one from `cartpole config show {learner}`)"
+    )]
+    NoShipped {
+        learner: &'static str,
+        task: &'static str,
+        path: PathBuf,
+    },
     #[error("config '{path}' is not valid: {message}")]
     Parse { path: PathBuf, message: String },
     #[error("config '{path}': {message}")]

@@ -55,8 +55,15 @@ fn bench_env_prints_json_with_both_measurements() {
     let names: Vec<&str> = rows.iter().map(|r| r["env"].as_str().unwrap()).collect();
     assert_eq!(
         names,
-        ["cartpole", "acrobot", "mountain-car", "cartpole-swingup"],
-        "every task by default"
+        [
+            "cartpole",
+            "acrobot",
+            "mountain-car",
+            "cartpole-swingup",
+            "pendulum",
+            "mountain-car-continuous"
+        ],
+        "every reference task by default"
     );
     let v = &rows[0];
     assert_eq!(v["single"]["steps"], 20000);

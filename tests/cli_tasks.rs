@@ -113,8 +113,8 @@ fn train_dqn_trains_another_task_and_its_checkpoint_records_the_task() {
 #[test]
 fn a_config_of_another_task_or_an_unknown_task_is_refused() {
     refused(
-        &["train-q", "--env", "pendulum"],
-        "unknown task 'pendulum'; the tasks are: cartpole, acrobot, mountain-car, cartpole-swingup",
+        &["train-q", "--env", "lunar-lander"],
+        "unknown task 'lunar-lander'; the tasks are: cartpole, acrobot, mountain-car, cartpole-swingup, cartpole-physical, pendulum, mountain-car-continuous",
     );
     refused(
         &[
@@ -125,6 +125,11 @@ fn a_config_of_another_task_or_an_unknown_task_is_refused() {
             "configs/qlearning.toml",
         ],
         "trains on cartpole but --env says acrobot",
+    );
+    // A task no config is shipped for names what to do instead of a file it never asked for.
+    refused(
+        &["train-q", "--env", "pendulum"],
+        "there is no shipped qlearning config for pendulum (no built-in 'configs/qlearning-pendulum.toml'); pass --config FILE",
     );
     let dir = tempfile::tempdir().unwrap();
     let wrong_key = write(

@@ -520,7 +520,7 @@ const CASES: &[(&[&str], &str)] = &[
             "--out",
             "../elsewhere/pg",
         ],
-        "cannot read config 'configs/a2c-acrobot.toml'",
+        "there is no shipped a2c config for acrobot",
     ),
     (
         &["train-pg", "--seeds", "0..2", "--population", "0"],

@@ -152,11 +152,11 @@ fn an_empty_folder_serves_the_page_every_task_and_the_shipped_models() {
         .collect();
     assert_eq!(
         names,
-        ["cartpole", "acrobot", "mountain-car", "cartpole-swingup"]
+        cartpole_rl::tasks::Task::all_defaults().map(|t| t.name())
     );
     assert_eq!(tasks[0]["steps_per_second"], 50.0);
     let models = get_json(s.addr, "/api/models");
-    for task in &names {
+    for task in cartpole_rl::tasks::Task::benchmark_defaults().map(|t| t.name()) {
         assert!(
             models
                 .as_array()

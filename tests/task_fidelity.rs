@@ -5,7 +5,7 @@
 //! and the start states after `reset(seed=...)` and later `reset()`s too.
 
 use cartpole_rl::tasks::pymath::{numpy_cos_f32, numpy_sin_f32};
-use cartpole_rl::tasks::{Batch, Dynamics, Episode, Status, acrobot, mountain_car, swingup};
+use cartpole_rl::tasks::{Batch, Dynamics, Episode, Status, Task, acrobot, mountain_car, swingup};
 use serde::Deserialize;
 
 #[derive(Deserialize)]
@@ -317,5 +317,339 @@ fn single_steps_from_anywhere_in_the_state_space_match() {
     check_random_steps(
         swingup::Params::default(),
         &f.random_steps["cartpole-swingup"],
+    );
+}
+
+// The continuous-action tasks (tests/data/continuous_fixtures.json, made by
+// tests/data/make_continuous_fixtures.py): float32 actions, the reference's own state first in
+// ours, the reward carried in the state.
+
+#[derive(Deserialize)]
+struct ContinuousFixture {
+    gymnasium: String,
+    episodes: Vec<ContinuousEpisodeFx>,
+    resets: Vec<ContinuousResetFx>,
+    random_steps: std::collections::BTreeMap<String, Vec<ContinuousStepFx>>,
+}
+
+#[derive(Deserialize)]
+struct ContinuousEpisodeFx {
+    task: String,
+    seed: u64,
+    policy: String,
+    kwargs: serde_json::Map<String, serde_json::Value>,
+    initial_state: Vec<String>,
+    initial_observation: Vec<String>,
+    actions: Vec<String>,
+    states: Vec<Vec<String>>,
+    observations: Vec<Vec<String>>,
+    rewards: Vec<String>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+}
+
+#[derive(Deserialize)]
+struct ContinuousResetFx {
+    task: String,
+    seed: u64,
+    options: Option<std::collections::BTreeMap<String, f64>>,
+    starts: Vec<StartFx>,
+}
+
+#[derive(Deserialize)]
+struct ContinuousStepFx {
+    state: Vec<String>,
+    dtype: String,
+    action: String,
+    next: Vec<String>,
+    reward: String,
+    terminated: bool,
+}
+
+fn continuous_fixture() -> ContinuousFixture {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/continuous_fixtures.json"
+    ))
+    .expect("fixture file is committed");
+    serde_json::from_str(&text).expect("fixture parses")
+}
+
+fn f32_of(hex: &str) -> f32 {
+    f32::from_bits(u32::from_str_radix(hex, 16).expect("hex bits"))
+}
+
+fn f64_of(hex: &str) -> f64 {
+    f64::from_bits(u64::from_str_radix(hex, 16).expect("hex bits"))
+}
+
+/// The reference's own part of a state.
+fn reference_part<D: Dynamics>(state: &D::State) -> Vec<u64> {
+    bits64(D::reference_part(state))
+}
+
+/// The task `gymnasium.make(id, **kwargs)` makes.
+fn continuous_task(ep: &ContinuousEpisodeFx) -> Task {
+    let mut task = Task::named(&ep.task).expect("a task of ours");
+    for (name, value) in &ep.kwargs {
+        task = task
+            .with_parameter(name, value.as_f64().expect("a number"))
+            .expect("a parameter of the task");
+    }
+    task
+}
+
+/// Replays one episode in a single environment; returns the steps compared.
+fn replay_continuous<D: Dynamics>(params: D, ep: &ContinuousEpisodeFx) -> usize {
+    let what = format!("{} seed {} ({})", ep.task, ep.seed, ep.policy);
+    let mut env = Episode::new(params, ep.seed);
+    assert_eq!(
+        reference_part::<D>(&env.state()),
+        hex64(&ep.initial_state),
+        "{what}: start state"
+    );
+    assert_eq!(
+        bits32(&env.observation()),
+        hex32(&ep.initial_observation),
+        "{what}: first observation"
+    );
+    for (t, action) in ep.actions.iter().enumerate() {
+        let r = env
+            .step_continuous(f32_of(action), 0.0)
+            .expect("the fixture's episode runs");
+        let step = t + 1;
+        assert_eq!(
+            reference_part::<D>(&env.state()),
+            hex64(&ep.states[t]),
+            "{what}: state after step {step}"
+        );
+        assert_eq!(
+            bits32(&env.observation()),
+            hex32(&ep.observations[t]),
+            "{what}: observation after step {step}"
+        );
+        assert_eq!(
+            r.reward.to_bits(),
+            f64_of(&ep.rewards[t]).to_bits(),
+            "{what}: reward of step {step}"
+        );
+        assert_eq!(
+            (r.terminated, r.truncated),
+            (ep.terminated[t], ep.truncated[t]),
+            "{what}: end flags at {step}"
+        );
+    }
+    assert_ne!(env.status(), Status::Running, "{what}: the episode ended");
+    ep.actions.len()
+}
+
+/// Replays episodes of one parameter set in one batch, lane by lane; the discrete episodes
+/// (every action a bound or 0) a second time through the discrete step.
+fn replay_continuous_batch<D: Dynamics>(params: D, episodes: &[&ContinuousEpisodeFx]) {
+    let (low, high) = params.continuous_bounds().expect("a continuous task");
+    let discrete: Vec<&ContinuousEpisodeFx> = episodes
+        .iter()
+        .copied()
+        .filter(|e| e.policy == "discrete")
+        .collect();
+    for (by_index, eps) in [(false, episodes), (true, &discrete[..])] {
+        let mut batch = Batch::new(params, eps.iter().map(|e| e.seed));
+        let longest = eps.iter().map(|e| e.actions.len()).max().unwrap_or(0);
+        let mut obs = vec![0f32; D::OBS];
+        for t in 0..longest {
+            let actions: Vec<f32> = eps
+                .iter()
+                .map(|e| e.actions.get(t).map_or(0.0, |a| f32_of(a)))
+                .collect();
+            if by_index {
+                let index = |a: f32| [low, 0.0, high].iter().position(|&v| v == a).unwrap();
+                let indices: Vec<usize> = actions.iter().map(|&a| index(a)).collect();
+                batch.step(&indices, None);
+            } else {
+                batch.step_continuous(&actions, None).unwrap();
+            }
+            for (i, ep) in eps.iter().enumerate() {
+                let Some(expected) = ep.states.get(t) else {
+                    assert_ne!(batch.status(i), Status::Running, "lane {i} ended");
+                    continue;
+                };
+                let what = format!("{} seed {} lane {i} step {}", ep.task, ep.seed, t + 1);
+                assert_eq!(
+                    reference_part::<D>(&batch.state(i)),
+                    hex64(expected),
+                    "{what}"
+                );
+                batch.observe(i, &mut obs);
+                assert_eq!(bits32(&obs), hex32(&ep.observations[t]), "{what}");
+                assert_eq!(
+                    batch.last_reward(i).to_bits(),
+                    f64_of(&ep.rewards[t]).to_bits(),
+                    "{what}"
+                );
+            }
+        }
+        for (i, ep) in eps.iter().enumerate() {
+            let total: f64 = ep.rewards.iter().map(|h| f64_of(h)).sum();
+            assert_eq!(batch.episode_return(i), total, "lane {i} return");
+            assert_eq!(batch.steps(i) as usize, ep.actions.len());
+        }
+    }
+}
+
+fn replay_continuous_task(f: &ContinuousFixture, task: &str) -> usize {
+    let eps: Vec<&ContinuousEpisodeFx> = f.episodes.iter().filter(|e| e.task == task).collect();
+    let mut steps = 0;
+    let mut by_task: Vec<(Task, Vec<&ContinuousEpisodeFx>)> = Vec::new();
+    for ep in eps {
+        let t = continuous_task(ep);
+        match by_task.iter_mut().find(|(k, _)| *k == t) {
+            Some((_, list)) => list.push(ep),
+            None => by_task.push((t, vec![ep])),
+        }
+    }
+    for (t, list) in &by_task {
+        match t {
+            Task::Pendulum(p) => {
+                steps += list
+                    .iter()
+                    .map(|ep| replay_continuous(*p, ep))
+                    .sum::<usize>();
+                replay_continuous_batch(*p, list);
+            }
+            Task::MountainCarContinuous(p) => {
+                steps += list
+                    .iter()
+                    .map(|ep| replay_continuous(*p, ep))
+                    .sum::<usize>();
+                replay_continuous_batch(*p, list);
+            }
+            other => panic!("not a continuous task: {}", other.name()),
+        }
+    }
+    assert!(
+        by_task.len() >= 2,
+        "{task}: a parameter other than the defaults"
+    );
+    steps
+}
+
+#[test]
+fn the_continuous_fixture_covers_what_the_issue_asks() {
+    let f = continuous_fixture();
+    assert_eq!(f.gymnasium, "1.4.0");
+    for task in ["pendulum", "mountain-car-continuous"] {
+        let eps: Vec<_> = f.episodes.iter().filter(|e| e.task == task).collect();
+        assert!(eps.len() >= 50, "{task}: {} episodes", eps.len());
+        let limit = if task == "pendulum" { 200 } else { 999 };
+        assert!(
+            eps.iter()
+                .any(|e| e.truncated.last() == Some(&true) && e.actions.len() == limit),
+            "{task}: truncated at the registered limit"
+        );
+        let beyond = |e: &&&ContinuousEpisodeFx| {
+            e.actions
+                .iter()
+                .any(|a| f32_of(a).abs() > if task == "pendulum" { 2.0 } else { 1.0 })
+        };
+        assert!(eps.iter().any(|e| beyond(&e)), "{task}: clipped actions");
+    }
+    assert!(
+        f.episodes
+            .iter()
+            .any(|e| e.task == "mountain-car-continuous" && e.terminated.last() == Some(&true)),
+        "the car reaches the flag"
+    );
+}
+
+#[test]
+fn pendulum_matches_gymnasium_bit_for_bit() {
+    let steps = replay_continuous_task(&continuous_fixture(), "pendulum");
+    assert!(steps >= 50 * 200, "only {steps} steps compared");
+}
+
+#[test]
+fn mountain_car_continuous_matches_gymnasium_bit_for_bit() {
+    let steps = replay_continuous_task(&continuous_fixture(), "mountain-car-continuous");
+    assert!(steps > 20_000, "only {steps} steps compared");
+}
+
+#[test]
+fn continuous_seeded_resets_match_gymnasium() {
+    fn check<D: Dynamics>(p: D, r: &ContinuousResetFx) {
+        let mut env = Episode::new(p, r.seed);
+        let bounds = r.options.as_ref().map(|o| (o["low"], o["high"]));
+        if let Some((low, high)) = bounds {
+            env.set_rng(cartpole_rl::rng::seeded(r.seed));
+            env.reset_between(low, high);
+        }
+        for (k, start) in r.starts.iter().enumerate() {
+            if k > 0 {
+                match bounds {
+                    Some((low, high)) => env.reset_between(low, high),
+                    None => env.reset(),
+                }
+            }
+            let what = format!("{} seed {} reset {k}", r.task, r.seed);
+            assert_eq!(
+                reference_part::<D>(&env.state()),
+                hex64(&start.state),
+                "{what}"
+            );
+            assert_eq!(
+                bits32(&env.observation()),
+                hex32(&start.observation),
+                "{what}"
+            );
+        }
+    }
+    let f = continuous_fixture();
+    assert!(f.resets.iter().any(|r| r.options.is_some()));
+    for r in &f.resets {
+        match Task::named(&r.task).unwrap() {
+            Task::Pendulum(p) => check(p, r),
+            Task::MountainCarContinuous(p) => check(p, r),
+            other => panic!("not a continuous task: {}", other.name()),
+        }
+    }
+}
+
+#[test]
+fn continuous_single_steps_from_anywhere_in_the_state_space_match() {
+    /// The state a fixture row starts from: the reference's values and, after them, what ours
+    /// keeps beside (no reward yet; MountainCarContinuous's float64-start flag and no goal).
+    fn state_of<D: Dynamics>(row: &ContinuousStepFx) -> D::State {
+        let mut values: Vec<f64> = row.state.iter().map(|h| f64_of(h)).collect();
+        match D::NAME {
+            "pendulum" => values.push(0.0),
+            _ => values.extend([0.0, f64::from(u8::from(row.dtype == "float64")), 0.0]),
+        }
+        let Ok(state) = D::State::try_from(values.as_slice()) else {
+            panic!("{}: a state of the wrong width", D::NAME)
+        };
+        state
+    }
+    fn check<D: Dynamics>(p: D, rows: &[ContinuousStepFx]) {
+        assert!(rows.len() >= 3_000, "{}: {} rows", D::NAME, rows.len());
+        let mut rng = cartpole_rl::rng::seeded(0);
+        for (k, row) in rows.iter().enumerate() {
+            let next = p.step_continuous(&state_of::<D>(row), f32_of(&row.action), 0.0, &mut rng);
+            let what = format!("{} row {k} ({})", D::NAME, row.dtype);
+            assert_eq!(reference_part::<D>(&next), hex64(&row.next), "{what}");
+            assert_eq!(p.is_terminal(&next), row.terminated, "{what}");
+            assert_eq!(
+                p.reward(&next, row.terminated).to_bits(),
+                f64_of(&row.reward).to_bits(),
+                "{what}"
+            );
+        }
+    }
+    let f = continuous_fixture();
+    check(
+        cartpole_rl::tasks::pendulum::Params::default(),
+        &f.random_steps["pendulum"],
+    );
+    check(
+        cartpole_rl::tasks::mountain_car_continuous::Params::default(),
+        &f.random_steps["mountain-car-continuous"],
     );
 }

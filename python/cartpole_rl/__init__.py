@@ -12,9 +12,12 @@ Importing the package registers a Gymnasium id for every task::
     result = cartpole_rl.train_dqn(task="cartpole", seeds=range(100), out="runs/study")
 
 The ids are those of `cartpole_rl.TASKS`: ``cartpole_rl/CartPole-v1``,
-``cartpole_rl/Acrobot-v1``, ``cartpole_rl/MountainCar-v0``, ``cartpole_rl/CartPoleSwingUp-v0``
-(the reference's continuous force) and ``cartpole_rl/CartPoleSwingUpDiscrete-v0`` (the three
-forces the project's learners use).
+``cartpole_rl/Acrobot-v1``, ``cartpole_rl/MountainCar-v0``, and the tasks with a continuous
+action, ``cartpole_rl/CartPoleSwingUp-v0``, ``cartpole_rl/Pendulum-v1`` and
+``cartpole_rl/MountainCarContinuous-v0``, each with a discrete twin
+(``cartpole_rl/CartPoleSwingUpDiscrete-v0``, ``cartpole_rl/PendulumDiscrete-v1``,
+``cartpole_rl/MountainCarContinuousDiscrete-v0``: the bounds and 0, the three actions the
+project's discrete learners use).
 """
 
 from __future__ import annotations

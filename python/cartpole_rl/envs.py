@@ -46,8 +46,12 @@ class TaskSpec:
     #: Whether the reference env truncates by itself (the swing-up counts its own steps); the
     #: others leave it to Gymnasium's `TimeLimit`, and so does the env here.
     truncates_itself: bool
-    #: Whether the action is the reference's continuous force in [-1, 1] (else discrete).
+    #: Whether the action is the reference's continuous one (else the discrete actions: for a
+    #: task whose reference is continuous, its bounds and 0).
     continuous: bool = False
+    #: Whether the reference's reward is a NumPy float64 rather than a Python float (Pendulum
+    #: computes it with NumPy scalars).
+    numpy_reward: bool = False
 
 
 TASKS: dict[str, TaskSpec] = {
@@ -66,8 +70,22 @@ TASKS: dict[str, TaskSpec] = {
             True,
             continuous=True,
         ),
-        # The learners' form of the swing-up: three forces, -1, 0 and +1 times force_mag, the
-        # actions the project's trained swing-up policies choose among.
+        TaskSpec(
+            "pendulum", "cartpole_rl/Pendulum-v1", "Pendulum-v1", 200, None, 30, False, continuous=True, numpy_reward=True
+        ),
+        TaskSpec(
+            "mountain-car-continuous",
+            "cartpole_rl/MountainCarContinuous-v0",
+            "MountainCarContinuous-v0",
+            999,
+            90.0,
+            30,
+            False,
+            continuous=True,
+        ),
+        # The learners' form of the continuous tasks: three actions, the bounds and 0 (the
+        # swing-up's -1, 0 and +1 times force_mag), which the project's discrete policies
+        # choose among.
         TaskSpec(
             "cartpole-swingup",
             "cartpole_rl/CartPoleSwingUpDiscrete-v0",
@@ -76,6 +94,16 @@ TASKS: dict[str, TaskSpec] = {
             None,
             50,
             True,
+        ),
+        TaskSpec("pendulum", "cartpole_rl/PendulumDiscrete-v1", "Pendulum-v1", 200, None, 30, False, numpy_reward=True),
+        TaskSpec(
+            "mountain-car-continuous",
+            "cartpole_rl/MountainCarContinuousDiscrete-v0",
+            "MountainCarContinuous-v0",
+            999,
+            90.0,
+            30,
+            False,
         ),
     ]
 }
@@ -86,7 +114,10 @@ def _spec_of(task: str, continuous: bool) -> TaskSpec:
         if spec.task == task and spec.continuous == continuous:
             return spec
     if any(spec.task == task for spec in TASKS.values()):
-        raise ValueError(f"{task} has discrete actions only; only cartpole-swingup has a continuous one")
+        continuous_tasks = ", ".join(sorted({s.task for s in TASKS.values() if s.continuous}))
+        raise ValueError(
+            f"{task} has discrete actions only; the tasks with a continuous action are {continuous_tasks}"
+        )
     names = sorted({s.task for s in TASKS.values()})
     raise ValueError(f"unknown task {task!r}; the tasks are: {', '.join(names)}")
 
@@ -109,12 +140,29 @@ def _observation_space(task: str, p: dict[str, Any]) -> spaces.Box:
     if task == "cartpole-swingup":
         high = np.array([p["x_threshold"] * 2, _F32_MAX, np.pi * 2, _F32_MAX], dtype=np.float32)
         return spaces.Box(low=-high, high=high, dtype=np.float32)
+    if task == "pendulum":
+        high = np.array([1.0, 1.0, p["max_speed"]], dtype=np.float32)
+        return spaces.Box(low=-high, high=high, dtype=np.float32)
+    if task == "mountain-car-continuous":
+        low = np.array([p["min_position"], -p["max_speed"]], dtype=np.float32)
+        high = np.array([p["max_position"], p["max_speed"]], dtype=np.float32)
+        return spaces.Box(low=low, high=high, dtype=np.float32)
     raise ValueError(f"no observation space for task {task!r}")
 
 
-def _action_space(spec: TaskSpec, actions: int) -> spaces.Space:
+def _continuous_bounds(task: str, p: dict[str, Any]) -> tuple[float, float]:
+    """The reference's continuous action's bounds for parameters `p`."""
+    if task == "pendulum":
+        return -p["max_torque"], p["max_torque"]
+    if task == "mountain-car-continuous":
+        return p["min_action"], p["max_action"]
+    return -1.0, 1.0
+
+
+def _action_space(spec: TaskSpec, actions: int, p: dict[str, Any]) -> spaces.Space:
     if spec.continuous:
-        return spaces.Box(low=-1.0, high=1.0, shape=(1,), dtype=np.float32)
+        low, high = _continuous_bounds(spec.task, p)
+        return spaces.Box(low=low, high=high, shape=(1,), dtype=np.float32)
     return spaces.Discrete(actions)
 
 
@@ -175,7 +223,9 @@ def _pcg64(state: int, inc: int) -> dict[str, Any]:
 class CartPoleRLEnv(gym.Env):
     """One environment of a task, exact to its reference.
 
-    `task` is the project's name (`cartpole`, `acrobot`, `mountain-car`, `cartpole-swingup`);
+    `task` is the project's name (`cartpole`, `acrobot`, `mountain-car`, `cartpole-swingup`,
+    `pendulum`, `mountain-car-continuous`); `continuous` takes the reference's continuous
+    action where it has one, instead of the three discrete ones;
     other keyword arguments set the task's parameters by their reference names (`gravity`,
     `force_mag`, ...). `render_mode` is `"rgb_array"` (the picture `cartpole evaluate
     --animate` draws) or `"ansi"` (the text of `--render`).
@@ -229,7 +279,7 @@ class CartPoleRLEnv(gym.Env):
             self._spaces[i] = (
                 _observation_space(task, self.parameters)
                 if i == 0
-                else _action_space(self.spec_info, _ACTIONS[task])
+                else _action_space(self.spec_info, _ACTIONS[task], self.parameters)
             )
         return self._spaces[i]
 
@@ -245,7 +295,7 @@ class CartPoleRLEnv(gym.Env):
     action_space = property(
         lambda self: self._space(1),
         lambda self, space: self._set_space(1, space),
-        doc="The reference's action space (or the three forces of the discrete swing-up).",
+        doc="The reference's action space (or the three actions of a continuous task's discrete twin).",
     )
 
     def __getstate__(self) -> dict[str, Any]:
@@ -288,8 +338,9 @@ class CartPoleRLEnv(gym.Env):
         if self._continuous:
             action = np.asarray(action, dtype=np.float32)
             if action.shape != (1,) or not np.isfinite(action[0]):
+                low, high = _continuous_bounds(self.spec_info.task, self.parameters)
                 raise ValueError(
-                    f"the action is one finite number in [-1, 1] of shape (1,), not {action!r}"
+                    f"the action is one finite number in [{low:g}, {high:g}] of shape (1,), not {action!r}"
                 )
             action = float(action[0])
         elif not isinstance(action, (int, np.integer)) or isinstance(action, bool):
@@ -306,6 +357,8 @@ class CartPoleRLEnv(gym.Env):
             obs, reward, terminated, truncated = step(action)
         except RuntimeError as e:
             raise gym.error.ResetNeeded(str(e)) from None
+        if self.spec_info.numpy_reward:
+            reward = np.float64(reward)
         return obs, reward, terminated, truncated, {}
 
     def render(self):
@@ -350,8 +403,8 @@ class CartPoleRLEnv(gym.Env):
 
 
 class CartPoleRLVectorEnv(VectorEnv):
-    """`num_envs` lanes of one task, stepped in Rust (the swing-up's continuous force too, with
-    actions of shape ``(num_envs, 1)``).
+    """`num_envs` lanes of one task, stepped in Rust (continuous actions too, of shape
+    ``(num_envs, 1)``).
 
     Seeds follow Gymnasium's `SyncVectorEnv`: `reset(seed=s)` seeds lane `i` with `s + i`, a
     list gives each lane its seed, and `None` continues each lane's generator. Autoreset is
@@ -400,7 +453,7 @@ class CartPoleRLVectorEnv(VectorEnv):
         }
         self.render_mode = None
         self.single_observation_space = _observation_space(task, self.parameters)
-        self.single_action_space = _action_space(spec, _ACTIONS[task])
+        self.single_action_space = _action_space(spec, _ACTIONS[task], self.parameters)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._buffers()
@@ -444,8 +497,8 @@ class CartPoleRLVectorEnv(VectorEnv):
 
     def step(self, actions):
         if self._continuous:
-            # The swing-up's force per lane, shaped (num_envs, 1) as the batched Box is; cast to
-            # float32 as the package casts it.
+            # One continuous action per lane, shaped (num_envs, 1) as the batched Box is; cast
+            # to float32, the Box's type.
             actions = np.asarray(actions, dtype=np.float32)
             if actions.shape not in ((self.num_envs, 1), (self.num_envs,)):
                 raise ValueError(f"actions must have shape ({self.num_envs}, 1), not {actions.shape}")

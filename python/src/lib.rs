@@ -91,6 +91,7 @@ fn task_list(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
             d.set_item("max_episode_steps", t.max_episode_steps())?;
             d.set_item("seconds_per_step", t.seconds_per_step())?;
             d.set_item("start_bounds", t.start_bounds())?;
+            d.set_item("continuous_bounds", t.continuous_bounds())?;
             Ok(d)
         })
         .collect()
@@ -135,6 +136,29 @@ fn check_action(action: i64, task: &Task) -> PyResult<usize> {
         .ok_or_else(|| action_error(action, task))
 }
 
+/// A continuous action `action` of `task` (`lane` names its lane in a message), refused with
+/// the reason when the task has no continuous action or the action lies outside its bounds.
+fn check_continuous(action: f32, task: &Task, lane: &str) -> PyResult<f32> {
+    let Some((low, high)) = task.continuous_bounds() else {
+        return Err(PyValueError::new_err(
+            tasks::EnvError::NotContinuous { task: task.name() }.to_string(),
+        ));
+    };
+    if (low..=high).contains(&action) {
+        Ok(action)
+    } else {
+        Err(PyValueError::new_err(format!(
+            "{lane}action {action} is outside the action space [{low}, {high}]"
+        )))
+    }
+}
+
+/// The reference's own part of a state (`env.unwrapped.state`).
+fn reference_state(task: &Task, state: Vec<f64>) -> Vec<f64> {
+    let n = task.reference_state_len(state.len());
+    state[..n].to_vec()
+}
+
 /// One environment of a task, as the reference steps it.
 #[pyclass(module = "cartpole_rl._core")]
 struct Env {
@@ -158,7 +182,9 @@ impl Env {
     ) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, bool)> {
         let r = step.map_err(|e| match e {
             tasks::EnvError::EpisodeOver { .. } => PyRuntimeError::new_err(e.to_string()),
-            tasks::EnvError::Action { .. } => PyValueError::new_err(e.to_string()),
+            tasks::EnvError::Action { .. } | tasks::EnvError::NotContinuous { .. } => {
+                PyValueError::new_err(e.to_string())
+            }
         })?;
         Ok((self.observation(py), r.reward, r.terminated, r.truncated))
     }
@@ -225,8 +251,8 @@ impl Env {
         self.finish(py, result)
     }
 
-    /// The swing-up's continuous action in [-1, 1], as its reference takes it (cast to float32,
-    /// times `force_mag` in float32).
+    /// The continuous action of a task that has one (cast to float32, as its action space
+    /// holds it), inside the action space's bounds.
     fn step_continuous<'py>(
         &mut self,
         py: Python<'py>,
@@ -235,25 +261,15 @@ impl Env {
         if !self.started {
             return Err(reset_needed("step"));
         }
-        if !(-1.0..=1.0).contains(&action) {
-            return Err(PyValueError::new_err(format!(
-                "action {action} is outside the action space [-1, 1]"
-            )));
-        }
-        let tasks::Env::CartPoleSwingUp(episode) = &mut self.env else {
-            return Err(PyValueError::new_err(format!(
-                "{} has discrete actions; only cartpole-swingup takes a continuous one",
-                self.task.name()
-            )));
-        };
-        let result = episode.step_by(|p, s, _| p.step_with_force(s, p.force(action as f32)));
+        let action = check_continuous(action as f32, &self.task, "")?;
+        let result = self.env.step_continuous(action, 0.0);
         self.finish(py, result)
     }
 
     /// The exact state, as the reference's `env.unwrapped.state` holds it (float64).
     #[getter]
     fn state<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_vec(py, self.env.state())
+        PyArray1::from_vec(py, reference_state(&self.task, self.env.state()))
     }
 
     /// The task's name.
@@ -662,9 +678,8 @@ impl VecEnv {
         stepped
     }
 
-    /// The swing-up's continuous actions, one per lane in [-1, 1], as its package takes them
-    /// (cast to float32, times `force_mag` in float32), with next-step autoreset; results go
-    /// where `step` writes them.
+    /// The continuous actions of a task that has them, one per lane inside the action space's
+    /// bounds, with next-step autoreset; results go where `step` writes them.
     fn step_continuous(
         &mut self,
         py: Python<'_>,
@@ -674,19 +689,16 @@ impl VecEnv {
         mut terminated: PyReadwriteArray1<'_, bool>,
         mut truncated: PyReadwriteArray1<'_, bool>,
     ) -> PyResult<()> {
-        if !matches!(self.task, Task::CartPoleSwingUp(_)) {
-            return Err(PyValueError::new_err(format!(
-                "{} has discrete actions; only cartpole-swingup takes a continuous one",
-                self.task.name()
-            )));
+        if self.task.continuous_bounds().is_none() {
+            let task = self.task.name();
+            return Err(PyValueError::new_err(
+                tasks::EnvError::NotContinuous { task }.to_string(),
+            ));
         }
-        let forces = contiguous(actions.as_slice(), "the actions")?;
-        self.check_step(forces.len())?;
-        if let Some(i) = forces.iter().position(|a| !(-1.0..=1.0).contains(a)) {
-            return Err(PyValueError::new_err(format!(
-                "lane {i}: action {} is outside the action space [-1, 1]",
-                forces[i]
-            )));
+        let actions = contiguous(actions.as_slice(), "the actions")?;
+        self.check_step(actions.len())?;
+        for (i, &a) in actions.iter().enumerate() {
+            check_continuous(a, &self.task, &format!("lane {i}: "))?;
         }
         self.step_parts(
             py,
@@ -695,8 +707,8 @@ impl VecEnv {
             &mut terminated,
             &mut truncated,
             |part, first, due, out| {
-                part.step_continuous_autoreset(&forces[first..first + due.len()], due, out)
-                    .expect("the task was checked to be the swing-up");
+                part.step_continuous_autoreset(&actions[first..first + due.len()], due, out)
+                    .expect("the task was checked to take a continuous action");
             },
         )
     }
@@ -704,8 +716,12 @@ impl VecEnv {
     /// Lane `i`'s exact state (float64).
     fn state<'py>(&mut self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyArray1<f64>>> {
         self.check_lane(i)?;
+        let task = self.task;
         let (part, k) = self.lane(i);
-        Ok(PyArray1::from_vec(py, part.state(k)))
+        Ok(PyArray1::from_vec(
+            py,
+            reference_state(&task, part.state(k)),
+        ))
     }
 
     /// The number of lanes.

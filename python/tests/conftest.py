@@ -18,24 +18,32 @@ REPO = pathlib.Path(__file__).resolve().parents[2]
 IDS = [(spec.env_id, spec.reference_id) for spec in cartpole_rl.TASKS.values()]
 
 
-class DiscreteSwingUp(gym.ActionWrapper):
-    """The reference swing-up stepped with the project's three forces: index a is a - 1."""
+class DiscreteTwin(gym.ActionWrapper):
+    """A reference with a continuous action stepped with the project's three actions: index a
+    is the action space's low bound, 0 or its high bound."""
 
     def __init__(self, env):
         super().__init__(env)
+        self.values = [float(env.action_space.low[0]), 0.0, float(env.action_space.high[0])]
         self.action_space = gym.spaces.Discrete(3)
 
     def action(self, action):
-        return np.array([float(action) - 1.0], dtype=np.float32)
+        return np.array([self.values[int(action)]], dtype=np.float32)
 
 
 def make_reference(env_id: str, **kwargs):
     """The reference environment for one of our ids, as gymnasium.make builds it."""
     spec = cartpole_rl.TASKS[env_id]
     env = gym.make(spec.reference_id, **kwargs)
-    if spec.task == "cartpole-swingup" and not spec.continuous:
-        env = DiscreteSwingUp(env)
+    if is_twin(env_id):
+        env = DiscreteTwin(env)
     return env
+
+
+def is_twin(env_id: str) -> bool:
+    """Whether the id is the discrete twin of a reference with a continuous action."""
+    spec = cartpole_rl.TASKS[env_id]
+    return not spec.continuous and any(s.continuous and s.task == spec.task for s in cartpole_rl.TASKS.values())
 
 
 @pytest.fixture(scope="session")

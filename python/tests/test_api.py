@@ -56,8 +56,11 @@ def test_parameters_change_the_physics_and_bad_ones_are_refused():
         gym.make("cartpole_rl/CartPole-v1", masspole="heavy")
     with pytest.raises(ValueError, match="cartpole has discrete actions only"):
         cartpole_rl.CartPoleRLEnv("cartpole", continuous=True)
-    with pytest.raises(ValueError, match="unknown task 'pendulum'; the tasks are: acrobot, cartpole, cartpole-swingup, mountain-car"):
-        cartpole_rl.CartPoleRLEnv("pendulum")
+    with pytest.raises(
+        ValueError,
+        match="unknown task 'lunar-lander'; the tasks are: acrobot, cartpole, cartpole-swingup, mountain-car, mountain-car-continuous, pendulum",
+    ):
+        cartpole_rl.CartPoleRLEnv("lunar-lander")
 
 
 def test_wrong_actions_raise_with_the_reason():

@@ -79,7 +79,7 @@ def test_an_action_outside_the_space_is_refused(env_id):
     env = gym.make(env_id, disable_env_checker=True)
     env.reset(seed=0)
     space = env.action_space
-    bad = space.n if isinstance(space, gym.spaces.Discrete) else np.array([1.5], dtype=np.float32)
+    bad = space.n if isinstance(space, gym.spaces.Discrete) else space.high * np.float32(1.5)
     with pytest.raises(ValueError):
         env.step(bad)
     # The refused action changed nothing: the environment steps on as a fresh one would.

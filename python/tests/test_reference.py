@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import cartpole_rl
-from conftest import IDS, DiscreteSwingUp, make_reference
+from conftest import IDS, DiscreteTwin, is_twin, make_reference
 
 
 def state_of(env) -> np.ndarray:
@@ -23,16 +23,29 @@ def heuristic(env_id: str, obs: np.ndarray, rng: np.random.Generator):
         return 2 if obs[1] >= 0 else 0
     if spec.task == "acrobot":
         return 2 if obs[4] + obs[5] >= 0 else 0
-    # The swing-up: pump energy, and keep the cart near the middle.
-    u = float(np.clip(np.sign(obs[3] * np.cos(obs[2])) - obs[0] - obs[1], -1.0, 1.0))
+    if spec.task == "mountain-car-continuous":
+        u = 1.0 if obs[1] >= 0 else -1.0
+        high = 1.0
+    elif spec.task == "pendulum":
+        # Pump energy with the angular velocity; hold it near upright.
+        cos, sin, speed = (float(v) for v in obs)
+        theta = np.arctan2(sin, cos)
+        energy = 0.5 * speed**2 + 15.0 * (cos - 1.0)
+        u = -(12.0 * theta + 2.5 * speed) if cos > 0.8 else -np.sign(speed * energy) * 2.0
+        u, high = float(np.clip(u, -2.0, 2.0)), 2.0
+    else:
+        # The swing-up: pump energy, and keep the cart near the middle.
+        u = float(np.clip(np.sign(obs[3] * np.cos(obs[2])) - obs[0] - obs[1], -1.0, 1.0))
+        high = 1.0
     if spec.continuous:
-        return np.array([u if rng.random() < 0.9 else rng.uniform(-1, 1)], dtype=np.float32)
+        return np.array([u if rng.random() < 0.9 else rng.uniform(-high, high)], dtype=np.float32)
     return int(np.sign(u) + 1) if rng.random() < 0.9 else 1
 
 
 def random_action(env_id: str, env, rng: np.random.Generator):
     if cartpole_rl.TASKS[env_id].continuous:
-        return rng.uniform(-1.0, 1.0, size=1).astype(np.float32)
+        space = env.action_space
+        return rng.uniform(space.low, space.high).astype(np.float32)
     return int(rng.integers(env.action_space.n))
 
 
@@ -40,7 +53,7 @@ def assert_same_step(ours, ref, t):
     (o1, r1, te1, tr1, i1), (o2, r2, te2, tr2, i2) = ours, ref
     assert o1.dtype == o2.dtype and o1.shape == o2.shape, t
     assert o1.tobytes() == o2.tobytes(), (t, o1, o2)
-    assert type(r1) is float and np.float64(r1).tobytes() == np.float64(r2).tobytes(), (t, r1, r2)
+    assert type(r1) is type(r2) and np.float64(r1).tobytes() == np.float64(r2).tobytes(), (t, r1, r2)
     assert (te1, tr1) == (te2, tr2), (t, te1, tr1, te2, tr2)
     assert i1 == i2 == {}
 
@@ -97,14 +110,18 @@ def test_long_episodes_match_the_reference(env_id, reference_id):
     spec = cartpole_rl.TASKS[env_id]
     steps, ends = run_both(env_id, lambda e, env, o, rng: heuristic(e, o, rng), 3, 3)
     # The heuristics last: CartPole and the swing-up balance to their limit in all three
-    # episodes; Acrobot and MountainCar reach their goal in all three.
-    if spec.task in ("cartpole", "cartpole-swingup"):
+    # episodes (and nothing ends a pendulum's early); Acrobot and both mountain cars reach
+    # their goal in all three.
+    if spec.task in ("cartpole", "cartpole-swingup", "pendulum"):
         assert ends == {"truncated"} and steps == 3 * spec.max_episode_steps, (steps, ends)
     else:
         assert ends == {"terminated"} and steps >= 3 * 100, (steps, ends)
 
 
-@pytest.mark.parametrize("env_id", ["cartpole_rl/CartPole-v1", "cartpole_rl/Acrobot-v1", "cartpole_rl/MountainCar-v0"])
+@pytest.mark.parametrize(
+    "env_id",
+    ["cartpole_rl/CartPole-v1", "cartpole_rl/Acrobot-v1", "cartpole_rl/MountainCar-v0", "cartpole_rl/MountainCarContinuousDiscrete-v0"],
+)
 def test_reset_bounds_draw_the_start_as_the_reference(env_id):
     ours, ref = gym.make(env_id), make_reference(env_id)
     for seed, options in [(3, {"low": -0.2, "high": 0.3}), (None, {"high": 0.01}), (None, {"low": -0.7}), (4, {}), (None, None)]:
@@ -159,8 +176,8 @@ def assert_same_vector_step(a, b, ours, ref, t):
 
 def reference_vector(env_id: str, n: int):
     spec = cartpole_rl.TASKS[env_id]
-    if spec.task == "cartpole-swingup":
-        return gym.vector.SyncVectorEnv([lambda: DiscreteSwingUp(gym.make(spec.reference_id)) for _ in range(n)])
+    if is_twin(env_id):
+        return gym.vector.SyncVectorEnv([lambda: DiscreteTwin(gym.make(spec.reference_id)) for _ in range(n)])
     return gym.make_vec(spec.reference_id, num_envs=n, vectorization_mode="sync")
 
 
@@ -215,10 +232,13 @@ def test_a_masked_reset_resets_only_its_lanes_as_the_reference_does():
             assert x.tobytes() == y.tobytes()
 
 
+CONTINUOUS_IDS = [i for i, _ in IDS if cartpole_rl.TASKS[i].continuous]
+
+
+@pytest.mark.parametrize("env_id", CONTINUOUS_IDS)
 @pytest.mark.parametrize("copy", [True, False])
-def test_the_continuous_swing_up_vector_env_matches_the_reference_sync_vector_env(copy):
+def test_the_continuous_vector_env_matches_the_reference_sync_vector_env(env_id, copy):
     n = 7
-    env_id = "cartpole_rl/CartPoleSwingUp-v0"
     spec = cartpole_rl.TASKS[env_id]
     assert spec.continuous
     ours = gym.make_vec(env_id, num_envs=n, copy=copy)
@@ -233,7 +253,10 @@ def test_the_continuous_swing_up_vector_env_matches_the_reference_sync_vector_en
     assert o1.tobytes() == o2.tobytes()
     ends = 0
     for t in range(spec.max_episode_steps + 200):
-        actions = np.stack([heuristic(env_id, o1[i], rng) if i % 2 else rng.uniform(-1, 1, size=1).astype(np.float32) for i in range(n)])
+        space = ours.single_action_space
+        actions = np.stack(
+            [heuristic(env_id, o1[i], rng) if i % 2 else rng.uniform(space.low, space.high).astype(np.float32) for i in range(n)]
+        )
         assert actions.shape == (n, 1) and actions.dtype == np.float32
         a, b = ours.step(actions), ref.step(actions)
         assert_same_vector_step(a, b, ours, ref, t)

@@ -85,7 +85,7 @@ pub(super) fn benchmark(args: BenchmarkArgs) -> Result<()> {
     let threads = args.threads.unwrap_or_else(available_threads);
     anyhow::ensure!(threads > 0, "--threads must be at least 1");
     let tasks = if args.tasks.is_empty() {
-        Task::all_defaults().to_vec()
+        Task::benchmark_defaults().to_vec()
     } else {
         args.tasks.clone()
     };

@@ -48,8 +48,9 @@ use train_pg::TrainPgArgs;
 /// checkpoints what it learned, and evaluates saved models (Q-tables, network checkpoints and
 /// classical controllers' files).
 ///
-/// Four tasks are bit for bit their references: cartpole (Gymnasium 1.4.0's CartPole-v1),
-/// acrobot (Acrobot-v1), mountain-car (MountainCar-v0) and cartpole-swingup
+/// Six tasks are bit for bit their references: cartpole (Gymnasium 1.4.0's CartPole-v1),
+/// acrobot (Acrobot-v1), mountain-car (MountainCar-v0), pendulum (Pendulum-v1),
+/// mountain-car-continuous (MountainCarContinuous-v0) and cartpole-swingup
 /// (gymnasium-cartpole-swingup 0.1.8); cartpole-physical is a cart-pole on a laboratory rig's
 /// parameters. Every config is built in (`cartpole config list`), so the tool works in any
 /// folder.
@@ -128,11 +129,11 @@ pub enum Command {
 /// `--version`: the crate's version with the Burn it runs on, its backends and its tasks.
 const VERSION: &str = concat!(
     env!("CARGO_PKG_VERSION"),
-    " (Burn 0.22.1 on the CPU: backends flex, the default, and ndarray; tasks cartpole, acrobot, mountain-car, cartpole-swingup, cartpole-physical)"
+    " (Burn 0.22.1 on the CPU: backends flex, the default, and ndarray; tasks cartpole, acrobot, mountain-car, cartpole-swingup, cartpole-physical, pendulum, mountain-car-continuous)"
 );
 
 /// The `--env` help, shared by every command that trains.
-const ENV_HELP: &str = "The task: cartpole, acrobot, mountain-car, cartpole-swingup or cartpole-physical, or a task file (an [env] table, as `cartpole identify` writes; its parameters replace the config's) [default: the config's, and without --config cartpole]";
+const ENV_HELP: &str = "The task: cartpole, acrobot, mountain-car, cartpole-swingup, cartpole-physical, pendulum or mountain-car-continuous, or a task file (an [env] table, as `cartpole identify` writes; its parameters replace the config's) [default: the config's, and without --config cartpole]";
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {

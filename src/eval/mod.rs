@@ -8,7 +8,7 @@ pub mod disturb;
 
 use serde::{Deserialize, Serialize};
 
-use crate::tasks::{MAX_OBS, Status, Success, Task, VecEnv};
+use crate::tasks::{MAX_OBS, Status, Task, VecEnv};
 use disturb::{Disturbance, EpisodeDisturbance};
 
 /// Anything that picks actions for a batch of observations.
@@ -292,7 +292,7 @@ pub fn evaluate_each(
                     batch.episode_return(i),
                     batch.steps(i),
                     status == Status::Truncated,
-                    succeeded(success, status),
+                    success.of(status, batch.episode_return(i)),
                 );
             }
         }
@@ -325,16 +325,11 @@ pub fn succeeds_in_all(
         Watch::StopAtFailure,
     );
     (0..members)
-        .map(|m| (m * episodes..(m + 1) * episodes).all(|i| succeeded(success, batch.status(i))))
+        .map(|m| {
+            (m * episodes..(m + 1) * episodes)
+                .all(|i| success.of(batch.status(i), batch.episode_return(i)))
+        })
         .collect()
-}
-
-/// Whether an episode that ended with `status` succeeded by the task's measure.
-fn succeeded(success: Success, status: Status) -> bool {
-    match success {
-        Success::ReachingTheLimit => status == Status::Truncated,
-        Success::ReachingTheGoal => status == Status::Terminated,
-    }
 }
 
 /// One greedy episode, step by step: what an animation draws.
@@ -476,7 +471,7 @@ fn run_episodes(
             if stop_at_failure
                 && lanes.iter().any(|&lane| {
                     let status = batch.status(lane);
-                    status != Status::Running && !succeeded(success, status)
+                    status != Status::Running && !success.of(status, batch.episode_return(lane))
                 })
             {
                 lanes.clear();

@@ -41,6 +41,20 @@ impl ConfigSource {
     /// The config as a value: a file's text is parsed as text (so its errors name the line),
     /// a table or overrides go through [`config::merge`].
     pub fn read<T: DeserializeOwned>(&self) -> Result<T, ConfigError> {
+        self.read_value().map_err(|e| match e {
+            ConfigError::Missing { path, .. } if Learner::of_default_config(&path).is_some() => {
+                let (learner, task) = Learner::of_default_config(&path).expect("just matched");
+                ConfigError::NoShipped {
+                    learner: learner.config_stem(),
+                    task: task.name(),
+                    path,
+                }
+            }
+            other => other,
+        })
+    }
+
+    fn read_value<T: DeserializeOwned>(&self) -> Result<T, ConfigError> {
         if self.table.is_none() && self.overrides.is_none() {
             return config::load_toml(&self.path);
         }

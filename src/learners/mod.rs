@@ -78,17 +78,46 @@ impl Learner {
     /// `configs/STEM-NAME.toml` for the others, the stem `qlearning`, `dqn`, `ppo`, `a2c` or
     /// `reinforce`.
     pub fn default_config(self, task: Option<&Task>) -> PathBuf {
-        let stem = match self {
+        let stem = self.config_stem();
+        match task.map(Task::name) {
+            None | Some("cartpole") => PathBuf::from(format!("configs/{stem}.toml")),
+            Some(name) => PathBuf::from(format!("configs/{stem}-{name}.toml")),
+        }
+    }
+
+    /// The stem of its shipped configs' names.
+    pub fn config_stem(self) -> &'static str {
+        match self {
             Learner::QLearning => "qlearning",
             Learner::Dqn => "dqn",
             Learner::Ppo => "ppo",
             Learner::A2c => "a2c",
             Learner::Reinforce => "reinforce",
-        };
-        match task.map(Task::name) {
-            None | Some("cartpole") => PathBuf::from(format!("configs/{stem}.toml")),
-            Some(name) => PathBuf::from(format!("configs/{stem}-{name}.toml")),
         }
+    }
+
+    /// The learner and task whose shipped config `path` would be ([`Learner::default_config`]),
+    /// if its name is one of that form.
+    pub fn of_default_config(path: &std::path::Path) -> Option<(Learner, Task)> {
+        let name = path
+            .strip_prefix("configs")
+            .ok()?
+            .to_str()?
+            .strip_suffix(".toml")?;
+        [
+            Learner::QLearning,
+            Learner::Dqn,
+            Learner::Ppo,
+            Learner::A2c,
+            Learner::Reinforce,
+        ]
+        .into_iter()
+        .find_map(|learner| {
+            let task = name
+                .strip_prefix(learner.config_stem())?
+                .strip_prefix('-')?;
+            Some((learner, Task::named(task).ok()?))
+        })
     }
 }
 

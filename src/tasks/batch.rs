@@ -7,7 +7,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{Dynamics, Status};
+use super::{Dynamics, EnvError, Status};
 use crate::rng::{self, Rng};
 
 /// Where [`Batch::step_autoreset`] writes each lane's results.
@@ -227,30 +227,69 @@ impl<D: Dynamics> Batch<D> {
         self.autoreset(autoreset, &mut out);
     }
 
-    /// [`Batch::step_autoreset`] with each running lane's next state given by `step(params,
-    /// state, lane)` instead of an action: how the swing-up's continuous forces step, one per
-    /// lane.
+    /// [`Batch::step_autoreset`] with a continuous action per lane
+    /// ([`Dynamics::step_continuous`]).
     ///
     /// # Panics
     /// If a slice does not have one entry (one row of `obs`) per lane.
-    pub fn step_autoreset_by(
+    pub fn step_continuous_autoreset(
         &mut self,
-        step: impl Fn(&D, &D::State, usize) -> D::State,
+        actions: &[f32],
         autoreset: &mut [bool],
         mut out: LaneResults,
-    ) {
+    ) -> Result<(), EnvError> {
         self.check_results(autoreset, &out);
+        self.step_continuous_reporting(actions, None, Some(&mut out))?;
+        self.autoreset(autoreset, &mut out);
+        Ok(())
+    }
+
+    /// Steps every running lane with its continuous action ([`Dynamics::step_continuous`])
+    /// and push (none: 0); lanes whose episode has ended keep their final state.
+    ///
+    /// # Panics
+    /// If `actions` (or `pushes`) does not have one entry per lane.
+    pub fn step_continuous(
+        &mut self,
+        actions: &[f32],
+        pushes: Option<&[f64]>,
+    ) -> Result<(), EnvError> {
+        self.step_continuous_reporting(actions, pushes, None)
+    }
+
+    fn step_continuous_reporting(
+        &mut self,
+        actions: &[f32],
+        pushes: Option<&[f64]>,
+        mut out: Option<&mut LaneResults>,
+    ) -> Result<(), EnvError> {
+        if self.params.continuous_bounds().is_none() {
+            return Err(EnvError::NotContinuous { task: D::NAME });
+        }
+        let n = self.len();
+        assert_eq!(
+            actions.len(),
+            n,
+            "Batch::step_continuous needs one action per lane"
+        );
+        if let Some(p) = pushes {
+            assert_eq!(p.len(), n, "Batch::step_continuous needs one push per lane");
+        }
         let params = self.params;
         let mut lanes = self.lanes();
         for i in 0..lanes.len() {
             if lanes.status[i] == Status::Running {
-                let new = step(&params, &lanes.states[i], i);
+                let push = pushes.map_or(0.0, |p| p[i]);
+                let new =
+                    params.step_continuous(&lanes.states[i], actions[i], push, &mut lanes.rngs[i]);
                 let terminated = params.is_terminal(&new);
                 lanes.finish(i, new, params.reward(&new, terminated), terminated);
             }
-            lanes.report(&params, i, &mut out);
+            if let Some(out) = out.as_deref_mut() {
+                lanes.report(&params, i, out);
+            }
         }
-        self.autoreset(autoreset, &mut out);
+        Ok(())
     }
 
     /// Every lane's episode, lent out to a step.

@@ -119,16 +119,25 @@ impl<D: Dynamics> Episode<D> {
         self.step_by(|p, s, rng| p.step(s, action, push, rng))
     }
 
+    /// Takes the continuous action `action` ([`Dynamics::step_continuous`]) with `push` added
+    /// to the actuation.
+    #[inline]
+    pub fn step_continuous(&mut self, action: f32, push: f64) -> Result<StepResult, EnvError> {
+        if self.params.continuous_bounds().is_none() {
+            return Err(EnvError::NotContinuous { task: D::NAME });
+        }
+        self.step_by(|p, s, rng| p.step_continuous(s, action, push, rng))
+    }
+
     /// Takes a step to the state `next` computes from the parameters, the state and the
-    /// environment's generator, in place of an action index: for an actuation beyond the task's
-    /// discrete actions (the swing-up's continuous force). Counting, termination and
+    /// environment's generator, in place of an action index. Counting, termination and
     /// truncation are [`Episode::step`]'s.
     ///
     /// `#[inline]`, not `#[inline(always)]`: forced inlining into `bench env`'s loop of single
     /// CartPole steps makes that loop slower though it runs fewer instructions, because the
     /// dependency chain from one step to the next gets longer.
     #[inline]
-    pub fn step_by(
+    fn step_by(
         &mut self,
         next: impl FnOnce(&D, &D::State, &mut Rng) -> D::State,
     ) -> Result<StepResult, EnvError> {

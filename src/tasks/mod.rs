@@ -7,6 +7,13 @@
 //! | `mountain-car` | Gymnasium 1.4.0 `MountainCar-v0` | 2 | push left / none / right | -1 per step | car at the flag; 200 steps |
 //! | `cartpole-swingup` | `gymnasium-cartpole-swingup` 0.1.8 `CartPoleSwingUp-v0` | 4 | force -1 / 0 / +1 x force_mag | cos(theta) cos(x) | cart off the track; 1000 steps |
 //! | `cartpole-physical` | none: CartPole's task on a laboratory rig's physics ([`physical`]) | 4 | motor voltage -/+ | +1 per step | as CartPole |
+//! | `pendulum` | Gymnasium 1.4.0 `Pendulum-v1` | 3 | torque -2 / 0 / +2 N m | minus angle, speed and torque costs | 200 steps |
+//! | `mountain-car-continuous` | Gymnasium 1.4.0 `MountainCarContinuous-v0` | 2 | force -1 / 0 / +1 | 100 at the flag, minus 0.1 force^2 per step | car at the flag; 999 steps |
+//!
+//! The swing-up, Pendulum and MountainCarContinuous take a continuous action in their
+//! references ([`Dynamics::continuous_bounds`], [`Env::step_continuous`]); their discrete
+//! actions are three of its values, the bounds and 0, so a discrete learner acts in the
+//! reference itself.
 //!
 //! Every task has the same parts, the [`Dynamics`] trait: parameters with the reference's
 //! defaults and names, a seeded start state, a pure step function, termination, reward and
@@ -23,6 +30,8 @@ pub mod cartpole;
 mod codegen;
 mod episode;
 pub mod mountain_car;
+pub mod mountain_car_continuous;
+pub mod pendulum;
 pub mod physical;
 pub mod pymath;
 pub mod sincos;
@@ -47,6 +56,21 @@ pub enum Success {
     ReachingTheLimit,
     /// Terminating before it (goal-reaching tasks).
     ReachingTheGoal,
+    /// An episode return of at least this much (tasks where nothing ends an episode early).
+    ReturnAtLeast(i32),
+}
+
+impl Success {
+    /// Whether an episode that ended with `status` and return `episode_return` succeeded.
+    pub fn of(self, status: Status, episode_return: f64) -> bool {
+        match self {
+            Success::ReachingTheLimit => status == Status::Truncated,
+            Success::ReachingTheGoal => status == Status::Terminated,
+            Success::ReturnAtLeast(level) => {
+                status != Status::Running && episode_return >= f64::from(level)
+            }
+        }
+    }
 }
 
 /// A push: an amount added to the actuation for a few steps (evaluation's random pushes, the
@@ -109,6 +133,16 @@ pub trait Dynamics:
     /// The reference's name of the step limit's parameter; every task's limit also answers to
     /// `max_episode_steps` ([`Task::with_parameter`]).
     const STEP_LIMIT: &'static str = "max_episode_steps";
+    /// How many of the state's values, from the first, are the reference's own state
+    /// (`env.unwrapped.state`); any after them are what the reference keeps elsewhere but a
+    /// pure step needs (the last step's reward where it depends on the action). All of them
+    /// unless a task says otherwise.
+    const REFERENCE_STATE: Option<usize> = None;
+    /// The reference's own part of `state` ([`Dynamics::REFERENCE_STATE`]).
+    fn reference_part(state: &Self::State) -> &[f64] {
+        let values = state.as_ref();
+        &values[..Self::REFERENCE_STATE.map_or(values.len(), |n| n.min(values.len()))]
+    }
 
     /// Checks that every parameter is meaningful.
     fn validate(&self) -> Result<(), ParamsError>;
@@ -148,6 +182,34 @@ pub trait Dynamics:
         out: Option<&mut LaneResults>,
     ) {
         batch::step_lanes_one_by_one(self, lanes, actions, pushes, out)
+    }
+    /// The bounds of the reference's continuous action, where it takes one: a float32 in
+    /// `[low, high]`, Gymnasium's `Box` of shape `(1,)`. Such a task's discrete actions are its
+    /// twin's: `low`, 0 and `high` ([`Dynamics::twin_action`]).
+    fn continuous_bounds(&self) -> Option<(f32, f32)> {
+        None
+    }
+    /// The value of the continuous action that discrete action `action` stands for in a task
+    /// with one ([`Dynamics::continuous_bounds`]): `low`, 0, `high` for actions 0, 1, 2.
+    fn twin_action(&self, action: usize) -> f32 {
+        let (low, high) = self
+            .continuous_bounds()
+            .unwrap_or_else(|| panic!("{} has no continuous action", Self::NAME));
+        [low, 0.0, high][action]
+    }
+    /// The state after the continuous action `action` (float32, as the reference's action space
+    /// holds it; the step clips it into the bounds as the reference does) from `state`, with
+    /// `push` added to the actuation. Called only for a task with
+    /// [`Dynamics::continuous_bounds`]; the others have no such step.
+    fn step_continuous(
+        &self,
+        state: &Self::State,
+        action: f32,
+        push: f64,
+        rng: &mut Rng,
+    ) -> Self::State {
+        let _ = (state, action, push, rng);
+        unreachable!("{} has no continuous action; its callers check", Self::NAME)
     }
     /// Whether a state ends the episode.
     fn is_terminal(&self, state: &Self::State) -> bool;
@@ -265,6 +327,10 @@ pub enum EnvError {
         task: &'static str,
         actions: usize,
     },
+    #[error(
+        "{task} has discrete actions only; the tasks with a continuous action are cartpole-swingup, pendulum and mountain-car-continuous"
+    )]
+    NotContinuous { task: &'static str },
 }
 
 /// Shapes in world coordinates (x right, y up) that draw a task's state.
@@ -376,6 +442,8 @@ pub enum Task {
     /// Not a reference's task: CartPole's task on a laboratory rig's physics.
     #[serde(rename = "cartpole-physical")]
     CartPolePhysical(physical::Params),
+    Pendulum(pendulum::Params),
+    MountainCarContinuous(mountain_car_continuous::Params),
 }
 
 /// Runs `$body` with `$p` bound to the task's concrete parameters; `$D` names their type.
@@ -406,6 +474,16 @@ macro_rules! with_task {
             $crate::tasks::Task::CartPolePhysical($p) => {
                 #[allow(dead_code)]
                 type $D = $crate::tasks::physical::Params;
+                $body
+            }
+            $crate::tasks::Task::Pendulum($p) => {
+                #[allow(dead_code)]
+                type $D = $crate::tasks::pendulum::Params;
+                $body
+            }
+            $crate::tasks::Task::MountainCarContinuous($p) => {
+                #[allow(dead_code)]
+                type $D = $crate::tasks::mountain_car_continuous::Params;
                 $body
             }
         }
@@ -449,9 +527,9 @@ impl Default for Task {
 }
 
 impl Task {
-    /// Every task a reference defines, with its reference parameters (the task family the
-    /// learners are benchmarked on).
-    pub fn all_defaults() -> [Task; 4] {
+    /// The task family the learners are benchmarked on, with its reference parameters: the
+    /// four reference tasks with discrete actions as their references define them.
+    pub fn benchmark_defaults() -> [Task; 4] {
         [
             Task::CartPole(Default::default()),
             Task::Acrobot(Default::default()),
@@ -460,11 +538,25 @@ impl Task {
         ]
     }
 
-    /// The four reference tasks and the physical cart-pole ([`physical`]), which is CartPole's
-    /// task on other physics rather than a reference's.
-    pub fn all() -> [Task; 5] {
-        let [a, b, c, d] = Task::all_defaults();
-        [a, b, c, d, Task::CartPolePhysical(Default::default())]
+    /// Every task a reference defines, with its reference parameters: the benchmark's four,
+    /// then the two whose references take only a continuous action.
+    pub fn all_defaults() -> [Task; 6] {
+        let [a, b, c, d] = Task::benchmark_defaults();
+        [
+            a,
+            b,
+            c,
+            d,
+            Task::Pendulum(Default::default()),
+            Task::MountainCarContinuous(Default::default()),
+        ]
+    }
+
+    /// The reference tasks and the physical cart-pole ([`physical`]), which is CartPole's task
+    /// on other physics rather than a reference's.
+    pub fn all() -> [Task; 7] {
+        let [a, b, c, d, e, f] = Task::all_defaults();
+        [a, b, c, d, Task::CartPolePhysical(Default::default()), e, f]
     }
 
     /// The task named `name` with its reference parameters.
@@ -558,6 +650,17 @@ impl Task {
     /// `high` replace, if it has them.
     pub fn start_bounds(&self) -> Option<(f64, f64)> {
         with_task!(self, _p: D => D::START_BOUNDS)
+    }
+
+    /// The bounds of the reference's continuous action, for a task that has one.
+    pub fn continuous_bounds(&self) -> Option<(f32, f32)> {
+        with_task!(self, p: D => p.continuous_bounds())
+    }
+
+    /// How many of a state's `state_len` values are the reference's own state (see
+    /// [`Dynamics::REFERENCE_STATE`]).
+    pub fn reference_state_len(&self, state_len: usize) -> usize {
+        with_task!(self, _p: D => D::REFERENCE_STATE.map_or(state_len, |n| n.min(state_len)))
     }
 
     /// The step limit.
@@ -725,7 +828,7 @@ pub mod serde_task {
             Some(serde_json::Value::String(s)) => s.clone(),
             None => {
                 return Err(serde::de::Error::custom(
-                    "the environment names no task; add `task = \"cartpole\"` (or acrobot, mountain-car, cartpole-swingup, cartpole-physical)",
+                    "the environment names no task; add `task = \"cartpole\"` (or acrobot, mountain-car, cartpole-swingup, cartpole-physical, pendulum, mountain-car-continuous)",
                 ));
             }
             Some(other) => {
@@ -754,6 +857,8 @@ pub enum Env {
     CartPoleSwingUp(Episode<swingup::Params>),
     #[serde(rename = "cartpole-physical")]
     CartPolePhysical(Episode<physical::Params>),
+    Pendulum(Episode<pendulum::Params>),
+    MountainCarContinuous(Episode<mountain_car_continuous::Params>),
 }
 
 /// Runs `$body` with `$e` bound to the inner value of whichever task variant of enum `$enum`
@@ -766,6 +871,8 @@ macro_rules! each_variant {
             $enum::MountainCar($e) => $body,
             $enum::CartPoleSwingUp($e) => $body,
             $enum::CartPolePhysical($e) => $body,
+            $enum::Pendulum($e) => $body,
+            $enum::MountainCarContinuous($e) => $body,
         }
     };
 }
@@ -780,6 +887,8 @@ impl Env {
             Task::MountainCar(p) => Env::MountainCar(Episode::new(p, seed)),
             Task::CartPoleSwingUp(p) => Env::CartPoleSwingUp(Episode::new(p, seed)),
             Task::CartPolePhysical(p) => Env::CartPolePhysical(Episode::new(p, seed)),
+            Task::Pendulum(p) => Env::Pendulum(Episode::new(p, seed)),
+            Task::MountainCarContinuous(p) => Env::MountainCarContinuous(Episode::new(p, seed)),
         }
     }
 
@@ -791,6 +900,8 @@ impl Env {
             Env::MountainCar(e) => Task::MountainCar(*e.params()),
             Env::CartPoleSwingUp(e) => Task::CartPoleSwingUp(*e.params()),
             Env::CartPolePhysical(e) => Task::CartPolePhysical(*e.params()),
+            Env::Pendulum(e) => Task::Pendulum(*e.params()),
+            Env::MountainCarContinuous(e) => Task::MountainCarContinuous(*e.params()),
         }
     }
 
@@ -810,6 +921,12 @@ impl Env {
         each_variant!(Env, self, e => e.step(action, push))
     }
 
+    /// Takes the continuous action `action` (clipped into [`Task::continuous_bounds`] as the
+    /// reference clips it) with `push` added to the actuation.
+    pub fn step_continuous(&mut self, action: f32, push: f64) -> Result<StepResult, EnvError> {
+        each_variant!(Env, self, e => e.step_continuous(action, push))
+    }
+
     /// Changes the physics to `task`'s parameters (the same task); the episode goes on from its
     /// state. Whether it did: a task of another kind changes nothing.
     #[must_use]
@@ -820,6 +937,8 @@ impl Env {
             (Env::MountainCar(e), Task::MountainCar(p)) => e.set_params(*p),
             (Env::CartPoleSwingUp(e), Task::CartPoleSwingUp(p)) => e.set_params(*p),
             (Env::CartPolePhysical(e), Task::CartPolePhysical(p)) => e.set_params(*p),
+            (Env::Pendulum(e), Task::Pendulum(p)) => e.set_params(*p),
+            (Env::MountainCarContinuous(e), Task::MountainCarContinuous(p)) => e.set_params(*p),
             _ => return false,
         }
         true
@@ -874,6 +993,8 @@ pub enum VecEnv {
     CartPoleSwingUp(Batch<swingup::Params>),
     #[serde(rename = "cartpole-physical")]
     CartPolePhysical(Batch<physical::Params>),
+    Pendulum(Batch<pendulum::Params>),
+    MountainCarContinuous(Batch<mountain_car_continuous::Params>),
 }
 
 impl VecEnv {
@@ -885,6 +1006,8 @@ impl VecEnv {
             Task::MountainCar(p) => VecEnv::MountainCar(Batch::new(p, seeds)),
             Task::CartPoleSwingUp(p) => VecEnv::CartPoleSwingUp(Batch::new(p, seeds)),
             Task::CartPolePhysical(p) => VecEnv::CartPolePhysical(Batch::new(p, seeds)),
+            Task::Pendulum(p) => VecEnv::Pendulum(Batch::new(p, seeds)),
+            Task::MountainCarContinuous(p) => VecEnv::MountainCarContinuous(Batch::new(p, seeds)),
         }
     }
 
@@ -893,25 +1016,31 @@ impl VecEnv {
         each_variant!(VecEnv, self, b => b.len())
     }
 
-    /// The swing-up's continuous step with next-step autoreset: lane `i` pushed by
-    /// `forces[i]` in [-1, 1] times `force_mag`, computed in float32 as the package computes it
-    /// (see [`Batch::step_autoreset`]). `None` for a task without a continuous action.
+    /// The continuous step with next-step autoreset (see [`Batch::step_autoreset`]): lane `i`
+    /// takes `actions[i]`, clipped as the reference clips it.
+    ///
+    /// # Panics
+    /// If there is not one action per lane (and one result of each kind).
     pub fn step_continuous_autoreset(
         &mut self,
-        forces: &[f32],
+        actions: &[f32],
         autoreset: &mut [bool],
         out: LaneResults,
-    ) -> Option<()> {
-        let VecEnv::CartPoleSwingUp(batch) = self else {
-            return None;
-        };
-        assert_eq!(forces.len(), batch.len(), "one force per lane");
-        batch.step_autoreset_by(
-            |p, s, i| p.step_with_force(s, p.force(forces[i])),
-            autoreset,
-            out,
-        );
-        Some(())
+    ) -> Result<(), EnvError> {
+        each_variant!(VecEnv, self, b => b.step_continuous_autoreset(actions, autoreset, out))
+    }
+
+    /// Steps every running lane with its continuous action, `pushes` added where given;
+    /// finished lanes keep their final state.
+    ///
+    /// # Panics
+    /// If there is not one action (and push) per lane.
+    pub fn step_continuous(
+        &mut self,
+        actions: &[f32],
+        pushes: Option<&[f64]>,
+    ) -> Result<(), EnvError> {
+        each_variant!(VecEnv, self, b => b.step_continuous(actions, pushes))
     }
 
     /// Whether every lane has each of its parts (see [`Batch::lanes_agree`]).
@@ -927,6 +1056,8 @@ impl VecEnv {
             VecEnv::MountainCar(b) => Task::MountainCar(*b.params()),
             VecEnv::CartPoleSwingUp(b) => Task::CartPoleSwingUp(*b.params()),
             VecEnv::CartPolePhysical(b) => Task::CartPolePhysical(*b.params()),
+            VecEnv::Pendulum(b) => Task::Pendulum(*b.params()),
+            VecEnv::MountainCarContinuous(b) => Task::MountainCarContinuous(*b.params()),
         }
     }
 
@@ -1097,7 +1228,11 @@ mod tests {
         fn check<D: Dynamics>(p: &D, action: usize, push: f64, same_as: usize) {
             let mut rng = crate::rng::seeded(3);
             let s = p.start(&mut rng);
-            let stepped = |a: usize, f: f64| p.step(&s, a, f, &mut crate::rng::seeded(4));
+            // The physics: the reference's part of the state (the pendulum's cost, kept beside
+            // it, charges the action and not the push).
+            let stepped = |a: usize, f: f64| {
+                D::reference_part(&p.step(&s, a, f, &mut crate::rng::seeded(4))).to_vec()
+            };
             assert_eq!(stepped(action, push), stepped(same_as, 0.0), "{}", D::NAME);
             assert_ne!(stepped(action, 0.0), stepped(same_as, 0.0), "{}", D::NAME);
             assert!(push.abs() <= D::PUSH.max && D::PUSH.typical <= D::PUSH.max);
@@ -1110,6 +1245,7 @@ mod tests {
             let (action, push, same_as) = match task.name() {
                 "cartpole" => (0, 20.0, 1),
                 "cartpole-swingup" => (1, 10.0, 2),
+                "pendulum" => (1, 2.0, 2),
                 _ => (1, 1.0, 2),
             };
             with_task!(&task, p: D => check::<D>(p, action, push, same_as));

@@ -4,6 +4,7 @@
 //!   differs from `x * x` in the last bit for about 1 argument in 1,300 (151 of 200,000 random
 //!   arguments on this machine). LLVM rewrites a literal `pow(x, 2.0)` into `x * x`, so the
 //!   exponent is hidden from it with `black_box`.
+//! - `x ** 2` on a NumPy float32 scalar calls `powf(x, 2.0f)` ([`square_f32`]).
 //! - `a % b` on floats is Python's remainder: C's `fmod`, moved into the divisor's sign.
 //! - `np.cos` and `np.sin` of a float32 run NumPy's own vectorised float32 algorithm on
 //!   machines with FMA (Cody-Waite reduction by pi/2, then minimax polynomials, all fused
@@ -13,6 +14,7 @@
 
 unsafe extern "C" {
     fn pow(x: f64, y: f64) -> f64;
+    fn powf(x: f32, y: f32) -> f32;
 }
 
 /// Python's `x ** 2` for a float: the C library's `pow(x, 2.0)`.
@@ -20,6 +22,15 @@ unsafe extern "C" {
 pub fn square(x: f64) -> f64 {
     // SAFETY: `pow` from the platform's C math library is a pure function of two doubles.
     unsafe { pow(x, std::hint::black_box(2.0)) }
+}
+
+/// NumPy's `x ** 2` for a float32 scalar: the C library's `powf(x, 2.0f)`, which differs from
+/// `x * x` in the last bit for about 1 argument in 1,000 (20 of 20,000 in (-2, 2) on this
+/// machine).
+#[inline]
+pub fn square_f32(x: f32) -> f32 {
+    // SAFETY: `powf` from the platform's C math library is a pure function of two floats.
+    unsafe { powf(x, std::hint::black_box(2.0)) }
 }
 
 /// Python's `min(max(x, lo), hi)` (Gymnasium's `bound`), which is also NumPy's `np.clip` of a

@@ -49,7 +49,7 @@ use std::f64::consts::PI;
 use serde::{Deserialize, Serialize};
 
 use super::codegen::in_register;
-use super::pymath::{remainder, square};
+use super::pymath::{clip, remainder, square};
 use super::{
     CartLayout, Dynamics, ParamsError, Push, Sketch, Success, cart_and_pole, check_non_negative,
     check_positive, check_time_step,
@@ -126,8 +126,8 @@ impl Params {
 
     /// The step with a force of `force` N on the cart: the package's closed-form accelerations
     /// with friction, then Euler, in its order of operations. [`Dynamics::step`] is this with
-    /// an action's force plus the push; the Python binding's continuous action calls it with
-    /// [`Params::force`] of the action.
+    /// an action's force plus the push, and so is [`Dynamics::step_continuous`] with
+    /// [`Params::force`] of the clipped action.
     #[inline]
     pub fn step_with_force(&self, state: &State, force: f64) -> State {
         let [x, x_dot, theta, theta_dot] = *state;
@@ -242,6 +242,17 @@ impl Dynamics for Params {
     #[inline]
     fn step(&self, state: &State, action: usize, push: f64, _: &mut Rng) -> State {
         self.step_with_force(state, self.force(action as f32 - 1.0) + push)
+    }
+
+    fn continuous_bounds(&self) -> Option<(f32, f32)> {
+        Some((-1.0, 1.0))
+    }
+
+    /// The package's `np.clip(action, -1.0, 1.0)` in float32, its force, then the push.
+    #[inline]
+    fn step_continuous(&self, state: &State, action: f32, push: f64, _: &mut Rng) -> State {
+        let act = clip(f64::from(action), -1.0, 1.0) as f32;
+        self.step_with_force(state, self.force(act) + push)
     }
 
     #[inline]
