@@ -1,7 +1,8 @@
 //! The classical controllers play as saved models do: LQR balances CartPole, a controller
 //! designed for a longer pole balances it where the nominal one fails, the energy-based
-//! swing-up swings the pole up and holds it, and a controller for a task it cannot control is
-//! refused by name.
+//! swing-up swings the pole up and holds it (with the discrete forces or the continuous one),
+//! the energy-based pendulum swing-up does with its continuous torque, and a controller for a
+//! task it cannot control is refused by name.
 
 mod common;
 
@@ -61,6 +62,56 @@ fn the_energy_swingup_swings_up_and_holds_the_pole() {
 }
 
 #[test]
+fn the_energy_pendulum_swings_up_with_its_continuous_torque_and_lqr_holds_it() {
+    let r = evaluate("models/energy-pendulum.json", &[]);
+    // -144.7 on these 100 episodes (measured); the bound leaves margin. Every one is swung up
+    // and held: the worst costs what a swing from hanging down costs.
+    assert!(r["mean"].as_f64().unwrap() > -170.0, "{r}");
+    assert!(r["min"].as_f64().unwrap() > -450.0, "{r}");
+    // It acts with the continuous torque: one episode is the task stepped with the torques the
+    // controller's own force gives, clipped, and not the discrete twin's.
+    use cartpole_rl::tasks::{Env, Task};
+    let model =
+        cartpole_rl::learners::load_model(std::path::Path::new("models/energy-pendulum.json"))
+            .unwrap();
+    let mut policy = model.policy;
+    assert_eq!(policy.continuous(), Some((-2.0, 2.0)));
+    let task = Task::named("pendulum").unwrap();
+    let mut env = Env::new(&task, 0);
+    let (mut total, mut fractional) = (0.0, 0);
+    loop {
+        let mut torque = [0f32];
+        policy.act_batch_continuous(&env.observation(), (-2.0, 2.0), &mut torque);
+        fractional += usize::from(torque[0].abs() != 2.0 && torque[0] != 0.0);
+        let step = env.step_continuous(torque[0], 0.0).unwrap();
+        total += step.reward;
+        if step.done() {
+            break;
+        }
+    }
+    assert!(fractional > 10, "LQR's torques are not only the bounds");
+    let one = json_of(&[
+        "evaluate",
+        "--model",
+        "models/energy-pendulum.json",
+        "--episodes",
+        "1",
+        "--seed",
+        "0",
+    ]);
+    assert_eq!(one["mean"].as_f64().unwrap(), total);
+}
+
+#[test]
+fn the_swing_ups_energy_controller_acts_with_its_continuous_force_too() {
+    let r = evaluate("models/energy-swingup-continuous.json", &[]);
+    // 89 of these 100 episodes last the 1,000 steps (measured).
+    assert!(r["share_reaching_limit"].as_f64().unwrap() >= 0.8, "{r}");
+    let discrete = evaluate("models/energy-swingup.json", &[]);
+    assert_ne!(r["mean"], discrete["mean"]);
+}
+
+#[test]
 fn a_controller_is_refused_where_it_cannot_work() {
     let dir = tempfile::tempdir().unwrap();
     let acrobot = controller_file(
@@ -88,6 +139,26 @@ fn a_controller_is_refused_where_it_cannot_work() {
         cartpole,
     );
     refused(&["evaluate", "--model", &typo], "unknown field `rr`");
+    let path = dir.path().join("lqr-continuous.json");
+    std::fs::write(
+        &path,
+        r#"{"format": "cartpole-rl/controller", "format_version": 1, "controller": {"kind": "lqr"}, "action": "continuous", "env": {"task": "cartpole"}}"#,
+    )
+    .unwrap();
+    refused(
+        &["evaluate", "--model", path.to_str().unwrap()],
+        "cartpole has discrete actions only; drop `action = \"continuous\"`",
+    );
+    let pendulum = controller_file(
+        dir.path(),
+        "energy-pendulum-on-acrobot.json",
+        r#"{"kind": "energy-pendulum"}"#,
+        r#"{"task": "acrobot"}"#,
+    );
+    refused(
+        &["evaluate", "--model", &pendulum],
+        "the energy-pendulum controller works on pendulum, not acrobot",
+    );
     // A controller on another task than it was designed for is refused as a model would be.
     refused(
         &[

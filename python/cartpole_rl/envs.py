@@ -168,6 +168,7 @@ def _action_space(spec: TaskSpec, actions: int, p: dict[str, Any]) -> spaces.Spa
 
 _ACTIONS = {t["name"]: t["actions"] for t in _core.tasks()}
 _START_BOUNDS = {t["name"]: t["start_bounds"] for t in _core.tasks()}
+_START_OPTIONS = {t["name"]: t["start_options"] for t in _core.tasks()}
 
 
 def _core_params(spec: TaskSpec, params: dict[str, Any]) -> dict[str, Any]:
@@ -185,10 +186,11 @@ def _core_params(spec: TaskSpec, params: dict[str, Any]) -> dict[str, Any]:
 
 
 def _start_bounds(task: str, options: dict[str, Any] | None) -> tuple[float, float] | None:
-    """The start bounds that reset `options` ask for, parsed as the reference parses them
-    (`low` and `high` for Gymnasium's classic-control tasks), or None for the usual start."""
+    """The two start options that reset `options` ask for, parsed as the reference parses them
+    (`low` and `high` for Gymnasium's CartPole, Acrobot and mountain cars, `x_init` and
+    `y_init` for Pendulum), or None for the usual start."""
     defaults = _START_BOUNDS[task]
-    allowed = ("low", "high") if defaults is not None else ()
+    allowed = tuple(_START_OPTIONS[task]) if defaults is not None else ()
     unknown = sorted(set(options or {}) - set(allowed))
     if unknown:
         raise ValueError(
@@ -196,9 +198,12 @@ def _start_bounds(task: str, options: dict[str, Any] | None) -> tuple[float, flo
         )
     if not options:
         return None
-    from gymnasium.envs.classic_control.utils import maybe_parse_reset_bounds
+    from gymnasium.envs.classic_control import utils
 
-    return maybe_parse_reset_bounds(options, *defaults)
+    if allowed == ("low", "high"):
+        return utils.maybe_parse_reset_bounds(options, *defaults)
+    # Pendulum's: each option a number (verify_number_and_cast), its default where absent.
+    return tuple(float(utils.verify_number_and_cast(options.get(name, d))) for name, d in zip(allowed, defaults))
 
 
 def _check_seed(seed: Any) -> int | None:

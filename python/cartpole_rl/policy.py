@@ -48,6 +48,26 @@ class Policy:
             )
         return self._core.act(obs)
 
+    @property
+    def continuous(self) -> tuple[float, float] | None:
+        """The bounds of the task's continuous action for a policy that acts with it (a
+        controller file with ``"action": "continuous"``), else None."""
+        return self._core.continuous
+
+    def act_continuous(self, observations) -> Any:
+        """The continuous actions ``cartpole evaluate`` steps the task with: for one observation
+        a float32 array of shape ``(1,)`` (the action space's), for a batch ``(n, 1)``. A policy
+        of discrete actions gives the values they stand for (the bounds and 0). Only on a task
+        with a continuous action (``ValueError`` otherwise)."""
+        obs = np.ascontiguousarray(observations, dtype=np.float32)
+        if obs.ndim == 1:
+            return self._core.act_continuous(obs.reshape(1, -1)).reshape(1)
+        if obs.ndim != 2:
+            raise ValueError(
+                f"observations have shape (obs_dim,) or (n, obs_dim) with obs_dim {self.obs_dim}, not {obs.shape}"
+            )
+        return self._core.act_continuous(obs).reshape(-1, 1)
+
     def outputs(self, observations) -> np.ndarray:
         """A network model's outputs (its action values, or a policy's action scores) for one
         observation (shape ``(actions,)``) or a batch (shape ``(n, actions)``), float32, as the

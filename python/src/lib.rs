@@ -91,6 +91,7 @@ fn task_list(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
             d.set_item("max_episode_steps", t.max_episode_steps())?;
             d.set_item("seconds_per_step", t.seconds_per_step())?;
             d.set_item("start_bounds", t.start_bounds())?;
+            d.set_item("start_options", t.start_options())?;
             d.set_item("continuous_bounds", t.continuous_bounds())?;
             Ok(d)
         })
@@ -121,7 +122,13 @@ fn check_bounds(task: &Task, bounds: Option<(f64, f64)>) -> PyResult<()> {
             task.name()
         )));
     }
-    if !(low.is_finite() && high.is_finite() && low <= high) {
+    let (first, second) = task.start_options();
+    if !(low.is_finite() && high.is_finite()) {
+        return Err(PyValueError::new_err(format!(
+            "reset options must be finite, not {first} {low}, {second} {high}"
+        )));
+    }
+    if (first, second) == ("low", "high") && low > high {
         return Err(PyValueError::new_err(format!(
             "reset bounds must be finite with low <= high, not low {low}, high {high}"
         )));
@@ -800,6 +807,36 @@ impl Policy {
             py,
             self.actions.iter().map(|&a| a as i64),
         ))
+    }
+
+    /// The continuous actions of a batch of observations (`[n, obs_dim]`, float32), as float32
+    /// `[n]`: a continuous policy's own (`evaluate` steps the task with these), a discrete
+    /// one's the values its actions stand for (the bounds and 0). Only on a task with a
+    /// continuous action.
+    fn act_continuous<'py>(
+        &mut self,
+        py: Python<'py>,
+        observations: PyReadonlyArray2<'_, f32>,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let task = self.model.task;
+        let Some(bounds) = task.continuous_bounds() else {
+            return Err(PyValueError::new_err(
+                tasks::EnvError::NotContinuous { task: task.name() }.to_string(),
+            ));
+        };
+        let obs = self.observations(&observations)?;
+        let mut values = vec![0f32; obs.len() / task.obs_dim()];
+        self.model
+            .policy
+            .act_batch_continuous(obs, bounds, &mut values);
+        Ok(PyArray1::from_vec(py, values))
+    }
+
+    /// The bounds of the continuous action the policy acts with, or `None` for a policy of
+    /// discrete actions.
+    #[getter]
+    fn continuous(&self) -> Option<(f32, f32)> {
+        self.model.policy.continuous()
     }
 
     /// A network model's outputs for a batch of observations (`[n, obs_dim]`, float32), as

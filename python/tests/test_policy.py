@@ -14,11 +14,11 @@ import cartpole_rl
 from conftest import REPO
 
 MODELS = ["q-table.json", "dqn-cartpole-v1", "dqn-acrobot-v1", "dqn-mountain-car-v0", "dqn-cartpole-swingup-v0",
-          "lqr-cartpole.json", "energy-swingup.json"]
+          "lqr-cartpole.json", "energy-swingup.json", "energy-swingup-continuous.json", "energy-pendulum.json"]
 
 
-def env_id_of(task: str) -> str:
-    return next(s.env_id for s in cartpole_rl.TASKS.values() if s.task == task and not s.continuous)
+def env_id_of(task: str, continuous: bool = False) -> str:
+    return next(s.env_id for s in cartpole_rl.TASKS.values() if s.task == task and s.continuous == continuous)
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -46,15 +46,20 @@ def plays_as_evaluate_plays(path, cartpole_bin):
     )
     report = json.loads(out.stdout)
     assert report["env"] == policy.task
-    env = gym.make(env_id_of(policy.task))
+    continuous = policy.continuous is not None
+    env = gym.make(env_id_of(policy.task, continuous))
     returns, lengths = [], []
     for i in range(episodes):
         # `cartpole evaluate` seeds episode i with seed + i.
         obs, _ = env.reset(seed=seed + i)
         total, steps, done = 0.0, 0, False
         while not done:
-            action = policy(obs)
-            assert isinstance(action, int)
+            if continuous:
+                action = policy.act_continuous(obs)
+                assert action.dtype == np.float32 and action.shape == (1,)
+            else:
+                action = policy(obs)
+                assert isinstance(action, int)
             obs, reward, terminated, truncated, _ = env.step(action)
             total += reward
             steps += 1

@@ -141,6 +141,23 @@ def test_reset_bounds_draw_the_start_as_the_reference(env_id):
     assert vec.reset(options=options)[0].tobytes() == rvec.reset(options=options)[0].tobytes()
 
 
+def test_pendulums_reset_options_draw_the_start_as_the_reference():
+    ours, ref = gym.make("cartpole_rl/Pendulum-v1"), gym.make("Pendulum-v1")
+    for seed, options in [(3, {"x_init": 0.5, "y_init": 0.1}), (None, {"x_init": 2}), (None, {"y_init": 0.0}), (4, None)]:
+        a, b = ours.reset(seed=seed, options=options), ref.reset(seed=seed, options=options)
+        assert a[0].tobytes() == b[0].tobytes(), (seed, options)
+        assert state_of(ours).tobytes() == state_of(ref).tobytes()
+        for _ in range(5):
+            action = np.array([0.7], dtype=np.float32)
+            assert_same_step(ours.step(action), ref.step(action), (seed, options))
+    with pytest.raises(ValueError, match=r"reset options \['low'\] are not supported by pendulum"):
+        ours.reset(options={"low": 0.1})
+    vec = gym.make_vec("cartpole_rl/Pendulum-v1", num_envs=3)
+    rvec = gym.make_vec("Pendulum-v1", num_envs=3, vectorization_mode="sync")
+    options = {"x_init": 0.2, "y_init": 0.3}
+    assert vec.reset(seed=8, options=options)[0].tobytes() == rvec.reset(seed=8, options=options)[0].tobytes()
+
+
 def test_short_time_limits_truncate_as_the_reference():
     steps, ends = run_both("cartpole_rl/CartPole-v1", lambda e, env, o, rng: heuristic(e, o, rng), 1, 4, max_steps=17)
     assert ends == {"truncated"} and steps == 4 * 17

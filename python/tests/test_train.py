@@ -123,7 +123,9 @@ def test_bad_configs_are_refused_with_the_command_lines_messages(cartpole_bin, t
     # Unknown keys and tasks, bad seeds and counts.
     with pytest.raises(ValueError, match="unknown field `learning_rat`"):
         cartpole_rl.train_dqn(overrides={"learning_rat": 0.1}, out=tmp_path / "x")
-    with pytest.raises(ValueError, match="no task is named|unknown task|cartpole, acrobot"):
+    with pytest.raises(ValueError, match="unknown task 'lunar-lander'; the tasks are: cartpole, acrobot"):
+        cartpole_rl.train_dqn(task="lunar-lander", out=tmp_path / "x")
+    with pytest.raises(ValueError, match="there is no shipped dqn config for pendulum"):
         cartpole_rl.train_dqn(task="pendulum", out=tmp_path / "x")
     with pytest.raises(ValueError, match="'batch_size' is None"):
         cartpole_rl.train_dqn(config={"batch_size": None}, out=tmp_path / "x")

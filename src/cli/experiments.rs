@@ -71,7 +71,8 @@ pub struct CompareArgs {
     /// (configs/ga.toml), cma-es (configs/cmaes.toml), bc (configs/bc.toml), dagger
     /// (configs/dagger.toml), ppo (configs/ppo.toml), a2c (configs/a2c.toml), reinforce
     /// (configs/reinforce.toml), lqr (models/lqr-cartpole.json), energy-swingup
-    /// (models/energy-swingup.json).
+    /// (models/energy-swingup.json), energy-swingup-continuous
+    /// (models/energy-swingup-continuous.json), energy-pendulum (models/energy-pendulum.json).
     #[arg(long, value_enum, value_delimiter = ',')]
     pub with: Vec<OtherName>,
 }
@@ -88,6 +89,8 @@ pub enum OtherName {
     Reinforce,
     Lqr,
     EnergySwingup,
+    EnergySwingupContinuous,
+    EnergyPendulum,
 }
 
 impl OtherName {
@@ -129,6 +132,14 @@ impl OtherName {
             }),
             OtherName::EnergySwingup => Ok(comparison::Other::Controller {
                 path: "models/energy-swingup.json".into(),
+                label: "energy swing-up".into(),
+            }),
+            OtherName::EnergySwingupContinuous => Ok(comparison::Other::Controller {
+                path: "models/energy-swingup-continuous.json".into(),
+                label: "energy swing-up, continuous".into(),
+            }),
+            OtherName::EnergyPendulum => Ok(comparison::Other::Controller {
+                path: "models/energy-pendulum.json".into(),
                 label: "energy swing-up".into(),
             }),
         }

@@ -51,8 +51,23 @@ pub struct ControllerFile {
     pub format: String,
     pub format_version: u32,
     pub controller: ControllerSpec,
+    /// How it acts: the discrete action nearest the force it wants (the default), or, on a
+    /// task with a continuous action, that force itself, clipped into the action's bounds.
+    #[serde(default)]
+    pub action: ControllerAction,
     /// The task the controller is designed for, as a config's `[env]` table.
     pub env: Task,
+}
+
+/// How a controller acts ([`ControllerFile::action`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerAction {
+    /// The task's discrete action nearest the force it wants.
+    #[default]
+    Discrete,
+    /// The task's continuous action.
+    Continuous,
 }
 
 impl ControllerFile {
@@ -73,7 +88,9 @@ impl ControllerFile {
         file.env
             .validate()
             .map_err(|e| corrupt(format!("its task is not valid: {e}")))?;
-        Controller::new(file.controller, &file.env).map_err(|e| corrupt(e.to_string()))
+        Controller::new(file.controller, &file.env)
+            .and_then(|c| c.acting(file.action))
+            .map_err(|e| corrupt(e.to_string()))
     }
 
     /// A file of `controller` for `task`.
@@ -82,6 +99,7 @@ impl ControllerFile {
             format: CONTROLLER_FORMAT.to_string(),
             format_version: FORMAT_VERSION,
             controller,
+            action: ControllerAction::Discrete,
             env: task,
         }
     }
@@ -114,6 +132,31 @@ pub enum ControllerSpec {
         #[serde(default = "default_lookahead")]
         lookahead: f64,
     },
+    /// The pendulum's energy-based swing-up with LQR near the top (Pendulum-v1).
+    EnergyPendulum {
+        /// LQR's state costs on the angle and its speed: by default the task's own reward's
+        /// (1 and 0.1).
+        #[serde(default = "default_pendulum_q")]
+        q: [f64; 2],
+        /// LQR's torque cost: by default the reward's 0.001.
+        #[serde(default = "default_pendulum_r")]
+        r: f64,
+        /// Within this angle of upright (rad), LQR balances.
+        #[serde(default = "default_pendulum_switch")]
+        switch_angle: f64,
+    },
+}
+
+fn default_pendulum_q() -> [f64; 2] {
+    [1.0, 0.1]
+}
+
+fn default_pendulum_r() -> f64 {
+    0.001
+}
+
+fn default_pendulum_switch() -> f64 {
+    0.5
 }
 
 fn default_q() -> [f64; 4] {
@@ -150,18 +193,49 @@ pub enum ControlError {
     #[error(
         "the cost matrices must be positive: every q at least 0 and r above 0 (got q {q:?}, r {r})"
     )]
-    Costs { q: [f64; 4], r: f64 },
+    Costs { q: Vec<f64>, r: f64 },
+    #[error(
+        "the controller acts with a continuous action, but {task} has discrete actions only; drop `action = \"continuous\"` from the controller file"
+    )]
+    NotContinuous { task: &'static str },
     #[error(
         "the Riccati iteration did not settle for this task and these costs; is the linearised task controllable?"
     )]
     NoSolution,
 }
 
-type Mat = [[f64; 4]; 4];
+type Mat<const N: usize> = [[f64; N]; N];
+
+/// `A = df/ds` and `B = df/du` of a step `f(s, u)` at `s = 0`, `u = 0` by central differences
+/// with a step of `1e-6`.
+fn jacobians<const N: usize>(step: impl Fn([f64; N], f64) -> [f64; N]) -> (Mat<N>, [f64; N]) {
+    let h = 1e-6;
+    let central = |plus: ([f64; N], f64), minus: ([f64; N], f64)| -> [f64; N] {
+        let (fp, fm) = (step(plus.0, plus.1), step(minus.0, minus.1));
+        std::array::from_fn(|i| (fp[i] - fm[i]) / (2.0 * h))
+    };
+    let columns: [[f64; N]; N] = std::array::from_fn(|j| {
+        let mut plus = [0.0; N];
+        plus[j] = h;
+        central((plus, 0.0), (plus.map(|v| -v), 0.0))
+    });
+    let a = std::array::from_fn(|i| std::array::from_fn(|j| columns[j][i]));
+    let b = central(([0.0; N], h), ([0.0; N], -h));
+    (a, b)
+}
+
+/// The pendulum's step linearised around upright at rest: its state `[theta, theta_dot]` and
+/// the torque (as a push, which the task adds in float64).
+pub fn linearise_pendulum(p: &crate::tasks::pendulum::Params) -> (Mat<2>, [f64; 2]) {
+    jacobians(|s: [f64; 2], u| {
+        let next = p.step(&[s[0], s[1], 0.0], 1, u, &mut crate::rng::seeded(0));
+        [next[0], next[1]]
+    })
+}
 
 /// The linearised step around the upright pole at rest, `A` and `B`, of a cart-pole task
 /// (`None` for the others).
-pub fn linearise(task: &Task) -> Option<(Mat, [f64; 4])> {
+pub fn linearise(task: &Task) -> Option<(Mat<4>, [f64; 4])> {
     // The step with a force of `f` N on the cart, from the action and push that give it.
     let step: Box<dyn Fn([f64; 4], f64) -> [f64; 4]> = match task {
         Task::CartPole(p) => {
@@ -170,56 +244,50 @@ pub fn linearise(task: &Task) -> Option<(Mat, [f64; 4])> {
         Task::CartPoleSwingUp(p) => Box::new(|s, f| p.step(&s, 1, f, &mut crate::rng::seeded(0))),
         _ => return None,
     };
-    let h = 1e-6;
-    let central = |plus: ([f64; 4], f64), minus: ([f64; 4], f64)| -> [f64; 4] {
-        let (fp, fm) = (step(plus.0, plus.1), step(minus.0, minus.1));
-        std::array::from_fn(|i| (fp[i] - fm[i]) / (2.0 * h))
-    };
-    let columns: [[f64; 4]; 4] = std::array::from_fn(|j| {
-        let mut plus = [0.0; 4];
-        plus[j] = h;
-        central((plus, 0.0), (plus.map(|v| -v), 0.0))
-    });
-    let a = std::array::from_fn(|i| std::array::from_fn(|j| columns[j][i]));
-    let b = central(([0.0; 4], h), ([0.0; 4], -h));
-    Some((a, b))
+    Some(jacobians(step))
 }
 
 /// The discrete-time LQR gain of `(A, B)` with costs `diag(q)` and `r`.
-pub fn lqr_gain(a: &Mat, b: &[f64; 4], q: &[f64; 4], r: f64) -> Result<[f64; 4], ControlError> {
+pub fn lqr_gain<const N: usize>(
+    a: &Mat<N>,
+    b: &[f64; N],
+    q: &[f64; N],
+    r: f64,
+) -> Result<[f64; N], ControlError> {
     if !(r > 0.0 && q.iter().all(|&v| v >= 0.0 && v.is_finite()) && r.is_finite()) {
-        return Err(ControlError::Costs { q: *q, r });
+        return Err(ControlError::Costs { q: q.to_vec(), r });
     }
-    let mut p: Mat = [[0.0; 4]; 4];
-    for i in 0..4 {
+    let mut p: Mat<N> = [[0.0; N]; N];
+    for i in 0..N {
         p[i][i] = q[i];
     }
-    let gain = |p: &Mat| -> [f64; 4] {
+    let gain = |p: &Mat<N>| -> [f64; N] {
         // pb = P B, s = R + B'PB, K = (B'PA) / s.
-        let pb: [f64; 4] = std::array::from_fn(|i| (0..4).map(|k| p[i][k] * b[k]).sum());
-        let s = r + (0..4).map(|i| b[i] * pb[i]).sum::<f64>();
-        std::array::from_fn(|j| (0..4).map(|i| pb[i] * a[i][j]).sum::<f64>() / s)
+        let pb: [f64; N] = std::array::from_fn(|i| (0..N).map(|k| p[i][k] * b[k]).sum());
+        let s = r + (0..N).map(|i| b[i] * pb[i]).sum::<f64>();
+        std::array::from_fn(|j| (0..N).map(|i| pb[i] * a[i][j]).sum::<f64>() / s)
     };
     for _ in 0..100_000 {
         let k = gain(&p);
         // P' = Q + K'RK + (A - BK)'P(A - BK), the form that keeps P symmetric and the
         // iteration stable.
-        let closed: Mat = std::array::from_fn(|i| std::array::from_fn(|j| a[i][j] - b[i] * k[j]));
-        let pc: Mat = std::array::from_fn(|i| {
-            std::array::from_fn(|j| (0..4).map(|m| p[i][m] * closed[m][j]).sum())
+        let closed: Mat<N> =
+            std::array::from_fn(|i| std::array::from_fn(|j| a[i][j] - b[i] * k[j]));
+        let pc: Mat<N> = std::array::from_fn(|i| {
+            std::array::from_fn(|j| (0..N).map(|m| p[i][m] * closed[m][j]).sum())
         });
-        let raw: Mat = std::array::from_fn(|i| {
+        let raw: Mat<N> = std::array::from_fn(|i| {
             std::array::from_fn(|j| {
-                (0..4).map(|m| closed[m][i] * pc[m][j]).sum::<f64>() + r * k[i] * k[j]
+                (0..N).map(|m| closed[m][i] * pc[m][j]).sum::<f64>() + r * k[i] * k[j]
             })
         });
         // Symmetric by construction, and kept so against rounding.
-        let next: Mat = std::array::from_fn(|i| {
+        let next: Mat<N> = std::array::from_fn(|i| {
             std::array::from_fn(|j| 0.5 * (raw[i][j] + raw[j][i]) + if i == j { q[i] } else { 0.0 })
         });
         let scale = next.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
-        let moved = (0..16).fold(0.0f64, |m, n| {
-            m.max((next[n / 4][n % 4] - p[n / 4][n % 4]).abs())
+        let moved = (0..N * N).fold(0.0f64, |m, n| {
+            m.max((next[n / N][n % N] - p[n / N][n % N]).abs())
         });
         if !scale.is_finite() {
             return Err(ControlError::NoSolution);
@@ -238,22 +306,42 @@ pub struct Controller {
     pub spec: ControllerSpec,
     /// The task it was designed for.
     pub task: Task,
-    /// The LQR gain.
-    pub gain: [f64; 4],
-    /// The forces of the task's actions, by index.
+    /// The LQR gain (four values on a cart-pole, two on the pendulum).
+    pub gain: Vec<f64>,
+    /// The forces (or torques) of the task's actions, by index.
     forces: Vec<f64>,
     /// The swing-up's pole: `m g l` and `J`, the switch angle, the track guard and lookahead.
     swing: Option<(f64, f64, f64, f64, f64)>,
+    /// The pendulum: `m g l / 2` and `J`, the switch angle.
+    pendulum: Option<(f64, f64, f64)>,
     /// Half the track.
     x_threshold: f64,
+    /// The continuous action's bounds and the force of one unit of it, when it acts with it.
+    continuous: Option<((f32, f32), f64)>,
 }
 
 impl Controller {
-    /// Builds `spec` for `task`: linearises it and solves for the gain.
+    /// Builds `spec` for `task`: linearises it and solves for the gain. It acts with the
+    /// task's discrete actions until [`Controller::acting`] says otherwise.
     pub fn new(spec: ControllerSpec, task: &Task) -> Result<Controller, ControlError> {
-        let (q, r, swing) = match (&spec, task) {
+        let refused = |controller, works_on| ControlError::Task {
+            controller,
+            works_on,
+            task: task.name(),
+        };
+        let mut controller = Controller {
+            spec: spec.clone(),
+            task: *task,
+            gain: Vec::new(),
+            forces: Vec::new(),
+            swing: None,
+            pendulum: None,
+            x_threshold: 0.0,
+            continuous: None,
+        };
+        match (&spec, task) {
             (ControllerSpec::Lqr { q, r }, Task::CartPole(_) | Task::CartPoleSwingUp(_)) => {
-                (*q, *r, None)
+                controller.cart_pole(task, q, *r)?;
             }
             (
                 ControllerSpec::EnergySwingup {
@@ -267,45 +355,67 @@ impl Controller {
             ) => {
                 let (m, l) = (p.pole_mass, p.pole_length);
                 let pole = (m * p.gravity * l, 4.0 * m * l * l / 3.0);
-                (
-                    *q,
-                    *r,
-                    Some((pole.0, pole.1, *switch_angle, *track_guard, *lookahead)),
-                )
+                controller.swing = Some((pole.0, pole.1, *switch_angle, *track_guard, *lookahead));
+                controller.cart_pole(task, q, *r)?;
+            }
+            (ControllerSpec::EnergyPendulum { q, r, switch_angle }, Task::Pendulum(p)) => {
+                let (a, b) = linearise_pendulum(p);
+                controller.gain = lqr_gain(&a, &b, q, *r)?.to_vec();
+                // Gymnasium's pendulum is a uniform rod about its end: J = m l^2 / 3, its
+                // centre of mass at l / 2.
+                controller.pendulum =
+                    Some((p.m * p.g * p.l / 2.0, p.m * p.l * p.l / 3.0, *switch_angle));
+                controller.forces = vec![-p.max_torque, 0.0, p.max_torque];
             }
             (ControllerSpec::Lqr { .. }, _) => {
-                return Err(ControlError::Task {
-                    controller: "lqr",
-                    works_on: "cartpole and cartpole-swingup",
-                    task: task.name(),
-                });
+                return Err(refused("lqr", "cartpole and cartpole-swingup"));
             }
             (ControllerSpec::EnergySwingup { .. }, _) => {
-                return Err(ControlError::Task {
-                    controller: "energy-swingup",
-                    works_on: "cartpole-swingup",
-                    task: task.name(),
-                });
+                return Err(refused("energy-swingup", "cartpole-swingup"));
             }
-        };
+            (ControllerSpec::EnergyPendulum { .. }, _) => {
+                return Err(refused("energy-pendulum", "pendulum"));
+            }
+        }
+        Ok(controller)
+    }
+
+    /// A cart-pole's LQR gain, action forces and track.
+    fn cart_pole(&mut self, task: &Task, q: &[f64; 4], r: f64) -> Result<(), ControlError> {
         let (a, b) = linearise(task).expect("a cart-pole linearises");
-        let gain = lqr_gain(&a, &b, &q, r)?;
-        let (forces, x_threshold) = match task {
+        self.gain = lqr_gain(&a, &b, q, r)?.to_vec();
+        (self.forces, self.x_threshold) = match task {
             Task::CartPole(p) => (vec![-p.force_mag, p.force_mag], p.x_threshold),
             Task::CartPoleSwingUp(p) => (
                 (0..3).map(|i| p.force(i as f32 - 1.0)).collect(),
                 p.x_threshold,
             ),
-            _ => unreachable!("checked above"),
+            _ => unreachable!("only cart-poles reach here"),
         };
-        Ok(Controller {
-            spec,
-            task: *task,
-            gain,
-            forces,
-            swing,
-            x_threshold,
-        })
+        Ok(())
+    }
+
+    /// The controller acting as `action` says: with the task's continuous action (refused on
+    /// a task without one) or its discrete actions.
+    pub fn acting(mut self, action: ControllerAction) -> Result<Controller, ControlError> {
+        self.continuous = match action {
+            ControllerAction::Discrete => None,
+            ControllerAction::Continuous => {
+                let bounds = self
+                    .task
+                    .continuous_bounds()
+                    .ok_or(ControlError::NotContinuous {
+                        task: self.task.name(),
+                    })?;
+                // The force of one unit of action: the swing-up's force_mag; a torque is itself.
+                let unit = match self.task {
+                    Task::CartPoleSwingUp(p) => p.force_mag,
+                    _ => 1.0,
+                };
+                Some((bounds, unit))
+            }
+        };
+        Ok(self)
     }
 
     /// The action whose force is nearest `u` (the first of equals).
@@ -319,7 +429,39 @@ impl Controller {
         best
     }
 
-    /// The force the controller wants in state `s`.
+    /// The width of the observations it acts on.
+    fn width(&self) -> usize {
+        self.task.obs_dim()
+    }
+
+    /// The force (or torque) the controller wants for observation `obs`.
+    pub fn force_of(&self, obs: &[f32]) -> f64 {
+        if let Some((mgl, j, switch)) = self.pendulum {
+            let (cos, sin, speed) = (f64::from(obs[0]), f64::from(obs[1]), f64::from(obs[2]));
+            return self.pendulum_torque(sin.atan2(cos), speed, mgl, j, switch);
+        }
+        self.force(std::array::from_fn(|i| f64::from(obs[i])))
+    }
+
+    /// The pendulum: LQR within the switch angle of upright, else energy pumping, full torque
+    /// the way that brings the energy `E = J theta_dot^2 / 2 + m g l / 2 (cos theta - 1)`
+    /// toward upright's 0 (`dE/dt = u theta_dot`; at rest it pushes one way to start).
+    fn pendulum_torque(&self, theta: f64, speed: f64, mgl: f64, j: f64, switch: f64) -> f64 {
+        let most = self.forces[2];
+        if theta.abs() < switch {
+            let u = -(self.gain[0] * theta + self.gain[1] * speed);
+            return u.clamp(-most, most);
+        }
+        let energy = 0.5 * j * speed * speed + mgl * (theta.cos() - 1.0);
+        let way = if speed >= 0.0 { 1.0 } else { -1.0 };
+        if energy < 0.0 {
+            most * way
+        } else {
+            -most * way
+        }
+    }
+
+    /// The force the controller wants in cart-pole state `s`.
     pub fn force(&self, s: [f64; 4]) -> f64 {
         let lqr = || -(0..4).map(|i| self.gain[i] * s[i]).sum::<f64>();
         let Some((mgl, j, switch, guard, lookahead)) = self.swing else {
@@ -346,9 +488,34 @@ impl Controller {
 
 impl Policy for Controller {
     fn act_batch(&mut self, observations: &[f32], actions: &mut [usize]) {
-        for (row, a) in observations.chunks_exact(4).zip(actions.iter_mut()) {
-            let s = [row[0], row[1], row[2], row[3]].map(f64::from);
-            *a = self.nearest(self.force(s));
+        for (row, a) in observations
+            .chunks_exact(self.width())
+            .zip(actions.iter_mut())
+        {
+            *a = self.nearest(self.force_of(row));
+        }
+    }
+
+    fn continuous(&self) -> Option<(f32, f32)> {
+        self.continuous.map(|(bounds, _)| bounds)
+    }
+
+    fn act_batch_continuous(
+        &mut self,
+        observations: &[f32],
+        twin: (f32, f32),
+        actions: &mut [f32],
+    ) {
+        let Some(((low, high), unit)) = self.continuous else {
+            let mut indices = vec![0usize; actions.len()];
+            self.act_batch(observations, &mut indices);
+            return crate::eval::twin_values(&indices, twin, actions);
+        };
+        for (row, a) in observations
+            .chunks_exact(self.width())
+            .zip(actions.iter_mut())
+        {
+            *a = ((self.force_of(row) / unit) as f32).clamp(low, high);
         }
     }
 }

@@ -11,11 +11,50 @@ use serde::{Deserialize, Serialize};
 use crate::tasks::{MAX_OBS, Status, Task, VecEnv};
 use disturb::{Disturbance, EpisodeDisturbance};
 
-/// Anything that picks actions for a batch of observations.
+/// Anything that picks actions for a batch of observations: action indices, or, for a policy
+/// whose [`Policy::continuous`] says so, values of the task's continuous action.
 pub trait Policy {
     /// Writes one action index per observation row; `observations` is row-major
-    /// `[actions.len(), obs]` with the task's observation width.
+    /// `[actions.len(), obs]` with the task's observation width. A continuous policy writes the
+    /// index of the discrete action nearest its own ([`nearest_index`]).
     fn act_batch(&mut self, observations: &[f32], actions: &mut [usize]);
+    /// The bounds of its continuous action, for a policy that acts with the task's continuous
+    /// action ([`Policy::act_batch_continuous`]); `None` for one that picks action indices.
+    fn continuous(&self) -> Option<(f32, f32)> {
+        None
+    }
+    /// Writes one continuous action per row, inside [`Policy::continuous`]'s bounds. A discrete
+    /// policy writes the values its indices stand for (the bounds and 0, `twin`).
+    fn act_batch_continuous(
+        &mut self,
+        observations: &[f32],
+        twin: (f32, f32),
+        actions: &mut [f32],
+    ) {
+        let mut indices = vec![0usize; actions.len()];
+        self.act_batch(observations, &mut indices);
+        twin_values(&indices, twin, actions);
+    }
+}
+
+/// The continuous actions that discrete actions `indices` stand for on a task whose continuous
+/// action has bounds `twin`: the low bound, 0 and the high bound.
+pub fn twin_values(indices: &[usize], (low, high): (f32, f32), actions: &mut [f32]) {
+    for (a, &i) in actions.iter_mut().zip(indices) {
+        *a = [low, 0.0, high][i];
+    }
+}
+
+/// The index of the discrete action (of a task with a continuous one: `low`, 0, `high`) nearest
+/// the continuous action `value`, the first of equals.
+pub fn nearest_index(value: f32, (low, high): (f32, f32)) -> usize {
+    let mut best = 0;
+    for (i, v) in [low, 0.0, high].into_iter().enumerate() {
+        if (v - value).abs() < ([low, 0.0, high][best] - value).abs() {
+            best = i;
+        }
+    }
+    best
 }
 
 /// Several policies acting at once, each on its own rows: a population's networks, whose
@@ -25,6 +64,22 @@ pub trait Policies {
     /// `actions` `[members, rows]`, member `m`'s rows acted on by its own policy alone (what a
     /// row gets must not depend on the other rows).
     fn act_members(&mut self, observations: &[f32], rows: usize, actions: &mut [usize]);
+    /// Whether the members act with the task's continuous action ([`Policy::continuous`]).
+    fn continuous(&self) -> bool {
+        false
+    }
+    /// [`Policies::act_members`] with continuous actions, for members that act with them.
+    fn act_members_continuous(
+        &mut self,
+        observations: &[f32],
+        rows: usize,
+        twin: (f32, f32),
+        actions: &mut [f32],
+    ) {
+        let mut indices = vec![0usize; actions.len()];
+        self.act_members(observations, rows, &mut indices);
+        twin_values(&indices, twin, actions);
+    }
 }
 
 /// One policy as a group of one.
@@ -33,6 +88,20 @@ struct One<'a>(&'a mut dyn Policy);
 impl Policies for One<'_> {
     fn act_members(&mut self, observations: &[f32], _rows: usize, actions: &mut [usize]) {
         self.0.act_batch(observations, actions);
+    }
+
+    fn continuous(&self) -> bool {
+        self.0.continuous().is_some()
+    }
+
+    fn act_members_continuous(
+        &mut self,
+        observations: &[f32],
+        _rows: usize,
+        twin: (f32, f32),
+        actions: &mut [f32],
+    ) {
+        self.0.act_batch_continuous(observations, twin, actions);
     }
 }
 
@@ -339,8 +408,12 @@ pub struct Trajectory {
     pub task: Task,
     /// The start state and the state after every step (one more than `actions`).
     pub states: Vec<Vec<f64>>,
-    /// The action taken at each step.
+    /// The action taken at each step (for a continuous policy, the discrete action nearest its
+    /// own).
     pub actions: Vec<usize>,
+    /// The continuous action taken at each step, for a policy that acts with one (empty for
+    /// the others).
+    pub continuous_actions: Vec<f32>,
     /// The push added at each step (0 for none).
     pub pushes: Vec<f64>,
     /// The reward of each step.
@@ -360,6 +433,7 @@ pub fn rollout(
         task: *task,
         states: Vec::new(),
         actions: Vec::new(),
+        continuous_actions: Vec::new(),
         pushes: Vec::new(),
         rewards: Vec::new(),
         status: Status::Running,
@@ -389,7 +463,12 @@ enum Watch<'a> {
 }
 
 /// Steps every episode of every member to its end, member `m`'s episode `i` in lane
-/// `m * episodes + i` seeded `seed + i`; `record` receives lane 0's steps. Each step the members
+/// `m * episodes + i` seeded `seed + i`; `record` receives lane 0's steps. Members that act
+/// with a continuous action step the task's continuous action.
+///
+/// # Panics
+/// If continuous members act on a task without a continuous action (loading a model checks
+/// its task first). Each step the members
 /// act on their running episodes in seed order, as many rows each as the member with most (rows
 /// past a member's own hold earlier observations; their actions are unused, and no row's action
 /// depends on another row).
@@ -420,7 +499,13 @@ fn run_episodes(
         .map(|m| (m * episodes..(m + 1) * episodes).collect())
         .collect();
     let mut observations = vec![0f32; width * lanes];
+    let continuous = policies.continuous().then(|| {
+        task.continuous_bounds()
+            .expect("a continuous policy acts on a task with a continuous action")
+    });
     let mut chosen = vec![0usize; lanes];
+    let mut chosen_values = vec![0f32; if continuous.is_some() { lanes } else { 0 }];
+    let mut values_taken = chosen_values.clone();
     let mut actions = vec![0usize; lanes];
     let mut pushes = vec![0f64; lanes];
     let mut values = [0f64; MAX_OBS];
@@ -441,14 +526,27 @@ fn run_episodes(
                 }
             }
         }
-        policies.act_members(
-            &observations[..members * rows * width],
-            rows,
-            &mut chosen[..members * rows],
-        );
+        let acting = &observations[..members * rows * width];
+        match continuous {
+            Some(bounds) => {
+                policies.act_members_continuous(
+                    acting,
+                    rows,
+                    bounds,
+                    &mut chosen_values[..members * rows],
+                );
+                for (c, v) in chosen.iter_mut().zip(&chosen_values[..members * rows]) {
+                    *c = nearest_index(*v, bounds);
+                }
+            }
+            None => policies.act_members(acting, rows, &mut chosen[..members * rows]),
+        }
         for (m, lanes) in running.iter().enumerate() {
-            for (&lane, &action) in lanes.iter().zip(&chosen[m * rows..]) {
-                actions[lane] = action;
+            for (k, &lane) in lanes.iter().enumerate() {
+                actions[lane] = chosen[m * rows + k];
+                if continuous.is_some() {
+                    values_taken[lane] = chosen_values[m * rows + k];
+                }
                 pushes[lane] = disturbances[lane].push();
             }
         }
@@ -458,10 +556,18 @@ fn run_episodes(
         {
             t.states.push(batch.state(0));
             t.actions.push(actions[0]);
+            if continuous.is_some() {
+                t.continuous_actions.push(values_taken[0]);
+            }
             t.pushes.push(pushes[0]);
         }
         // Without a disturbance every push is 0, which leaves each step exactly the plain one.
-        batch.step_pushed(&actions, &pushes);
+        match continuous {
+            Some(_) => batch
+                .step_continuous(&values_taken, Some(&pushes))
+                .expect("the task was checked to take a continuous action"),
+            None => batch.step_pushed(&actions, &pushes),
+        }
         if let Some(t) = record.as_deref_mut()
             && recording
         {

@@ -174,14 +174,24 @@ impl Episode {
                 }
             })
             .collect();
-        let action = match &mut self.policy {
+        // A continuous policy's own action, and the discrete action nearest it for the page.
+        let (action, value) = match &mut self.policy {
             Some(policy) => {
                 let row: Vec<f32> = observed.iter().map(|&v| v as f32).collect();
-                let mut chosen = [0usize];
-                policy.act_batch(&row, &mut chosen);
-                chosen[0]
+                match (policy.continuous(), task.continuous_bounds()) {
+                    (Some(_), Some(bounds)) => {
+                        let mut value = [0f32];
+                        policy.act_batch_continuous(&row, bounds, &mut value);
+                        (crate::eval::nearest_index(value[0], bounds), Some(value[0]))
+                    }
+                    _ => {
+                        let mut chosen = [0usize];
+                        policy.act_batch(&row, &mut chosen);
+                        (chosen[0], None)
+                    }
+                }
             }
-            None => self.held.min(task.actions() - 1),
+            None => (self.held.min(task.actions() - 1), None),
         };
         let push = if self.push.1 > 0 {
             self.push.1 -= 1;
@@ -189,7 +199,11 @@ impl Episode {
         } else {
             0.0
         };
-        if let Ok(result) = self.env.step_pushed(action, push) {
+        let result = match value {
+            Some(value) => self.env.step_continuous(value, push),
+            None => self.env.step_pushed(action, push),
+        };
+        if let Ok(result) = result {
             self.episode_return += result.reward;
         }
         let status = self.env.status();

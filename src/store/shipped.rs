@@ -43,6 +43,14 @@ pub const FILES: &[(&str, &[u8])] = &[
         include_bytes!("../../models/dqn-mountain-car-v0/weights-000060000.safetensors"),
     ),
     (
+        "models/energy-pendulum.json",
+        include_bytes!("../../models/energy-pendulum.json"),
+    ),
+    (
+        "models/energy-swingup-continuous.json",
+        include_bytes!("../../models/energy-swingup-continuous.json"),
+    ),
+    (
         "models/energy-swingup.json",
         include_bytes!("../../models/energy-swingup.json"),
     ),
@@ -180,6 +188,8 @@ mod tests {
                 "dqn-cartpole-swingup-v0",
                 "dqn-cartpole-v1",
                 "dqn-mountain-car-v0",
+                "energy-pendulum.json",
+                "energy-swingup-continuous.json",
                 "energy-swingup.json",
                 "lqr-cartpole.json",
                 "q-table.json"

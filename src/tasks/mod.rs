@@ -150,16 +150,21 @@ pub trait Dynamics:
     fn max_episode_steps(&self) -> Option<u32>;
     /// Seconds of simulated time per step (for animations).
     fn seconds_per_step(&self) -> f64;
-    /// The bounds the reference's `reset` draws each start value between, where
-    /// `reset(options={"low": ..., "high": ...})` can replace them (Gymnasium's classic-control
-    /// tasks); `None` where it cannot.
+    /// The defaults of the reference's two reset options, where its `reset(options=...)` takes
+    /// them ([`Dynamics::START_OPTIONS`] names them): for Gymnasium's CartPole, Acrobot and
+    /// mountain cars the bounds `low` and `high` every start value is drawn between, for
+    /// Pendulum `x_init` and `y_init`, the angle's and the speed's own bounds; `None` where it
+    /// takes neither.
     const START_BOUNDS: Option<(f64, f64)>;
+    /// The names of the two reset options of [`Dynamics::START_BOUNDS`].
+    const START_OPTIONS: (&'static str, &'static str) = ("low", "high");
 
     /// A start state, drawn from `rng` exactly as the reference's `reset` draws it.
     fn start(&self, rng: &mut Rng) -> Self::State;
-    /// A start state drawn as [`Dynamics::start`] draws it but between `low` and `high`
-    /// instead of [`Dynamics::START_BOUNDS`] (the reference's `reset` with those options). A
-    /// task without start bounds draws its usual start.
+    /// A start state drawn as [`Dynamics::start`] draws it but with the two reset options
+    /// `low` and `high` ([`Dynamics::START_OPTIONS`]) instead of [`Dynamics::START_BOUNDS`]
+    /// (the reference's `reset` with those options). A task without start bounds draws its
+    /// usual start.
     fn start_between(&self, rng: &mut Rng, low: f64, high: f64) -> Self::State {
         let _ = (low, high);
         self.start(rng)
@@ -650,6 +655,12 @@ impl Task {
     /// `high` replace, if it has them.
     pub fn start_bounds(&self) -> Option<(f64, f64)> {
         with_task!(self, _p: D => D::START_BOUNDS)
+    }
+
+    /// The names of the reset options whose defaults [`Task::start_bounds`] are (`low` and
+    /// `high`, or Pendulum's `x_init` and `y_init`).
+    pub fn start_options(&self) -> (&'static str, &'static str) {
+        with_task!(self, _p: D => D::START_OPTIONS)
     }
 
     /// The bounds of the reference's continuous action, for a task that has one.
@@ -1208,11 +1219,18 @@ mod tests {
                     assert_eq!(p.start_between(&mut b, low, high), usual, "{}", D::NAME);
                     let narrow = p.start_between(&mut crate::rng::seeded(5), 0.25, 0.25);
                     assert!(
-                        narrow
-                            .as_ref()
-                            .iter()
-                            .any(|&v| v == 0.25 || v == 0.25f32 as f64)
+                        narrow.as_ref().iter().any(|&v| v.abs() <= 0.25 && v != 0.0),
+                        "{}",
+                        D::NAME
                     );
+                    if D::START_OPTIONS == ("low", "high") {
+                        assert!(
+                            narrow
+                                .as_ref()
+                                .iter()
+                                .any(|&v| v == 0.25 || v == 0.25f32 as f64)
+                        );
+                    }
                 }
                 None => assert_eq!(p.start_between(&mut b, 0.0, 1.0), usual, "{}", D::NAME),
             }

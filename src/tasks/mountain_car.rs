@@ -208,31 +208,41 @@ impl Dynamics for Params {
     }
 
     fn sketch(&self, s: &State) -> Sketch {
-        let height = |x: f64| (3.0 * x).sin() * 0.45 + 0.55;
-        let hill: Vec<(f64, f64)> = (0..=90)
-            .map(|i| {
-                let x = self.min_position
-                    + (self.max_position - self.min_position) * f64::from(i) / 90.0;
-                (x, height(x))
-            })
-            .collect();
-        let goal = self.goal_position;
-        Sketch {
-            view: [self.min_position, self.max_position, -0.05, 1.15],
-            lines: vec![
-                Line {
-                    points: hill,
-                    kind: LineKind::Ground,
-                },
-                Line {
-                    points: vec![(goal, height(goal)), (goal, height(goal) + 0.12)],
-                    kind: LineKind::Marker,
-                },
-            ],
-            boxes: Vec::new(),
-            dots: vec![(s[0], height(s[0]) + 0.03)],
-            caption: format!("position {:+.3}   velocity {:+.4}", s[0], s[1]),
-        }
+        hill_sketch(
+            (self.min_position, self.max_position),
+            self.goal_position,
+            s[0],
+            format!("position {:+.3}   velocity {:+.4}", s[0], s[1]),
+        )
+    }
+}
+
+/// A car on the hill between `track`'s ends with its flag at `goal`: both mountain cars'
+/// picture.
+pub(crate) fn hill_sketch(track: (f64, f64), goal: f64, position: f64, caption: String) -> Sketch {
+    let height = |x: f64| (3.0 * x).sin() * 0.45 + 0.55;
+    let (low, high) = track;
+    let hill: Vec<(f64, f64)> = (0..=90)
+        .map(|i| {
+            let x = low + (high - low) * f64::from(i) / 90.0;
+            (x, height(x))
+        })
+        .collect();
+    Sketch {
+        view: [low, high, -0.05, 1.15],
+        lines: vec![
+            Line {
+                points: hill,
+                kind: LineKind::Ground,
+            },
+            Line {
+                points: vec![(goal, height(goal)), (goal, height(goal) + 0.12)],
+                kind: LineKind::Marker,
+            },
+        ],
+        boxes: Vec::new(),
+        dots: vec![(position, height(position) + 0.03)],
+        caption,
     }
 }
 

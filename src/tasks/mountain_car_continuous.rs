@@ -50,7 +50,7 @@ use serde::{Deserialize, Serialize};
 
 use super::codegen::in_register;
 use super::pymath::square;
-use super::{Dynamics, Line, LineKind, ParamsError, Push, Sketch, Success, check_positive};
+use super::{Dynamics, ParamsError, Push, Sketch, Success, check_positive};
 use crate::rng::{self, Rng};
 
 /// `[position, velocity, reward of the step that arrived here, start flag, reached flag]`.
@@ -367,34 +367,15 @@ impl Dynamics for Params {
     }
 
     fn sketch(&self, s: &State) -> Sketch {
-        let height = |x: f64| (3.0 * x).sin() * 0.45 + 0.55;
-        let hill: Vec<(f64, f64)> = (0..=90)
-            .map(|i| {
-                let x = self.min_position
-                    + (self.max_position - self.min_position) * f64::from(i) / 90.0;
-                (x, height(x))
-            })
-            .collect();
-        let goal = self.goal_position;
-        Sketch {
-            view: [self.min_position, self.max_position, -0.05, 1.15],
-            lines: vec![
-                Line {
-                    points: hill,
-                    kind: LineKind::Ground,
-                },
-                Line {
-                    points: vec![(goal, height(goal)), (goal, height(goal) + 0.12)],
-                    kind: LineKind::Marker,
-                },
-            ],
-            boxes: Vec::new(),
-            dots: vec![(s[0], height(s[0]) + 0.03)],
-            caption: format!(
+        super::mountain_car::hill_sketch(
+            (self.min_position, self.max_position),
+            self.goal_position,
+            s[0],
+            format!(
                 "position {:+.3}   velocity {:+.4}   reward {:+.3}",
                 s[0], s[1], s[2]
             ),
-        }
+        )
     }
 }
 

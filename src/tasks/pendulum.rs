@@ -162,14 +162,18 @@ impl Dynamics for Params {
         self.dt
     }
 
-    /// Its reset options are `x_init` and `y_init` (the two values' own bounds), not `low` and
-    /// `high`.
-    const START_BOUNDS: Option<(f64, f64)> = None;
+    /// Its reset options are `x_init` and `y_init`, the angle's and the speed's own bounds.
+    const START_BOUNDS: Option<(f64, f64)> = Some((PI, 1.0));
+    const START_OPTIONS: (&'static str, &'static str) = ("x_init", "y_init");
 
     fn start(&self, rng: &mut Rng) -> State {
-        // `np_random.uniform(low=-high, high=high)` with `high = [pi, 1.0]`: one draw each.
-        let theta = rng::uniform(rng, -PI, PI);
-        let theta_dot = rng::uniform(rng, -1.0, 1.0);
+        self.start_between(rng, PI, 1.0)
+    }
+
+    /// `np_random.uniform(low=-high, high=high)` with `high = [x_init, y_init]`: one draw each.
+    fn start_between(&self, rng: &mut Rng, x_init: f64, y_init: f64) -> State {
+        let theta = rng::uniform(rng, -x_init, x_init);
+        let theta_dot = rng::uniform(rng, -y_init, y_init);
         [theta, theta_dot, 0.0]
     }
 
