@@ -156,7 +156,8 @@ fn an_empty_folder_serves_the_page_every_task_and_the_shipped_models() {
     );
     assert_eq!(tasks[0]["steps_per_second"], 50.0);
     let models = get_json(s.addr, "/api/models");
-    for task in cartpole_rl::tasks::Task::benchmark_defaults().map(|t| t.name()) {
+    // Every task but MountainCarContinuous has a shipped model (Pendulum's controller).
+    for task in names.iter().filter(|&&t| t != "mountain-car-continuous") {
         assert!(
             models
                 .as_array()
@@ -229,6 +230,27 @@ fn a_played_episode_is_the_evaluations_and_a_push_changes_it() {
     let first = pushed.iter().position(|f| f["push"] != 0.0).unwrap();
     assert_eq!(pushed[first]["push"], -2.0);
     assert_ne!(pushed[first]["state"], frames[first]["state"]);
+    // A controller of continuous torque plays with its own torques: the episode `evaluate`
+    // plays, not its discrete twin's.
+    let play = json!({"cmd": "play", "task": "pendulum", "model": "energy-pendulum", "seed": 3});
+    let frames = rt.block_on(episode(s.addr, play, 0, &[]));
+    let out = Command::new(env!("CARGO_BIN_EXE_cartpole"))
+        .args([
+            "evaluate",
+            "--model",
+            "models/energy-pendulum.json",
+            "--episodes",
+            "1",
+            "--seed",
+            "3",
+            "--json",
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    let eval: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(frames.len(), 200);
+    assert_eq!(frames.last().unwrap()["return"], eval["mean"], "{eval}");
 }
 
 #[test]

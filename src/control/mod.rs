@@ -147,6 +147,18 @@ pub enum ControllerSpec {
     },
 }
 
+impl ControllerSpec {
+    /// Pendulum's energy-based swing-up with its defaults, as `models/energy-pendulum.json`
+    /// has it.
+    pub fn energy_pendulum() -> ControllerSpec {
+        ControllerSpec::EnergyPendulum {
+            q: default_pendulum_q(),
+            r: default_pendulum_r(),
+            switch_angle: default_pendulum_switch(),
+        }
+    }
+}
+
 fn default_pendulum_q() -> [f64; 2] {
     [1.0, 0.1]
 }
@@ -574,6 +586,14 @@ mod tests {
             lqr_gain(&a, &b, &q, 0.0),
             Err(ControlError::Costs { .. })
         ));
+    }
+
+    #[test]
+    fn the_shipped_pendulum_controller_is_the_default_one() {
+        let bytes = crate::store::shipped::read(Path::new("models/energy-pendulum.json")).unwrap();
+        let file: ControllerFile = serde_json::from_slice(&bytes).unwrap();
+        assert_eq!(file.controller, ControllerSpec::energy_pendulum());
+        assert_eq!(file.action, ControllerAction::Continuous);
     }
 
     #[test]

@@ -148,23 +148,40 @@ impl Policy for Uniform {
 
 impl Normalisation {
     /// Measures `task`'s random score; the reference is its reward threshold, or for a task
-    /// without one (the swing-up) the most a policy can earn, one per step of its step limit.
+    /// without one the most a policy can earn where that is one per step of its step limit
+    /// (the swing-up), and on Pendulum (whose best is 0 at every step, beyond any policy from
+    /// most starts) the return of its energy-based swing-up controller
+    /// (`models/energy-pendulum.json`'s, designed for the task's parameters) on the same
+    /// episodes.
     pub fn of(task: &Task) -> Normalisation {
         let mut random = Uniform {
             rng: rng::seeded(0),
             actions: task.actions(),
         };
-        let random = eval::evaluate(
-            &mut random,
-            task,
-            &Disturbance::NONE,
-            RANDOM_EPISODES,
-            SCORE_SEED,
-        )
-        .mean;
-        let (reference, reference_is) = match task.reward_threshold() {
-            Some(t) => (t, "the reward threshold".to_string()),
-            None => (
+        let mean_of = |policy: &mut dyn Policy| {
+            eval::evaluate(
+                policy,
+                task,
+                &Disturbance::NONE,
+                RANDOM_EPISODES,
+                SCORE_SEED,
+            )
+            .mean
+        };
+        let random = mean_of(&mut random);
+        let (reference, reference_is) = match (task, task.reward_threshold()) {
+            (_, Some(t)) => (t, "the reward threshold".to_string()),
+            (Task::Pendulum(_), None) => {
+                let spec = crate::control::ControllerSpec::energy_pendulum();
+                let mut controller = crate::control::Controller::new(spec, task)
+                    .and_then(|c| c.acting(crate::control::ControllerAction::Continuous))
+                    .expect("the pendulum's controller is built for any valid pendulum");
+                (
+                    mean_of(&mut controller),
+                    "the energy-based swing-up controller's return".to_string(),
+                )
+            }
+            (_, None) => (
                 f64::from(task.max_episode_steps().unwrap_or(1)),
                 "the most a policy can earn (1 a step for every step)".to_string(),
             ),
@@ -736,4 +753,24 @@ pub fn iqm_curve(
         steps,
         iqm,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_continuous_tasks_normalise_against_their_references() {
+        let pendulum = Normalisation::of(&Task::named("pendulum").unwrap());
+        // The controller's 1,000 episodes: about -145 (its 100 from seed 0 average -144.7),
+        // far above random's.
+        assert!(
+            pendulum.random < -1000.0 && (-170.0..-120.0).contains(&pendulum.reference),
+            "{pendulum:?}"
+        );
+        assert!(pendulum.reference_is.contains("controller"));
+        let car = Normalisation::of(&Task::named("mountain-car-continuous").unwrap());
+        assert_eq!(car.reference, 90.0);
+        assert!(car.random < 0.0, "{car:?}");
+    }
 }
