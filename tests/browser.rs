@@ -270,4 +270,21 @@ fn the_page_draws_takes_a_push_and_trains_a_model_that_plays() {
         "return document.getElementById('runs').textContent.includes('acrobot-dqn-1: stopped')",
         "the run to stop",
     );
+
+    // The pendulum, swung up by its controller's continuous torque, is drawn: its rod's colour.
+    browser.run(
+        "document.getElementById('task').value = 'pendulum'; chooseTask(); \
+         send({cmd: 'play', task: 'pendulum', model: 'energy-pendulum', seed: 3}); return true;",
+    );
+    browser.until(
+        "return episode && episode.task === 'pendulum' && frame && frame.step > 5",
+        "pendulum frames",
+    );
+    let rod = browser.run(
+        "const c = document.getElementById('view'); const g = c.getContext('2d'); \
+         const d = g.getImageData(0, 0, c.width, c.height).data; let n = 0; \
+         for (let i = 0; i < d.length; i += 4) if (d[i] === 0xc0 && d[i+1] === 0x79 && d[i+2] === 0x2b) n++; \
+         return n;",
+    );
+    assert!(rod.as_u64().unwrap() > 500, "rod pixels: {rod}");
 }
