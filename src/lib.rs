@@ -1,5 +1,6 @@
-//! cartpole-rl: the classic-control tasks (CartPole-v1, Acrobot-v1, MountainCar-v0 and the
-//! cart-pole swing-up, each exact to its reference implementation, and a physical cart-pole),
+//! cartpole-rl: the classic-control tasks (CartPole-v1, Acrobot-v1, MountainCar-v0, Pendulum-v1,
+//! MountainCarContinuous-v0 and the cart-pole swing-up, each exact to its reference
+//! implementation, and a physical cart-pole),
 //! learned with tabular Q-learning, a Deep Q-Network on Burn, neuroevolution and imitation, with
 //! the classical controllers beside them; checkpoints, evaluation of any saved model (a Q-table,
 //! a network checkpoint or a controller file), disturbances and experiments over seeds.

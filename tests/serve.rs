@@ -179,6 +179,17 @@ fn an_empty_folder_serves_the_page_every_task_and_the_shipped_models() {
     }
 }
 
+/// `cartpole evaluate --json` of one episode of `model` from `seed`.
+fn evaluate_one(model: &str, seed: u64) -> Value {
+    let out = Command::new(env!("CARGO_BIN_EXE_cartpole"))
+        .args(["evaluate", "--model", model, "--episodes", "1", "--json"])
+        .args(["--seed", &seed.to_string()])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 #[test]
 fn a_played_episode_is_the_evaluations_and_a_push_changes_it() {
     let s = server(&[]);
@@ -186,21 +197,7 @@ fn a_played_episode_is_the_evaluations_and_a_push_changes_it() {
     let play = json!({"cmd": "play", "task": "cartpole", "model": "dqn-cartpole-v1", "seed": 3});
     let frames = rt.block_on(episode(s.addr, play.clone(), 0, &[]));
     // The same episode as `evaluate` plays from reset(seed=3).
-    let out = Command::new(env!("CARGO_BIN_EXE_cartpole"))
-        .args([
-            "evaluate",
-            "--model",
-            "models/dqn-cartpole-v1",
-            "--episodes",
-            "1",
-            "--seed",
-            "3",
-            "--json",
-        ])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    let eval: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let eval = evaluate_one("models/dqn-cartpole-v1", 3);
     let last = frames.last().unwrap();
     assert_eq!(last["return"], eval["mean"], "{eval}");
     assert_eq!(frames.len() as f64, eval["mean"].as_f64().unwrap());
@@ -234,21 +231,7 @@ fn a_played_episode_is_the_evaluations_and_a_push_changes_it() {
     // plays, not its discrete twin's.
     let play = json!({"cmd": "play", "task": "pendulum", "model": "energy-pendulum", "seed": 3});
     let frames = rt.block_on(episode(s.addr, play, 0, &[]));
-    let out = Command::new(env!("CARGO_BIN_EXE_cartpole"))
-        .args([
-            "evaluate",
-            "--model",
-            "models/energy-pendulum.json",
-            "--episodes",
-            "1",
-            "--seed",
-            "3",
-            "--json",
-        ])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    let eval: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let eval = evaluate_one("models/energy-pendulum.json", 3);
     assert_eq!(frames.len(), 200);
     assert_eq!(frames.last().unwrap()["return"], eval["mean"], "{eval}");
 }

@@ -111,45 +111,12 @@ impl Dynamics for Params {
             ("force", self.force),
             ("gravity", self.gravity),
         ])?;
-        for (name, value) in [
-            ("min_position", self.min_position),
-            ("max_position", self.max_position),
-            ("goal_position", self.goal_position),
-            ("goal_velocity", self.goal_velocity),
-        ] {
-            if !value.is_finite() {
-                return Err(ParamsError::NotFinite { name, value });
-            }
-        }
-        if self.min_position >= self.max_position {
-            return Err(ParamsError::Range {
-                name: "min_position",
-                value: self.min_position,
-                reason: "it must be below max_position",
-            });
-        }
-        if !(self.min_position..=self.max_position).contains(&self.goal_position) {
-            return Err(ParamsError::Range {
-                name: "goal_position",
-                value: self.goal_position,
-                reason: "the flag must be on the track, between min_position and max_position",
-            });
-        }
-        if self.min_position > -0.6 || self.max_position < -0.4 {
-            return Err(ParamsError::Range {
-                name: if self.min_position > -0.6 {
-                    "min_position"
-                } else {
-                    "max_position"
-                },
-                value: if self.min_position > -0.6 {
-                    self.min_position
-                } else {
-                    self.max_position
-                },
-                reason: "the start positions (-0.6 to -0.4) must be on the track",
-            });
-        }
+        check_track(
+            self.min_position,
+            self.max_position,
+            self.goal_position,
+            self.goal_velocity,
+        )?;
         if self.max_episode_steps == Some(0) {
             return Err(ParamsError::ZeroStepLimit);
         }
@@ -215,6 +182,62 @@ impl Dynamics for Params {
             format!("position {:+.3}   velocity {:+.4}", s[0], s[1]),
         )
     }
+}
+
+/// Checks a mountain car's track: finite ends in order, the flag on it, and room on it for the
+/// start positions (-0.6 to -0.4); both mountain cars' check.
+pub(crate) fn check_track(
+    min_position: f64,
+    max_position: f64,
+    goal_position: f64,
+    goal_velocity: f64,
+) -> Result<(), ParamsError> {
+    for (name, value) in [
+        ("min_position", min_position),
+        ("max_position", max_position),
+        ("goal_position", goal_position),
+        ("goal_velocity", goal_velocity),
+    ] {
+        if !value.is_finite() {
+            return Err(ParamsError::NotFinite { name, value });
+        }
+    }
+    let range = |name, value, reason| {
+        Err(ParamsError::Range {
+            name,
+            value,
+            reason,
+        })
+    };
+    if min_position >= max_position {
+        return range(
+            "min_position",
+            min_position,
+            "it must be below max_position",
+        );
+    }
+    if !(min_position..=max_position).contains(&goal_position) {
+        return range(
+            "goal_position",
+            goal_position,
+            "the flag must be on the track, between min_position and max_position",
+        );
+    }
+    if min_position > -0.6 {
+        return range(
+            "min_position",
+            min_position,
+            "the start positions (-0.6 to -0.4) must be on the track",
+        );
+    }
+    if max_position < -0.4 {
+        return range(
+            "max_position",
+            max_position,
+            "the start positions (-0.6 to -0.4) must be on the track",
+        );
+    }
+    Ok(())
 }
 
 /// A car on the hill between `track`'s ends with its flag at `goal`: both mountain cars'

@@ -208,10 +208,6 @@ impl Dynamics for Params {
         for (name, value) in [
             ("min_action", self.min_action),
             ("max_action", self.max_action),
-            ("min_position", self.min_position),
-            ("max_position", self.max_position),
-            ("goal_position", self.goal_position),
-            ("goal_velocity", self.goal_velocity),
         ] {
             if !value.is_finite() {
                 return Err(ParamsError::NotFinite { name, value });
@@ -238,32 +234,12 @@ impl Dynamics for Params {
                 "the action's bounds are float32; use at most 3.4e38",
             );
         }
-        if self.min_position >= self.max_position {
-            return range(
-                "min_position",
-                self.min_position,
-                "it must be below max_position",
-            );
-        }
-        if !(self.min_position..=self.max_position).contains(&self.goal_position) {
-            return range(
-                "goal_position",
-                self.goal_position,
-                "the flag must be on the track, between min_position and max_position",
-            );
-        }
-        if self.min_position > -0.6 || self.max_position < -0.4 {
-            let (name, value) = if self.min_position > -0.6 {
-                ("min_position", self.min_position)
-            } else {
-                ("max_position", self.max_position)
-            };
-            return range(
-                name,
-                value,
-                "the start positions (-0.6 to -0.4) must be on the track",
-            );
-        }
+        super::mountain_car::check_track(
+            self.min_position,
+            self.max_position,
+            self.goal_position,
+            self.goal_velocity,
+        )?;
         if self.max_episode_steps == Some(0) {
             return Err(ParamsError::ZeroStepLimit);
         }

@@ -122,8 +122,8 @@ impl Dynamics for Params {
         max: 10.0,
     };
     const TUNABLE: &'static [&'static str] = &["g", "m", "l", "max_torque"];
-    /// Nothing ends an episode early, so success is a return: the issue's -200 is the level
-    /// the RL Zoo's SAC reaches on average.
+    /// Nothing ends an episode early, so success is a return: -200, about the mean the RL Zoo
+    /// reports for its SAC (-202).
     const SUCCESS: Success = Success::ReturnAtLeast(-200);
     const OBS_RANGES: &'static [(f64, f64)] = &[(-1.0, 1.0), (-1.0, 1.0), (-8.0, 8.0)];
     /// Upright at rest.
