@@ -279,35 +279,48 @@ def policy_gradients(tmp: Path) -> list[str]:
                 f"{iqr(r['env_steps'])} steps; all {len(r['rows'])} seeds in {wall:.0f} s",
                 shown(cmd),
             ])
-    # The swing-up has no threshold: every seed trains its whole budget, and its final model
-    # (last/) is scored on 100 episodes no evaluation during training saw.
-    cmd = [str(CARTPOLE), "train-pg", "--env", "cartpole-swingup", "--seeds", few,
-           "--out", "pg-ppo-swingup", "--json"]
+    # The swing-up and Pendulum train their whole budgets, and each seed's final model (last/)
+    # is scored on 100 episodes no evaluation during training saw.
+    lines += [
+        "",
+        "The swing-up has no reward threshold and Pendulum's runs train on past it, so each seed "
+        "trains its whole budget; its final model (`last/`) is then scored on 100 greedy episodes "
+        "from seed 1,000,000, which no evaluation during training plays "
+        "(`configs/ppo-cartpole-swingup.toml`, chosen on seeds 5000..5010 by "
+        "`experiments/tuning/sweep-ppo-cartpole-swingup.toml`; `configs/ppo-pendulum.toml`, a "
+        "Gaussian policy on Pendulum's continuous torque, chosen on the same seeds by "
+        "`experiments/tuning/sweep-ppo-pendulum.toml`). A final model is good at 900 on the "
+        "swing-up and at -200 on Pendulum.",
+        "",
+        "| learner | task | seeds | good final models | final model's mean return [IQR] | best evaluation, IQM | commands |",
+        "|---|---|---|---:|---:|---:|---|",
+    ]
+    for task, good_at in [("cartpole-swingup", 900), ("pendulum", -200)]:
+        lines.append(final_models(tmp, "PPO", task, few, good_at))
+    lines.append("")
+    return lines + ppo_beside_sb3(tmp, *hundred)
+
+
+def final_models(tmp: Path, label: str, task: str, seeds: str, good_at: float) -> str:
+    """A row of `label`'s runs on `task` over `seeds` with the task's shipped config, each seed's
+    final model scored on 100 fresh greedy episodes, good at `good_at` or more."""
+    out_dir = f"pg-{label.lower()}-{task}"
+    cmd = [str(CARTPOLE), "train-pg", "--env", task, "--seeds", seeds, "--out", out_dir, "--json"]
     out, wall = run(cmd, tmp)
     r = json.loads(out)
     finals = []
     for row in r["rows"]:
-        ev = [str(CARTPOLE), "evaluate", "--model", f"pg-ppo-swingup/seed-{row['seed']}/last",
+        ev = [str(CARTPOLE), "evaluate", "--model", f"{out_dir}/seed-{row['seed']}/last",
               "--episodes", "100", "--json"]
         finals.append(json.loads(run(ev, tmp)[0])["mean"])
-    good = sum(f >= 900 for f in finals)
+    good = sum(f >= good_at for f in finals)
     finals_q = {"median": statistics.median(finals), "q1": statistics.quantiles(finals, n=4)[0],
                 "q3": statistics.quantiles(finals, n=4)[2]}
-    lines += [
-        "",
-        "The swing-up has no reward threshold, so each seed trains its whole budget; its final "
-        "model (`last/`) is then scored on 100 greedy episodes from seed 1,000,000, which no "
-        "evaluation during training plays (`configs/ppo-cartpole-swingup.toml`, chosen on seeds "
-        "5000..5010 by `experiments/tuning/sweep-ppo-cartpole-swingup.toml`).",
-        "",
-        "| learner | task | seeds | final models scoring 900 or more | final model's mean return [IQR] | best evaluation, IQM | commands |",
-        "|---|---|---|---:|---:|---:|---|",
-        f"| PPO | cartpole-swingup | {few} | {good}/{len(finals)} | {iqr(finals_q, 1)} | "
+    return (
+        f"| {label} | {task} | {seeds} | {good}/{len(finals)} | {iqr(finals_q, 1)} | "
         f"{interval(r['best_eval_iqm'], 1)} | {shown(cmd)} ({wall:.0f} s on {r['threads']} threads), then "
-        f"`cartpole evaluate --model pg-ppo-swingup/seed-N/last --episodes 100` |",
-        "",
-    ]
-    return lines + ppo_beside_sb3(tmp, *hundred)
+        f"`cartpole evaluate --model {out_dir}/seed-N/last --episodes 100` |"
+    )
 
 
 def ppo_beside_sb3(tmp: Path, hundred: dict, hundred_wall: float, hundred_cmd: list[str]) -> list[str]:

@@ -59,6 +59,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
         "ppo-mountain-car",
         include_str!("../configs/ppo-mountain-car.toml"),
     ),
+    ("ppo-pendulum", include_str!("../configs/ppo-pendulum.toml")),
     ("qlearning", include_str!("../configs/qlearning.toml")),
     (
         "qlearning-acrobot",

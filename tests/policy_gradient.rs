@@ -1,7 +1,8 @@
 //! Policy-gradient learning (`train-pg`): the advantages and returns of rollouts bit for bit
 //! Stable-Baselines3's own (tests/data/sb3_gae_fixtures.json, made by
 //! tests/data/make_sb3_gae_fixtures.py with SB3's `RolloutBuffer`); PPO, A2C and REINFORCE solve
-//! CartPole on a few seeds and their checkpoints are read by the model commands; a seed in a
+//! CartPole on a few seeds and their checkpoints are read by the model commands; PPO with a
+//! Gaussian policy swings the pendulum up and its checkpoints act with its mean; a seed in a
 //! population is bit for bit the seed alone; bad configs are refused by name.
 
 mod common;
@@ -11,7 +12,7 @@ use std::path::Path;
 use cartpole_rl::learners::logs::Logs;
 use cartpole_rl::learners::policy_gradient::rollout::{Rollout, advantages};
 use cartpole_rl::learners::policy_gradient::train::{PgReport, train_population};
-use cartpole_rl::learners::policy_gradient::{Method, PgConfig};
+use cartpole_rl::learners::policy_gradient::{ActionDistribution, Method, PgConfig};
 use common::{json_of, metrics_of, refused, weights_of};
 use serde_json::Value;
 
@@ -173,6 +174,108 @@ fn each_method_solves_cartpole_and_its_checkpoints_are_read_by_the_model_command
     assert!(std::fs::read_to_string(&svg).unwrap().starts_with("<svg"));
 }
 
+#[test]
+fn gaussian_ppo_swings_the_pendulum_up_and_its_checkpoints_act_with_their_mean() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ppo-pendulum");
+    let report = json_of(&[
+        "train-pg",
+        "--env",
+        "pendulum",
+        "--seed",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    // configs/ppo-pendulum.toml trains its whole budget; the run reaches -200 on the way.
+    assert_eq!(report["solved"], true, "{report}");
+    let best = &report["best"];
+    assert!(best["mean"].as_f64().unwrap() > -190.0, "{report}");
+    let meta = common::json_file(&out.join("best/checkpoint.json"));
+    assert_eq!(meta["config"]["action_distribution"], "gaussian");
+    let evaluated = json_of(&[
+        "evaluate",
+        "--model",
+        out.to_str().unwrap(),
+        "--episodes",
+        "100",
+        "--seed",
+        "1000000000",
+    ]);
+    assert_eq!(evaluated["mean"], best["mean"]);
+    assert_eq!(evaluated["kind"], "PPO");
+    // Every update logs its standard deviation, which learning shrinks from its first, 1.
+    let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
+    let std: Vec<f64> = metrics
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<Value>(l).unwrap()["std"]
+                .as_f64()
+                .unwrap()
+        })
+        .collect();
+    assert!(std.last().unwrap() < &0.8, "{std:?}");
+
+    // The checkpoint acts with its mean, clipped, as a continuous policy: an episode stepped
+    // with those torques is what `evaluate` plays.
+    use cartpole_rl::tasks::{Env, Task};
+    let model = cartpole_rl::learners::load_model(&out.join("best")).unwrap();
+    let mut policy = model.policy;
+    assert_eq!(policy.continuous(), Some((-2.0, 2.0)));
+    let task = Task::named("pendulum").unwrap();
+    let mut env = Env::new(&task, 5);
+    let (mut total, mut inside) = (0.0, 0);
+    loop {
+        let mut torque = [0f32];
+        policy.act_batch_continuous(&env.observation(), (-2.0, 2.0), &mut torque);
+        assert!(torque[0].abs() <= 2.0);
+        inside += usize::from(torque[0].abs() < 1.9 && torque[0] != 0.0);
+        let step = env.step_continuous(torque[0], 0.0).unwrap();
+        total += step.reward;
+        if step.done() {
+            break;
+        }
+    }
+    assert!(inside > 10, "the mean's torques are not only the bounds");
+    let one = json_of(&[
+        "evaluate",
+        "--model",
+        out.join("best").to_str().unwrap(),
+        "--episodes",
+        "1",
+        "--seed",
+        "5",
+    ]);
+    assert_eq!(one["mean"].as_f64().unwrap(), total);
+
+    // The other model commands read it; export says why it cannot write it.
+    let robust = json_of(&[
+        "robustness",
+        "--model",
+        out.to_str().unwrap(),
+        "--vary",
+        "g",
+        "--levels",
+        "10,11",
+        "--episodes",
+        "10",
+    ]);
+    let points = robust["curves"][0]["points"].as_array().unwrap();
+    assert_eq!(points.len(), 2, "{robust}");
+    refused(
+        &[
+            "export",
+            "--model",
+            out.to_str().unwrap(),
+            "--format",
+            "onnx",
+            "--out",
+            dir.path().join("onnx").to_str().unwrap(),
+        ],
+        "is a Gaussian policy whose output is pendulum's continuous action",
+    );
+}
+
 /// A short run that spends its budget (no stop at solving), so every seed takes every update.
 fn short(method: Method) -> PgConfig {
     PgConfig {
@@ -182,6 +285,40 @@ fn short(method: Method) -> PgConfig {
         eval_episodes: 5,
         stop_when_solved: false,
         ..PgConfig::default()
+    }
+}
+
+/// A short run of a Gaussian policy on the pendulum: lanes of 32 steps for PPO (minibatches
+/// of 32, so each update takes several), the observations unscaled.
+fn gaussian(method: Method) -> PgConfig {
+    let method = match method {
+        Method::Ppo {
+            n_epochs,
+            clip_range,
+            clip_range_schedule,
+            gae_lambda,
+            normalize_advantage,
+            ..
+        } => Method::Ppo {
+            n_steps: 32,
+            n_epochs: n_epochs.min(4),
+            batch_size: 32,
+            clip_range,
+            clip_range_schedule,
+            gae_lambda,
+            normalize_advantage,
+        },
+        other => other,
+    };
+    PgConfig {
+        env: cartpole_rl::tasks::Task::named("pendulum").unwrap(),
+        action_distribution: ActionDistribution::Gaussian,
+        log_std_init: -0.5,
+        n_envs: 4,
+        total_timesteps: 1_600,
+        eval_interval: 600,
+        eval_episodes: 3,
+        ..short(method)
     }
 }
 
@@ -218,9 +355,24 @@ fn a_seed_in_a_population_is_the_seed_alone_bit_for_bit() {
             normalize_advantage: true,
         },
     ];
-    for method in methods {
-        let config = short(method);
-        let name = method.name();
+    let configs = methods
+        .into_iter()
+        .map(|m| (m.name().to_string(), short(m)))
+        .chain([
+            (
+                "gaussian-ppo".to_string(),
+                gaussian(PgConfig::default().method),
+            ),
+            (
+                "gaussian-a2c".to_string(),
+                gaussian(Method::A2c {
+                    n_steps: 8,
+                    gae_lambda: 1.0,
+                    normalize_advantage: false,
+                }),
+            ),
+        ]);
+    for (name, config) in configs {
         let together = run(&config, &[3, 4, 5], &dir.path().join(format!("{name}-pop")));
         for (i, seed) in [3u64, 5].into_iter().enumerate() {
             let alone = run(&config, &[seed], &dir.path().join(format!("{name}-{seed}")));
@@ -279,6 +431,31 @@ fn bad_configs_are_refused_by_name_before_anything_is_written() {
         &["train-pg", "--method", "sarsa"],
         "invalid value 'sarsa' for '--method <METHOD>'",
     );
+    // A Gaussian policy needs a continuous action; a standard deviation needs a Gaussian.
+    let ppo = cartpole_rl::config::builtin(Path::new("ppo")).unwrap().1;
+    for (line, says) in [
+        (
+            "action_distribution = \"gaussian\"\n",
+            "action_distribution = \"gaussian\" acts with a task's continuous action, and cartpole has none",
+        ),
+        (
+            "log_std_init = -1.0\n",
+            "log_std_init is -1, and only a Gaussian policy has a standard deviation",
+        ),
+    ] {
+        std::fs::write(&config, format!("{line}{ppo}")).unwrap();
+        refused(
+            &[
+                "train-pg",
+                "--config",
+                config.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            says,
+        );
+        assert!(!out.exists());
+    }
 }
 
 #[test]
@@ -321,15 +498,18 @@ fn a_stopped_run_resumes_to_exactly_where_a_straight_one_ends() {
     use cartpole_rl::learners::policy_gradient::train::train;
     use std::sync::atomic::AtomicBool;
     let dir = tempfile::tempdir().unwrap();
-    // PPO's lanes are mid-episode between updates; REINFORCE's start afresh each update.
-    for method in [
-        PgConfig::default().method,
-        Method::Reinforce {
-            normalize_advantage: true,
-        },
+    // PPO's lanes are mid-episode between updates; REINFORCE's start afresh each update; a
+    // Gaussian policy's standard deviation and its Adam state go on too.
+    for (name, config) in [
+        ("ppo", short(PgConfig::default().method)),
+        (
+            "reinforce",
+            short(Method::Reinforce {
+                normalize_advantage: true,
+            }),
+        ),
+        ("gaussian-ppo", gaussian(PgConfig::default().method)),
     ] {
-        let config = short(method);
-        let name = method.name();
         let straight = dir.path().join(format!("{name}-straight"));
         let parted = dir.path().join(format!("{name}-parted"));
         for d in [&straight, &parted] {

@@ -123,7 +123,8 @@ pub struct EvalSummary {
     /// Share of episodes that reached the step limit (truncated rather than terminated).
     pub share_reaching_limit: f64,
     /// Share of episodes that succeeded by the task's measure (CartPole and the swing-up: lasting
-    /// to the limit; Acrobot and MountainCar: reaching the goal).
+    /// to the limit; Acrobot and the mountain cars: reaching the goal; Pendulum: a return of
+    /// -200 or more).
     pub share_succeeded: f64,
     /// Every episode's return, in seed order, for evaluations of at most [`KEEP_EPISODES`].
     #[serde(default, skip_serializing_if = "Vec::is_empty")]

@@ -38,6 +38,10 @@ pub enum ExportError {
     )]
     NotFinite { path: PathBuf, what: String },
     #[error(
+        "'{path}' is a Gaussian policy whose output is {task}'s continuous action: export writes policies that pick one of a task's discrete actions, and a single output's sums depend on the batch on the Rust side, so no export can match it; evaluate it here"
+    )]
+    Continuous { path: PathBuf, task: &'static str },
+    #[error(
         "'{path}' has a layer of one output (layer {layer}): its sums depend on the batch on the Rust side, so no export can match them; give hidden layers at least two units"
     )]
     WidthOne { path: PathBuf, layer: usize },
@@ -92,6 +96,12 @@ impl Network {
         let device = crate::learners::dqn::config::Backend::Flex.device();
         let loaded = checkpoint::load(path, &device)?;
         let task = *loaded.metadata.config.task();
+        if loaded.metadata.config.continuous() {
+            return Err(ExportError::Continuous {
+                path: path.to_path_buf(),
+                task: task.name(),
+            });
+        }
         let network = Network::of(
             &loaded.network,
             loaded.metadata.config.label(),

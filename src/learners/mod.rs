@@ -198,10 +198,11 @@ pub fn load_model(path: &Path) -> Result<LoadedModel, CheckpointError> {
                 kind: ModelKind::Dqn,
                 task: *loaded.metadata.config.task(),
                 label: loaded.metadata.config.label(),
-                policy: Box::new(population::greedy::GreedyPolicy {
-                    network: loaded.network,
+                policy: population::greedy::policy_of(
+                    loaded.network,
+                    loaded.metadata.config.continuous_bounds(),
                     device,
-                }),
+                ),
             }
         }
         ModelKind::Controller => {

@@ -430,7 +430,7 @@ pub fn compare(r: &CompareReport) -> String {
 /// `robustness`: levels down, models across; share succeeding and mean return.
 pub fn robustness(r: &Report) -> String {
     let mut out = format!(
-        "{} greedy episodes per level from seed {}; success = share of episodes succeeding (CartPole and the swing-up: reaching the step limit; Acrobot and MountainCar: reaching the goal)\n\n| {} |",
+        "{} greedy episodes per level from seed {}; success = share of episodes succeeding (CartPole and the swing-up: reaching the step limit; Acrobot and the mountain cars: reaching the goal; Pendulum: a return of -200 or more)\n\n| {} |",
         r.episodes,
         r.seed,
         r.factor.label()

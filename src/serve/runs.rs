@@ -297,7 +297,8 @@ pub struct Curve {
     /// `(environment steps, return, exploration)` at each training episode's end: the
     /// exploration is epsilon for a value learner; for a policy-gradient run, one point per
     /// update with the mean return of its last 100 episodes and the policy's mean entropy over
-    /// the most it can have (ln of the number of actions).
+    /// the most it can have (ln of the number of actions), or a Gaussian policy's standard
+    /// deviation over its first.
     pub episodes: Vec<(u64, f64, f64)>,
     /// `(environment steps, mean return)` of each greedy evaluation.
     pub evaluations: Vec<(u64, f64)>,
@@ -750,7 +751,10 @@ fn pg_config(dir: &Path) -> Result<PgConfig, crate::config::ConfigError> {
 /// has ended, and its evaluations.
 fn pg_curve(dir: &Path) -> Option<Curve> {
     let config = pg_config(dir).ok()?;
+    // A categorical policy's entropy over the most it can have; a Gaussian one's standard
+    // deviation over its first.
     let most = (config.env.actions() as f64).ln();
+    let first = config.log_std_init.exp();
     let text = std::fs::read_to_string(dir.join(run_folder::METRICS_FILE)).ok()?;
     let mut curve = Curve::default();
     for line in text.lines() {
@@ -760,9 +764,13 @@ fn pg_curve(dir: &Path) -> Option<Curve> {
         let Some(steps) = v["env_steps"].as_u64() else {
             continue;
         };
-        if let (Some(mean), Some(entropy)) = (v["ep_rew_mean"].as_f64(), v["entropy_loss"].as_f64())
-        {
-            curve.episodes.push((steps, mean, -entropy / most));
+        let exploration = if config.continuous() {
+            v["std"].as_f64().map(|s| s / first)
+        } else {
+            v["entropy_loss"].as_f64().map(|e| -e / most)
+        };
+        if let (Some(mean), Some(exploration)) = (v["ep_rew_mean"].as_f64(), exploration) {
+            curve.episodes.push((steps, mean, exploration));
         }
         if let Some(mean) = v["eval_mean"].as_f64() {
             curve.evaluations.push((steps, mean));

@@ -26,7 +26,7 @@ use crate::eval::EvalSummary;
 use crate::learners::evolution::EvolutionConfig;
 use crate::learners::imitation::ImitationConfig;
 use crate::learners::policy_gradient::PgConfig;
-use crate::learners::population::network::{QNetwork, QNetworkConfig};
+use crate::learners::population::network::{Outputs, QNetwork, QNetworkConfig};
 use crate::rng;
 use crate::store::{
     CheckpointError, DQN_FORMAT, check_format, fnv1a64, parse_model_json, shipped, write_atomic,
@@ -263,11 +263,46 @@ impl TrainingConfig {
         }
     }
 
+    /// What the network outputs: a value or logit per action, or a Gaussian policy's mean.
+    pub fn outputs(&self) -> Outputs {
+        match self {
+            TrainingConfig::PolicyGradient(c) if c.continuous() => Outputs::Mean,
+            _ => Outputs::Values,
+        }
+    }
+
+    /// Whether the network's output is the task's continuous action (a Gaussian policy's
+    /// mean) rather than a value per discrete action.
+    pub fn continuous(&self) -> bool {
+        self.outputs() == Outputs::Mean
+    }
+
+    /// The bounds of the continuous action the network outputs, if it outputs one.
+    pub fn continuous_bounds(&self) -> Option<(f32, f32)> {
+        self.task()
+            .continuous_bounds()
+            .filter(|_| self.continuous())
+    }
+
+    /// The network's outputs in number: one per action, or one continuous action.
+    pub fn output_count(&self) -> usize {
+        if self.continuous() {
+            1
+        } else {
+            self.task().actions()
+        }
+    }
+
     /// A network of the config's shape, weights drawn from `rng`, with the config's
     /// observation scaling.
     pub fn init_network(&self, rng: &mut rng::Rng, device: &Device) -> QNetwork {
-        self.network()
-            .init_for(self.task(), self.normalize_observations(), rng, device)
+        self.network().init_outputs_for(
+            self.task(),
+            self.normalize_observations(),
+            self.outputs(),
+            rng,
+            device,
+        )
     }
 }
 
@@ -286,10 +321,10 @@ pub fn weights_bytes(network: &QNetwork) -> Vec<u8> {
         .expect("an in-memory store holds the bytes it was given")
 }
 
-/// The tensors a network of this shape stores for `task`.
-pub fn tensor_infos(network: &QNetworkConfig, task: &Task) -> Vec<TensorInfo> {
+/// The tensors a network of this shape stores for `task`, with `outputs` outputs.
+pub fn tensor_infos(network: &QNetworkConfig, task: &Task, outputs: usize) -> Vec<TensorInfo> {
     network
-        .layer_sizes(task.obs_dim(), task.actions())
+        .layer_sizes(task.obs_dim(), outputs)
         .into_iter()
         .enumerate()
         .flat_map(|(i, (fan_in, fan_out))| {
@@ -369,7 +404,11 @@ pub fn save(dir: &Path, network: &QNetwork, info: CheckpointInfo) -> Result<(), 
         crate_version: env!("CARGO_PKG_VERSION").into(),
         burn_version: BURN_VERSION.into(),
         network: info.config.network().clone(),
-        tensors: tensor_infos(info.config.network(), info.config.task()),
+        tensors: tensor_infos(
+            info.config.network(),
+            info.config.task(),
+            info.config.output_count(),
+        ),
         config: info.config,
         seed: info.seed,
         counters: info.counters,
@@ -468,7 +507,13 @@ pub fn metadata_from_slice(bytes: &[u8], path: &Path) -> Result<DqnMetadata, Che
             reason: format!("its config is not valid: {e}"),
         });
     }
-    if meta.tensors != tensor_infos(&meta.network, meta.config.task()) {
+    if meta.tensors
+        != tensor_infos(
+            &meta.network,
+            meta.config.task(),
+            meta.config.output_count(),
+        )
+    {
         return Err(CheckpointError::Corrupt {
             path: path.to_path_buf(),
             reason: format!(

@@ -30,6 +30,21 @@ impl Anneal {
     }
 }
 
+/// How the policy picks its action.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum ActionDistribution {
+    /// One of the task's discrete actions, from a softmax over the policy network's logits.
+    #[default]
+    Categorical,
+    /// The task's continuous action, from a normal distribution whose mean is the policy
+    /// network's single output and whose log standard deviation is a learned number of its own,
+    /// not a function of the observation (SB3's `DiagGaussianDistribution`); the action is
+    /// clipped to the task's bounds to step the task and learned from unclipped, as SB3 does.
+    /// Acting greedily, the policy takes the mean, clipped.
+    Gaussian,
+}
+
 /// The policy-gradient method and the keys only it has.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
@@ -138,6 +153,12 @@ pub struct PgConfig {
     #[serde(with = "crate::tasks::serde_task")]
     pub env: Task,
     pub method: Method,
+    /// How the policy picks its action (absent: categorical, over the task's discrete actions).
+    #[serde(default, skip_serializing_if = "is_categorical")]
+    pub action_distribution: ActionDistribution,
+    /// A Gaussian policy's log standard deviation at the start (SB3's `log_std_init`).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub log_std_init: f64,
     /// Environments (lanes) each seed steps side by side.
     pub n_envs: usize,
     /// The environment-step budget, every lane's steps counted.
@@ -179,6 +200,14 @@ pub struct PgConfig {
     pub stop_when_solved: bool,
 }
 
+fn is_categorical(d: &ActionDistribution) -> bool {
+    *d == ActionDistribution::Categorical
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
 impl Default for PgConfig {
     /// The RL Zoo's PPO for CartPole-v1 (its `hyperparams/ppo.yml`), with SB3's default networks
     /// (separate policy and value networks of two tanh layers of 64).
@@ -190,6 +219,8 @@ impl Default for PgConfig {
         };
         PgConfig {
             env: Task::default(),
+            action_distribution: ActionDistribution::Categorical,
+            log_std_init: 0.0,
             method: Method::Ppo {
                 n_steps: defaults::ppo_n_steps(),
                 n_epochs: defaults::ppo_n_epochs(),
@@ -246,6 +277,14 @@ pub enum PgConfigError {
         "a rollout is {0} rows (n_envs x method.n_steps, or n_envs whole episodes); at most 1,000,000 are allowed"
     )]
     RolloutTooLarge(u64),
+    #[error(
+        "action_distribution = \"gaussian\" acts with a task's continuous action, and {0} has none; train it with the categorical policy (leave action_distribution out) or choose pendulum, mountain-car-continuous or cartpole-swingup"
+    )]
+    NotContinuous(&'static str),
+    #[error(
+        "log_std_init is {0}, and only a Gaussian policy has a standard deviation; remove it or set action_distribution = \"gaussian\""
+    )]
+    LogStdWithoutGaussian(f64),
     #[error(
         "REINFORCE plays whole episodes, and {0} has no step limit; give the task max_episode_steps"
     )]
@@ -315,6 +354,12 @@ impl PgConfig {
                 "a number 0 or greater",
                 self.vf_coef >= 0.0,
             ),
+            (
+                "log_std_init",
+                self.log_std_init,
+                "a number from -20 to 2",
+                (-20.0..=2.0).contains(&self.log_std_init),
+            ),
         ];
         if let Some(n) = self.max_grad_norm {
             ranges.push((
@@ -367,6 +412,15 @@ impl PgConfig {
                 rows: rows as usize,
             });
         }
+        match self.action_distribution {
+            ActionDistribution::Gaussian if self.env.continuous_bounds().is_none() => {
+                return Err(PgConfigError::NotContinuous(self.env.name()));
+            }
+            ActionDistribution::Categorical if self.log_std_init != 0.0 => {
+                return Err(PgConfigError::LogStdWithoutGaussian(self.log_std_init));
+            }
+            _ => {}
+        }
         if matches!(self.method, Method::Reinforce { .. }) && self.env.max_episode_steps().is_none()
         {
             return Err(PgConfigError::Unbounded(self.env.name()));
@@ -382,6 +436,20 @@ impl PgConfig {
             Method::Reinforce { .. } => u64::from(self.env.max_episode_steps().unwrap_or(0)),
         };
         steps.saturating_mul(self.n_envs as u64)
+    }
+
+    /// Whether the policy acts with the task's continuous action (a Gaussian policy).
+    pub fn continuous(&self) -> bool {
+        self.action_distribution == ActionDistribution::Gaussian
+    }
+
+    /// The policy network's outputs: a logit per discrete action, or a Gaussian's mean.
+    pub fn policy_outputs(&self) -> usize {
+        if self.continuous() {
+            1
+        } else {
+            self.env.actions()
+        }
     }
 
     /// The mean return an evaluation must reach to count as solved, if any.
@@ -415,6 +483,7 @@ mod tests {
             "reinforce.toml",
             "ppo-acrobot.toml",
             "ppo-mountain-car.toml",
+            "ppo-pendulum.toml",
             "ppo-cartpole-swingup.toml",
             "ppo-cartpole-physical.toml",
         ] {

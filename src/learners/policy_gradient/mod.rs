@@ -1,4 +1,5 @@
-//! Policy-gradient learning: REINFORCE with a learned baseline, A2C and PPO for discrete actions
+//! Policy-gradient learning: REINFORCE with a learned baseline, A2C and PPO, with a categorical
+//! policy over a task's discrete actions or a Gaussian one on its continuous action
 //! ([`config`]), many seeds trained as one population ([`train`]) and resumed exactly
 //! ([`resume`]), on advantages computed as Stable-Baselines3's PPO and A2C compute them
 //! ([`rollout`]).
@@ -8,4 +9,4 @@ pub mod resume;
 pub mod rollout;
 pub mod train;
 
-pub use config::{Anneal, Method, PgConfig, PgConfigError};
+pub use config::{ActionDistribution, Anneal, Method, PgConfig, PgConfigError};

@@ -13,8 +13,9 @@ use burn::tensor::Bytes;
 
 use super::config::PgConfig;
 use super::train::{
-    Networks, POLICY_ADAM_FILE, POLICY_FILE, PROGRESS_FILE, PgError, PgReport, SavedSeed, Seed,
-    VALUE_ADAM_FILE, VALUE_FILE, init_networks, run,
+    LOG_STD_ADAM_FILE, LOG_STD_FILE, LogStd, Networks, POLICY_ADAM_FILE, POLICY_FILE,
+    PROGRESS_FILE, PgError, PgReport, SavedSeed, Seed, VALUE_ADAM_FILE, VALUE_FILE, init_networks,
+    log_std_head, run,
 };
 use crate::learners::dqn::checkpoint::{Role, TrainingConfig};
 use crate::learners::dqn::error::ResumeError;
@@ -163,11 +164,21 @@ fn saved_run(dir: &Path, total_timesteps: Option<u64>) -> Result<SavedRun, PgErr
         PopulationAdam::from_seed_records(epsilon, vec![record], population)
             .map_err(|e| damaged(file)(e.to_string()))
     };
+    let log_std = if config.continuous() {
+        let heads = Population::stack(&[load(log_std_head(0.0, &device), LOG_STD_FILE)?], &device);
+        Some(LogStd {
+            adam: adam(LOG_STD_ADAM_FILE, &heads)?,
+            heads,
+        })
+    } else {
+        None
+    };
     let nets = Networks {
         policy_adam: adam(POLICY_ADAM_FILE, &policy)?,
         value_adam: adam(VALUE_ADAM_FILE, &value)?,
         policy,
         value,
+        log_std,
         plain,
         device,
     };

@@ -30,8 +30,8 @@ use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE, network_record
 use crate::learners::dqn::seeds::SeedsOptions;
 use crate::learners::logs::{Logs, PG_COLUMNS, RunLogs};
 use crate::learners::population::adam::PopulationAdam;
-use crate::learners::population::greedy::GreedyPolicy;
-use crate::learners::population::network::{Outputs, QNetwork};
+use crate::learners::population::greedy::policy_of;
+use crate::learners::population::network::{Activation, Outputs, QNetwork};
 use crate::learners::population::{OptimizerStateError, Population, clip_global_norm_per_seed};
 use crate::rng::{self, Rng};
 use crate::stats::aggregate::{Interval, iqm_interval};
@@ -89,6 +89,9 @@ pub struct Update {
     /// PPO's clip range at this update.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub clip_range: Option<f64>,
+    /// A Gaussian policy's standard deviation after the update.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub std: Option<f64>,
     /// The greedy evaluation's mean return, on updates that evaluate.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub eval_mean: Option<f64>,
@@ -152,7 +155,8 @@ impl Seed {
 #[derive(Default)]
 struct SeedRows {
     obs: Vec<f32>,
-    actions: Vec<i64>,
+    /// Action indices (as f32), or a Gaussian policy's unclipped continuous actions.
+    actions: Vec<f32>,
     log_probs: Vec<f32>,
     advantages: Vec<f32>,
     returns: Vec<f32>,
@@ -171,15 +175,80 @@ pub(super) struct Networks {
     pub(super) value: Population,
     pub(super) policy_adam: PopulationAdam,
     pub(super) value_adam: PopulationAdam,
+    /// A Gaussian policy's log standard deviation.
+    pub(super) log_std: Option<LogStd>,
     pub(super) plain: Device,
     pub(super) device: Device,
+}
+
+/// A Gaussian policy's log standard deviations, one per seed, learned with the policy: each a
+/// network of one layer from one input to one output that is always fed 0, so that its output
+/// is its bias (the log standard deviation) and its weight, whose gradient is always 0, stays
+/// 0. As a [`Population`] it is stacked, cut per seed, saved, resumed and stepped by Adam as
+/// the networks are, with no mechanism of its own.
+pub(super) struct LogStd {
+    pub(super) heads: Population,
+    pub(super) adam: PopulationAdam,
+}
+
+impl LogStd {
+    /// `seeds` log standard deviations of `init`, on `device`.
+    pub(super) fn new(init: f64, seeds: usize, epsilon: f32, device: &Device) -> LogStd {
+        let heads = Population::stack(&vec![log_std_head(init, device); seeds], device);
+        LogStd {
+            adam: PopulationAdam::new(epsilon, &heads),
+            heads,
+        }
+    }
+
+    /// Every seed's log standard deviation repeated over `rows` rows, `[seeds, rows, 1]`.
+    fn forward(heads: &Population, rows: usize, device: &Device) -> Tensor<3> {
+        heads.forward(Tensor::zeros([heads.len(), rows, 1], device))
+    }
+}
+
+/// One seed's log standard deviation of `init` as a one-layer network (see [`LogStd`]).
+pub(super) fn log_std_head(init: f64, device: &Device) -> QNetwork {
+    QNetwork {
+        layers: vec![crate::learners::population::network::linear(
+            vec![0.0],
+            vec![init as f32],
+            1,
+            1,
+            device,
+        )],
+        activation: Activation::Tanh,
+        input: None,
+    }
+}
+
+/// `ln(sqrt(2 pi))`, as torch's `Normal.log_prob` subtracts it.
+const LN_SQRT_2PI: f64 = 0.918_938_533_204_672_7;
+
+/// A normal distribution's log-density of `actions` (torch's `Normal.log_prob`, with
+/// `scale = exp(log_std)`): `-(a - mean)^2 / (2 scale^2) - ln scale - ln sqrt(2 pi)`.
+fn gaussian_log_prob(mean: Tensor<3>, log_std: Tensor<3>, actions: Tensor<3>) -> Tensor<3> {
+    let scale = log_std.exp();
+    let var = scale.clone().powi_scalar(2);
+    actions
+        .sub(mean)
+        .powi_scalar(2)
+        .div(var.mul_scalar(2.0))
+        .neg()
+        .sub(scale.log())
+        .sub_scalar(LN_SQRT_2PI)
+}
+
+/// A normal distribution's entropy (torch's `Normal.entropy`): `1/2 + ln sqrt(2 pi) + ln scale`.
+fn gaussian_entropy(log_std: Tensor<3>) -> Tensor<3> {
+    log_std.exp().log().add_scalar(0.5 + LN_SQRT_2PI)
 }
 
 /// One minibatch of every seed, `rows` each (seed after seed), rows past a seed's own weighing 0.
 struct Minibatch {
     rows: usize,
     obs: Vec<f32>,
-    actions: Vec<i64>,
+    actions: Vec<f32>,
     log_probs: Vec<f32>,
     advantages: Vec<f32>,
     returns: Vec<f32>,
@@ -201,7 +270,7 @@ impl Minibatch {
                 let mut part = Minibatch {
                     rows,
                     obs: vec![0.0; seeds * rows * width],
-                    actions: vec![0; seeds * rows],
+                    actions: vec![0.0; seeds * rows],
                     log_probs: vec![0.0; seeds * rows],
                     advantages: vec![0.0; seeds * rows],
                     returns: vec![0.0; seeds * rows],
@@ -239,18 +308,44 @@ const STATS: usize = 5;
 struct Acting {
     policy: Population,
     value: Population,
+    log_std: Option<Population>,
     device: Device,
 }
 
 impl Acting {
-    /// Every seed's policy's log-probabilities `[seeds, rows, actions]` and values
-    /// `[seeds, rows]` for its own rows of `obs`.
+    /// Every seed's policy's log-probabilities `[seeds, rows, actions]` (a Gaussian policy's
+    /// means `[seeds, rows]`) and values `[seeds, rows]` for its own rows of `obs`.
     fn act(&self, obs: Vec<f32>, rows: usize) -> (Vec<f32>, Vec<f32>) {
         let values = self.values(obs.clone(), rows);
-        let logits = self
+        let out = self
             .policy
             .forward(self.policy.input(obs, rows, &self.device));
-        (floats(log_softmax(logits, 2)), values)
+        match self.log_std {
+            Some(_) => (floats(out), values),
+            None => (floats(log_softmax(out, 2)), values),
+        }
+    }
+
+    /// A Gaussian policy's standard deviation of every seed.
+    fn scales(&self, heads: &Population) -> Vec<f32> {
+        floats(LogStd::forward(heads, 1, &self.device).exp())
+    }
+
+    /// A Gaussian policy's log-probabilities of `actions` given `means` (both `[seeds, rows]`),
+    /// computed as the loss computes them.
+    fn gaussian_log_probs(
+        &self,
+        heads: &Population,
+        means: &[f32],
+        actions: &[f32],
+        rows: usize,
+    ) -> Vec<f32> {
+        let seeds = heads.len();
+        let column = |v: &[f32]| {
+            Tensor::<3>::from_data(TensorData::new(v.to_vec(), [seeds, rows, 1]), &self.device)
+        };
+        let log_std = LogStd::forward(heads, rows, &self.device);
+        floats(gaussian_log_prob(column(means), log_std, column(actions)))
     }
 
     /// Every seed's value estimates for its own rows of `obs`.
@@ -268,6 +363,7 @@ impl Networks {
         Acting {
             policy: self.policy.valid(),
             value: self.value.valid(),
+            log_std: self.log_std.as_ref().map(|h| h.heads.valid()),
             device: self.plain.clone(),
         }
     }
@@ -288,16 +384,30 @@ impl Networks {
         };
         let obs = self.policy.input(batch.obs.clone(), rows, device);
         let value_obs = self.value.input(batch.obs, rows, device);
-        let actions =
-            Tensor::<3, Int>::from_data(TensorData::new(batch.actions, [seeds, rows, 1]), device);
         let old = column(batch.log_probs);
         let adv = column(batch.advantages);
         let returns = column(batch.returns);
         let weights = column(batch.weights);
 
-        let all = log_softmax(self.policy.forward(obs), 2);
-        let log_prob = all.clone().gather(2, actions);
-        let entropy = all.clone().exp().mul(all).sum_dim(2).neg();
+        let out = self.policy.forward(obs);
+        let (log_prob, entropy) = match &self.log_std {
+            Some(head) => {
+                let log_std = LogStd::forward(&head.heads, rows, device);
+                let actions = column(batch.actions);
+                (
+                    gaussian_log_prob(out, log_std.clone(), actions),
+                    gaussian_entropy(log_std),
+                )
+            }
+            None => {
+                let indices = batch.actions.iter().map(|&a| a as i64).collect();
+                let actions =
+                    Tensor::<3, Int>::from_data(TensorData::new(indices, [seeds, rows, 1]), device);
+                let all = log_softmax(out, 2);
+                let log_prob = all.clone().gather(2, actions);
+                (log_prob, all.clone().exp().mul(all).sum_dim(2).neg())
+            }
+        };
         let log_ratio = log_prob.clone().sub(old);
         let ratio = log_ratio.clone().exp();
         let pg_term = match clip {
@@ -362,14 +472,19 @@ impl Networks {
         let mut grads = loss.sum().backward();
         let mut policy_grads = GradientsParams::from_module(&mut grads, &self.policy);
         let mut value_grads = GradientsParams::from_module(&mut grads, &self.value);
+        let mut std_grads = self
+            .log_std
+            .as_ref()
+            .map(|h| GradientsParams::from_module(&mut grads, &h.heads));
         if let Some(max) = config.max_grad_norm {
-            clip_global_norm_per_seed(
-                &mut [
-                    (&mut policy_grads, &self.policy),
-                    (&mut value_grads, &self.value),
-                ],
-                max as f32,
-            );
+            let mut parts = vec![
+                (&mut policy_grads, &self.policy),
+                (&mut value_grads, &self.value),
+            ];
+            if let (Some(g), Some(h)) = (std_grads.as_mut(), &self.log_std) {
+                parts.push((g, &h.heads));
+            }
+            clip_global_norm_per_seed(&mut parts, max as f32);
         }
         // Adam takes each population by value; an empty one stands in meanwhile.
         let activation = self.policy.activation;
@@ -382,7 +497,18 @@ impl Networks {
         self.policy = self.policy_adam.step_each(rates, policy, &mut policy_grads);
         let value = std::mem::replace(&mut self.value, empty());
         self.value = self.value_adam.step_each(rates, value, &mut value_grads);
+        if let (Some(head), Some(grads)) = (self.log_std.as_mut(), std_grads.as_mut()) {
+            let heads = std::mem::replace(&mut head.heads, empty());
+            head.heads = head.adam.step_each(rates, heads, grads);
+        }
         stats
+    }
+
+    /// Seed `i`'s standard deviation, for a Gaussian policy.
+    fn scale(&self, i: usize) -> Option<f64> {
+        let head = self.log_std.as_ref()?;
+        let log_std = floats(head.heads.layers[0].bias.val().narrow(0, i, 1));
+        Some(f64::from(log_std[0].exp()))
     }
 
     /// Keeps the seeds at `keep` (in that order), networks and Adam states; the others leave.
@@ -392,6 +518,10 @@ impl Networks {
         self.value_adam = self.value_adam.select(keep, all);
         self.policy = self.policy.select(keep, &self.device);
         self.value = self.value.select(keep, &self.device);
+        if let Some(head) = &mut self.log_std {
+            head.adam = head.adam.select(keep, all);
+            head.heads = head.heads.select(keep, &self.device);
+        }
     }
 }
 
@@ -478,6 +608,9 @@ pub fn train_population(
         value_adam: PopulationAdam::new(epsilon, &value),
         policy,
         value,
+        log_std: config
+            .continuous()
+            .then(|| LogStd::new(config.log_std_init, seeds.len(), epsilon, &device)),
         plain,
         device,
     };
@@ -492,10 +625,15 @@ pub(super) fn init_networks(
     device: &Device,
 ) -> (QNetwork, QNetwork) {
     let task = &config.env;
+    let outputs = if config.continuous() {
+        Outputs::Mean
+    } else {
+        Outputs::Logits
+    };
     let policy = config.policy_network.init_outputs_for(
         task,
         config.normalize_observations,
-        Outputs::Logits,
+        outputs,
         rng,
         device,
     );
@@ -623,11 +761,11 @@ fn end_episode(member: &mut Seed, l: usize) {
     member.counters.episodes += 1;
 }
 
-/// One step of every lane of every seed, per seed and lane (`[seeds, lanes]`): the action, its
-/// log-probability, the observation's value, the reward (as f32) and the lane's status after the
-/// step.
+/// One step of every lane of every seed, per seed and lane (`[seeds, lanes]`): the action (an
+/// index as f32, or a Gaussian policy's unclipped action), its log-probability, the
+/// observation's value, the reward (as f32) and the lane's status after the step.
 struct StepOut {
-    actions: Vec<usize>,
+    actions: Vec<f32>,
     log_probs: Vec<f32>,
     values: Vec<f32>,
     rewards: Vec<f32>,
@@ -636,42 +774,70 @@ struct StepOut {
 
 /// Steps every running lane (all, or those marked in `running`) of every seed with an action
 /// sampled from its seed's policy; a lane cut off by the step limit leaves the observation it
-/// was cut off at in `terminal` (`[seeds, lanes, obs]`).
+/// was cut off at in `terminal` (`[seeds, lanes, obs]`). A Gaussian policy's action is its mean
+/// plus its standard deviation times a standard normal draw, clipped to the task's bounds to
+/// step the task (SB3's `np.clip`) and returned unclipped, as SB3 stores it.
 fn step_all(
+    config: &PgConfig,
     nets: &Acting,
     members: &mut [Seed],
-    actions_count: usize,
     running: Option<&[bool]>,
     terminal: &mut [f32],
 ) -> StepOut {
     let lanes = members[0].starts.len();
     let width = members[0].obs.len() / lanes;
     let obs: Vec<f32> = members.iter().flat_map(|m| m.obs.iter().copied()).collect();
-    let (log_probs, values) = nets.act(obs, lanes);
+    let (policy, values) = nets.act(obs, lanes);
     let n = members.len() * lanes;
     let mut out = StepOut {
-        actions: vec![0; n],
+        actions: vec![0.0; n],
         log_probs: vec![0.0; n],
         values,
         rewards: vec![0.0; n],
         status: vec![Status::Running; n],
     };
-    for (s, member) in members.iter_mut().enumerate() {
-        let mut actions = vec![0; lanes];
-        for (l, action) in actions.iter_mut().enumerate() {
-            let i = s * lanes + l;
-            if running.is_some_and(|r| !r[i]) {
-                continue;
+    let is_running = |i: usize| running.is_none_or(|r| r[i]);
+    match (&nets.log_std, config.env.continuous_bounds()) {
+        (Some(heads), Some((low, high))) => {
+            let scales = nets.scales(heads);
+            for (s, member) in members.iter_mut().enumerate() {
+                let mut clipped = vec![0.0; lanes];
+                for (l, c) in clipped.iter_mut().enumerate() {
+                    let i = s * lanes + l;
+                    if is_running(i) {
+                        let noise = rng::standard_normal(&mut member.rng) as f32;
+                        out.actions[i] = policy[i] + scales[s] * noise;
+                        *c = out.actions[i].clamp(low, high);
+                    }
+                }
+                member
+                    .env
+                    .step_continuous(&clipped, None)
+                    .expect("a Gaussian policy's task has a continuous action (validated)");
             }
-            let row = &log_probs[i * actions_count..(i + 1) * actions_count];
-            *action = sample(row, &mut member.rng);
-            out.actions[i] = *action;
-            out.log_probs[i] = row[*action];
+            out.log_probs = nets.gaussian_log_probs(heads, &policy, &out.actions, lanes);
         }
-        member.env.step(&actions);
+        _ => {
+            let count = config.env.actions();
+            for (s, member) in members.iter_mut().enumerate() {
+                let mut actions = vec![0; lanes];
+                for (l, action) in actions.iter_mut().enumerate() {
+                    let i = s * lanes + l;
+                    if is_running(i) {
+                        let row = &policy[i * count..(i + 1) * count];
+                        *action = sample(row, &mut member.rng);
+                        out.actions[i] = *action as f32;
+                        out.log_probs[i] = row[*action];
+                    }
+                }
+                member.env.step(&actions);
+            }
+        }
+    }
+    for (s, member) in members.iter_mut().enumerate() {
         for l in 0..lanes {
             let i = s * lanes + l;
-            if running.is_some_and(|r| !r[i]) {
+            if !is_running(i) {
                 out.status[i] = Status::Terminated;
                 continue;
             }
@@ -732,13 +898,13 @@ fn collect_rollout(
             rows[s].obs.extend_from_slice(&member.obs);
             starts[s].extend_from_slice(&member.starts);
         }
-        let mut step = step_all(nets, members, config.env.actions(), None, &mut terminal);
+        let mut step = step_all(config, nets, members, None, &mut terminal);
         bootstrap_truncated(config, nets, lanes, &mut step, &terminal);
         for (s, member) in members.iter_mut().enumerate() {
             for l in 0..lanes {
                 let i = s * lanes + l;
                 let r = &mut rows[s];
-                r.actions.push(step.actions[i] as i64);
+                r.actions.push(step.actions[i]);
                 r.log_probs.push(step.log_probs[i]);
                 r.values.push(step.values[i]);
                 rewards[s].push(step.rewards[i]);
@@ -799,13 +965,7 @@ fn collect_episodes(config: &PgConfig, nets: &Acting, members: &mut [Seed]) -> V
                 }
             }
         }
-        let mut step = step_all(
-            nets,
-            members,
-            config.env.actions(),
-            Some(&running),
-            &mut terminal,
-        );
+        let mut step = step_all(config, nets, members, Some(&running), &mut terminal);
         bootstrap_truncated(config, nets, lanes, &mut step, &terminal);
         for (s, member) in members.iter_mut().enumerate() {
             for l in 0..lanes {
@@ -814,7 +974,7 @@ fn collect_episodes(config: &PgConfig, nets: &Acting, members: &mut [Seed]) -> V
                     continue;
                 }
                 let e = &mut episodes[i];
-                e.actions.push(step.actions[i] as i64);
+                e.actions.push(step.actions[i]);
                 e.log_probs.push(step.log_probs[i]);
                 e.values.push(step.values[i]);
                 rewards[i].push(step.rewards[i]);
@@ -910,7 +1070,7 @@ fn learn(
         let mut b = Minibatch {
             rows: rows_max,
             obs: vec![0.0; seeds * rows_max * width],
-            actions: vec![0; seeds * rows_max],
+            actions: vec![0.0; seeds * rows_max],
             log_probs: vec![0.0; seeds * rows_max],
             advantages: vec![0.0; seeds * rows_max],
             returns: vec![0.0; seeds * rows_max],
@@ -1116,6 +1276,7 @@ fn end_update(
             } => Some(clip_range_schedule.value(clip_range, c.env_steps, config.total_timesteps)),
             _ => None,
         },
+        std: nets.scale(i),
         eval_mean,
         wall_seconds: member.wall(),
     };
@@ -1142,6 +1303,7 @@ fn end_update(
         values.extend(line.ep_rew_mean.map(|v| ("rollout/ep_rew_mean", v)));
         values.extend(line.ep_len_mean.map(|v| ("rollout/ep_len_mean", v)));
         values.extend(line.clip_range.map(|v| ("train/clip_range", v)));
+        values.extend(line.std.map(|v| ("train/std", v)));
         values.extend(line.eval_mean.map(|v| ("eval/mean_reward", v)));
         values.retain(|(_, v)| v.is_finite());
         // One record (one CSV row) per update.
@@ -1179,12 +1341,16 @@ fn evaluate(
     counters: Counters,
     wall_seconds: f64,
 ) -> EvalRecord {
-    let mut policy = GreedyPolicy {
-        network: nets.policy.valid().network(i),
-        device: nets.plain.clone(),
-    };
+    let mut policy = policy_of(
+        nets.policy.valid().network(i),
+        config
+            .env
+            .continuous_bounds()
+            .filter(|_| config.continuous()),
+        nets.plain.clone(),
+    );
     let summary = crate::eval::evaluate(
-        &mut policy,
+        policy.as_mut(),
         &config.env,
         &Disturbance::NONE,
         config.eval_episodes,
@@ -1241,6 +1407,9 @@ pub(super) const POLICY_FILE: &str = "policy.bpk";
 pub(super) const VALUE_FILE: &str = "value.bpk";
 pub(super) const POLICY_ADAM_FILE: &str = "policy-optimizer.bpk";
 pub(super) const VALUE_ADAM_FILE: &str = "value-optimizer.bpk";
+/// A Gaussian policy's log standard deviation and its Adam state.
+pub(super) const LOG_STD_FILE: &str = "log-std.bpk";
+pub(super) const LOG_STD_ADAM_FILE: &str = "log-std-optimizer.bpk";
 pub(super) const PROGRESS_FILE: &str = "progress.json";
 
 /// Writes `dir/last/` of seed `i` of the population after an update: its policy network as
@@ -1259,6 +1428,14 @@ fn save_last(
     let value = nets.value.valid().network(i);
     let policy_adam = nets.policy_adam.seed_record(i, all, &policy, &nets.plain)?;
     let value_adam = nets.value_adam.seed_record(i, all, &value, &nets.plain)?;
+    let log_std = match &nets.log_std {
+        Some(head) => {
+            let net = head.heads.valid().network(i);
+            let adam = head.adam.seed_record(i, all, &net, &nets.plain)?;
+            Some((network_record(&net), adam))
+        }
+        None => None,
+    };
     let report = &member.report;
     let saved = SavedSeed {
         seed: report.seed,
@@ -1282,6 +1459,10 @@ fn save_last(
             write_atomic(&state.join(VALUE_FILE), &network_record(&value))?;
             write_atomic(&state.join(POLICY_ADAM_FILE), &policy_adam)?;
             write_atomic(&state.join(VALUE_ADAM_FILE), &value_adam)?;
+            if let Some((record, adam)) = &log_std {
+                write_atomic(&state.join(LOG_STD_FILE), record)?;
+                write_atomic(&state.join(LOG_STD_ADAM_FILE), adam)?;
+            }
             let progress = serde_json::to_vec(&saved).expect("progress always serialises");
             write_atomic(&state.join(PROGRESS_FILE), &progress)?;
             Ok(())
@@ -1450,4 +1631,40 @@ pub fn train_seeds(
         best_eval: Quartiles::of(&best),
         rows,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_gaussian_log_density_and_entropy_are_the_normal_distributions() {
+        let device = Device::flex();
+        let cases = [
+            (0.3f32, -0.5f32, 1.7f32),
+            (-1.2, 0.0, -1.2),
+            (2.0, 0.7, -3.5),
+            (0.0, -3.0, 0.01),
+        ];
+        let column = |k: usize| {
+            let v: Vec<f32> = cases.iter().map(|c| [c.0, c.1, c.2][k]).collect();
+            Tensor::<3>::from_data(TensorData::new(v, [1, cases.len(), 1]), &device)
+        };
+        let log_prob = floats(gaussian_log_prob(column(0), column(1), column(2)));
+        let entropy = floats(gaussian_entropy(column(1)));
+        for (i, &(mean, log_std, a)) in cases.iter().enumerate() {
+            let (mean, log_std, a) = (f64::from(mean), f64::from(log_std), f64::from(a));
+            let sigma = log_std.exp();
+            let density = (-(a - mean).powi(2) / (2.0 * sigma * sigma)).exp()
+                / (sigma * (2.0 * std::f64::consts::PI).sqrt());
+            let want = density.ln();
+            assert!(
+                (f64::from(log_prob[i]) - want).abs() < 1e-5 * want.abs().max(1.0),
+                "{i}: {} vs {want}",
+                log_prob[i]
+            );
+            let want = 0.5 * (2.0 * std::f64::consts::PI * std::f64::consts::E).ln() + log_std;
+            assert!((f64::from(entropy[i]) - want).abs() < 1e-5, "{i}");
+        }
+    }
 }

@@ -92,3 +92,72 @@ impl Policies for GreedyPopulation<'_> {
         greedy_population_rows(self.population, observations, rows, &self.device, actions);
     }
 }
+
+/// A network whose one output is the task's continuous action (a Gaussian policy's mean),
+/// acting with it clipped to the action's bounds: what `evaluate` runs for such a checkpoint.
+/// Asked for a discrete action, it picks the one nearest its own ([`crate::eval::nearest_index`]).
+#[derive(Debug)]
+pub struct MeanPolicy {
+    pub network: QNetwork,
+    pub device: Device,
+    /// The task's continuous action's bounds.
+    pub bounds: (f32, f32),
+}
+
+impl MeanPolicy {
+    /// Every row's action, clipped to the bounds.
+    fn means(&self, observations: &[f32], actions: &mut [f32]) {
+        let n = actions.len();
+        let input = self.network.input(
+            observations[..self.network.inputs() * n].to_vec(),
+            n,
+            &self.device,
+        );
+        let out = self.network.forward(input).into_data();
+        let (low, high) = self.bounds;
+        let means = out.as_slice::<f32>().expect("the network outputs f32");
+        for (a, &m) in actions.iter_mut().zip(means) {
+            *a = m.clamp(low, high);
+        }
+    }
+}
+
+impl Policy for MeanPolicy {
+    fn act_batch(&mut self, observations: &[f32], actions: &mut [usize]) {
+        let mut values = vec![0.0; actions.len()];
+        self.means(observations, &mut values);
+        for (a, v) in actions.iter_mut().zip(values) {
+            *a = crate::eval::nearest_index(v, self.bounds);
+        }
+    }
+
+    fn continuous(&self) -> Option<(f32, f32)> {
+        Some(self.bounds)
+    }
+
+    fn act_batch_continuous(
+        &mut self,
+        observations: &[f32],
+        _twin: (f32, f32),
+        actions: &mut [f32],
+    ) {
+        self.means(observations, actions);
+    }
+}
+
+/// A network acting greedily: the best action by its outputs, or, where `continuous` gives
+/// the bounds of the task's continuous action, its one output as that action.
+pub fn policy_of(
+    network: QNetwork,
+    continuous: Option<(f32, f32)>,
+    device: Device,
+) -> Box<dyn Policy> {
+    match continuous {
+        Some(bounds) => Box::new(MeanPolicy {
+            network,
+            device,
+            bounds,
+        }),
+        None => Box::new(GreedyPolicy { network, device }),
+    }
+}

@@ -57,6 +57,8 @@ pub enum Outputs {
     Values,
     /// A policy's action logits.
     Logits,
+    /// A Gaussian policy's mean of the task's continuous action (one output).
+    Mean,
 }
 
 /// The network's shape.
@@ -153,7 +155,7 @@ impl QNetworkConfig {
                     Init::Orthogonal => {
                         let gain = match (k == last, kind) {
                             (false, _) => std::f64::consts::SQRT_2,
-                            (true, Outputs::Logits) => 0.01,
+                            (true, Outputs::Logits | Outputs::Mean) => 0.01,
                             (true, Outputs::Values) => 1.0,
                         };
                         (orthogonal(fan_in, fan_out, gain, rng), vec![0.0; fan_out])
@@ -184,7 +186,8 @@ impl QNetworkConfig {
         self.init_outputs_for(task, normalize, Outputs::Values, rng, device)
     }
 
-    /// [`QNetworkConfig::init_for`] for a network whose outputs are `kind`.
+    /// [`QNetworkConfig::init_for`] for a network whose outputs are `kind`: one per action,
+    /// or for a mean the one continuous action.
     pub fn init_outputs_for(
         &self,
         task: &crate::tasks::Task,
@@ -193,7 +196,11 @@ impl QNetworkConfig {
         rng: &mut Rng,
         device: &Device,
     ) -> QNetwork {
-        let mut net = self.init_outputs(task.obs_dim(), task.actions(), kind, rng, device);
+        let outputs = match kind {
+            Outputs::Mean => 1,
+            Outputs::Values | Outputs::Logits => task.actions(),
+        };
+        let mut net = self.init_outputs(task.obs_dim(), outputs, kind, rng, device);
         if normalize {
             net.input = Some(InputScale::onto_unit(task.obs_ranges()));
         }
