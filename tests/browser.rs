@@ -287,4 +287,20 @@ fn the_page_draws_takes_a_push_and_trains_a_model_that_plays() {
          return n;",
     );
     assert!(rod.as_u64().unwrap() > 500, "rod pixels: {rod}");
+
+    // Without a model the pendulum's page shows a slider that holds its continuous torque, and
+    // the frames step with what it holds.
+    browser.run("document.getElementById('model').value = ''; play(); return true;");
+    browser.until(
+        "return episode && !episode.model && !document.getElementById('holdbox').hidden",
+        "the hold slider",
+    );
+    browser.run(
+        "const h = document.getElementById('hold'); h.value = '1.5'; \
+         h.dispatchEvent(new Event('input')); return true;",
+    );
+    browser.until(
+        "return frame && frame.value === 1.5 && document.getElementById('stats').textContent.includes('action 1.500')",
+        "frames holding 1.5",
+    );
 }

@@ -237,6 +237,62 @@ fn a_played_episode_is_the_evaluations_and_a_push_changes_it() {
 }
 
 #[test]
+fn a_person_holds_a_continuous_action_and_the_task_steps_with_it() {
+    use cartpole_rl::tasks::{Env, Task};
+    let s = server(&[]);
+    let rt = runtime();
+    let play = json!({"cmd": "play", "task": "pendulum", "model": null, "seed": 3});
+    let frames = rt.block_on(episode(
+        s.addr,
+        play,
+        5,
+        &[json!({"cmd": "hold", "value": 0.75})],
+    ));
+    assert_eq!(frames.len(), 200);
+    let held = frames
+        .iter()
+        .position(|f| f["value"] == 0.75)
+        .expect("held");
+    assert!(frames[held..].iter().all(|f| f["value"] == 0.75));
+    // Every frame is the task stepped with the frame's action: the held value, or the discrete
+    // action before it.
+    let mut env = Env::new(&Task::named("pendulum").unwrap(), 3);
+    for f in &frames {
+        match f["value"].as_f64() {
+            Some(v) => env.step_continuous(v as f32, 0.0).unwrap(),
+            None => env.step(f["action"].as_u64().unwrap() as usize).unwrap(),
+        };
+        let state: Vec<f64> = serde_json::from_value(f["state"].clone()).unwrap();
+        assert_eq!(state, env.state(), "step {}", f["step"]);
+    }
+    rt.block_on(async {
+        let mut ws = socket(s.addr).await;
+        for (play, hold, message) in [
+            (
+                "pendulum",
+                3.0,
+                "a held action on pendulum is -2 to 2, not 3",
+            ),
+            ("cartpole", 0.5, "cartpole has no continuous action to hold"),
+        ] {
+            send(
+                &mut ws,
+                json!({"cmd": "play", "task": play, "model": null, "seed": 0}),
+            )
+            .await;
+            send(&mut ws, json!({"cmd": "hold", "value": hold})).await;
+            loop {
+                let m = next(&mut ws).await;
+                if m["kind"] == "error" {
+                    assert!(m["message"].as_str().unwrap().contains(message), "{m}");
+                    break;
+                }
+            }
+        }
+    });
+}
+
+#[test]
 fn frames_come_at_the_tasks_rate_and_bad_commands_are_named() {
     let s = server(&[]);
     let rt = runtime();

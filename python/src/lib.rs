@@ -840,7 +840,8 @@ impl Policy {
     }
 
     /// A network model's outputs for a batch of observations (`[n, obs_dim]`, float32), as
-    /// float32 `[n, actions]`: its action values or scores, the greedy action the largest.
+    /// float32 `[n, actions]`: its action values or scores, the greedy action the largest (for a
+    /// Gaussian policy `[n, 1]`, its mean, which clipped to the bounds is its action).
     fn outputs<'py>(
         &self,
         py: Python<'py>,
@@ -853,7 +854,7 @@ impl Policy {
             )));
         };
         let obs = self.observations(&observations)?;
-        let (width, actions) = (self.model.task.obs_dim(), self.model.task.actions());
+        let (width, actions) = (self.model.task.obs_dim(), net.network.outputs());
         let mut values = Vec::with_capacity(obs.len() / width * actions);
         // In batches, so that a million observations do not hold every layer's activations at
         // once; each row's outputs are the same in any batch.

@@ -34,6 +34,19 @@ def test_evolved_and_imitating_networks_load_as_the_dqns_do(command, tmp_path, c
     plays_as_evaluate_plays(out, cartpole_bin)
 
 
+def test_a_gaussian_policys_checkpoint_acts_with_its_mean_as_evaluate_does(tmp_path, cartpole_bin):
+    out = tmp_path / "run"
+    subprocess.run([cartpole_bin, "train-pg", "--env", "pendulum", "--total-timesteps", "8192", "--seed", "1",
+                    "--out", out], check=True, capture_output=True, cwd=REPO)
+    policy = cartpole_rl.load_policy(out)
+    assert (policy.task, policy.learner, policy.continuous) == ("pendulum", "PPO", (-2.0, 2.0))
+    obs = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 1.0]], dtype=np.float32)
+    means = policy.outputs(obs)
+    assert means.shape == (2, 1)
+    assert list(policy.act_continuous(obs)) == list(np.clip(means[:, 0], -2.0, 2.0))
+    plays_as_evaluate_plays(out, cartpole_bin)
+
+
 def plays_as_evaluate_plays(path, cartpole_bin):
     """The policy `load_policy` makes of `path` plays 12 episodes as `cartpole evaluate` does."""
     policy = cartpole_rl.load_policy(path)

@@ -43,6 +43,9 @@ pub enum Command {
     Noise { scale: f64 },
     /// The action the person at the page holds (without a model).
     Act { action: usize },
+    /// The continuous action the person at the page holds (without a model), on a task that
+    /// has one: any value within its bounds, until an `act` or another `hold`.
+    Hold { value: f64 },
     /// Start the episode again, from `reset(seed)` when given.
     Reset { seed: Option<u64> },
     /// Steps at this multiple of the task's real rate.
@@ -60,9 +63,12 @@ pub enum Message {
         model: Option<String>,
         seed: u64,
         actions: Vec<&'static str>,
+        /// The bounds of the task's continuous action, if it has one.
+        continuous: Option<(f32, f32)>,
     },
     /// One step: its number, the episode's return so far, what the policy observed, the exact
-    /// state, the action, the push and where the episode stands.
+    /// state, the action (the discrete one nearest, for a continuous action, which `value`
+    /// holds), the push and where the episode stands.
     Frame {
         step: u32,
         #[serde(rename = "return")]
@@ -70,6 +76,8 @@ pub enum Message {
         observation: Vec<f64>,
         state: Vec<f64>,
         action: usize,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        value: Option<f32>,
         push: f64,
         status: &'static str,
     },
@@ -103,6 +111,15 @@ pub enum CommandError {
     Noise(f64),
     #[error("action {action} is not one of 0..{actions}")]
     Action { action: usize, actions: usize },
+    #[error("{task} has no continuous action to hold; send {{\"cmd\": \"act\", \"action\": N}}")]
+    NotContinuous { task: &'static str },
+    #[error("a held action on {task} is {low} to {high}, not {value}")]
+    Hold {
+        task: &'static str,
+        low: f32,
+        high: f32,
+        value: f64,
+    },
     #[error("more than {0} commands in a second: this one was refused")]
     TooFast(usize),
 }
@@ -132,6 +149,8 @@ struct Episode {
     noise: f64,
     noise_rng: Rng,
     held: usize,
+    /// The continuous action held instead, where one is.
+    held_value: Option<f32>,
     /// When the ended episode gives way to the next.
     ended_at: Option<Instant>,
 }
@@ -154,6 +173,7 @@ impl Episode {
             model: self.model.clone(),
             seed: self.seed,
             actions: task.action_names().to_vec(),
+            continuous: task.continuous_bounds(),
         }
     }
 
@@ -191,7 +211,12 @@ impl Episode {
                     }
                 }
             }
-            None => (self.held.min(task.actions() - 1), None),
+            None => match (self.held_value, task.continuous_bounds()) {
+                (Some(value), Some(bounds)) => {
+                    (crate::eval::nearest_index(value, bounds), Some(value))
+                }
+                _ => (self.held.min(task.actions() - 1), None),
+            },
         };
         let push = if self.push.1 > 0 {
             self.push.1 -= 1;
@@ -216,6 +241,7 @@ impl Episode {
             observation: observed,
             state: self.env.state(),
             action,
+            value,
             push,
             status: status_name(status),
         }
@@ -296,6 +322,7 @@ fn apply(
                 noise: 0.0,
                 noise_rng: rng::seeded(seed ^ 0x05EE_D0FA_015E),
                 held: 0,
+                held_value: None,
                 ended_at: None,
             };
             e.start(seed);
@@ -340,6 +367,22 @@ fn apply(
                         return Err(CommandError::Action { action, actions });
                     }
                     e.held = action;
+                    e.held_value = None;
+                }
+                Command::Hold { value } => {
+                    let task = e.env.task();
+                    let Some((low, high)) = task.continuous_bounds() else {
+                        return Err(CommandError::NotContinuous { task: task.name() });
+                    };
+                    if !(value.is_finite() && (f64::from(low)..=f64::from(high)).contains(&value)) {
+                        return Err(CommandError::Hold {
+                            task: task.name(),
+                            low,
+                            high,
+                            value,
+                        });
+                    }
+                    e.held_value = Some(value as f32);
                 }
                 Command::Reset { seed } => {
                     let seed = seed.unwrap_or(e.seed.wrapping_add(1));
