@@ -241,6 +241,8 @@ def policy_gradients(tmp: Path) -> list[str]:
         ("PPO", "mountain-car", "configs/ppo-mountain-car.toml", ["--env", "mountain-car", "--seeds", few]),
         ("PPO", "cartpole-physical", "configs/ppo-cartpole-physical.toml",
          ["--env", "cartpole-physical", "--seeds", few]),
+        ("PPO", "mountain-car-continuous", "configs/ppo-mountain-car-continuous.toml",
+         ["--env", "mountain-car-continuous", "--seeds", few]),
     ]
     lines = [
         "## Policy gradients: PPO, A2C and REINFORCE",
@@ -249,11 +251,14 @@ def policy_gradients(tmp: Path) -> list[str]:
         "hyperparameters (CartPole-v1; Acrobot-v1 with observations scaled from their ranges and "
         "half the Zoo's budget; MountainCar-v0 the same, with an entropy bonus and a higher "
         "learning rate as `experiments/tuning/sweep-ppo-mountain-car.toml` chose them on seeds "
-        "5000..5004; the physical cart-pole with the default PPO, untuned), REINFORCE with a "
-        "learned baseline as "
+        "5000..5004; the physical cart-pole with the default PPO, untuned; MountainCarContinuous-v0 "
+        "with a Gaussian policy, SB3's defaults with scaled observations, a longer discount, a larger "
+        "starting deviation, an entropy bonus and a higher learning rate as "
+        "`experiments/tuning/sweep-ppo-mountain-car-continuous.toml` chose them on seeds "
+        "5000..5010), REINFORCE with a learned baseline as "
         "`experiments/tuning/sweep-reinforce.toml` chose it on seeds 5000..5010. Every seed stops "
         "at its first greedy 100-episode evaluation reaching the task's threshold (475, -100, -110, "
-        "and 475 on the physical cart-pole) "
+        "475 on the physical cart-pole and 90 on MountainCarContinuous) "
         "or at its budget; a seed's environment steps count all its lanes. The seeds of each "
         "command train as populations on this machine's threads, so the wall time is the "
         "whole command's.",

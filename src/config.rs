@@ -59,6 +59,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
         "ppo-mountain-car",
         include_str!("../configs/ppo-mountain-car.toml"),
     ),
+    (
+        "ppo-mountain-car-continuous",
+        include_str!("../configs/ppo-mountain-car-continuous.toml"),
+    ),
     ("ppo-pendulum", include_str!("../configs/ppo-pendulum.toml")),
     ("qlearning", include_str!("../configs/qlearning.toml")),
     (
