@@ -156,8 +156,8 @@ fn an_empty_folder_serves_the_page_every_task_and_the_shipped_models() {
     );
     assert_eq!(tasks[0]["steps_per_second"], 50.0);
     let models = get_json(s.addr, "/api/models");
-    // Every task but MountainCarContinuous has a shipped model (Pendulum's controller).
-    for task in names.iter().filter(|&&t| t != "mountain-car-continuous") {
+    // Every task has a shipped model.
+    for task in &names {
         assert!(
             models
                 .as_array()

@@ -214,3 +214,24 @@ fn the_shipped_cartpole_dqn_is_made_again_byte_for_byte_by_its_recorded_command(
         "checkpoint.json, but its wall time"
     );
 }
+
+#[test]
+fn the_shipped_gaussian_ppos_act_with_their_means_as_recorded() {
+    let unseen = reproduces_its_recorded_evaluation("models/ppo-pendulum-v1", "pendulum");
+    assert_eq!(
+        format!("{:.2}", unseen["mean"].as_f64().unwrap()),
+        "-173.04",
+        "models/README.md records this figure"
+    );
+    assert_eq!(unseen["kind"], "PPO");
+    let unseen = reproduces_its_recorded_evaluation(
+        "models/ppo-mountain-car-continuous-v0",
+        "mountain-car-continuous",
+    );
+    assert_eq!(
+        format!("{:.2}", unseen["mean"].as_f64().unwrap()),
+        "94.05",
+        "models/README.md records this figure"
+    );
+    assert_eq!(unseen["share_succeeded"], 1.0);
+}

@@ -14,6 +14,7 @@ import cartpole_rl
 from conftest import REPO
 
 MODELS = ["q-table.json", "dqn-cartpole-v1", "dqn-acrobot-v1", "dqn-mountain-car-v0", "dqn-cartpole-swingup-v0",
+          "ppo-pendulum-v1", "ppo-mountain-car-continuous-v0",
           "lqr-cartpole.json", "energy-swingup.json", "energy-swingup-continuous.json", "energy-pendulum.json"]
 
 

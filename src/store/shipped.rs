@@ -59,6 +59,22 @@ pub const FILES: &[(&str, &[u8])] = &[
         include_bytes!("../../models/lqr-cartpole.json"),
     ),
     (
+        "models/ppo-mountain-car-continuous-v0/checkpoint.json",
+        include_bytes!("../../models/ppo-mountain-car-continuous-v0/checkpoint.json"),
+    ),
+    (
+        "models/ppo-mountain-car-continuous-v0/weights-000010240.safetensors",
+        include_bytes!("../../models/ppo-mountain-car-continuous-v0/weights-000010240.safetensors"),
+    ),
+    (
+        "models/ppo-pendulum-v1/checkpoint.json",
+        include_bytes!("../../models/ppo-pendulum-v1/checkpoint.json"),
+    ),
+    (
+        "models/ppo-pendulum-v1/weights-000065536.safetensors",
+        include_bytes!("../../models/ppo-pendulum-v1/weights-000065536.safetensors"),
+    ),
+    (
         "models/q-table.json",
         include_bytes!("../../models/q-table.json"),
     ),
@@ -192,6 +208,8 @@ mod tests {
                 "energy-swingup-continuous.json",
                 "energy-swingup.json",
                 "lqr-cartpole.json",
+                "ppo-mountain-car-continuous-v0",
+                "ppo-pendulum-v1",
                 "q-table.json"
             ]
         );
