@@ -613,6 +613,10 @@ const CASES: &[(&[&str], &str)] = &[
     ),
     (&["benchmark", "--tasks", "pong"], "unknown task 'pong'"),
     (
+        &["benchmark", "--tasks", "cartpole,pendulum"],
+        "q-learning has none for pendulum; name the learners that do with --learners (ppo)",
+    ),
+    (
         &["benchmark", "--learners", "dqn,a2c"],
         "unknown learner 'a2c': the benchmark's learners are q-learning, dqn, ppo",
     ),

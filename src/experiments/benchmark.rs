@@ -50,6 +50,14 @@ pub enum BenchmarkError {
     Scores { path: PathBuf, reason: String },
     #[error("--param: {0} (every --param applies to every task of --tasks)")]
     ScoreOn(#[from] crate::experiments::sweep::ScoreOnError),
+    #[error(
+        "the benchmark trains every learner with its shipped config, and {learner} has none for {task}; name the learners that do with --learners ({with})"
+    )]
+    NoShipped {
+        learner: &'static str,
+        task: &'static str,
+        with: String,
+    },
 }
 
 /// One task and learner: the sweep of its shipped config over the seeds.
@@ -83,6 +91,19 @@ pub fn cells(
         ChangedScore::task(score_on, task)?;
         for learner in LEARNERS.into_iter().filter(|l| learners.contains(l)) {
             let source = ConfigSource::file(learner, None, Some(task));
+            let shipped = |path: &Path| crate::config::builtin(path).is_some() || path.exists();
+            if !shipped(&source.path) {
+                let with: Vec<&str> = LEARNERS
+                    .into_iter()
+                    .filter(|&l| shipped(&ConfigSource::file(l, None, Some(task)).path))
+                    .map(|l| l.name())
+                    .collect();
+                return Err(BenchmarkError::NoShipped {
+                    learner: learner.name(),
+                    task: task.name(),
+                    with: with.join(", "),
+                });
+            }
             let config = match learner {
                 Learner::QLearning => VariantConfig::QLearning(source.q(Some(task), "--tasks")?),
                 Learner::Dqn => {

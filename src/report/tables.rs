@@ -561,9 +561,15 @@ pub fn benchmark(r: &BenchmarkReport) -> String {
     );
     out.push_str("Scores are normalised per task, (return - random) / (reference - random):\n\n| task | random policy | reference | the reference is |\n|---|---:|---:|---|\n");
     for n in &r.normalisation {
+        // A threshold as given (475), a measured return to two decimals.
+        let reference = if n.reference.fract() == 0.0 {
+            format!("{}", n.reference)
+        } else {
+            format!("{:.2}", n.reference)
+        };
         out.push_str(&format!(
             "| {} | {:.2} | {} | {} |\n",
-            n.task, n.random, n.reference, n.reference_is
+            n.task, n.random, reference, n.reference_is
         ));
     }
     out.push_str("\n| task | learner | config | solved | return, median [IQR] | return, IQM [95% CI] | normalised, IQM [95% CI] | env steps to solve (unsolved: all they took), median [IQR] | IQM [95% CI] |\n|---|---|---|---:|---:|---:|---:|---:|---:|\n");
