@@ -292,7 +292,10 @@ def policy_gradients(tmp: Path) -> list[str]:
         "trains its whole budget; its final model (`last/`) is then scored on 100 greedy episodes "
         "from seed 1,000,000, which no evaluation during training plays "
         "(`configs/ppo-cartpole-swingup.toml`, chosen on seeds 5000..5010 by "
-        "`experiments/tuning/sweep-ppo-cartpole-swingup.toml`; `configs/ppo-pendulum.toml`, a "
+        "`experiments/tuning/sweep-ppo-cartpole-swingup.toml`; "
+        "`configs/ppo-cartpole-swingup-continuous.toml`, the same with a Gaussian policy on the "
+        "continuous force, chosen by `experiments/tuning/sweep-ppo-cartpole-swingup-continuous.toml`; "
+        "`configs/ppo-pendulum.toml`, a "
         "Gaussian policy on Pendulum's continuous torque, chosen on the same seeds by "
         "`experiments/tuning/sweep-ppo-pendulum.toml`). A final model is good at 900 on the "
         "swing-up and at -200 on Pendulum.",
@@ -300,17 +303,21 @@ def policy_gradients(tmp: Path) -> list[str]:
         "| learner | task | seeds | good final models | final model's mean return [IQR] | best evaluation, IQM | commands |",
         "|---|---|---|---:|---:|---:|---|",
     ]
-    for task, good_at in [("cartpole-swingup", 900), ("pendulum", -200)]:
-        lines.append(final_models(tmp, "PPO", task, few, good_at))
+    for task, good_at, config in [("cartpole-swingup", 900, None),
+                                  ("cartpole-swingup", 900, "ppo-cartpole-swingup-continuous"),
+                                  ("pendulum", -200, None)]:
+        lines.append(final_models(tmp, "PPO", task, few, good_at, config))
     lines.append("")
     return lines + ppo_beside_sb3(tmp, *hundred)
 
 
-def final_models(tmp: Path, label: str, task: str, seeds: str, good_at: float) -> str:
-    """A row of `label`'s runs on `task` over `seeds` with the task's shipped config, each seed's
-    final model scored on 100 fresh greedy episodes, good at `good_at` or more."""
-    out_dir = f"pg-{label.lower()}-{task}"
-    cmd = [str(CARTPOLE), "train-pg", "--env", task, "--seeds", seeds, "--out", out_dir, "--json"]
+def final_models(tmp: Path, label: str, task: str, seeds: str, good_at: float, config: str | None = None) -> str:
+    """A row of `label`'s runs on `task` over `seeds` with the task's shipped config (or the
+    built-in `config`), each seed's final model scored on 100 fresh greedy episodes, good at
+    `good_at` or more."""
+    out_dir = f"pg-{label.lower()}-{task}" if config is None else f"pg-{config}"
+    which = ["--env", task] if config is None else ["--config", config]
+    cmd = [str(CARTPOLE), "train-pg", *which, "--seeds", seeds, "--out", out_dir, "--json"]
     out, wall = run(cmd, tmp)
     r = json.loads(out)
     finals = []
@@ -321,8 +328,9 @@ def final_models(tmp: Path, label: str, task: str, seeds: str, good_at: float) -
     good = sum(f >= good_at for f in finals)
     finals_q = {"median": statistics.median(finals), "q1": statistics.quantiles(finals, n=4)[0],
                 "q3": statistics.quantiles(finals, n=4)[2]}
+    shown_task = task if config is None else f"{task} (continuous)"
     return (
-        f"| {label} | {task} | {seeds} | {good}/{len(finals)} | {iqr(finals_q, 1)} | "
+        f"| {label} | {shown_task} | {seeds} | {good}/{len(finals)} | {iqr(finals_q, 1)} | "
         f"{interval(r['best_eval_iqm'], 1)} | {shown(cmd)} ({wall:.0f} s on {r['threads']} threads), then "
         f"`cartpole evaluate --model {out_dir}/seed-N/last --episodes 100` |"
     )

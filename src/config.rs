@@ -56,6 +56,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
         include_str!("../configs/ppo-cartpole-swingup.toml"),
     ),
     (
+        "ppo-cartpole-swingup-continuous",
+        include_str!("../configs/ppo-cartpole-swingup-continuous.toml"),
+    ),
+    (
         "ppo-mountain-car",
         include_str!("../configs/ppo-mountain-car.toml"),
     ),

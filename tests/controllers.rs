@@ -70,36 +70,11 @@ fn the_energy_pendulum_swings_up_with_its_continuous_torque_and_lqr_holds_it() {
     assert!(r["min"].as_f64().unwrap() > -450.0, "{r}");
     // It acts with the continuous torque: one episode is the task stepped with the torques the
     // controller's own force gives, clipped, and not the discrete twin's.
-    use cartpole_rl::tasks::{Env, Task};
-    let model =
-        cartpole_rl::learners::load_model(std::path::Path::new("models/energy-pendulum.json"))
-            .unwrap();
-    let mut policy = model.policy;
-    assert_eq!(policy.continuous(), Some((-2.0, 2.0)));
-    let task = Task::named("pendulum").unwrap();
-    let mut env = Env::new(&task, 0);
-    let (mut total, mut fractional) = (0.0, 0);
-    loop {
-        let mut torque = [0f32];
-        policy.act_batch_continuous(&env.observation(), (-2.0, 2.0), &mut torque);
-        fractional += usize::from(torque[0].abs() != 2.0 && torque[0] != 0.0);
-        let step = env.step_continuous(torque[0], 0.0).unwrap();
-        total += step.reward;
-        if step.done() {
-            break;
-        }
-    }
-    assert!(fractional > 10, "LQR's torques are not only the bounds");
-    let one = json_of(&[
-        "evaluate",
-        "--model",
-        "models/energy-pendulum.json",
-        "--episodes",
-        "1",
-        "--seed",
-        "0",
-    ]);
-    assert_eq!(one["mean"].as_f64().unwrap(), total);
+    let inside = common::plays_the_pendulum_with_its_torques(
+        std::path::Path::new("models/energy-pendulum.json"),
+        0,
+    );
+    assert!(inside > 10, "LQR's torques are not only the bounds");
 }
 
 #[test]

@@ -218,35 +218,8 @@ fn gaussian_ppo_swings_the_pendulum_up_and_its_checkpoints_act_with_their_mean()
 
     // The checkpoint acts with its mean, clipped, as a continuous policy: an episode stepped
     // with those torques is what `evaluate` plays.
-    use cartpole_rl::tasks::{Env, Task};
-    let model = cartpole_rl::learners::load_model(&out.join("best")).unwrap();
-    let mut policy = model.policy;
-    assert_eq!(policy.continuous(), Some((-2.0, 2.0)));
-    let task = Task::named("pendulum").unwrap();
-    let mut env = Env::new(&task, 5);
-    let (mut total, mut inside) = (0.0, 0);
-    loop {
-        let mut torque = [0f32];
-        policy.act_batch_continuous(&env.observation(), (-2.0, 2.0), &mut torque);
-        assert!(torque[0].abs() <= 2.0);
-        inside += usize::from(torque[0].abs() < 1.9 && torque[0] != 0.0);
-        let step = env.step_continuous(torque[0], 0.0).unwrap();
-        total += step.reward;
-        if step.done() {
-            break;
-        }
-    }
+    let inside = common::plays_the_pendulum_with_its_torques(&out.join("best"), 5);
     assert!(inside > 10, "the mean's torques are not only the bounds");
-    let one = json_of(&[
-        "evaluate",
-        "--model",
-        out.join("best").to_str().unwrap(),
-        "--episodes",
-        "1",
-        "--seed",
-        "5",
-    ]);
-    assert_eq!(one["mean"].as_f64().unwrap(), total);
 
     // The other model commands read it; export says why it cannot write it.
     let robust = json_of(&[

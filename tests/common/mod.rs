@@ -167,3 +167,37 @@ pub fn http(
     reader.read_exact(&mut body).unwrap();
     (status, String::from_utf8(body).unwrap())
 }
+
+/// The pendulum model at `model` acts with its continuous torque: it says so, and one episode
+/// from `reset(seed)` stepped with its torques (each within the bounds) is what `evaluate`
+/// plays. Returns how many of its torques lie strictly inside the bounds and are not 0.
+pub fn plays_the_pendulum_with_its_torques(model: &std::path::Path, seed: u64) -> usize {
+    use cartpole_rl::tasks::{Env, Task};
+    let mut policy = cartpole_rl::learners::load_model(model).unwrap().policy;
+    assert_eq!(policy.continuous(), Some((-2.0, 2.0)));
+    let mut env = Env::new(&Task::named("pendulum").unwrap(), seed);
+    let (mut total, mut inside) = (0.0, 0);
+    loop {
+        let mut torque = [0f32];
+        policy.act_batch_continuous(&env.observation(), (-2.0, 2.0), &mut torque);
+        assert!(torque[0].abs() <= 2.0, "{}", torque[0]);
+        inside += usize::from(torque[0].abs() != 2.0 && torque[0] != 0.0);
+        let step = env.step_continuous(torque[0], 0.0).unwrap();
+        total += step.reward;
+        if step.done() {
+            break;
+        }
+    }
+    let seed = seed.to_string();
+    let one = json_of(&[
+        "evaluate",
+        "--model",
+        model.to_str().unwrap(),
+        "--episodes",
+        "1",
+        "--seed",
+        &seed,
+    ]);
+    assert_eq!(one["mean"].as_f64().unwrap(), total);
+    inside
+}

@@ -484,6 +484,7 @@ mod tests {
             "ppo-acrobot.toml",
             "ppo-mountain-car.toml",
             "ppo-pendulum.toml",
+            "ppo-cartpole-swingup-continuous.toml",
             "ppo-mountain-car-continuous.toml",
             "ppo-cartpole-swingup.toml",
             "ppo-cartpole-physical.toml",
