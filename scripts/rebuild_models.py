@@ -5,7 +5,7 @@ whether each matches the shipped one.
 The commands are read from models/README.md: each model's section (a heading naming it in
 backticks) holds one ```sh block with the `cartpole` command that made it, writing under
 `runs/models/`. Each runs in a fresh temporary folder with the binary given (by default the
-release build, target/release/cartpole). A DQN model is its run's `best/`: it matches when its
+release build, target/release/cartpole). A network model (a DQN's or a PPO's) is its run's `best/`: it matches when its
 weight file is the same byte for byte and its checkpoint.json the same but for the wall time
 it records. A Q-table matches when its file is the same but for its wall time. The classical
 controllers are not trained, so there is nothing to make again.

@@ -80,6 +80,20 @@ fn advantages_and_returns_are_sb3s_bit_for_bit() {
     }
 }
 
+/// `evaluate` of the run in `out` on the episodes its evaluations play (the configs' `eval_seed`
+/// and `eval_episodes`).
+fn evaluated_as_in_training(out: &Path) -> Value {
+    json_of(&[
+        "evaluate",
+        "--model",
+        out.to_str().unwrap(),
+        "--episodes",
+        "100",
+        "--seed",
+        "1000000000",
+    ])
+}
+
 fn train(method: &str, seed: &str, out: &Path) -> Value {
     json_of(&[
         "train-pg",
@@ -111,15 +125,7 @@ fn each_method_solves_cartpole_and_its_checkpoints_are_read_by_the_model_command
             // measures what the run recorded.
             let meta = common::json_file(&out.join("best/checkpoint.json"));
             assert_eq!(meta["config"]["method"]["kind"], method);
-            let evaluated = json_of(&[
-                "evaluate",
-                "--model",
-                out.to_str().unwrap(),
-                "--episodes",
-                "100",
-                "--seed",
-                "1000000000",
-            ]);
+            let evaluated = evaluated_as_in_training(&out);
             assert_eq!(evaluated["mean"], best["mean"], "{method} seed {seed}");
             assert_eq!(evaluated["kind"], label);
             // Every update has its metrics line with SB3's names; the last one evaluated.
@@ -193,15 +199,7 @@ fn gaussian_ppo_swings_the_pendulum_up_and_its_checkpoints_act_with_their_mean()
     assert!(best["mean"].as_f64().unwrap() > -190.0, "{report}");
     let meta = common::json_file(&out.join("best/checkpoint.json"));
     assert_eq!(meta["config"]["action_distribution"], "gaussian");
-    let evaluated = json_of(&[
-        "evaluate",
-        "--model",
-        out.to_str().unwrap(),
-        "--episodes",
-        "100",
-        "--seed",
-        "1000000000",
-    ]);
+    let evaluated = evaluated_as_in_training(&out);
     assert_eq!(evaluated["mean"], best["mean"]);
     assert_eq!(evaluated["kind"], "PPO");
     // Every update logs its standard deviation, which learning shrinks from its first, 1.

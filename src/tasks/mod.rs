@@ -269,6 +269,14 @@ pub(crate) fn check_positive(values: &[(&'static str, f64)]) -> Result<(), Param
     Ok(())
 }
 
+/// Checks that named values are finite, for [`Dynamics::validate`].
+pub(crate) fn check_finite(values: &[(&'static str, f64)]) -> Result<(), ParamsError> {
+    match values.iter().find(|(_, v)| !v.is_finite()) {
+        Some(&(name, value)) => Err(ParamsError::NotFinite { name, value }),
+        None => Ok(()),
+    }
+}
+
 /// Checks that named values are finite and at least 0, for [`Dynamics::validate`].
 pub(crate) fn check_non_negative(values: &[(&'static str, f64)]) -> Result<(), ParamsError> {
     for &(name, value) in values {

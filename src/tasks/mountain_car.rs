@@ -192,16 +192,12 @@ pub(crate) fn check_track(
     goal_position: f64,
     goal_velocity: f64,
 ) -> Result<(), ParamsError> {
-    for (name, value) in [
+    super::check_finite(&[
         ("min_position", min_position),
         ("max_position", max_position),
         ("goal_position", goal_position),
         ("goal_velocity", goal_velocity),
-    ] {
-        if !value.is_finite() {
-            return Err(ParamsError::NotFinite { name, value });
-        }
-    }
+    ])?;
     let range = |name, value, reason| {
         Err(ParamsError::Range {
             name,

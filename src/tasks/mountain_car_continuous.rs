@@ -205,14 +205,10 @@ impl Dynamics for Params {
             ("power", self.power),
             ("gravity", self.gravity),
         ])?;
-        for (name, value) in [
+        super::check_finite(&[
             ("min_action", self.min_action),
             ("max_action", self.max_action),
-        ] {
-            if !value.is_finite() {
-                return Err(ParamsError::NotFinite { name, value });
-            }
-        }
+        ])?;
         let range = |name, value, reason| {
             Err(ParamsError::Range {
                 name,
