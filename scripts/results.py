@@ -297,16 +297,18 @@ def policy_gradients(tmp: Path) -> list[str]:
         "continuous force, chosen by `experiments/tuning/sweep-ppo-cartpole-swingup-continuous.toml`; "
         "`configs/ppo-pendulum.toml`, a "
         "Gaussian policy on Pendulum's continuous torque, chosen on the same seeds by "
-        "`experiments/tuning/sweep-ppo-pendulum.toml`). A final model is good at 900 on the "
-        "swing-up and at -200 on Pendulum.",
+        "`experiments/tuning/sweep-ppo-pendulum.toml`; `configs/sac-pendulum.toml`, SAC with the "
+        "RL Zoo's Pendulum-v1 settings, untuned, its final model the one after 20,000 steps). A "
+        "final model is good at 900 on the swing-up and at -200 on Pendulum.",
         "",
         "| learner | task | seeds | good final models | final model's mean return [IQR] | best evaluation, IQM | commands |",
         "|---|---|---|---:|---:|---:|---|",
     ]
-    for task, good_at, config in [("cartpole-swingup", 900, None),
-                                  ("cartpole-swingup", 900, "ppo-cartpole-swingup-continuous"),
-                                  ("pendulum", -200, None)]:
-        lines.append(final_models(tmp, "PPO", task, few, good_at, config))
+    for label, task, good_at, config in [("PPO", "cartpole-swingup", 900, None),
+                                         ("PPO", "cartpole-swingup", 900, "ppo-cartpole-swingup-continuous"),
+                                         ("PPO", "pendulum", -200, None),
+                                         ("SAC", "pendulum", -200, None)]:
+        lines.append(final_models(tmp, label, task, few, good_at, config))
     lines.append("")
     return lines + ppo_beside_sb3(tmp, *hundred)
 
@@ -316,7 +318,8 @@ def final_models(tmp: Path, label: str, task: str, seeds: str, good_at: float, c
     built-in `config`), each seed's final model scored on 100 fresh greedy episodes, good at
     `good_at` or more."""
     out_dir = f"pg-{label.lower()}-{task}" if config is None else f"pg-{config}"
-    which = ["--env", task] if config is None else ["--config", config]
+    method = [] if label == "PPO" else ["--method", label.lower()]
+    which = [*method, "--env", task] if config is None else ["--config", config]
     cmd = [str(CARTPOLE), "train-pg", *which, "--seeds", seeds, "--out", out_dir, "--json"]
     out, wall = run(cmd, tmp)
     r = json.loads(out)

@@ -86,6 +86,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
         include_str!("../configs/qlearning-mountain-car.toml"),
     ),
     ("reinforce", include_str!("../configs/reinforce.toml")),
+    ("sac-pendulum", include_str!("../configs/sac-pendulum.toml")),
     (
         "sweep-dqn-activation",
         include_str!("../configs/sweep-dqn-activation.toml"),

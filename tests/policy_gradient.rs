@@ -247,6 +247,113 @@ fn gaussian_ppo_swings_the_pendulum_up_and_its_checkpoints_act_with_their_mean()
     );
 }
 
+#[test]
+fn sac_swings_the_pendulum_up_and_its_checkpoints_act_with_their_squashed_mean() {
+    let dir = tempfile::tempdir().unwrap();
+    // configs/sac-pendulum.toml with smaller networks and a shorter budget.
+    let config = dir.path().join("sac.toml");
+    let text = cartpole_rl::config::builtin(Path::new("sac-pendulum"))
+        .unwrap()
+        .1
+        .replace("hidden = [256, 256]", "hidden = [64, 64]")
+        .replace("total_timesteps = 20000", "total_timesteps = 6000")
+        .replace("eval_interval = 2000", "eval_interval = 1000");
+    std::fs::write(&config, text).unwrap();
+    let out = dir.path().join("sac-pendulum");
+    let report = json_of(&[
+        "train-pg",
+        "--config",
+        config.to_str().unwrap(),
+        "--seed",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+        "--log",
+        "csv",
+    ]);
+    assert_eq!(report["solved"], true, "{report}");
+    assert_eq!(report["method"], "sac");
+    let best = &report["best"];
+    assert!(best["mean"].as_f64().unwrap() > -200.0, "{report}");
+    assert_eq!(
+        report["counters"]["gradient_steps"], 5900,
+        "one per step after the first 100"
+    );
+    let meta = common::json_file(&out.join("best/checkpoint.json"));
+    assert_eq!(meta["config"]["method"]["kind"], "sac");
+    let evaluated = evaluated_as_in_training(&out);
+    assert_eq!(evaluated["mean"], best["mean"]);
+    assert_eq!(evaluated["kind"], "SAC");
+    // A line per episode (200 steps), with SB3's SAC names; the temperature falls from 1.
+    let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
+    assert_eq!(metrics.lines().count(), 30);
+    let last: Value = serde_json::from_str(metrics.lines().last().unwrap()).unwrap();
+    for key in [
+        "actor_loss",
+        "critic_loss",
+        "ent_coef",
+        "ent_coef_loss",
+        "ep_rew_mean",
+    ] {
+        assert!(last[key].is_number(), "{key} in {last}");
+    }
+    assert!(last["ent_coef"].as_f64().unwrap() < 0.5, "{last}");
+    let csv = std::fs::read_to_string(out.join("progress.csv")).unwrap();
+    assert!(
+        csv.lines().next().unwrap().contains("train/ent_coef"),
+        "{csv}"
+    );
+
+    // The checkpoint acts with tanh of its mean, scaled onto the bounds: an episode stepped with
+    // those torques is what `evaluate` plays.
+    let inside = common::plays_the_pendulum_with_its_torques(&out.join("best"), 5);
+    assert!(inside > 10, "the mean's torques are not only the bounds");
+    let device = cartpole_rl::learners::dqn::config::Backend::Flex.device();
+    let loaded = cartpole_rl::learners::dqn::checkpoint::load(&out.join("best"), &device).unwrap();
+    assert_eq!(
+        loaded.network.outputs(),
+        2,
+        "the mean and the log standard deviation"
+    );
+    let obs = [0.5f32, -0.3, 1.2];
+    let raw = loaded
+        .network
+        .forward(loaded.network.input(obs.to_vec(), 1, &device))
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+    let mut policy = cartpole_rl::learners::load_model(&out.join("best"))
+        .unwrap()
+        .policy;
+    let mut torque = [0f32];
+    policy.act_batch_continuous(&obs, (-2.0, 2.0), &mut torque);
+    assert_eq!(torque[0], -2.0 + 0.5 * (raw[0].tanh() + 1.0) * 4.0);
+    let robust = json_of(&[
+        "robustness",
+        "--model",
+        out.to_str().unwrap(),
+        "--vary",
+        "g",
+        "--levels",
+        "10,11",
+        "--episodes",
+        "10",
+    ]);
+    assert_eq!(robust["curves"][0]["points"].as_array().unwrap().len(), 2);
+    refused(
+        &[
+            "export",
+            "--model",
+            out.to_str().unwrap(),
+            "--format",
+            "c",
+            "--out",
+            dir.path().join("c").to_str().unwrap(),
+        ],
+        "is a Gaussian policy whose output is pendulum's continuous action",
+    );
+}
+
 /// A short run that spends its budget (no stop at solving), so every seed takes every update.
 fn short(method: Method) -> PgConfig {
     PgConfig {
@@ -290,6 +397,43 @@ fn gaussian(method: Method) -> PgConfig {
         eval_interval: 600,
         eval_episodes: 3,
         ..short(method)
+    }
+}
+
+/// A short SAC run on the pendulum: small networks, a small buffer, minibatches of 32, learning
+/// from step 100.
+fn sac() -> PgConfig {
+    PgConfig {
+        env: cartpole_rl::tasks::Task::named("pendulum").unwrap(),
+        method: Method::Sac {
+            buffer_size: 1_000,
+            learning_starts: 100,
+            batch_size: 32,
+            tau: 0.005,
+            train_freq: 1,
+            gradient_steps: 1,
+            ent_coef_init: 1.0,
+            learn_ent_coef: true,
+            target_entropy: None,
+        },
+        n_envs: 1,
+        total_timesteps: 500,
+        eval_interval: 200,
+        eval_episodes: 3,
+        adam_epsilon: 1e-8,
+        learning_rate_schedule: cartpole_rl::learners::policy_gradient::Anneal::Constant,
+        max_grad_norm: None,
+        policy_network: small_relu(),
+        value_network: small_relu(),
+        stop_when_solved: false,
+        ..PgConfig::default()
+    }
+}
+
+fn small_relu() -> cartpole_rl::learners::population::network::QNetworkConfig {
+    cartpole_rl::learners::population::network::QNetworkConfig {
+        hidden: vec![16, 16],
+        ..Default::default()
     }
 }
 
@@ -342,6 +486,7 @@ fn a_seed_in_a_population_is_the_seed_alone_bit_for_bit() {
                     normalize_advantage: false,
                 }),
             ),
+            ("sac".to_string(), sac()),
         ]);
     for (name, config) in configs {
         let together = run(&config, &[3, 4, 5], &dir.path().join(format!("{name}-pop")));
@@ -427,6 +572,41 @@ fn bad_configs_are_refused_by_name_before_anything_is_written() {
         );
         assert!(!out.exists());
     }
+    // SAC needs a continuous action, and refuses the keys only the on-policy methods read.
+    let sac = cartpole_rl::config::builtin(Path::new("sac-pendulum"))
+        .unwrap()
+        .1;
+    for (text, says) in [
+        (
+            sac.replace("task = \"pendulum\"", "task = \"cartpole\""),
+            "SAC learns a task's continuous action, and cartpole has none",
+        ),
+        (
+            format!("max_grad_norm = 0.5\n{sac}"),
+            "max_grad_norm is not SAC's (SB3's SAC does not clip gradients)",
+        ),
+        (
+            format!("ent_coef = 0.1\n{sac}"),
+            "ent_coef is not SAC's (its entropy temperature is method.ent_coef_init)",
+        ),
+        (
+            sac.replace("tau = 0.005", "tau = 0.0"),
+            "method.tau is 0; it must be a number greater than 0 and at most 1",
+        ),
+    ] {
+        std::fs::write(&config, text).unwrap();
+        refused(
+            &[
+                "train-pg",
+                "--config",
+                config.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            says,
+        );
+        assert!(!out.exists());
+    }
 }
 
 #[test]
@@ -480,6 +660,8 @@ fn a_stopped_run_resumes_to_exactly_where_a_straight_one_ends() {
             }),
         ),
         ("gaussian-ppo", gaussian(PgConfig::default().method)),
+        // SAC's critics, targets, temperature and replay buffer go on too, lanes mid-episode.
+        ("sac", sac()),
     ] {
         let straight = dir.path().join(format!("{name}-straight"));
         let parted = dir.path().join(format!("{name}-parted"));
@@ -489,10 +671,12 @@ fn a_stopped_run_resumes_to_exactly_where_a_straight_one_ends() {
         let full = train(&config, 9, Some(&straight), Logs::NONE, None).unwrap();
         assert!(!full.interrupted);
 
-        // A stop before the run starts ends it after its first update.
+        // A stop before the run starts ends it after its first update (for SAC its first step,
+        // which writes no metrics line: SAC writes them as episodes end).
         let stop = AtomicBool::new(true);
         let first = train(&config, 9, Some(&parted), Logs::NONE, Some(&stop)).unwrap();
-        assert!(first.interrupted && first.updates == 1, "{name}");
+        assert!(first.interrupted, "{name}");
+        assert_eq!(first.updates, u64::from(name != "sac"), "{name}");
         // Stopped twice more, each time one update on; then a line the checkpoint did not see,
         // as a run killed after writing its metrics leaves, which the resumed run drops.
         for _ in 0..2 {

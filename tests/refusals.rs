@@ -523,6 +523,22 @@ const CASES: &[(&[&str], &str)] = &[
         "there is no shipped a2c config for acrobot",
     ),
     (
+        &["train-pg", "--method", "sac", "--out", "../elsewhere/pg"],
+        "SAC learns a task's continuous action: name one with --env pendulum",
+    ),
+    (
+        &[
+            "train-pg",
+            "--method",
+            "sac",
+            "--env",
+            "acrobot",
+            "--out",
+            "../elsewhere/pg",
+        ],
+        "SAC learns a task's continuous action",
+    ),
+    (
         &["train-pg", "--seeds", "0..2", "--population", "0"],
         "--population must be at least 1",
     ),

@@ -26,6 +26,8 @@ pub enum MethodName {
     A2c,
     /// REINFORCE with a learned baseline: configs/reinforce.toml.
     Reinforce,
+    /// Soft actor-critic, on a continuous task only: configs/sac-NAME.toml for --env NAME.
+    Sac,
 }
 
 #[derive(Debug, Args)]
@@ -35,7 +37,7 @@ pub struct TrainPgArgs {
     /// cartpole, configs/METHOD-NAME.toml].
     #[arg(long, conflicts_with = "method")]
     pub config: Option<PathBuf>,
-    /// The shipped config to run: ppo, a2c or reinforce.
+    /// The shipped config to run: ppo, a2c, reinforce or sac.
     #[arg(long, value_enum)]
     pub method: Option<MethodName>,
     #[arg(long, help = ENV_HELP)]
@@ -84,8 +86,15 @@ fn load_config(args: &TrainPgArgs) -> Result<PgConfig> {
     let learner = match args.method {
         Some(MethodName::A2c) => Learner::A2c,
         Some(MethodName::Reinforce) => Learner::Reinforce,
-        _ => Learner::Ppo,
+        Some(MethodName::Sac) => Learner::Sac,
+        Some(MethodName::Ppo) | None => Learner::Ppo,
     };
+    if learner == Learner::Sac && args.config.is_none() {
+        anyhow::ensure!(
+            args.env.is_some_and(|t| t.continuous_bounds().is_some()),
+            "SAC learns a task's continuous action: name one with --env pendulum, mountain-car-continuous or cartpole-swingup (its config is configs/sac-NAME.toml)"
+        );
+    }
     let path = args
         .config
         .clone()

@@ -55,6 +55,22 @@ pub const PG_COLUMNS: &[&str] = &[
     "eval/mean_reward",
 ];
 
+/// The CSV's columns of a SAC run, in order: SB3's SAC scalars.
+pub const SAC_COLUMNS: &[&str] = &[
+    "time/total_timesteps",
+    "time/episodes",
+    "time/fps",
+    "rollout/ep_rew_mean",
+    "rollout/ep_len_mean",
+    "train/actor_loss",
+    "train/critic_loss",
+    "train/ent_coef",
+    "train/ent_coef_loss",
+    "train/learning_rate",
+    "train/n_updates",
+    "eval/mean_reward",
+];
+
 /// Which logs a run writes besides `metrics.jsonl` (`--log tensorboard,csv`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Logs {

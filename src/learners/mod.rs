@@ -34,6 +34,7 @@ pub enum Learner {
     Ppo,
     A2c,
     Reinforce,
+    Sac,
 }
 
 impl Learner {
@@ -46,6 +47,7 @@ impl Learner {
             Learner::Ppo => "ppo",
             Learner::A2c => "a2c",
             Learner::Reinforce => "reinforce",
+            Learner::Sac => "sac",
         }
     }
 
@@ -57,12 +59,16 @@ impl Learner {
             Learner::Ppo => "PPO",
             Learner::A2c => "A2C",
             Learner::Reinforce => "REINFORCE",
+            Learner::Sac => "SAC",
         }
     }
 
-    /// Whether it is a policy-gradient method (PPO, A2C, REINFORCE).
+    /// Whether it trains with `train-pg`'s config (PPO, A2C, REINFORCE, SAC).
     pub fn is_policy_gradient(self) -> bool {
-        matches!(self, Learner::Ppo | Learner::A2c | Learner::Reinforce)
+        matches!(
+            self,
+            Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac
+        )
     }
 
     /// The policy-gradient learner of a method, as its config's `[method]` names it.
@@ -71,6 +77,7 @@ impl Learner {
             policy_gradient::Method::Ppo { .. } => Learner::Ppo,
             policy_gradient::Method::A2c { .. } => Learner::A2c,
             policy_gradient::Method::Reinforce { .. } => Learner::Reinforce,
+            policy_gradient::Method::Sac { .. } => Learner::Sac,
         }
     }
 
@@ -93,6 +100,7 @@ impl Learner {
             Learner::Ppo => "ppo",
             Learner::A2c => "a2c",
             Learner::Reinforce => "reinforce",
+            Learner::Sac => "sac",
         }
     }
 
@@ -110,6 +118,7 @@ impl Learner {
             Learner::Ppo,
             Learner::A2c,
             Learner::Reinforce,
+            Learner::Sac,
         ]
         .into_iter()
         .find_map(|learner| {
@@ -200,6 +209,7 @@ pub fn load_model(path: &Path) -> Result<LoadedModel, CheckpointError> {
                 label: loaded.metadata.config.label(),
                 policy: population::greedy::policy_of(
                     loaded.network,
+                    loaded.metadata.config.outputs(),
                     loaded.metadata.config.continuous_bounds(),
                     device,
                 ),

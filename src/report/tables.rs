@@ -495,7 +495,7 @@ pub fn sweep(s: &SweepReport) -> String {
     );
     let (score, wall_unit, wall_scale) = match s.learner {
         Learner::QLearning => ("median best Q", "ms", 1e3),
-        Learner::Dqn | Learner::Ppo | Learner::A2c | Learner::Reinforce => {
+        Learner::Dqn | Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac => {
             ("median best eval mean", "s", 1.0)
         }
     };

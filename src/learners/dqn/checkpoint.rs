@@ -263,18 +263,19 @@ impl TrainingConfig {
         }
     }
 
-    /// What the network outputs: a value or logit per action, or a Gaussian policy's mean.
+    /// What the network outputs: a value or logit per action, a Gaussian policy's mean, or
+    /// SAC's mean and log standard deviation.
     pub fn outputs(&self) -> Outputs {
         match self {
-            TrainingConfig::PolicyGradient(c) if c.continuous() => Outputs::Mean,
+            TrainingConfig::PolicyGradient(c) if c.continuous() => c.outputs(),
             _ => Outputs::Values,
         }
     }
 
     /// Whether the network's output is the task's continuous action (a Gaussian policy's
-    /// mean) rather than a value per discrete action.
+    /// mean, squashed or not) rather than a value per discrete action.
     pub fn continuous(&self) -> bool {
-        self.outputs() == Outputs::Mean
+        matches!(self.outputs(), Outputs::Mean | Outputs::Squashed)
     }
 
     /// The bounds of the continuous action the network outputs, if it outputs one.
@@ -284,13 +285,10 @@ impl TrainingConfig {
             .filter(|_| self.continuous())
     }
 
-    /// The network's outputs in number: one per action, or one continuous action.
+    /// The network's outputs in number: one per action, or one continuous action (with SAC's
+    /// log standard deviation beside it).
     pub fn output_count(&self) -> usize {
-        if self.continuous() {
-            1
-        } else {
-            self.task().actions()
-        }
+        self.outputs().count(self.task())
     }
 
     /// A network of the config's shape, weights drawn from `rng`, with the config's

@@ -36,6 +36,8 @@ pub struct Batch {
     /// `[batch]`, n-step sampling only: `gamma^(m - 1)` for a target bootstrapped `m` steps
     /// on, which multiplies the one-step discount `gamma` (empty for one-step sampling).
     pub extra_discounts: Vec<f32>,
+    /// `[batch]`, a buffer of continuous actions only: the actions (empty otherwise).
+    pub continuous_actions: Vec<f32>,
 }
 
 impl Batch {
@@ -50,6 +52,7 @@ impl Batch {
             &mut self.rewards,
             &mut self.continues,
             &mut self.extra_discounts,
+            &mut self.continuous_actions,
         ] {
             v.clear();
             v.reserve(rows);
@@ -66,6 +69,8 @@ pub struct ReplayBuffer {
     observations: Vec<f32>,
     next_observations: Vec<f32>,
     actions: Vec<u8>,
+    /// A buffer of continuous actions' actions, one per slot (empty for discrete actions).
+    continuous_actions: Vec<f32>,
     rewards: Vec<f32>,
     terminated: Vec<bool>,
     truncated: Vec<bool>,
@@ -78,6 +83,8 @@ pub struct ReplayBuffer {
 /// The header of `replay.bin`, which records the row width after it (older headers are read by
 /// [`crate::store::upgrade::replay_width`]).
 const MAGIC: &[u8; 8] = b"CPRLRPL2";
+/// The header of a buffer of continuous actions, each record followed by its action (f32).
+const MAGIC_CONTINUOUS: &[u8; 8] = b"CPRLRPC1";
 
 impl ReplayBuffer {
     /// An empty buffer holding at most `capacity` transitions of `width` observed values.
@@ -92,12 +99,38 @@ impl ReplayBuffer {
             observations: vec![0.0; capacity * width],
             next_observations: vec![0.0; capacity * width],
             actions: vec![0; capacity],
+            continuous_actions: Vec::new(),
             rewards: vec![0.0; capacity],
             terminated: vec![false; capacity],
             truncated: vec![false; capacity],
             position: 0,
             len: 0,
         }
+    }
+
+    /// [`ReplayBuffer::new`] for a task's continuous action, which
+    /// [`ReplayBuffer::push_continuous`] stores and a sample returns in
+    /// [`Batch::continuous_actions`].
+    pub fn continuous(capacity: usize, width: usize) -> ReplayBuffer {
+        let mut buffer = ReplayBuffer::new(capacity, width);
+        buffer.continuous_actions = vec![0.0; capacity];
+        buffer
+    }
+
+    /// Whether it holds continuous actions.
+    pub fn is_continuous(&self) -> bool {
+        !self.continuous_actions.is_empty()
+    }
+
+    /// Adds a transition whose action is the continuous `action` (the transition's own action
+    /// index is not kept).
+    ///
+    /// # Panics
+    /// If the buffer holds discrete actions.
+    pub fn push_continuous(&mut self, t: &Transition, action: f32) {
+        assert!(self.is_continuous(), "a buffer of continuous actions");
+        self.continuous_actions[self.position] = action;
+        self.push(&Transition { action: 0, ..*t });
     }
 
     /// The capacity.
@@ -122,7 +155,7 @@ impl ReplayBuffer {
 
     /// Bytes of transition storage.
     pub fn bytes(&self) -> usize {
-        self.capacity() * (2 * 4 * self.width + 1 + 4 + 1 + 1)
+        self.capacity() * (2 * 4 * self.width + 1 + 4 + 1 + 1) + 4 * self.continuous_actions.len()
     }
 
     fn row(&self, i: usize) -> std::ops::Range<usize> {
@@ -201,6 +234,9 @@ impl ReplayBuffer {
                 .next_observations
                 .extend_from_slice(&self.next_observations[last * w..last * w + w]);
             batch.actions.push(i64::from(self.actions[first]));
+            if let Some(&a) = self.continuous_actions.get(first) {
+                batch.continuous_actions.push(a);
+            }
             // One reward widened to f64 and back is the same f32.
             batch.rewards.push(sum as f32);
             batch
@@ -236,7 +272,11 @@ impl ReplayBuffer {
 
     /// Writes the buffer in a small binary format (for resuming a run).
     pub fn write_to(&self, out: &mut impl Write) -> std::io::Result<()> {
-        out.write_all(MAGIC)?;
+        out.write_all(if self.is_continuous() {
+            MAGIC_CONTINUOUS
+        } else {
+            MAGIC
+        })?;
         for v in [self.width, self.capacity(), self.len, self.position] {
             out.write_all(&(v as u64).to_le_bytes())?;
         }
@@ -253,6 +293,9 @@ impl ReplayBuffer {
                 u8::from(self.terminated[i]),
                 u8::from(self.truncated[i]),
             ])?;
+            if let Some(a) = self.continuous_actions.get(i) {
+                out.write_all(&a.to_le_bytes())?;
+            }
         }
         Ok(())
     }
@@ -273,7 +316,8 @@ impl ReplayBuffer {
             input.read_exact(&mut word).map_err(io)?;
             Ok(u64::from_le_bytes(word) as usize)
         };
-        let width = if &magic == MAGIC {
+        let continuous = &magic == MAGIC_CONTINUOUS;
+        let width = if &magic == MAGIC || continuous {
             next_word(input)?
         } else {
             crate::store::upgrade::replay_width(&magic).ok_or(ReplayFileError::Header)?
@@ -303,8 +347,12 @@ impl ReplayBuffer {
                 expected_width,
             });
         }
-        let mut buffer = ReplayBuffer::new(capacity, width);
-        let mut record = vec![0u8; 8 * width + 4 + 3];
+        let mut buffer = if continuous {
+            ReplayBuffer::continuous(capacity, width)
+        } else {
+            ReplayBuffer::new(capacity, width)
+        };
+        let mut record = vec![0u8; 8 * width + 4 + 3 + if continuous { 4 } else { 0 }];
         for i in 0..len {
             input.read_exact(&mut record).map_err(io)?;
             let f = |k: usize| {
@@ -319,6 +367,11 @@ impl ReplayBuffer {
             buffer.actions[i] = record[8 * width + 4];
             buffer.terminated[i] = record[8 * width + 5] != 0;
             buffer.truncated[i] = record[8 * width + 6] != 0;
+            if continuous {
+                let at = 8 * width + 7;
+                buffer.continuous_actions[i] =
+                    f32::from_le_bytes(record[at..at + 4].try_into().expect("4 bytes"));
+            }
         }
         buffer.len = len;
         buffer.position = position;
@@ -518,5 +571,43 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("90000000 transitions"), "{err}");
+    }
+
+    #[test]
+    fn continuous_actions_are_sampled_with_their_slots_and_round_trip() {
+        let mut r = ReplayBuffer::continuous(5, 2);
+        for k in 0..7 {
+            let (obs, next) = ([k as f32, 0.0], [k as f32 + 0.5, 0.0]);
+            let t = Transition {
+                observation: &obs,
+                action: 0,
+                reward: 1.0,
+                next_observation: &next,
+                terminated: k == 3,
+                truncated: false,
+            };
+            r.push_continuous(&t, -(k as f32) / 10.0);
+        }
+        let mut batch = Batch::default();
+        r.sample(&mut rng::seeded(3), 16, 1, 0.9, &mut batch);
+        assert_eq!(batch.continuous_actions.len(), 16);
+        for (k, &a) in batch.continuous_actions.iter().enumerate() {
+            assert_eq!(
+                a,
+                -batch.observations[2 * k] / 10.0,
+                "the slot's own action"
+            );
+        }
+        let mut bytes = Vec::new();
+        r.write_to(&mut bytes).unwrap();
+        let back = ReplayBuffer::read_from(&mut bytes.as_slice(), 5, 2).unwrap();
+        assert!(back.is_continuous());
+        assert_eq!(back, r);
+        assert!(
+            ReplayBuffer::read_from(&mut &bytes[..bytes.len() - 2], 5, 2)
+                .unwrap_err()
+                .to_string()
+                .contains("truncated")
+        );
     }
 }

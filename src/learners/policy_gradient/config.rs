@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::learners::population::network::{Activation, NetworkError, QNetworkConfig};
+use crate::learners::population::network::{Activation, NetworkError, Outputs, QNetworkConfig};
 use crate::tasks::{Task, TaskError};
 
 /// How a learning rate or clip range moves over the run.
@@ -87,6 +87,41 @@ pub enum Method {
         #[serde(default = "defaults::yes")]
         normalize_advantage: bool,
     },
+    /// Soft actor-critic (Haarnoja et al. 2018, with the automatic entropy temperature), as
+    /// Stable-Baselines3's `SAC` runs it: off-policy from a replay buffer of `buffer_size`
+    /// transitions per seed, uniformly random actions for the first `learning_starts` steps,
+    /// then every `train_freq` steps of every lane `gradient_steps` gradient steps on minibatches
+    /// of `batch_size`: the temperature's, then the two critics' (the policy network is the
+    /// actor, the value network each critic, reading the observation and the action), then the
+    /// actor's, and the target critics moved `tau` towards the critics. The actor's two outputs
+    /// are a Gaussian's mean and log standard deviation (clamped to [-20, 2]); its action is
+    /// tanh of a draw, scaled to the task's bounds, and acting greedily, tanh of the mean.
+    /// Missing keys: SB3's SAC defaults.
+    Sac {
+        #[serde(default = "defaults::sac_buffer_size")]
+        buffer_size: usize,
+        #[serde(default = "defaults::sac_learning_starts")]
+        learning_starts: u64,
+        #[serde(default = "defaults::sac_batch_size")]
+        batch_size: usize,
+        #[serde(default = "defaults::sac_tau")]
+        tau: f64,
+        #[serde(default = "defaults::one")]
+        train_freq: usize,
+        #[serde(default = "defaults::one")]
+        gradient_steps: usize,
+        /// The entropy temperature at the start (SB3's `ent_coef = "auto_X"`'s X; "auto" is 1).
+        #[serde(default = "defaults::sac_ent_coef_init")]
+        ent_coef_init: f64,
+        /// Learn the temperature towards `target_entropy` (SB3's `"auto"`); otherwise it stays
+        /// `ent_coef_init` (SB3's fixed `ent_coef`).
+        #[serde(default = "defaults::yes")]
+        learn_ent_coef: bool,
+        /// The entropy the temperature steers towards; absent: minus the action's dimension
+        /// (SB3's `"auto"`: -1).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        target_entropy: Option<f64>,
+    },
 }
 
 /// The defaults of a `[method]` table's missing keys.
@@ -120,24 +155,44 @@ mod defaults {
     pub fn a2c_gae_lambda() -> f64 {
         1.0
     }
+    pub fn sac_buffer_size() -> usize {
+        1_000_000
+    }
+    pub fn sac_learning_starts() -> u64 {
+        100
+    }
+    pub fn sac_batch_size() -> usize {
+        256
+    }
+    pub fn sac_tau() -> f64 {
+        0.005
+    }
+    pub fn one() -> usize {
+        1
+    }
+    pub fn sac_ent_coef_init() -> f64 {
+        1.0
+    }
 }
 
 impl Method {
-    /// Its name in output and on the command line: `ppo`, `a2c`, `reinforce`.
+    /// Its name in output and on the command line: `ppo`, `a2c`, `reinforce`, `sac`.
     pub fn name(&self) -> &'static str {
         match self {
             Method::Ppo { .. } => "ppo",
             Method::A2c { .. } => "a2c",
             Method::Reinforce { .. } => "reinforce",
+            Method::Sac { .. } => "sac",
         }
     }
 
-    /// Its name in tables: `PPO`, `A2C`, `REINFORCE`.
+    /// Its name in tables: `PPO`, `A2C`, `REINFORCE`, `SAC`.
     pub fn label(&self) -> &'static str {
         match self {
             Method::Ppo { .. } => "PPO",
             Method::A2c { .. } => "A2C",
             Method::Reinforce { .. } => "REINFORCE",
+            Method::Sac { .. } => "SAC",
         }
     }
 }
@@ -289,6 +344,15 @@ pub enum PgConfigError {
         "REINFORCE plays whole episodes, and {0} has no step limit; give the task max_episode_steps"
     )]
     Unbounded(&'static str),
+    #[error(
+        "SAC learns a task's continuous action, and {0} has none; choose pendulum, mountain-car-continuous or cartpole-swingup, or train {0} with PPO, A2C or REINFORCE"
+    )]
+    SacNotContinuous(&'static str),
+    #[error("{key} is not SAC's ({why}); remove it from the config")]
+    NotSacs {
+        key: &'static str,
+        why: &'static str,
+    },
 }
 
 impl PgConfig {
@@ -322,6 +386,18 @@ impl PgConfig {
             ]),
             Method::A2c { n_steps, .. } => counts.push(("method.n_steps", n_steps as u64)),
             Method::Reinforce { .. } => {}
+            Method::Sac {
+                buffer_size,
+                batch_size,
+                train_freq,
+                gradient_steps,
+                ..
+            } => counts.extend([
+                ("method.buffer_size", buffer_size as u64),
+                ("method.batch_size", batch_size as u64),
+                ("method.train_freq", train_freq as u64),
+                ("method.gradient_steps", gradient_steps as u64),
+            ]),
         }
         if let Some(&(field, _)) = counts.iter().find(|(_, v)| *v == 0) {
             return Err(PgConfigError::Zero { field });
@@ -390,6 +466,30 @@ impl PgConfig {
                 (0.0..=1.0).contains(&gae_lambda),
             )),
             Method::Reinforce { .. } => {}
+            Method::Sac {
+                tau,
+                ent_coef_init,
+                target_entropy,
+                ..
+            } => {
+                ranges.extend([
+                    (
+                        "method.tau",
+                        tau,
+                        "a number greater than 0 and at most 1",
+                        tau > 0.0 && tau <= 1.0,
+                    ),
+                    (
+                        "method.ent_coef_init",
+                        ent_coef_init,
+                        positive,
+                        ent_coef_init > 0.0,
+                    ),
+                ]);
+                if let Some(t) = target_entropy {
+                    ranges.push(("method.target_entropy", t, "a finite number", true));
+                }
+            }
         }
         if let Some(&(field, value, allowed, _)) =
             ranges.iter().find(|(_, v, _, ok)| !(v.is_finite() && *ok))
@@ -412,6 +512,9 @@ impl PgConfig {
                 rows: rows as usize,
             });
         }
+        if self.is_sac() {
+            return self.validate_sac();
+        }
         match self.action_distribution {
             ActionDistribution::Gaussian if self.env.continuous_bounds().is_none() => {
                 return Err(PgConfigError::NotContinuous(self.env.name()));
@@ -428,27 +531,92 @@ impl PgConfig {
         Ok(())
     }
 
+    /// SAC's checks past the shared ones: a continuous task, and none of the keys only the
+    /// on-policy methods read.
+    fn validate_sac(&self) -> Result<(), PgConfigError> {
+        if self.env.continuous_bounds().is_none() {
+            return Err(PgConfigError::SacNotContinuous(self.env.name()));
+        }
+        let not_sacs = [
+            (
+                "action_distribution",
+                self.action_distribution != ActionDistribution::Categorical,
+                "its actor is always a tanh-squashed Gaussian",
+            ),
+            (
+                "log_std_init",
+                self.log_std_init != 0.0,
+                "its actor outputs its own log standard deviation",
+            ),
+            (
+                "ent_coef",
+                self.ent_coef != 0.0,
+                "its entropy temperature is method.ent_coef_init",
+            ),
+            (
+                "max_grad_norm",
+                self.max_grad_norm.is_some(),
+                "SB3's SAC does not clip gradients",
+            ),
+        ];
+        if let Some(&(key, _, why)) = not_sacs.iter().find(|(_, set, _)| *set) {
+            return Err(PgConfigError::NotSacs { key, why });
+        }
+        Ok(())
+    }
+
+    /// Whether the method is SAC (off-policy, from a replay buffer).
+    pub fn is_sac(&self) -> bool {
+        matches!(self.method, Method::Sac { .. })
+    }
+
     /// The most rows a rollout of one seed holds: `n_envs` lanes of `n_steps`, or for REINFORCE
-    /// `n_envs` whole episodes of at most the task's step limit.
+    /// `n_envs` whole episodes of at most the task's step limit, or for SAC `n_envs` lanes of
+    /// `train_freq` steps.
     pub fn rollout_rows(&self) -> u64 {
         let steps = match self.method {
             Method::Ppo { n_steps, .. } | Method::A2c { n_steps, .. } => n_steps as u64,
             Method::Reinforce { .. } => u64::from(self.env.max_episode_steps().unwrap_or(0)),
+            Method::Sac { train_freq, .. } => train_freq as u64,
         };
         steps.saturating_mul(self.n_envs as u64)
     }
 
-    /// Whether the policy acts with the task's continuous action (a Gaussian policy).
+    /// Whether the policy acts with the task's continuous action (a Gaussian policy, or SAC's
+    /// squashed one).
     pub fn continuous(&self) -> bool {
+        self.gaussian() || self.is_sac()
+    }
+
+    /// Whether the policy is PPO's, A2C's or REINFORCE's Gaussian, with a log standard deviation
+    /// of its own.
+    pub fn gaussian(&self) -> bool {
         self.action_distribution == ActionDistribution::Gaussian
     }
 
-    /// The policy network's outputs: a logit per discrete action, or a Gaussian's mean.
-    pub fn policy_outputs(&self) -> usize {
-        if self.continuous() {
-            1
+    /// What the policy network outputs: a logit per discrete action, a Gaussian's mean, or
+    /// SAC's mean and log standard deviation before the squashing.
+    pub fn outputs(&self) -> Outputs {
+        if self.is_sac() {
+            Outputs::Squashed
+        } else if self.gaussian() {
+            Outputs::Mean
         } else {
-            self.env.actions()
+            Outputs::Logits
+        }
+    }
+
+    /// The policy network's outputs in number.
+    pub fn policy_outputs(&self) -> usize {
+        self.outputs().count(&self.env)
+    }
+
+    /// The CSV columns of its `progress.csv`: SB3's SAC scalars, or its PPO's and A2C's.
+    pub fn log_columns(&self) -> &'static [&'static str] {
+        if self.is_sac() {
+            crate::learners::logs::SAC_COLUMNS
+        } else {
+            crate::learners::logs::PG_COLUMNS
         }
     }
 
@@ -488,6 +656,7 @@ mod tests {
             "ppo-mountain-car-continuous.toml",
             "ppo-cartpole-swingup.toml",
             "ppo-cartpole-physical.toml",
+            "sac-pendulum.toml",
         ] {
             shipped(name).validate().unwrap();
         }

@@ -5,8 +5,10 @@
 //! ([`rollout`]).
 
 pub mod config;
+mod members;
 pub mod resume;
 pub mod rollout;
+pub mod sac;
 pub mod train;
 
 pub use config::{ActionDistribution, Anneal, Method, PgConfig, PgConfigError};

@@ -12,16 +12,18 @@ use burn::store::ModuleRecord;
 use burn::tensor::Bytes;
 
 use super::config::PgConfig;
-use super::train::{
-    LOG_STD_ADAM_FILE, LOG_STD_FILE, LogStd, Networks, POLICY_ADAM_FILE, POLICY_FILE,
+use super::members::{
+    self as sac, LOG_STD_ADAM_FILE, LOG_STD_FILE, LogStd, Networks, POLICY_ADAM_FILE, POLICY_FILE,
     PROGRESS_FILE, PgError, PgReport, SavedSeed, Seed, VALUE_ADAM_FILE, VALUE_FILE, init_networks,
-    log_std_head, run,
+    log_std_head,
 };
+use super::train::run;
 use crate::learners::dqn::checkpoint::{Role, TrainingConfig};
 use crate::learners::dqn::error::ResumeError;
+use crate::learners::dqn::replay::ReplayBuffer;
 use crate::learners::dqn::resume::{Resumable, last_state};
 use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE};
-use crate::learners::logs::{Logs, PG_COLUMNS, RunLogs};
+use crate::learners::logs::{Logs, RunLogs};
 use crate::learners::population::Population;
 use crate::learners::population::adam::PopulationAdam;
 use crate::learners::population::network::QNetwork;
@@ -87,7 +89,12 @@ pub fn resume(
     let logs = logs.with_those_in(&dir);
     if logs != Logs::NONE {
         let at = member.counters.env_steps;
-        member.logs = Some(RunLogs::open_with(&dir, logs, Some((at, &[])), PG_COLUMNS)?);
+        member.logs = Some(RunLogs::open_with(
+            &dir,
+            logs,
+            Some((at, &[])),
+            config.log_columns(),
+        )?);
     }
     member.dir = Some(dir);
     let mut result = None;
@@ -148,7 +155,7 @@ fn saved_run(dir: &Path, total_timesteps: Option<u64>) -> Result<SavedRun, PgErr
     }
     let plain = crate::learners::dqn::config::Backend::Flex.device();
     let device = plain.clone().autodiff();
-    let (policy, value) = init_networks(&config, &mut rng::seeded(0), &device);
+    let (policy, values) = init_networks(&config, &mut rng::seeded(0), &device);
     let load = |skeleton: QNetwork, file: &'static str| -> Result<QNetwork, PgError> {
         let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(read(file)?))
             .map_err(|e| damaged(file)(e.to_string()))?;
@@ -157,28 +164,81 @@ fn saved_run(dir: &Path, total_timesteps: Option<u64>) -> Result<SavedRun, PgErr
             .map_err(|e| damaged(file)(e.to_string()))
     };
     let policy = Population::stack(&[load(policy, POLICY_FILE)?], &device);
-    let value = Population::stack(&[load(value, VALUE_FILE)?], &device);
+    // A SAC seed's second critic is a file of its own.
+    let value_files = [
+        (VALUE_FILE, VALUE_ADAM_FILE, sac::TARGET_FILE),
+        (
+            sac::CRITIC_2_FILE,
+            sac::CRITIC_2_ADAM_FILE,
+            sac::TARGET_2_FILE,
+        ),
+    ];
+    let mut critics = Vec::new();
+    for (skeleton, (file, _, _)) in values.iter().zip(value_files) {
+        critics.push(load(skeleton.clone(), file)?);
+    }
+    let value = Population::stack(&critics, &device);
     let epsilon = config.adam_epsilon as f32;
-    let adam = |file: &'static str, population: &Population| -> Result<PopulationAdam, PgError> {
-        let record = Bytes::from_bytes_vec(read(file)?);
-        PopulationAdam::from_seed_records(epsilon, vec![record], population)
-            .map_err(|e| damaged(file)(e.to_string()))
-    };
-    let log_std = if config.continuous() {
+    let adam =
+        |files: &[&'static str], population: &Population| -> Result<PopulationAdam, PgError> {
+            let records = files
+                .iter()
+                .map(|&file| read(file).map(Bytes::from_bytes_vec))
+                .collect::<Result<Vec<_>, _>>()?;
+            PopulationAdam::from_seed_records(epsilon, records, population)
+                .map_err(|e| damaged(files[0])(e.to_string()))
+        };
+    let log_std = if config.gaussian() {
         let heads = Population::stack(&[load(log_std_head(0.0, &device), LOG_STD_FILE)?], &device);
         Some(LogStd {
-            adam: adam(LOG_STD_ADAM_FILE, &heads)?,
+            adam: adam(&[LOG_STD_ADAM_FILE], &heads)?,
             heads,
         })
     } else {
         None
     };
+    let value_adam_files: Vec<&'static str> =
+        value_files[..critics.len()].iter().map(|f| f.1).collect();
+    let mut replay = None;
+    let sac = if config.is_sac() {
+        let mut targets = Vec::new();
+        for (skeleton, (_, _, file)) in values.iter().zip(value_files) {
+            targets.push(load(skeleton.clone(), file)?);
+        }
+        let heads = Population::stack(
+            &[load(log_std_head(0.0, &device), sac::ENT_COEF_FILE)?],
+            &device,
+        );
+        let expected = sac::sac_replay(&config);
+        let buffer = ReplayBuffer::read_from(
+            &mut read(sac::REPLAY_FILE)?.as_slice(),
+            expected.capacity(),
+            expected.width(),
+        )
+        .map_err(|e| damaged(sac::REPLAY_FILE)(e.to_string()))?;
+        if !buffer.is_continuous() {
+            return Err(damaged(sac::REPLAY_FILE)(
+                "it holds discrete actions, and SAC's are continuous".to_string(),
+            ));
+        }
+        replay = Some(buffer);
+        Some(sac::SacParts {
+            target: Population::stack(&targets, &plain),
+            log_ent_coef: LogStd {
+                adam: adam(&[sac::ENT_COEF_ADAM_FILE], &heads)?,
+                heads,
+            },
+        })
+    } else {
+        None
+    };
     let nets = Networks {
-        policy_adam: adam(POLICY_ADAM_FILE, &policy)?,
-        value_adam: adam(VALUE_ADAM_FILE, &value)?,
+        policy_adam: adam(&[POLICY_ADAM_FILE], &policy)?,
+        value_adam: adam(&value_adam_files, &value)?,
         policy,
         value,
         log_std,
+        sac,
         plain,
         device,
     };
@@ -206,6 +266,8 @@ fn saved_run(dir: &Path, total_timesteps: Option<u64>) -> Result<SavedRun, PgErr
     );
     member.next_eval = saved.next_eval;
     member.recent = VecDeque::from(saved.recent);
+    member.replay = replay;
+    member.window = saved.window.unwrap_or_default();
     // The run's folder: `dir`, or the folder `dir` is the `last/` of.
     let dir = if last == dir.join(Role::Last.folder()) {
         dir.to_path_buf()

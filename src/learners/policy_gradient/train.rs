@@ -7,7 +7,6 @@
 //! read by every model command. `last/` is written at every evaluation and on a stop, with what
 //! resuming needs to go on in `last/state-<step>/`.
 
-use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -17,50 +16,27 @@ use burn::optim::GradientsParams;
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::Rng as _;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
-use super::config::{Method, PgConfig, PgConfigError};
-use super::rollout::{Rollout, RolloutError, advantages};
-use crate::eval::disturb::Disturbance;
-use crate::learners::dqn::checkpoint::{
-    self, CheckpointInfo, Counters, EvalRecord, Role, TrainingConfig,
-};
-use crate::learners::dqn::error::ResumeError;
-use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE, network_record, save_last_with};
+use super::config::{Method, PgConfig};
+use super::rollout::{Rollout, advantages};
+use crate::learners::dqn::checkpoint::Counters;
+use crate::learners::dqn::run_folder::{CONFIG_FILE, METRICS_FILE};
 use crate::learners::dqn::seeds::SeedsOptions;
-use crate::learners::logs::{Logs, PG_COLUMNS, RunLogs};
+use crate::learners::logs::{Logs, RunLogs};
 use crate::learners::population::adam::PopulationAdam;
-use crate::learners::population::greedy::policy_of;
-use crate::learners::population::network::{Activation, Outputs, QNetwork};
-use crate::learners::population::{OptimizerStateError, Population, clip_global_norm_per_seed};
+use crate::learners::population::{Population, clip_global_norm_per_seed};
 use crate::rng::{self, Rng};
 use crate::stats::aggregate::{Interval, iqm_interval};
 use crate::stats::{Quartiles, SeedRange};
-use crate::store::{CheckpointError, WriteError, write_atomic};
+use crate::store::write_atomic;
 use crate::tasks::{Status, VecEnv};
 
-/// Why a run could not go on.
-#[derive(Debug, thiserror::Error)]
-pub enum PgError {
-    #[error("invalid policy-gradient config: {0}")]
-    Config(#[from] PgConfigError),
-    #[error(transparent)]
-    Checkpoint(#[from] CheckpointError),
-    #[error(transparent)]
-    Write(#[from] WriteError),
-    #[error(transparent)]
-    Rollout(#[from] RolloutError),
-    /// A population's stacked optimizer state could not be cut per seed or put back together
-    /// (never expected).
-    #[error("{0}")]
-    Population(#[from] OptimizerStateError),
-    #[error("cannot resume from '{path}': {reason}")]
-    Resume { path: PathBuf, reason: ResumeError },
-    #[error(
-        "seed {seed}'s losses became NaN or infinite at environment step {env_steps}; training stopped and its checkpoints were left as they were. Lower learning_rate or set max_grad_norm"
-    )]
-    Diverged { seed: u64, env_steps: u64 },
-}
+use super::members::{
+    LogStd, Networks, Seed, end_episode, end_line, evaluate_if_due, floats, gaussian_entropy,
+    gaussian_log_prob, init_networks, leave, stack_values,
+};
+pub use super::members::{PgError, PgReport};
 
 /// One line of `metrics.jsonl`: an update as it ended, the training scalars named as SB3 logs
 /// them (without their `train/` and `rollout/` prefixes), each the mean over the update's
@@ -98,59 +74,6 @@ pub struct Update {
     pub wall_seconds: f64,
 }
 
-/// What one seed's run did.
-#[derive(Debug, Clone, Serialize)]
-pub struct PgReport {
-    pub seed: u64,
-    pub method: &'static str,
-    pub updates: u64,
-    pub counters: Counters,
-    pub wall_seconds: f64,
-    pub solved: bool,
-    /// The first evaluation that reached the threshold.
-    pub solved_at: Option<EvalRecord>,
-    /// The highest evaluation (the `best/` checkpoint's).
-    pub best: Option<EvalRecord>,
-    /// Every evaluation, in order.
-    pub evaluations: Vec<EvalRecord>,
-    /// Stopped by the stop flag before solving or spending its budget.
-    pub interrupted: bool,
-    /// The policy network of the best evaluation, kept in memory for callers that score it
-    /// further (a sweep's `score_on`); none for a resumed run that has not bettered its
-    /// earlier best (which is in its `best/` checkpoint).
-    #[serde(skip)]
-    pub best_network: Option<QNetwork>,
-}
-
-/// One seed of the population: its lanes, generator, counters and what it reports.
-pub(super) struct Seed {
-    pub(super) rng: Rng,
-    pub(super) env: VecEnv,
-    /// The lanes' current observations, `[lanes, obs]`.
-    pub(super) obs: Vec<f32>,
-    /// Whether each lane's current observation starts an episode.
-    pub(super) starts: Vec<bool>,
-    pub(super) counters: Counters,
-    pub(super) next_eval: u64,
-    /// The last 100 training episodes' returns and lengths.
-    pub(super) recent: VecDeque<(f64, u32)>,
-    pub(super) report: PgReport,
-    pub(super) dir: Option<PathBuf>,
-    /// TensorBoard and CSV logs, where asked for.
-    pub(super) logs: Option<RunLogs>,
-    pub(super) metrics: String,
-    pub(super) start: Instant,
-    /// Wall seconds spent before this process (a resumed run's).
-    pub(super) wall_before: f64,
-}
-
-impl Seed {
-    /// Wall seconds of training so far, a resumed run's earlier ones included.
-    pub(super) fn wall(&self) -> f64 {
-        self.wall_before + self.start.elapsed().as_secs_f64()
-    }
-}
-
 /// One seed's rollout, rows in the order the update reads them.
 #[derive(Default)]
 struct SeedRows {
@@ -167,81 +90,6 @@ impl SeedRows {
     fn len(&self) -> usize {
         self.actions.len()
     }
-}
-
-/// The stacked networks that learn, with their Adam states.
-pub(super) struct Networks {
-    pub(super) policy: Population,
-    pub(super) value: Population,
-    pub(super) policy_adam: PopulationAdam,
-    pub(super) value_adam: PopulationAdam,
-    /// A Gaussian policy's log standard deviation.
-    pub(super) log_std: Option<LogStd>,
-    pub(super) plain: Device,
-    pub(super) device: Device,
-}
-
-/// A Gaussian policy's log standard deviations, one per seed, learned with the policy: each a
-/// network of one layer from one input to one output that is always fed 0, so that its output
-/// is its bias (the log standard deviation) and its weight, whose gradient is always 0, stays
-/// 0. As a [`Population`] it is stacked, cut per seed, saved, resumed and stepped by Adam as
-/// the networks are, with no mechanism of its own.
-pub(super) struct LogStd {
-    pub(super) heads: Population,
-    pub(super) adam: PopulationAdam,
-}
-
-impl LogStd {
-    /// `seeds` log standard deviations of `init`, on `device`.
-    pub(super) fn new(init: f64, seeds: usize, epsilon: f32, device: &Device) -> LogStd {
-        let heads = Population::stack(&vec![log_std_head(init, device); seeds], device);
-        LogStd {
-            adam: PopulationAdam::new(epsilon, &heads),
-            heads,
-        }
-    }
-
-    /// Every seed's log standard deviation repeated over `rows` rows, `[seeds, rows, 1]`.
-    fn forward(heads: &Population, rows: usize, device: &Device) -> Tensor<3> {
-        heads.forward(Tensor::zeros([heads.len(), rows, 1], device))
-    }
-}
-
-/// One seed's log standard deviation of `init` as a one-layer network (see [`LogStd`]).
-pub(super) fn log_std_head(init: f64, device: &Device) -> QNetwork {
-    QNetwork {
-        layers: vec![crate::learners::population::network::linear(
-            vec![0.0],
-            vec![init as f32],
-            1,
-            1,
-            device,
-        )],
-        activation: Activation::Tanh,
-        input: None,
-    }
-}
-
-/// `ln(sqrt(2 pi))`, as torch's `Normal.log_prob` subtracts it.
-const LN_SQRT_2PI: f64 = 0.918_938_533_204_672_7;
-
-/// A normal distribution's log-density of `actions` (torch's `Normal.log_prob`, with
-/// `scale = exp(log_std)`): `-(a - mean)^2 / (2 scale^2) - ln scale - ln sqrt(2 pi)`.
-fn gaussian_log_prob(mean: Tensor<3>, log_std: Tensor<3>, actions: Tensor<3>) -> Tensor<3> {
-    let scale = log_std.exp();
-    let var = scale.clone().powi_scalar(2);
-    actions
-        .sub(mean)
-        .powi_scalar(2)
-        .div(var.mul_scalar(2.0))
-        .neg()
-        .sub(scale.log())
-        .sub_scalar(LN_SQRT_2PI)
-}
-
-/// A normal distribution's entropy (torch's `Normal.entropy`): `1/2 + ln sqrt(2 pi) + ln scale`.
-fn gaussian_entropy(log_std: Tensor<3>) -> Tensor<3> {
-    log_std.exp().log().add_scalar(0.5 + LN_SQRT_2PI)
 }
 
 /// One minibatch of every seed, `rows` each (seed after seed), rows past a seed's own weighing 0.
@@ -503,32 +351,6 @@ impl Networks {
         }
         stats
     }
-
-    /// Seed `i`'s standard deviation, for a Gaussian policy.
-    fn scale(&self, i: usize) -> Option<f64> {
-        let head = self.log_std.as_ref()?;
-        let log_std = floats(head.heads.layers[0].bias.val().narrow(0, i, 1));
-        Some(f64::from(log_std[0].exp()))
-    }
-
-    /// Keeps the seeds at `keep` (in that order), networks and Adam states; the others leave.
-    fn keep(&mut self, keep: &[usize]) {
-        let all = self.policy.len();
-        self.policy_adam = self.policy_adam.select(keep, all);
-        self.value_adam = self.value_adam.select(keep, all);
-        self.policy = self.policy.select(keep, &self.device);
-        self.value = self.value.select(keep, &self.device);
-        if let Some(head) = &mut self.log_std {
-            head.adam = head.adam.select(keep, all);
-            head.heads = head.heads.select(keep, &self.device);
-        }
-    }
-}
-
-fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data()
-        .try_into_vec::<f32>()
-        .expect("the networks compute in f32")
 }
 
 /// Trains every seed of `seeds` as one population, seed `seeds[i]` writing its run folder to
@@ -573,7 +395,7 @@ pub fn train_population(
             write_atomic(&dir.join(METRICS_FILE), b"")?;
             if logs != Logs::NONE {
                 crate::learners::logs::remove_from(dir)?;
-                run_logs = Some(RunLogs::open_with(dir, logs, None, PG_COLUMNS)?);
+                run_logs = Some(RunLogs::open_with(dir, logs, None, config.log_columns())?);
             }
         }
         let counters = Counters {
@@ -598,83 +420,27 @@ pub fn train_population(
         let mut member = Seed::new(config, rng, env, starts, report, dir.clone(), 0.0);
         member.next_eval = config.eval_interval;
         member.logs = run_logs;
+        member.replay = config.is_sac().then(|| super::members::sac_replay(config));
         members.push(member);
     }
     let policy = Population::stack(&policies, &device);
-    let value = Population::stack(&values, &device);
+    let value = stack_values(&values, &device);
     let epsilon = config.adam_epsilon as f32;
     let nets = Networks {
         policy_adam: PopulationAdam::new(epsilon, &policy),
         value_adam: PopulationAdam::new(epsilon, &value),
+        log_std: config
+            .gaussian()
+            .then(|| LogStd::new(config.log_std_init, seeds.len(), epsilon, &device)),
+        sac: config
+            .is_sac()
+            .then(|| super::members::SacParts::new(&value, config, seeds.len(), &device)),
         policy,
         value,
-        log_std: config
-            .continuous()
-            .then(|| LogStd::new(config.log_std_init, seeds.len(), epsilon, &device)),
         plain,
         device,
     };
     run(config, members, nets, stop, on_done)
-}
-
-/// A seed's policy and value networks as they start, drawn from `rng` (the policy's first), the
-/// value network with the policy's observation scaling.
-pub(super) fn init_networks(
-    config: &PgConfig,
-    rng: &mut Rng,
-    device: &Device,
-) -> (QNetwork, QNetwork) {
-    let task = &config.env;
-    let outputs = if config.continuous() {
-        Outputs::Mean
-    } else {
-        Outputs::Logits
-    };
-    let policy = config.policy_network.init_outputs_for(
-        task,
-        config.normalize_observations,
-        outputs,
-        rng,
-        device,
-    );
-    let mut value = config.value_network.init(task.obs_dim(), 1, rng, device);
-    value.input = policy.input.clone();
-    (policy, value)
-}
-
-impl Seed {
-    /// A seed whose lanes are in `env`, their observations read from it, its counters those of
-    /// `report`.
-    pub(super) fn new(
-        config: &PgConfig,
-        rng: Rng,
-        env: VecEnv,
-        starts: Vec<bool>,
-        report: PgReport,
-        dir: Option<PathBuf>,
-        wall_before: f64,
-    ) -> Seed {
-        let (lanes, width) = (config.n_envs, config.env.obs_dim());
-        let mut obs = vec![0.0; lanes * width];
-        for l in 0..lanes {
-            env.observe(l, &mut obs[l * width..(l + 1) * width]);
-        }
-        Seed {
-            rng,
-            env,
-            obs,
-            starts,
-            counters: report.counters,
-            next_eval: 0,
-            recent: VecDeque::new(),
-            report,
-            dir,
-            logs: None,
-            metrics: String::new(),
-            start: Instant::now(),
-            wall_before,
-        }
-    }
 }
 
 /// Trains `members` (whose networks and Adam states are `nets`, seed for seed) until every seed
@@ -686,6 +452,9 @@ pub(super) fn run(
     stop: Option<&AtomicBool>,
     on_done: &mut dyn FnMut(Result<PgReport, (u64, PgError)>),
 ) -> Result<(), PgError> {
+    if config.is_sac() {
+        return super::sac::run(config, members, nets, stop, on_done);
+    }
     while !members.is_empty() {
         let rows = match config.method {
             Method::Reinforce { .. } => collect_episodes(config, &nets.acting(), &mut members),
@@ -699,6 +468,7 @@ pub(super) fn run(
                 gae_lambda,
                 ..
             } => collect_rollout(config, &nets.acting(), &mut members, n_steps, gae_lambda)?,
+            Method::Sac { .. } => unreachable!("SAC runs its own loop"),
         };
         let stats = learn(config, &mut nets, &mut members, &rows);
         let stopped = stop.is_some_and(|s| s.load(Ordering::Relaxed));
@@ -714,25 +484,7 @@ pub(super) fn run(
                 Err(e) => left.push(Err((i, e))),
             }
         }
-        if left.is_empty() {
-            continue;
-        }
-        // Seeds leave in their order in the population, each with its last checkpoint written.
-        let mut taken: Vec<Option<Seed>> = members.drain(..).map(Some).collect();
-        for outcome in left {
-            match outcome {
-                Ok(i) => {
-                    let member = taken[i].take().expect("a seed leaves once");
-                    on_done(Ok(finish(member)));
-                }
-                Err((i, e)) => {
-                    let member = taken[i].take().expect("a seed leaves once");
-                    on_done(Err((member.report.seed, e)));
-                }
-            }
-        }
-        members = taken.into_iter().flatten().collect();
-        nets.keep(&keep);
+        leave(&mut members, &mut nets, &keep, left, on_done);
     }
     Ok(())
 }
@@ -748,17 +500,6 @@ fn sample(log_probs: &[f32], rng: &mut Rng) -> usize {
         }
     }
     log_probs.len() - 1
-}
-
-/// Counts the episode lane `l` of `member` just ended, its return and length among the recent.
-fn end_episode(member: &mut Seed, l: usize) {
-    let ret = member.env.episode_return(l);
-    let len = member.env.steps(l);
-    if member.recent.len() == 100 {
-        member.recent.pop_front();
-    }
-    member.recent.push_back((ret, len));
-    member.counters.episodes += 1;
 }
 
 /// One step of every lane of every seed, per seed and lane (`[seeds, lanes]`): the action (an
@@ -1154,6 +895,7 @@ fn learn(
             add(nets.gradient_step(config, None, &rates, parts));
             steps = 1;
         }
+        Method::Sac { .. } => unreachable!("SAC learns in its own loop"),
     }
     for m in members.iter_mut() {
         m.counters.gradient_steps += steps;
@@ -1213,41 +955,7 @@ fn end_update(
         });
     }
     let spent = c.env_steps >= config.total_timesteps;
-    let mut eval_mean = None;
-    // A stopped seed is not evaluated (its last/ resumes it where an unstopped run goes on).
-    let due = c.env_steps >= member.next_eval || spent;
-    if due {
-        while member.next_eval <= c.env_steps {
-            member.next_eval += config.eval_interval;
-        }
-        let record = evaluate(config, nets, i, c, member.wall());
-        eval_mean = Some(record.mean);
-        if member
-            .report
-            .best
-            .as_ref()
-            .is_none_or(|b| record.mean > b.mean)
-        {
-            member.report.best = Some(record.clone());
-            member.report.best_network = Some(nets.policy.valid().network(i));
-            if let Some(dir) = &member.dir {
-                save(
-                    dir,
-                    Role::Best,
-                    config,
-                    member.report.seed,
-                    nets,
-                    i,
-                    &record,
-                )?;
-            }
-        }
-        if !member.report.solved && config.threshold().is_some_and(|t| record.mean >= t) {
-            member.report.solved = true;
-            member.report.solved_at = Some(record.clone());
-        }
-        member.report.evaluations.push(record);
-    }
+    let (due, eval_mean) = evaluate_if_due(config, nets, i, member, spent)?;
     let n = member.recent.len();
     let line = Update {
         update: member.report.updates,
@@ -1309,177 +1017,8 @@ fn end_update(
         // One record (one CSV row) per update.
         logs.record(c.env_steps, &values)?;
     }
-    if let Some(dir) = &member.dir {
-        member
-            .metrics
-            .push_str(&serde_json::to_string(&line).expect("an update serialises"));
-        member.metrics.push('\n');
-        write_atomic(&dir.join(METRICS_FILE), member.metrics.as_bytes())?;
-        if due || stopped {
-            save_last(dir, config, nets, i, member, due)?;
-        }
-    }
-    let solved = member.report.solved && config.stop_when_solved;
-    member.report.interrupted = stopped && !solved && !spent;
-    Ok(solved || spent || stopped)
-}
-
-/// A leaving seed's final report (its `last/` checkpoint was written by its last update).
-fn finish(member: Seed) -> PgReport {
-    let wall_seconds = member.wall();
-    let mut report = member.report;
-    report.counters = member.counters;
-    report.wall_seconds = wall_seconds;
-    report
-}
-
-/// Seed `i`'s greedy policy evaluated as `evaluate` evaluates its checkpoint.
-fn evaluate(
-    config: &PgConfig,
-    nets: &Networks,
-    i: usize,
-    counters: Counters,
-    wall_seconds: f64,
-) -> EvalRecord {
-    let mut policy = policy_of(
-        nets.policy.valid().network(i),
-        config
-            .env
-            .continuous_bounds()
-            .filter(|_| config.continuous()),
-        nets.plain.clone(),
-    );
-    let summary = crate::eval::evaluate(
-        policy.as_mut(),
-        &config.env,
-        &Disturbance::NONE,
-        config.eval_episodes,
-        config.eval_seed,
-    );
-    EvalRecord::new(counters, wall_seconds, &summary)
-}
-
-/// Writes `dir/best/` or `dir/last/` with seed `i`'s policy network.
-fn save(
-    dir: &Path,
-    role: Role,
-    config: &PgConfig,
-    seed: u64,
-    nets: &Networks,
-    i: usize,
-    record: &EvalRecord,
-) -> Result<(), PgError> {
-    let info = CheckpointInfo::evaluated(
-        role,
-        TrainingConfig::PolicyGradient(config.clone()),
-        seed,
-        record,
-    );
-    checkpoint::save(
-        &dir.join(role.folder()),
-        &nets.policy.valid().network(i),
-        info,
-    )?;
-    Ok(())
-}
-
-/// What `last/state-<step>/progress.json` holds: a seed between two updates, but for its
-/// networks and Adam states (files of their own beside it) and its lanes' observations (which
-/// its environment gives again).
-#[derive(Serialize, Deserialize)]
-pub(super) struct SavedSeed {
-    pub(super) seed: u64,
-    pub(super) counters: Counters,
-    pub(super) updates: u64,
-    pub(super) next_eval: u64,
-    pub(super) recent: Vec<(f64, u32)>,
-    pub(super) evaluations: Vec<EvalRecord>,
-    pub(super) best: Option<EvalRecord>,
-    pub(super) solved_at: Option<EvalRecord>,
-    pub(super) wall_seconds: f64,
-    pub(super) starts: Vec<bool>,
-    pub(super) env: VecEnv,
-    pub(super) rng: Rng,
-}
-
-/// The files of a training-state folder.
-pub(super) const POLICY_FILE: &str = "policy.bpk";
-pub(super) const VALUE_FILE: &str = "value.bpk";
-pub(super) const POLICY_ADAM_FILE: &str = "policy-optimizer.bpk";
-pub(super) const VALUE_ADAM_FILE: &str = "value-optimizer.bpk";
-/// A Gaussian policy's log standard deviation and its Adam state.
-pub(super) const LOG_STD_FILE: &str = "log-std.bpk";
-pub(super) const LOG_STD_ADAM_FILE: &str = "log-std-optimizer.bpk";
-pub(super) const PROGRESS_FILE: &str = "progress.json";
-
-/// Writes `dir/last/` of seed `i` of the population after an update: its policy network as
-/// the checkpoint's (with the update's evaluation, if `evaluated`), and in `state-<step>/`
-/// everything its run needs to go on.
-fn save_last(
-    dir: &Path,
-    config: &PgConfig,
-    nets: &Networks,
-    i: usize,
-    member: &Seed,
-    evaluated: bool,
-) -> Result<(), PgError> {
-    let all = nets.policy.len();
-    let policy = nets.policy.valid().network(i);
-    let value = nets.value.valid().network(i);
-    let policy_adam = nets.policy_adam.seed_record(i, all, &policy, &nets.plain)?;
-    let value_adam = nets.value_adam.seed_record(i, all, &value, &nets.plain)?;
-    let log_std = match &nets.log_std {
-        Some(head) => {
-            let net = head.heads.valid().network(i);
-            let adam = head.adam.seed_record(i, all, &net, &nets.plain)?;
-            Some((network_record(&net), adam))
-        }
-        None => None,
-    };
-    let report = &member.report;
-    let saved = SavedSeed {
-        seed: report.seed,
-        counters: member.counters,
-        updates: report.updates,
-        next_eval: member.next_eval,
-        recent: member.recent.iter().copied().collect(),
-        evaluations: report.evaluations.clone(),
-        best: report.best.clone(),
-        solved_at: report.solved_at.clone(),
-        wall_seconds: member.wall(),
-        starts: member.starts.clone(),
-        env: member.env.clone(),
-        rng: member.rng.clone(),
-    };
-    save_last_with(
-        dir,
-        member.counters.env_steps,
-        |state| -> Result<(), PgError> {
-            write_atomic(&state.join(POLICY_FILE), &network_record(&policy))?;
-            write_atomic(&state.join(VALUE_FILE), &network_record(&value))?;
-            write_atomic(&state.join(POLICY_ADAM_FILE), &policy_adam)?;
-            write_atomic(&state.join(VALUE_ADAM_FILE), &value_adam)?;
-            if let Some((record, adam)) = &log_std {
-                write_atomic(&state.join(LOG_STD_FILE), record)?;
-                write_atomic(&state.join(LOG_STD_ADAM_FILE), adam)?;
-            }
-            let progress = serde_json::to_vec(&saved).expect("progress always serialises");
-            write_atomic(&state.join(PROGRESS_FILE), &progress)?;
-            Ok(())
-        },
-        |last, state_name| {
-            let info = CheckpointInfo {
-                role: Role::Last,
-                config: TrainingConfig::PolicyGradient(config.clone()),
-                seed: report.seed,
-                counters: member.counters,
-                evaluation: report.evaluations.last().filter(|_| evaluated).cloned(),
-                train_state: Some(state_name),
-            };
-            checkpoint::save(last, &policy, info)?;
-            Ok(())
-        },
-    )
+    let line = serde_json::to_string(&line).expect("an update serialises");
+    end_line(config, nets, i, member, Some(&line), due, stopped, spent)
 }
 
 /// Trains one seed alone, writing its run folder (with `logs`) to `out` where given.

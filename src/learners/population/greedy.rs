@@ -4,7 +4,7 @@
 use burn::tensor::Device;
 
 use super::Population;
-use super::network::QNetwork;
+use super::network::{Outputs, QNetwork};
 use crate::eval::{Policies, Policy};
 
 /// Greedy actions of a network for a batch of observations (row-major `[n, inputs]`); ties go
@@ -93,19 +93,28 @@ impl Policies for GreedyPopulation<'_> {
     }
 }
 
-/// A network whose one output is the task's continuous action (a Gaussian policy's mean),
-/// acting with it clipped to the action's bounds: what `evaluate` runs for such a checkpoint.
-/// Asked for a discrete action, it picks the one nearest its own ([`crate::eval::nearest_index`]).
+/// A network whose first output is the task's continuous action (a Gaussian policy's mean),
+/// acting with it clipped to the action's bounds, or for SAC's squashed Gaussian (whose second
+/// output is its log standard deviation) with tanh of it scaled onto the bounds as SB3's
+/// `unscale_action` does: what `evaluate` runs for such a checkpoint. Asked for a discrete
+/// action, it picks the one nearest its own ([`crate::eval::nearest_index`]).
 #[derive(Debug)]
 pub struct MeanPolicy {
     pub network: QNetwork,
     pub device: Device,
     /// The task's continuous action's bounds.
     pub bounds: (f32, f32),
+    /// The mean is squashed by tanh and scaled onto the bounds (SAC's actor).
+    pub squashed: bool,
+}
+
+/// A squashed action in [-1, 1] scaled onto `[low, high]`, as SB3's `unscale_action` does.
+pub fn unscale(action: f32, (low, high): (f32, f32)) -> f32 {
+    low + 0.5 * (action + 1.0) * (high - low)
 }
 
 impl MeanPolicy {
-    /// Every row's action, clipped to the bounds.
+    /// Every row's action, clipped to the bounds (or squashed onto them).
     fn means(&self, observations: &[f32], actions: &mut [f32]) {
         let n = actions.len();
         let input = self.network.input(
@@ -115,9 +124,14 @@ impl MeanPolicy {
         );
         let out = self.network.forward(input).into_data();
         let (low, high) = self.bounds;
-        let means = out.as_slice::<f32>().expect("the network outputs f32");
-        for (a, &m) in actions.iter_mut().zip(means) {
-            *a = m.clamp(low, high);
+        let out = out.as_slice::<f32>().expect("the network outputs f32");
+        let width = out.len() / n.max(1);
+        for (a, row) in actions.iter_mut().zip(out.chunks(width.max(1))) {
+            *a = if self.squashed {
+                unscale(row[0].tanh(), self.bounds)
+            } else {
+                row[0].clamp(low, high)
+            };
         }
     }
 }
@@ -145,10 +159,12 @@ impl Policy for MeanPolicy {
     }
 }
 
-/// A network acting greedily: the best action by its outputs, or, where `continuous` gives
-/// the bounds of the task's continuous action, its one output as that action.
+/// A network whose outputs are `outputs` acting greedily: the best action by its outputs, or,
+/// where `continuous` gives the bounds of the task's continuous action, its mean as that
+/// action (squashed for SAC's actor).
 pub fn policy_of(
     network: QNetwork,
+    outputs: Outputs,
     continuous: Option<(f32, f32)>,
     device: Device,
 ) -> Box<dyn Policy> {
@@ -157,6 +173,7 @@ pub fn policy_of(
             network,
             device,
             bounds,
+            squashed: outputs == Outputs::Squashed,
         }),
         None => Box::new(GreedyPolicy { network, device }),
     }

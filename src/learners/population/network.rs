@@ -59,6 +59,20 @@ pub enum Outputs {
     Logits,
     /// A Gaussian policy's mean of the task's continuous action (one output).
     Mean,
+    /// SAC's actor: a Gaussian's mean and log standard deviation (two outputs) of the action
+    /// before it is squashed by tanh and scaled to the task's bounds.
+    Squashed,
+}
+
+impl Outputs {
+    /// How many outputs a network of this kind has for `task`.
+    pub fn count(self, task: &crate::tasks::Task) -> usize {
+        match self {
+            Outputs::Squashed => 2,
+            Outputs::Mean => 1,
+            Outputs::Values | Outputs::Logits => task.actions(),
+        }
+    }
 }
 
 /// The network's shape.
@@ -155,7 +169,7 @@ impl QNetworkConfig {
                     Init::Orthogonal => {
                         let gain = match (k == last, kind) {
                             (false, _) => std::f64::consts::SQRT_2,
-                            (true, Outputs::Logits | Outputs::Mean) => 0.01,
+                            (true, Outputs::Logits | Outputs::Mean | Outputs::Squashed) => 0.01,
                             (true, Outputs::Values) => 1.0,
                         };
                         (orthogonal(fan_in, fan_out, gain, rng), vec![0.0; fan_out])
@@ -196,11 +210,7 @@ impl QNetworkConfig {
         rng: &mut Rng,
         device: &Device,
     ) -> QNetwork {
-        let outputs = match kind {
-            Outputs::Mean => 1,
-            Outputs::Values | Outputs::Logits => task.actions(),
-        };
-        let mut net = self.init_outputs(task.obs_dim(), outputs, kind, rng, device);
+        let mut net = self.init_outputs(task.obs_dim(), kind.count(task), kind, rng, device);
         if normalize {
             net.input = Some(InputScale::onto_unit(task.obs_ranges()));
         }
