@@ -220,31 +220,7 @@ fn gaussian_ppo_swings_the_pendulum_up_and_its_checkpoints_act_with_their_mean()
     assert!(inside > 10, "the mean's torques are not only the bounds");
 
     // The other model commands read it; export says why it cannot write it.
-    let robust = json_of(&[
-        "robustness",
-        "--model",
-        out.to_str().unwrap(),
-        "--vary",
-        "g",
-        "--levels",
-        "10,11",
-        "--episodes",
-        "10",
-    ]);
-    let points = robust["curves"][0]["points"].as_array().unwrap();
-    assert_eq!(points.len(), 2, "{robust}");
-    refused(
-        &[
-            "export",
-            "--model",
-            out.to_str().unwrap(),
-            "--format",
-            "onnx",
-            "--out",
-            dir.path().join("onnx").to_str().unwrap(),
-        ],
-        "is a Gaussian policy whose output is pendulum's continuous action",
-    );
+    a_pendulum_model_is_read_and_not_exported(&out, dir.path(), "onnx");
 }
 
 #[test]
@@ -328,6 +304,11 @@ fn sac_swings_the_pendulum_up_and_its_checkpoints_act_with_their_squashed_mean()
     let mut torque = [0f32];
     policy.act_batch_continuous(&obs, (-2.0, 2.0), &mut torque);
     assert_eq!(torque[0], -2.0 + 0.5 * (raw[0].tanh() + 1.0) * 4.0);
+    a_pendulum_model_is_read_and_not_exported(&out, dir.path(), "c");
+}
+
+/// `robustness` reads the pendulum model in `out`; `export --format FORMAT` refuses it by name.
+fn a_pendulum_model_is_read_and_not_exported(out: &Path, dir: &Path, format: &str) {
     let robust = json_of(&[
         "robustness",
         "--model",
@@ -339,16 +320,17 @@ fn sac_swings_the_pendulum_up_and_its_checkpoints_act_with_their_squashed_mean()
         "--episodes",
         "10",
     ]);
-    assert_eq!(robust["curves"][0]["points"].as_array().unwrap().len(), 2);
+    let points = robust["curves"][0]["points"].as_array().unwrap();
+    assert_eq!(points.len(), 2, "{robust}");
     refused(
         &[
             "export",
             "--model",
             out.to_str().unwrap(),
             "--format",
-            "c",
+            format,
             "--out",
-            dir.path().join("c").to_str().unwrap(),
+            dir.join(format).to_str().unwrap(),
         ],
         "is a Gaussian policy whose output is pendulum's continuous action",
     );

@@ -106,6 +106,15 @@ pub(super) struct Seed {
 }
 
 impl Seed {
+    /// The mean return and length of the last 100 training episodes (none before one ends).
+    pub(super) fn recent_means(&self) -> (Option<f64>, Option<f64>) {
+        let n = self.recent.len() as f64;
+        let mean = |f: &dyn Fn(&(f64, u32)) -> f64| {
+            (n > 0.0).then(|| self.recent.iter().map(f).sum::<f64>() / n)
+        };
+        (mean(&|e| e.0), mean(&|e| f64::from(e.1)))
+    }
+
     /// Wall seconds of training so far, a resumed run's earlier ones included.
     pub(super) fn wall(&self) -> f64 {
         self.wall_before + self.start.elapsed().as_secs_f64()
@@ -270,33 +279,46 @@ impl Seed {
     }
 }
 
-/// The seeds at `left` leave (each with its last checkpoint written), in their order in the
-/// population, their reports or errors to `on_done`; those at `keep` stay, with their networks.
+/// Every seed's update ended with `outcomes[i]` (whether it leaves, or why it failed): those
+/// that leave go (each with its last checkpoint written), in their order in the population,
+/// their reports or errors to `on_done`; the others stay, with their networks.
 pub(super) fn leave(
     members: &mut Vec<Seed>,
     nets: &mut Networks,
-    keep: &[usize],
-    left: Vec<Result<usize, (usize, PgError)>>,
+    outcomes: Vec<Result<bool, PgError>>,
     on_done: &mut dyn FnMut(Result<PgReport, (u64, PgError)>),
 ) {
-    if left.is_empty() {
+    if outcomes.iter().all(|o| matches!(o, Ok(false))) {
         return;
     }
-    let mut taken: Vec<Option<Seed>> = members.drain(..).map(Some).collect();
-    for outcome in left {
+    let mut keep = Vec::new();
+    let mut stayed = Vec::new();
+    for (i, (member, outcome)) in members.drain(..).zip(outcomes).enumerate() {
         match outcome {
-            Ok(i) => {
-                let member = taken[i].take().expect("a seed leaves once");
-                on_done(Ok(finish(member)));
+            Ok(false) => {
+                keep.push(i);
+                stayed.push(member);
             }
-            Err((i, e)) => {
-                let member = taken[i].take().expect("a seed leaves once");
-                on_done(Err((member.report.seed, e)));
-            }
+            Ok(true) => on_done(Ok(finish(member))),
+            Err(e) => on_done(Err((member.report.seed, e))),
         }
     }
-    *members = taken.into_iter().flatten().collect();
-    nets.keep(keep);
+    *members = stayed;
+    nets.keep(&keep);
+}
+
+/// Every seed's learning rate now, as the schedule gives it at the seed's step.
+pub(super) fn learning_rates(config: &PgConfig, members: &[Seed]) -> Vec<f64> {
+    members
+        .iter()
+        .map(|m| {
+            config.learning_rate_schedule.value(
+                config.learning_rate,
+                m.counters.env_steps,
+                config.total_timesteps,
+            )
+        })
+        .collect()
 }
 
 /// Counts the episode lane `l` of `member` just ended, its return and length among the recent.

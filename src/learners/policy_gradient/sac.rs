@@ -22,7 +22,7 @@ use serde::Serialize;
 use super::config::{Method, PgConfig};
 use super::members::{
     LogStd, Networks, PgError, PgReport, SAC_STATS as STATS, Seed, end_episode, end_line,
-    evaluate_if_due, floats, gaussian_log_prob, leave,
+    evaluate_if_due, floats, gaussian_log_prob, learning_rates, leave,
 };
 use crate::learners::dqn::replay::{Batch, Transition};
 use crate::learners::population::Population;
@@ -115,16 +115,7 @@ pub(super) fn run(
         }
         // Seeds of a population are always at the same step.
         if members[0].counters.env_steps > learning_starts {
-            let rates: Vec<f64> = members
-                .iter()
-                .map(|m| {
-                    config.learning_rate_schedule.value(
-                        config.learning_rate,
-                        m.counters.env_steps,
-                        config.total_timesteps,
-                    )
-                })
-                .collect();
+            let rates = learning_rates(config, &members);
             for _ in 0..gradient_steps {
                 let stats = gradient_step(config, &mut nets, &mut members, &rates, &mut batch);
                 for (m, s) in members.iter_mut().zip(stats) {
@@ -137,16 +128,12 @@ pub(super) fn run(
             }
         }
         let stopped = stop.is_some_and(|s| s.load(Ordering::Relaxed));
-        let mut keep = Vec::new();
-        let mut left = Vec::new();
-        for (i, member) in members.iter_mut().enumerate() {
-            match end_cycle(config, &nets, i, member, ended[i], stopped) {
-                Ok(false) => keep.push(i),
-                Ok(true) => left.push(Ok(i)),
-                Err(e) => left.push(Err((i, e))),
-            }
-        }
-        leave(&mut members, &mut nets, &keep, left, on_done);
+        let outcomes = members
+            .iter_mut()
+            .enumerate()
+            .map(|(i, member)| end_cycle(config, &nets, i, member, ended[i], stopped))
+            .collect();
+        leave(&mut members, &mut nets, outcomes, on_done);
     }
     Ok(())
 }
@@ -398,16 +385,15 @@ fn end_cycle(
     member.report.updates += 1;
     let window = std::mem::take(&mut member.window);
     let mean = |k: usize| (window.steps > 0).then(|| window.sums[k] / window.steps as f64);
-    let n = member.recent.len();
+    let (ep_rew_mean, ep_len_mean) = member.recent_means();
     let line = SacUpdate {
         update: member.report.updates,
         env_steps: c.env_steps,
         total_timesteps: config.total_timesteps,
         episodes: c.episodes,
         n_updates: c.gradient_steps,
-        ep_rew_mean: (n > 0).then(|| member.recent.iter().map(|e| e.0).sum::<f64>() / n as f64),
-        ep_len_mean: (n > 0)
-            .then(|| member.recent.iter().map(|e| f64::from(e.1)).sum::<f64>() / n as f64),
+        ep_rew_mean,
+        ep_len_mean,
         actor_loss: mean(0),
         critic_loss: mean(1),
         ent_coef: mean(2),

@@ -34,7 +34,7 @@ use crate::tasks::{Status, VecEnv};
 
 use super::members::{
     LogStd, Networks, Seed, end_episode, end_line, evaluate_if_due, floats, gaussian_entropy,
-    gaussian_log_prob, init_networks, leave, stack_values,
+    gaussian_log_prob, init_networks, learning_rates, leave, stack_values,
 };
 pub use super::members::{PgError, PgReport};
 
@@ -472,19 +472,15 @@ pub(super) fn run(
         };
         let stats = learn(config, &mut nets, &mut members, &rows);
         let stopped = stop.is_some_and(|s| s.load(Ordering::Relaxed));
-        let mut keep = Vec::new();
-        let mut left = Vec::new();
-        for (i, (member, (stats, rows))) in
-            members.iter_mut().zip(stats.iter().zip(&rows)).enumerate()
-        {
-            let done = end_update(config, &nets, i, member, stats, rows, stopped);
-            match done {
-                Ok(false) => keep.push(i),
-                Ok(true) => left.push(Ok(i)),
-                Err(e) => left.push(Err((i, e))),
-            }
-        }
-        leave(&mut members, &mut nets, &keep, left, on_done);
+        let outcomes = members
+            .iter_mut()
+            .zip(stats.iter().zip(&rows))
+            .enumerate()
+            .map(|(i, (member, (stats, rows)))| {
+                end_update(config, &nets, i, member, stats, rows, stopped)
+            })
+            .collect();
+        leave(&mut members, &mut nets, outcomes, on_done);
     }
     Ok(())
 }
@@ -793,16 +789,7 @@ fn learn(
     rows: &[SeedRows],
 ) -> Vec<[f64; STATS]> {
     let width = config.env.obs_dim();
-    let rates: Vec<f64> = members
-        .iter()
-        .map(|m| {
-            config.learning_rate_schedule.value(
-                config.learning_rate,
-                m.counters.env_steps,
-                config.total_timesteps,
-            )
-        })
-        .collect();
+    let rates = learning_rates(config, members);
     // Rows `order[s]` of every seed, each weighing 1/n over its own; a seed with fewer rows
     // than the longest is padded with rows weighing 0.
     let minibatch = |orders: &[Vec<usize>], normalize: bool| -> Minibatch {
@@ -956,15 +943,14 @@ fn end_update(
     }
     let spent = c.env_steps >= config.total_timesteps;
     let (due, eval_mean) = evaluate_if_due(config, nets, i, member, spent)?;
-    let n = member.recent.len();
+    let (ep_rew_mean, ep_len_mean) = member.recent_means();
     let line = Update {
         update: member.report.updates,
         env_steps: c.env_steps,
         total_timesteps: config.total_timesteps,
         episodes: c.episodes,
-        ep_rew_mean: (n > 0).then(|| member.recent.iter().map(|e| e.0).sum::<f64>() / n as f64),
-        ep_len_mean: (n > 0)
-            .then(|| member.recent.iter().map(|e| f64::from(e.1)).sum::<f64>() / n as f64),
+        ep_rew_mean,
+        ep_len_mean,
         policy_gradient_loss: stats[0],
         value_loss: stats[1],
         entropy_loss: stats[2],
