@@ -253,6 +253,29 @@ def train_reinforce(
                      population, overwrite, log, callback, progress, progress_interval)
 
 
+def train_sac(
+    task: Optional[str] = None,
+    config: Config = None,
+    seeds: Seeds = 0,
+    out: Union[str, "os.PathLike[str]"] = "runs/sac",
+    *,
+    overrides: Optional[Mapping[str, Any]] = None,
+    total_timesteps: Optional[int] = None,
+    threads: Optional[int] = None,
+    population: Optional[int] = None,
+    overwrite: bool = False,
+    log: Union[None, str, Sequence[str]] = None,
+    callback: Optional[Callable[[dict], Any]] = None,
+    progress: Optional[bool] = None,
+    progress_interval: float = 0.25,
+) -> dict:
+    """Trains SAC at every seed, as ``cartpole train-pg --method sac --seeds`` does, on a task with
+    a continuous action (``task="pendulum"`` reads the config ``sac-pendulum``); the arguments and
+    the result are :func:`train_ppo`'s (the ``log`` formats write SB3's SAC scalar names)."""
+    return _train_pg("sac", task, config, seeds, out, overrides, total_timesteps, threads,
+                     population, overwrite, log, callback, progress, progress_interval)
+
+
 def _train_pg(method, task, config, seeds, out, overrides, total_timesteps, threads, population,
               overwrite, log, callback, progress, progress_interval) -> dict:
     overrides = dict(overrides or {})

@@ -376,8 +376,8 @@ pub fn train_q(
     })
 }
 
-/// `train_pg`: many seeds of a policy-gradient config (`learner` names the method: `ppo`, `a2c`
-/// or `reinforce`) in populations, as `train-pg --seeds` trains them.
+/// `train_pg`: many seeds of a policy-gradient config (`learner` names the method: `ppo`, `a2c`,
+/// `reinforce` or `sac`) in populations, as `train-pg --seeds` trains them.
 #[pyfunction]
 #[pyo3(signature = (learner, request, callback=None))]
 pub fn train_pg(
@@ -390,9 +390,10 @@ pub fn train_pg(
         "ppo" => Learner::Ppo,
         "a2c" => Learner::A2c,
         "reinforce" => Learner::Reinforce,
+        "sac" => Learner::Sac,
         other => {
             return Err(value_error(format!(
-                "method '{other}' is not one of ppo, a2c and reinforce"
+                "method '{other}' is not one of ppo, a2c, reinforce and sac"
             )));
         }
     };

@@ -297,3 +297,34 @@ def test_train_ppo_a2c_and_reinforce_give_the_command_lines_per_seed_results(car
         cartpole_rl.train_ppo(config="a2c", out=tmp_path / "x")
     with pytest.raises(ValueError, match="gamma is 2"):
         cartpole_rl.train_ppo(config={"gamma": 2.0}, out=tmp_path / "x")
+
+
+def test_train_sac_gives_the_command_lines_per_seed_results_and_acts_with_its_squashed_mean(cartpole_bin, tmp_path):
+    fields = ("seed", "solved", "env_steps", "updates", "best_mean", "error")
+    small = {"total_timesteps": 400, "eval_interval": 200, "eval_episodes": 5,
+             "policy_network": {"hidden": [16, 16], "activation": "relu"},
+             "value_network": {"hidden": [16, 16], "activation": "relu"},
+             "method": {"kind": "sac", "batch_size": 32, "buffer_size": 1000}}
+    cfg = tmp_path / "sac.toml"
+    base = subprocess.run([cartpole_bin, "config", "show", "sac-pendulum"], check=True, capture_output=True,
+                          text=True).stdout
+    base = (base.replace("total_timesteps = 20000", "total_timesteps = 400")
+            .replace("eval_interval = 2000", "eval_interval = 200")
+            .replace("eval_episodes = 100", "eval_episodes = 5")
+            .replace("hidden = [256, 256]", "hidden = [16, 16]")
+            .replace("batch_size = 256", "batch_size = 32")
+            .replace("buffer_size = 1000000", "buffer_size = 1000"))
+    cfg.write_text(base)
+    cli = cli_json(cartpole_bin, "train-pg", "--config", str(cfg), "--seeds", "0..2", "--out", "cli-sac", cwd=tmp_path)
+    py = cartpole_rl.train_sac(task="pendulum", overrides=small, seeds=range(2), out=tmp_path / "sac", population=1)
+    assert [{k: r[k] for k in fields} for r in py["rows"]] == [{k: r[k] for k in fields} for r in cli["rows"]]
+    assert py["config"]["method"]["kind"] == "sac"
+    policy = cartpole_rl.load_policy(py["rows"][0]["out"])
+    assert (policy.task, policy.learner, policy.continuous) == ("pendulum", "SAC", (-2.0, 2.0))
+    obs = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 1.0]], dtype=np.float32)
+    raw = policy.outputs(obs)
+    assert raw.shape == (2, 2)  # the mean and the log standard deviation
+    squashed = (np.float32(-2.0) + np.float32(0.5) * (np.tanh(raw[:, 0]) + np.float32(1.0)) * np.float32(4.0))
+    assert np.allclose(policy.act_continuous(obs).ravel(), squashed, atol=1e-6)
+    with pytest.raises(ValueError, match="SAC learns a task's continuous action, and cartpole has none"):
+        cartpole_rl.train_sac(config={"method": {"kind": "sac"}}, out=tmp_path / "x")
