@@ -297,9 +297,10 @@ def policy_gradients(tmp: Path) -> list[str]:
         "continuous force, chosen by `experiments/tuning/sweep-ppo-cartpole-swingup-continuous.toml`; "
         "`configs/ppo-pendulum.toml`, a "
         "Gaussian policy on Pendulum's continuous torque, chosen on the same seeds by "
-        "`experiments/tuning/sweep-ppo-pendulum.toml`; `configs/sac-pendulum.toml`, SAC with the "
-        "RL Zoo's Pendulum-v1 settings, untuned, its final model the one after 20,000 steps). A "
-        "final model is good at 900 on the swing-up and at -200 on Pendulum.",
+        "`experiments/tuning/sweep-ppo-pendulum.toml`; `configs/sac-pendulum.toml` and "
+        "`configs/td3-pendulum.toml`, SAC and TD3 with the RL Zoo's Pendulum-v1 settings, untuned, "
+        "their final models the ones after 20,000 steps). A final model is good at 900 on the "
+        "swing-up and at -200 on Pendulum.",
         "",
         "| learner | task | seeds | good final models | final model's mean return [IQR] | best evaluation, IQM | commands |",
         "|---|---|---|---:|---:|---:|---|",
@@ -307,7 +308,8 @@ def policy_gradients(tmp: Path) -> list[str]:
     for label, task, good_at, config in [("PPO", "cartpole-swingup", 900, None),
                                          ("PPO", "cartpole-swingup", 900, "ppo-cartpole-swingup-continuous"),
                                          ("PPO", "pendulum", -200, None),
-                                         ("SAC", "pendulum", -200, None)]:
+                                         ("SAC", "pendulum", -200, None),
+                                         ("TD3", "pendulum", -200, None)]:
         lines.append(final_models(tmp, label, task, few, good_at, config))
     lines.append("")
     return lines + ppo_beside_sb3(tmp, *hundred)

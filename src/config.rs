@@ -119,6 +119,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
         "sweep-q-terminal-masking",
         include_str!("../configs/sweep-q-terminal-masking.toml"),
     ),
+    ("td3-pendulum", include_str!("../configs/td3-pendulum.toml")),
 ];
 
 /// The built-in config `path` names, if it names one: `NAME`, `NAME.toml`, or either under a

@@ -284,27 +284,76 @@ fn sac_swings_the_pendulum_up_and_its_checkpoints_act_with_their_squashed_mean()
     // those torques is what `evaluate` plays.
     let inside = common::plays_the_pendulum_with_its_torques(&out.join("best"), 5);
     assert!(inside > 10, "the mean's torques are not only the bounds");
-    let device = cartpole_rl::learners::dqn::config::Backend::Flex.device();
-    let loaded = cartpole_rl::learners::dqn::checkpoint::load(&out.join("best"), &device).unwrap();
-    assert_eq!(
-        loaded.network.outputs(),
-        2,
-        "the mean and the log standard deviation"
-    );
-    let obs = [0.5f32, -0.3, 1.2];
-    let raw = loaded
-        .network
-        .forward(loaded.network.input(obs.to_vec(), 1, &device))
-        .into_data()
-        .try_to_vec::<f32>()
-        .unwrap();
-    let mut policy = cartpole_rl::learners::load_model(&out.join("best"))
-        .unwrap()
-        .policy;
-    let mut torque = [0f32];
-    policy.act_batch_continuous(&obs, (-2.0, 2.0), &mut torque);
-    assert_eq!(torque[0], -2.0 + 0.5 * (raw[0].tanh() + 1.0) * 4.0);
+    // Its outputs: the mean and the log standard deviation.
+    acts_with_tanh_of_its_first_output(&out.join("best"), 2);
     a_pendulum_model_is_read_and_not_exported(&out, dir.path(), "c");
+}
+
+#[test]
+fn td3_swings_the_pendulum_up_and_its_checkpoints_act_with_their_squashed_action() {
+    let dir = tempfile::tempdir().unwrap();
+    // configs/td3-pendulum.toml with smaller networks, a shorter warm-up and budget.
+    let config = dir.path().join("td3.toml");
+    let text = cartpole_rl::config::builtin(Path::new("td3-pendulum"))
+        .unwrap()
+        .1
+        .replace("hidden = [400, 300]", "hidden = [64, 64]")
+        .replace("total_timesteps = 20000", "total_timesteps = 6000")
+        .replace("learning_starts = 10000", "learning_starts = 1000")
+        .replace("eval_interval = 2000", "eval_interval = 1000");
+    std::fs::write(&config, text).unwrap();
+    let out = dir.path().join("td3-pendulum");
+    let report = json_of(&[
+        "train-pg",
+        "--config",
+        config.to_str().unwrap(),
+        "--seed",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(report["solved"], true, "{report}");
+    assert_eq!(report["method"], "td3");
+    assert_eq!(
+        report["counters"]["gradient_steps"], 5000,
+        "one per step after the first 1000"
+    );
+    let evaluated = evaluated_as_in_training(&out);
+    assert_eq!(evaluated["mean"], report["best"]["mean"]);
+    assert_eq!(evaluated["kind"], "TD3");
+    // SB3's TD3 names; no temperature.
+    let metrics = std::fs::read_to_string(out.join("metrics.jsonl")).unwrap();
+    let last: Value = serde_json::from_str(metrics.lines().last().unwrap()).unwrap();
+    assert!(
+        last["actor_loss"].is_number() && last["critic_loss"].is_number(),
+        "{last}"
+    );
+    assert!(last.get("ent_coef").is_none(), "{last}");
+    // The actor's one output is the action before tanh and the scaling.
+    acts_with_tanh_of_its_first_output(&out.join("best"), 1);
+    let inside = common::plays_the_pendulum_with_its_torques(&out.join("best"), 5);
+    assert!(inside > 10, "the actor's torques are not only the bounds");
+    a_pendulum_model_is_read_and_not_exported(&out, dir.path(), "onnx");
+}
+
+/// The pendulum checkpoint at `model`, a network of `outputs` outputs, acts with tanh of its
+/// first output scaled onto the torque's bounds, as computed here from the network itself.
+fn acts_with_tanh_of_its_first_output(model: &Path, outputs: usize) {
+    let device = cartpole_rl::learners::dqn::config::Backend::Flex.device();
+    let loaded = cartpole_rl::learners::dqn::checkpoint::load(model, &device).unwrap();
+    assert_eq!(loaded.network.outputs(), outputs);
+    let mut policy = cartpole_rl::learners::load_model(model).unwrap().policy;
+    for obs in [[0.5f32, -0.3, 1.2], [-0.2, 0.9, -2.0]] {
+        let raw = loaded
+            .network
+            .forward(loaded.network.input(obs.to_vec(), 1, &device))
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let mut torque = [0f32];
+        policy.act_batch_continuous(&obs, (-2.0, 2.0), &mut torque);
+        assert_eq!(torque[0], -2.0 + 0.5 * (raw[0].tanh() + 1.0) * 4.0);
+    }
 }
 
 /// `robustness` reads the pendulum model in `out`; `export --format FORMAT` refuses it by name.
@@ -412,6 +461,25 @@ fn sac() -> PgConfig {
     }
 }
 
+/// A short TD3 run on the pendulum, as [`sac`]'s, with exploration noise.
+fn td3() -> PgConfig {
+    PgConfig {
+        method: Method::Td3 {
+            buffer_size: 1_000,
+            learning_starts: 100,
+            batch_size: 32,
+            tau: 0.005,
+            train_freq: 1,
+            gradient_steps: 1,
+            policy_delay: 2,
+            target_policy_noise: 0.2,
+            target_noise_clip: 0.5,
+            action_noise: 0.1,
+        },
+        ..sac()
+    }
+}
+
 fn small_relu() -> cartpole_rl::learners::population::network::QNetworkConfig {
     cartpole_rl::learners::population::network::QNetworkConfig {
         hidden: vec![16, 16],
@@ -469,6 +537,7 @@ fn a_seed_in_a_population_is_the_seed_alone_bit_for_bit() {
                 }),
             ),
             ("sac".to_string(), sac()),
+            ("td3".to_string(), td3()),
         ]);
     for (name, config) in configs {
         let together = run(&config, &[3, 4, 5], &dir.path().join(format!("{name}-pop")));
@@ -565,7 +634,7 @@ fn bad_configs_are_refused_by_name_before_anything_is_written() {
         ),
         (
             format!("max_grad_norm = 0.5\n{sac}"),
-            "max_grad_norm is not SAC's (SB3's SAC does not clip gradients)",
+            "max_grad_norm is not SAC's (SB3's SAC and TD3 do not clip gradients)",
         ),
         (
             format!("ent_coef = 0.1\n{sac}"),
@@ -574,6 +643,22 @@ fn bad_configs_are_refused_by_name_before_anything_is_written() {
         (
             sac.replace("tau = 0.005", "tau = 0.0"),
             "method.tau is 0; it must be a number greater than 0 and at most 1",
+        ),
+        (
+            cartpole_rl::config::builtin(Path::new("td3-pendulum"))
+                .unwrap()
+                .1
+                .replace("task = \"pendulum\"", "task = \"acrobot\""),
+            "TD3 learns a task's continuous action, and acrobot has none",
+        ),
+        (
+            format!(
+                "ent_coef = 0.1\n{}",
+                cartpole_rl::config::builtin(Path::new("td3-pendulum"))
+                    .unwrap()
+                    .1
+            ),
+            "ent_coef is not TD3's (TD3 has no entropy bonus)",
         ),
     ] {
         std::fs::write(&config, text).unwrap();
@@ -642,8 +727,10 @@ fn a_stopped_run_resumes_to_exactly_where_a_straight_one_ends() {
             }),
         ),
         ("gaussian-ppo", gaussian(PgConfig::default().method)),
-        // SAC's critics, targets, temperature and replay buffer go on too, lanes mid-episode.
+        // SAC's critics, targets, temperature and replay buffer go on too, lanes mid-episode, and
+        // TD3's target actor and the gradient step its delayed actor counts from.
         ("sac", sac()),
+        ("td3", td3()),
     ] {
         let straight = dir.path().join(format!("{name}-straight"));
         let parted = dir.path().join(format!("{name}-parted"));
@@ -653,12 +740,13 @@ fn a_stopped_run_resumes_to_exactly_where_a_straight_one_ends() {
         let full = train(&config, 9, Some(&straight), Logs::NONE, None).unwrap();
         assert!(!full.interrupted);
 
-        // A stop before the run starts ends it after its first update (for SAC its first step,
-        // which writes no metrics line: SAC writes them as episodes end).
+        // A stop before the run starts ends it after its first update (for SAC and TD3 their
+        // first step, which writes no metrics line: they write them as episodes end).
         let stop = AtomicBool::new(true);
         let first = train(&config, 9, Some(&parted), Logs::NONE, Some(&stop)).unwrap();
         assert!(first.interrupted, "{name}");
-        assert_eq!(first.updates, u64::from(name != "sac"), "{name}");
+        let off_policy = name == "sac" || name == "td3";
+        assert_eq!(first.updates, u64::from(!off_policy), "{name}");
         // Stopped twice more, each time one update on; then a line the checkpoint did not see,
         // as a run killed after writing its metrics leaves, which the resumed run drops.
         for _ in 0..2 {

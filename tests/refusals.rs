@@ -539,6 +539,10 @@ const CASES: &[(&[&str], &str)] = &[
         "SAC learns a task's continuous action",
     ),
     (
+        &["train-pg", "--method", "td3", "--out", "../elsewhere/pg"],
+        "TD3 learns a task's continuous action: name one with --env pendulum",
+    ),
+    (
         &["train-pg", "--seeds", "0..2", "--population", "0"],
         "--population must be at least 1",
     ),

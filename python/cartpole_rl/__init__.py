@@ -27,7 +27,7 @@ from gymnasium.envs.registration import register, registry
 from . import _core
 from .envs import TASKS, CartPoleRLEnv, CartPoleRLVectorEnv, TaskSpec
 from .policy import Policy, load_policy
-from .train import train_a2c, train_dqn, train_ppo, train_q, train_reinforce, train_sac
+from .train import train_a2c, train_dqn, train_ppo, train_q, train_reinforce, train_sac, train_td3
 
 __all__ = [
     "TASKS",
@@ -44,6 +44,7 @@ __all__ = [
     "train_q",
     "train_reinforce",
     "train_sac",
+    "train_td3",
 ]
 
 __version__ = "0.1.0"

@@ -23,7 +23,7 @@ import numpy as np
 
 from . import _core
 
-__all__ = ["train_a2c", "train_dqn", "train_ppo", "train_q", "train_reinforce"]
+__all__ = ["train_a2c", "train_dqn", "train_ppo", "train_q", "train_reinforce", "train_sac", "train_td3"]
 
 Seeds = Union[int, range, Sequence[int]]
 Config = Union[None, str, "os.PathLike[str]", Mapping[str, Any]]
@@ -273,6 +273,29 @@ def train_sac(
     a continuous action (``task="pendulum"`` reads the config ``sac-pendulum``); the arguments and
     the result are :func:`train_ppo`'s (the ``log`` formats write SB3's SAC scalar names)."""
     return _train_pg("sac", task, config, seeds, out, overrides, total_timesteps, threads,
+                     population, overwrite, log, callback, progress, progress_interval)
+
+
+def train_td3(
+    task: Optional[str] = None,
+    config: Config = None,
+    seeds: Seeds = 0,
+    out: Union[str, "os.PathLike[str]"] = "runs/td3",
+    *,
+    overrides: Optional[Mapping[str, Any]] = None,
+    total_timesteps: Optional[int] = None,
+    threads: Optional[int] = None,
+    population: Optional[int] = None,
+    overwrite: bool = False,
+    log: Union[None, str, Sequence[str]] = None,
+    callback: Optional[Callable[[dict], Any]] = None,
+    progress: Optional[bool] = None,
+    progress_interval: float = 0.25,
+) -> dict:
+    """Trains TD3 at every seed, as ``cartpole train-pg --method td3 --seeds`` does, on a task with
+    a continuous action (``task="pendulum"`` reads the config ``td3-pendulum``); the arguments and
+    the result are :func:`train_ppo`'s."""
+    return _train_pg("td3", task, config, seeds, out, overrides, total_timesteps, threads,
                      population, overwrite, log, callback, progress, progress_interval)
 
 

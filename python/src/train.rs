@@ -377,7 +377,7 @@ pub fn train_q(
 }
 
 /// `train_pg`: many seeds of a policy-gradient config (`learner` names the method: `ppo`, `a2c`,
-/// `reinforce` or `sac`) in populations, as `train-pg --seeds` trains them.
+/// `reinforce`, `sac` or `td3`) in populations, as `train-pg --seeds` trains them.
 #[pyfunction]
 #[pyo3(signature = (learner, request, callback=None))]
 pub fn train_pg(
@@ -391,9 +391,10 @@ pub fn train_pg(
         "a2c" => Learner::A2c,
         "reinforce" => Learner::Reinforce,
         "sac" => Learner::Sac,
+        "td3" => Learner::Td3,
         other => {
             return Err(value_error(format!(
-                "method '{other}' is not one of ppo, a2c, reinforce and sac"
+                "method '{other}' is not one of ppo, a2c, reinforce, sac and td3"
             )));
         }
     };

@@ -28,6 +28,8 @@ pub enum MethodName {
     Reinforce,
     /// Soft actor-critic, on a continuous task only: configs/sac-NAME.toml for --env NAME.
     Sac,
+    /// Twin delayed DDPG, on a continuous task only: configs/td3-NAME.toml for --env NAME.
+    Td3,
 }
 
 #[derive(Debug, Args)]
@@ -37,7 +39,7 @@ pub struct TrainPgArgs {
     /// cartpole, configs/METHOD-NAME.toml].
     #[arg(long, conflicts_with = "method")]
     pub config: Option<PathBuf>,
-    /// The shipped config to run: ppo, a2c, reinforce or sac.
+    /// The shipped config to run: ppo, a2c, reinforce, sac or td3.
     #[arg(long, value_enum)]
     pub method: Option<MethodName>,
     #[arg(long, help = ENV_HELP)]
@@ -87,12 +89,15 @@ fn load_config(args: &TrainPgArgs) -> Result<PgConfig> {
         Some(MethodName::A2c) => Learner::A2c,
         Some(MethodName::Reinforce) => Learner::Reinforce,
         Some(MethodName::Sac) => Learner::Sac,
+        Some(MethodName::Td3) => Learner::Td3,
         Some(MethodName::Ppo) | None => Learner::Ppo,
     };
-    if learner == Learner::Sac && args.config.is_none() {
+    if matches!(learner, Learner::Sac | Learner::Td3) && args.config.is_none() {
         anyhow::ensure!(
             args.env.is_some_and(|t| t.continuous_bounds().is_some()),
-            "SAC learns a task's continuous action: name one with --env pendulum, mountain-car-continuous or cartpole-swingup (its config is configs/sac-NAME.toml)"
+            "{} learns a task's continuous action: name one with --env pendulum, mountain-car-continuous or cartpole-swingup (its config is configs/{}-NAME.toml)",
+            learner.label(),
+            learner.name()
         );
     }
     let path = args

@@ -111,7 +111,7 @@ pub fn cells(
                     source.validate_dqn(&c)?;
                     VariantConfig::Dqn(c)
                 }
-                Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac => {
+                Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac | Learner::Td3 => {
                     let c = source.pg(Some(task), "--tasks")?;
                     source.validate_pg(&c)?;
                     VariantConfig::PolicyGradient(c)

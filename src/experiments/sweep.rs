@@ -156,7 +156,7 @@ fn build(learner: Learner, table: toml::Table, path: &Path) -> Result<VariantCon
             c.validate()?;
             VariantConfig::Dqn(c)
         }
-        Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac => {
+        Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac | Learner::Td3 => {
             let c = config::from_table::<PgConfig>(table, path).map_err(parsed)?;
             if Learner::of_method(&c.method) != learner {
                 return Err(VariantError::Method {
@@ -175,7 +175,7 @@ fn check_base(learner: Learner, path: &Path) -> Result<(), ConfigError> {
     match learner {
         Learner::QLearning => config::load_toml::<QConfig>(path).map(drop),
         Learner::Dqn => config::load_toml::<DqnConfig>(path).map(drop),
-        Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac => {
+        Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac | Learner::Td3 => {
             config::load_toml::<PgConfig>(path).map(drop)
         }
     }

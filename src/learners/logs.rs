@@ -55,7 +55,8 @@ pub const PG_COLUMNS: &[&str] = &[
     "eval/mean_reward",
 ];
 
-/// The CSV's columns of a SAC run, in order: SB3's SAC scalars.
+/// The CSV's columns of a SAC or TD3 run, in order: SB3's SAC scalars (TD3 logs those but the
+/// temperature's).
 pub const SAC_COLUMNS: &[&str] = &[
     "time/total_timesteps",
     "time/episodes",

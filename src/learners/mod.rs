@@ -35,6 +35,7 @@ pub enum Learner {
     A2c,
     Reinforce,
     Sac,
+    Td3,
 }
 
 impl Learner {
@@ -48,6 +49,7 @@ impl Learner {
             Learner::A2c => "a2c",
             Learner::Reinforce => "reinforce",
             Learner::Sac => "sac",
+            Learner::Td3 => "td3",
         }
     }
 
@@ -60,14 +62,15 @@ impl Learner {
             Learner::A2c => "A2C",
             Learner::Reinforce => "REINFORCE",
             Learner::Sac => "SAC",
+            Learner::Td3 => "TD3",
         }
     }
 
-    /// Whether it trains with `train-pg`'s config (PPO, A2C, REINFORCE, SAC).
+    /// Whether it trains with `train-pg`'s config (PPO, A2C, REINFORCE, SAC, TD3).
     pub fn is_policy_gradient(self) -> bool {
         matches!(
             self,
-            Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac
+            Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac | Learner::Td3
         )
     }
 
@@ -78,6 +81,7 @@ impl Learner {
             policy_gradient::Method::A2c { .. } => Learner::A2c,
             policy_gradient::Method::Reinforce { .. } => Learner::Reinforce,
             policy_gradient::Method::Sac { .. } => Learner::Sac,
+            policy_gradient::Method::Td3 { .. } => Learner::Td3,
         }
     }
 
@@ -101,6 +105,7 @@ impl Learner {
             Learner::A2c => "a2c",
             Learner::Reinforce => "reinforce",
             Learner::Sac => "sac",
+            Learner::Td3 => "td3",
         }
     }
 
@@ -119,6 +124,7 @@ impl Learner {
             Learner::A2c,
             Learner::Reinforce,
             Learner::Sac,
+            Learner::Td3,
         ]
         .into_iter()
         .find_map(|learner| {

@@ -495,9 +495,12 @@ pub fn sweep(s: &SweepReport) -> String {
     );
     let (score, wall_unit, wall_scale) = match s.learner {
         Learner::QLearning => ("median best Q", "ms", 1e3),
-        Learner::Dqn | Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac => {
-            ("median best eval mean", "s", 1.0)
-        }
+        Learner::Dqn
+        | Learner::Ppo
+        | Learner::A2c
+        | Learner::Reinforce
+        | Learner::Sac
+        | Learner::Td3 => ("median best eval mean", "s", 1.0),
     };
     out.push_str(&format!("| configuration | solved | median episodes to solve [IQR] | median env steps to solve | env steps to solve, IQM [95% CI] | P(solves in fewer steps than the first) [95% CI] | {score} | median wall {wall_unit} to solve | report (one run) |\n"));
     out.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");

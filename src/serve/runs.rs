@@ -48,9 +48,12 @@ fn budget_within(asked: Option<u64>, config: u64, cap: u64, what: &str) -> Resul
 /// 0.5 to 0.1).
 pub fn learning_rates(learner: Learner) -> (f64, f64) {
     match learner {
-        Learner::Dqn | Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac => {
-            (1e-5, 0.1)
-        }
+        Learner::Dqn
+        | Learner::Ppo
+        | Learner::A2c
+        | Learner::Reinforce
+        | Learner::Sac
+        | Learner::Td3 => (1e-5, 0.1),
         Learner::QLearning => (1e-3, 1.0),
     }
 }
@@ -477,7 +480,7 @@ impl Runs {
                 c.validate().map_err(|e| refused(400, e.to_string()))?;
                 RunConfig::Q(Box::new(c))
             }
-            Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac => {
+            Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac | Learner::Td3 => {
                 let mut c = source
                     .pg(Some(&task), "task")
                     .map_err(|e| refused(400, e.to_string()))?;
@@ -599,7 +602,7 @@ impl Runs {
             let training = dir.join(crate::store::output::LOCK_FILE).exists();
             // The task from the run's config.toml (a small file, read on every listing).
             let task = match learner {
-                Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac => {
+                Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac | Learner::Td3 => {
                     pg_config(&dir).ok().map(|c| c.env.name().to_string())
                 }
                 Learner::Dqn => {
@@ -658,7 +661,9 @@ impl Runs {
         }
         let (_, dir, learner) = self.on_disk().into_iter().find(|(n, _, _)| n == id)?;
         Some(match learner {
-            Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac => pg_curve(&dir)?,
+            Learner::Ppo | Learner::A2c | Learner::Reinforce | Learner::Sac | Learner::Td3 => {
+                pg_curve(&dir)?
+            }
             Learner::Dqn => {
                 let h = history::read(&dir).ok()?;
                 Curve {

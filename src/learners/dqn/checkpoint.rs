@@ -275,7 +275,10 @@ impl TrainingConfig {
     /// Whether the network's output is the task's continuous action (a Gaussian policy's
     /// mean, squashed or not) rather than a value per discrete action.
     pub fn continuous(&self) -> bool {
-        matches!(self.outputs(), Outputs::Mean | Outputs::Squashed)
+        matches!(
+            self.outputs(),
+            Outputs::Mean | Outputs::Squashed | Outputs::Tanh
+        )
     }
 
     /// The bounds of the continuous action the network outputs, if it outputs one.

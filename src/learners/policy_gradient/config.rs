@@ -122,6 +122,37 @@ pub enum Method {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         target_entropy: Option<f64>,
     },
+    /// Twin delayed DDPG (Fujimoto et al. 2018), as Stable-Baselines3's `TD3` runs it: the replay,
+    /// warm-up and training cadence of SAC; a deterministic actor (tanh of its one output,
+    /// scaled to the task's bounds) acting with Gaussian noise of `action_noise` (on the
+    /// squashed action, clipped to [-1, 1]); two critics whose targets take the target actor's
+    /// action plus noise of `target_policy_noise` clipped to `target_noise_clip`; the actor
+    /// (maximising the first critic) and both targets updated every `policy_delay` gradient
+    /// steps. Missing keys: SB3's TD3 defaults (no action noise unless given).
+    Td3 {
+        #[serde(default = "defaults::sac_buffer_size")]
+        buffer_size: usize,
+        #[serde(default = "defaults::sac_learning_starts")]
+        learning_starts: u64,
+        #[serde(default = "defaults::sac_batch_size")]
+        batch_size: usize,
+        #[serde(default = "defaults::sac_tau")]
+        tau: f64,
+        #[serde(default = "defaults::one")]
+        train_freq: usize,
+        #[serde(default = "defaults::one")]
+        gradient_steps: usize,
+        #[serde(default = "defaults::td3_policy_delay")]
+        policy_delay: usize,
+        #[serde(default = "defaults::td3_target_policy_noise")]
+        target_policy_noise: f64,
+        #[serde(default = "defaults::td3_target_noise_clip")]
+        target_noise_clip: f64,
+        /// The standard deviation of the exploration noise on the squashed action (SB3's
+        /// `NormalActionNoise` sigma; the RL Zoo's `noise_std`); 0: none.
+        #[serde(default)]
+        action_noise: f64,
+    },
 }
 
 /// The defaults of a `[method]` table's missing keys.
@@ -173,26 +204,37 @@ mod defaults {
     pub fn sac_ent_coef_init() -> f64 {
         1.0
     }
+    pub fn td3_policy_delay() -> usize {
+        2
+    }
+    pub fn td3_target_policy_noise() -> f64 {
+        0.2
+    }
+    pub fn td3_target_noise_clip() -> f64 {
+        0.5
+    }
 }
 
 impl Method {
-    /// Its name in output and on the command line: `ppo`, `a2c`, `reinforce`, `sac`.
+    /// Its name in output and on the command line: `ppo`, `a2c`, `reinforce`, `sac`, `td3`.
     pub fn name(&self) -> &'static str {
         match self {
             Method::Ppo { .. } => "ppo",
             Method::A2c { .. } => "a2c",
             Method::Reinforce { .. } => "reinforce",
             Method::Sac { .. } => "sac",
+            Method::Td3 { .. } => "td3",
         }
     }
 
-    /// Its name in tables: `PPO`, `A2C`, `REINFORCE`, `SAC`.
+    /// Its name in tables: `PPO`, `A2C`, `REINFORCE`, `SAC`, `TD3`.
     pub fn label(&self) -> &'static str {
         match self {
             Method::Ppo { .. } => "PPO",
             Method::A2c { .. } => "A2C",
             Method::Reinforce { .. } => "REINFORCE",
             Method::Sac { .. } => "SAC",
+            Method::Td3 { .. } => "TD3",
         }
     }
 }
@@ -345,12 +387,16 @@ pub enum PgConfigError {
     )]
     Unbounded(&'static str),
     #[error(
-        "SAC learns a task's continuous action, and {0} has none; choose pendulum, mountain-car-continuous or cartpole-swingup, or train {0} with PPO, A2C or REINFORCE"
+        "{method} learns a task's continuous action, and {task} has none; choose pendulum, mountain-car-continuous or cartpole-swingup, or train {task} with PPO, A2C or REINFORCE"
     )]
-    SacNotContinuous(&'static str),
-    #[error("{key} is not SAC's ({why}); remove it from the config")]
-    NotSacs {
+    OffPolicyNotContinuous {
+        method: &'static str,
+        task: &'static str,
+    },
+    #[error("{key} is not {method}'s ({why}); remove it from the config")]
+    NotOffPolicys {
         key: &'static str,
+        method: &'static str,
         why: &'static str,
     },
 }
@@ -397,6 +443,20 @@ impl PgConfig {
                 ("method.batch_size", batch_size as u64),
                 ("method.train_freq", train_freq as u64),
                 ("method.gradient_steps", gradient_steps as u64),
+            ]),
+            Method::Td3 {
+                buffer_size,
+                batch_size,
+                train_freq,
+                gradient_steps,
+                policy_delay,
+                ..
+            } => counts.extend([
+                ("method.buffer_size", buffer_size as u64),
+                ("method.batch_size", batch_size as u64),
+                ("method.train_freq", train_freq as u64),
+                ("method.gradient_steps", gradient_steps as u64),
+                ("method.policy_delay", policy_delay as u64),
             ]),
         }
         if let Some(&(field, _)) = counts.iter().find(|(_, v)| *v == 0) {
@@ -490,6 +550,41 @@ impl PgConfig {
                     ranges.push(("method.target_entropy", t, "a finite number", true));
                 }
             }
+            Method::Td3 {
+                tau,
+                target_policy_noise,
+                target_noise_clip,
+                action_noise,
+                ..
+            } => {
+                let at_least_0 = "a number 0 or greater";
+                ranges.extend([
+                    (
+                        "method.tau",
+                        tau,
+                        "a number greater than 0 and at most 1",
+                        tau > 0.0 && tau <= 1.0,
+                    ),
+                    (
+                        "method.target_policy_noise",
+                        target_policy_noise,
+                        at_least_0,
+                        target_policy_noise >= 0.0,
+                    ),
+                    (
+                        "method.target_noise_clip",
+                        target_noise_clip,
+                        at_least_0,
+                        target_noise_clip >= 0.0,
+                    ),
+                    (
+                        "method.action_noise",
+                        action_noise,
+                        at_least_0,
+                        action_noise >= 0.0,
+                    ),
+                ]);
+            }
         }
         if let Some(&(field, value, allowed, _)) =
             ranges.iter().find(|(_, v, _, ok)| !(v.is_finite() && *ok))
@@ -512,8 +607,8 @@ impl PgConfig {
                 rows: rows as usize,
             });
         }
-        if self.is_sac() {
-            return self.validate_sac();
+        if self.is_off_policy() {
+            return self.validate_off_policy();
         }
         match self.action_distribution {
             ActionDistribution::Gaussian if self.env.continuous_bounds().is_none() => {
@@ -531,17 +626,20 @@ impl PgConfig {
         Ok(())
     }
 
-    /// SAC's checks past the shared ones: a continuous task, and none of the keys only the
-    /// on-policy methods read.
-    fn validate_sac(&self) -> Result<(), PgConfigError> {
+    /// SAC's and TD3's checks past the shared ones: a continuous task, and none of the keys only
+    /// the on-policy methods read.
+    fn validate_off_policy(&self) -> Result<(), PgConfigError> {
         if self.env.continuous_bounds().is_none() {
-            return Err(PgConfigError::SacNotContinuous(self.env.name()));
+            return Err(PgConfigError::OffPolicyNotContinuous {
+                method: self.method.label(),
+                task: self.env.name(),
+            });
         }
         let not_sacs = [
             (
                 "action_distribution",
                 self.action_distribution != ActionDistribution::Categorical,
-                "its actor is always a tanh-squashed Gaussian",
+                "its actor is tanh-squashed",
             ),
             (
                 "log_std_init",
@@ -551,23 +649,36 @@ impl PgConfig {
             (
                 "ent_coef",
                 self.ent_coef != 0.0,
-                "its entropy temperature is method.ent_coef_init",
+                if self.is_sac() {
+                    "its entropy temperature is method.ent_coef_init"
+                } else {
+                    "TD3 has no entropy bonus"
+                },
             ),
             (
                 "max_grad_norm",
                 self.max_grad_norm.is_some(),
-                "SB3's SAC does not clip gradients",
+                "SB3's SAC and TD3 do not clip gradients",
             ),
         ];
         if let Some(&(key, _, why)) = not_sacs.iter().find(|(_, set, _)| *set) {
-            return Err(PgConfigError::NotSacs { key, why });
+            return Err(PgConfigError::NotOffPolicys {
+                key,
+                method: self.method.label(),
+                why,
+            });
         }
         Ok(())
     }
 
-    /// Whether the method is SAC (off-policy, from a replay buffer).
+    /// Whether the method is SAC.
     pub fn is_sac(&self) -> bool {
         matches!(self.method, Method::Sac { .. })
+    }
+
+    /// Whether the method learns off-policy from a replay buffer (SAC, TD3).
+    pub fn is_off_policy(&self) -> bool {
+        matches!(self.method, Method::Sac { .. } | Method::Td3 { .. })
     }
 
     /// The most rows a rollout of one seed holds: `n_envs` lanes of `n_steps`, or for REINFORCE
@@ -577,7 +688,7 @@ impl PgConfig {
         let steps = match self.method {
             Method::Ppo { n_steps, .. } | Method::A2c { n_steps, .. } => n_steps as u64,
             Method::Reinforce { .. } => u64::from(self.env.max_episode_steps().unwrap_or(0)),
-            Method::Sac { train_freq, .. } => train_freq as u64,
+            Method::Sac { train_freq, .. } | Method::Td3 { train_freq, .. } => train_freq as u64,
         };
         steps.saturating_mul(self.n_envs as u64)
     }
@@ -585,7 +696,7 @@ impl PgConfig {
     /// Whether the policy acts with the task's continuous action (a Gaussian policy, or SAC's
     /// squashed one).
     pub fn continuous(&self) -> bool {
-        self.gaussian() || self.is_sac()
+        self.gaussian() || self.is_off_policy()
     }
 
     /// Whether the policy is PPO's, A2C's or REINFORCE's Gaussian, with a log standard deviation
@@ -594,11 +705,13 @@ impl PgConfig {
         self.action_distribution == ActionDistribution::Gaussian
     }
 
-    /// What the policy network outputs: a logit per discrete action, a Gaussian's mean, or
-    /// SAC's mean and log standard deviation before the squashing.
+    /// What the policy network outputs: a logit per discrete action, a Gaussian's mean, SAC's
+    /// mean and log standard deviation before the squashing, or TD3's action before it.
     pub fn outputs(&self) -> Outputs {
         if self.is_sac() {
             Outputs::Squashed
+        } else if self.is_off_policy() {
+            Outputs::Tanh
         } else if self.gaussian() {
             Outputs::Mean
         } else {
@@ -611,9 +724,9 @@ impl PgConfig {
         self.outputs().count(&self.env)
     }
 
-    /// The CSV columns of its `progress.csv`: SB3's SAC scalars, or its PPO's and A2C's.
+    /// The CSV columns of its `progress.csv`: SB3's SAC and TD3 scalars, or its PPO's and A2C's.
     pub fn log_columns(&self) -> &'static [&'static str] {
-        if self.is_sac() {
+        if self.is_off_policy() {
             crate::learners::logs::SAC_COLUMNS
         } else {
             crate::learners::logs::PG_COLUMNS
@@ -657,6 +770,7 @@ mod tests {
             "ppo-cartpole-swingup.toml",
             "ppo-cartpole-physical.toml",
             "sac-pendulum.toml",
+            "td3-pendulum.toml",
         ] {
             shipped(name).validate().unwrap();
         }

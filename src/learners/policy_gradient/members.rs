@@ -1,10 +1,10 @@
 //! The seeds of a policy-gradient population and their networks, whatever the method: each
 //! seed's lanes, generator, counters and report ([`Seed`]), the stacked networks and their Adam
 //! states ([`Networks`]: the policy and value populations, a Gaussian policy's log standard
-//! deviation, SAC's target critics and temperature), the seeds' networks as they start, their
+//! deviation, SAC's and TD3's target networks and SAC's temperature), the seeds' networks as they start, their
 //! greedy evaluations and best checkpoints, the `last/` checkpoint with everything resuming
 //! needs, and seeds leaving the population. The methods' loops (`train.rs` for PPO, A2C
-//! and REINFORCE, `sac.rs` for SAC) build on it.
+//! and REINFORCE, `off_policy.rs` for SAC and TD3) build on it.
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -99,9 +99,9 @@ pub(super) struct Seed {
     pub(super) start: Instant,
     /// Wall seconds spent before this process (a resumed run's).
     pub(super) wall_before: f64,
-    /// SAC's replay buffer.
+    /// SAC's and TD3's replay buffer.
     pub(super) replay: Option<ReplayBuffer>,
-    /// SAC's training scalars since its last metrics line.
+    /// SAC's and TD3's training scalars since the last metrics line.
     pub(super) window: Window,
 }
 
@@ -129,9 +129,9 @@ pub(super) struct Networks {
     pub(super) value_adam: PopulationAdam,
     /// A Gaussian policy's log standard deviation.
     pub(super) log_std: Option<LogStd>,
-    /// SAC's target critics and temperature; its value population holds every seed's first
-    /// critic, then every seed's second.
-    pub(super) sac: Option<SacParts>,
+    /// SAC's and TD3's target networks and SAC's temperature; their value population holds
+    /// every seed's first critic, then every seed's second.
+    pub(super) off_policy: Option<OffPolicyParts>,
     pub(super) plain: Device,
     pub(super) device: Device,
 }
@@ -210,7 +210,8 @@ pub(super) fn floats<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 }
 
 /// A seed's policy and value networks as they start, drawn from `rng` (the policy's first), the
-/// value network with the policy's observation scaling; for SAC, its actor and two critics.
+/// value network with the policy's observation scaling; for SAC and TD3, the actor and two
+/// critics.
 pub(super) fn init_networks(
     config: &PgConfig,
     rng: &mut Rng,
@@ -224,7 +225,7 @@ pub(super) fn init_networks(
         rng,
         device,
     );
-    if config.is_sac() {
+    if config.is_off_policy() {
         return (policy, init_critics(config, rng, device));
     }
     let mut value = config.value_network.init(task.obs_dim(), 1, rng, device);
@@ -335,16 +336,17 @@ pub(super) fn end_episode(member: &mut Seed, l: usize) {
 /// Ends seed `i`'s update with its metrics `line` (if it writes one): appended to
 /// `metrics.jsonl`, `last/` written if it evaluated (`due`) or was `stopped`; returns whether
 /// the seed leaves (solved and told to stop, its budget `spent`, or stopped).
-#[allow(clippy::too_many_arguments)]
 pub(super) fn end_line(
     config: &PgConfig,
     nets: &Networks,
     i: usize,
     member: &mut Seed,
     line: Option<&str>,
-    due: bool,
-    stopped: bool,
-    spent: bool,
+    Flags {
+        due,
+        stopped,
+        spent,
+    }: Flags,
 ) -> Result<bool, PgError> {
     if let Some(dir) = member.dir.clone() {
         if let Some(line) = line {
@@ -359,6 +361,46 @@ pub(super) fn end_line(
     let solved = member.report.solved && config.stop_when_solved;
     member.report.interrupted = stopped && !solved && !spent;
     Ok(solved || spent || stopped)
+}
+
+/// How an update ended: it evaluated, the seed was stopped, its budget is spent.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Flags {
+    pub(super) due: bool,
+    pub(super) stopped: bool,
+    pub(super) spent: bool,
+}
+
+/// [`end_line`] with the update's `line` written, after its log record: the episodes and
+/// steps per second at `wall_seconds`, then the `scalars` it has (in their order, under SB3's
+/// names), each finite one.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn end_logged(
+    config: &PgConfig,
+    nets: &Networks,
+    i: usize,
+    member: &mut Seed,
+    line: &impl Serialize,
+    wall_seconds: f64,
+    scalars: &[(&'static str, Option<f64>)],
+    flags: Flags,
+) -> Result<bool, PgError> {
+    let c = member.counters;
+    if let Some(logs) = &mut member.logs {
+        let mut values = vec![
+            ("time/episodes", c.episodes as f64),
+            (
+                "time/fps",
+                (c.env_steps as f64 / wall_seconds.max(1e-9)).floor(),
+            ),
+        ];
+        values.extend(scalars.iter().filter_map(|&(k, v)| v.map(|v| (k, v))));
+        values.retain(|(_, v)| v.is_finite());
+        // One record (one CSV row) per update.
+        logs.record(c.env_steps, &values)?;
+    }
+    let line = serde_json::to_string(line).expect("a metrics line serialises");
+    end_line(config, nets, i, member, Some(&line), flags)
 }
 
 /// Evaluates seed `i` if an evaluation is due (its interval passed, or its budget `spent`),
@@ -487,7 +529,7 @@ pub(super) struct SavedSeed {
     pub(super) starts: Vec<bool>,
     pub(super) env: VecEnv,
     pub(super) rng: Rng,
-    /// SAC's scalars since its last metrics line.
+    /// SAC's and TD3's scalars since the last metrics line.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub(super) window: Option<Window>,
 }
@@ -556,8 +598,8 @@ fn save_last(
                 write_atomic(&state.join(LOG_STD_FILE), record)?;
                 write_atomic(&state.join(LOG_STD_ADAM_FILE), adam)?;
             }
-            if nets.sac.is_some() {
-                save_sac_state(state, nets, i, member)?;
+            if nets.off_policy.is_some() {
+                save_off_policy_state(state, nets, i, member)?;
             }
             let progress = serde_json::to_vec(&saved).expect("progress always serialises");
             write_atomic(&state.join(PROGRESS_FILE), &progress)?;
@@ -580,7 +622,7 @@ fn save_last(
 
 impl Networks {
     /// The value population's members of the seeds at `seeds`: the seeds themselves, or for
-    /// SAC every seed's first critic, then every seed's second.
+    /// SAC and TD3 every seed's first critic, then every seed's second.
     pub(super) fn value_members(&self, seeds: &[usize]) -> Vec<usize> {
         let all = self.policy.len();
         let critics = self.value.len() / all.max(1);
@@ -604,8 +646,8 @@ impl Networks {
         self.policy = self.policy.select(keep, &self.device);
         self.value_adam = self.value_adam.select(&members, self.value.len());
         self.value = self.value.select(&members, &self.device);
-        if let Some(sac) = &mut self.sac {
-            sac.keep(keep, &members, &self.device, &self.plain);
+        if let Some(parts) = &mut self.off_policy {
+            parts.keep(keep, &members, &self.device, &self.plain);
         }
         if let Some(head) = &mut self.log_std {
             head.adam = head.adam.select(keep, all);
@@ -614,34 +656,40 @@ impl Networks {
     }
 }
 
-/// SAC's parts besides the actor and critics.
-pub(super) struct SacParts {
+/// SAC's and TD3's parts besides the actor and critics.
+pub(super) struct OffPolicyParts {
     /// The target critics, on the plain device, ordered as the critics are.
     pub(super) target: Population,
-    /// Every seed's temperature's logarithm, learned as a Gaussian policy's log standard
-    /// deviation is ([`LogStd`]).
-    pub(super) log_ent_coef: LogStd,
+    /// TD3's target actors, on the plain device.
+    pub(super) target_actor: Option<Population>,
+    /// SAC's temperatures' logarithms, one per seed, learned as a Gaussian policy's log
+    /// standard deviation is ([`LogStd`]).
+    pub(super) log_ent_coef: Option<LogStd>,
 }
 
-impl SacParts {
-    /// Targets copied from `critics`, and `seeds` temperatures of `init`.
+impl OffPolicyParts {
+    /// Targets copied from `critics` (and for TD3 from `actors`), and for SAC `seeds`
+    /// temperatures of its `ent_coef_init`.
     pub(super) fn new(
         critics: &Population,
+        actors: &Population,
         config: &PgConfig,
         seeds: usize,
         device: &Device,
-    ) -> SacParts {
-        let Method::Sac { ent_coef_init, .. } = config.method else {
-            unreachable!("SAC's parts are made for a SAC config")
-        };
-        SacParts {
-            target: critics.valid(),
-            log_ent_coef: LogStd::new(
+    ) -> OffPolicyParts {
+        let log_ent_coef = match config.method {
+            Method::Sac { ent_coef_init, .. } => Some(LogStd::new(
                 ent_coef_init.ln(),
                 seeds,
                 config.adam_epsilon as f32,
                 device,
-            ),
+            )),
+            _ => None,
+        };
+        OffPolicyParts {
+            target: critics.valid(),
+            target_actor: matches!(config.method, Method::Td3 { .. }).then(|| actors.valid()),
+            log_ent_coef,
         }
     }
 
@@ -653,9 +701,14 @@ impl SacParts {
         device: &Device,
         plain: &Device,
     ) {
-        let all = self.log_ent_coef.heads.len();
-        self.log_ent_coef.adam = self.log_ent_coef.adam.select(keep, all);
-        self.log_ent_coef.heads = self.log_ent_coef.heads.select(keep, device);
+        if let Some(coef) = &mut self.log_ent_coef {
+            let all = coef.heads.len();
+            coef.adam = coef.adam.select(keep, all);
+            coef.heads = coef.heads.select(keep, device);
+        }
+        if let Some(actor) = &mut self.target_actor {
+            *actor = actor.select(keep, plain);
+        }
         self.target = self.target.select(members, plain);
     }
 }
@@ -674,44 +727,48 @@ pub(super) fn init_critics(config: &PgConfig, rng: &mut Rng, device: &Device) ->
 }
 
 /// A seed's replay buffer as it starts.
-pub(super) fn sac_replay(config: &PgConfig) -> ReplayBuffer {
-    let Method::Sac { buffer_size, .. } = config.method else {
-        unreachable!("only SAC replays")
+pub(super) fn replay_of(config: &PgConfig) -> ReplayBuffer {
+    let (Method::Sac { buffer_size, .. } | Method::Td3 { buffer_size, .. }) = config.method else {
+        unreachable!("only SAC and TD3 replay")
     };
     ReplayBuffer::continuous(buffer_size, config.env.obs_dim())
 }
 
-/// The scalars a gradient step reports per seed, as SB3 names them: `actor_loss`,
-/// `critic_loss`, `ent_coef` and `ent_coef_loss`.
-pub(super) const SAC_STATS: usize = 4;
+/// The scalars a gradient step may report per seed, as SB3 names them: `actor_loss`,
+/// `critic_loss`, `ent_coef` and `ent_coef_loss` (TD3's actor steps only every
+/// `policy_delay` steps, and it has no temperature).
+pub(super) const OFF_POLICY_STATS: usize = 4;
 
-/// A seed's scalars summed since its last metrics line, and the gradient steps summed.
+/// A seed's scalars summed since its last metrics line, and how many of each were summed.
 #[derive(Debug, Default, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub(super) struct Window {
-    pub(super) sums: [f64; SAC_STATS],
-    pub(super) steps: u64,
+    pub(super) sums: [f64; OFF_POLICY_STATS],
+    pub(super) counts: [u64; OFF_POLICY_STATS],
 }
 
-/// The files of a SAC seed's training state besides the actor's and the first critic's
-/// (`policy.bpk`, `value.bpk` and their optimizers'): the second critic, both targets, the
-/// temperature and the replay buffer.
+/// The files of an off-policy seed's training state besides the actor's and the first
+/// critic's (`policy.bpk`, `value.bpk` and their optimizers'): the second critic, both
+/// targets, SAC's temperature, TD3's target actor, and the replay buffer.
 pub(super) const CRITIC_2_FILE: &str = "value-2.bpk";
 pub(super) const CRITIC_2_ADAM_FILE: &str = "value-2-optimizer.bpk";
 pub(super) const TARGET_FILE: &str = "value-target.bpk";
 pub(super) const TARGET_2_FILE: &str = "value-2-target.bpk";
+pub(super) const TARGET_ACTOR_FILE: &str = "policy-target.bpk";
 pub(super) const ENT_COEF_FILE: &str = "log-ent-coef.bpk";
 pub(super) const ENT_COEF_ADAM_FILE: &str = "log-ent-coef-optimizer.bpk";
 pub(super) const REPLAY_FILE: &str = "replay.bin";
 
-/// Writes seed `i`'s SAC state besides the rest into `state`.
-pub(super) fn save_sac_state(
+/// Writes seed `i`'s off-policy state besides the rest into `state`.
+pub(super) fn save_off_policy_state(
     state: &Path,
     nets: &Networks,
     i: usize,
     member: &Seed,
 ) -> Result<(), PgError> {
-    use crate::learners::dqn::run_folder::network_record;
-    let sac = nets.sac.as_ref().expect("a SAC run has its parts");
+    let parts = nets
+        .off_policy
+        .as_ref()
+        .expect("an off-policy run has its parts");
     let seeds = nets.policy.len();
     let critic = nets.value.valid().network(seeds + i);
     let adam = nets
@@ -721,24 +778,29 @@ pub(super) fn save_sac_state(
     write_atomic(&state.join(CRITIC_2_ADAM_FILE), &adam)?;
     write_atomic(
         &state.join(TARGET_FILE),
-        &network_record(&sac.target.network(i)),
+        &network_record(&parts.target.network(i)),
     )?;
     write_atomic(
         &state.join(TARGET_2_FILE),
-        &network_record(&sac.target.network(seeds + i)),
+        &network_record(&parts.target.network(seeds + i)),
     )?;
-    let head = sac.log_ent_coef.heads.valid().network(i);
-    let adam = sac
-        .log_ent_coef
-        .adam
-        .seed_record(i, seeds, &head, &nets.plain)?;
-    write_atomic(&state.join(ENT_COEF_FILE), &network_record(&head))?;
-    write_atomic(&state.join(ENT_COEF_ADAM_FILE), &adam)?;
+    if let Some(actor) = &parts.target_actor {
+        write_atomic(
+            &state.join(TARGET_ACTOR_FILE),
+            &network_record(&actor.network(i)),
+        )?;
+    }
+    if let Some(coef) = &parts.log_ent_coef {
+        let head = coef.heads.valid().network(i);
+        let adam = coef.adam.seed_record(i, seeds, &head, &nets.plain)?;
+        write_atomic(&state.join(ENT_COEF_FILE), &network_record(&head))?;
+        write_atomic(&state.join(ENT_COEF_ADAM_FILE), &adam)?;
+    }
     let mut bytes = Vec::new();
     member
         .replay
         .as_ref()
-        .expect("a SAC seed has its replay buffer")
+        .expect("an off-policy seed has its replay buffer")
         .write_to(&mut bytes)
         .expect("writing to memory cannot fail");
     write_atomic(&state.join(REPLAY_FILE), &bytes)?;

@@ -6,9 +6,9 @@
 
 pub mod config;
 mod members;
+pub mod off_policy;
 pub mod resume;
 pub mod rollout;
-pub mod sac;
 pub mod train;
 
 pub use config::{ActionDistribution, Anneal, Method, PgConfig, PgConfigError};

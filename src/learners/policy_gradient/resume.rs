@@ -13,9 +13,9 @@ use burn::tensor::Bytes;
 
 use super::config::PgConfig;
 use super::members::{
-    self as sac, LOG_STD_ADAM_FILE, LOG_STD_FILE, LogStd, Networks, POLICY_ADAM_FILE, POLICY_FILE,
-    PROGRESS_FILE, PgError, PgReport, SavedSeed, Seed, VALUE_ADAM_FILE, VALUE_FILE, init_networks,
-    log_std_head,
+    self as parts, LOG_STD_ADAM_FILE, LOG_STD_FILE, LogStd, Networks, POLICY_ADAM_FILE,
+    POLICY_FILE, PROGRESS_FILE, PgError, PgReport, SavedSeed, Seed, VALUE_ADAM_FILE, VALUE_FILE,
+    init_networks, log_std_head,
 };
 use super::train::run;
 use crate::learners::dqn::checkpoint::{Role, TrainingConfig};
@@ -163,14 +163,15 @@ fn saved_run(dir: &Path, total_timesteps: Option<u64>) -> Result<SavedRun, PgErr
             .try_load_record(record)
             .map_err(|e| damaged(file)(e.to_string()))
     };
+    let actor = policy.clone();
     let policy = Population::stack(&[load(policy, POLICY_FILE)?], &device);
     // A SAC seed's second critic is a file of its own.
     let value_files = [
-        (VALUE_FILE, VALUE_ADAM_FILE, sac::TARGET_FILE),
+        (VALUE_FILE, VALUE_ADAM_FILE, parts::TARGET_FILE),
         (
-            sac::CRITIC_2_FILE,
-            sac::CRITIC_2_ADAM_FILE,
-            sac::TARGET_2_FILE,
+            parts::CRITIC_2_FILE,
+            parts::CRITIC_2_ADAM_FILE,
+            parts::TARGET_2_FILE,
         ),
     ];
     let mut critics = Vec::new();
@@ -200,34 +201,48 @@ fn saved_run(dir: &Path, total_timesteps: Option<u64>) -> Result<SavedRun, PgErr
     let value_adam_files: Vec<&'static str> =
         value_files[..critics.len()].iter().map(|f| f.1).collect();
     let mut replay = None;
-    let sac = if config.is_sac() {
+    let off_policy = if config.is_off_policy() {
         let mut targets = Vec::new();
         for (skeleton, (_, _, file)) in values.iter().zip(value_files) {
             targets.push(load(skeleton.clone(), file)?);
         }
-        let heads = Population::stack(
-            &[load(log_std_head(0.0, &device), sac::ENT_COEF_FILE)?],
-            &device,
-        );
-        let expected = sac::sac_replay(&config);
+        let log_ent_coef = if config.is_sac() {
+            let heads = Population::stack(
+                &[load(log_std_head(0.0, &device), parts::ENT_COEF_FILE)?],
+                &device,
+            );
+            Some(LogStd {
+                adam: adam(&[parts::ENT_COEF_ADAM_FILE], &heads)?,
+                heads,
+            })
+        } else {
+            None
+        };
+        let target_actor = if config.is_sac() {
+            None
+        } else {
+            Some(Population::stack(
+                &[load(actor, parts::TARGET_ACTOR_FILE)?],
+                &plain,
+            ))
+        };
+        let expected = parts::replay_of(&config);
         let buffer = ReplayBuffer::read_from(
-            &mut read(sac::REPLAY_FILE)?.as_slice(),
+            &mut read(parts::REPLAY_FILE)?.as_slice(),
             expected.capacity(),
             expected.width(),
         )
-        .map_err(|e| damaged(sac::REPLAY_FILE)(e.to_string()))?;
+        .map_err(|e| damaged(parts::REPLAY_FILE)(e.to_string()))?;
         if !buffer.is_continuous() {
-            return Err(damaged(sac::REPLAY_FILE)(
-                "it holds discrete actions, and SAC's are continuous".to_string(),
+            return Err(damaged(parts::REPLAY_FILE)(
+                "it holds discrete actions, and this method's are continuous".to_string(),
             ));
         }
         replay = Some(buffer);
-        Some(sac::SacParts {
+        Some(parts::OffPolicyParts {
             target: Population::stack(&targets, &plain),
-            log_ent_coef: LogStd {
-                adam: adam(&[sac::ENT_COEF_ADAM_FILE], &heads)?,
-                heads,
-            },
+            target_actor,
+            log_ent_coef,
         })
     } else {
         None
@@ -238,7 +253,7 @@ fn saved_run(dir: &Path, total_timesteps: Option<u64>) -> Result<SavedRun, PgErr
         policy,
         value,
         log_std,
-        sac,
+        off_policy,
         plain,
         device,
     };

@@ -33,8 +33,8 @@ use crate::store::write_atomic;
 use crate::tasks::{Status, VecEnv};
 
 use super::members::{
-    LogStd, Networks, Seed, end_episode, end_line, evaluate_if_due, floats, gaussian_entropy,
-    gaussian_log_prob, init_networks, learning_rates, leave, stack_values,
+    Flags, LogStd, Networks, Seed, end_episode, end_logged, evaluate_if_due, floats,
+    gaussian_entropy, gaussian_log_prob, init_networks, learning_rates, leave, stack_values,
 };
 pub use super::members::{PgError, PgReport};
 
@@ -420,7 +420,9 @@ pub fn train_population(
         let mut member = Seed::new(config, rng, env, starts, report, dir.clone(), 0.0);
         member.next_eval = config.eval_interval;
         member.logs = run_logs;
-        member.replay = config.is_sac().then(|| super::members::sac_replay(config));
+        member.replay = config
+            .is_off_policy()
+            .then(|| super::members::replay_of(config));
         members.push(member);
     }
     let policy = Population::stack(&policies, &device);
@@ -432,9 +434,9 @@ pub fn train_population(
         log_std: config
             .gaussian()
             .then(|| LogStd::new(config.log_std_init, seeds.len(), epsilon, &device)),
-        sac: config
-            .is_sac()
-            .then(|| super::members::SacParts::new(&value, config, seeds.len(), &device)),
+        off_policy: config.is_off_policy().then(|| {
+            super::members::OffPolicyParts::new(&value, &policy, config, seeds.len(), &device)
+        }),
         policy,
         value,
         plain,
@@ -452,8 +454,8 @@ pub(super) fn run(
     stop: Option<&AtomicBool>,
     on_done: &mut dyn FnMut(Result<PgReport, (u64, PgError)>),
 ) -> Result<(), PgError> {
-    if config.is_sac() {
-        return super::sac::run(config, members, nets, stop, on_done);
+    if config.is_off_policy() {
+        return super::off_policy::run(config, members, nets, stop, on_done);
     }
     while !members.is_empty() {
         let rows = match config.method {
@@ -468,7 +470,9 @@ pub(super) fn run(
                 gae_lambda,
                 ..
             } => collect_rollout(config, &nets.acting(), &mut members, n_steps, gae_lambda)?,
-            Method::Sac { .. } => unreachable!("SAC runs its own loop"),
+            Method::Sac { .. } | Method::Td3 { .. } => {
+                unreachable!("SAC and TD3 run their own loop")
+            }
         };
         let stats = learn(config, &mut nets, &mut members, &rows);
         let stopped = stop.is_some_and(|s| s.load(Ordering::Relaxed));
@@ -882,7 +886,9 @@ fn learn(
             add(nets.gradient_step(config, None, &rates, parts));
             steps = 1;
         }
-        Method::Sac { .. } => unreachable!("SAC learns in its own loop"),
+        Method::Sac { .. } | Method::Td3 { .. } => {
+            unreachable!("SAC and TD3 learn in their own loop")
+        }
     }
     for m in members.iter_mut() {
         m.counters.gradient_steps += steps;
@@ -974,37 +980,35 @@ fn end_update(
         eval_mean,
         wall_seconds: member.wall(),
     };
-    if let Some(logs) = &mut member.logs {
-        let n_updates = match config.method {
-            Method::Ppo { n_epochs, .. } => line.update * n_epochs as u64,
-            _ => line.update,
-        };
-        let mut values = vec![
-            ("time/episodes", c.episodes as f64),
-            (
-                "time/fps",
-                (c.env_steps as f64 / line.wall_seconds.max(1e-9)).floor(),
-            ),
-            ("train/policy_gradient_loss", line.policy_gradient_loss),
-            ("train/value_loss", line.value_loss),
-            ("train/entropy_loss", line.entropy_loss),
-            ("train/approx_kl", line.approx_kl),
-            ("train/clip_fraction", line.clip_fraction),
-            ("train/explained_variance", line.explained_variance),
-            ("train/learning_rate", line.learning_rate),
-            ("train/n_updates", n_updates as f64),
-        ];
-        values.extend(line.ep_rew_mean.map(|v| ("rollout/ep_rew_mean", v)));
-        values.extend(line.ep_len_mean.map(|v| ("rollout/ep_len_mean", v)));
-        values.extend(line.clip_range.map(|v| ("train/clip_range", v)));
-        values.extend(line.std.map(|v| ("train/std", v)));
-        values.extend(line.eval_mean.map(|v| ("eval/mean_reward", v)));
-        values.retain(|(_, v)| v.is_finite());
-        // One record (one CSV row) per update.
-        logs.record(c.env_steps, &values)?;
-    }
-    let line = serde_json::to_string(&line).expect("an update serialises");
-    end_line(config, nets, i, member, Some(&line), due, stopped, spent)
+    let n_updates = match config.method {
+        Method::Ppo { n_epochs, .. } => line.update * n_epochs as u64,
+        _ => line.update,
+    };
+    let scalars = [
+        (
+            "train/policy_gradient_loss",
+            Some(line.policy_gradient_loss),
+        ),
+        ("train/value_loss", Some(line.value_loss)),
+        ("train/entropy_loss", Some(line.entropy_loss)),
+        ("train/approx_kl", Some(line.approx_kl)),
+        ("train/clip_fraction", Some(line.clip_fraction)),
+        ("train/explained_variance", Some(line.explained_variance)),
+        ("train/learning_rate", Some(line.learning_rate)),
+        ("train/n_updates", Some(n_updates as f64)),
+        ("rollout/ep_rew_mean", line.ep_rew_mean),
+        ("rollout/ep_len_mean", line.ep_len_mean),
+        ("train/clip_range", line.clip_range),
+        ("train/std", line.std),
+        ("eval/mean_reward", line.eval_mean),
+    ];
+    let wall = line.wall_seconds;
+    let flags = Flags {
+        due,
+        stopped,
+        spent,
+    };
+    end_logged(config, nets, i, member, &line, wall, &scalars, flags)
 }
 
 /// Trains one seed alone, writing its run folder (with `logs`) to `out` where given.

@@ -95,7 +95,7 @@ impl Policies for GreedyPopulation<'_> {
 
 /// A network whose first output is the task's continuous action (a Gaussian policy's mean),
 /// acting with it clipped to the action's bounds, or for SAC's squashed Gaussian (whose second
-/// output is its log standard deviation) with tanh of it scaled onto the bounds as SB3's
+/// output is its log standard deviation) and TD3's actor with tanh of it scaled onto the bounds as SB3's
 /// `unscale_action` does: what `evaluate` runs for such a checkpoint. Asked for a discrete
 /// action, it picks the one nearest its own ([`crate::eval::nearest_index`]).
 #[derive(Debug)]
@@ -173,7 +173,7 @@ pub fn policy_of(
             network,
             device,
             bounds,
-            squashed: outputs == Outputs::Squashed,
+            squashed: matches!(outputs, Outputs::Squashed | Outputs::Tanh),
         }),
         None => Box::new(GreedyPolicy { network, device }),
     }

@@ -62,6 +62,9 @@ pub enum Outputs {
     /// SAC's actor: a Gaussian's mean and log standard deviation (two outputs) of the action
     /// before it is squashed by tanh and scaled to the task's bounds.
     Squashed,
+    /// TD3's actor: the action before it is squashed by tanh and scaled to the task's bounds
+    /// (one output).
+    Tanh,
 }
 
 impl Outputs {
@@ -69,7 +72,7 @@ impl Outputs {
     pub fn count(self, task: &crate::tasks::Task) -> usize {
         match self {
             Outputs::Squashed => 2,
-            Outputs::Mean => 1,
+            Outputs::Mean | Outputs::Tanh => 1,
             Outputs::Values | Outputs::Logits => task.actions(),
         }
     }
@@ -169,7 +172,10 @@ impl QNetworkConfig {
                     Init::Orthogonal => {
                         let gain = match (k == last, kind) {
                             (false, _) => std::f64::consts::SQRT_2,
-                            (true, Outputs::Logits | Outputs::Mean | Outputs::Squashed) => 0.01,
+                            (
+                                true,
+                                Outputs::Logits | Outputs::Mean | Outputs::Squashed | Outputs::Tanh,
+                            ) => 0.01,
                             (true, Outputs::Values) => 1.0,
                         };
                         (orthogonal(fan_in, fan_out, gain, rng), vec![0.0; fan_out])
