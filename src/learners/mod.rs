@@ -1,7 +1,7 @@
 //! The learner families: tabular Q-learning ([`tabular`]), the DQN ([`dqn`]), neuroevolution
 //! ([`evolution`]: GA and CMA-ES) and imitation ([`imitation`]: BC and DAgger); the networks and
 //! the populations of them that train many seeds as one ([`population`]); policy gradients
-//! ([`policy_gradient`]: PPO, A2C and REINFORCE); their schedules, reading their configs ([`configs`]), and loading any of the three kinds of model file (a
+//! ([`policy_gradient`]: PPO, A2C and REINFORCE, and the off-policy SAC and TD3); their schedules, reading their configs ([`configs`]), and loading any of the three kinds of model file (a
 //! Q-table, a network checkpoint, a classical controller's file) as a policy.
 
 pub mod configs;

@@ -1,5 +1,5 @@
-//! A policy-gradient run's config: the task, the method (`[method]` with `kind = "ppo"`, `"a2c"`
-//! or `"reinforce"` and the keys only it has), and the keys every method shares, named as
+//! A policy-gradient run's config: the task, the method (`[method]` with `kind = "ppo"`, `"a2c"`,
+//! `"reinforce"`, `"sac"` or `"td3"` and the keys only it has), and the keys every method shares, named as
 //! Stable-Baselines3 names them where it has them.
 
 use serde::{Deserialize, Serialize};
@@ -682,8 +682,8 @@ impl PgConfig {
     }
 
     /// The most rows a rollout of one seed holds: `n_envs` lanes of `n_steps`, or for REINFORCE
-    /// `n_envs` whole episodes of at most the task's step limit, or for SAC `n_envs` lanes of
-    /// `train_freq` steps.
+    /// `n_envs` whole episodes of at most the task's step limit, or for SAC and TD3 `n_envs` lanes
+    /// of `train_freq` steps.
     pub fn rollout_rows(&self) -> u64 {
         let steps = match self.method {
             Method::Ppo { n_steps, .. } | Method::A2c { n_steps, .. } => n_steps as u64,

@@ -2,7 +2,8 @@
 //! policy over a task's discrete actions or a Gaussian one on its continuous action
 //! ([`config`]), many seeds trained as one population ([`train`]) and resumed exactly
 //! ([`resume`]), on advantages computed as Stable-Baselines3's PPO and A2C compute them
-//! ([`rollout`]).
+//! ([`rollout`]); and the off-policy actor-critics SAC and TD3 on a continuous action
+//! ([`off_policy`]), on the same populations of seeds and networks (`members.rs`).
 
 pub mod config;
 mod members;
