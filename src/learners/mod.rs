@@ -40,7 +40,7 @@ pub enum Learner {
 
 impl Learner {
     /// Its name in sweep files, run folders and JSON: `q-learning`, `dqn`, `ppo`, `a2c`,
-    /// `reinforce`.
+    /// `reinforce`, `sac`, `td3`.
     pub fn name(self) -> &'static str {
         match self {
             Learner::QLearning => "q-learning",
@@ -53,7 +53,8 @@ impl Learner {
         }
     }
 
-    /// Its name in tables and plots: `tabular Q-learning`, `DQN`, `PPO`, `A2C`, `REINFORCE`.
+    /// Its name in tables and plots: `tabular Q-learning`, `DQN`, `PPO`, `A2C`, `REINFORCE`,
+    /// `SAC`, `TD3`.
     pub fn label(self) -> &'static str {
         match self {
             Learner::QLearning => "tabular Q-learning",
@@ -86,8 +87,8 @@ impl Learner {
     }
 
     /// The shipped config of this learner for `task`: `configs/STEM.toml` for CartPole,
-    /// `configs/STEM-NAME.toml` for the others, the stem `qlearning`, `dqn`, `ppo`, `a2c` or
-    /// `reinforce`.
+    /// `configs/STEM-NAME.toml` for the others, the stem `qlearning`, `dqn`, `ppo`, `a2c`,
+    /// `reinforce`, `sac` or `td3`.
     pub fn default_config(self, task: Option<&Task>) -> PathBuf {
         let stem = self.config_stem();
         match task.map(Task::name) {
@@ -176,7 +177,8 @@ pub struct LoadedModel {
     /// Its greedy policy.
     pub policy: Box<dyn Policy>,
     /// What made it, as output names it: `Q-table`, `controller`, or for a network checkpoint
-    /// its learner (`DQN`, `CMA-ES`, `GA`, `BC`, `DAgger`, `PPO`, `A2C`, `REINFORCE`).
+    /// its learner (`DQN`, `CMA-ES`, `GA`, `BC`, `DAgger`, `PPO`, `A2C`, `REINFORCE`, `SAC`,
+    /// `TD3`).
     pub label: &'static str,
 }
 

@@ -231,8 +231,8 @@ impl TrainingConfig {
         }
     }
 
-    /// What trained the network: `dqn`, `cma-es`, `ga`, `bc`, `dagger`, `ppo`, `a2c` or
-    /// `reinforce`.
+    /// What trained the network: `dqn`, `cma-es`, `ga`, `bc`, `dagger`, `ppo`, `a2c`,
+    /// `reinforce`, `sac` or `td3`.
     pub fn learner(&self) -> &'static str {
         match self {
             TrainingConfig::Dqn(_) => "dqn",
@@ -243,7 +243,7 @@ impl TrainingConfig {
     }
 
     /// What trained the network, as output names it: `DQN`, `CMA-ES`, `GA`, `BC`, `DAgger`,
-    /// `PPO`, `A2C` or `REINFORCE`.
+    /// `PPO`, `A2C`, `REINFORCE`, `SAC` or `TD3`.
     pub fn label(&self) -> &'static str {
         match self {
             TrainingConfig::Dqn(_) => "DQN",
