@@ -371,18 +371,22 @@ pub(super) struct Flags {
     pub(super) spent: bool,
 }
 
+/// What an update logs: its scalars (in their order, under SB3's names; absent ones left out)
+/// at `wall_seconds` of training.
+pub(super) struct Record<'a> {
+    pub(super) wall_seconds: f64,
+    pub(super) scalars: &'a [(&'static str, Option<f64>)],
+}
+
 /// [`end_line`] with the update's `line` written, after its log record: the episodes and
-/// steps per second at `wall_seconds`, then the `scalars` it has (in their order, under SB3's
-/// names), each finite one.
-#[allow(clippy::too_many_arguments)]
+/// steps per second at the record's wall seconds, then each finite scalar of the record.
 pub(super) fn end_logged(
     config: &PgConfig,
     nets: &Networks,
     i: usize,
     member: &mut Seed,
     line: &impl Serialize,
-    wall_seconds: f64,
-    scalars: &[(&'static str, Option<f64>)],
+    record: Record,
     flags: Flags,
 ) -> Result<bool, PgError> {
     let c = member.counters;
@@ -391,10 +395,15 @@ pub(super) fn end_logged(
             ("time/episodes", c.episodes as f64),
             (
                 "time/fps",
-                (c.env_steps as f64 / wall_seconds.max(1e-9)).floor(),
+                (c.env_steps as f64 / record.wall_seconds.max(1e-9)).floor(),
             ),
         ];
-        values.extend(scalars.iter().filter_map(|&(k, v)| v.map(|v| (k, v))));
+        values.extend(
+            record
+                .scalars
+                .iter()
+                .filter_map(|&(k, v)| v.map(|v| (k, v))),
+        );
         values.retain(|(_, v)| v.is_finite());
         // One record (one CSV row) per update.
         logs.record(c.env_steps, &values)?;

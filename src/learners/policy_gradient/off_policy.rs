@@ -26,8 +26,9 @@ use serde::Serialize;
 
 use super::config::{Method, PgConfig};
 use super::members::{
-    Flags, LogStd, Networks, OFF_POLICY_STATS as STATS, PgError, PgReport, Seed, end_episode,
-    end_line, end_logged, evaluate_if_due, floats, gaussian_log_prob, learning_rates, leave,
+    Flags, LogStd, Networks, OFF_POLICY_STATS as STATS, PgError, PgReport, Record, Seed,
+    end_episode, end_line, end_logged, evaluate_if_due, floats, gaussian_log_prob, learning_rates,
+    leave,
 };
 use crate::learners::dqn::replay::{Batch, Transition};
 use crate::learners::population::Population;
@@ -618,13 +619,16 @@ fn end_cycle(
         ("rollout/ep_len_mean", line.ep_len_mean),
         ("eval/mean_reward", line.eval_mean),
     ];
-    let wall = line.wall_seconds;
+    let record = Record {
+        wall_seconds: line.wall_seconds,
+        scalars: &scalars,
+    };
     let flags = Flags {
         due,
         stopped,
         spent,
     };
-    end_logged(config, nets, i, member, &line, wall, &scalars, flags)
+    end_logged(config, nets, i, member, &line, record, flags)
 }
 
 #[cfg(test)]

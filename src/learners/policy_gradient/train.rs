@@ -33,7 +33,7 @@ use crate::store::write_atomic;
 use crate::tasks::{Status, VecEnv};
 
 use super::members::{
-    Flags, LogStd, Networks, Seed, end_episode, end_logged, evaluate_if_due, floats,
+    Flags, LogStd, Networks, Record, Seed, end_episode, end_logged, evaluate_if_due, floats,
     gaussian_entropy, gaussian_log_prob, init_networks, learning_rates, leave, stack_values,
 };
 pub use super::members::{PgError, PgReport};
@@ -1002,13 +1002,16 @@ fn end_update(
         ("train/std", line.std),
         ("eval/mean_reward", line.eval_mean),
     ];
-    let wall = line.wall_seconds;
+    let record = Record {
+        wall_seconds: line.wall_seconds,
+        scalars: &scalars,
+    };
     let flags = Flags {
         due,
         stopped,
         spent,
     };
-    end_logged(config, nets, i, member, &line, wall, &scalars, flags)
+    end_logged(config, nets, i, member, &line, record, flags)
 }
 
 /// Trains one seed alone, writing its run folder (with `logs`) to `out` where given.
