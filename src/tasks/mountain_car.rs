@@ -36,7 +36,9 @@ use serde::{Deserialize, Serialize};
 
 use super::codegen::in_register;
 use super::pymath::clip;
-use super::{Dynamics, Line, LineKind, ParamsError, Push, Sketch, Success, check_positive};
+use super::{
+    Dynamics, Line, LineKind, ParamsError, Push, Sketch, Success, check_finite, check_positive,
+};
 use crate::rng::{self, Rng};
 
 /// `[position, velocity]`.
@@ -192,7 +194,7 @@ pub(crate) fn check_track(
     goal_position: f64,
     goal_velocity: f64,
 ) -> Result<(), ParamsError> {
-    super::check_finite(&[
+    check_finite(&[
         ("min_position", min_position),
         ("max_position", max_position),
         ("goal_position", goal_position),

@@ -50,7 +50,7 @@ use serde::{Deserialize, Serialize};
 
 use super::codegen::in_register;
 use super::pymath::square;
-use super::{Dynamics, ParamsError, Push, Sketch, Success, check_positive};
+use super::{Dynamics, ParamsError, Push, Sketch, Success, check_finite, check_positive};
 use crate::rng::{self, Rng};
 
 /// `[position, velocity, reward of the step that arrived here, start flag, reached flag]`.
@@ -205,7 +205,7 @@ impl Dynamics for Params {
             ("power", self.power),
             ("gravity", self.gravity),
         ])?;
-        super::check_finite(&[
+        check_finite(&[
             ("min_action", self.min_action),
             ("max_action", self.max_action),
         ])?;
