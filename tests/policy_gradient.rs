@@ -660,6 +660,18 @@ fn bad_configs_are_refused_by_name_before_anything_is_written() {
             ),
             "ent_coef is not TD3's (TD3 has no entropy bonus)",
         ),
+        // A size that could not be allocated is refused before anything is.
+        (
+            sac.replace("buffer_size = 1000000", "buffer_size = 1000000000000"),
+            "method.buffer_size is 1000000000000; at most 50000000 is allowed",
+        ),
+        (
+            cartpole_rl::config::builtin(Path::new("td3-pendulum"))
+                .unwrap()
+                .1
+                .replace("batch_size = 256", "batch_size = 65537"),
+            "method.batch_size is 65537; at most 65536 is allowed",
+        ),
     ] {
         std::fs::write(&config, text).unwrap();
         refused(

@@ -393,6 +393,14 @@ pub enum PgConfigError {
         method: &'static str,
         task: &'static str,
     },
+    #[error(
+        "{field} is {value}; at most {most} is allowed (every seed keeps a replay buffer of method.buffer_size transitions, and each gradient step runs method.batch_size rows through every network)"
+    )]
+    ReplayTooLarge {
+        field: &'static str,
+        value: usize,
+        most: usize,
+    },
     #[error("{key} is not {method}'s ({why}); remove it from the config")]
     NotOffPolicys {
         key: &'static str,
@@ -400,6 +408,13 @@ pub enum PgConfigError {
         why: &'static str,
     },
 }
+
+/// The most transitions a SAC or TD3 seed's replay buffer may hold (the DQN's bound), so that a
+/// mistyped size is refused by name rather than ending the process when it is allocated.
+pub const MAX_BUFFER_SIZE: usize = 50_000_000;
+
+/// The most rows a SAC or TD3 minibatch may have.
+pub const MAX_BATCH_SIZE: usize = 65_536;
 
 impl PgConfig {
     /// Checks every field, naming the first bad one and what is allowed.
@@ -667,6 +682,25 @@ impl PgConfig {
                 method: self.method.label(),
                 why,
             });
+        }
+        if let Method::Sac {
+            buffer_size,
+            batch_size,
+            ..
+        }
+        | Method::Td3 {
+            buffer_size,
+            batch_size,
+            ..
+        } = self.method
+        {
+            let bounds = [
+                ("method.buffer_size", buffer_size, MAX_BUFFER_SIZE),
+                ("method.batch_size", batch_size, MAX_BATCH_SIZE),
+            ];
+            if let Some(&(field, value, most)) = bounds.iter().find(|(_, v, most)| v > most) {
+                return Err(PgConfigError::ReplayTooLarge { field, value, most });
+            }
         }
         Ok(())
     }
