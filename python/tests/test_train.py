@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import pathlib
+import re
 import signal
 import subprocess
 import sys
@@ -299,32 +300,41 @@ def test_train_ppo_a2c_and_reinforce_give_the_command_lines_per_seed_results(car
         cartpole_rl.train_ppo(config={"gamma": 2.0}, out=tmp_path / "x")
 
 
-def test_train_sac_gives_the_command_lines_per_seed_results_and_acts_with_its_squashed_mean(cartpole_bin, tmp_path):
+@pytest.mark.parametrize("method, hidden, learning_starts, outputs", [
+    ("sac", "[256, 256]", 100, 2),  # the mean and the log standard deviation, squashed by tanh
+    ("td3", "[400, 300]", 10000, 1),  # the action before tanh
+])
+def test_train_sac_and_td3_give_the_command_lines_per_seed_results_and_act_with_the_tanh_of_their_first_output(
+        cartpole_bin, tmp_path, method, hidden, learning_starts, outputs):
     fields = ("seed", "solved", "env_steps", "updates", "best_mean", "error")
+    # [method] has no kind, so it merges over the config's (one with a kind would replace it whole).
     small = {"total_timesteps": 400, "eval_interval": 200, "eval_episodes": 5,
              "policy_network": {"hidden": [16, 16], "activation": "relu"},
              "value_network": {"hidden": [16, 16], "activation": "relu"},
-             "method": {"kind": "sac", "batch_size": 32, "buffer_size": 1000}}
-    cfg = tmp_path / "sac.toml"
-    base = subprocess.run([cartpole_bin, "config", "show", "sac-pendulum"], check=True, capture_output=True,
+             "method": {"batch_size": 32, "buffer_size": 1000, "learning_starts": 100}}
+    cfg = tmp_path / f"{method}.toml"
+    base = subprocess.run([cartpole_bin, "config", "show", f"{method}-pendulum"], check=True, capture_output=True,
                           text=True).stdout
+    base = re.sub(r"buffer_size = \d+", "buffer_size = 1000", base)
     base = (base.replace("total_timesteps = 20000", "total_timesteps = 400")
             .replace("eval_interval = 2000", "eval_interval = 200")
             .replace("eval_episodes = 100", "eval_episodes = 5")
-            .replace("hidden = [256, 256]", "hidden = [16, 16]")
+            .replace(f"hidden = {hidden}", "hidden = [16, 16]")
             .replace("batch_size = 256", "batch_size = 32")
-            .replace("buffer_size = 1000000", "buffer_size = 1000"))
+            .replace(f"learning_starts = {learning_starts}", "learning_starts = 100"))
     cfg.write_text(base)
-    cli = cli_json(cartpole_bin, "train-pg", "--config", str(cfg), "--seeds", "0..2", "--out", "cli-sac", cwd=tmp_path)
-    py = cartpole_rl.train_sac(task="pendulum", overrides=small, seeds=range(2), out=tmp_path / "sac", population=1)
+    cli = cli_json(cartpole_bin, "train-pg", "--config", str(cfg), "--seeds", "0..2", "--out", f"cli-{method}",
+                   cwd=tmp_path)
+    train = getattr(cartpole_rl, f"train_{method}")
+    py = train(task="pendulum", overrides=small, seeds=range(2), out=tmp_path / method, population=1)
     assert [{k: r[k] for k in fields} for r in py["rows"]] == [{k: r[k] for k in fields} for r in cli["rows"]]
-    assert py["config"]["method"]["kind"] == "sac"
+    assert py["config"]["method"]["kind"] == method
     policy = cartpole_rl.load_policy(py["rows"][0]["out"])
-    assert (policy.task, policy.learner, policy.continuous) == ("pendulum", "SAC", (-2.0, 2.0))
+    assert (policy.task, policy.learner, policy.continuous) == ("pendulum", method.upper(), (-2.0, 2.0))
     obs = np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 1.0]], dtype=np.float32)
     raw = policy.outputs(obs)
-    assert raw.shape == (2, 2)  # the mean and the log standard deviation
+    assert raw.shape == (2, outputs)
     squashed = (np.float32(-2.0) + np.float32(0.5) * (np.tanh(raw[:, 0]) + np.float32(1.0)) * np.float32(4.0))
     assert np.allclose(policy.act_continuous(obs).ravel(), squashed, atol=1e-6)
-    with pytest.raises(ValueError, match="SAC learns a task's continuous action, and cartpole has none"):
-        cartpole_rl.train_sac(config={"method": {"kind": "sac"}}, out=tmp_path / "x")
+    with pytest.raises(ValueError, match=f"{method.upper()} learns a task's continuous action, and cartpole has none"):
+        train(config={"method": {"kind": method}}, out=tmp_path / "x")
