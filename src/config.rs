@@ -175,12 +175,14 @@ pub enum ConfigError {
     )]
     Missing { path: PathBuf, builtin: String },
     #[error(
-        "there is no shipped {learner} config for {task} (no built-in '{path}'); pass --config FILE, a config whose [env] has task = \"{task}\" (start one from `cartpole config show {learner}`)"
+        "there is no shipped {learner} config for {task} (no built-in '{path}'); pass --config FILE, a config whose [env] has task = \"{task}\" (start one from `cartpole config show {start}`)"
     )]
     NoShipped {
         learner: &'static str,
         task: &'static str,
         path: PathBuf,
+        /// A built-in config of the same learner to start from.
+        start: &'static str,
     },
     #[error("config '{path}' is not valid: {message}")]
     Parse { path: PathBuf, message: String },

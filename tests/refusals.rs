@@ -520,7 +520,19 @@ const CASES: &[(&[&str], &str)] = &[
             "--out",
             "../elsewhere/pg",
         ],
-        "there is no shipped a2c config for acrobot",
+        "there is no shipped a2c config for acrobot (no built-in 'configs/a2c-acrobot.toml'); pass --config FILE, a config whose [env] has task = \"acrobot\" (start one from `cartpole config show a2c`)",
+    ),
+    (
+        &[
+            "train-pg",
+            "--method",
+            "td3",
+            "--env",
+            "mountain-car-continuous",
+            "--out",
+            "../elsewhere/pg",
+        ],
+        "there is no shipped td3 config for mountain-car-continuous (no built-in 'configs/td3-mountain-car-continuous.toml'); pass --config FILE, a config whose [env] has task = \"mountain-car-continuous\" (start one from `cartpole config show td3-pendulum`)",
     ),
     (
         &["train-pg", "--method", "sac", "--out", "../elsewhere/pg"],
@@ -634,11 +646,15 @@ const CASES: &[(&[&str], &str)] = &[
     (&["benchmark", "--tasks", "pong"], "unknown task 'pong'"),
     (
         &["benchmark", "--tasks", "cartpole,pendulum"],
-        "q-learning has none for pendulum; name the learners that do with --learners (ppo)",
+        "q-learning has none for pendulum; name the learners that do with --learners (ppo, sac, td3)",
     ),
     (
-        &["benchmark", "--learners", "dqn,a2c"],
-        "unknown learner 'a2c': the benchmark's learners are q-learning, dqn, ppo",
+        &["benchmark", "--learners", "dqn,sarsa"],
+        "unknown learner 'sarsa': the benchmark's learners are q-learning, dqn, ppo, a2c, reinforce, sac, td3 (by default q-learning, dqn, ppo",
+    ),
+    (
+        &["benchmark", "--learners", "td3"],
+        "td3 has none for cartpole; name the learners that do with --learners (q-learning, dqn, ppo, a2c, reinforce)",
     ),
     (&["benchmark", "--shard", "1/2"], "--results <DIR>"),
     (

@@ -24,8 +24,8 @@ pub struct BenchmarkArgs {
     /// Tasks, comma-separated [default: cartpole, acrobot, mountain-car, cartpole-swingup].
     #[arg(long, value_delimiter = ',', value_name = "TASK,...")]
     pub tasks: Vec<Task>,
-    /// Learners, comma-separated, each with its shipped config per task [default: q-learning,
-    /// dqn, ppo].
+    /// Learners, comma-separated, each with its shipped config per task: q-learning, dqn, ppo,
+    /// a2c, reinforce, sac, td3 [default: q-learning, dqn, ppo].
     #[arg(long, value_delimiter = ',', value_name = "LEARNER,...", value_parser = parse_learner)]
     pub learners: Vec<Learner>,
     /// Threads (default: all available cores).
@@ -71,8 +71,9 @@ fn parse_learner(name: &str) -> Result<Learner, String> {
         .ok_or_else(|| {
             let names: Vec<&str> = benchmark::LEARNERS.iter().map(|l| l.name()).collect();
             format!(
-                "unknown learner '{name}': the benchmark's learners are {} (those with a shipped config for every task)",
-                names.join(", ")
+                "unknown learner '{name}': the benchmark's learners are {} (by default {}, which have a shipped config for every default task)",
+                names.join(", "),
+                benchmark::DEFAULT_LEARNERS.map(|l| l.name()).join(", ")
             )
         })
 }
@@ -102,7 +103,7 @@ pub(super) fn benchmark(args: BenchmarkArgs) -> Result<()> {
     }
     let score_on = PhysicsChange(args.params.clone());
     let learners = if args.learners.is_empty() {
-        benchmark::LEARNERS.to_vec()
+        benchmark::DEFAULT_LEARNERS.to_vec()
     } else {
         args.learners.clone()
     };

@@ -32,8 +32,13 @@ use crate::tasks::Task;
 /// 1000..1100).
 pub const DEFAULT_SEEDS: &str = "20000..20020";
 
-/// The learners, in the order of every table: those with a shipped config for every task.
-pub const LEARNERS: [Learner; 3] = [Learner::QLearning, Learner::Dqn, Learner::Ppo];
+/// The learners a benchmark can train, in the order of every table; each trains on the tasks it
+/// has a shipped config for.
+pub const LEARNERS: [Learner; 7] = Learner::ALL;
+
+/// The learners trained unless others are named: those with a shipped config for every task of
+/// [`Task::benchmark_defaults`].
+pub const DEFAULT_LEARNERS: [Learner; 3] = [Learner::QLearning, Learner::Dqn, Learner::Ppo];
 
 /// Episodes of a uniformly random policy that measure a task's random score, from
 /// [`SCORE_SEED`].
@@ -793,5 +798,38 @@ mod tests {
         let car = Normalisation::of(&Task::named("mountain-car-continuous").unwrap());
         assert_eq!(car.reference, 90.0);
         assert!(car.random < 0.0, "{car:?}");
+    }
+
+    #[test]
+    fn the_continuous_learners_train_where_they_have_configs_in_the_tables_order() {
+        let pendulum = Task::named("pendulum").unwrap();
+        let seeds: SeedRange = "0..2".parse().unwrap();
+        let none = PhysicsChange(Vec::new());
+        let learners = [Learner::Td3, Learner::Ppo, Learner::Sac];
+        let made = cells(seeds, &[pendulum], &learners, &none).unwrap();
+        let names: Vec<(&str, String)> = made
+            .iter()
+            .map(|c| (c.learner.name(), c.config.display().to_string()))
+            .collect();
+        assert_eq!(
+            names,
+            [
+                ("ppo", "configs/ppo-pendulum.toml".to_string()),
+                ("sac", "configs/sac-pendulum.toml".to_string()),
+                ("td3", "configs/td3-pendulum.toml".to_string()),
+            ]
+        );
+        for cell in &made {
+            let VariantConfig::PolicyGradient(c) = &cell.sweep.variants[0].config else {
+                panic!("{} is not a policy-gradient config", cell.folder());
+            };
+            assert_eq!(Learner::of_method(&c.method), cell.learner);
+        }
+        let err = cells(seeds, &[pendulum], &[Learner::A2c], &none).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("a2c has none for pendulum; name the learners that do with --learners (ppo, sac, td3)"),
+            "{err}"
+        );
     }
 }

@@ -44,10 +44,21 @@ impl ConfigSource {
         self.read_value().map_err(|e| match e {
             ConfigError::Missing { path, .. } if Learner::of_default_config(&path).is_some() => {
                 let (learner, task) = Learner::of_default_config(&path).expect("just matched");
+                let stem = learner.config_stem();
+                // The learner's own config for CartPole, or else its first for another task.
+                let start = config::BUILTIN
+                    .iter()
+                    .map(|(name, _)| *name)
+                    .filter(|name| {
+                        *name == stem || name.strip_prefix(stem).is_some_and(|r| r.starts_with('-'))
+                    })
+                    .min_by_key(|name| name.len())
+                    .unwrap_or(stem);
                 ConfigError::NoShipped {
-                    learner: learner.config_stem(),
+                    learner: stem,
                     task: task.name(),
                     path,
+                    start,
                 }
             }
             other => other,

@@ -39,6 +39,17 @@ pub enum Learner {
 }
 
 impl Learner {
+    /// Every learner, in the order of every table that lists learners.
+    pub const ALL: [Learner; 7] = [
+        Learner::QLearning,
+        Learner::Dqn,
+        Learner::Ppo,
+        Learner::A2c,
+        Learner::Reinforce,
+        Learner::Sac,
+        Learner::Td3,
+    ];
+
     /// Its name in sweep files, run folders and JSON: `q-learning`, `dqn`, `ppo`, `a2c`,
     /// `reinforce`, `sac`, `td3`.
     pub fn name(self) -> &'static str {
@@ -118,21 +129,12 @@ impl Learner {
             .ok()?
             .to_str()?
             .strip_suffix(".toml")?;
-        [
-            Learner::QLearning,
-            Learner::Dqn,
-            Learner::Ppo,
-            Learner::A2c,
-            Learner::Reinforce,
-            Learner::Sac,
-            Learner::Td3,
-        ]
-        .into_iter()
-        .find_map(|learner| {
-            let task = name
-                .strip_prefix(learner.config_stem())?
-                .strip_prefix('-')?;
-            Some((learner, Task::named(task).ok()?))
+        Learner::ALL.into_iter().find_map(|learner| {
+            let rest = name.strip_prefix(learner.config_stem())?;
+            if rest.is_empty() {
+                return Some((learner, Task::named("cartpole").ok()?));
+            }
+            Some((learner, Task::named(rest.strip_prefix('-')?).ok()?))
         })
     }
 }
