@@ -94,6 +94,7 @@ pub fn socket_message(data: &[u8]) {
             std::env::temp_dir().join("cartpole-rl-fuzz-no-runs"),
             1,
             1000,
+            1000,
         );
         Catalog::new(&[], std::sync::Arc::new(runs)).expect("the shipped models load")
     });
@@ -135,6 +136,7 @@ pub fn run_request(data: &[u8]) {
             std::env::temp_dir().join("cartpole-rl-fuzz-no-runs"),
             1,
             runs::DEFAULT_MAX_BUDGET,
+            runs::DEFAULT_MAX_OFF_POLICY_BUDGET,
         )
     });
     match runs.plan(&request) {
@@ -149,7 +151,12 @@ pub fn run_request(data: &[u8]) {
         Ok(RunConfig::PolicyGradient(c)) => {
             assert!(request.learner.is_policy_gradient());
             assert_eq!(Learner::of_method(&c.method), request.learner);
-            assert!(c.total_timesteps <= runs::DEFAULT_MAX_BUDGET);
+            let cap = if c.is_off_policy() {
+                runs::DEFAULT_MAX_OFF_POLICY_BUDGET
+            } else {
+                runs::DEFAULT_MAX_BUDGET
+            };
+            assert!(c.total_timesteps <= cap);
         }
         Err(refused) => assert!(refused.status == 400 && !refused.message.is_empty()),
     }

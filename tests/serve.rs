@@ -518,6 +518,64 @@ fn a_policy_gradient_run_trained_from_the_page_solves_and_is_listed_as_its_metho
 }
 
 #[test]
+fn an_off_policy_run_trained_from_the_page_is_train_pgs_and_plays_its_continuous_actions() {
+    let s = server(&[]);
+    let start = json!({"task": "pendulum", "learner": "sac", "seed": 0, "set": {"budget": 600}});
+    let (status, body) = http(s.addr, "POST", "/api/runs", Some(&start));
+    assert_eq!(status, 201, "{body}");
+    let run = until_not_training(s.addr, "pendulum-sac-1", Duration::from_secs(300));
+    assert_eq!(run["run"]["status"], "finished", "{run}");
+    assert_eq!(run["run"]["learner"], "sac", "{run}");
+    // A point per episode; past its first 100 random steps the temperature falls from its first.
+    let points = run["curve"]["episodes"].as_array().unwrap();
+    assert_eq!(points.len(), 3, "{run}");
+    assert!(
+        points
+            .iter()
+            .all(|p| (0.0..1.0).contains(&p[2].as_f64().unwrap())),
+        "{run}"
+    );
+    let evals = run["curve"]["evaluations"].as_array().unwrap();
+    assert_eq!(evals.last().unwrap()[0], 600, "{run}");
+    // The same run as `train-pg --method sac` makes.
+    let out = s._dir.path().join("cli-sac");
+    let ok = Command::new(env!("CARGO_BIN_EXE_cartpole"))
+        .args(["train-pg", "--method", "sac", "--env", "pendulum"])
+        .args(["--total-timesteps", "600", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(ok.status.success(), "{ok:?}");
+    let folder = s._dir.path().join("serve-runs/pendulum-sac-1");
+    assert_eq!(
+        common::weights_of(&folder.join("best")),
+        common::weights_of(&out.join("best"))
+    );
+    // Its model plays the episode `evaluate` plays, with its own continuous torques.
+    let model = run["run"]["model"].as_str().unwrap().to_string();
+    let play = json!({"cmd": "play", "task": "pendulum", "model": model, "seed": 0});
+    let frames = runtime().block_on(episode(s.addr, play, 0, &[]));
+    assert_eq!(frames.len(), 200);
+    let eval = evaluate_one(folder.join("best").to_str().unwrap(), 0);
+    assert_eq!(frames.last().unwrap()["return"], eval["mean"], "{eval}");
+    // Its budget has a cap of its own, and it needs a continuous action.
+    for (request, says) in [
+        (
+            json!({"task": "pendulum", "learner": "td3", "set": {"budget": 20_001}}),
+            "set.budget 20001 is over this server's cap of 20000 environment steps for SAC and TD3 (serve --max-off-policy-budget raises it)",
+        ),
+        (
+            json!({"task": "cartpole", "learner": "sac"}),
+            "there is no shipped sac config for cartpole",
+        ),
+    ] {
+        let (got, body) = http(s.addr, "POST", "/api/runs", Some(&request));
+        assert_eq!(got, 400, "{request}: {body}");
+        assert!(body.contains(says), "{request}: {body}");
+    }
+}
+
+#[test]
 fn runs_other_processes_write_are_shown_and_a_non_loopback_bind_is_warned_about() {
     let s = server(&[]);
     let folder = s._dir.path().join("serve-runs/elsewhere");
@@ -1164,34 +1222,53 @@ fn a_run_stopped_from_the_page_stops_within_a_second_and_resumes_exactly() {
     );
 }
 
-/// The costliest run a page can start at the default caps: MountainCar's RL Zoo config (a
-/// 256-256 network, 8 gradient steps every 16 environment steps, 100 evaluation episodes every
-/// 2,000), with the smallest learning rate a page may set so that it never solves and runs its
-/// whole budget, the most `--max-budget` allows. It must free the server within 5 minutes. Run
-/// alone by `.ci/run`, as its time is the point.
+/// The costliest runs a page can start at the default caps, one after the other: MountainCar's
+/// RL Zoo DQN config (a 256-256 network, 8 gradient steps every 16 environment steps, 100
+/// evaluation episodes every 2,000), with the smallest learning rate a page may set so that it
+/// never solves and runs its whole budget, the most `--max-budget` allows; and SAC on Pendulum
+/// (an actor and two critics of 256-256, a gradient step on 256 transitions at every step,
+/// trained for its whole budget), the most `--max-off-policy-budget` allows. Each must free the
+/// server within 5 minutes. Run alone by `.ci/run`, as their time is the point.
 #[test]
 #[ignore]
-fn the_costliest_run_a_page_can_start_ends_within_five_minutes() {
+fn the_costliest_runs_a_page_can_start_end_within_five_minutes() {
     let s = server(&[]);
-    let most = cartpole_rl::serve::runs::DEFAULT_MAX_BUDGET;
-    let start = json!({"task": "mountain-car", "learner": "dqn", "config": "dqn-mountain-car-zoo",
-                       "set": {"learning_rate": 1e-5, "budget": most}});
-    let started = Instant::now();
-    let (status, body) = http(s.addr, "POST", "/api/runs", Some(&start));
-    assert_eq!(status, 201, "{body}");
-    let run = until_not_training(s.addr, "mountain-car-dqn-1", Duration::from_secs(300));
-    let took = started.elapsed();
-    println!("the costliest page run took {:.1} s", took.as_secs_f64());
-    assert_eq!(run["run"]["status"], "finished", "{run}");
-    assert_eq!(run["run"]["solved"], false, "{run}");
-    let saved: Value = serde_json::from_str(
-        &std::fs::read_to_string(
-            s._dir
-                .path()
-                .join("serve-runs/mountain-car-dqn-1/last/checkpoint.json"),
-        )
-        .unwrap(),
-    )
-    .unwrap();
-    assert_eq!(saved["counters"]["env_steps"], most, "the whole budget ran");
+    let dqn_most = cartpole_rl::serve::runs::DEFAULT_MAX_BUDGET;
+    // SAC trains its whole budget, solved or not (its config has stop_when_solved = false).
+    let sac_most = cartpole_rl::serve::runs::DEFAULT_MAX_OFF_POLICY_BUDGET;
+    for (start, id, most) in [
+        (
+            json!({"task": "mountain-car", "learner": "dqn", "config": "dqn-mountain-car-zoo",
+                   "set": {"learning_rate": 1e-5, "budget": dqn_most}}),
+            "mountain-car-dqn-1",
+            dqn_most,
+        ),
+        (
+            json!({"task": "pendulum", "learner": "sac", "set": {"budget": sac_most}}),
+            "pendulum-sac-1",
+            sac_most,
+        ),
+    ] {
+        let started = Instant::now();
+        let (status, body) = http(s.addr, "POST", "/api/runs", Some(&start));
+        assert_eq!(status, 201, "{body}");
+        let run = until_not_training(s.addr, id, Duration::from_secs(300));
+        let took = started.elapsed();
+        println!(
+            "the costliest page run {id} took {:.1} s",
+            took.as_secs_f64()
+        );
+        assert_eq!(run["run"]["status"], "finished", "{run}");
+        if id.contains("dqn") {
+            assert_eq!(run["run"]["solved"], false, "the DQN never solves: {run}");
+        }
+        let last = s._dir.path().join("serve-runs").join(id).join("last");
+        let saved: Value =
+            serde_json::from_str(&std::fs::read_to_string(last.join("checkpoint.json")).unwrap())
+                .unwrap();
+        assert_eq!(
+            saved["counters"]["env_steps"], most,
+            "the whole budget ran: {id}"
+        );
+    }
 }

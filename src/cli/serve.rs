@@ -29,16 +29,24 @@ pub struct ServeArgs {
     /// Runs training at once at most.
     #[arg(long, default_value_t = 1)]
     pub max_runs: usize,
-    /// A DQN run's environment steps at most (its config's budget is cut to it; a page may ask
-    /// for up to this many).
+    /// A DQN or on-policy (PPO, A2C, REINFORCE) run's environment steps at most (its config's
+    /// budget is cut to it; a page may ask for up to this many).
     #[arg(long, default_value_t = cartpole_rl::serve::runs::DEFAULT_MAX_BUDGET)]
     pub max_budget: u64,
+    /// A SAC or TD3 run's environment steps at most (each is a gradient step of three networks,
+    /// several times a DQN step's work).
+    #[arg(long, default_value_t = cartpole_rl::serve::runs::DEFAULT_MAX_OFF_POLICY_BUDGET)]
+    pub max_off_policy_budget: u64,
 }
 
 pub(super) fn serve(args: ServeArgs) -> Result<()> {
     anyhow::ensure!(args.max_pages > 0, "--max-pages must be at least 1");
     anyhow::ensure!(args.max_runs > 0, "--max-runs must be at least 1");
     anyhow::ensure!(args.max_budget > 0, "--max-budget must be at least 1");
+    anyhow::ensure!(
+        args.max_off_policy_budget > 0,
+        "--max-off-policy-budget must be at least 1"
+    );
     if !serve::is_loopback(&args.bind) {
         eprintln!(
             "warning: --bind {} is not a loopback address: other machines can open the app and start runs on this one",
@@ -52,6 +60,7 @@ pub(super) fn serve(args: ServeArgs) -> Result<()> {
         max_pages: args.max_pages,
         max_runs: args.max_runs,
         max_budget: args.max_budget,
+        max_off_policy_budget: args.max_off_policy_budget,
     };
     serve::serve(options, &mut |addr| {
         println!(

@@ -46,8 +46,10 @@ pub struct ServeOptions {
     pub max_pages: usize,
     /// Runs training at once at most.
     pub max_runs: usize,
-    /// A DQN run's environment steps at most.
+    /// A DQN or on-policy run's environment steps at most.
     pub max_budget: u64,
+    /// A SAC or TD3 run's environment steps at most.
+    pub max_off_policy_budget: u64,
 }
 
 struct App {
@@ -299,6 +301,7 @@ pub fn serve(options: ServeOptions, ready: &mut dyn FnMut(SocketAddr)) -> anyhow
         options.runs.clone(),
         options.max_runs,
         options.max_budget,
+        options.max_off_policy_budget,
     ));
     let catalog = Catalog::new(&options.models, runs.clone())?;
     let app = Arc::new(App {

@@ -17,8 +17,8 @@ use crate::learners::dqn::config::DqnConfig;
 use crate::learners::dqn::train::{self as dqn_train, TrainOptions};
 use crate::learners::dqn::{history, run_folder};
 use crate::learners::logs::Logs;
-use crate::learners::policy_gradient::PgConfig;
 use crate::learners::policy_gradient::train as pg_train;
+use crate::learners::policy_gradient::{Method, PgConfig};
 use crate::learners::tabular::{self, QTableFile};
 use crate::tasks::Task;
 
@@ -28,9 +28,15 @@ pub const Q_TABLE_FILE: &str = "q-table.json";
 /// Episodes a Q-learning run from a page may take at most.
 pub const MAX_Q_EPISODES: u64 = 5_000;
 
-/// Environment steps a DQN or policy-gradient run from a page may take at most, unless `serve
-/// --max-budget` says otherwise.
+/// Environment steps a DQN or on-policy policy-gradient run from a page may take at most, unless
+/// `serve --max-budget` says otherwise.
 pub const DEFAULT_MAX_BUDGET: u64 = 150_000;
+
+/// Environment steps a SAC or TD3 run from a page may take at most, unless `serve
+/// --max-off-policy-budget` says otherwise: the RL Zoo's Pendulum-v1 budget. Each of their steps
+/// is a gradient step of an actor and two critics on a minibatch of 256, several times a DQN
+/// step's work.
+pub const DEFAULT_MAX_OFF_POLICY_BUDGET: u64 = 20_000;
 
 /// A run's budget: the page's, refused above `cap` (`what` names the cap in the refusal), or
 /// the config's own cut to `cap`.
@@ -87,16 +93,18 @@ pub struct Settings {
 const REQUEST_KEYS: &str = "task, learner, config, set and seed";
 
 /// The learners a page may train.
-const TRAINED: [Learner; 5] = [
+const TRAINED: [Learner; 7] = [
     Learner::Dqn,
     Learner::QLearning,
     Learner::Ppo,
     Learner::A2c,
     Learner::Reinforce,
+    Learner::Sac,
+    Learner::Td3,
 ];
 
 /// [`TRAINED`] as a refusal names them.
-const LEARNERS: &str = "dqn, q-learning, ppo, a2c and reinforce";
+const LEARNERS: &str = "dqn, q-learning, ppo, a2c, reinforce, sac and td3";
 
 /// The keys `set` may have.
 const SETTING_KEYS: &str = "learning_rate, gamma and budget";
@@ -302,8 +310,9 @@ pub struct Curve {
     /// `(environment steps, return, exploration)` at each training episode's end: the
     /// exploration is epsilon for a value learner; for a policy-gradient run, one point per
     /// update with the mean return of its last 100 episodes and the policy's mean entropy over
-    /// the most it can have (ln of the number of actions), or a Gaussian policy's standard
-    /// deviation over its first.
+    /// the most it can have (ln of the number of actions), a Gaussian policy's standard
+    /// deviation over its first, SAC's entropy temperature over its first, or TD3's action noise
+    /// (1 while its actions are uniformly random).
     pub episodes: Vec<(u64, f64, f64)>,
     /// `(environment steps, mean return)` of each greedy evaluation.
     pub evaluations: Vec<(u64, f64)>,
@@ -336,11 +345,18 @@ struct Live {
     stop: AtomicBool,
 }
 
+/// A network learner's cap of environment steps, and how a refusal names it.
+struct Cap {
+    steps: u64,
+    what: String,
+}
+
 /// The runs folder and the runs trained from pages.
 pub struct Runs {
     dir: PathBuf,
     max_running: usize,
     max_budget: u64,
+    max_off_policy_budget: u64,
     stop: AtomicBool,
     live: Mutex<BTreeMap<String, Arc<Live>>>,
     threads: Mutex<Vec<JoinHandle<()>>>,
@@ -348,12 +364,19 @@ pub struct Runs {
 
 impl Runs {
     /// The runs in `dir`; at most `max_running` train at once, each within `max_budget`
-    /// environment steps (a tabular run: its config's episodes).
-    pub fn new(dir: PathBuf, max_running: usize, max_budget: u64) -> Runs {
+    /// environment steps (SAC and TD3: `max_off_policy_budget`; a tabular run: its config's
+    /// episodes).
+    pub fn new(
+        dir: PathBuf,
+        max_running: usize,
+        max_budget: u64,
+        max_off_policy_budget: u64,
+    ) -> Runs {
         Runs {
             dir,
             max_running,
             max_budget,
+            max_off_policy_budget,
             stop: AtomicBool::new(false),
             live: Mutex::new(BTreeMap::new()),
             threads: Mutex::new(Vec::new()),
@@ -455,7 +478,8 @@ impl Runs {
                     .map_err(|e| refused(400, e.to_string()))?;
                 let (budget, lr, gamma) =
                     (&mut c.total_timesteps, &mut c.learning_rate, &mut c.gamma);
-                self.settle(settings, "a DQN", budget, lr, gamma)?;
+                let cap = self.network_cap("a DQN");
+                self.settle(settings, cap, budget, lr, gamma)?;
                 source
                     .validate_dqn(&c)
                     .map_err(|e| refused(400, e.to_string()))?;
@@ -496,9 +520,20 @@ impl Runs {
                         ),
                     ));
                 }
+                let cap = if c.is_off_policy() {
+                    Cap {
+                        steps: self.max_off_policy_budget,
+                        what: format!(
+                            "this server's cap of {} environment steps for SAC and TD3 (serve --max-off-policy-budget raises it)",
+                            self.max_off_policy_budget
+                        ),
+                    }
+                } else {
+                    self.network_cap("a policy-gradient run")
+                };
                 let (budget, lr, gamma) =
                     (&mut c.total_timesteps, &mut c.learning_rate, &mut c.gamma);
-                self.settle(settings, "a policy-gradient run", budget, lr, gamma)?;
+                self.settle(settings, cap, budget, lr, gamma)?;
                 source
                     .validate_pg(&c)
                     .map_err(|e| refused(400, e.to_string()))?;
@@ -507,25 +542,28 @@ impl Runs {
         })
     }
 
-    /// A network learner's (`what`) budget within this server's cap, and the page's learning
-    /// rate and gamma put over the config's.
+    /// The cap of a DQN's or an on-policy learner's (`what`) environment steps.
+    fn network_cap(&self, what: &str) -> Cap {
+        Cap {
+            steps: self.max_budget,
+            what: format!(
+                "this server's cap of {} environment steps for {what} (serve --max-budget raises it)",
+                self.max_budget
+            ),
+        }
+    }
+
+    /// A network learner's budget within `cap`, and the page's learning rate and gamma put
+    /// over the config's.
     fn settle(
         &self,
         settings: &Settings,
-        what: &str,
+        cap: Cap,
         total_timesteps: &mut u64,
         learning_rate: &mut f64,
         gamma: &mut f64,
     ) -> Result<(), Refused> {
-        *total_timesteps = budget_within(
-            settings.budget,
-            *total_timesteps,
-            self.max_budget,
-            &format!(
-                "this server's cap of {} environment steps for {what} (serve --max-budget raises it)",
-                self.max_budget
-            ),
-        )?;
+        *total_timesteps = budget_within(settings.budget, *total_timesteps, cap.steps, &cap.what)?;
         if let Some(lr) = settings.learning_rate {
             *learning_rate = lr;
         }
@@ -771,10 +809,19 @@ fn pg_curve(dir: &Path) -> Option<Curve> {
         let Some(steps) = v["env_steps"].as_u64() else {
             continue;
         };
-        let exploration = if config.continuous() {
-            v["std"].as_f64().map(|s| s / first)
-        } else {
-            v["entropy_loss"].as_f64().map(|e| -e / most)
+        let exploration = match config.method {
+            // SAC's temperature over its first (the first lines, before any gradient step, have
+            // none: it is the first).
+            Method::Sac { ent_coef_init, .. } => {
+                Some(v["ent_coef"].as_f64().unwrap_or(ent_coef_init) / ent_coef_init)
+            }
+            // TD3's action noise on its [-1, 1] scale, after its uniformly random first steps.
+            Method::Td3 { action_noise, .. } => Some(match v["n_updates"].as_u64() {
+                Some(0) => 1.0,
+                _ => action_noise,
+            }),
+            _ if config.continuous() => v["std"].as_f64().map(|s| s / first),
+            _ => v["entropy_loss"].as_f64().map(|e| -e / most),
         };
         if let (Some(mean), Some(exploration)) = (v["ep_rew_mean"].as_f64(), exploration) {
             curve.episodes.push((steps, mean, exploration));
