@@ -1,6 +1,6 @@
 //! `cartpole export --format c`: the C source of every kind of network model, compiled with the
-//! host's C compiler, gives the Rust policy's outputs bit for bit and its actions on a million
-//! states; compiled for a Cortex-M4 and run under QEMU, its actions on ten thousand (with its
+//! host's C compiler, gives the Rust policy's outputs bit for bit and its actions (SAC's
+//! continuous ones, bit for bit too) on a million states; compiled for a Cortex-M4 and run under QEMU, its actions on ten thousand (with its
 //! size and instructions per action); and bad input is refused by name.
 
 mod common;
@@ -9,6 +9,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
+use cartpole_rl::export::Head;
 use cartpole_rl::export::c::hex_float;
 use cartpole_rl::learners::dqn::checkpoint;
 use cartpole_rl::learners::dqn::config::Backend;
@@ -44,11 +45,38 @@ int main(void)
 }
 "#;
 
+/// [`HARNESS`] for SAC's actor: each observation's two outputs and its continuous action.
+const SQUASHED_HARNESS: &str = r#"
+#include <stdio.h>
+#include "policy.h"
+
+int main(void)
+{
+    unsigned int n, i;
+    float observation[POLICY_INPUTS];
+    float outputs[POLICY_OUTPUTS];
+    float action;
+    if (fread(&n, sizeof n, 1, stdin) != 1) {
+        return 2;
+    }
+    for (i = 0; i < n; i++) {
+        if (fread(observation, sizeof(float), POLICY_INPUTS, stdin) != POLICY_INPUTS) {
+            return 3;
+        }
+        policy_outputs(observation, outputs);
+        action = policy_act(observation);
+        fwrite(outputs, sizeof(float), POLICY_OUTPUTS, stdout);
+        fwrite(&action, sizeof action, 1, stdout);
+    }
+    return 0;
+}
+"#;
+
 const STATES: usize = 1_000_000;
 
-/// Exports `model` into `dir` and builds the harness against it, strictly (C99, every warning
-/// an error).
-fn build(model: &Path, dir: &Path) -> PathBuf {
+/// Exports `model` into `dir` and builds `harness` against it, strictly (C99, every warning an
+/// error).
+fn build(model: &Path, dir: &Path, harness: &str) -> PathBuf {
     let out = dir.to_str().unwrap();
     let report = json_of(&[
         "export",
@@ -60,7 +88,7 @@ fn build(model: &Path, dir: &Path) -> PathBuf {
         out,
     ]);
     assert_eq!(report["files"][1], dir.join("policy.c").to_str().unwrap());
-    std::fs::write(dir.join("harness.c"), HARNESS).unwrap();
+    std::fs::write(dir.join("harness.c"), harness).unwrap();
     let exe = dir.join("harness");
     let cc = Command::new("cc")
         .args([
@@ -105,14 +133,23 @@ fn states(ranges: &[(f64, f64)], seed: u64) -> Vec<f32> {
 }
 
 /// The exported policy of `model` against the Rust one on a million states: every output's
-/// bits and every action equal.
+/// bits and every action equal (a continuous one in its bits).
 fn agrees(model: &Path) {
     let dir = tempfile::tempdir().unwrap();
-    let exe = build(model, dir.path());
+    let bounds = match cartpole_rl::export::Network::load(model).unwrap().head {
+        Head::Discrete => None,
+        Head::Squashed { low, high } => Some((low, high)),
+    };
+    let harness = if bounds.is_some() {
+        SQUASHED_HARNESS
+    } else {
+        HARNESS
+    };
+    let exe = build(model, dir.path(), harness);
     let device = Backend::Flex.device();
     let loaded = checkpoint::load(model, &device).unwrap();
     let task = *loaded.metadata.config.task();
-    let (inputs, actions) = (task.obs_dim(), task.actions());
+    let (inputs, actions) = (task.obs_dim(), loaded.network.outputs());
     let observations = states(task.obs_ranges(), 7);
 
     let mut child = Command::new(&exe)
@@ -148,8 +185,19 @@ fn agrees(model: &Path) {
             .into_data()
             .try_to_vec::<f32>()
             .unwrap();
-        let mut greedy = vec![0usize; rows];
-        policy.act_batch(chunk, &mut greedy);
+        // The actions as the C side writes them: an int, or a float's bits.
+        let acted: Vec<u32> = match bounds {
+            None => {
+                let mut greedy = vec![0usize; rows];
+                policy.act_batch(chunk, &mut greedy);
+                greedy.into_iter().map(|a| a as u32).collect()
+            }
+            Some(bounds) => {
+                let mut continuous = vec![0.0f32; rows];
+                policy.act_batch_continuous(chunk, bounds, &mut continuous);
+                continuous.into_iter().map(f32::to_bits).collect()
+            }
+        };
         for i in 0..rows {
             let c = &out.stdout[(start + i) * row..(start + i + 1) * row];
             for a in 0..actions {
@@ -157,7 +205,7 @@ fn agrees(model: &Path) {
                     differing += 1;
                 }
             }
-            if word(&c[4 * actions..]) as usize != greedy[i] {
+            if word(&c[4 * actions..]) != acted[i] {
                 acted_otherwise += 1;
             }
         }
@@ -214,6 +262,22 @@ fn every_other_learners_network_acts_in_c_as_in_rust() {
     agrees(&run(
         &["train-imitation", "--method", "bc", "--seed", "0"],
         "bc",
+    ));
+    // SAC's actor (ReLU, two outputs), its torque squashed onto Pendulum's bounds; a short run
+    // of the shipped config, since what is compared is the arithmetic.
+    agrees(&run(
+        &[
+            "train-pg",
+            "--method",
+            "sac",
+            "--env",
+            "pendulum",
+            "--total-timesteps",
+            "400",
+            "--seed",
+            "0",
+        ],
+        "sac",
     ));
 }
 
@@ -278,7 +342,7 @@ const M4_FLAGS: [&str; 6] = [
 fn on_cortex_m4(model: &Path) -> (u64, u64, f64, usize) {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    build(model, d);
+    build(model, d, HARNESS);
     let device = Backend::Flex.device();
     let loaded = checkpoint::load(model, &device).unwrap();
     let task = *loaded.metadata.config.task();

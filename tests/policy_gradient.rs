@@ -286,7 +286,18 @@ fn sac_swings_the_pendulum_up_and_its_checkpoints_act_with_their_squashed_mean()
     assert!(inside > 10, "the mean's torques are not only the bounds");
     // Its outputs: the mean and the log standard deviation.
     acts_with_tanh_of_its_first_output(&out.join("best"), 2);
-    a_pendulum_model_is_read_and_not_exported(&out, dir.path(), "c");
+    // Its two outputs export (tests/export.rs compares the C export's actions bit for bit).
+    robustness_reads_it(&out);
+    let exported = json_of(&[
+        "export",
+        "--model",
+        out.to_str().unwrap(),
+        "--format",
+        "onnx",
+        "--out",
+        dir.path().join("onnx").to_str().unwrap(),
+    ]);
+    assert_eq!(exported["layers"], serde_json::json!([3, 64, 64, 2]));
 }
 
 #[test]
@@ -358,6 +369,27 @@ fn acts_with_tanh_of_its_first_output(model: &Path, outputs: usize) {
 
 /// `robustness` reads the pendulum model in `out`; `export --format FORMAT` refuses it by name.
 fn a_pendulum_model_is_read_and_not_exported(out: &Path, dir: &Path, format: &str) {
+    robustness_reads_it(out);
+    let learner = common::json_file(&out.join("best/checkpoint.json"))["config"]["method"]["kind"]
+        .as_str()
+        .unwrap()
+        .to_uppercase();
+    refused(
+        &[
+            "export",
+            "--model",
+            out.to_str().unwrap(),
+            "--format",
+            format,
+            "--out",
+            dir.join(format).to_str().unwrap(),
+        ],
+        &format!("is a {learner} policy whose single output is pendulum's continuous action"),
+    );
+}
+
+/// `robustness` reads the pendulum run at `out` and scores it at two levels of `g`.
+fn robustness_reads_it(out: &Path) {
     let robust = json_of(&[
         "robustness",
         "--model",
@@ -371,18 +403,6 @@ fn a_pendulum_model_is_read_and_not_exported(out: &Path, dir: &Path, format: &st
     ]);
     let points = robust["curves"][0]["points"].as_array().unwrap();
     assert_eq!(points.len(), 2, "{robust}");
-    refused(
-        &[
-            "export",
-            "--model",
-            out.to_str().unwrap(),
-            "--format",
-            format,
-            "--out",
-            dir.join(format).to_str().unwrap(),
-        ],
-        "is a Gaussian policy whose output is pendulum's continuous action",
-    );
 }
 
 /// A short run that spends its budget (no stop at solving), so every seed takes every update.

@@ -68,3 +68,31 @@ def test_a_table_or_a_controller_has_no_outputs():
         policy = cartpole_rl.load_policy(REPO / "models" / model)
         with pytest.raises(ValueError, match="has no outputs"):
             policy.outputs(np.zeros(4, dtype=np.float32))
+
+
+def test_a_sac_actor_runs_in_onnx_runtime_with_its_continuous_action(tmp_path, cartpole_bin):
+    # Its outputs (the mean and the log standard deviation) as the Rust network's; its action,
+    # tanh of the mean scaled onto the torque's bounds, as the Rust policy's within the same
+    # tolerance (the runtime's tanh is not glibc's tanhf) and never outside the bounds.
+    run = tmp_path / "run"
+    subprocess.run([cartpole_bin, "train-pg", "--method", "sac", "--env", "pendulum", "--total-timesteps", "400",
+                    "--seed", "0", "--out", run], check=True, capture_output=True, cwd=REPO)
+    out = tmp_path / "onnx"
+    subprocess.run([cartpole_bin, "export", "--model", run / "best", "--format", "onnx", "--out", out],
+                   check=True, capture_output=True, cwd=REPO)
+    policy = cartpole_rl.load_policy(run / "best")
+    obs = states(policy.task, 7)
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = 1
+    runtime = ort.InferenceSession(str(out / "policy.onnx"), options, providers=["CPUExecutionProvider"])
+    outputs, action = runtime.run(["outputs", "action"], {"observation": obs})
+    want = policy.outputs(obs)
+    assert outputs.shape == want.shape == (STATES, 2) and outputs.dtype == np.float32
+    error = np.abs(outputs - want) / np.maximum(np.abs(want), 1.0)
+    assert error.max() <= TOLERANCE, f"outputs off by {error.max():.3g} relative"
+    acted = policy.act_continuous(obs).reshape(STATES, 1)
+    assert action.shape == (STATES, 1) and action.dtype == np.float32
+    # The action moves by at most half the range (4) per unit of tanh, which moves by at most as
+    # much as the mean does.
+    assert np.abs(action - acted).max() <= 2.0 * TOLERANCE, np.abs(action - acted).max()
+    assert action.min() >= -2.0 and action.max() <= 2.0

@@ -1,11 +1,12 @@
 //! A network model as C99: a header and a source file, the numbers as `static const float`
 //! arrays written as exact hexadecimal literals, one function from an observation to the
-//! network's outputs and one to the greedy action. No heap (two scratch arrays on the stack, as
-//! wide as the widest layer), nothing but `<math.h>` (`fmaf`, and `tanhf` for a tanh network).
+//! network's outputs and one to the greedy action (an index, or SAC's continuous action). No
+//! heap (two scratch arrays on the stack, as wide as the widest layer), nothing but `<math.h>`
+//! (`fmaf`, and `tanhf` for a tanh network or SAC's squashing).
 
 use std::path::{Path, PathBuf};
 
-use super::{ExportError, Network, check_name};
+use super::{ExportError, Head, Network, check_name};
 use crate::learners::population::network::Activation;
 
 /// The two files of an export.
@@ -63,20 +64,19 @@ pub fn files(network: &Network, name: &str, model: &str) -> CFiles {
         commented(model),
         env!("CARGO_PKG_VERSION")
     );
-    let actions: Vec<String> = network
-        .actions
-        .iter()
-        .enumerate()
-        .map(|(a, n)| format!("{n} ({a})"))
-        .collect();
-    let header = format!(
-        "/* {name}.h: {what}. */
-#ifndef {upper}_H
-#define {upper}_H
-
-/* Observed values, in order: {obs}. */
-#define {upper}_INPUTS {inputs}
-/* Actions, in order: {actions}. */
+    // The outputs' count's macro, and the declarations that differ between the heads.
+    let (count, declarations) = match network.head {
+        Head::Discrete => {
+            let actions: Vec<String> = network
+                .actions
+                .iter()
+                .enumerate()
+                .map(|(a, n)| format!("{n} ({a})"))
+                .collect();
+            (
+                format!("{upper}_ACTIONS"),
+                format!(
+                    "/* Actions, in order: {actions}. */
 #define {upper}_ACTIONS {outputs}
 
 #ifdef __cplusplus
@@ -89,7 +89,46 @@ void {name}_outputs(const float observation[{upper}_INPUTS], float outputs[{uppe
 
 /* The greedy action for one observation: the index of the largest output, ties to the lowest. */
 int {name}_act(const float observation[{upper}_INPUTS]);
+",
+                    actions = actions.join(", "),
+                    outputs = network.outputs(),
+                ),
+            )
+        }
+        Head::Squashed { low, high } => (
+            format!("{upper}_OUTPUTS"),
+            format!(
+                "/* Outputs: the mean and the log standard deviation of SAC's Gaussian before its tanh. */
+#define {upper}_OUTPUTS {outputs}
+/* The continuous action's bounds ({low} and {high}). */
+#define {upper}_LOW ({low_hex})
+#define {upper}_HIGH ({high_hex})
 
+#ifdef __cplusplus
+extern \"C\" {{
+#endif
+
+/* The network's outputs for one observation. */
+void {name}_outputs(const float observation[{upper}_INPUTS], float outputs[{upper}_OUTPUTS]);
+
+/* The action for one observation, the deterministic one: LOW + 0.5 (tanhf(mean) + 1) (HIGH -
+ * LOW), each operation rounded to a float. */
+float {name}_act(const float observation[{upper}_INPUTS]);
+",
+                outputs = network.outputs(),
+                low_hex = hex_float(low),
+                high_hex = hex_float(high),
+            ),
+        ),
+    };
+    let header = format!(
+        "/* {name}.h: {what}. */
+#ifndef {upper}_H
+#define {upper}_H
+
+/* Observed values, in order: {obs}. */
+#define {upper}_INPUTS {inputs}
+{declarations}
 #ifdef __cplusplus
 }}
 #endif
@@ -97,9 +136,7 @@ int {name}_act(const float observation[{upper}_INPUTS]);
 #endif
 ",
         obs = network.observation.join(", "),
-        actions = actions.join(", "),
         inputs = network.inputs(),
-        outputs = network.outputs(),
     );
 
     let mut source = format!(
@@ -183,7 +220,7 @@ static void {name}_layer(const float *x, int inputs, const float *w, const float
     }}
 }}
 
-void {name}_outputs(const float observation[{upper}_INPUTS], float outputs[{upper}_ACTIONS])
+void {name}_outputs(const float observation[{upper}_INPUTS], float outputs[{count}])
 {{
     float a[{widest}];
     float b[{widest}];
@@ -216,8 +253,9 @@ void {name}_outputs(const float observation[{upper}_INPUTS], float outputs[{uppe
             l.inputs, l.outputs
         ));
     }
-    source.push_str(&format!(
-        "}}
+    source.push_str(&match network.head {
+        Head::Discrete => format!(
+            "}}
 
 int {name}_act(const float observation[{upper}_INPUTS])
 {{
@@ -232,7 +270,21 @@ int {name}_act(const float observation[{upper}_INPUTS])
     return best;
 }}
 "
-    ));
+        ),
+        Head::Squashed { .. } => format!(
+            "}}
+
+float {name}_act(const float observation[{upper}_INPUTS])
+{{
+    float out[{upper}_OUTPUTS];
+    float t;
+    {name}_outputs(observation, out);
+    t = tanhf(out[0]);
+    return {upper}_LOW + {name}_product({name}_product(0.5f, t + 1.0f), {upper}_HIGH - {upper}_LOW);
+}}
+"
+        ),
+    });
     CFiles { header, source }
 }
 

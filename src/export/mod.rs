@@ -6,7 +6,8 @@
 //! Every network model the project makes (the DQN's, the neuroevolution and imitation ones and
 //! the policy gradients' policies) is a stack of linear layers with one nonlinearity between
 //! them and an optional affine scaling of the observation; its greedy action is the index of
-//! the largest output, ties to the lowest. The Rust policy (burn-flex, whose matrix product is the
+//! the largest output, ties to the lowest, or for SAC's actor ([`Head::Squashed`]) the tanh of
+//! its first output scaled onto the task's continuous action's bounds. The Rust policy (burn-flex, whose matrix product is the
 //! `gemm` crate's) computes each layer's `x W` as a sum over the inputs in ascending order, each
 //! term a fused multiply-add onto an accumulator that starts at 0, and a layer of one or two
 //! inputs as its products rounded and then added (`gemm`'s `gevv`); then it adds the bias; tanh
@@ -20,7 +21,7 @@ pub mod onnx;
 use std::path::{Path, PathBuf};
 
 use crate::learners::dqn::checkpoint;
-use crate::learners::population::network::{Activation, QNetwork};
+use crate::learners::population::network::{Activation, Outputs, QNetwork};
 use crate::learners::{ModelKind, detect};
 use crate::store::CheckpointError;
 
@@ -38,9 +39,13 @@ pub enum ExportError {
     )]
     NotFinite { path: PathBuf, what: String },
     #[error(
-        "'{path}' is a Gaussian policy whose output is {task}'s continuous action: export writes policies that pick one of a task's discrete actions, and a single output's sums depend on the batch on the Rust side, so no export can match it; evaluate it here"
+        "'{path}' is a {learner} policy whose single output is {task}'s continuous action: a layer of one output's sums depend on the batch on the Rust side, so no export can match it (export writes networks of at least two outputs: discrete actions' values or scores, or SAC's actor); evaluate it here"
     )]
-    Continuous { path: PathBuf, task: &'static str },
+    Continuous {
+        path: PathBuf,
+        learner: &'static str,
+        task: &'static str,
+    },
     #[error(
         "'{path}' has a layer of one output (layer {layer}): its sums depend on the batch on the Rust side, so no export can match them; give hidden layers at least two units"
     )]
@@ -64,6 +69,17 @@ pub struct Layer {
     pub bias: Vec<f32>,
 }
 
+/// How a network's outputs become its action.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Head {
+    /// One output per discrete action: the action is the largest's index, ties to the lowest.
+    Discrete,
+    /// SAC's actor (a mean and a log standard deviation before the squashing): the action is
+    /// `low + 0.5 (tanh(first output) + 1) (high - low)`, rounded to a float at every step, as
+    /// SB3's `unscale_action` computes it.
+    Squashed { low: f32, high: f32 },
+}
+
 /// A network model's numbers and what it is.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Network {
@@ -79,8 +95,10 @@ pub struct Network {
     pub task: String,
     /// The task's observed values, in order.
     pub observation: Vec<&'static str>,
-    /// The task's actions, in order.
+    /// The task's actions, in order (a continuous action's name, for a squashed head).
     pub actions: Vec<&'static str>,
+    /// How its outputs become its action.
+    pub head: Head,
 }
 
 impl Network {
@@ -95,20 +113,27 @@ impl Network {
         }
         let device = crate::learners::dqn::config::Backend::Flex.device();
         let loaded = checkpoint::load(path, &device)?;
-        let task = *loaded.metadata.config.task();
-        if loaded.metadata.config.continuous() {
-            return Err(ExportError::Continuous {
-                path: path.to_path_buf(),
-                task: task.name(),
-            });
-        }
-        let network = Network::of(
+        let config = &loaded.metadata.config;
+        let task = *config.task();
+        let head = match (config.outputs(), config.continuous_bounds()) {
+            (Outputs::Squashed, Some((low, high))) => Head::Squashed { low, high },
+            (_, None) => Head::Discrete,
+            (_, Some(_)) => {
+                return Err(ExportError::Continuous {
+                    path: path.to_path_buf(),
+                    learner: config.label(),
+                    task: task.name(),
+                });
+            }
+        };
+        let mut network = Network::of(
             &loaded.network,
-            loaded.metadata.config.label(),
+            config.label(),
             task.name().to_string(),
             task.obs_names().to_vec(),
             task.action_names().to_vec(),
         );
+        network.head = head;
         network.check_finite(path)?;
         if let Some(layer) = network.layers.iter().position(|l| l.outputs == 1) {
             return Err(ExportError::WidthOne {
@@ -157,6 +182,7 @@ impl Network {
             task,
             observation,
             actions,
+            head: Head::Discrete,
         }
     }
 
@@ -165,7 +191,7 @@ impl Network {
         self.layers[0].inputs
     }
 
-    /// Outputs: one per action.
+    /// Outputs: one per discrete action, or SAC's two.
     pub fn outputs(&self) -> usize {
         self.layers[self.layers.len() - 1].outputs
     }

@@ -3,12 +3,13 @@
 //! `MatMul` then `Add` (a layer of one or two inputs as `Mul`s of its input's columns, added, as
 //! the Rust side computes it) then `Relu` or `Tanh` but after the last, the output `outputs`
 //! (`[batch, actions]`) and beside it `action` (`ArgMax` over the actions, the first of equal
-//! ones: int64 `[batch]`). The protocol buffer is written here, field by field, as `onnx.proto`
-//! numbers them.
+//! ones: int64 `[batch]`; for SAC's actor, whose `outputs` are `[batch, 2]`, the continuous
+//! action `low + 0.5 (tanh(mean) + 1) (high - low)`: float `[batch, 1]`). The protocol buffer is
+//! written here, field by field, as `onnx.proto` numbers them.
 
 use std::path::{Path, PathBuf};
 
-use super::{ExportError, Network, check_name};
+use super::{ExportError, Head, Network, check_name};
 use crate::learners::population::network::Activation;
 
 /// The ONNX operator set the graph uses.
@@ -178,15 +179,44 @@ pub fn model(network: &Network, model: &str) -> Vec<u8> {
             x = hidden;
         }
     }
-    graph.message(
-        1,
-        &node(
-            "ArgMax",
-            &["outputs"],
-            &["action"],
-            &[("axis", 1), ("keepdims", 0), ("select_last_index", 0)],
-        ),
-    );
+    match network.head {
+        Head::Discrete => {
+            graph.message(
+                1,
+                &node(
+                    "ArgMax",
+                    &["outputs"],
+                    &["action"],
+                    &[("axis", 1), ("keepdims", 0), ("select_last_index", 0)],
+                ),
+            );
+        }
+        Head::Squashed { low, high } => {
+            // SB3's unscale_action in the Rust side's order: 0.5 (t + 1), times (high - low),
+            // plus low.
+            for (name, value) in [
+                ("one", 1.0),
+                ("half", 0.5),
+                ("range", high - low),
+                ("low", low),
+            ] {
+                graph.message(5, &tensor(name, &[1], &[value]));
+            }
+            graph.message(
+                1,
+                &node("Split", &["outputs"], &["mean", "log_std"], &[("axis", 1)]),
+            );
+            for (op, inputs, output) in [
+                ("Tanh", &["mean"][..], "squashed"),
+                ("Add", &["squashed", "one"], "shifted"),
+                ("Mul", &["half", "shifted"], "unit"),
+                ("Mul", &["unit", "range"], "spread"),
+                ("Add", &["low", "spread"], "action"),
+            ] {
+                graph.message(1, &node(op, inputs, &[output], &[]));
+            }
+        }
+    }
     graph.text(2, &format!("{}_{}", network.learner, network.task));
     graph.message(
         11,
@@ -204,7 +234,15 @@ pub fn model(network: &Network, model: &str) -> Vec<u8> {
             &[Dim::Named("batch"), Dim::Size(network.outputs())],
         ),
     );
-    graph.message(12, &value_info("action", INT64, &[Dim::Named("batch")]));
+    graph.message(
+        12,
+        &match network.head {
+            Head::Discrete => value_info("action", INT64, &[Dim::Named("batch")]),
+            Head::Squashed { .. } => {
+                value_info("action", FLOAT, &[Dim::Named("batch"), Dim::Size(1)])
+            }
+        },
+    );
     let mut opset = Message::default();
     opset.text(1, "").int(2, OPSET);
     let mut m = Message::default();
@@ -220,7 +258,10 @@ pub fn model(network: &Network, model: &str) -> Vec<u8> {
                 network.learner,
                 network.task,
                 network.observation.join(", "),
-                network.actions.join(", "),
+                match network.head {
+                    Head::Discrete => network.actions.join(", "),
+                    Head::Squashed { low, high } => format!("one continuous action from {low} to {high}"),
+                },
                 model
             ),
         );
