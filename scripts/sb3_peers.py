@@ -1,4 +1,4 @@
-"""Stable-Baselines3's DQN, PPO and A2C on the reference environments, measured the way
+"""Stable-Baselines3's DQN, PPO, A2C, SAC and TD3 on the reference environments, measured the way
 `cartpole train-dqn --seeds` and `cartpole train-pg --seeds` measure ours: every EVAL_INTERVAL
 environment steps a greedy evaluation over 100 episodes on seeds apart from training (episode i
 starts as reset(seed=1_000_000_000 + i)), its 100 episodes stepped as one vector env (for
@@ -9,19 +9,21 @@ stops there (with --full-budget it trains on to its budget and the final model i
 Prints one row per seed and the share solved with the median environment steps and wall
 seconds over the solved seeds.
 
-Hyper-parameters: the RL Zoo's (hyperparams/dqn.yml, ppo.yml, a2c.yml) for each algorithm and
-task the Zoo covers, with its VecNormalize where it says `normalize: true` (the evaluation
-reads observations through the training statistics, frozen). Where the Zoo has none, said in
-NOTES: for the swing-up, the DQN takes the Zoo's Acrobot settings and PPO the project's own
-configs/ppo-cartpole-swingup.toml, with the same three actions (-1, 0, +1 times force_mag,
-through a discrete-to-continuous wrapper), judged by its best evaluation (the package defines
-no threshold) and by the best evaluation's model played again on 100 fresh episodes (seeds
-2,000,000,000 + i). Budgets are the Zoo's, cut to our configs' where the Zoo's is larger
-(said in NOTES).
+Hyper-parameters: the RL Zoo's (hyperparams/dqn.yml, ppo.yml, a2c.yml, sac.yml, td3.yml) for
+each algorithm and task the Zoo covers, with its VecNormalize where it says `normalize: true`
+(the evaluation reads observations through the training statistics, frozen). Where the Zoo has
+none, said in NOTES: for the swing-up, the DQN takes the Zoo's Acrobot settings and PPO the
+project's own configs/ppo-cartpole-swingup.toml, with the same three actions (-1, 0, +1 times
+force_mag, through a discrete-to-continuous wrapper), and SAC configs/sac-cartpole-swingup.toml's
+on the continuous force, judged by its best evaluation (the package defines no threshold) and
+by the best evaluation's model played again on 100 fresh episodes (seeds 2,000,000,000 + i).
+SAC and TD3 train on the continuous action (Pendulum's torque, the swing-up's force). Budgets
+are the Zoo's, cut to our configs' where the Zoo's is larger (said in NOTES).
 
     pip install stable-baselines3==2.9.2 gymnasium==1.4.0 gymnasium-cartpole-swingup==0.1.8
     # (torch comes with it from PyPI and runs on the CPU; the output names the versions)
     python3 scripts/sb3_peers.py --algo ppo --env cartpole --seeds 0..3
+    python3 scripts/sb3_peers.py --algo sac --env pendulum --seeds 1000..1010 --full-budget
     # SB3 beside ours in `cartpole benchmark`: every task on the benchmark's seeds, into one
     # scores file per algorithm (runs already in it are kept), then
     # `cartpole benchmark --scores sb3-dqn.json`
@@ -42,8 +44,9 @@ import gymnasium as gym
 import gymnasium_cartpole_swingup  # noqa: F401  (registers CartPoleSwingUp-v0)
 import numpy as np
 import torch
-from stable_baselines3 import A2C, DQN, PPO
+from stable_baselines3 import A2C, DQN, PPO, SAC, TD3
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -57,7 +60,12 @@ TASKS = {
     "acrobot": dict(gym_id="Acrobot-v1", threshold=-100.0),
     "mountain-car": dict(gym_id="MountainCar-v0", threshold=-110.0),
     "cartpole-swingup": dict(gym_id="CartPoleSwingUp-v0", threshold=None),
+    # Pendulum-v1 defines no threshold: -200, the level the RL Zoo reports for its SAC, as ours.
+    "pendulum": dict(gym_id="Pendulum-v1", threshold=-200.0),
 }
+
+# The learners of a continuous action: the swing-up's force stays continuous for them.
+CONTINUOUS = {"sac", "td3"}
 
 
 def lin(start):
@@ -129,6 +137,26 @@ ZOO = {
     ),
     ("a2c", "cartpole"): dict(
         total=500_000, eval_interval=2_560, n_envs=8, normalize=False, hp=dict(ent_coef=0.0)),
+    # configs/sac-pendulum.toml and td3-pendulum.toml are these.
+    ("sac", "pendulum"): dict(
+        total=20_000, eval_interval=2_000, n_envs=1, normalize=False,
+        hp=dict(learning_rate=1e-3),
+    ),
+    ("td3", "pendulum"): dict(
+        total=20_000, eval_interval=2_000, n_envs=1, normalize=False,
+        hp=dict(
+            gamma=0.98, buffer_size=200_000, learning_starts=10_000, learning_rate=1e-3,
+            action_noise=NormalActionNoise(np.zeros(1), 0.1 * np.ones(1)),
+            policy_kwargs=dict(net_arch=[400, 300]),
+        ),
+    ),
+    ("sac", "cartpole-swingup"): dict(
+        total=80_000, eval_interval=5_000, n_envs=1, normalize=False,
+        hp=dict(
+            learning_rate=lin(1e-3), buffer_size=100_000, learning_starts=1_000,
+            policy_kwargs=dict(net_arch=[128, 128]),
+        ),
+    ),
 }
 
 NOTES = {
@@ -137,11 +165,12 @@ NOTES = {
     ("ppo", "cartpole-swingup"):
         "the Zoo has no swing-up: configs/ppo-cartpole-swingup.toml's settings, observations "
         "normalised as ours are (no reward normalisation)",
+    ("sac", "cartpole-swingup"):
+        "the Zoo has no swing-up: configs/sac-cartpole-swingup.toml's settings",
 }
 
-ALGOS = {"dqn": DQN, "ppo": PPO, "a2c": A2C}
-LEARNER = {"dqn": "Stable-Baselines3 DQN", "ppo": "Stable-Baselines3 PPO",
-           "a2c": "Stable-Baselines3 A2C"}
+ALGOS = {"dqn": DQN, "ppo": PPO, "a2c": A2C, "sac": SAC, "td3": TD3}
+LEARNER = {algo: f"Stable-Baselines3 {algo.upper()}" for algo in ALGOS}
 
 
 class ThreeForces(gym.ActionWrapper):
@@ -155,12 +184,13 @@ class ThreeForces(gym.ActionWrapper):
         return np.array([float(action) - 1.0], dtype=np.float32)
 
 
-def make(task):
+def make(task, continuous=False):
+    """The task's environment; the swing-up with its three forces unless `continuous`."""
     env = gym.make(TASKS[task]["gym_id"])
-    return ThreeForces(env) if task == "cartpole-swingup" else env
+    return ThreeForces(env) if task == "cartpole-swingup" and not continuous else env
 
 
-def evaluation_env(task, episodes, first_seed):
+def evaluation_env(task, episodes, first_seed, continuous=False):
     """`episodes` episodes as one vector env, episode i started as reset(seed=first_seed + i):
     its first observations."""
     if task == "cartpole":
@@ -173,15 +203,15 @@ def evaluation_env(task, episodes, first_seed):
             states.append(np.array(single.unwrapped.state, dtype=np.float64))
         venv.unwrapped.state = np.stack(states, axis=1)
         return venv, venv.unwrapped.state.T.astype(np.float32)
-    venv = gym.vector.SyncVectorEnv([lambda: make(task) for _ in range(episodes)])
+    venv = gym.vector.SyncVectorEnv([lambda: make(task, continuous) for _ in range(episodes)])
     obs, _ = venv.reset(seed=[first_seed + i for i in range(episodes)])
     return venv, obs
 
 
-def greedy_mean(model, task, normalizer=None, episodes=100, first_seed=EVAL_SEED):
+def greedy_mean(model, task, normalizer=None, episodes=100, first_seed=EVAL_SEED, continuous=False):
     """The mean return of the model's greedy (deterministic) actions over the episodes, each
-    episode's return counted to its own end."""
-    venv, obs = evaluation_env(task, episodes, first_seed)
+    episode's return counted to its own end; `continuous` for a learner of a continuous action."""
+    venv, obs = evaluation_env(task, episodes, first_seed, continuous)
     returns = np.zeros(episodes)
     running = np.ones(episodes, dtype=bool)
     while running.any():
@@ -194,10 +224,15 @@ def greedy_mean(model, task, normalizer=None, episodes=100, first_seed=EVAL_SEED
     return float(returns.mean())
 
 
+# Evaluated as a rollout starts; the others (DQN, SAC, TD3) every EVAL_INTERVAL steps.
+ON_POLICY = {"ppo", "a2c"}
+
+
 class Evaluate(BaseCallback):
     """Greedy evaluations every EVAL_INTERVAL steps, stopping at the first passing one unless
     told to train on. An on-policy learner is evaluated as a rollout starts, after the update of
-    the steps so far, as ours is after its update; the DQN every EVAL_INTERVAL steps."""
+    the steps so far, as ours is after its update; the DQN, SAC and TD3 every EVAL_INTERVAL
+    steps."""
 
     def __init__(self, algo, task, start, full_budget):
         super().__init__()
@@ -214,7 +249,7 @@ class Evaluate(BaseCallback):
     def evaluate(self):
         began = time.perf_counter()
         normalizer = self.training_env if self.spec["normalize"] else None
-        mean = greedy_mean(self.model, self.task, normalizer)
+        mean = greedy_mean(self.model, self.task, normalizer, continuous=self.algo in CONTINUOUS)
         self.eval_seconds += time.perf_counter() - began
         if mean > self.best:
             self.best = mean
@@ -228,12 +263,12 @@ class Evaluate(BaseCallback):
                 self.go_on = False
 
     def _on_rollout_start(self):
-        if self.algo != "dqn" and self.num_timesteps >= self.next_eval:
+        if self.algo in ON_POLICY and self.num_timesteps >= self.next_eval:
             self.next_eval += self.spec["eval_interval"]
             self.evaluate()
 
     def _on_step(self):
-        if self.algo == "dqn" and self.num_timesteps % self.spec["eval_interval"] == 0:
+        if self.algo not in ON_POLICY and self.num_timesteps % self.spec["eval_interval"] == 0:
             self.evaluate()
         return self.go_on
 
@@ -269,11 +304,12 @@ def add_score(path, algo, task, seed, cb):
 
 def train_env(algo, task, seed):
     spec = ZOO[(algo, task)]
+    continuous = algo in CONTINUOUS
     if spec["n_envs"] == 1 and not spec["normalize"]:
-        env = make(task)
+        env = make(task, continuous)
         env.reset(seed=seed)
         return env
-    venv = make_vec_env(lambda: make(task), n_envs=spec["n_envs"], seed=seed)
+    venv = make_vec_env(lambda: make(task, continuous), n_envs=spec["n_envs"], seed=seed)
     if spec["normalize"]:
         venv = VecNormalize(venv, gamma=spec["hp"].get("gamma", 0.99),
                             norm_reward=spec.get("norm_reward", True))
@@ -289,11 +325,12 @@ def run_seed(algo, task, seed, full_budget):
     model.learn(total_timesteps=spec["total"], callback=cb)
     wall = time.perf_counter() - start
     normalizer = model.get_env() if spec["normalize"] else None
-    final_fresh = greedy_mean(model, task, normalizer, first_seed=FRESH_SEED)
+    continuous = algo in CONTINUOUS
+    final_fresh = greedy_mean(model, task, normalizer, first_seed=FRESH_SEED, continuous=continuous)
     best_fresh = None
     if cb.best_policy is not None:
         model.policy.load_state_dict(cb.best_policy)
-        best_fresh = greedy_mean(model, task, normalizer, first_seed=FRESH_SEED)
+        best_fresh = greedy_mean(model, task, normalizer, first_seed=FRESH_SEED, continuous=continuous)
     row = dict(
         seed=seed,
         solved=cb.solved_at is not None,

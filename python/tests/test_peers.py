@@ -85,3 +85,36 @@ def test_each_algorithm_runs_into_a_scores_file_the_benchmark_reads(tmp_path, ca
         cell = cells[f"Stable-Baselines3 {algo}"]
         assert (cell["task"], cell["runs"]) == ("cartpole", 1), cell
     assert {"DQN", "tabular Q-learning"} <= set(cells)
+
+
+def test_sac_and_td3_run_on_pendulum_into_scores_files_the_benchmark_reads(tmp_path, cartpole_bin):
+    # One evaluation at 2,000 steps (TD3's learning starts at 10,000, so it acts at random).
+    files = []
+    for algo in ["sac", "td3"]:
+        scores = tmp_path / f"sb3-{algo}.json"
+        out = subprocess.run(
+            [sys.executable, str(REPO / "scripts" / "sb3_peers.py"), "--algo", algo, "--env",
+             "pendulum", "--seeds", "0..1", "--total-timesteps", "2000", "--full-budget", "--json",
+             "--benchmark-scores", str(scores)],
+            capture_output=True, text=True, check=True,
+        )
+        summary = json.loads(out.stdout)
+        assert summary["algo"] == algo and summary["runs"] == 1, summary
+        row = summary["rows"][0]
+        assert row["trained_env_steps"] == 2_000, row
+        # Pendulum's returns are negative: a greedy mean is in its range.
+        assert -2000.0 < row["final_model_fresh_mean"] < 0.0, row
+        run = json.loads(scores.read_text())["runs"][0]
+        assert (run["task"], run["seed"]) == ("pendulum", 0)
+        assert [s for s, _ in run["evaluations"]] == [2000], run
+        files.append(scores)
+    out = subprocess.run(
+        [str(cartpole_bin), "benchmark", "--seeds", "0..1", "--tasks", "pendulum", "--learners", "ppo",
+         "--threads", "1", "--json", *[a for f in files for a in ("--scores", str(f))]],
+        capture_output=True, text=True, check=True, cwd=tmp_path,
+    )
+    cells = {c["learner"]: c for c in json.loads(out.stdout)["cells"]}
+    for algo in ["SAC", "TD3"]:
+        cell = cells[f"Stable-Baselines3 {algo}"]
+        assert (cell["task"], cell["runs"]) == ("pendulum", 1), cell
+    assert "PPO" in cells
