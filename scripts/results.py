@@ -286,6 +286,9 @@ def policy_gradients(tmp: Path) -> list[str]:
             ])
     # The swing-up and Pendulum train their whole budgets, and each seed's final model (last/)
     # is scored on 100 episodes no evaluation during training saw.
+    dqn_swingup = json.loads(run([str(CARTPOLE), "evaluate", "--model",
+                                  str(ROOT / "models/dqn-cartpole-swingup-v0"), "--episodes", "100",
+                                  "--json"], tmp)[0])["mean"]
     lines += [
         "",
         "The swing-up has no reward threshold and Pendulum's runs train on past it, so each seed "
@@ -299,8 +302,12 @@ def policy_gradients(tmp: Path) -> list[str]:
         "Gaussian policy on Pendulum's continuous torque, chosen on the same seeds by "
         "`experiments/tuning/sweep-ppo-pendulum.toml`; `configs/sac-pendulum.toml` and "
         "`configs/td3-pendulum.toml`, SAC and TD3 with the RL Zoo's Pendulum-v1 settings, untuned, "
-        "their final models the ones after 20,000 steps). A final model is good at 900 on the "
-        "swing-up and at -200 on Pendulum.",
+        "their final models the ones after 20,000 steps; `configs/sac-cartpole-swingup.toml`, SAC on "
+        "the swing-up's continuous force, chosen on seeds 5000..5010 by "
+        "`experiments/tuning/sweep-sac-cartpole-swingup.toml`). A final model is good at 900 on the "
+        "swing-up and at -200 on Pendulum, or at the level its row gives (971 for SAC on the "
+        f"swing-up, above the {dqn_swingup:.1f} of the shipped discrete DQN, "
+        "`models/dqn-cartpole-swingup-v0`, on the same 100 episodes).",
         "",
         "| learner | task | seeds | good final models | final model's mean return [IQR] | best evaluation, IQM | commands |",
         "|---|---|---|---:|---:|---:|---|",
@@ -309,7 +316,8 @@ def policy_gradients(tmp: Path) -> list[str]:
                                          ("PPO", "cartpole-swingup", 900, "ppo-cartpole-swingup-continuous"),
                                          ("PPO", "pendulum", -200, None),
                                          ("SAC", "pendulum", -200, None),
-                                         ("TD3", "pendulum", -200, None)]:
+                                         ("TD3", "pendulum", -200, None),
+                                         ("SAC", "cartpole-swingup", 971, None)]:
         lines.append(final_models(tmp, label, task, few, good_at, config))
     lines.append("")
     return lines + ppo_beside_sb3(tmp, *hundred)
@@ -331,11 +339,14 @@ def final_models(tmp: Path, label: str, task: str, seeds: str, good_at: float, c
               "--episodes", "100", "--json"]
         finals.append(json.loads(run(ev, tmp)[0])["mean"])
     good = sum(f >= good_at for f in finals)
+    # Good at the caption's level unless the row says another.
+    good_cell = f"{good}/{len(finals)}" + ("" if good_at in (900, -200) else f" (at {good_at:g} or more)")
     finals_q = {"median": statistics.median(finals), "q1": statistics.quantiles(finals, n=4)[0],
                 "q3": statistics.quantiles(finals, n=4)[2]}
-    shown_task = task if config is None else f"{task} (continuous)"
+    continuous = config is not None or label in ("SAC", "TD3")
+    shown_task = f"{task} (continuous)" if continuous and task == "cartpole-swingup" else task
     return (
-        f"| {label} | {shown_task} | {seeds} | {good}/{len(finals)} | {iqr(finals_q, 1)} | "
+        f"| {label} | {shown_task} | {seeds} | {good_cell} | {iqr(finals_q, 1)} | "
         f"{interval(r['best_eval_iqm'], 1)} | {shown(cmd)} ({wall:.0f} s on {r['threads']} threads), then "
         f"`cartpole evaluate --model {out_dir}/seed-N/last --episodes 100` |"
     )

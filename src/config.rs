@@ -86,6 +86,10 @@ pub const BUILTIN: &[(&str, &str)] = &[
         include_str!("../configs/qlearning-mountain-car.toml"),
     ),
     ("reinforce", include_str!("../configs/reinforce.toml")),
+    (
+        "sac-cartpole-swingup",
+        include_str!("../configs/sac-cartpole-swingup.toml"),
+    ),
     ("sac-pendulum", include_str!("../configs/sac-pendulum.toml")),
     (
         "sweep-dqn-activation",

@@ -625,5 +625,5 @@ fn the_tuning_searches_still_load_from_their_folder() {
             config.validate().unwrap_or_else(|e| panic!("{name}: {e}"));
         }
     }
-    assert_eq!(sweeps, 23);
+    assert_eq!(sweeps, 24);
 }

@@ -813,3 +813,35 @@ fn a_stopped_run_resumes_to_exactly_where_a_straight_one_ends() {
         assert!(err.to_string().contains("budget spent"), "{err}");
     }
 }
+
+#[test]
+fn the_sac_swing_up_config_is_its_searchs_choice() {
+    use cartpole_rl::experiments::sweep::{Sweep, VariantConfig};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let search =
+        Sweep::load(&root.join("experiments/tuning/sweep-sac-cartpole-swingup.toml")).unwrap();
+    let shipped: PgConfig =
+        cartpole_rl::config::load_toml(&root.join("configs/sac-cartpole-swingup.toml")).unwrap();
+    let configs: Vec<&PgConfig> = search
+        .variants
+        .iter()
+        .map(|v| match &v.config {
+            VariantConfig::PolicyGradient(c) => c,
+            _ => panic!("a SAC sweep"),
+        })
+        .collect();
+    // The last variant is the shipped config; the first, the search's start: 64-64 networks,
+    // 40,000 steps, a constant learning rate.
+    assert!(search.variants.last().unwrap().label.ends_with("(shipped)"));
+    assert_eq!(configs.last().unwrap(), &&shipped);
+    let start = configs[0];
+    assert_eq!(start.policy_network.hidden, [64, 64]);
+    assert_eq!(start.value_network.hidden, [64, 64]);
+    assert_eq!(
+        (start.total_timesteps, start.learning_rate_schedule),
+        (
+            40_000,
+            cartpole_rl::learners::policy_gradient::Anneal::Constant
+        )
+    );
+}
