@@ -7,11 +7,11 @@
 //! the policy gradients' policies) is a stack of linear layers with one nonlinearity between
 //! them and an optional affine scaling of the observation; its greedy action is the index of
 //! the largest output, ties to the lowest, or for SAC's actor ([`Head::Squashed`]) the tanh of
-//! its first output scaled onto the task's continuous action's bounds. The Rust policy (burn-flex, whose matrix product is the
-//! `gemm` crate's) computes each layer's `x W` as a sum over the inputs in ascending order, each
-//! term a fused multiply-add onto an accumulator that starts at 0, and a layer of one or two
-//! inputs as its products rounded and then added (`gemm`'s `gevv`); then it adds the bias; tanh
-//! is the C library's `tanhf`. An export that does the same gives the same bits where the C
+//! its first output scaled onto the task's continuous action's bounds. The Rust policy
+//! (burn-flex, whose matrix product is the `gemm` crate's) computes each layer's `x W` as a sum
+//! over the inputs in ascending order, each term a fused multiply-add onto an accumulator that
+//! starts at 0, and a layer of one or two inputs as its products rounded and then added
+//! (`gemm`'s `gevv`); then it adds the bias; tanh is the C library's `tanhf`. An export that does the same gives the same bits where the C
 //! library and the floating-point unit do. A layer of one output is refused: `gemm` sums it by
 //! dot-product kernels whose order depends on the batch.
 
@@ -95,7 +95,8 @@ pub struct Network {
     pub task: String,
     /// The task's observed values, in order.
     pub observation: Vec<&'static str>,
-    /// The task's actions, in order (a continuous action's name, for a squashed head).
+    /// The task's discrete actions, in order (for a squashed head, only named in comments: its
+    /// action is continuous).
     pub actions: Vec<&'static str>,
     /// How its outputs become its action.
     pub head: Head,
