@@ -1,7 +1,8 @@
 //! `cartpole export --format c`: the C source of every kind of network model, compiled with the
 //! host's C compiler, gives the Rust policy's outputs bit for bit and its actions (SAC's
-//! continuous ones, bit for bit too) on a million states; compiled for a Cortex-M4 and run under QEMU, its actions on ten thousand (with its
-//! size and instructions per action); and bad input is refused by name.
+//! continuous ones, bit for bit too) on a million states; compiled for a Cortex-M4 and run under
+//! QEMU, its actions on ten thousand (with its size and instructions per action); and bad input
+//! is refused by name.
 
 mod common;
 
@@ -18,17 +19,26 @@ use cartpole_rl::rng;
 use common::{cartpole, json_of, refused};
 
 /// A program that reads a count and that many observations from stdin and writes each one's
-/// outputs and greedy action to stdout.
+/// outputs and action to stdout: the greedy action's index, or SAC's continuous action (an
+/// export of SAC's actor has `POLICY_OUTPUTS` where the others have `POLICY_ACTIONS`).
 const HARNESS: &str = r#"
 #include <stdio.h>
 #include "policy.h"
 
+#ifdef POLICY_ACTIONS
+#define OUTPUTS POLICY_ACTIONS
+typedef int action_t;
+#else
+#define OUTPUTS POLICY_OUTPUTS
+typedef float action_t;
+#endif
+
 int main(void)
 {
     unsigned int n, i;
     float observation[POLICY_INPUTS];
-    float outputs[POLICY_ACTIONS];
-    int action;
+    float outputs[OUTPUTS];
+    action_t action;
     if (fread(&n, sizeof n, 1, stdin) != 1) {
         return 2;
     }
@@ -38,34 +48,7 @@ int main(void)
         }
         policy_outputs(observation, outputs);
         action = policy_act(observation);
-        fwrite(outputs, sizeof(float), POLICY_ACTIONS, stdout);
-        fwrite(&action, sizeof action, 1, stdout);
-    }
-    return 0;
-}
-"#;
-
-/// [`HARNESS`] for SAC's actor: each observation's two outputs and its continuous action.
-const SQUASHED_HARNESS: &str = r#"
-#include <stdio.h>
-#include "policy.h"
-
-int main(void)
-{
-    unsigned int n, i;
-    float observation[POLICY_INPUTS];
-    float outputs[POLICY_OUTPUTS];
-    float action;
-    if (fread(&n, sizeof n, 1, stdin) != 1) {
-        return 2;
-    }
-    for (i = 0; i < n; i++) {
-        if (fread(observation, sizeof(float), POLICY_INPUTS, stdin) != POLICY_INPUTS) {
-            return 3;
-        }
-        policy_outputs(observation, outputs);
-        action = policy_act(observation);
-        fwrite(outputs, sizeof(float), POLICY_OUTPUTS, stdout);
+        fwrite(outputs, sizeof(float), OUTPUTS, stdout);
         fwrite(&action, sizeof action, 1, stdout);
     }
     return 0;
@@ -74,9 +57,9 @@ int main(void)
 
 const STATES: usize = 1_000_000;
 
-/// Exports `model` into `dir` and builds `harness` against it, strictly (C99, every warning an
-/// error).
-fn build(model: &Path, dir: &Path, harness: &str) -> PathBuf {
+/// Exports `model` into `dir` and builds the harness against it, strictly (C99, every warning
+/// an error).
+fn build(model: &Path, dir: &Path) -> PathBuf {
     let out = dir.to_str().unwrap();
     let report = json_of(&[
         "export",
@@ -88,7 +71,7 @@ fn build(model: &Path, dir: &Path, harness: &str) -> PathBuf {
         out,
     ]);
     assert_eq!(report["files"][1], dir.join("policy.c").to_str().unwrap());
-    std::fs::write(dir.join("harness.c"), harness).unwrap();
+    std::fs::write(dir.join("harness.c"), HARNESS).unwrap();
     let exe = dir.join("harness");
     let cc = Command::new("cc")
         .args([
@@ -140,12 +123,7 @@ fn agrees(model: &Path) {
         Head::Discrete => None,
         Head::Squashed { low, high } => Some((low, high)),
     };
-    let harness = if bounds.is_some() {
-        SQUASHED_HARNESS
-    } else {
-        HARNESS
-    };
-    let exe = build(model, dir.path(), harness);
+    let exe = build(model, dir.path());
     let device = Backend::Flex.device();
     let loaded = checkpoint::load(model, &device).unwrap();
     let task = *loaded.metadata.config.task();
@@ -342,7 +320,7 @@ const M4_FLAGS: [&str; 6] = [
 fn on_cortex_m4(model: &Path) -> (u64, u64, f64, usize) {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    build(model, d, HARNESS);
+    build(model, d);
     let device = Backend::Flex.device();
     let loaded = checkpoint::load(model, &device).unwrap();
     let task = *loaded.metadata.config.task();

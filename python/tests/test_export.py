@@ -27,7 +27,9 @@ def states(task: str, seed: int) -> np.ndarray:
     return rng.uniform(mid - half, mid + half, size=(STATES, len(lo))).astype(np.float32)
 
 
-def export_and_compare(model, out, cartpole_bin) -> dict:
+def exported_run(model, out, cartpole_bin):
+    """The model exported to ONNX into `out`, run by ONNX Runtime (one thread) on a million
+    states: the policy, the states, the runtime's outputs and actions."""
     subprocess.run([cartpole_bin, "export", "--model", model, "--format", "onnx", "--out", out],
                    check=True, capture_output=True, cwd=REPO)
     policy = cartpole_rl.load_policy(model)
@@ -36,6 +38,11 @@ def export_and_compare(model, out, cartpole_bin) -> dict:
     options.intra_op_num_threads = 1
     runtime = ort.InferenceSession(str(out / "policy.onnx"), options, providers=["CPUExecutionProvider"])
     outputs, actions = runtime.run(["outputs", "action"], {"observation": obs})
+    return policy, obs, outputs, actions
+
+
+def export_and_compare(model, out, cartpole_bin) -> dict:
+    policy, obs, outputs, actions = exported_run(model, out, cartpole_bin)
     want = policy.outputs(obs)
     assert outputs.shape == want.shape and outputs.dtype == np.float32
     error = np.abs(outputs - want) / np.maximum(np.abs(want), 1.0)
@@ -77,15 +84,7 @@ def test_a_sac_actor_runs_in_onnx_runtime_with_its_continuous_action(tmp_path, c
     run = tmp_path / "run"
     subprocess.run([cartpole_bin, "train-pg", "--method", "sac", "--env", "pendulum", "--total-timesteps", "400",
                     "--seed", "0", "--out", run], check=True, capture_output=True, cwd=REPO)
-    out = tmp_path / "onnx"
-    subprocess.run([cartpole_bin, "export", "--model", run / "best", "--format", "onnx", "--out", out],
-                   check=True, capture_output=True, cwd=REPO)
-    policy = cartpole_rl.load_policy(run / "best")
-    obs = states(policy.task, 7)
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = 1
-    runtime = ort.InferenceSession(str(out / "policy.onnx"), options, providers=["CPUExecutionProvider"])
-    outputs, action = runtime.run(["outputs", "action"], {"observation": obs})
+    policy, obs, outputs, action = exported_run(run / "best", tmp_path / "onnx", cartpole_bin)
     want = policy.outputs(obs)
     assert outputs.shape == want.shape == (STATES, 2) and outputs.dtype == np.float32
     error = np.abs(outputs - want) / np.maximum(np.abs(want), 1.0)
