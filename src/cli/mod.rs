@@ -44,7 +44,8 @@ use train_imitation::TrainImitationArgs;
 use train_pg::TrainPgArgs;
 
 /// Learns the classic-control tasks with tabular Q-learning, a Deep Q-Network on Burn, policy
-/// gradients (PPO, A2C, REINFORCE), neuroevolution (GA, CMA-ES) and imitation (BC, DAgger),
+/// gradients (PPO, A2C, REINFORCE, SAC, TD3), neuroevolution (GA, CMA-ES) and imitation (BC,
+/// DAgger),
 /// checkpoints what it learned, and evaluates saved models (Q-tables, network checkpoints and
 /// classical controllers' files).
 ///
@@ -73,8 +74,9 @@ pub enum Command {
     /// Train a policy network by neuroevolution: a plain genetic algorithm or CMA-ES; its
     /// checkpoints are DQN checkpoints, so every model command reads them.
     TrainGa(TrainGaArgs),
-    /// Train a policy by policy gradients: PPO, A2C or REINFORCE with a learned baseline, many
-    /// seeds as populations; its checkpoints are read by every model command.
+    /// Train a policy by policy gradients: PPO, A2C or REINFORCE with a learned baseline, or SAC
+    /// or TD3 on a continuous action, many seeds as populations; its checkpoints are read by
+    /// every model command.
     TrainPg(TrainPgArgs),
     /// Train a network to act as an expert does (any saved model or controller): behaviour
     /// cloning or DAgger, counting the expert's labels.
