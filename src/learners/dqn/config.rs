@@ -390,7 +390,7 @@ impl DqnConfig {
                 buffer_size: self.buffer_size,
             });
         }
-        if self.buffer_size > 50_000_000 {
+        if self.buffer_size > super::replay::MAX_CAPACITY {
             return Err(DqnConfigError::BufferTooLarge(self.buffer_size));
         }
         for (field, value) in [

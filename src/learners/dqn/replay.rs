@@ -62,6 +62,11 @@ impl Batch {
     }
 }
 
+/// The most transitions a seed's replay buffer may hold (the DQN's, SAC's and TD3's
+/// `buffer_size`), so that a mistyped size is refused by name rather than ending the process
+/// when it is allocated.
+pub const MAX_CAPACITY: usize = 50_000_000;
+
 /// The ring buffer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReplayBuffer {

@@ -4,6 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::learners::dqn::replay::MAX_CAPACITY;
 use crate::learners::population::network::{Activation, NetworkError, Outputs, QNetworkConfig};
 use crate::tasks::{Task, TaskError};
 
@@ -409,10 +410,6 @@ pub enum PgConfigError {
     },
 }
 
-/// The most transitions a SAC or TD3 seed's replay buffer may hold (the DQN's bound), so that a
-/// mistyped size is refused by name rather than ending the process when it is allocated.
-pub const MAX_BUFFER_SIZE: usize = 50_000_000;
-
 /// The most rows a SAC or TD3 minibatch may have.
 pub const MAX_BATCH_SIZE: usize = 65_536;
 
@@ -695,7 +692,7 @@ impl PgConfig {
         } = self.method
         {
             let bounds = [
-                ("method.buffer_size", buffer_size, MAX_BUFFER_SIZE),
+                ("method.buffer_size", buffer_size, MAX_CAPACITY),
                 ("method.batch_size", batch_size, MAX_BATCH_SIZE),
             ];
             if let Some(&(field, value, most)) = bounds.iter().find(|(_, v, most)| v > most) {
