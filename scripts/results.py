@@ -245,7 +245,7 @@ def policy_gradients(tmp: Path) -> list[str]:
          ["--env", "mountain-car-continuous", "--seeds", few]),
     ]
     lines = [
-        "## Policy gradients: PPO, A2C and REINFORCE",
+        "## Policy gradients: PPO, A2C, REINFORCE, SAC and TD3",
         "",
         "`cartpole train-pg` with its shipped configs: PPO and A2C with the RL Zoo's "
         "hyperparameters (CartPole-v1; Acrobot-v1 with observations scaled from their ranges and "
